@@ -1,0 +1,176 @@
+"""Quaternion and rotation helpers.
+
+Convention (MAVLink's, and the project's everywhere): ``q = [w, x, y, z]``, Hamilton product,
+``q`` rotates body (FRD) vectors into the world (NED) frame: ``v_ned = q ⊗ v_body ⊗ q*``.
+Euler angles are ZYX: yaw ψ about z (down), then pitch θ, then roll φ.
+
+All functions take and return ``numpy.float64`` arrays and are numba-compiled; they do
+scalar arithmetic on purpose (numpy's per-call overhead dominates 3- and 4-vectors).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim._jit import njit
+
+
+@njit
+def multiply(p, q):
+    """Hamilton product ``p ⊗ q``."""
+    pw, px, py, pz = p[0], p[1], p[2], p[3]
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    out = np.empty(4)
+    out[0] = pw * qw - px * qx - py * qy - pz * qz
+    out[1] = pw * qx + px * qw + py * qz - pz * qy
+    out[2] = pw * qy - px * qz + py * qw + pz * qx
+    out[3] = pw * qz + px * qy - py * qx + pz * qw
+    return out
+
+
+@njit
+def conjugate(q):
+    """``q*``; the inverse rotation for a unit quaternion."""
+    out = np.empty(4)
+    out[0] = q[0]
+    out[1] = -q[1]
+    out[2] = -q[2]
+    out[3] = -q[3]
+    return out
+
+
+@njit
+def normalize(q):
+    """``q / |q|``."""
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    out = np.empty(4)
+    out[0] = q[0] / n
+    out[1] = q[1] / n
+    out[2] = q[2] / n
+    out[3] = q[3] / n
+    return out
+
+
+@njit
+def to_dcm(q):
+    """Rotation matrix R (3x3) with ``v_ned = R @ v_body``."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    r = np.empty((3, 3))
+    r[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    r[0, 1] = 2.0 * (x * y - w * z)
+    r[0, 2] = 2.0 * (x * z + w * y)
+    r[1, 0] = 2.0 * (x * y + w * z)
+    r[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    r[1, 2] = 2.0 * (y * z - w * x)
+    r[2, 0] = 2.0 * (x * z - w * y)
+    r[2, 1] = 2.0 * (y * z + w * x)
+    r[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    return r
+
+
+@njit
+def rotate(q, v):
+    """``q ⊗ [0, v] ⊗ q*``: a body vector expressed in the world frame."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    # t = 2 (q_vec × v); v' = v + w t + q_vec × t  (the usual 15-flop form)
+    tx = 2.0 * (y * v[2] - z * v[1])
+    ty = 2.0 * (z * v[0] - x * v[2])
+    tz = 2.0 * (x * v[1] - y * v[0])
+    out = np.empty(3)
+    out[0] = v[0] + w * tx + (y * tz - z * ty)
+    out[1] = v[1] + w * ty + (z * tx - x * tz)
+    out[2] = v[2] + w * tz + (x * ty - y * tx)
+    return out
+
+
+@njit
+def rotate_inverse(q, v):
+    """``q* ⊗ [0, v] ⊗ q``: a world vector expressed in the body frame."""
+    return rotate(conjugate(q), v)
+
+
+@njit
+def from_euler(roll_rad, pitch_rad, yaw_rad):
+    """Quaternion of the ZYX Euler angles (yaw, then pitch, then roll)."""
+    cr, sr = math.cos(0.5 * roll_rad), math.sin(0.5 * roll_rad)
+    cp, sp = math.cos(0.5 * pitch_rad), math.sin(0.5 * pitch_rad)
+    cy, sy = math.cos(0.5 * yaw_rad), math.sin(0.5 * yaw_rad)
+    out = np.empty(4)
+    out[0] = cr * cp * cy + sr * sp * sy
+    out[1] = sr * cp * cy - cr * sp * sy
+    out[2] = cr * sp * cy + sr * cp * sy
+    out[3] = cr * cp * sy - sr * sp * cy
+    return out
+
+
+@njit
+def to_euler(q):
+    """ZYX Euler angles ``[roll, pitch, yaw]`` [rad]; pitch clipped to ±π/2 at the poles."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    out = np.empty(3)
+    out[0] = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    s = 2.0 * (w * y - z * x)
+    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+    out[1] = math.asin(s)
+    out[2] = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return out
+
+
+@njit
+def from_axis_angle(axis, angle_rad):
+    """Rotation of ``angle_rad`` about the unit vector ``axis``."""
+    s = math.sin(0.5 * angle_rad)
+    out = np.empty(4)
+    out[0] = math.cos(0.5 * angle_rad)
+    out[1] = axis[0] * s
+    out[2] = axis[1] * s
+    out[3] = axis[2] * s
+    return out
+
+
+@njit
+def log_vector(q):
+    """Rotation vector ``2 ln q`` [rad] (axis × angle) of a unit quaternion.
+
+    Uses ``atan2(|v|, w)`` rather than ``acos(w)``: accurate near zero rotation, where
+    ``acos`` loses half the significant digits. The angle is in [0, 2π]; callers that want
+    the short way round flip ``q`` to ``w >= 0`` first.
+    """
+    vx, vy, vz = q[1], q[2], q[3]
+    vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+    out = np.empty(3)
+    if vn < 1e-12:
+        # 2 ln q -> 2 v / w for tiny rotations (first order), exact limit at vn = 0
+        k = 2.0 / q[0] if q[0] != 0.0 else 0.0
+    else:
+        k = 2.0 * math.atan2(vn, q[0]) / vn
+    out[0] = k * vx
+    out[1] = k * vy
+    out[2] = k * vz
+    return out
+
+
+@njit
+def exp_vector(rotvec):
+    """Unit quaternion ``exp(rotvec / 2)``: inverse of :func:`log_vector`."""
+    angle = math.sqrt(rotvec[0] ** 2 + rotvec[1] ** 2 + rotvec[2] ** 2)
+    out = np.empty(4)
+    if angle < 1e-12:
+        out[0] = 1.0
+        out[1] = 0.5 * rotvec[0]
+        out[2] = 0.5 * rotvec[1]
+        out[3] = 0.5 * rotvec[2]
+        return normalize(out)
+    s = math.sin(0.5 * angle) / angle
+    out[0] = math.cos(0.5 * angle)
+    out[1] = rotvec[0] * s
+    out[2] = rotvec[1] * s
+    out[3] = rotvec[2] * s
+    return out
+
+
+def identity() -> np.ndarray:
+    """The identity rotation (level, nose north)."""
+    return np.array([1.0, 0.0, 0.0, 0.0])
