@@ -1,0 +1,485 @@
+"""The quadrotor plant: state layout, rigid-body dynamics, fixed-step RK4, ground contact.
+
+State (flat ``float64`` array of length :data:`STATE_SIZE`)::
+
+    POS   0:3    position NED [m], origin at home (z = 0 is the ground)
+    VEL   3:6    velocity NED [m/s]
+    QUAT  6:10   attitude [w, x, y, z], rotates body FRD vectors into NED
+    RATE  10:13  body rates FRD [rad/s]
+    ROTOR 13:17  rotor speeds [rad/s], motor order of the airframe's frame
+
+Equations (docs: DESIGN.md "Plant")::
+
+    p' = v
+    v' = g e3 + (1/m) R(q) ([0, 0, −T] − D R(q)ᵀ v)       D = diag(drag_n_s_m)
+    q' = ½ q ⊗ [0, ω]
+    ω' = I⁻¹ (τ − ω × I ω)
+    Ω' = (sat(Ω_cmd) − Ω) / τ_motor
+
+with ``[T, τ] = A Ω²`` (the airframe's allocation matrix). The command is held over the step.
+
+Numerics. The rotor equation does not depend on the rest of the state and its input is
+constant over a step, so it is solved exactly, ``Ω(t) = Ω_c + (Ω_0 − Ω_c) e^{−t/τ}``, and the
+rigid body is integrated by classic RK4 with the rotor speeds evaluated at the stage times.
+This is exact for the lag at any step size (RK4 on ``Ω' = −Ω/τ`` would go unstable for
+``dt > 2.78 τ``) and keeps RK4's fourth order for the rest. ``τ_motor = 0`` means ideal
+motors: the rotor speed is the saturated command for the whole step. The quaternion is
+renormalised after each step.
+
+Ground contact (z = 0 NED is the ground at home altitude). After each RK4 step, if the
+vehicle ends at or below the ground while not moving up (``z ≥ 0`` and ``v_z ≥ 0``), the
+contact is inelastic with infinite friction: ``z = 0``, velocity and body rates are zeroed,
+and the attitude is levelled keeping the heading it had at the start of the step (roll and
+pitch removed by the swing-twist split ``q → normalize(w, 0, 0, z)``; an already level
+attitude is kept bit for bit, so a resting vehicle does not jitter). While the thrust is
+below the weight this holds it exactly at rest; once thrust exceeds weight, the step ends
+above the ground moving up and the vehicle lifts off with no clamp. A vehicle that falls
+onto the ground stops at ``z = 0`` in the step it touches (no bounce, no sinking). If the
+state begins below the ground and is moving up, only ``z`` is set to 0.
+
+Performance. The whole step (3 wrench evaluations, 4 derivatives, renormalisation, ground
+contact, finiteness checks of inputs and result) is one numba kernel doing scalar
+arithmetic on a packed parameter vector; ``Quadrotor.step`` only coerces its arguments and
+turns the kernel's status code into a ``ValueError``. With ``QUADFC_NO_JIT=1`` the same
+source runs as plain Python.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim._jit import njit
+from sim.airframe import Airframe
+
+STATE_SIZE = 17
+POS = slice(0, 3)
+VEL = slice(3, 6)
+QUAT = slice(6, 10)
+RATE = slice(10, 13)
+ROTOR = slice(13, 17)
+
+# ------------------------------------------------------------------- packed parameters
+# Airframe constants as one float64 vector, so the kernel takes a single array argument.
+_P_MASS = 0  # mass [kg]
+_P_G = 1  # gravity [m/s^2]
+_P_WMIN = 2  # rotor speed limits [rad/s]
+_P_WMAX = 3
+_P_TAU = 4  # motor time constant [s]
+_P_DRAG = 5  # 3 linear drag coefficients, body x y z [N s/m]
+_P_I = 8  # inertia, 9 values row-major [kg m^2]
+_P_IINV = 17  # inverse inertia, 9 values row-major
+_P_A = 26  # allocation matrix, 16 values row-major: [T, tau] = A @ Omega^2
+_P_SIZE = 42
+
+# Kernel status codes and what Quadrotor.step says about them.
+_OK = 0
+_BAD_STATE = 1
+_BAD_CMD = 2
+_BAD_DT = 3
+_BAD_QUAT = 4
+_DIVERGED = 5
+_MESSAGES = {
+    _BAD_STATE: "state contains NaN or inf",
+    _BAD_CMD: "rotor command contains NaN or inf",
+    _BAD_DT: "dt_s must be finite and > 0",
+    _BAD_QUAT: "state quaternion has zero norm",
+    _DIVERGED: "integration produced NaN or inf (rates or speeds out of range?)",
+}
+
+
+def pack_params(airframe: Airframe) -> np.ndarray:
+    """The airframe's constants as the kernel's parameter vector (layout ``_P_*``)."""
+    p = np.zeros(_P_SIZE)
+    p[_P_MASS] = airframe.mass_kg
+    p[_P_G] = airframe.gravity_m_s2
+    p[_P_WMIN] = airframe.rotor_speed_min_rad_s
+    p[_P_WMAX] = airframe.rotor_speed_max_rad_s
+    p[_P_TAU] = airframe.motor_time_constant_s
+    p[_P_DRAG : _P_DRAG + 3] = airframe.drag_n_s_m
+    p[_P_I : _P_I + 9] = airframe.inertia_kg_m2.ravel()
+    p[_P_IINV : _P_IINV + 9] = np.linalg.inv(airframe.inertia_kg_m2).ravel()
+    p[_P_A : _P_A + 16] = airframe.allocation_matrix.ravel()
+    return p
+
+
+# ---------------------------------------------------------------------------- kernels
+
+
+@njit
+def _wrench(w1, w2, w3, w4, p, out, k):
+    """``out[k, :] = A @ Ω²``: total thrust [N] and body torque FRD [N m]."""
+    s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
+    for r in range(4):
+        a = _P_A + 4 * r
+        out[k, r] = p[a] * s1 + p[a + 1] * s2 + p[a + 2] * s3 + p[a + 3] * s4
+
+
+@njit
+def _derivative(x, wrench, k, p, dx):
+    """Rigid-body derivative of ``x[0:13]`` (pos, vel, quat, rate) into ``dx``.
+
+    ``wrench[k] = (T, τ_x, τ_y, τ_z)`` is the rotor wrench at this stage's time.
+    """
+    vx, vy, vz = x[3], x[4], x[5]
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    wx, wy, wz = x[10], x[11], x[12]
+    thrust, tx, ty, tz = wrench[k, 0], wrench[k, 1], wrench[k, 2], wrench[k, 3]
+    m = p[_P_MASS]
+
+    # R(q), v_ned = R v_body
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r01 = 2.0 * (qx * qy - qw * qz)
+    r02 = 2.0 * (qx * qz + qw * qy)
+    r10 = 2.0 * (qx * qy + qw * qz)
+    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r12 = 2.0 * (qy * qz - qw * qx)
+    r20 = 2.0 * (qx * qz - qw * qy)
+    r21 = 2.0 * (qy * qz + qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
+
+    # body force: thrust along −z, linear drag against the body-frame air-relative velocity
+    ubx = r00 * vx + r10 * vy + r20 * vz
+    uby = r01 * vx + r11 * vy + r21 * vz
+    ubz = r02 * vx + r12 * vy + r22 * vz
+    fbx = -p[_P_DRAG] * ubx
+    fby = -p[_P_DRAG + 1] * uby
+    fbz = -p[_P_DRAG + 2] * ubz - thrust
+
+    dx[0] = vx
+    dx[1] = vy
+    dx[2] = vz
+    dx[3] = (r00 * fbx + r01 * fby + r02 * fbz) / m
+    dx[4] = (r10 * fbx + r11 * fby + r12 * fbz) / m
+    dx[5] = (r20 * fbx + r21 * fby + r22 * fbz) / m + p[_P_G]
+
+    # q' = ½ q ⊗ [0, ω]
+    dx[6] = -0.5 * (qx * wx + qy * wy + qz * wz)
+    dx[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    dx[8] = 0.5 * (qw * wy - qx * wz + qz * wx)
+    dx[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
+
+    # ω' = I⁻¹ (τ − ω × I ω)  (Euler's equations, gyroscopic term of the airframe)
+    i = _P_I
+    hx = p[i] * wx + p[i + 1] * wy + p[i + 2] * wz
+    hy = p[i + 3] * wx + p[i + 4] * wy + p[i + 5] * wz
+    hz = p[i + 6] * wx + p[i + 7] * wy + p[i + 8] * wz
+    mx = tx - (wy * hz - wz * hy)
+    my = ty - (wz * hx - wx * hz)
+    mz = tz - (wx * hy - wy * hx)
+    j = _P_IINV
+    dx[10] = p[j] * mx + p[j + 1] * my + p[j + 2] * mz
+    dx[11] = p[j + 3] * mx + p[j + 4] * my + p[j + 5] * mz
+    dx[12] = p[j + 6] * mx + p[j + 7] * my + p[j + 8] * mz
+
+
+@njit
+def _check_inputs(x, cmd, dt):
+    for i in range(17):
+        if not math.isfinite(x[i]):
+            return _BAD_STATE
+    for i in range(4):
+        if not math.isfinite(cmd[i]):
+            return _BAD_CMD
+    if not (math.isfinite(dt) and dt > 0.0):
+        return _BAD_DT
+    if x[6] == 0.0 and x[7] == 0.0 and x[8] == 0.0 and x[9] == 0.0:
+        return _BAD_QUAT
+    return _OK
+
+
+@njit
+def _rk4(x, cmd, dt, p, out, work):
+    """One step from ``x`` into ``out`` (must not alias ``x``); ``work`` is scratch (8, 13).
+
+    Returns a status code (``_OK`` or ``_DIVERGED``).
+    """
+    # Rotor speeds: exact solution of the first-order lag under a held, saturated command.
+    wmin, wmax, tau = p[_P_WMIN], p[_P_WMAX], p[_P_TAU]
+    wrench = work[4:7, :4]
+    for r in range(4):
+        c = min(max(cmd[r], wmin), wmax)
+        if tau > 0.0:
+            decay_half = math.exp(-0.5 * dt / tau)
+            w0 = x[13 + r]
+            w_half = c + (w0 - c) * decay_half
+            w_end = c + (w0 - c) * decay_half * decay_half
+        else:  # ideal motors: speed = command over the whole step
+            w0 = c
+            w_half = c
+            w_end = c
+        work[7, r] = w0
+        work[7, 4 + r] = w_half
+        work[7, 8 + r] = w_end
+        out[13 + r] = w_end
+    for k in range(3):
+        _wrench(work[7, 4 * k], work[7, 4 * k + 1], work[7, 4 * k + 2], work[7, 4 * k + 3],
+                p, wrench, k)  # fmt: skip
+
+    # Classic RK4 on the 13 rigid-body states. work rows 0-3: k1..k4, rows 4-6: the wrench
+    # at t, t + dt/2, t + dt, row 7: the rotor speeds at those times.
+    k1, k2, k3, k4 = work[0], work[1], work[2], work[3]
+    stage = out  # out[0:13] is free scratch until the final combination
+    _derivative(x, wrench, 0, p, k1)
+    for i in range(13):
+        stage[i] = x[i] + 0.5 * dt * k1[i]
+    _derivative(stage, wrench, 1, p, k2)
+    for i in range(13):
+        stage[i] = x[i] + 0.5 * dt * k2[i]
+    _derivative(stage, wrench, 1, p, k3)
+    for i in range(13):
+        stage[i] = x[i] + dt * k3[i]
+    _derivative(stage, wrench, 2, p, k4)
+    h6 = dt / 6.0
+    for i in range(13):
+        out[i] = x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+
+    n = math.sqrt(out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9])
+    for i in range(6, 10):
+        out[i] /= n
+
+    # Ground contact (module docstring).
+    if out[2] >= 0.0:
+        if out[5] >= 0.0:
+            out[2] = 0.0
+            for i in range(3, 6):
+                out[i] = 0.0
+            for i in range(10, 13):
+                out[i] = 0.0
+            # heading of the start of the step; an already level attitude is kept exactly
+            qw, qz = x[6], x[9]
+            if x[7] != 0.0 or x[8] != 0.0:
+                nq = math.sqrt(qw * qw + qz * qz)
+                if nq == 0.0:  # upside down: the heading is undefined, pick north
+                    qw, qz, nq = 1.0, 0.0, 1.0
+                qw, qz = qw / nq, qz / nq
+            out[6] = qw
+            out[7] = 0.0
+            out[8] = 0.0
+            out[9] = qz
+        else:
+            out[2] = 0.0
+
+    for i in range(17):
+        if not math.isfinite(out[i]):
+            return _DIVERGED
+    return _OK
+
+
+@njit
+def _step_kernel(x, cmd, dt, p, out):
+    status = _check_inputs(x, cmd, dt)
+    if status != _OK:
+        return status
+    work = np.empty((8, 13))
+    return _rk4(x, cmd, dt, p, out, work)
+
+
+@njit
+def _step_n_kernel(x, cmd, dt, n, p, out):
+    """``n`` steps with the command held; ``out`` gets the last state. Returns a status."""
+    status = _check_inputs(x, cmd, dt)
+    if status != _OK:
+        return status
+    work = np.empty((8, 13))
+    a = x.copy()
+    for _ in range(n):
+        status = _rk4(a, cmd, dt, p, out, work)
+        if status != _OK:
+            return status
+        for i in range(17):
+            a[i] = out[i]
+    for i in range(17):
+        out[i] = a[i]
+    return _OK
+
+
+@njit
+def _specific_force_kernel(x, w1, w2, w3, w4, p, out):
+    """Accelerometer reading (non-gravitational acceleration) in FRD [m/s²] into ``out``."""
+    wrench = np.empty((1, 4))
+    _wrench(w1, w2, w3, w4, p, wrench, 0)
+    dx = np.empty(13)
+    _derivative(x, wrench, 0, p, dx)
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    # a − g e3 in NED; on the ground and not lifting off, the ground holds it: a = 0
+    ax, ay, az = dx[3], dx[4], dx[5]
+    if x[2] >= 0.0 and az >= 0.0 and x[5] >= 0.0:
+        ax, ay, az = 0.0, 0.0, 0.0
+    fx, fy, fz = ax, ay, az - p[_P_G]
+    # rotate into the body: R(q)ᵀ f
+    out[0] = (1.0 - 2.0 * (qy * qy + qz * qz)) * fx + 2.0 * (qx * qy + qw * qz) * fy \
+        + 2.0 * (qx * qz - qw * qy) * fz  # fmt: skip
+    out[1] = 2.0 * (qx * qy - qw * qz) * fx + (1.0 - 2.0 * (qx * qx + qz * qz)) * fy \
+        + 2.0 * (qy * qz + qw * qx) * fz  # fmt: skip
+    out[2] = 2.0 * (qx * qz + qw * qy) * fx + 2.0 * (qy * qz - qw * qx) * fy \
+        + (1.0 - 2.0 * (qx * qx + qy * qy)) * fz  # fmt: skip
+
+
+# ------------------------------------------------------------------------- Python API
+
+
+def make_state(
+    pos_ned_m=(0.0, 0.0, 0.0),
+    vel_ned_m_s=(0.0, 0.0, 0.0),
+    quat=(1.0, 0.0, 0.0, 0.0),
+    rate_frd_rad_s=(0.0, 0.0, 0.0),
+    rotor_rad_s=(0.0, 0.0, 0.0, 0.0),
+) -> np.ndarray:
+    """A plant state vector; the defaults are landed at home, level, nose north, motors off.
+
+    The quaternion is normalised (it must not be zero).
+    """
+    x = np.zeros(STATE_SIZE)
+    x[POS] = pos_ned_m
+    x[VEL] = vel_ned_m_s
+    q = np.asarray(quat, dtype=np.float64)
+    n = float(np.linalg.norm(q))
+    if not (n > 0.0 and math.isfinite(n)):
+        raise ValueError(f"quat must be a finite non-zero 4-vector, got {quat!r}")
+    x[QUAT] = q / n
+    x[RATE] = rate_frd_rad_s
+    x[ROTOR] = rotor_rad_s
+    return x
+
+
+class Quadrotor:
+    """The simulated vehicle: an :class:`~sim.airframe.Airframe` plus its dynamics.
+
+    The object holds no state of its own (the state is the array you pass), so one instance
+    can step any number of vehicles of the same airframe.
+
+    Parameters
+    ----------
+    airframe : Airframe
+        Physical constants; packed once into the kernel's parameter vector.
+
+    Examples
+    --------
+    >>> from sim.airframe import load_airframe
+    >>> quad = Quadrotor(load_airframe("x500"))
+    >>> x = quad.hover_state((0.0, 0.0, -10.0))
+    >>> cmd = x[ROTOR].copy()
+    >>> x = quad.step(x, cmd, 0.001)
+    """
+
+    def __init__(self, airframe: Airframe):
+        self.airframe = airframe
+        self._params = pack_params(airframe)
+        self._params.setflags(write=False)
+        self._hover_rad_s = airframe.hover_rotor_speed_rad_s
+
+    # -- the hot path -------------------------------------------------------------------
+    def step(self, state, rotor_cmd_rad_s, dt_s) -> np.ndarray:
+        """Advance the plant by ``dt_s`` with the rotor command held over the step.
+
+        Parameters
+        ----------
+        state : array_like (17,)
+            Current state (not modified).
+        rotor_cmd_rad_s : array_like (4,)
+            Rotor speed commands [rad/s], saturated to the airframe's limits.
+        dt_s : float
+            Step [s], > 0.
+
+        Returns
+        -------
+        ndarray (17,)
+            The new state.
+
+        Raises
+        ------
+        ValueError
+            On a wrong shape, NaN/inf in any input, ``dt_s <= 0``, or a non-finite result.
+        """
+        x = np.asarray(state, dtype=np.float64)
+        cmd = np.asarray(rotor_cmd_rad_s, dtype=np.float64)
+        if x.shape != (STATE_SIZE,) or cmd.shape != (4,):
+            self._raise_shape(x, cmd)
+        out = np.empty(STATE_SIZE)
+        status = _step_kernel(x, cmd, float(dt_s), self._params, out)
+        if status:
+            raise ValueError(f"Quadrotor.step: {_MESSAGES[status]}")
+        return out
+
+    def step_n(self, state, rotor_cmd_rad_s, dt_s, n: int) -> np.ndarray:
+        """``n`` calls of :meth:`step` with the same command, in one kernel call."""
+        x = np.asarray(state, dtype=np.float64)
+        cmd = np.asarray(rotor_cmd_rad_s, dtype=np.float64)
+        if x.shape != (STATE_SIZE,) or cmd.shape != (4,):
+            self._raise_shape(x, cmd)
+        n = int(n)
+        if n < 0:
+            raise ValueError(f"Quadrotor.step_n: n must be >= 0, got {n}")
+        out = np.empty(STATE_SIZE)
+        status = _step_n_kernel(x, cmd, float(dt_s), n, self._params, out)
+        if status:
+            raise ValueError(f"Quadrotor.step_n: {_MESSAGES[status]}")
+        return out
+
+    @staticmethod
+    def _raise_shape(x, cmd):
+        raise ValueError(
+            f"Quadrotor: state must have shape ({STATE_SIZE},) and rotor command (4,), "
+            f"got {x.shape} and {cmd.shape}"
+        )
+
+    # -- helpers ------------------------------------------------------------------------
+    def hover_state(self, pos_ned_m=(0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> np.ndarray:
+        """Level, at rest at ``pos_ned_m`` with every rotor at the analytic hover speed."""
+        half = 0.5 * yaw_rad
+        return make_state(
+            pos_ned_m=pos_ned_m,
+            quat=(math.cos(half), 0.0, 0.0, math.sin(half)),
+            rotor_rad_s=(self._hover_rad_s,) * 4,
+        )
+
+    @property
+    def hover_rotor_speed_rad_s(self) -> float:
+        """The airframe's analytic hover speed [rad/s]."""
+        return self._hover_rad_s
+
+    def on_ground(self, state) -> bool:
+        """Contact flag: the vehicle touches the ground (``z >= 0`` NED).
+
+        After a step that ends in contact the plant puts ``z`` at exactly 0; the first step
+        of a lift-off ends above it. This is the plant's truth, not a land detector.
+        """
+        return bool(state[2] >= 0.0)
+
+    def forces_torques(self, state) -> tuple[float, np.ndarray]:
+        """Rotor wrench realised by the state's rotor speeds.
+
+        Returns
+        -------
+        thrust_n : float
+            Total thrust [N], along −z body.
+        torque_frd_nm : ndarray (3,)
+            Body torque [N m] (rotor thrust moments and drag torques; no gyroscopic term).
+        """
+        w = np.asarray(state, dtype=np.float64)[ROTOR]
+        wrench = self.airframe.allocation_matrix @ (w * w)
+        return float(wrench[0]), wrench[1:].copy()
+
+    def specific_force_frd(self, state, rotor_cmd_rad_s=None) -> np.ndarray:
+        """Accelerometer reading in FRD [m/s²]: ``Rᵀ (a − g e3)``, ground reaction included.
+
+        The rotor speeds are the state's, except with ideal motors
+        (``motor_time_constant_s == 0``) and a command given, where the (saturated) command
+        is what acts. At rest on the ground it reads ``Rᵀ [0, 0, −g]``.
+        """
+        x = np.asarray(state, dtype=np.float64)
+        if x.shape != (STATE_SIZE,):
+            raise ValueError(f"state must have shape ({STATE_SIZE},), got {x.shape}")
+        w = x[ROTOR]
+        if rotor_cmd_rad_s is not None and self.airframe.motor_time_constant_s == 0.0:
+            af = self.airframe
+            w = np.clip(
+                np.asarray(rotor_cmd_rad_s, dtype=np.float64),
+                af.rotor_speed_min_rad_s,
+                af.rotor_speed_max_rad_s,
+            )
+        out = np.empty(3)
+        _specific_force_kernel(x, w[0], w[1], w[2], w[3], self._params, out)
+        return out
