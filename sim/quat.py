@@ -141,10 +141,15 @@ def log_vector(q):
     vx, vy, vz = q[1], q[2], q[3]
     vn = math.sqrt(vx * vx + vy * vy + vz * vz)
     out = np.empty(3)
-    if vn < 1e-12:
-        # 2 ln q -> 2 v / w for tiny rotations (first order), exact limit at vn = 0
-        k = 2.0 / q[0] if q[0] != 0.0 else 0.0
+    if vn < 1e-12 and q[0] > 0.0:
+        # 2 ln q -> 2 v / w for tiny rotations: atan2(vn, w) / vn = 1/w to within 1e-24
+        # (and no 0/0 when |v| underflows to zero)
+        k = 2.0 / q[0]
+    elif vn == 0.0:
+        # w <= 0 and v = 0: angle 2π (or a zero quaternion), the identity rotation
+        k = 0.0
     else:
+        # also for w < 0 with a tiny v: the angle is then near 2π, not near 0
         k = 2.0 * math.atan2(vn, q[0]) / vn
     out[0] = k * vx
     out[1] = k * vy
