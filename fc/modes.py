@@ -1,0 +1,111 @@
+"""PX4 flight-mode numbering and the MAVLink enums the flight controller speaks in.
+
+The emulator identifies as PX4 (MAV_AUTOPILOT_PX4) so MAVSDK, MAVProxy and QGroundControl
+map modes, takeoff and missions natively. PX4 packs its mode into HEARTBEAT.custom_mode as
+``main << 16 | sub << 24``.
+"""
+
+from __future__ import annotations
+
+import enum
+
+
+class Main(enum.IntEnum):
+    """PX4 main modes (px4_custom_mode.h)."""
+
+    MANUAL = 1
+    ALTCTL = 2
+    POSCTL = 3
+    AUTO = 4
+    ACRO = 5
+    OFFBOARD = 6
+    STABILIZED = 7
+
+
+class Auto(enum.IntEnum):
+    """PX4 AUTO sub-modes."""
+
+    NONE = 0
+    READY = 1
+    TAKEOFF = 2
+    LOITER = 3
+    MISSION = 4
+    RTL = 5
+    LAND = 6
+    FOLLOW = 8
+
+
+Mode = tuple[int, int]  # (main, sub); sub is 0 outside AUTO
+
+TAKEOFF: Mode = (Main.AUTO, Auto.TAKEOFF)
+HOLD: Mode = (Main.AUTO, Auto.LOITER)
+MISSION: Mode = (Main.AUTO, Auto.MISSION)
+RTL: Mode = (Main.AUTO, Auto.RTL)
+LAND: Mode = (Main.AUTO, Auto.LAND)
+POSITION: Mode = (Main.POSCTL, 0)
+ALTITUDE: Mode = (Main.ALTCTL, 0)
+OFFBOARD: Mode = (Main.OFFBOARD, 0)
+
+NAMES: dict[Mode, str] = {
+    TAKEOFF: "TAKEOFF", HOLD: "HOLD", MISSION: "MISSION", RTL: "RTL", LAND: "LAND",
+    POSITION: "POSCTL", ALTITUDE: "ALTCTL", OFFBOARD: "OFFBOARD",
+    (Main.AUTO, Auto.READY): "READY", (Main.MANUAL, 0): "MANUAL", (Main.ACRO, 0): "ACRO",
+    (Main.STABILIZED, 0): "STABILIZED",
+}
+
+#: modes that need a pilot's sticks; the emulator has no RC input, so they are refused
+NEEDS_MANUAL_CONTROL = {Main.MANUAL, Main.ACRO, Main.STABILIZED}
+
+
+def encode_custom_mode(mode: Mode) -> int:
+    return (int(mode[0]) << 16) | (int(mode[1]) << 24)
+
+
+def decode_custom_mode(custom_mode: int) -> Mode:
+    return ((custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF)
+
+
+def mode_name(mode: Mode) -> str:
+    return NAMES.get((int(mode[0]), int(mode[1])), f"MODE({mode[0]},{mode[1]})")
+
+
+# MAV_RESULT
+class Result(enum.IntEnum):
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+    IN_PROGRESS = 5
+
+
+# MAV_STATE
+class State(enum.IntEnum):
+    UNINIT = 0
+    BOOT = 1
+    CALIBRATING = 2
+    STANDBY = 3
+    ACTIVE = 4
+    CRITICAL = 5
+    EMERGENCY = 6
+
+
+# MAV_LANDED_STATE
+class Landed(enum.IntEnum):
+    UNDEFINED = 0
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
+
+
+# MAV_SEVERITY
+class Severity(enum.IntEnum):
+    EMERGENCY = 0
+    ALERT = 1
+    CRITICAL = 2
+    ERROR = 3
+    WARNING = 4
+    NOTICE = 5
+    INFO = 6
+    DEBUG = 7

@@ -1,0 +1,316 @@
+"""The parameter table: every tunable of the flight controller, declared once.
+
+This one declaration feeds the code (``ParamStore.get``), the MAVLink parameter protocol
+(names, types, indices, ranges), persistence (``ParamStore.save/load``) and the docs
+(``python -m fc params-doc`` writes docs/PARAMETERS.md).
+
+Names follow PX4 where ground stations and MAVSDK look for them (MIS_TAKEOFF_ALT,
+MPC_XY_CRUISE, RTL_RETURN_ALT, MPC_XY_VEL_MAX, COM_*, NAV_*, BAT_*, GF_*); the rest use a
+short module prefix (FC_ loop, CTRL_ controller selection, QC_ quaternion law gains, LQR_
+Euler-LQR weights, SIM_ simulator). Controller gains are declared by the controllers
+themselves (``GAIN_SPECS``) and turned into parameters here, defaults taken from the
+airframe file, so they too are declared once.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+
+class ParamType(enum.IntEnum):
+    """MAVLink MAV_PARAM_TYPE values used here."""
+
+    INT32 = 6
+    REAL32 = 9
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name (≤ 16 chars), type, default, range, unit, description."""
+
+    name: str
+    type: ParamType
+    default: float
+    min: float
+    max: float
+    unit: str
+    description: str
+    values: dict[int, str] = field(default_factory=dict)  # enum labels for INT32 params
+    reboot: bool = False  # takes effect only on the next start
+
+    def __post_init__(self) -> None:
+        if not 0 < len(self.name) <= 16:
+            raise ValueError(f"parameter name {self.name!r} must be 1..16 characters")
+        if not self.min <= self.default <= self.max:
+            raise ValueError(
+                f"{self.name}: default {self.default} outside [{self.min}, {self.max}]")
+
+
+R, I = ParamType.REAL32, ParamType.INT32
+
+# fmt: off
+# name, type, default, min, max, unit, description
+BASE_PARAMS: tuple[ParamSpec, ...] = (
+    # identity
+    ParamSpec("MAV_SYS_ID", I, 1, 1, 250, "", "MAVLink system id of the vehicle", reboot=True),
+    ParamSpec("MAV_COMP_ID", I, 1, 1, 250, "", "MAVLink component id of the autopilot",
+              reboot=True),
+    # controller selection (the Crazyflie-style controller table, fc/control/__init__.py)
+    ParamSpec("CTRL_TYPE", I, 0, 0, 1, "", "Attitude/position controller",
+              values={0: "quaternion (thesis sec. 3.3)", 1: "Euler-LQR (thesis sec. 3.2)"}),
+    # loop rates: each must divide the base (physics) rate
+    ParamSpec("FC_ATT_RATE", I, 500, 10, 1000, "Hz", "Attitude controller and mixer rate"),
+    ParamSpec("FC_POS_RATE", I, 100, 10, 1000, "Hz", "Position controller rate"),
+    ParamSpec("FC_NAV_RATE", I, 50, 1, 1000, "Hz", "Navigation, flight modes and mission rate"),
+    ParamSpec("FC_TIMING_RPT", R, 1.0, 0.0, 10.0, "s",
+              "Interval of the TIMING_* named-value report to the ground (0 = off)"),
+    # takeoff, mission, navigation
+    ParamSpec("MIS_TAKEOFF_ALT", R, 2.5, 0.5, 100.0, "m", "Takeoff altitude above home"),
+    ParamSpec("NAV_ACC_RAD", R, 2.0, 0.05, 200.0, "m",
+              "Default waypoint acceptance radius (items with param2 = 0)"),
+    ParamSpec("MPC_XY_CRUISE", R, 5.0, 0.5, 20.0, "m/s", "Horizontal cruise speed in missions"),
+    ParamSpec("MPC_XY_VEL_MAX", R, 12.0, 0.5, 20.0, "m/s", "Maximum horizontal speed"),
+    ParamSpec("MPC_Z_VEL_MAX_UP", R, 3.0, 0.5, 8.0, "m/s", "Maximum climb speed"),
+    ParamSpec("MPC_Z_VEL_MAX_DN", R, 1.5, 0.5, 4.0, "m/s", "Maximum descent speed"),
+    ParamSpec("MPC_ACC_HOR", R, 3.0, 0.5, 15.0, "m/s^2", "Horizontal acceleration limit"),
+    ParamSpec("MPC_ACC_VERT", R, 3.0, 0.5, 10.0, "m/s^2", "Vertical acceleration limit"),
+    ParamSpec("MPC_LAND_SPEED", R, 0.7, 0.2, 3.0, "m/s", "Final landing descent speed"),
+    ParamSpec("MPC_TKO_SPEED", R, 1.5, 0.5, 5.0, "m/s", "Takeoff climb speed"),
+    ParamSpec("RTL_RETURN_ALT", R, 30.0, 0.0, 150.0, "m",
+              "Return altitude above home (climb to it first when lower)"),
+    ParamSpec("RTL_DESCEND_ALT", R, 10.0, 2.0, 100.0, "m",
+              "Altitude above home at which RTL starts its final descent"),
+    ParamSpec("RTL_LAND_DELAY", R, 0.0, -1.0, 300.0, "s",
+              "Hover time above home before landing (-1 = hover forever)"),
+    ParamSpec("COM_DISARM_LAND", R, 2.0, -1.0, 20.0, "s",
+              "Auto-disarm this long after landing (-1 = off)"),
+    ParamSpec("COM_DISARM_PRFLT", R, 10.0, -1.0, 60.0, "s",
+              "Auto-disarm this long after arming without takeoff (-1 = off)"),
+    # failsafes
+    ParamSpec("COM_OF_LOSS_T", R, 1.0, 0.1, 60.0, "s", "Offboard setpoint stream loss timeout"),
+    ParamSpec("COM_OBL_ACT", I, 0, 0, 2, "", "Action on offboard loss",
+              values={0: "hold then land", 1: "land", 2: "return"}),
+    ParamSpec("COM_DL_LOSS_T", R, 10.0, 1.0, 300.0, "s", "Ground-station heartbeat loss timeout"),
+    ParamSpec("NAV_DLL_ACT", I, 2, 0, 3, "", "Action on ground-station link loss (in air)",
+              values={0: "disabled", 1: "hold", 2: "return", 3: "land"}),
+    ParamSpec("COM_LOW_BAT_ACT", I, 3, 0, 3, "", "Battery failsafe action",
+              values={0: "warning", 1: "return", 2: "land", 3: "return at low, land at critical"}),
+    ParamSpec("BAT_LOW_THR", R, 0.15, 0.12, 0.5, "", "Battery low threshold (fraction)"),
+    ParamSpec("BAT_CRIT_THR", R, 0.07, 0.05, 0.25, "", "Battery critical threshold (fraction)"),
+    ParamSpec("GF_ACTION", I, 2, 0, 3, "", "Geofence breach action",
+              values={0: "none", 1: "warning", 2: "return", 3: "land"}),
+    ParamSpec("GF_MAX_HOR_DIST", R, 0.0, 0.0, 10000.0, "m",
+              "Geofence: maximum horizontal distance from home (0 = off)"),
+    ParamSpec("GF_MAX_VER_DIST", R, 0.0, 0.0, 10000.0, "m",
+              "Geofence: maximum altitude above home (0 = off)"),
+    # simulator
+    ParamSpec("SIM_BAT_DRAIN", R, 0.0, 0.0, 100000.0, "s",
+              "Simulated battery: seconds from full to empty when flying (0 = use capacity)"),
+    ParamSpec("SIM_BAT_MIN_PCT", R, 0.0, 0.0, 100.0, "%",
+              "Simulated battery never drains below this percentage"),
+)
+# fmt: on
+
+
+def _controller_param_specs(airframe) -> tuple[ParamSpec, ...]:
+    """Controller gains as parameters: QC_<KEY> for the quaternion law, LQR_<KEY> for LQR.
+
+    Each controller declares its gains once in ``GAIN_SPECS``; the airframe file's
+    ``[controller.<name>]`` table overrides the default, so a thesis vehicle boots with
+    the thesis' Table-1 gains and a realistic quad with its own tuning.
+    """
+    from fc.control import CONTROLLERS  # noqa: PLC0415 - the control package imports numba
+
+    prefixes = {"quat": "QC_", "lqr": "LQR_"}
+    specs = []
+    for entry in CONTROLLERS.values():
+        overrides = (airframe.controller or {}).get(entry.name, {}) if airframe else {}
+        for key, default, lo, hi, unit, description in entry.factory.GAIN_SPECS:
+            value = float(overrides.get(key, default))
+            specs.append(
+                ParamSpec(prefixes[entry.name] + key.upper(), R, value, lo, hi, unit, description)
+            )
+    return tuple(specs)
+
+
+def build_specs(airframe=None) -> tuple[ParamSpec, ...]:
+    """The whole table for one airframe, in a stable order (the protocol's indices)."""
+    return BASE_PARAMS + _controller_param_specs(airframe)
+
+
+class ParamError(ValueError):
+    """A parameter set was refused; the message says why (sent to the ground as STATUSTEXT)."""
+
+
+class ParamStore:
+    """Current parameter values, validated on every set, with change callbacks.
+
+    Values are kept as Python floats (REAL32 params) or ints (INT32 params). Setting goes
+    through :meth:`set`, which rejects unknown names, NaN/inf, out-of-range values and
+    non-integers for INT32, leaving the old value in force. Modules subscribe to the names
+    they use and get pushed the new value (PX4's parameter-update pattern), so no module
+    polls the table in its hot path.
+    """
+
+    def __init__(self, specs: Iterable[ParamSpec]):
+        self.specs: tuple[ParamSpec, ...] = tuple(specs)
+        self._by_name = {s.name: s for s in self.specs}
+        if len(self._by_name) != len(self.specs):
+            raise ValueError("duplicate parameter names in the table")
+        self._index = {s.name: i for i, s in enumerate(self.specs)}
+        self._values: dict[str, float | int] = {
+            s.name: self._coerce(s, s.default) for s in self.specs}
+        self._validators: list[Callable[[str, float | int], str | None]] = []
+        self._listeners: list[tuple[frozenset[str] | None, Callable[[str, float | int], None]]] = []
+
+    # -- reading -----------------------------------------------------------------------
+    def __getitem__(self, name: str) -> float | int:
+        return self._values[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._by_name
+
+    def __len__(self) -> int:
+        return len(self.specs)
+
+    def get(self, name: str) -> float | int:
+        return self._values[name]
+
+    def spec(self, name: str) -> ParamSpec:
+        return self._by_name[name]
+
+    def index(self, name: str) -> int:
+        return self._index[name]
+
+    def by_index(self, index: int) -> ParamSpec:
+        return self.specs[index]
+
+    def items(self) -> list[tuple[str, float | int]]:
+        return [(s.name, self._values[s.name]) for s in self.specs]
+
+    # -- writing -----------------------------------------------------------------------
+    @staticmethod
+    def _coerce(spec: ParamSpec, value: float) -> float | int:
+        return int(value) if spec.type is ParamType.INT32 else float(value)
+
+    def add_validator(self, fn: Callable[[str, float | int], str | None]) -> None:
+        """Register a cross-parameter check; it returns a refusal reason or None."""
+        self._validators.append(fn)
+
+    def subscribe(self, names: Iterable[str] | None, fn: Callable[[str, float | int], None]):
+        """Call ``fn(name, value)`` after each accepted change of ``names`` (None = all)."""
+        self._listeners.append((frozenset(names) if names is not None else None, fn))
+
+    def check(self, name: str, value: float) -> float | int:
+        """Validate ``value`` for ``name``; return it coerced, or raise ParamError."""
+        spec = self._by_name.get(name)
+        if spec is None:
+            raise ParamError(f"unknown parameter {name!r}")
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ParamError(f"{name}: value {value!r} is not a number") from None
+        if not math.isfinite(value):
+            raise ParamError(f"{name}: value {value} is not finite")
+        if spec.type is ParamType.INT32 and value != int(value):
+            raise ParamError(f"{name}: integer parameter, got {value}")
+        if not spec.min <= value <= spec.max:
+            raise ParamError(f"{name}: {value:g} outside [{spec.min:g}, {spec.max:g}] {spec.unit}")
+        coerced = self._coerce(spec, value)
+        for validator in self._validators:
+            reason = validator(name, coerced)
+            if reason:
+                raise ParamError(f"{name}: {reason}")
+        return coerced
+
+    def set(self, name: str, value: float) -> float | int:
+        """Validate and apply; returns the value now in force. Raises ParamError."""
+        coerced = self.check(name, value)
+        if self._values[name] != coerced:
+            self._values[name] = coerced
+            for names, fn in self._listeners:
+                if names is None or name in names:
+                    fn(name, coerced)
+        return coerced
+
+    def reset_defaults(self) -> None:
+        for spec in self.specs:
+            self.set(spec.name, spec.default)
+
+    # -- persistence -------------------------------------------------------------------
+    def save(self, path: str | os.PathLike) -> None:
+        """Write the values that differ from the default, atomically.
+
+        Written to a temporary file in the same directory, fsync'ed, then renamed over the
+        old one: a crash at any moment leaves either the old or the new file.
+        """
+        changed = {s.name: self._values[s.name] for s in self.specs
+                   if self._values[s.name] != self._coerce(s, s.default)}
+        atomic_write_text(path, json.dumps({"format": "quadfc-params-1", "params": changed},
+                                           indent=1, sort_keys=True) + "\n")
+
+    def load(self, path: str | os.PathLike) -> list[str]:
+        """Apply a saved file; returns a list of problems (unknown names, refused values).
+
+        A value that fails validation is skipped (the default stays in force), so an old
+        file never makes the vehicle unbootable.
+        """
+        problems: list[str] = []
+        data = json.loads(Path(path).read_text())
+        for name, value in data.get("params", {}).items():
+            try:
+                self.set(name, value)
+            except ParamError as exc:
+                problems.append(str(exc))
+        return problems
+
+    def to_markdown(self) -> str:
+        """The parameter reference (docs/PARAMETERS.md is generated from this)."""
+        lines = ["# Parameters", "",
+                 "Generated by `python -m fc params-doc` from `fc/params.py`. Defaults of the",
+                 "controller gains come from the airframe file (here: the default airframe).", "",
+                 "| name | type | default | min | max | unit | description |",
+                 "| --- | --- | --- | --- | --- | --- | --- |"]
+        for s in self.specs:
+            desc = s.description
+            if s.values:
+                desc += " (" + ", ".join(f"{k}: {v}" for k, v in s.values.items()) + ")"
+            if s.reboot:
+                desc += " (takes effect after restart)"
+            lines.append(f"| {s.name} | {s.type.name} | {s.default:g} | {s.min:g} | {s.max:g} "
+                         f"| {s.unit} | {desc} |")
+        return "\n".join(lines) + "\n"
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Replace ``path`` with ``text`` so that readers see either the old or the new file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)  # make the rename itself durable
+        finally:
+            os.close(dir_fd)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def with_default(spec: ParamSpec, default: float) -> ParamSpec:
+    """A copy of ``spec`` with another default (e.g. from the command line)."""
+    return replace(spec, default=default)

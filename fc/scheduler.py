@@ -1,0 +1,261 @@
+"""The fixed-rate task scheduler: one base tick, a declarative task table, timing statistics.
+
+Modelled on ArduPilot's AP_Scheduler: every task has a rate; a task is due when at least
+``base_rate / rate`` ticks have passed since it last ran; due tasks run in table order, so
+the table reads in data-flow order. The scheduler owns no clock: the caller advances it one
+tick at a time (lockstep or real-time pacing is the clock's business, fc/clock.py), and a
+``timer_ns`` function (``time.perf_counter_ns`` by default, injectable in tests) measures
+how long each task ran.
+
+Timing statistics are kept as counters and fixed log-spaced histograms (no allocation per
+tick), from which mean, p50, p99 and max are read on demand:
+- run time per task and for the whole tick,
+- overruns: a task run longer than its budget,
+- tick lateness: how late a tick started against its deadline (real time only),
+- slipped ticks: ticks started two or more base periods late,
+- load: busy time / elapsed wall time of the tick (SYS_STATUS.load).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """A row of the task table.
+
+    ``rate`` is a rate in Hz, the string ``"base"`` (every tick) or the name of a parameter
+    holding the rate (so rates are tunable and validated like any other parameter).
+    """
+
+    name: str
+    rate: float | str
+    budget_us: float
+    description: str = ""
+
+
+class RateError(ValueError):
+    """A task rate that the base tick cannot realise exactly."""
+
+
+def ticks_per_run(base_rate_hz: int, rate_hz: float) -> int:
+    """Interval of a task in base ticks; the rate must divide the base rate exactly."""
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise RateError(f"rate {rate_hz} Hz is not a positive number")
+    interval = base_rate_hz / rate_hz
+    if rate_hz > base_rate_hz or abs(interval - round(interval)) > 1e-9:
+        raise RateError(
+            f"rate {rate_hz:g} Hz does not divide the base rate {base_rate_hz} Hz "
+            f"(allowed: {', '.join(f'{base_rate_hz / n:g}' for n in _divisors(base_rate_hz)[:8])}"
+            " ...)"
+        )
+    return int(round(interval))
+
+
+def _divisors(n: int) -> list[int]:
+    return [d for d in range(1, n + 1) if n % d == 0]
+
+
+class Histogram:
+    """Log-spaced histogram of durations in ns (0.1 µs .. 1 s), fixed memory."""
+
+    EDGES_NS = np.concatenate(([0.0], np.logspace(2, 9, 141)))  # 100 ns .. 1 s, 20 bins/decade
+
+    def __init__(self) -> None:
+        self.counts = [0] * (len(self.EDGES_NS))
+        self.n = 0
+        self.total_ns = 0
+        self.max_ns = 0
+        # bin index from log10: cheap to compute in the tick without numpy
+        self._lo = 2.0
+        self._per_decade = 20.0
+
+    def add(self, ns: int) -> None:
+        self.n += 1
+        self.total_ns += ns
+        if ns > self.max_ns:
+            self.max_ns = ns
+        if ns < 100:
+            self.counts[0] += 1
+            return
+        i = int((math.log10(ns) - self._lo) * self._per_decade) + 1
+        self.counts[i if i < len(self.counts) else -1] += 1
+
+    def quantile_ns(self, q: float) -> float:
+        """Upper edge of the bin holding quantile ``q`` (an upper bound, within 12 %)."""
+        if self.n == 0:
+            return 0.0
+        target = q * self.n
+        acc = 0
+        for i, c in enumerate(self.counts):
+            acc += c
+            if acc >= target:
+                upper = self.EDGES_NS[i + 1] if i + 1 < len(self.EDGES_NS) else self.max_ns
+                return float(min(upper, self.max_ns))
+        return float(self.max_ns)
+
+    def summary_us(self) -> dict[str, float]:
+        mean = self.total_ns / self.n / 1e3 if self.n else 0.0
+        return {"n": self.n, "mean_us": mean, "p50_us": self.quantile_ns(0.5) / 1e3,
+                "p99_us": self.quantile_ns(0.99) / 1e3, "max_us": self.max_ns / 1e3}
+
+
+class Task:
+    """A task of the table bound to its function, with its statistics."""
+
+    __slots__ = ("spec", "fn", "interval_ticks", "last_tick", "runs", "overruns", "budget_ns",
+                 "hist")
+
+    def __init__(self, spec: TaskSpec, fn: Callable[[], None], interval_ticks: int):
+        self.spec = spec
+        self.fn = fn
+        self.interval_ticks = interval_ticks
+        self.last_tick = -interval_ticks  # due at tick 0
+        self.runs = 0
+        self.overruns = 0
+        self.budget_ns = int(spec.budget_us * 1000)
+        self.hist = Histogram()
+
+
+class Scheduler:
+    """Runs the task table, one base tick per :meth:`run_tick` call.
+
+    Parameters
+    ----------
+    base_rate_hz : int
+        The base tick rate (the physics/IMU rate).
+    tasks : sequence of (TaskSpec, callable)
+        The table, in the order tasks run within a tick.
+    rate_of : callable(str) -> float, optional
+        Resolves a parameter-named rate (``TaskSpec.rate`` given as a parameter name).
+    timer_ns : callable() -> int
+        Monotonic timer used for run-time statistics.
+    """
+
+    def __init__(self, base_rate_hz: int, tasks: Sequence[tuple[TaskSpec, Callable[[], None]]],
+                 rate_of: Callable[[str], float] | None = None,
+                 timer_ns: Callable[[], int] = time.perf_counter_ns):
+        self.base_rate_hz = int(base_rate_hz)
+        self.period_ns = 1_000_000_000 // self.base_rate_hz
+        self.rate_of = rate_of
+        self.timer_ns = timer_ns
+        self.tasks = [Task(spec, fn, ticks_per_run(self.base_rate_hz, self._resolve(spec)))
+                      for spec, fn in tasks]
+        self._by_name = {t.spec.name: t for t in self.tasks}
+        self.tick = 0
+        self.tick_hist = Histogram()      # whole-tick run time
+        self.late_hist = Histogram()      # tick start lateness (real time)
+        self.slipped_ticks = 0
+        self.busy_ns = 0
+        self.elapsed_ns = 0
+        self._load_window = [0, 0]        # busy, elapsed over the current load window
+        self.load_percent = 0.0
+
+    def _resolve(self, spec: TaskSpec) -> float:
+        if spec.rate == "base":
+            return float(self.base_rate_hz)
+        if isinstance(spec.rate, str):
+            if self.rate_of is None:
+                raise RateError(f"task {spec.name}: rate {spec.rate!r} needs a parameter lookup")
+            return float(self.rate_of(spec.rate))
+        return float(spec.rate)
+
+    @property
+    def time_us(self) -> int:
+        """Time of the current tick since boot [µs] (exact for rates dividing 1 MHz)."""
+        return self.tick * 1_000_000 // self.base_rate_hz
+
+    def task(self, name: str) -> Task:
+        return self._by_name[name]
+
+    def check_rate(self, rate_hz: float) -> int:
+        """Raise RateError unless ``rate_hz`` divides the base rate; return its interval."""
+        return ticks_per_run(self.base_rate_hz, rate_hz)
+
+    def set_rate(self, name: str, rate_hz: float) -> None:
+        """Change a task's rate; it takes effect at the next tick."""
+        self._by_name[name].interval_ticks = ticks_per_run(self.base_rate_hz, rate_hz)
+
+    def rate_hz(self, name: str) -> float:
+        return self.base_rate_hz / self._by_name[name].interval_ticks
+
+    def run_tick(self, lateness_ns: int = 0, period_ns: int | None = None) -> None:
+        """Run every task due at the current tick, then advance to the next tick.
+
+        ``lateness_ns`` is how late the tick started against its deadline (from the clock);
+        ``period_ns`` the wall time the tick is allowed (default: the base period; with a
+        speed-up it is shorter), used for the load figure.
+        """
+        timer = self.timer_ns
+        tick = self.tick
+        start = timer()
+        for task in self.tasks:
+            if tick - task.last_tick >= task.interval_ticks:
+                t0 = timer()
+                task.fn()
+                dt = timer() - t0
+                task.last_tick = tick
+                task.runs += 1
+                task.hist.add(dt)
+                if dt > task.budget_ns:
+                    task.overruns += 1
+        busy = timer() - start
+        self.tick_hist.add(busy)
+        if lateness_ns > 0:
+            self.late_hist.add(lateness_ns)
+            if lateness_ns >= 2 * self.period_ns:
+                self.slipped_ticks += 1
+        else:
+            self.late_hist.add(0)
+        allowed = self.period_ns if period_ns is None else period_ns
+        self.busy_ns += busy
+        self.elapsed_ns += allowed
+        window = self._load_window
+        window[0] += busy
+        window[1] += allowed
+        if window[1] >= 1_000_000_000 // 4:  # refresh the load figure 4 times a second
+            self.load_percent = 100.0 * window[0] / window[1]
+            window[0] = window[1] = 0
+        self.tick = tick + 1
+
+    # -- reporting ---------------------------------------------------------------------
+    def report(self) -> dict:
+        """Timing statistics per task and for the loop (all times in µs)."""
+        tasks = {}
+        for t in self.tasks:
+            s = t.hist.summary_us()
+            s.update(rate_hz=self.base_rate_hz / t.interval_ticks, runs=t.runs,
+                     overruns=t.overruns, budget_us=t.spec.budget_us)
+            tasks[t.spec.name] = s
+        late = self.late_hist.summary_us()
+        return {
+            "base_rate_hz": self.base_rate_hz,
+            "ticks": self.tick,
+            "tick": self.tick_hist.summary_us(),
+            "lateness": late,
+            "slipped_ticks": self.slipped_ticks,
+            "overruns": sum(t.overruns for t in self.tasks),
+            "load_pct": 100.0 * self.busy_ns / self.elapsed_ns if self.elapsed_ns else 0.0,
+            "tasks": tasks,
+        }
+
+    def format_report(self) -> str:
+        """The report as a fixed-width table (printed on exit)."""
+        r = self.report()
+        lines = [f"loop: {r['ticks']} ticks at {r['base_rate_hz']} Hz, load {r['load_pct']:.1f} %,"
+                 f" slipped {r['slipped_ticks']}, overruns {r['overruns']},"
+                 f" lateness p99 {r['lateness']['p99_us']:.0f} us max {r['lateness']['max_us']:.0f}"
+                 " us",
+                 f"{'task':<12}{'Hz':>7}{'runs':>10}{'mean us':>9}{'p50':>8}{'p99':>8}{'max':>9}"
+                 f"{'budget':>8}{'over':>7}"]
+        for name, s in r["tasks"].items():
+            lines.append(f"{name:<12}{s['rate_hz']:>7g}{s['runs']:>10}{s['mean_us']:>9.1f}"
+                         f"{s['p50_us']:>8.1f}{s['p99_us']:>8.1f}{s['max_us']:>9.1f}"
+                         f"{s['budget_us']:>8g}{s['overruns']:>7}")
+        return "\n".join(lines)

@@ -1,0 +1,160 @@
+"""The task table runner and the clocks, in simulated time (deterministic, exact)."""
+
+import pytest
+
+from fc.clock import LockstepClock
+from fc.scheduler import RateError, Scheduler, TaskSpec, ticks_per_run
+
+
+def make(rates, base=1000, timer=None):
+    """A scheduler whose tasks record the tick at which they ran."""
+    calls = {name: [] for name in rates}
+    sched = None
+
+    def recorder(name):
+        return lambda: calls[name].append(sched.tick)
+
+    table = [(TaskSpec(name, rate, 100), recorder(name)) for name, rate in rates.items()]
+    kwargs = {"timer_ns": timer} if timer else {}
+    sched = Scheduler(base, table, **kwargs)
+    return sched, calls
+
+
+@pytest.mark.parametrize("duration_s", [1, 3])
+def test_every_task_runs_rate_times_duration_at_its_instants(duration_s):
+    rates = {"sensors": "base", "attitude": 500, "position": 100, "nav": 50, "hb": 1}
+    sched, calls = make(rates)
+    for _ in range(1000 * duration_s):
+        sched.run_tick()
+    for name, rate in rates.items():
+        hz = 1000 if rate == "base" else rate
+        assert len(calls[name]) == hz * duration_s
+        step = 1000 // hz
+        assert calls[name] == list(range(0, 1000 * duration_s, step))
+
+
+def test_tasks_run_in_table_order_within_a_tick():
+    order = []
+    table = [(TaskSpec(n, "base", 10), (lambda n=n: order.append(n))) for n in "abc"]
+    sched = Scheduler(100, table)
+    sched.run_tick()
+    sched.run_tick()
+    assert order == list("abcabc")
+
+
+def test_rate_change_takes_effect_at_the_next_tick():
+    sched, calls = make({"pos": 100})
+    for _ in range(25):          # runs at 0, 10, 20
+        sched.run_tick()
+    sched.set_rate("pos", 500)   # interval 2 ticks: due again at tick 25 (>= 2 since 20)
+    for _ in range(10):
+        sched.run_tick()
+    assert calls["pos"] == [0, 10, 20, 25, 27, 29, 31, 33]
+    assert sched.rate_hz("pos") == 500
+
+
+@pytest.mark.parametrize("rate", [400, 300, 3, 0, -5, 2000, float("nan")])
+def test_a_rate_that_does_not_divide_the_base_rate_is_refused(rate):
+    sched, _ = make({"pos": 100})
+    with pytest.raises(RateError, match="rate"):
+        sched.set_rate("pos", rate)
+    assert sched.rate_hz("pos") == 100  # unchanged
+
+
+def test_divisor_rates_are_accepted():
+    assert [ticks_per_run(1000, r) for r in (1000, 500, 250, 200, 125, 100, 50, 1)] == \
+        [1, 2, 4, 5, 8, 10, 20, 1000]
+
+
+def test_slow_task_counts_overruns_and_others_keep_their_rates():
+    """A fake timer makes 'slow' take 5 ms of measured time every run."""
+    now = [0]
+
+    def timer():
+        return now[0]
+
+    def slow():
+        now[0] += 5_000_000
+
+    def fast():
+        now[0] += 1_000
+
+    fast_runs = []
+    table = [(TaskSpec("slow", 10, budget_us=1000), slow),
+             (TaskSpec("fast", "base", budget_us=100), lambda: (fast(), fast_runs.append(1)))]
+    sched = Scheduler(1000, table, timer_ns=timer)
+    for _ in range(2000):
+        sched.run_tick()
+    r = sched.report()
+    assert r["tasks"]["slow"]["runs"] == 20 and r["tasks"]["slow"]["overruns"] == 20
+    assert r["tasks"]["fast"]["runs"] == 2000 and r["tasks"]["fast"]["overruns"] == 0
+    assert len(fast_runs) == 2000
+    assert r["tasks"]["slow"]["max_us"] == pytest.approx(5000.0)
+
+
+def test_late_ticks_are_counted_as_slipped_when_two_periods_late():
+    sched, _ = make({"a": "base"})
+    for lateness in (0, 500_000, 1_999_999, 2_000_000, 5_000_000):
+        sched.run_tick(lateness_ns=lateness)
+    assert sched.slipped_ticks == 2
+    assert sched.report()["lateness"]["max_us"] == pytest.approx(5000.0)
+
+
+def test_load_is_busy_time_over_allowed_time():
+    now = [0]
+
+    def work():
+        now[0] += 250_000  # 25 % of a 1 ms tick
+
+    sched = Scheduler(1000, [(TaskSpec("w", "base", 1000), work)], timer_ns=lambda: now[0])
+    for _ in range(1000):
+        sched.run_tick()
+    assert sched.load_percent == pytest.approx(25.0)
+    assert sched.report()["load_pct"] == pytest.approx(25.0)
+
+
+def test_histogram_quantiles_bound_the_true_values():
+    sched, _ = make({"a": "base"})
+    h = sched.tick_hist
+    for ns in range(1000, 101_000, 100):  # uniform 1..101 us
+        h.add(ns)
+    s = h.summary_us()
+    assert 50.0 <= s["p50_us"] <= 50.0 * 1.13
+    assert 99.0 <= s["p99_us"] <= 101.0
+    assert s["max_us"] == pytest.approx(100.9)
+
+
+class FakeTime:
+    """A monotonic clock that only moves when something sleeps."""
+
+    def __init__(self):
+        self.ns = 1_000_000_000
+        self.sleeps = []
+
+    def monotonic_ns(self):
+        return self.ns
+
+    def sleep(self, s):
+        self.sleeps.append(s)
+        self.ns += max(int(s * 1e9), 1000)
+
+
+def test_paced_clock_uses_absolute_deadlines():
+    ft = FakeTime()
+    clock = LockstepClock(1000, speedup=2.0, monotonic_ns=ft.monotonic_ns, sleep=ft.sleep)
+    assert clock.wall_period_ns == 500_000
+    assert clock.wait_tick(0) == 0
+    start = ft.ns
+    ft.ns += 3_000_000  # the loop stalls 3 ms: ticks 1..6 are due already
+    late = [clock.wait_tick(n) for n in range(1, 7)]
+    assert late == [2_500_000, 2_000_000, 1_500_000, 1_000_000, 500_000, 0]
+    assert ft.ns == start + 3_000_000  # caught up without sleeping
+    clock.wait_tick(8)  # then waits for tick 8's deadline, not 'now + period'
+    assert start + 4_000_000 <= ft.ns < start + 4_000_000 + 2_000
+
+
+def test_free_running_lockstep_never_waits():
+    ft = FakeTime()
+    clock = LockstepClock(1000, speedup=None, monotonic_ns=ft.monotonic_ns, sleep=ft.sleep)
+    assert [clock.wait_tick(n) for n in range(100)] == [0] * 100
+    assert ft.sleeps == []
