@@ -29,13 +29,15 @@ renormalised after each step.
 Ground contact (z = 0 NED is the ground at home altitude). After each RK4 step, if the
 vehicle ends at or below the ground while not moving up (``z ≥ 0`` and ``v_z ≥ 0``), the
 contact is inelastic with infinite friction: ``z = 0``, velocity and body rates are zeroed,
-and the attitude is levelled keeping the heading it had at the start of the step (roll and
-pitch removed by the swing-twist split ``q → normalize(w, 0, 0, z)``; an already level
-attitude is kept bit for bit, so a resting vehicle does not jitter). While the thrust is
-below the weight this holds it exactly at rest; once thrust exceeds weight, the step ends
-above the ground moving up and the vehicle lifts off with no clamp. A vehicle that falls
-onto the ground stops at ``z = 0`` in the step it touches (no bounce, no sinking). If the
-state begins below the ground and is moving up, only ``z`` is set to 0.
+a vehicle that was already in contact at the start of the step keeps its horizontal
+position (no creep from thrust tilted within the step), and the attitude is levelled
+keeping the heading it had at the start of the step (roll and pitch removed by the
+swing-twist split ``q → normalize(w, 0, 0, z)``; an already level attitude is kept bit for
+bit, so a resting vehicle does not jitter). While the thrust is below the weight this holds
+it exactly at rest; once thrust exceeds weight, the step ends above the ground moving up
+and the vehicle lifts off with no clamp. A vehicle that falls onto the ground stops at
+``z = 0`` in the step it touches (no bounce, no sinking). If the state begins below the
+ground and is moving up, only ``z`` is set to 0.
 
 Performance. The whole step (3 wrench evaluations, 4 derivatives, renormalisation, ground
 contact, finiteness checks of inputs and result) is one numba kernel doing scalar
@@ -243,6 +245,9 @@ def _rk4(x, cmd, dt, p, out, work):
     if out[2] >= 0.0:
         if out[5] >= 0.0:
             out[2] = 0.0
+            if x[2] >= 0.0:  # was resting already: static friction, no creep sideways
+                out[0] = x[0]
+                out[1] = x[1]
             for i in range(3, 6):
                 out[i] = 0.0
             for i in range(10, 13):
