@@ -1,0 +1,492 @@
+"""Euler-angle LQR controller, thesis section 3.2, with the Euler-Lagrange torque map.
+
+Design model (hover linearisation, NED, about the current heading ψ = 0)::
+
+    x = [p (3), v (3), η (3), η' (3)]      η = [φ, θ, ψ] ZYX Euler angles
+    u = [δT, u_φ, u_θ, u_ψ]                δT: thrust above m g [N]; u_η: torque [N m]
+
+    p'  = v
+    v'  = [−g θ,  g φ,  −δT / m]            (δa_x = −g θ, δa_y = g φ, δa_z = −δT/m)
+    η'' = I⁻¹ u_η
+
+    A = [[0, I3, 0, 0],       B = [[0,        0  ],
+         [0, 0,  G, 0],            [−e3/m,    0  ],
+         [0, 0,  0, I3],           [0,        0  ],
+         [0, 0,  0, 0 ]]           [0,        I⁻¹]]      G = [[0, −g, 0], [g, 0, 0], [0, 0, 0]]
+
+``K = control.lqr(A, B, Q, R)`` with diagonal ``Q``, ``R`` from the gains; K is recomputed
+when they change. The law is ``u = u_ff − K (x − x_ref)``.
+
+Reference and heading frame. Horizontal position and velocity errors are rotated by −ψ
+(the vehicle's heading), so the ψ = 0 linearisation holds at any heading; the heading error
+is wrapped to [−π, π). The acceleration feed-forward ``a_ref`` (heading frame) enters as
+the reference attitude and thrust that produce it through eq. 2.8 with ψ = 0:
+``θ_ref = atan2(−a_x, g − a_z)``, ``φ_ref = atan2(a_y, √(a_x² + (g − a_z)²))``,
+``δT_ff = −m a_z`` (to first order exactly the linear model's steady state).
+
+Two rates, one law. The position loop computes ``u_pos = u_ff − K[:, 0:6] e_pv`` and
+holds it with ``η_ref``, ``η'_ref``; the attitude loop adds ``−K[:, 6:12] e_att`` with
+``e_att = [wrap(η − η_ref), η' − η'_ref]``. On the same state the two give exactly the
+monolithic law (test_lqr.py checks this).
+
+Output maps (the Euler-Lagrange model, eqs. 2.5, 2.8, 2.9). The linear law asks for
+``η''_d = I⁻¹ u_η``; the torque that realises it on the nonlinear model is the
+Euler-Lagrange inverse dynamics in generalised coordinates, mapped to the body::
+
+    W(η) = [[1, 0, −sθ], [0, cφ, sφ cθ], [0, −sφ, cφ cθ]]      ω = W η'   (eq. 2.5, ZYX)
+    𝕀(η) = Wᵀ I W                                              inertia in Euler coordinates
+    C(η, η') = Wᵀ I Ẇ + Wᵀ [ω]× I W                            Coriolis (Annex A):
+                                                   C η' = 𝕀' η' − ½ ∂_η(η'ᵀ 𝕀 η')
+    τ_η  = 𝕀 η''_d + C η'                                      eq. 2.9
+    τ    = W⁻ᵀ τ_η                                             generalised -> body torque
+
+The thrust through eq. 2.8 is ``T = (m g + δT) / (cφ cθ)`` (vertical component = m g + δT,
+``cφ cθ`` floored at 0.5) in position modes; in attitude mode ``T = thrust_n``.
+
+The singularity and how this degrades. ``det W = cos θ``: the Euler rates
+``η' = W⁻¹ ω`` and the map ``W⁻ᵀ`` blow up at θ = ±90°, and φ, ψ are undefined there.
+When ``|cos θ| < sing_cos`` (of the vehicle, or of the attitude target in attitude mode)
+the controller (1) reports it (``ControlOutput.singular``, and ``status_text`` when it
+starts and when it ends), (2) evaluates W, W⁻¹, W⁻ᵀ with ``|cos θ|`` clamped to
+``sing_cos``, so every term stays bounded by 1/sing_cos, and (3) clips each torque
+component to what the rotors can produce. Output is always finite; what it does to the
+flight inside that band is the point of the comparison (it is not a recovery mode).
+"""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+
+from fc.control.base import ControllerBase, rotor_thrust_n
+from fc.control.setpoint import (
+    MODE_ATTITUDE,
+    REF_ACC,
+    REF_MASK_P,
+    REF_MASK_V,
+    REF_POS,
+    REF_Q,
+    REF_RATE,
+    REF_SIZE,
+    REF_THRUST,
+    REF_VEL,
+    REF_YAW,
+    REF_YAW_HOLD,
+    REF_YAW_RATE,
+    ControlOutput,
+    Setpoint,
+    refusal,
+    resolve_setpoint,
+    wrap_pi,
+)
+from sim._jit import njit
+from sim.quat import from_euler, to_euler
+
+N_STATE = 12
+N_INPUT = 4
+
+
+def hover_model(mass_kg: float, inertia_kg_m2, gravity_m_s2: float):
+    """``(A, B)`` of the 12-state hover linearisation (module docstring), NED, ψ = 0."""
+    a = np.zeros((N_STATE, N_STATE))
+    b = np.zeros((N_STATE, N_INPUT))
+    a[0:3, 3:6] = np.eye(3)
+    a[3, 7] = -gravity_m_s2  # δa_x = −g θ
+    a[4, 6] = gravity_m_s2  # δa_y = g φ
+    a[6:9, 9:12] = np.eye(3)
+    b[5, 0] = -1.0 / mass_kg  # δa_z = −δT / m
+    b[9:12, 1:4] = np.linalg.inv(np.asarray(inertia_kg_m2, dtype=np.float64))
+    return a, b
+
+
+def lqr_gain(a, b, q, r) -> np.ndarray:
+    """``K`` minimising ∫ xᵀQx + uᵀRu for x' = Ax + Bu (``control.lqr``)."""
+    k, _, _ = control.lqr(a, b, q, r)
+    return np.asarray(k, dtype=np.float64)
+
+
+# Packed constants (one float64 vector for the kernels).
+P_MASS = 0
+P_GRAV = 1
+P_I = 2  # 9: inertia row-major [kg m^2]
+P_IINV = 11  # 9: inverse inertia
+P_TAU_MAX = 20  # 3: torque clip per axis [N m]
+P_TMAX = 23  # thrust limit [N]
+P_COS_MIN = 24  # sing_cos
+P_KEE_INV = 25  # 9: inverse of K[1:4, 6:9] (for the logged equivalent attitude target)
+P_SIZE = 34
+
+# Held target.
+T_U = 0  # 4: u_pos = [δT, u_φ, u_θ, u_ψ] (attitude mode: [T, 0, 0, 0])
+T_ETA = 4  # 3: η_ref
+T_ETAD = 7  # 3: η'_ref
+T_MODE = 10  # 0 translation, 1 attitude
+T_QTGT = 11  # 4: attitude target for logs
+T_SIZE = 15
+
+
+@njit
+def _w_matrices(phi, s_th, c_th):
+    """W and W⁻¹ for ω = W η' (ZYX), with the given (possibly clamped) cos θ."""
+    cp, sp = math.cos(phi), math.sin(phi)
+    w = np.zeros((3, 3))
+    w[0, 0], w[0, 2] = 1.0, -s_th
+    w[1, 1], w[1, 2] = cp, sp * c_th
+    w[2, 1], w[2, 2] = -sp, cp * c_th
+    wi = np.zeros((3, 3))
+    t = s_th / c_th
+    wi[0, 0], wi[0, 1], wi[0, 2] = 1.0, sp * t, cp * t
+    wi[1, 1], wi[1, 2] = cp, -sp
+    wi[2, 1], wi[2, 2] = sp / c_th, cp / c_th
+    return w, wi
+
+
+@njit
+def _clamped_cos(c, c_min):
+    if abs(c) >= c_min:
+        return c
+    return c_min if c >= 0.0 else -c_min
+
+
+@njit
+def _mm(a, b):
+    """3x3 @ 3x3 (scalar loops: no BLAS call for tiny matrices)."""
+    c = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            c[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
+    return c
+
+
+@njit
+def _mtm(a, b):
+    """aᵀ @ b for 3x3."""
+    c = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            c[i, j] = a[0, i] * b[0, j] + a[1, i] * b[1, j] + a[2, i] * b[2, j]
+    return c
+
+
+@njit
+def _mv(a, v):
+    """3x3 @ 3-vector."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = a[i, 0] * v[0] + a[i, 1] * v[1] + a[i, 2] * v[2]
+    return out
+
+
+@njit
+def _mtv(a, v):
+    """aᵀ @ 3-vector."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = a[0, i] * v[0] + a[1, i] * v[1] + a[2, i] * v[2]
+    return out
+
+
+@njit
+def euler_lagrange_terms(eta, eta_d, inertia, c_min):
+    """``(W, W⁻¹, 𝕀(η), C(η, η'))`` of eqs. 2.5/2.9 (``|cos θ|`` clamped to ``c_min``)."""
+    phi, th = eta[0], eta[1]
+    s_th = math.sin(th)
+    c_th = _clamped_cos(math.cos(th), c_min)
+    w, wi = _w_matrices(phi, s_th, c_th)
+    cp, sp = math.cos(phi), math.sin(phi)
+    dphi, dth = eta_d[0], eta_d[1]
+    # Ẇ (θ' enters through s_th and c_th; the clamp is treated as a constant)
+    wdot = np.zeros((3, 3))
+    wdot[0, 2] = -c_th * dth
+    wdot[1, 1] = -sp * dphi
+    wdot[1, 2] = cp * dphi * c_th - sp * s_th * dth
+    wdot[2, 1] = -cp * dphi
+    wdot[2, 2] = -sp * dphi * c_th - cp * s_th * dth
+    iw = _mm(inertia, w)
+    j = _mtm(w, iw)  # 𝕀(η) = Wᵀ I W
+    om = _mv(w, eta_d)
+    skew = np.zeros((3, 3))
+    skew[0, 1], skew[0, 2], skew[1, 0] = -om[2], om[1], om[2]
+    skew[1, 2], skew[2, 0], skew[2, 1] = -om[0], -om[1], om[0]
+    c = _mtm(w, _mm(inertia, wdot)) + _mtm(w, _mm(skew, iw))  # C(η, η')
+    return w, wi, j, c
+
+
+@njit
+def euler_lagrange_torque(eta, eta_d, eta_dd, inertia, c_min):
+    """Body torque realising ``η''`` at ``(η, η')``: ``W⁻ᵀ (𝕀 η'' + C η')`` (eqs. 2.5, 2.9).
+
+    ``|cos θ|`` is clamped to ``c_min`` (the documented degradation near θ = ±90°).
+    """
+    _, wi, j, c = euler_lagrange_terms(eta, eta_d, inertia, c_min)
+    tau_eta = _mv(j, eta_dd) + _mv(c, eta_d)  # eq. 2.9
+    return _mtv(wi, tau_eta)  # W⁻ᵀ τ_η
+
+
+@njit
+def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, k, p, hold, tgt):
+    """Position loop: u_pos = u_ff − K[:, 0:6] e_pv (heading frame), η_ref, η'_ref."""
+    eta = to_euler(state[6:10])
+    psi = eta[2]
+    ref = np.empty(REF_SIZE)
+    code = resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, psi, hold[0], ref)
+    if code < 0:
+        return code
+    hold[0] = ref[REF_YAW_HOLD]
+    c_min = p[P_COS_MIN]
+    if code == MODE_ATTITUDE:
+        eta_r = to_euler(ref[REF_Q : REF_Q + 4])
+        c_r = _clamped_cos(math.cos(eta_r[1]), c_min)
+        _, wi = _w_matrices(eta_r[0], math.sin(eta_r[1]), c_r)
+        etad_r = _mv(wi, ref[REF_RATE : REF_RATE + 3])
+        tgt[T_U] = ref[REF_THRUST]
+        for i in range(3):
+            tgt[T_U + 1 + i] = 0.0
+            tgt[T_ETA + i] = eta_r[i]
+            tgt[T_ETAD + i] = etad_r[i]
+        for i in range(4):
+            tgt[T_QTGT + i] = ref[REF_Q + i]
+        tgt[T_MODE] = 1.0
+        return code
+
+    m, g = p[P_MASS], p[P_GRAV]
+    cy, sy = math.cos(psi), math.sin(psi)
+    e = np.empty(6)
+    ex = ref[REF_MASK_P] * (state[0] - ref[REF_POS])
+    ey = ref[REF_MASK_P + 1] * (state[1] - ref[REF_POS + 1])
+    e[0], e[1] = cy * ex + sy * ey, -sy * ex + cy * ey
+    e[2] = ref[REF_MASK_P + 2] * (state[2] - ref[REF_POS + 2])
+    evx = ref[REF_MASK_V] * (state[3] - ref[REF_VEL])
+    evy = ref[REF_MASK_V + 1] * (state[4] - ref[REF_VEL + 1])
+    e[3], e[4] = cy * evx + sy * evy, -sy * evx + cy * evy
+    e[5] = ref[REF_MASK_V + 2] * (state[5] - ref[REF_VEL + 2])
+    ax = cy * ref[REF_ACC] + sy * ref[REF_ACC + 1]
+    ay = -sy * ref[REF_ACC] + cy * ref[REF_ACC + 1]
+    fz = g - ref[REF_ACC + 2]
+    tgt[T_ETA] = math.atan2(ay, math.sqrt(ax * ax + fz * fz))
+    tgt[T_ETA + 1] = math.atan2(-ax, fz)
+    tgt[T_ETA + 2] = ref[REF_YAW]
+    tgt[T_ETAD] = 0.0
+    tgt[T_ETAD + 1] = 0.0
+    tgt[T_ETAD + 2] = ref[REF_YAW_RATE]
+    for r in range(4):
+        u = -m * ref[REF_ACC + 2] if r == 0 else 0.0
+        for j in range(6):
+            u -= k[r, j] * e[j]
+        tgt[T_U + r] = u
+    # attitude the law steers to (zero attitude-rate error): η_ref + K_ηη⁻¹ u_pos,η  (logs)
+    eff = np.empty(3)
+    for i in range(3):
+        s = 0.0
+        for j in range(3):
+            s += p[P_KEE_INV + 3 * i + j] * tgt[T_U + 1 + j]
+        eff[i] = tgt[T_ETA + i] + s
+    qt = from_euler(eff[0], eff[1], eff[2])
+    for i in range(4):
+        tgt[T_QTGT + i] = qt[i]
+    tgt[T_MODE] = 0.0
+    return code
+
+
+@njit
+def _attitude_kernel(state, k, p, tgt, out):
+    """Attitude loop: u = u_pos − K[:, 6:12] e_att, then the Euler-Lagrange output maps.
+
+    ``out`` = [T, τ_x, τ_y, τ_z, q_target (4), singular (0/1)].
+    """
+    eta = to_euler(state[6:10])
+    c_min = p[P_COS_MIN]
+    c_th = math.cos(eta[1])
+    singular = abs(c_th) < c_min
+    if tgt[T_MODE] > 0.5 and abs(math.cos(tgt[T_ETA + 1])) < c_min:
+        singular = True
+    _, wi = _w_matrices(eta[0], math.sin(eta[1]), _clamped_cos(c_th, c_min))
+    eta_d = _mv(wi, state[10:13])  # Euler rates from body rates (singular at cos θ = 0)
+    e = np.empty(6)
+    for i in range(3):
+        e[i] = wrap_pi(eta[i] - tgt[T_ETA + i])
+        e[3 + i] = eta_d[i] - tgt[T_ETAD + i]
+    u = np.empty(4)
+    for r in range(4):
+        s = tgt[T_U + r]
+        for j in range(6):
+            s -= k[r, 6 + j] * e[j]
+        u[r] = s
+    inertia = p[P_I : P_I + 9].copy().reshape((3, 3))
+    iinv = p[P_IINV : P_IINV + 9].copy().reshape((3, 3))
+    eta_dd = _mv(iinv, u[1:4])
+    tau = euler_lagrange_torque(eta, eta_d, eta_dd, inertia, c_min)
+    for i in range(3):
+        lim = p[P_TAU_MAX + i]
+        out[1 + i] = min(max(tau[i], -lim), lim)
+    if tgt[T_MODE] > 0.5:
+        t = u[0]
+    else:
+        tilt = max(math.cos(eta[0]) * c_th, 0.5)
+        t = (p[P_MASS] * p[P_GRAV] + u[0]) / tilt
+    out[0] = min(max(t, 0.0), p[P_TMAX])
+    for i in range(4):
+        out[4 + i] = tgt[T_QTGT + i]
+    out[8] = 1.0 if singular else 0.0
+
+
+def torque_limits_nm(airframe) -> np.ndarray:
+    """Per-axis torque the rotors can produce about hover-mid thrust [N m] (the clip)."""
+    a = np.asarray(airframe.allocation_matrix)
+    span = airframe.rotor_speed_max_rad_s**2 - airframe.rotor_speed_min_rad_s**2
+    return 0.5 * np.abs(a[1:4]).sum(axis=1) * span
+
+
+class LqrController(ControllerBase):
+    """The thesis' Euler-Lagrange LQR (section 3.2), NED/FRD. See the module docstring.
+
+    Parameters
+    ----------
+    airframe : sim.airframe.Airframe
+        Mass, inertia, gravity, limits; ``airframe.controller["lqr"]`` holds default weights.
+    gains : dict, optional
+        Overrides, keys of ``GAIN_SPECS``.
+
+    Attributes
+    ----------
+    K : ndarray (4, 12)
+        The LQR gain in force (read-only copy semantics: recomputed by :meth:`set_gains`).
+    A, B : ndarray
+        The design model.
+    """
+
+    name = "lqr"
+    # key, default, min, max, unit, description (Q/R: diagonal LQR weights)
+    GAIN_SPECS = (
+        ("q_xy", 1.0, 1e-6, 1e6, "1/m^2", "Q weight, horizontal position error"),
+        ("q_z", 1.0, 1e-6, 1e6, "1/m^2", "Q weight, vertical position error"),
+        ("q_vxy", 1.0, 0.0, 1e6, "s^2/m^2", "Q weight, horizontal velocity error"),
+        ("q_vz", 1.0, 0.0, 1e6, "s^2/m^2", "Q weight, vertical velocity error"),
+        ("q_tilt", 1.0, 1e-6, 1e6, "1/rad^2", "Q weight, roll and pitch angle error"),
+        ("q_yaw", 1.0, 1e-6, 1e6, "1/rad^2", "Q weight, yaw angle error"),
+        ("q_tiltrate", 0.1, 0.0, 1e6, "s^2/rad^2", "Q weight, roll and pitch rate error"),
+        ("q_yawrate", 0.1, 0.0, 1e6, "s^2/rad^2", "Q weight, yaw rate error"),
+        ("r_thrust", 0.1, 1e-9, 1e6, "1/N^2", "R weight, thrust deviation"),
+        ("r_tilt", 1.0, 1e-9, 1e6, "1/(N m)^2", "R weight, roll and pitch torque"),
+        ("r_yaw", 1.0, 1e-9, 1e6, "1/(N m)^2", "R weight, yaw torque"),
+        ("sing_cos", 0.1, 0.01, 0.5, "", "|cos pitch| below which Euler singularity is declared"),
+    )
+
+    def __init__(self, airframe, gains: dict | None = None):
+        self.A, self.B = hover_model(
+            airframe.mass_kg, airframe.inertia_kg_m2, airframe.gravity_m_s2
+        )
+        self._p = np.zeros(P_SIZE)
+        inertia = np.asarray(airframe.inertia_kg_m2, dtype=np.float64)
+        self._p[P_MASS] = airframe.mass_kg
+        self._p[P_GRAV] = airframe.gravity_m_s2
+        self._p[P_I : P_I + 9] = inertia.ravel()
+        self._p[P_IINV : P_IINV + 9] = np.linalg.inv(inertia).ravel()
+        self._p[P_TAU_MAX : P_TAU_MAX + 3] = torque_limits_nm(airframe)
+        self._p[P_TMAX] = airframe.max_thrust_n
+        self._k = np.zeros((N_INPUT, N_STATE))
+        self._tgt = np.zeros(T_SIZE)
+        self._out = np.empty(9)
+        self._singular = False
+        super().__init__(airframe, gains)
+        self._tgt[T_QTGT] = 1.0
+        self._tgt[T_MODE] = 1.0
+
+    @property
+    def Q(self) -> np.ndarray:  # noqa: N802 - the control-theory name
+        """State weight, diag over x = [p, v, η, η'] (heading frame)."""
+        k = self._gains
+        return np.diag(
+            [
+                k["q_xy"],
+                k["q_xy"],
+                k["q_z"],
+                k["q_vxy"],
+                k["q_vxy"],
+                k["q_vz"],
+                k["q_tilt"],
+                k["q_tilt"],
+                k["q_yaw"],
+                k["q_tiltrate"],
+                k["q_tiltrate"],
+                k["q_yawrate"],
+            ]
+        )
+
+    @property
+    def R(self) -> np.ndarray:  # noqa: N802
+        """Input weight, diag over u = [δT, u_φ, u_θ, u_ψ]."""
+        k = self._gains
+        return np.diag([k["r_thrust"], k["r_tilt"], k["r_tilt"], k["r_yaw"]])
+
+    @property
+    def K(self) -> np.ndarray:  # noqa: N802
+        """LQR gain (4, 12) in force (a copy)."""
+        return self._k.copy()
+
+    def _apply_gains(self) -> None:
+        k = lqr_gain(self.A, self.B, self.Q, self.R)
+        kee = k[1:4, 6:9]
+        self._k[:] = k
+        self._p[P_KEE_INV : P_KEE_INV + 9] = np.linalg.inv(kee).ravel()
+        self._p[P_COS_MIN] = self._gains["sing_cos"]
+
+    def reset(self, state) -> None:
+        """Bumpless (re)start: hold the current attitude, the rotors' thrust and heading."""
+        x = np.asarray(state, dtype=np.float64)
+        eta = to_euler(x[6:10])
+        self._tgt[:] = 0.0
+        self._tgt[T_U] = min(rotor_thrust_n(self.airframe, x), self._p[P_TMAX])
+        self._tgt[T_ETA : T_ETA + 3] = eta
+        self._tgt[T_QTGT : T_QTGT + 4] = x[6:10]
+        self._tgt[T_MODE] = 1.0
+        self._yaw_hold[0] = float(eta[2])
+        self._singular = False
+        self.status_text = None
+
+    def update_position(self, state, sp: Setpoint) -> None:
+        """Position loop (~100 Hz): hold ``u_pos``, ``η_ref``, ``η'_ref``.
+
+        Raises
+        ------
+        SetpointError
+            If ``sp`` is a refused combination (the held target is then unchanged).
+        """
+        code = _position_kernel(
+            state,
+            sp.pos_ned_m,
+            sp.vel_ned_m_s,
+            sp.acc_ned_m_s2,
+            sp.yaw_rad,
+            sp.yaw_rate_rad_s,
+            sp.q_att,
+            sp.thrust_n,
+            sp.rate_frd_rad_s,
+            self._k,
+            self._p,
+            self._yaw_hold,
+            self._tgt,
+        )
+        if code < 0:
+            raise refusal(code)
+
+    def update_attitude(self, state) -> ControlOutput:
+        """Attitude loop (~500 Hz): attitude part of the law and the Euler-Lagrange maps."""
+        out = self._out
+        _attitude_kernel(state, self._k, self._p, self._tgt, out)
+        singular = out[8] > 0.5
+        if singular != self._singular:
+            self._singular = singular
+            pitch = math.degrees(
+                math.asin(max(-1.0, min(1.0, 2.0 * (state[6] * state[8] - state[9] * state[7]))))
+            )
+            c_min = self._gains["sing_cos"]
+            self.status_text = (
+                f"LQR: Euler singularity, pitch {pitch:.1f} deg (|cos| < {c_min:g}): "
+                "Euler rates and torque map clamped"
+                if singular
+                else f"LQR: Euler singularity cleared, pitch {pitch:.1f} deg"
+            )
+        return ControlOutput(float(out[0]), out[1:4].copy(), out[4:8].copy(), singular)

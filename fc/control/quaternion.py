@@ -1,0 +1,286 @@
+"""Quaternion state-feedback controller, thesis section 3.3 (eqs. 3.13-3.25), in NED/FRD.
+
+Position loop (held between its ticks)::
+
+    F_d  = m (a_ref − g e3) − K_p,trs e_p − K_d,trs e_v          e_p = p − p_ref, e_v = v − v_ref
+    b3_d = −F_d / |F_d|                                          desired body z (down) axis
+    q_d  = q_tilt(e3 → b3_d) ⊗ q_yaw(ψ_d)                        eq. 3.17
+    ω_d  = [0, 0, ψ'_d]  (desired body frame)                    yaw-rate feed-forward
+
+Attitude loop::
+
+    q_e = q_d* ⊗ q,  flipped to w >= 0 (the short way round)     eq. 3.13
+    λ_e = 2 ln q_e  (atan2 form, sim.quat.log_vector)            eq. 3.25
+    τ   = −K_p,rot λ_e − K_d,rot (ω − ω_d) + ω × I ω             eq. 3.23
+    T   = −F_d · b3   (F_d on the current thrust axis, >= 0)
+
+The thesis' K matrices are diagonal; here the horizontal and vertical translation gains,
+and the roll/pitch and yaw rotation gains, may differ (thesis Table 1 has them equal).
+Translation errors in position mode are masked per axis group by the setpoint
+(:mod:`fc.control.setpoint`): velocity mode feeds back no position error, acceleration mode
+neither. In attitude mode (``q_att`` + ``thrust_n``) the target is used as given, with the
+body-rate feed-forward; a 360° flip is a valid setpoint (no singularity anywhere).
+
+Choices beyond the thesis (PX4 does the same): the desired thrust axis is tilted at most
+``tilt_max`` from vertical in position modes (horizontal direction kept), and the thrust
+is clamped to ``[0, airframe.max_thrust_n]``. The thrust axis is computed from F_d with its
+upward component at least 0.1 m g (PX4's minimum thrust), so a demand to accelerate down
+faster than gravity gives a level attitude and zero thrust instead of turning the vehicle
+over (the thesis' law, taken literally, would fly inverted to push down).
+
+Both loops are numba kernels doing scalar arithmetic (``sim._jit.njit``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fc.control.base import ControllerBase, rotor_thrust_n
+from fc.control.setpoint import (
+    MODE_ATTITUDE,
+    REF_ACC,
+    REF_MASK_P,
+    REF_MASK_V,
+    REF_POS,
+    REF_Q,
+    REF_RATE,
+    REF_SIZE,
+    REF_THRUST,
+    REF_VEL,
+    REF_YAW,
+    REF_YAW_HOLD,
+    REF_YAW_RATE,
+    ControlOutput,
+    Setpoint,
+    heading_of,
+    refusal,
+    resolve_setpoint,
+)
+from sim._jit import njit
+from sim.quat import conjugate, log_vector, multiply, rotate, rotate_inverse
+
+# Packed constants and gains (one float64 vector for the kernels).
+G_MASS = 0  # [kg]
+G_GRAV = 1  # [m/s^2]
+G_KP_XY = 2  # K_p,trs horizontal [N/m]
+G_KP_Z = 3  # K_p,trs vertical [N/m]
+G_KD_XY = 4  # K_d,trs horizontal [N s/m]
+G_KD_Z = 5  # K_d,trs vertical [N s/m]
+G_KPR_XY = 6  # K_p,rot roll/pitch [N m/rad]
+G_KPR_Z = 7  # K_p,rot yaw [N m/rad]
+G_KDR_XY = 8  # K_d,rot roll/pitch [N m s/rad]
+G_KDR_Z = 9  # K_d,rot yaw [N m s/rad]
+G_COS_TILT = 10  # cos(tilt_max)
+G_TMAX = 11  # thrust limit [N]
+G_I = 12  # inertia, 9 values row-major [kg m^2]
+G_SIZE = 21
+
+# Held target (written by the position loop, read by the attitude loop).
+T_FORCE = 0  # 3: F_d NED [N]
+T_Q = 3  # 4: q_d
+T_RATE = 7  # 3: ω_d, desired body frame [rad/s]
+T_THRUST = 10  # thrust in attitude mode [N]
+T_MODE = 11  # 0 translation (thrust = F_d on the axis), 1 attitude (thrust as given)
+T_SIZE = 12
+
+F_MIN_FRAC = 0.1  # upward force floor for the thrust-axis computation, fraction of m g
+
+
+@njit
+def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, g, hold, tgt):
+    """Position loop: resolve the setpoint, compute F_d, q_d, ω_d into ``tgt``."""
+    ref = np.empty(REF_SIZE)
+    code = resolve_setpoint(
+        pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, heading_of(state[6:10]), hold[0], ref
+    )
+    if code < 0:
+        return code
+    hold[0] = ref[REF_YAW_HOLD]
+    if code == MODE_ATTITUDE:
+        for i in range(4):
+            tgt[T_Q + i] = ref[REF_Q + i]
+        for i in range(3):
+            tgt[T_RATE + i] = ref[REF_RATE + i]
+            tgt[T_FORCE + i] = 0.0
+        tgt[T_THRUST] = ref[REF_THRUST]
+        tgt[T_MODE] = 1.0
+        return code
+
+    m = g[G_MASS]
+    for i in range(3):
+        kp = g[G_KP_XY] if i < 2 else g[G_KP_Z]
+        kd = g[G_KD_XY] if i < 2 else g[G_KD_Z]
+        e_p = ref[REF_MASK_P + i] * (state[i] - ref[REF_POS + i])
+        e_v = ref[REF_MASK_V + i] * (state[3 + i] - ref[REF_VEL + i])
+        tgt[T_FORCE + i] = m * ref[REF_ACC + i] - kp * e_p - kd * e_v
+    tgt[T_FORCE + 2] -= m * g[G_GRAV]
+
+    fx, fy, fz = tgt[T_FORCE], tgt[T_FORCE + 1], tgt[T_FORCE + 2]
+    # the axis is computed with at least F_MIN_FRAC m g upward (PX4's minimum thrust):
+    # a demand to accelerate down faster than gravity must not turn the vehicle over
+    fz = min(fz, -F_MIN_FRAC * m * g[G_GRAV])
+    fn = math.sqrt(fx * fx + fy * fy + fz * fz)
+    if fn < 1e-9:
+        bx, by, bz = 0.0, 0.0, 1.0
+    else:
+        bx, by, bz = -fx / fn, -fy / fn, -fz / fn
+    cmax = g[G_COS_TILT]
+    if bz < cmax:  # limit the tilt, keeping the horizontal direction (PX4 limitTilt)
+        h = math.sqrt(bx * bx + by * by)
+        smax = math.sqrt(max(0.0, 1.0 - cmax * cmax))
+        if h < 1e-12:
+            bx, by = smax, 0.0
+        else:
+            bx, by = smax * bx / h, smax * by / h
+        bz = cmax
+    # shortest rotation taking e3 to b3_d: normalize([1 + e3·b3, e3 × b3]) (eq. 3.16)
+    tw, tx, ty = 1.0 + bz, -by, bx
+    tn = math.sqrt(tw * tw + tx * tx + ty * ty)
+    q_tilt = np.empty(4)
+    q_tilt[0], q_tilt[1], q_tilt[2], q_tilt[3] = tw / tn, tx / tn, ty / tn, 0.0
+    half = 0.5 * ref[REF_YAW]
+    q_yaw = np.empty(4)
+    q_yaw[0], q_yaw[1], q_yaw[2], q_yaw[3] = math.cos(half), 0.0, 0.0, math.sin(half)
+    qd = multiply(q_tilt, q_yaw)  # eq. 3.17: tilt ⊗ yaw
+    for i in range(4):
+        tgt[T_Q + i] = qd[i]
+    tgt[T_RATE] = 0.0
+    tgt[T_RATE + 1] = 0.0
+    tgt[T_RATE + 2] = ref[REF_YAW_RATE]
+    tgt[T_THRUST] = 0.0
+    tgt[T_MODE] = 0.0
+    return code
+
+
+@njit
+def _attitude_kernel(state, g, tgt, out):
+    """Attitude loop: torque from the held q_d, ω_d; thrust on the current axis.
+
+    ``out`` = [T, τ_x, τ_y, τ_z, q_target (4)].
+    """
+    q = state[6:10]
+    qe = multiply(conjugate(tgt[T_Q : T_Q + 4]), q)
+    if qe[0] < 0.0:  # q and −q are the same attitude: take the short way round
+        for i in range(4):
+            qe[i] = -qe[i]
+    lam = log_vector(qe)
+    wd = rotate_inverse(qe, tgt[T_RATE : T_RATE + 3])  # ω_d in the current body frame
+    wx, wy, wz = state[10], state[11], state[12]
+    i = G_I
+    hx = g[i] * wx + g[i + 1] * wy + g[i + 2] * wz
+    hy = g[i + 3] * wx + g[i + 4] * wy + g[i + 5] * wz
+    hz = g[i + 6] * wx + g[i + 7] * wy + g[i + 8] * wz
+    out[1] = -g[G_KPR_XY] * lam[0] - g[G_KDR_XY] * (wx - wd[0]) + (wy * hz - wz * hy)
+    out[2] = -g[G_KPR_XY] * lam[1] - g[G_KDR_XY] * (wy - wd[1]) + (wz * hx - wx * hz)
+    out[3] = -g[G_KPR_Z] * lam[2] - g[G_KDR_Z] * (wz - wd[2]) + (wx * hy - wy * hx)
+    if tgt[T_MODE] > 0.5:
+        t = tgt[T_THRUST]
+    else:
+        e3 = np.zeros(3)
+        e3[2] = 1.0
+        b3 = rotate(q, e3)
+        t = -(tgt[T_FORCE] * b3[0] + tgt[T_FORCE + 1] * b3[1] + tgt[T_FORCE + 2] * b3[2])
+    out[0] = min(max(t, 0.0), g[G_TMAX])
+    for k in range(4):
+        out[4 + k] = tgt[T_Q + k]
+
+
+class QuaternionController(ControllerBase):
+    """The thesis' quaternion controller (section 3.3), NED/FRD.
+
+    Parameters
+    ----------
+    airframe : sim.airframe.Airframe
+        Mass, inertia, gravity and thrust limit; ``airframe.controller["quat"]`` holds the
+        default gains (over ``GAIN_SPECS``).
+    gains : dict, optional
+        Overrides, keys of ``GAIN_SPECS``.
+
+    Notes
+    -----
+    Thesis Table 1 gains (K_p,trs = 10, K_d,trs = 2, K_p,rot = 30, K_d,rot = 5) are absolute,
+    so they belong to the 1 kg / 0.2 kg m² thesis airframe; other airframes carry their own.
+    """
+
+    name = "quat"
+    # key, default, min, max, unit, description  (defaults: thesis Table 1)
+    GAIN_SPECS = (
+        ("kp_trs", 10.0, 0.0, 1000.0, "N/m", "Horizontal position gain K_p,trs (thesis eq 3.22)"),
+        ("kd_trs", 2.0, 0.0, 1000.0, "N s/m", "Horizontal velocity gain K_d,trs"),
+        ("kp_trs_z", 10.0, 0.0, 1000.0, "N/m", "Vertical position gain K_p,trs"),
+        ("kd_trs_z", 2.0, 0.0, 1000.0, "N s/m", "Vertical velocity gain K_d,trs"),
+        ("kp_rot", 30.0, 0.0, 1000.0, "N m/rad", "Roll/pitch attitude gain K_p,rot (eq 3.23)"),
+        ("kd_rot", 5.0, 0.0, 100.0, "N m s/rad", "Roll/pitch rate gain K_d,rot"),
+        ("kp_rot_z", 30.0, 0.0, 1000.0, "N m/rad", "Yaw attitude gain K_p,rot"),
+        ("kd_rot_z", 5.0, 0.0, 100.0, "N m s/rad", "Yaw rate gain K_d,rot"),
+        ("tilt_max", 60.0, 5.0, 170.0, "deg", "Max tilt of the thrust axis in position modes"),
+    )
+
+    def __init__(self, airframe, gains: dict | None = None):
+        self._g = np.zeros(G_SIZE)
+        self._g[G_MASS] = airframe.mass_kg
+        self._g[G_GRAV] = airframe.gravity_m_s2
+        self._g[G_TMAX] = airframe.max_thrust_n
+        self._g[G_I : G_I + 9] = np.asarray(airframe.inertia_kg_m2, dtype=np.float64).ravel()
+        self._tgt = np.zeros(T_SIZE)
+        self._out = np.empty(8)
+        super().__init__(airframe, gains)
+        self._tgt[T_Q] = 1.0
+        self._tgt[T_MODE] = 1.0  # until reset/update: level, zero thrust
+
+    def _apply_gains(self) -> None:
+        k = self._gains
+        g = self._g
+        g[G_KP_XY], g[G_KP_Z] = k["kp_trs"], k["kp_trs_z"]
+        g[G_KD_XY], g[G_KD_Z] = k["kd_trs"], k["kd_trs_z"]
+        g[G_KPR_XY], g[G_KPR_Z] = k["kp_rot"], k["kp_rot_z"]
+        g[G_KDR_XY], g[G_KDR_Z] = k["kd_rot"], k["kd_rot_z"]
+        g[G_COS_TILT] = math.cos(math.radians(k["tilt_max"]))
+
+    def reset(self, state) -> None:
+        """Bumpless (re)start: hold the current attitude, the rotors' thrust and heading."""
+        x = np.asarray(state, dtype=np.float64)
+        self._tgt[:] = 0.0
+        self._tgt[T_Q : T_Q + 4] = x[6:10]
+        self._tgt[T_THRUST] = min(rotor_thrust_n(self.airframe, x), self._g[G_TMAX])
+        self._tgt[T_MODE] = 1.0
+        self._yaw_hold[0] = float(heading_of(x[6:10]))
+        self.status_text = None
+
+    def update_position(self, state, sp: Setpoint) -> None:
+        """Position loop (~100 Hz): compute and hold F_d, q_d, ω_d.
+
+        Raises
+        ------
+        SetpointError
+            If ``sp`` is a refused combination (the held target is then unchanged).
+        """
+        code = _position_kernel(
+            state,
+            sp.pos_ned_m,
+            sp.vel_ned_m_s,
+            sp.acc_ned_m_s2,
+            sp.yaw_rad,
+            sp.yaw_rate_rad_s,
+            sp.q_att,
+            sp.thrust_n,
+            sp.rate_frd_rad_s,
+            self._g,
+            self._yaw_hold,
+            self._tgt,
+        )
+        if code < 0:
+            raise refusal(code)
+
+    def update_attitude(self, state) -> ControlOutput:
+        """Attitude loop (~500 Hz) on the held target."""
+        out = self._out
+        _attitude_kernel(state, self._g, self._tgt, out)
+        return ControlOutput(float(out[0]), out[1:4].copy(), out[4:8].copy(), False)
+
+    @property
+    def force_target_ned_n(self) -> np.ndarray:
+        """The held F_d [N] (NED; zeros in attitude mode)."""
+        return self._tgt[T_FORCE : T_FORCE + 3].copy()
