@@ -1,0 +1,160 @@
+"""Mixer: collective thrust and body torque -> rotor speed commands, with saturation priorities.
+
+The airframe's allocation matrix maps squared rotor speeds to the wrench,
+``[T, τ_x, τ_y, τ_z] = A Ω²``; the mixer inverts it (``M = pinv(A)``, exact for the
+quad frames) in ``Ω²`` space, where the limits are ``[Ω_min², Ω_max²]`` per rotor.
+
+Saturation priority (DESIGN.md: collective thrust and roll/pitch before yaw)::
+
+    w = M[:,0] T  +  α (M[:,1] τ_x + M[:,2] τ_y)  +  β M[:,3] τ_z
+
+1. thrust: ``T`` is clamped to what four rotors can give with equal speeds;
+2. roll/pitch: the largest ``α ∈ [0, 1]`` that keeps every rotor within its limits
+   (roll and pitch scaled together, so the torque direction is kept);
+3. yaw: the largest ``β ∈ [0, 1]`` in what remains; yaw is given up first, as in PX4's
+   and ArduPilot's mixers.
+
+``saturated`` is set when any of the three is cut. Unlike PX4 (which, without air-mode,
+lowers the collective at the top end to keep roll/pitch) the collective is never traded
+here; a law that asks for full thrust leaves no roll/pitch authority, which the output
+reports. The kernel is compiled with ``sim._jit.njit``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim._jit import njit
+
+
+@dataclass
+class MixerOutput:
+    """Result of :meth:`Mixer.mix`.
+
+    Attributes
+    ----------
+    rotor_cmd_rad_s : ndarray (4,)
+        Rotor speed commands [rad/s], motor order of the frame, within the limits.
+    saturated : bool
+        Thrust, roll/pitch or yaw had to be cut.
+    thrust_n : float
+        Collective thrust the commands produce (at steady motor speed) [N].
+    torque_frd_nm : ndarray (3,)
+        Body torque the commands produce [N m].
+    rp_scale, yaw_scale : float
+        The α, β of the module docstring (1 = not cut).
+    """
+
+    rotor_cmd_rad_s: np.ndarray
+    saturated: bool
+    thrust_n: float
+    torque_frd_nm: np.ndarray
+    rp_scale: float = 1.0
+    yaw_scale: float = 1.0
+
+
+@njit
+def _fit(base, d, lo, hi):
+    """Largest s in [0, 1] with lo <= base + s d <= hi for all 4 rotors."""
+    s = 1.0
+    for i in range(4):
+        if d[i] > 0.0:
+            room = (hi - base[i]) / d[i]
+        elif d[i] < 0.0:
+            room = (lo - base[i]) / d[i]
+        else:
+            continue
+        s = min(s, room)
+    return max(s, 0.0)
+
+
+@njit
+def mix_kernel(thrust, tx, ty, tz, m, a, lo, hi, out):
+    """Rotor commands into ``out[0:4]``; ``out[4:8]`` wrench produced, ``out[8:10]`` α, β.
+
+    Returns 1 if saturated, else 0.
+    """
+    sat = 0
+    # 1. collective thrust within what equal rotor speeds can give
+    t_lo, t_hi = 0.0, math.inf
+    for i in range(4):
+        if m[i, 0] > 0.0:
+            t_lo = max(t_lo, lo / m[i, 0])
+            t_hi = min(t_hi, hi / m[i, 0])
+    t = thrust
+    if t < t_lo:
+        t = t_lo
+        if thrust < t_lo * (1.0 - 1e-12):
+            sat = 1
+    elif t > t_hi:
+        t, sat = t_hi, 1
+    base = np.empty(4)
+    d = np.empty(4)
+    for i in range(4):
+        base[i] = m[i, 0] * t
+        d[i] = m[i, 1] * tx + m[i, 2] * ty
+    # 2. roll/pitch, scaled together
+    alpha = _fit(base, d, lo, hi)
+    for i in range(4):
+        base[i] += alpha * d[i]
+        d[i] = m[i, 3] * tz
+    # 3. yaw in what is left
+    beta = _fit(base, d, lo, hi)
+    if alpha < 1.0 or beta < 1.0:
+        sat = 1
+    for i in range(4):
+        w2 = min(max(base[i] + beta * d[i], lo), hi)
+        base[i] = w2
+        out[i] = math.sqrt(w2)
+    for r in range(4):
+        out[4 + r] = a[r, 0] * base[0] + a[r, 1] * base[1] + a[r, 2] * base[2] + a[r, 3] * base[3]
+    out[8] = alpha
+    out[9] = beta
+    return sat
+
+
+class Mixer:
+    """Inverse allocation with rotor-speed limits and saturation priorities.
+
+    Parameters
+    ----------
+    airframe : sim.airframe.Airframe
+        Allocation matrix and rotor speed limits.
+
+    Examples
+    --------
+    >>> from sim.airframe import load_airframe
+    >>> af = load_airframe("x500")
+    >>> out = Mixer(af).mix(af.mass_kg * af.gravity_m_s2, np.zeros(3))
+    >>> bool(np.allclose(out.rotor_cmd_rad_s, af.hover_rotor_speed_rad_s))
+    True
+    """
+
+    def __init__(self, airframe):
+        self.airframe = airframe
+        self.allocation = np.array(airframe.allocation_matrix, dtype=np.float64)
+        self.inverse = np.linalg.pinv(self.allocation)
+        self.lo = float(airframe.rotor_speed_min_rad_s) ** 2
+        self.hi = float(airframe.rotor_speed_max_rad_s) ** 2
+        self._out = np.empty(10)
+
+    def mix(self, thrust_n: float, torque_frd_nm) -> MixerOutput:
+        """Rotor speed commands for a collective thrust [N] and body torque FRD [N m]."""
+        out = self._out
+        sat = mix_kernel(
+            float(thrust_n),
+            float(torque_frd_nm[0]),
+            float(torque_frd_nm[1]),
+            float(torque_frd_nm[2]),
+            self.inverse,
+            self.allocation,
+            self.lo,
+            self.hi,
+            out,
+        )
+        return MixerOutput(
+            out[0:4].copy(), bool(sat), float(out[4]), out[5:8].copy(), float(out[8]), float(out[9])
+        )
