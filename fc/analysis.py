@@ -1,0 +1,560 @@
+"""Flight logs, a minimal lockstep flight loop, metrics and the comparison report.
+
+:func:`fly` is a small, explicit lockstep loop (plant at ``physics_hz``, attitude loop and
+mixer at ``attitude_hz``, position loop at ``position_hz``, trajectory sampled at
+``nav_hz``, everything zero-order held, logging at ``log_hz``), enough for closed-loop
+tests and the report. The emulator's scheduler (fc/scheduler.py) runs the same objects.
+
+:func:`metrics` turns a :class:`FlightLog` into numbers; :func:`write_report` writes
+``report.md`` with a metrics table and figures modelled on the thesis' Figures 10-18.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from fc.control import make_controller
+from fc.control.base import ControllerBase
+from fc.mixer import Mixer
+from fc.trajectories import Trajectory, make_trajectory
+
+POS, VEL, QUAT, RATE, ROTOR = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), slice(13, 17)
+
+
+@dataclass
+class FlightLog:
+    """One flight sampled at a fixed rate (numpy arrays, first axis = sample).
+
+    Attributes
+    ----------
+    t_s : (N,)
+        Time [s].
+    state : (N, 17)
+        Plant state (sim.quadrotor layout: pos, vel NED, quat, rate FRD, rotor speeds).
+    sp_pos_ned_m, sp_vel_ned_m_s, sp_acc_ned_m_s2 : (N, 3)
+        Setpoint (NaN where not set, e.g. during attitude setpoints).
+    sp_yaw_rad : (N,)
+        Heading setpoint (NaN = hold).
+    q_target : (N, 4)
+        Attitude target the controller used.
+    thrust_cmd_n : (N,), torque_cmd_frd_nm : (N, 3)
+        Controller output.
+    thrust_act_n : (N,), torque_act_frd_nm : (N, 3)
+        Wrench the rotors produce (actual rotor speeds: motor lag and saturation included).
+    rotor_cmd_rad_s : (N, 4)
+        Mixer output.
+    saturated, singular : (N,) bool
+        Mixer saturation; Euler-LQR singularity flag.
+    meta : dict
+        Free-form description (airframe, controller, trajectory, rates).
+    """
+
+    t_s: np.ndarray
+    state: np.ndarray
+    sp_pos_ned_m: np.ndarray
+    sp_vel_ned_m_s: np.ndarray
+    sp_acc_ned_m_s2: np.ndarray
+    sp_yaw_rad: np.ndarray
+    q_target: np.ndarray
+    thrust_cmd_n: np.ndarray
+    torque_cmd_frd_nm: np.ndarray
+    thrust_act_n: np.ndarray
+    torque_act_frd_nm: np.ndarray
+    rotor_cmd_rad_s: np.ndarray
+    saturated: np.ndarray
+    singular: np.ndarray
+    meta: dict | None = None
+
+    _ARRAYS = (
+        "t_s",
+        "state",
+        "sp_pos_ned_m",
+        "sp_vel_ned_m_s",
+        "sp_acc_ned_m_s2",
+        "sp_yaw_rad",
+        "q_target",
+        "thrust_cmd_n",
+        "torque_cmd_frd_nm",
+        "thrust_act_n",
+        "torque_act_frd_nm",
+        "rotor_cmd_rad_s",
+        "saturated",
+        "singular",
+    )
+
+    @classmethod
+    def empty(cls, n: int, meta: dict | None = None) -> FlightLog:
+        """Preallocated log of ``n`` samples (NaN-filled floats, False flags)."""
+        shapes = {
+            "t_s": (),
+            "state": (17,),
+            "sp_pos_ned_m": (3,),
+            "sp_vel_ned_m_s": (3,),
+            "sp_acc_ned_m_s2": (3,),
+            "sp_yaw_rad": (),
+            "q_target": (4,),
+            "thrust_cmd_n": (),
+            "torque_cmd_frd_nm": (3,),
+            "thrust_act_n": (),
+            "torque_act_frd_nm": (3,),
+            "rotor_cmd_rad_s": (4,),
+        }
+        kw = {k: np.full((n, *s), np.nan) for k, s in shapes.items()}
+        kw["saturated"] = np.zeros(n, dtype=bool)
+        kw["singular"] = np.zeros(n, dtype=bool)
+        return cls(**kw, meta=dict(meta or {}))
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+    def truncated(self, n: int) -> FlightLog:
+        """The first ``n`` samples."""
+        return FlightLog(**{k: getattr(self, k)[:n] for k in self._ARRAYS}, meta=self.meta)
+
+    def save_npz(self, path) -> Path:
+        """Write to a compressed ``.npz`` (meta as a string)."""
+        path = Path(path)
+        np.savez_compressed(
+            path,
+            **{k: getattr(self, k) for k in self._ARRAYS},
+            meta=np.array(repr(self.meta or {})),
+        )
+        return path
+
+    @classmethod
+    def load_npz(cls, path) -> FlightLog:
+        """Read a log written by :meth:`save_npz`."""
+        import ast
+
+        with np.load(Path(path), allow_pickle=False) as z:
+            kw = {k: z[k] for k in cls._ARRAYS}
+            meta = ast.literal_eval(str(z["meta"])) if "meta" in z else {}
+        return cls(**kw, meta=meta)
+
+
+assert {f.name for f in fields(FlightLog)} == {*FlightLog._ARRAYS, "meta"}
+
+
+# ------------------------------------------------------------------------------ the loop
+def _airframe(airframe):
+    if isinstance(airframe, str):
+        from sim.airframe import load_airframe
+
+        return load_airframe(airframe)
+    return airframe
+
+
+def initial_state(quad, trajectory: Trajectory) -> np.ndarray:
+    """Landed with motors stopped, or hovering, where the trajectory starts."""
+    from sim.quadrotor import make_state
+
+    pos = trajectory.start_pos_ned_m
+    yaw = trajectory.start_yaw_rad
+    if trajectory.start_on_ground:
+        h = 0.5 * yaw
+        return make_state(pos_ned_m=pos, quat=(math.cos(h), 0.0, 0.0, math.sin(h)))
+    return quad.hover_state(pos, yaw_rad=yaw)
+
+
+def fly(
+    airframe,
+    controller,
+    trajectory,
+    duration_s: float | None = None,
+    *,
+    gains: dict | None = None,
+    physics_hz: int = 1000,
+    attitude_hz: int = 500,
+    position_hz: int = 100,
+    nav_hz: int = 50,
+    log_hz: int = 100,
+    state0: np.ndarray | None = None,
+    stop_on_crash: bool = True,
+    events: dict | None = None,
+) -> FlightLog:
+    """Fly ``trajectory`` with ``controller`` on ``airframe`` in lockstep; return the log.
+
+    Parameters
+    ----------
+    airframe : Airframe or str
+        The vehicle (a preset name is loaded).
+    controller : str, int or controller object
+        ``"quat"``/``"lqr"`` (or table index) to make one with ``gains``, or an instance.
+    trajectory : Trajectory or str
+        A trajectory or a registry name (made with the airframe's mass and gravity).
+    duration_s : float, optional
+        Flight time [s]; default ``trajectory.duration_s``.
+    physics_hz, attitude_hz, position_hz, nav_hz, log_hz : int
+        Loop rates; each must divide the next faster one (``physics_hz`` by
+        ``attitude_hz``, which the others divide).
+    state0 : ndarray (17,), optional
+        Initial plant state; default: landed/hovering at the trajectory's start.
+    stop_on_crash : bool
+        Stop (log truncated) if the plant diverges or the vehicle, once above 0.3 m,
+        touches the ground again (``log.meta["crashed"]`` says which).
+    events : dict, optional
+        ``{time_s: callable(t_s, state, controller) -> controller | None}`` run before the
+        tick at that time (e.g. a controller switch); a returned controller replaces it.
+
+    Returns
+    -------
+    FlightLog
+    """
+    from sim.quadrotor import Quadrotor
+
+    af = _airframe(airframe)
+    if isinstance(trajectory, str):
+        trajectory = make_trajectory(trajectory, mass_kg=af.mass_kg, gravity_m_s2=af.gravity_m_s2)
+    ctrl = (
+        controller
+        if isinstance(controller, ControllerBase)
+        else make_controller(controller, af, gains)
+    )
+    duration = trajectory.duration_s if duration_s is None else float(duration_s)
+    for slow in (position_hz, nav_hz, log_hz):
+        if attitude_hz % slow:
+            raise ValueError(f"rate {slow} Hz must divide attitude_hz {attitude_hz}")
+    if physics_hz % attitude_hz:
+        raise ValueError("attitude_hz must divide physics_hz")
+    sub = physics_hz // attitude_hz
+    dt = 1.0 / physics_hz
+    div_pos, div_nav, div_log = (
+        attitude_hz // position_hz,
+        attitude_hz // nav_hz,
+        attitude_hz // log_hz,
+    )
+
+    quad = Quadrotor(af)
+    mixer = Mixer(af)
+    x = initial_state(quad, trajectory) if state0 is None else np.array(state0, dtype=float)
+    ctrl.reset(x)
+    n_att = int(round(duration * attitude_hz))
+    log = FlightLog.empty(
+        n_att // div_log + 1,
+        meta={
+            "airframe": af.name,
+            "controller": ctrl.name,
+            "trajectory": type(trajectory).__name__,
+            "rates_hz": (physics_hz, attitude_hz, position_hz, nav_hz, log_hz),
+        },
+    )
+    pending = sorted((events or {}).items())
+    alloc = np.asarray(af.allocation_matrix)
+    sp = trajectory.sample(0.0)
+    n_log = 0
+    airborne = False
+    for k in range(n_att + 1):
+        t = k / attitude_hz
+        while pending and pending[0][0] <= t + 1e-12:
+            new = pending.pop(0)[1](t, x, ctrl)
+            if new is not None:
+                ctrl = new
+        if k % div_nav == 0:
+            sp = trajectory.sample(t)
+        if k % div_pos == 0:
+            ctrl.update_position(x, sp)
+        out = ctrl.update_attitude(x)
+        mix = mixer.mix(out.thrust_n, out.torque_frd_nm)
+        if k % div_log == 0:
+            i = n_log
+            log.t_s[i] = t
+            log.state[i] = x
+            log.sp_pos_ned_m[i] = sp.pos_ned_m
+            log.sp_vel_ned_m_s[i] = sp.vel_ned_m_s
+            log.sp_acc_ned_m_s2[i] = sp.acc_ned_m_s2
+            log.sp_yaw_rad[i] = sp.yaw_rad
+            log.q_target[i] = out.q_target
+            log.thrust_cmd_n[i] = out.thrust_n
+            log.torque_cmd_frd_nm[i] = out.torque_frd_nm
+            w = x[ROTOR]
+            wrench = alloc @ (w * w)
+            log.thrust_act_n[i] = wrench[0]
+            log.torque_act_frd_nm[i] = wrench[1:]
+            log.rotor_cmd_rad_s[i] = mix.rotor_cmd_rad_s
+            log.saturated[i] = mix.saturated
+            log.singular[i] = out.singular
+            n_log += 1
+        if k == n_att:
+            break
+        try:
+            x = quad.step_n(x, mix.rotor_cmd_rad_s, dt, sub)
+        except ValueError:
+            log.meta["crashed"] = f"plant diverged at t = {t:.3f} s"
+            break
+        airborne = airborne or x[2] < -0.3
+        if stop_on_crash and airborne and x[2] >= 0.0:
+            log.meta["crashed"] = f"hit the ground at t = {t:.3f} s"
+            break
+    return log.truncated(n_log)
+
+
+# ------------------------------------------------------------------------------- metrics
+def _rms(a) -> float:
+    a = np.asarray(a, dtype=float)
+    a = a[np.isfinite(a)]
+    return float(np.sqrt(np.mean(a * a))) if a.size else math.nan
+
+
+def _max(a) -> float:
+    a = np.asarray(a, dtype=float)
+    a = a[np.isfinite(a)]
+    return float(np.max(a)) if a.size else math.nan
+
+
+def attitude_error_rad(q, q_target) -> np.ndarray:
+    """Rotation angle between attitudes (short way), per sample [rad]."""
+    dot = np.abs(np.sum(np.asarray(q) * np.asarray(q_target), axis=-1))
+    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+
+def step_response(t, y, y_final: float, t_step: float, band: float) -> tuple[float, float]:
+    """Overshoot past ``y_final`` (in the step's direction) and settling time into ``band``.
+
+    Returns ``(overshoot, settling_s)``: overshoot in y's units (>= 0), settling measured
+    from ``t_step`` to the last exit from ``|y − y_final| <= band`` (NaN if never settled).
+    """
+    t, y = np.asarray(t), np.asarray(y)
+    after = t >= t_step
+    y0 = y[np.argmax(after) - 1] if np.any(after) and np.argmax(after) > 0 else y[0]
+    sign = 1.0 if y_final >= y0 else -1.0
+    overshoot = max(0.0, float(np.max(sign * (y[after] - y_final)))) if np.any(after) else math.nan
+    outside = after & (np.abs(y - y_final) > band)
+    if not np.any(after):
+        return overshoot, math.nan
+    if not np.any(outside):
+        return overshoot, 0.0
+    last = np.nonzero(outside)[0][-1]
+    if last == len(t) - 1:
+        return overshoot, math.nan
+    return overshoot, float(t[last + 1] - t_step)
+
+
+def cross_track_m(pos_ned_m, waypoints_ned_m) -> np.ndarray:
+    """Distance from each position to the polyline through the waypoints [m]."""
+    p = np.asarray(pos_ned_m, dtype=float)
+    wp = np.asarray(waypoints_ned_m, dtype=float)
+    best = np.full(len(p), np.inf)
+    for a, b in zip(wp[:-1], wp[1:], strict=True):
+        ab = b - a
+        s = np.clip(((p - a) @ ab) / (ab @ ab), 0.0, 1.0)
+        d = np.linalg.norm(p - (a + s[:, None] * ab), axis=1)
+        best = np.minimum(best, d)
+    return best
+
+
+def corner_overshoot_m(pos_ned_m, waypoints_ned_m, radius_m: float) -> np.ndarray:
+    """Per waypoint after the first: how far the track went past it along the incoming leg.
+
+    For waypoint k reached along unit direction u, the maximum of ``(p − W_k) · u`` over the
+    samples within ``radius_m`` of ``W_k`` (0 if it never went past). At a corner this is
+    overshooting the corner outward; at the last waypoint, overshooting the stop.
+    """
+    p = np.asarray(pos_ned_m, dtype=float)
+    wp = np.asarray(waypoints_ned_m, dtype=float)
+    out = []
+    for k in range(1, len(wp)):
+        u = wp[k] - wp[k - 1]
+        u = u / np.linalg.norm(u)
+        near = np.linalg.norm(p - wp[k], axis=1) <= radius_m
+        out.append(max(0.0, float(np.max((p[near] - wp[k]) @ u))) if np.any(near) else math.nan)
+    return np.array(out)
+
+
+def metrics(log: FlightLog) -> dict:
+    """Tracking and effort figures of one flight.
+
+    Keys: ``duration_s``; ``rms_pos_err_m``, ``max_pos_err_m`` (3-D, where a position
+    setpoint is set), ``rms_pos_err_xy_m``, ``rms_pos_err_z_m``; ``rms_att_err_deg``,
+    ``max_att_err_deg`` (vs the controller's own target); ``rms_thrust_err_n``,
+    ``rms_torque_err_nm`` (commanded minus produced, the thesis' T_e / τ_e);
+    ``overshoot_m``, ``settling_s`` (for a single position step, else NaN; 5 % band, at
+    least 2 cm); ``rms_torque_nm``, ``mean_thrust_n``, ``effort_rotor`` (mean Σ Ω² over
+    4 Ω_hover², 1 = hover); ``saturated_s``, ``singular_s``; ``max_tilt_deg``;
+    ``crashed`` (bool).
+    """
+    t = log.t_s
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    pos = log.state[:, POS]
+    err = pos - log.sp_pos_ned_m
+    e3 = np.linalg.norm(err, axis=1)
+    q = log.state[:, QUAT]
+    att = np.degrees(attitude_error_rad(q, log.q_target))
+    tilt = np.degrees(np.arccos(np.clip(1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2), -1.0, 1.0)))
+    w2 = np.sum(log.state[:, ROTOR] ** 2, axis=1)
+    hover_w2 = np.nanmedian(w2[len(w2) // 2 :]) if len(w2) else math.nan
+    m = {
+        "duration_s": float(t[-1] - t[0]) if len(t) else 0.0,
+        "rms_pos_err_m": _rms(e3),
+        "max_pos_err_m": _max(e3),
+        "rms_pos_err_xy_m": _rms(np.linalg.norm(err[:, :2], axis=1)),
+        "rms_pos_err_z_m": _rms(err[:, 2]),
+        "rms_att_err_deg": _rms(att),
+        "max_att_err_deg": _max(att),
+        "rms_thrust_err_n": _rms(log.thrust_cmd_n - log.thrust_act_n),
+        "rms_torque_err_nm": _rms(
+            np.linalg.norm(log.torque_cmd_frd_nm - log.torque_act_frd_nm, axis=1)
+        ),
+        "rms_torque_nm": _rms(np.linalg.norm(log.torque_cmd_frd_nm, axis=1)),
+        "mean_thrust_n": float(np.mean(log.thrust_cmd_n)) if len(t) else math.nan,
+        "effort_rotor": float(np.mean(w2) / hover_w2) if hover_w2 > 0 else math.nan,
+        "saturated_s": float(np.sum(log.saturated) * dt),
+        "singular_s": float(np.sum(log.singular) * dt),
+        "max_tilt_deg": _max(tilt),
+        "crashed": bool((log.meta or {}).get("crashed")),
+    }
+    m["overshoot_m"], m["settling_s"] = math.nan, math.nan
+    sp = log.sp_pos_ned_m
+    if len(t) > 2 and np.all(np.isfinite(sp)):
+        jumps = np.linalg.norm(np.diff(sp, axis=0), axis=1)
+        big = np.nonzero(jumps > 0.2)[0]
+        if len(big) == 1:  # a single step: project on its direction
+            j = big[0]
+            d = sp[j + 1] - sp[j]
+            size = float(np.linalg.norm(d))
+            u = d / size
+            y = (pos - sp[j]) @ u
+            band = max(0.05 * size, 0.02)
+            m["overshoot_m"], m["settling_s"] = step_response(t, y, size, t[j + 1], band)
+    return m
+
+
+# -------------------------------------------------------------------------------- report
+_FMT = {"crashed": "{}", "duration_s": "{:.1f}"}
+
+
+def _table(rows: dict[str, dict]) -> str:
+    keys = list(next(iter(rows.values())).keys())
+    head = "| metric | " + " | ".join(rows) + " |\n|---|" + "---|" * len(rows) + "\n"
+    lines = []
+    for k in keys:
+        cells = []
+        for r in rows.values():
+            v = r.get(k)
+            cells.append(_FMT.get(k, "{:.4g}").format(v) if v is not None else "")
+        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    return head + "\n".join(lines) + "\n"
+
+
+def write_report(
+    logs: dict[str, FlightLog], out_dir, title: str = "Flight comparison", notes: str = ""
+) -> Path:
+    """Write ``out_dir/report.md`` with a metrics table and PNG figures; return its path.
+
+    Figures (one column per log, like the thesis' Figures 10-18): ``force.png`` (thrust
+    commanded vs produced and their difference, Fig. 10-11), ``torque_error.png``
+    (commanded minus produced torque, Fig. 12-13), ``track3d.png`` (3-D track and
+    reference, Fig. 14/16), ``views.png`` (top and side views, Fig. 15/17),
+    ``quaternion.png`` (q and its target, Fig. 18), ``position_error.png``.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(logs)
+    ncol = len(names)
+    figs = []
+
+    def save(fig, name, caption):
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=90)
+        plt.close(fig)
+        figs.append((name, caption))
+
+    fig, axes = plt.subplots(2, ncol, figsize=(5 * ncol, 6), squeeze=False, sharex="col")
+    for c, n in enumerate(names):
+        lg = logs[n]
+        axes[0, c].plot(lg.t_s, lg.thrust_cmd_n, label="T commanded")
+        axes[0, c].plot(lg.t_s, lg.thrust_act_n, label="T produced", lw=0.8)
+        axes[0, c].set_title(n)
+        axes[0, c].set_ylabel("thrust [N]")
+        axes[0, c].legend(fontsize=7)
+        axes[1, c].plot(lg.t_s, lg.thrust_cmd_n - lg.thrust_act_n, color="C2")
+        axes[1, c].set_ylabel("T_e [N]")
+        axes[1, c].set_xlabel("t [s]")
+    save(fig, "force.png", "Thrust commanded and produced, and the error (thesis Fig. 10-11)")
+
+    fig, axes = plt.subplots(1, ncol, figsize=(5 * ncol, 3.2), squeeze=False)
+    for c, n in enumerate(names):
+        lg = logs[n]
+        e = lg.torque_cmd_frd_nm - lg.torque_act_frd_nm
+        for i, ax_name in enumerate("xyz"):
+            axes[0, c].plot(lg.t_s, e[:, i], label=f"τ_{ax_name} error", lw=0.8)
+        axes[0, c].set_title(n)
+        axes[0, c].set_xlabel("t [s]")
+        axes[0, c].set_ylabel("N m")
+        axes[0, c].legend(fontsize=7)
+    save(fig, "torque_error.png", "Torque commanded minus produced (thesis Fig. 12-13)")
+
+    fig = plt.figure(figsize=(5 * ncol, 4.5))
+    for c, n in enumerate(names):
+        lg = logs[n]
+        ax = fig.add_subplot(1, ncol, c + 1, projection="3d")
+        p, r = lg.state[:, POS], lg.sp_pos_ned_m
+        ax.plot(r[:, 0], r[:, 1], -r[:, 2], "k--", lw=0.8, label="reference")
+        ax.plot(p[:, 0], p[:, 1], -p[:, 2], lw=1.0, label="flown")
+        ax.set_xlabel("north [m]")
+        ax.set_ylabel("east [m]")
+        ax.set_zlabel("up [m]")
+        ax.set_title(n)
+        ax.legend(fontsize=7)
+    save(fig, "track3d.png", "3-D track and reference (thesis Fig. 14, 16)")
+
+    fig, axes = plt.subplots(2, ncol, figsize=(5 * ncol, 7), squeeze=False)
+    for c, n in enumerate(names):
+        lg = logs[n]
+        p, r = lg.state[:, POS], lg.sp_pos_ned_m
+        axes[0, c].plot(r[:, 1], r[:, 0], "k--", lw=0.8)
+        axes[0, c].plot(p[:, 1], p[:, 0], lw=0.9)
+        axes[0, c].set_xlabel("east [m]")
+        axes[0, c].set_ylabel("north [m]")
+        axes[0, c].set_title(f"{n}: top view")
+        axes[0, c].set_aspect("equal", adjustable="datalim")
+        axes[1, c].plot(r[:, 0], -r[:, 2], "k--", lw=0.8)
+        axes[1, c].plot(p[:, 0], -p[:, 2], lw=0.9)
+        axes[1, c].set_xlabel("north [m]")
+        axes[1, c].set_ylabel("up [m]")
+        axes[1, c].set_title(f"{n}: side view")
+    save(fig, "views.png", "Top and side views, reference dashed (thesis Fig. 15, 17)")
+
+    fig, axes = plt.subplots(4, ncol, figsize=(5 * ncol, 7), squeeze=False, sharex="col")
+    for c, n in enumerate(names):
+        lg = logs[n]
+        q, qt = lg.state[:, QUAT], lg.q_target.copy()
+        flip = np.sum(q * qt, axis=1) < 0  # show the target on q's hemisphere
+        qt[flip] *= -1.0
+        for i, comp in enumerate("wxyz"):
+            axes[i, c].plot(lg.t_s, qt[:, i], "k--", lw=0.8, label="target")
+            axes[i, c].plot(lg.t_s, q[:, i], lw=0.9, label="q")
+            axes[i, c].set_ylabel(f"q_{comp}")
+        axes[0, c].set_title(n)
+        axes[0, c].legend(fontsize=7)
+        axes[3, c].set_xlabel("t [s]")
+    save(fig, "quaternion.png", "Attitude quaternion and its target (thesis Fig. 18)")
+
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    for n in names:
+        lg = logs[n]
+        ax.plot(lg.t_s, np.linalg.norm(lg.state[:, POS] - lg.sp_pos_ned_m, axis=1), label=n)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("|p − p_ref| [m]")
+    ax.set_yscale("log")
+    ax.legend()
+    save(fig, "position_error.png", "Position error norm (log scale)")
+
+    rows = {n: metrics(lg) for n, lg in logs.items()}
+    md = [f"# {title}", ""]
+    if notes:
+        md += [notes.strip(), ""]
+    md += ["## Metrics", "", _table(rows), "## Figures", ""]
+    for name, caption in figs:
+        md += [f"**{caption}**", "", f"![{caption}]({name})", ""]
+    path = out / "report.md"
+    path.write_text("\n".join(md))
+    return path
