@@ -1,0 +1,190 @@
+"""``python -m fc``: the emulator, and its headless runs.
+
+    python -m fc                      start the emulator (real time, MAVLink on UDP)
+    python -m fc run ...              fly a trajectory headless in lockstep, write a log
+    python -m fc compare ...          fly it with both controllers, write a report
+    python -m fc params-doc           print the parameter reference (docs/PARAMETERS.md)
+    python -m fc airframes            list the airframe presets
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import signal
+import sys
+from pathlib import Path
+
+DEFAULT_AIRFRAME = "x500"
+
+
+def _home(text: str) -> tuple[float, float, float]:
+    try:
+        lat, lon, alt = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError("expected lat,lon,alt (degrees, degrees, m AMSL)"
+                                         ) from None
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and math.isfinite(alt)):
+        raise argparse.ArgumentTypeError(f"home {text!r} out of range")
+    return lat, lon, alt
+
+
+def _udp_out(text: str) -> tuple[str, int]:
+    """``udp:HOST:PORT`` or ``HOST:PORT`` (MAVProxy's --out form)."""
+    body = text.removeprefix("udp:").removeprefix("udpout:")
+    host, _, port = body.rpartition(":")
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise argparse.ArgumentTypeError(f"expected udp:HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--airframe", default=DEFAULT_AIRFRAME,
+                   help="airframe preset name or TOML path (default %(default)s; "
+                        "`python -m fc airframes` lists them)")
+    p.add_argument("--controller", default=None,
+                   help="quat or lqr (default: the CTRL_TYPE parameter, quat)")
+    p.add_argument("--rate", type=int, default=1000, help="base (physics) rate [Hz]")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m fc", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_vehicle_args(parser)
+    parser.add_argument("--speedup", type=_positive, default=1.0,
+                        help="simulated time per wall time (default 1 = real time)")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="run ticks back to back, as fast as the CPU allows")
+    parser.add_argument("--home", type=_home, default=None,
+                        help="home as lat,lon,alt_amsl (default PX4 SITL's, Zurich)")
+    parser.add_argument("--instance", "-I", type=int, default=0,
+                        help="vehicle instance N: sysid 1+N, ports offset by 10 N")
+    parser.add_argument("--out", type=_udp_out, action="append", default=None,
+                        help="MAVLink output udp:HOST:PORT (repeatable; default "
+                             "127.0.0.1:14550 and 127.0.0.1:14540)")
+    parser.add_argument("--data-dir", type=Path, default=None,
+                        help="where parameters and the mission persist "
+                             "(default ./quadfc-data/vehicle<N>)")
+    parser.add_argument("--log-dir", type=Path, default=None,
+                        help="write a ULog flight log per run into this directory")
+    parser.add_argument("--duration", type=_positive, default=None,
+                        help="stop after this many simulated seconds")
+    parser.add_argument("--quiet", action="store_true", help="no timing summary on exit")
+    sub = parser.add_subparsers(dest="command")
+
+    run = sub.add_parser("run", help="fly a trajectory headless in lockstep")
+    _add_vehicle_args(run)
+    run.add_argument("--trajectory", default="step", help="trajectory name")
+    run.add_argument("--duration", type=_positive, default=None,
+                     help="simulated seconds (default: the trajectory's)")
+    run.add_argument("--out", type=Path, default=Path("runs/latest"), help="output directory")
+
+    cmp_ = sub.add_parser("compare", help="fly a trajectory with both controllers")
+    _add_vehicle_args(cmp_)
+    cmp_.add_argument("--trajectory", default="spiral", help="trajectory name")
+    cmp_.add_argument("--duration", type=_positive, default=None)
+    cmp_.add_argument("--out", type=Path, default=Path("runs/compare"), help="output directory")
+
+    sub.add_parser("params-doc", help="print the parameter reference as Markdown")
+    sub.add_parser("airframes", help="list airframe presets")
+    return parser
+
+
+def cmd_run(args) -> int:
+    from fc.analysis import metrics
+    from fc.runner import fly_trajectory
+    from fc.trajectories import make_trajectory
+
+    traj = make_trajectory(args.trajectory)
+    controller = args.controller or "quat"
+    log = fly_trajectory(args.airframe, controller, traj, args.duration, args.rate)
+    args.out.mkdir(parents=True, exist_ok=True)
+    log.save_npz(args.out / f"{controller}.npz")
+    summary = {"controller": controller, "trajectory": args.trajectory,
+               "airframe": args.airframe, **metrics(log)}
+    (args.out / f"{controller}.json").write_text(json.dumps(summary, indent=1, default=float))
+    width = max(len(k) for k in summary)
+    for key, value in summary.items():
+        print(f"{key:<{width}}  {value:.4g}" if isinstance(value, float)
+              else f"{key:<{width}}  {value}")
+    print(f"log: {args.out / (controller + '.npz')}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    from tqdm import tqdm
+
+    from fc.analysis import write_report
+    from fc.runner import fly_trajectory
+    from fc.trajectories import make_trajectory
+
+    logs = {}
+    for name in ("quat", "lqr"):
+        traj = make_trajectory(args.trajectory)
+        duration = args.duration or traj.duration_s
+        with tqdm(total=duration, desc=f"{name:>4} {args.trajectory}", unit="sim s",
+                  file=sys.stderr, disable=None) as bar:
+            logs[name] = fly_trajectory(args.airframe, name, traj, args.duration, args.rate,
+                                        progress=bar.update)
+    report = write_report(logs, args.out, title=f"{args.trajectory} on {args.airframe}")
+    print(f"report: {report}")
+    return 0
+
+
+def cmd_emulate(args) -> int:
+    from fc.clock import LockstepClock
+    from fc.emulator import Emulator
+
+    emu = Emulator(airframe=args.airframe, controller=args.controller, base_rate_hz=args.rate,
+                   home=args.home, instance=args.instance, outputs=args.out,
+                   data_dir=args.data_dir, log_dir=args.log_dir)
+    clock = LockstepClock(args.rate, None if args.lockstep else args.speedup)
+
+    def stop(_signum, _frame):
+        emu.sim.stop_requested = True
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    print(emu.banner(clock), flush=True)
+    try:
+        emu.run(clock, args.duration)
+    finally:
+        emu.close()
+        if not args.quiet:
+            print(emu.sim.scheduler.format_report(), flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "run":
+        return cmd_run(args)
+    if args.command == "compare":
+        return cmd_compare(args)
+    if args.command == "params-doc":
+        from fc.params import ParamStore, build_specs
+        from sim.airframe import load_airframe
+
+        sys.stdout.write(ParamStore(build_specs(load_airframe(DEFAULT_AIRFRAME))).to_markdown())
+        return 0
+    if args.command == "airframes":
+        from sim.airframe import list_airframes, load_airframe
+
+        for name in list_airframes():
+            af = load_airframe(name)
+            print(f"{name:<12} {af.mass_kg:5.2f} kg  T/W {af.thrust_to_weight:.2f}  "
+                  f"{af.description}")
+        return 0
+    return cmd_emulate(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

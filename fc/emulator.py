@@ -1,0 +1,100 @@
+"""The emulator process: one vehicle (Simulation) with its MAVLink endpoint and files.
+
+This is the edge where sockets and files meet the loop: the endpoint's tasks are bound into
+the task table, parameters and the mission are loaded from the data directory at start and
+saved when they change (in the background, fc/storage.py), and on exit (Ctrl-C, SIGTERM,
+``--duration``) everything is flushed.
+
+Instances (``--instance N``, as ArduPilot's ``-I``): sysid 1 + N, the vehicle's own UDP
+ports 18570 + 10 N and 14580 + 10 N (PX4 SITL's), outputs 14550 (the ground station's, shared:
+QGC shows several vehicles on one link) and 14540 + 10 N (one MAVSDK/offboard port each).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from fc.params import ParamStore, build_specs
+from fc.runner import Simulation, controller_index
+from fc.storage import Storage
+from fc.vehicle import DEFAULT_HOME
+from sim.airframe import load_airframe
+
+GCS_PORT = 14550
+API_PORT = 14540
+LOCAL_GCS_PORT = 18570
+LOCAL_API_PORT = 14580
+
+
+def default_outputs(instance: int) -> list[tuple[str, int]]:
+    return [("127.0.0.1", GCS_PORT), ("127.0.0.1", API_PORT + 10 * instance)]
+
+
+class Emulator:
+    """Simulation + MAVLink endpoint + persistence, ready to :meth:`run`."""
+
+    def __init__(self, airframe: str = "x500", controller: str | None = None,
+                 base_rate_hz: int = 1000, home=None, instance: int = 0,
+                 outputs: list[tuple[str, int]] | None = None,
+                 data_dir: Path | None = None, log_dir: Path | None = None,
+                 bind_ports: list[int] | None = None, wall_clock=time.monotonic):
+        from fc.mavlink import MavlinkEndpoint  # noqa: PLC0415 - pymavlink import is slow
+
+        if not 0 <= instance <= 200:
+            raise ValueError(f"instance {instance} outside 0..200")
+        self.instance = instance
+        af = load_airframe(airframe)
+        params = ParamStore(build_specs(af))
+        self.storage = Storage(data_dir or Path("quadfc-data") / f"vehicle{instance}")
+        self.problems = self.storage.load_params(params)
+        if instance:
+            params.set("MAV_SYS_ID", 1 + instance)
+        if controller is not None:
+            params.set("CTRL_TYPE", controller_index(controller))
+        self.sim = Simulation(af, base_rate_hz=base_rate_hz, home=home or DEFAULT_HOME,
+                              params=params, wall_clock=wall_clock)
+        fc = self.sim.fc
+        items, problem = self.storage.load_mission()
+        if problem:
+            self.problems.append(problem)
+        if items:
+            fc.mission.replace(items)
+        fc.mission.listeners.append(self.storage.queue_mission)
+        params.subscribe(None, lambda _n, _v: self.storage.queue_params(params))
+        for text in self.problems:
+            fc.statustext(4, f"Storage: {text}"[:50])
+        outputs = outputs or default_outputs(instance)
+        if bind_ports is None:
+            bind_ports = [LOCAL_GCS_PORT + 10 * instance, LOCAL_API_PORT + 10 * instance]
+            bind_ports = (bind_ports + [0] * len(outputs))[: len(outputs)]
+        self.link = MavlinkEndpoint(fc, outputs=outputs, bind_ports=bind_ports,
+                                    wall_clock=wall_clock)
+        self.sim.attach_link(self.link)
+        self.outputs = outputs
+        self.ulog = None
+        if log_dir is not None:
+            from fc.ulog import ULogRecorder  # noqa: PLC0415
+
+            self.ulog = ULogRecorder(self.sim, Path(log_dir))
+            self.sim.scheduler.task("flight_log").fn = self.ulog.task_flight_log
+            fc.text_listeners.append(self.ulog.log_statustext)
+
+    def banner(self, clock) -> str:
+        fc = self.sim.fc
+        pace = "lockstep, free-running" if not clock.paced else (
+            "real time" if clock.speedup == 1 else f"lockstep at {clock.speedup:g}x")
+        outs = ", ".join(f"{h}:{p}" for h, p in self.outputs)
+        return (f"quadfc: {self.sim.airframe.name}, controller {fc.controller.name}, "
+                f"sysid {fc.sysid}, {self.sim.base_rate_hz} Hz, {pace}; MAVLink to {outs}; "
+                f"home {fc.home[0]:.6f},{fc.home[1]:.6f},{fc.home[2]:.1f}")
+
+    def run(self, clock, duration_s: float | None = None) -> None:
+        self.sim.run(duration_s, clock=clock)
+
+    def close(self) -> None:
+        self.link.close()
+        if self.ulog is not None:
+            self.ulog.close()
+        self.storage.queue_params(self.sim.fc.params)
+        self.storage.close()

@@ -1,0 +1,159 @@
+"""The vehicle's own flight log, in PX4's ULog format.
+
+Readable by pyulog and so by PlotJuggler and Flight Review. The format (docs.px4.io, "ULog
+File Format"): a 16-byte header, a flag-bits message, then definitions (formats 'F', info
+'I', parameters 'P') and the data section (subscriptions 'A', data 'D', logged strings 'L').
+All little-endian, every topic starts with ``uint64_t timestamp`` [µs, vehicle clock].
+
+Topics use PX4's names and fields where PX4 has the same signal (vehicle_attitude,
+vehicle_local_position, ...) so existing Flight Review plots work; the emulator's own
+signals (controller status, rotor speeds, loop timing) have topics of their own.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from pathlib import Path
+
+from sim import quat
+
+HEADER_MAGIC = b"ULog\x01\x12\x35"
+ULOG_VERSION = 1
+
+_CTYPES = {"uint64_t": "Q", "int64_t": "q", "uint32_t": "I", "int32_t": "i", "uint16_t": "H",
+           "int16_t": "h", "uint8_t": "B", "int8_t": "b", "float": "f", "double": "d",
+           "bool": "?", "char": "c"}
+
+# topic -> fields (type, name); "float[3] xyz" style arrays are written as type[n]
+TOPICS: dict[str, tuple[tuple[str, str], ...]] = {
+    "vehicle_attitude": (("float[4]", "q"),),
+    "vehicle_local_position": (("float", "x"), ("float", "y"), ("float", "z"),
+                               ("float", "vx"), ("float", "vy"), ("float", "vz"),
+                               ("float", "heading")),
+    "vehicle_local_position_setpoint": (("float", "x"), ("float", "y"), ("float", "z"),
+                                        ("float", "vx"), ("float", "vy"), ("float", "vz"),
+                                        ("float[3]", "acceleration"), ("float", "yaw")),
+    "vehicle_angular_velocity": (("float[3]", "xyz"),),
+    "vehicle_attitude_setpoint": (("float[4]", "q_d"), ("float[3]", "thrust_body")),
+    "vehicle_thrust_setpoint": (("float[3]", "xyz"),),
+    "vehicle_torque_setpoint": (("float[3]", "xyz"),),
+    "rotor_speeds": (("float[4]", "command_rad_s"), ("float[4]", "speed_rad_s")),
+    "controller_status": (("uint8_t", "controller"), ("bool", "singular"),
+                          ("bool", "saturated"), ("bool", "armed"), ("uint8_t", "main_mode"),
+                          ("uint8_t", "sub_mode"), ("uint8_t", "landed_state")),
+    "battery_status": (("float", "voltage_v"), ("float", "current_a"), ("float", "remaining")),
+    "loop_timing": (("float", "load_pct"), ("float", "tick_p99_us"), ("float", "late_p99_us"),
+                    ("uint32_t", "slipped_ticks"), ("uint32_t", "overruns")),
+}
+
+
+def _struct_for(fields) -> struct.Struct:
+    fmt = "<Q"
+    for ctype, _name in fields:
+        base, _, count = ctype.partition("[")
+        n = int(count.rstrip("]")) if count else 1
+        fmt += f"{n}{_CTYPES[base]}" if n > 1 else _CTYPES[base]
+    return struct.Struct(fmt)
+
+
+def _msg(msg_type: bytes, payload: bytes) -> bytes:
+    return struct.pack("<HB", len(payload), msg_type[0]) + payload
+
+
+class ULogWriter:
+    """Writes a ULog file: call :meth:`write` per topic sample, :meth:`close` at the end."""
+
+    def __init__(self, path: str | Path, info: dict[str, str] | None = None,
+                 params: dict[str, float | int] | None = None, start_us: int = 0):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(self.path, "wb", buffering=256 * 1024)  # noqa: SIM115 - closed in close()
+        self._f.write(HEADER_MAGIC + bytes([ULOG_VERSION]) + struct.pack("<Q", start_us))
+        # flag bits: no compat/incompat flags, no appended data
+        self._f.write(_msg(b"B", bytes(16) + struct.pack("<3Q", 0, 0, 0)))
+        for topic, fields in TOPICS.items():
+            body = "".join(f"{t} {n};" for t, n in (("uint64_t", "timestamp"),) + fields)
+            self._f.write(_msg(b"F", f"{topic}:{body}".encode()))
+        for key, value in (info or {}).items():
+            raw = value.encode()
+            k = f"char[{len(raw)}] {key}".encode()
+            self._f.write(_msg(b"I", bytes([len(k)]) + k + raw))
+        for name, value in (params or {}).items():
+            if isinstance(value, int):
+                k = f"int32_t {name}".encode()
+                raw = struct.pack("<i", value)
+            else:
+                k = f"float {name}".encode()
+                raw = struct.pack("<f", value)
+            self._f.write(_msg(b"P", bytes([len(k)]) + k + raw))
+        self._structs = {}
+        self._ids = {}
+        for msg_id, (topic, fields) in enumerate(TOPICS.items()):
+            self._ids[topic] = msg_id
+            self._structs[topic] = _struct_for(fields)
+            self._f.write(_msg(b"A", struct.pack("<BH", 0, msg_id) + topic.encode()))
+
+    def write(self, topic: str, timestamp_us: int, *values) -> None:
+        payload = struct.pack("<H", self._ids[topic]) + \
+            self._structs[topic].pack(timestamp_us, *values)
+        self._f.write(struct.pack("<HB", len(payload), 68) + payload)  # 68 = 'D'
+
+    def log_string(self, timestamp_us: int, level: int, text: str) -> None:
+        raw = text.encode("utf-8", "replace")
+        self._f.write(_msg(b"L", struct.pack("<BQ", ord("0") + level, timestamp_us) + raw))
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.close()
+
+
+class ULogRecorder:
+    """The flight_log task of the emulator: one ULog per process run, 100 Hz rows."""
+
+    def __init__(self, sim, log_dir: Path):
+        self.sim = sim
+        fc = sim.fc
+        stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
+        info = {"sys_name": "quadfc", "ver_hw": "SITL", "ver_sw": "quadfc-0.1.0",
+                "sys_uuid": f"quadfc-{fc.sysid}", "airframe": sim.airframe.name}
+        params = {name: value for name, value in fc.params.items()}
+        self.writer = ULogWriter(Path(log_dir) / f"{stamp}_vehicle{fc.sysid}.ulg", info, params)
+        self.path = self.writer.path
+        self._events_seen = 0
+        self._n = 0
+
+    def task_flight_log(self) -> None:
+        sim, fc, w = self.sim, self.sim.fc, self.writer
+        t = fc.time_us
+        s = sim.state
+        sp, out = fc.setpoint, fc.output
+        yaw = float(quat.to_euler(s[6:10])[2])
+        w.write("vehicle_attitude", t, *s[6:10])
+        w.write("vehicle_local_position", t, *s[0:6], yaw)
+        w.write("vehicle_local_position_setpoint", t, *sp.pos_ned_m, *sp.vel_ned_m_s,
+                *sp.acc_ned_m_s2, sp.yaw_rad)
+        w.write("vehicle_angular_velocity", t, *s[10:13])
+        w.write("vehicle_attitude_setpoint", t, *out.q_target, 0.0, 0.0,
+                -out.thrust_n / max(fc.max_thrust_n, 1e-9))
+        w.write("vehicle_thrust_setpoint", t, 0.0, 0.0, -out.thrust_n)
+        w.write("vehicle_torque_setpoint", t, *out.torque_frd_nm)
+        w.write("rotor_speeds", t, *fc.rotor_cmd_rad_s, *s[13:17])
+        w.write("controller_status", t, int(fc.params["CTRL_TYPE"]), bool(out.singular),
+                bool(fc.saturated), fc.armed, fc.px4_mode[0], fc.px4_mode[1],
+                int(fc.landed_state))
+        self._n += 1
+        if self._n % 10 == 0:  # 10 Hz is plenty for these
+            v, a, rem = fc.battery
+            w.write("battery_status", t, v, a, rem)
+            sched = sim.scheduler
+            w.write("loop_timing", t, sched.load_percent, sched.tick_hist.quantile_ns(0.99) / 1e3,
+                    sched.late_hist.quantile_ns(0.99) / 1e3, sched.slipped_ticks,
+                    sum(task.overruns for task in sched.tasks))
+
+    def log_statustext(self, severity: int, text: str) -> None:
+        self.writer.log_string(self.sim.fc.time_us, severity, text)
+
+    def close(self) -> None:
+        self.writer.close()
+

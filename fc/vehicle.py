@@ -1,0 +1,564 @@
+"""The flight controller: task functions, arming, flight modes, failsafes, commands.
+
+A plain object with no I/O. The runner (fc/runner.py) gives it a ``sensor_source`` (the
+plant's state, i.e. a perfect state estimate, as PX4 SITL with a ground-truth estimator) and
+binds its ``task_*`` methods into the scheduler (fc/tasks.py); the MAVLink endpoint calls the
+``cmd_*`` methods and reads the telemetry attributes. Everything it decides is in simulated
+time (``time_us``) except the link-freshness timeouts (offboard stream, ground-station
+heartbeat), which concern a remote program and so are measured on the wall clock.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+
+import numpy as np
+
+from fc import modes
+from fc.control import CONTROLLERS, make_controller, switch_controller
+from fc.control.setpoint import ControlOutput, Setpoint, SetpointError
+from fc.geo import LocalFrame
+from fc.mission import MissionStore
+from fc.mixer import Mixer
+from fc.modes import Landed, Result, Severity
+from fc.navigator import Navigator
+from fc.params import ParamError, ParamStore, build_specs
+from sim import quat
+from sim.quadrotor import POS, QUAT, RATE, ROTOR, VEL, make_state
+
+#: PX4 SITL's default home (Zurich, the PX4 team's field), as lat, lon, alt AMSL
+DEFAULT_HOME = (47.397742, 8.545594, 488.0)
+
+#: magic param2 values that force arm/disarm (MAVSDK 21196, MAVProxy "arm throttle force" 2989)
+FORCE_MAGIC = (21196.0, 2989.0)
+
+#: a setpoint younger than this is "fresh" when entering offboard [s wall] (PX4: 0.5 s)
+OFFBOARD_FRESH_S = 0.5
+
+
+def _zero_output() -> ControlOutput:
+    return ControlOutput(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
+
+
+class FlightController:
+    """The autopilot of one vehicle.
+
+    Parameters
+    ----------
+    airframe : sim.airframe.Airframe
+        What the controller and mixer are tuned for (mass, inertia, rotor geometry).
+    params : ParamStore, optional
+        The parameter table in force (default: the declared defaults for this airframe).
+    home : (lat_deg, lon_deg, alt_amsl_m)
+        Geodetic origin of the local NED frame.
+    base_rate_hz : int
+        The base tick rate; set by the runner with :meth:`attach_scheduler`.
+    wall_clock : callable() -> float
+        Monotonic wall clock [s] for link timeouts.
+    """
+
+    def __init__(self, airframe, params: ParamStore | None = None, home=DEFAULT_HOME,
+                 wall_clock: Callable[[], float] = time.monotonic):
+        self.airframe = airframe
+        self.params = params if params is not None else ParamStore(build_specs(airframe))
+        self.params.add_validator(self._validate_param)
+        self.wall_clock = wall_clock
+        self.sysid = int(self.params["MAV_SYS_ID"])
+        self.compid = int(self.params["MAV_COMP_ID"])
+        self.geo = LocalFrame(*home)
+        self.home = self.geo.home
+        self.mission = MissionStore()
+        self.events: deque = deque(maxlen=512)
+        self.text_listeners: list[Callable[[int, str], None]] = []  # e.g. the flight log
+        self.sensor_source: Callable[[], np.ndarray] | None = None
+        self.battery_source: Callable[[], tuple[float, float, float]] | None = None
+        self.scheduler = None
+        self.base_rate_hz = 1000
+        self.time_us = 0
+
+        self.est = make_state()
+        self.armed = False
+        self.px4_mode: modes.Mode = modes.HOLD
+        self.landed = True
+        self.landed_state = Landed.ON_GROUND
+        self.controller_active = False  # the control laws fly the vehicle (else idle/off)
+        self.arm_time_us = 0
+        self.land_time_us: int | None = None
+        self.failsafe: str | None = None
+
+        self._controllers: dict[int, object] = {}
+        self.controller = self._get_controller(int(self.params["CTRL_TYPE"]))
+        self.mixer = Mixer(airframe)
+        self.setpoint = Setpoint()
+        self.output = _zero_output()
+        self.rotor_cmd_rad_s = np.zeros(4)
+        self.saturated = False
+        self.idle_rad_s = max(airframe.rotor_speed_min_rad_s,
+                              0.35 * airframe.hover_rotor_speed_rad_s)
+        self.max_thrust_n = airframe.max_thrust_n
+
+        self.reference = None  # a trajectory flown by the position task (headless runs)
+        self.reference_t0_us = 0
+        self.offboard_sp: Setpoint | None = None
+        self.offboard_wall_s = -math.inf
+        self.gcs_seen_wall_s: float | None = None
+        self.navigator = Navigator(self)
+        self.params.subscribe(None, self._on_param)
+
+    # -- wiring ------------------------------------------------------------------------
+    def attach_scheduler(self, scheduler) -> None:
+        self.scheduler = scheduler
+        self.base_rate_hz = scheduler.base_rate_hz
+
+    def _get_controller(self, index: int):
+        if index not in self._controllers:
+            entry = CONTROLLERS[index]
+            prefix = {"quat": "QC_", "lqr": "LQR_"}[entry.name]
+            gains = {key: float(self.params[prefix + key.upper()])
+                     for key, *_ in entry.factory.GAIN_SPECS}
+            self._controllers[index] = make_controller(index, self.airframe, gains)
+        return self._controllers[index]
+
+    def _validate_param(self, name: str, value) -> str | None:
+        if name in ("FC_ATT_RATE", "FC_POS_RATE", "FC_NAV_RATE"):
+            if self.base_rate_hz % int(value):
+                return f"{value} Hz does not divide the base rate {self.base_rate_hz} Hz"
+        return None
+
+    def _on_param(self, name: str, value) -> None:
+        """Push a changed parameter into the module that uses it (PX4's pattern)."""
+        if name == "CTRL_TYPE":
+            self.select_controller(int(value))
+        elif name.startswith(("QC_", "LQR_")):
+            prefix = name.split("_", 1)[0] + "_"
+            for index, entry in CONTROLLERS.items():
+                if {"quat": "QC_", "lqr": "LQR_"}[entry.name] == prefix and \
+                        index in self._controllers:
+                    self._controllers[index].set_gains({name[len(prefix):].lower(): value})
+        elif self.scheduler is not None:
+            task = {"FC_ATT_RATE": ("attitude", "motors"), "FC_POS_RATE": ("position",),
+                    "FC_NAV_RATE": ("navigation",)}.get(name, ())
+            for t in task:
+                self.scheduler.set_rate(t, float(value))
+
+    def select_controller(self, index: int) -> None:
+        """Switch the control law, in flight too: the new one starts from the current state."""
+        new = self._get_controller(index)
+        if new is self.controller:
+            return
+        self.controller = switch_controller(self.controller, new, self.est,
+                                            self.setpoint if self.controller_active else None)
+        self.statustext(Severity.INFO, f"Controller: {new.name}")
+
+    # -- telemetry views ---------------------------------------------------------------
+    @property
+    def pos_ned_m(self) -> np.ndarray:
+        return self.est[POS]
+
+    @property
+    def vel_ned_m_s(self) -> np.ndarray:
+        return self.est[VEL]
+
+    @property
+    def quat(self) -> np.ndarray:
+        return self.est[QUAT]
+
+    @property
+    def rate_frd_rad_s(self) -> np.ndarray:
+        return self.est[RATE]
+
+    @property
+    def rotor_rad_s(self) -> np.ndarray:
+        return self.est[ROTOR]
+
+    @property
+    def euler_rad(self) -> np.ndarray:
+        return quat.to_euler(self.est[QUAT])
+
+    @property
+    def accel_frd_m_s2(self) -> np.ndarray:
+        """Specific force as an accelerometer reads it (thrust only; on the ground: -g)."""
+        if self.landed:
+            return quat.rotate_inverse(self.est[QUAT],
+                                       np.array([0.0, 0.0, -self.airframe.gravity_m_s2]))
+        return np.array([0.0, 0.0, -self.output.thrust_n / self.airframe.mass_kg])
+
+    def geodetic(self) -> tuple[float, float, float]:
+        return self.geo.to_geodetic(self.est[POS])
+
+    @property
+    def battery(self) -> tuple[float, float, float]:
+        if self.battery_source is None:
+            return (16.8, 0.0, 1.0)
+        return self.battery_source()
+
+    def actuator_outputs(self) -> np.ndarray:
+        """Rotor commands normalised to 0..1 of the maximum rotor speed."""
+        return self.rotor_cmd_rad_s / self.airframe.rotor_speed_max_rad_s
+
+    def thrust_from_normalized(self, thrust01: float) -> float:
+        """Offboard/attitude thrust 0..1 (MAVLink) -> collective thrust [N], linear in thrust."""
+        return float(min(max(thrust01, 0.0), 1.0)) * self.max_thrust_n
+
+    @property
+    def system_status(self) -> int:
+        if self.failsafe is not None and self.armed:
+            return modes.State.CRITICAL
+        return modes.State.ACTIVE if self.armed else modes.State.STANDBY
+
+    @property
+    def mission_state(self) -> int:
+        return self.navigator.mission_state
+
+    @property
+    def mission_seq_reached(self) -> int:
+        return self.navigator.seq_reached
+
+    @property
+    def load_percent(self) -> float:
+        return self.scheduler.load_percent if self.scheduler is not None else 0.0
+
+    def timing_report(self) -> dict[str, float]:
+        """Loop timing figures for the ground (NAMED_VALUE_FLOAT TIMING_*)."""
+        if self.scheduler is None:
+            return {}
+        r = self.scheduler.report()
+        out = {"load_pct": r["load_pct"], "slips": float(r["slipped_ticks"]),
+               "overruns": float(r["overruns"]), "late_p99_us": r["lateness"]["p99_us"],
+               "late_max_us": r["lateness"]["max_us"], "tick_p99_us": r["tick"]["p99_us"],
+               "tick_max_us": r["tick"]["max_us"]}
+        for name in ("attitude", "position"):
+            if name in r["tasks"]:
+                out[f"{name[:3]}_p99_us"] = r["tasks"][name]["p99_us"]
+        return out
+
+    def statustext(self, severity: int, text: str) -> None:
+        self.events.append(("statustext", int(severity), text))
+        for fn in self.text_listeners:
+            fn(int(severity), text)
+
+    # -- tasks (bound into the scheduler by fc/tasks.py) ----------------------------------
+    def task_sensors(self) -> None:
+        if self.scheduler is not None:
+            self.time_us = self.scheduler.time_us
+        if self.sensor_source is not None:
+            self.est[:] = self.sensor_source()
+
+    def task_attitude(self) -> None:
+        if self.controller_active:
+            self.output = self.controller.update_attitude(self.est)
+
+    def task_motors(self) -> None:
+        if not self.armed:
+            self.rotor_cmd_rad_s[:] = 0.0
+            self.saturated = False
+        elif not self.controller_active:
+            self.rotor_cmd_rad_s[:] = self.idle_rad_s
+            self.saturated = False
+        else:
+            out = self.mixer.mix(self.output.thrust_n, self.output.torque_frd_nm)
+            self.rotor_cmd_rad_s[:] = out.rotor_cmd_rad_s
+            self.saturated = out.saturated
+
+    def task_position(self) -> None:
+        if self.reference is not None:
+            self.setpoint = self.reference.sample((self.time_us - self.reference_t0_us) * 1e-6)
+        if self.controller_active:
+            self.controller.update_position(self.est, self.setpoint)
+
+    def task_navigation(self) -> None:
+        self._detect_landing()
+        self._check_failsafes()
+        self.navigator.update()
+        text = getattr(self.controller, "status_text", None)
+        if text and text != getattr(self, "_last_ctrl_text", None):
+            self.statustext(Severity.WARNING, text)
+        self._last_ctrl_text = text
+        self._auto_disarm()
+
+    # -- land detector, auto-disarm ------------------------------------------------------
+    def _detect_landing(self) -> None:
+        alt_m = -float(self.est[2])
+        speed = float(np.abs(self.est[VEL]).max())
+        on_ground = alt_m < 0.05 and speed < 0.3
+        if self.controller_active and on_ground:
+            # touching the ground counts as landed only when the law is not trying to climb
+            on_ground = self.output.thrust_n < 0.9 * self.airframe.mass_kg * \
+                self.airframe.gravity_m_s2 and self.navigator.wants_ground()
+        if on_ground and not self.landed:
+            self.landed = True
+            self.land_time_us = self.time_us
+            self.controller_active = False
+            self.statustext(Severity.INFO, "Landing detected")
+            self.navigator.on_landed()
+        elif not on_ground and self.landed and alt_m > 0.1:
+            self.landed = False
+            self.land_time_us = None
+        if self.landed:
+            self.landed_state = Landed.ON_GROUND
+        elif self.navigator.landing:
+            self.landed_state = Landed.LANDING
+        elif self.px4_mode == modes.TAKEOFF:
+            self.landed_state = Landed.TAKEOFF
+        else:
+            self.landed_state = Landed.IN_AIR
+
+    def _auto_disarm(self) -> None:
+        if not self.armed or not self.landed or self.controller_active:
+            return
+        since_land = self.params["COM_DISARM_LAND"]
+        preflight = self.params["COM_DISARM_PRFLT"]
+        t = self.time_us
+        if self.land_time_us is not None and since_land >= 0 and \
+                t - self.land_time_us >= since_land * 1e6:
+            self._disarm("auto-disarm after landing")
+        elif self.land_time_us is None and preflight >= 0 and \
+                t - self.arm_time_us >= preflight * 1e6:
+            self._disarm("auto-disarm: no takeoff")
+
+    # -- failsafes -----------------------------------------------------------------------
+    def _check_failsafes(self) -> None:
+        if not self.armed or self.landed:
+            return
+        now = self.wall_clock()
+        mode = self.px4_mode
+        p = self.params
+        # offboard stream lost -> hold, then land (COM_OBL_ACT)
+        if mode == modes.OFFBOARD and now - self.offboard_wall_s > p["COM_OF_LOSS_T"]:
+            action = {0: modes.HOLD, 1: modes.LAND, 2: modes.RTL}[int(p["COM_OBL_ACT"])]
+            self._enter_failsafe("offboard setpoints lost", action)
+            if action == modes.HOLD:
+                self.navigator.land_after_s = 5.0
+        # ground-station link lost (only once a ground station was seen)
+        if self.gcs_seen_wall_s is not None and now - self.gcs_seen_wall_s > p["COM_DL_LOSS_T"]:
+            action = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND}.get(int(p["NAV_DLL_ACT"]))
+            if action is not None and self.failsafe != "link":
+                self._enter_failsafe("ground-station link lost", action, kind="link")
+        # battery
+        _, _, remaining = self.battery
+        act = int(p["COM_LOW_BAT_ACT"])
+        if remaining <= p["BAT_CRIT_THR"] and self.failsafe != "battery_critical" and act >= 2:
+            self._enter_failsafe("battery critical", modes.LAND, kind="battery_critical")
+        elif remaining <= p["BAT_LOW_THR"] and self.failsafe not in ("battery_low",
+                                                                      "battery_critical"):
+            if act in (1, 3):
+                self._enter_failsafe("battery low", modes.RTL, kind="battery_low")
+            else:
+                self.failsafe = "battery_low"
+                self.statustext(Severity.WARNING, "Battery low")
+        # geofence
+        hor, ver = p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"]
+        pos = self.est[POS]
+        breach = (hor > 0 and math.hypot(pos[0], pos[1]) > hor) or (ver > 0 and -pos[2] > ver)
+        if breach and self.failsafe != "geofence" and mode not in (modes.RTL, modes.LAND):
+            action = {2: modes.RTL, 3: modes.LAND}.get(int(p["GF_ACTION"]))
+            if action is not None:
+                self._enter_failsafe("geofence breached", action, kind="geofence")
+            elif int(p["GF_ACTION"]) == 1:
+                self.failsafe = "geofence"
+                self.statustext(Severity.WARNING, "Geofence breached")
+
+    def _enter_failsafe(self, why: str, mode: modes.Mode, kind: str | None = None) -> None:
+        self.failsafe = kind or why
+        self.statustext(Severity.CRITICAL, f"Failsafe: {why}, {modes.mode_name(mode)}")
+        self._set_mode(mode)
+
+    def on_gcs_heartbeat(self, sysid: int, compid: int) -> None:
+        self.gcs_seen_wall_s = self.wall_clock()
+        if self.failsafe == "link":
+            self.failsafe = None
+            self.statustext(Severity.INFO, "Ground-station link regained")
+
+    # -- arming ----------------------------------------------------------------------------
+    def prearm_ok(self) -> tuple[bool, str]:
+        if not np.isfinite(self.est).all():
+            return False, "state estimate not finite"
+        if not self.landed:
+            return False, "not landed"
+        _, _, remaining = self.battery
+        if remaining <= self.params["BAT_CRIT_THR"]:
+            return False, "battery critical"
+        if self.px4_mode[0] in modes.NEEDS_MANUAL_CONTROL:
+            return False, "mode needs manual control input"
+        if self.px4_mode == modes.MISSION and len(self.mission) == 0:
+            return False, "no mission"
+        return True, ""
+
+    def cmd_arm(self, arm: bool, force: bool = False) -> tuple[int, str]:
+        if arm:
+            if self.armed:
+                return Result.ACCEPTED, ""
+            ok, why = self.prearm_ok()
+            if not ok and not force:
+                return Result.DENIED, f"Arming denied: {why}"
+            if not self.landed and not force:
+                return Result.DENIED, "Arming denied: in air"
+            self.armed = True
+            self.arm_time_us = self.time_us
+            self.land_time_us = None
+            self.failsafe = None
+            self.statustext(Severity.INFO, "Armed")
+            self.navigator.on_armed()
+            return Result.ACCEPTED, ""
+        if not self.armed:
+            return Result.ACCEPTED, ""
+        if not self.landed and not force:
+            return Result.DENIED, "Disarming denied: in air (use force)"
+        self._disarm("disarmed by command")
+        return Result.ACCEPTED, ""
+
+    def _disarm(self, why: str) -> None:
+        self.armed = False
+        self.controller_active = False
+        self.rotor_cmd_rad_s[:] = 0.0
+        self.output = _zero_output()
+        self.statustext(Severity.INFO, f"Disarmed ({why})")
+        self.navigator.on_disarmed()
+
+    # -- modes -----------------------------------------------------------------------------
+    def _set_mode(self, mode: modes.Mode) -> None:
+        old = self.px4_mode
+        self.px4_mode = (int(mode[0]), int(mode[1]))
+        if old != self.px4_mode:
+            self.statustext(Severity.INFO, f"Mode {modes.mode_name(self.px4_mode)}")
+        self.navigator.on_mode(self.px4_mode)
+
+    def cmd_set_mode(self, main: int, sub: int) -> tuple[int, str]:
+        main, sub = int(main), int(sub)
+        if main != modes.Main.AUTO:
+            sub = 0
+        if main in modes.NEEDS_MANUAL_CONTROL:
+            return Result.DENIED, f"{modes.mode_name((main, 0))} needs an RC/manual input"
+        if main == modes.Main.AUTO and sub in (modes.Auto.NONE, modes.Auto.READY):
+            sub = modes.Auto.LOITER
+        mode = (main, sub)
+        if mode not in modes.NAMES or main == modes.Main.AUTO and sub == modes.Auto.FOLLOW:
+            return Result.DENIED, f"mode {main}/{sub} not supported"
+        if mode == modes.MISSION and len(self.mission) == 0:
+            return Result.DENIED, "Mission mode denied: no mission"
+        if mode == modes.OFFBOARD and self.wall_clock() - self.offboard_wall_s > OFFBOARD_FRESH_S:
+            return Result.DENIED, "Offboard denied: no recent setpoint"
+        if mode == self.px4_mode:
+            return Result.ACCEPTED, ""
+        if self.failsafe in ("battery_critical",) and mode not in (modes.LAND,):
+            return Result.DENIED, "Mode change denied: battery critical, landing"
+        self.failsafe = None if self.failsafe in ("geofence", "link") else self.failsafe
+        self._set_mode(mode)
+        return Result.ACCEPTED, ""
+
+    # -- commands --------------------------------------------------------------------------
+    def cmd_takeoff(self, alt_amsl_m: float = math.nan) -> tuple[int, str]:
+        home_alt = self.home[2]
+        if math.isnan(alt_amsl_m):
+            alt_rel = float(self.params["MIS_TAKEOFF_ALT"])
+        elif not math.isfinite(alt_amsl_m):
+            return Result.DENIED, "Takeoff denied: altitude not finite"
+        else:
+            alt_rel = alt_amsl_m - home_alt
+        if not 0.5 <= alt_rel <= 1000.0:
+            return Result.DENIED, f"Takeoff denied: altitude {alt_rel:.1f} m above home"
+        if self.failsafe == "battery_critical":
+            return Result.DENIED, "Takeoff denied: battery critical"
+        self.navigator.takeoff_alt_m = alt_rel
+        self._set_mode(modes.TAKEOFF)
+        return Result.ACCEPTED, ""
+
+    def cmd_land(self) -> tuple[int, str]:
+        self._set_mode(modes.LAND)
+        return Result.ACCEPTED, ""
+
+    def cmd_rtl(self) -> tuple[int, str]:
+        if self.landed and not self.armed:
+            return Result.DENIED, "RTL denied: landed and disarmed"
+        self._set_mode(modes.RTL)
+        return Result.ACCEPTED, ""
+
+    def cmd_hold(self) -> tuple[int, str]:
+        self._set_mode(modes.HOLD)
+        return Result.ACCEPTED, ""
+
+    def cmd_mission_start(self, first_seq: int | None = None) -> tuple[int, str]:
+        if len(self.mission) == 0:
+            return Result.DENIED, "Mission start denied: no mission"
+        if first_seq is not None:
+            if not self.mission.set_current(first_seq):
+                return Result.DENIED, f"Mission start denied: no item {first_seq}"
+            self.navigator.restart_mission()
+        if self.px4_mode == modes.MISSION:
+            return Result.ACCEPTED, ""
+        self._set_mode(modes.MISSION)
+        return Result.ACCEPTED, ""
+
+    def cmd_set_mission_current(self, seq: int) -> tuple[int, str]:
+        if not self.mission.set_current(seq):
+            return Result.DENIED, f"no mission item {seq}"
+        self.navigator.restart_mission()
+        self.events.append(("mission_current",))
+        return Result.ACCEPTED, ""
+
+    def cmd_reposition(self, lat_deg: float, lon_deg: float, alt_amsl_m: float,
+                       yaw_rad: float = math.nan, ground_speed_m_s: float = math.nan
+                       ) -> tuple[int, str]:
+        if not self.armed or self.landed:
+            return Result.DENIED, "Reposition denied: not flying"
+        target = self.est[POS].copy()
+        if not (math.isnan(lat_deg) or math.isnan(lon_deg)):
+            if not (-90 <= lat_deg <= 90 and -180 <= lon_deg <= 180):
+                return Result.DENIED, "Reposition denied: latitude/longitude out of range"
+            ned = self.geo.to_ned(lat_deg, lon_deg, self.geodetic()[2])
+            target[0], target[1] = ned[0], ned[1]
+        if not math.isnan(alt_amsl_m):
+            target[2] = -(alt_amsl_m - self.home[2])
+        if -target[2] < 0.5:
+            return Result.DENIED, "Reposition denied: target below 0.5 m above home"
+        if math.hypot(target[0] - self.est[0], target[1] - self.est[1]) > 100_000:
+            return Result.DENIED, "Reposition denied: target more than 100 km away"
+        speed = ground_speed_m_s if ground_speed_m_s > 0 else math.nan
+        self._set_mode(modes.HOLD)
+        self.navigator.goto(target, yaw_rad, speed)
+        return Result.ACCEPTED, ""
+
+    def cmd_change_speed(self, speed_m_s: float) -> tuple[int, str]:
+        vmax = self.params["MPC_XY_VEL_MAX"]
+        if not (math.isfinite(speed_m_s) and 0 < speed_m_s <= vmax):
+            if speed_m_s == -1:  # "no change" in MAV_CMD_DO_CHANGE_SPEED
+                return Result.ACCEPTED, ""
+            return Result.DENIED, f"Speed {speed_m_s} m/s outside (0, {vmax:g}]"
+        self.navigator.set_cruise_speed(speed_m_s)
+        return Result.ACCEPTED, ""
+
+    def follow_reference(self, trajectory, airborne: bool) -> None:
+        """Arm and fly ``trajectory`` (``sample(t_s) -> Setpoint``) from now on, sampled at
+        the position rate: the headless runs of ``python -m fc run/compare``."""
+        if self.sensor_source is not None:
+            self.est[:] = self.sensor_source()
+        self.armed = True
+        self.arm_time_us = self.time_us
+        self.px4_mode = modes.OFFBOARD
+        self.reference = trajectory
+        self.reference_t0_us = self.time_us
+        self.landed = not airborne
+        self.controller_active = True
+        self.setpoint = trajectory.sample(0.0)
+        self.controller.reset(self.est)
+
+    # -- offboard --------------------------------------------------------------------------
+    def set_position_target(self, sp: Setpoint) -> tuple[bool, str]:
+        """Accept an offboard setpoint (position/velocity/acceleration/yaw or attitude)."""
+        try:
+            sp.validate()
+        except SetpointError as exc:
+            return False, f"Offboard setpoint refused: {exc}"
+        self.offboard_sp = sp
+        self.offboard_wall_s = self.wall_clock()
+        return True, ""
+
+    def set_param(self, name: str, value: float):
+        """PARAM_SET entry point: returns the value in force; raises ParamError."""
+        return self.params.set(name, value)
+
+
+__all__ = ["FlightController", "DEFAULT_HOME", "FORCE_MAGIC", "ParamError"]
