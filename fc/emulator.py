@@ -8,6 +8,7 @@ saved when they change (in the background, fc/storage.py), and on exit (Ctrl-C, 
 Instances (``--instance N``, as ArduPilot's ``-I``): sysid 1 + N, the vehicle's own UDP
 ports 18570 + 10 N and 14580 + 10 N (PX4 SITL's), outputs 14550 (the ground station's, shared:
 QGC shows several vehicles on one link) and 14540 + 10 N (one MAVSDK/offboard port each).
+Explicit outputs (``--out``) are sent from ephemeral local ports instead.
 """
 
 from __future__ import annotations
@@ -64,10 +65,12 @@ class Emulator:
         params.subscribe(None, lambda _n, _v: self.storage.queue_params(params))
         for text in self.problems:
             fc.statustext(4, f"Storage: {text}"[:50])
-        outputs = outputs or default_outputs(instance)
         if bind_ports is None:
-            bind_ports = [LOCAL_GCS_PORT + 10 * instance, LOCAL_API_PORT + 10 * instance]
-            bind_ports = (bind_ports + [0] * len(outputs))[: len(outputs)]
+            # PX4 SITL's local ports for its two default links; explicit --out links get
+            # ephemeral ones (clients answer whatever source address the vehicle sends from)
+            bind_ports = [LOCAL_GCS_PORT + 10 * instance, LOCAL_API_PORT + 10 * instance] \
+                if outputs is None else [0] * len(outputs)
+        outputs = outputs or default_outputs(instance)
         self.link = MavlinkEndpoint(fc, outputs=outputs, bind_ports=bind_ports,
                                     wall_clock=wall_clock)
         self.sim.attach_link(self.link)
