@@ -434,7 +434,7 @@ class Navigator:
                     yield self._hold_setpoint(target, yaw)
             elif cmd == NAV_LAND:
                 target = self.item_position(item)
-                if target is not None and (item.x != 0 or item.y != 0):
+                if target is not None and (item.frame == FRAME_LOCAL_NED or item.x or item.y):
                     pos = fc.est[0:3]
                     yield from self._fly_to(np.array([target[0], target[1], pos[2]]), yaw)
                 yield from self._land(yaw)

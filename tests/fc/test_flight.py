@@ -1,0 +1,273 @@
+"""The flight controller flies the plant: arming, takeoff, modes, missions, RTL, failsafes.
+
+Everything in simulated time, through the full task table (Simulation), with either
+controller. Link timeouts use the FC's wall clock, which these tests tie to simulated time.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from fc import modes
+from fc.control.setpoint import Setpoint
+from fc.mission import MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE, MissionItem
+from fc.modes import Landed, Result
+from fc.runner import Simulation
+
+CONTROLLERS = ["quat", "lqr"]
+
+
+def make_sim(controller="quat", **kw):
+    holder = {}
+    sim = Simulation("x500", controller, wall_clock=lambda: holder["sim"].time_s, **kw)
+    holder["sim"] = sim
+    sim.run(0.1)
+    return sim
+
+
+def take_off(sim, alt_m=5.0):
+    fc = sim.fc
+    fc.params.set("MIS_TAKEOFF_ALT", alt_m)
+    assert fc.cmd_takeoff(math.nan)[0] == Result.ACCEPTED
+    assert fc.cmd_arm(True)[0] == Result.ACCEPTED
+    sim.run(alt_m / fc.params["MPC_TKO_SPEED"] + 5.0)
+    assert fc.px4_mode == modes.HOLD
+
+
+def local_item(seq, cmd, x=0.0, y=0.0, z=0.0, frame=1, **params):
+    return MissionItem(seq=seq, frame=frame, command=cmd, x=int(round(x * 1e4)),
+                       y=int(round(y * 1e4)), z=z, **params)
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_takeoff_hover_land_and_auto_disarm(controller):
+    sim = make_sim(controller)
+    fc = sim.fc
+    take_off(sim, 5.0)
+    assert fc.landed_state == Landed.IN_AIR
+    assert np.linalg.norm(fc.pos_ned_m - [0, 0, -5.0]) < 0.05
+    assert fc.cmd_land()[0] == Result.ACCEPTED
+    sim.run(4.0)
+    assert fc.landed_state == Landed.LANDING
+    sim.run(6.0)
+    assert fc.landed and fc.pos_ned_m[2] == 0.0
+    sim.run(fc.params["COM_DISARM_LAND"] + 0.1)
+    assert not fc.armed
+
+
+def test_takeoff_altitude_from_command_param7_is_amsl():
+    sim = make_sim()
+    fc = sim.fc
+    assert fc.cmd_takeoff(fc.home[2] + 7.0)[0] == Result.ACCEPTED
+    fc.cmd_arm(True)
+    sim.run(10.0)
+    assert fc.pos_ned_m[2] == pytest.approx(-7.0, abs=0.05)
+
+
+@pytest.mark.parametrize("alt", [math.inf, -math.inf, 0.0])
+def test_takeoff_refuses_bad_altitudes(alt):
+    sim = make_sim()
+    result, reason = sim.fc.cmd_takeoff(sim.fc.home[2] + alt)
+    assert result == Result.DENIED and reason
+    assert sim.fc.px4_mode == modes.HOLD
+
+
+def test_arming_refusals_and_preflight_auto_disarm():
+    sim = make_sim()
+    fc = sim.fc
+    assert fc.cmd_set_mode(modes.Main.MANUAL, 0)[0] == Result.DENIED  # no RC on a SITL
+    assert fc.cmd_set_mode(*modes.MISSION)[0] == Result.DENIED  # no mission
+    assert fc.cmd_arm(True)[0] == Result.ACCEPTED
+    assert fc.cmd_arm(True)[0] == Result.ACCEPTED  # idempotent (MAVSDK retries)
+    sim.run(fc.params["COM_DISARM_PRFLT"] + 0.1)
+    assert not fc.armed  # armed on the ground without taking off: auto-disarm
+
+
+def test_disarm_in_air_needs_force():
+    sim = make_sim()
+    take_off(sim, 3.0)
+    assert sim.fc.cmd_arm(False)[0] == Result.DENIED
+    assert sim.fc.armed
+    assert sim.fc.cmd_arm(False, force=True)[0] == Result.ACCEPTED
+    sim.run(1.0)
+    assert sim.fc.pos_ned_m[2] > -3.0 + 1.0  # falling
+
+
+def square_items(side=20.0, alt=10.0, radius=2.0):
+    corners = [(side, 0), (side, side), (0, side), (0, 0)]
+    return [local_item(i, 16, x, y, -alt, param2=radius) for i, (x, y) in enumerate(corners)]
+
+
+def cross_track_m(p, side=20.0):
+    x, y = p[0], p[1]
+    d = []
+    if -1 <= x <= side + 1:
+        d += [abs(y), abs(y - side)]
+    if -1 <= y <= side + 1:
+        d += [abs(x), abs(x - side)]
+    return min(d)
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_square_mission_quality(controller):
+    """20 m square at 10 m, 5 m/s, 2 m acceptance (ArduCopter SITL here: 0.35 m cross-track
+    RMS, 0.30 m corner overshoot, 23.6 s)."""
+    sim = make_sim(controller)
+    fc = sim.fc
+    take_off(sim, 10.0)
+    fc.mission.replace(square_items())
+    assert fc.cmd_mission_start()[0] == Result.ACCEPTED
+    t0 = sim.time_s
+    track, reached_at = [], None
+    while sim.time_s - t0 < 40.0 and reached_at is None:
+        sim.run(0.01)
+        track.append(fc.pos_ned_m.copy())
+        if fc.mission_seq_reached == 3:
+            reached_at = sim.time_s - t0
+    sim.run(2.0)
+    assert fc.mission_state == MISSION_STATE_COMPLETE
+    track = np.array(track)
+    xte = np.array([cross_track_m(p) for p in track])
+    overshoot = max(track[:, 0].max() - 20.0, track[:, 1].max() - 20.0,
+                    -track[:, 0].min(), -track[:, 1].min())
+    assert reached_at <= 23.6
+    assert np.sqrt(np.mean(xte**2)) <= 0.2
+    assert overshoot <= 0.1
+    assert np.abs(track[:, 2] + 10.0).max() < 0.2
+    events = [e for e in fc.events if e[0] == "mission_item_reached"]
+    assert [e[1] for e in events] == [0, 1, 2, 3]
+
+
+def test_mission_from_the_ground_with_takeoff_loiter_jump_and_land():
+    sim = make_sim()
+    fc = sim.fc
+    items = [local_item(0, 22, z=-6.0),                                  # takeoff to 6 m
+             local_item(1, 178, frame=2, param1=1, param2=3.0, param3=-1),  # 3 m/s
+             local_item(2, 16, 10, 0, -6.0),
+             local_item(3, 19, 10, 10, -6.0, param1=2.0),                # loiter 2 s
+             local_item(4, 177, frame=2, param1=2, param2=1),            # jump to 2, once
+             local_item(5, 21, 0, 0, 0.0)]                               # land at home
+    fc.mission.replace(items)
+    assert fc.cmd_set_mode(*modes.MISSION)[0] == Result.ACCEPTED
+    assert fc.cmd_arm(True)[0] == Result.ACCEPTED
+    sim.run(5.0)
+    assert fc.mission_state == MISSION_STATE_ACTIVE and not fc.landed
+    sim.run(80.0, until=lambda: fc.landed and fc.mission_state == MISSION_STATE_COMPLETE)
+    assert fc.mission_state == MISSION_STATE_COMPLETE and fc.landed
+    assert np.hypot(*fc.pos_ned_m[:2]) < 0.5
+    reached = [e[1] for e in fc.events if e[0] == "mission_item_reached"]
+    assert reached == [0, 1, 2, 3, 4, 2, 3, 4, 5]
+    assert fc.mission.items == tuple(items)  # execution never edits the items
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_rtl_climbs_returns_and_lands_at_home(controller):
+    sim = make_sim(controller)
+    fc = sim.fc
+    fc.params.set("RTL_RETURN_ALT", 12.0)
+    take_off(sim, 5.0)
+    fc.cmd_reposition(*fc.geo.to_geodetic([30.0, -20.0, -5.0])[:2], fc.home[2] + 5.0)
+    sim.run(15.0)
+    assert np.linalg.norm(fc.pos_ned_m - [30, -20, -5]) < 0.2
+    assert fc.cmd_rtl()[0] == Result.ACCEPTED
+    max_alt = 0.0
+    while not fc.landed and sim.time_s < 120:
+        sim.run(0.1)
+        max_alt = max(max_alt, -fc.pos_ned_m[2])
+    assert fc.landed
+    assert max_alt == pytest.approx(12.0, abs=0.3)
+    assert np.hypot(*fc.pos_ned_m[:2]) < 0.3
+
+
+def offboard_position(fc, pos):
+    return fc.set_position_target(Setpoint(pos_ned_m=np.array(pos, float), yaw_rad=0.0))
+
+
+def test_offboard_needs_a_fresh_stream_and_flies_position_setpoints():
+    sim = make_sim()
+    fc = sim.fc
+    take_off(sim, 4.0)
+    assert fc.cmd_set_mode(*modes.OFFBOARD)[0] == Result.DENIED  # no setpoint yet
+    ok, _ = offboard_position(fc, [2.0, 1.0, -4.0])
+    assert ok
+    assert fc.cmd_set_mode(*modes.OFFBOARD)[0] == Result.ACCEPTED
+    for _ in range(100):  # 20 Hz stream for 5 s
+        offboard_position(fc, [2.0, 1.0, -4.0])
+        sim.run(0.05)
+    assert np.linalg.norm(fc.pos_ned_m - [2, 1, -4]) < 0.1
+    assert fc.px4_mode == modes.OFFBOARD
+
+
+def test_offboard_loss_holds_then_lands():
+    sim = make_sim()
+    fc = sim.fc
+    take_off(sim, 4.0)
+    offboard_position(fc, [0.0, 0.0, -4.0])
+    fc.cmd_set_mode(*modes.OFFBOARD)
+    sim.run(fc.params["COM_OF_LOSS_T"] + 0.1)  # stream stops
+    assert fc.px4_mode == modes.HOLD and fc.failsafe
+    sim.run(20.0)
+    assert fc.landed
+
+
+def test_offboard_setpoint_with_nan_used_field_or_bad_combination_is_refused():
+    sim = make_sim()
+    ok, reason = sim.fc.set_position_target(Setpoint(pos_ned_m=np.array([1.0, math.inf, 0])))
+    assert not ok and reason
+    assert sim.fc.offboard_sp is None
+
+
+def test_battery_low_returns_and_critical_lands():
+    sim = make_sim()
+    fc = sim.fc
+    fc.params.set("RTL_RETURN_ALT", 6.0)
+    take_off(sim, 5.0)
+    fc.cmd_reposition(*fc.geo.to_geodetic([40.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
+    sim.run(12.0)
+    sim.battery.remaining = fc.params["BAT_LOW_THR"] - 0.01
+    sim.run(0.1)
+    assert fc.px4_mode == modes.RTL and fc.failsafe == "battery_low"
+    sim.run(5.0)
+    sim.battery.remaining = fc.params["BAT_CRIT_THR"] - 0.01
+    sim.run(0.1)
+    assert fc.px4_mode == modes.LAND
+    assert fc.cmd_set_mode(*modes.HOLD)[0] == Result.DENIED
+    sim.run(30.0)
+    assert fc.landed
+
+
+def test_geofence_breach_returns():
+    sim = make_sim()
+    fc = sim.fc
+    fc.params.set("GF_MAX_HOR_DIST", 15.0)
+    take_off(sim, 5.0)
+    fc.cmd_reposition(*fc.geo.to_geodetic([30.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
+    sim.run(20.0, until=lambda: fc.px4_mode == modes.RTL)
+    assert fc.px4_mode == modes.RTL and fc.failsafe == "geofence"
+    assert 15.0 < fc.pos_ned_m[0] < 19.0
+
+
+def test_ground_station_link_loss_returns_and_recovery_is_reported():
+    sim = make_sim()
+    fc = sim.fc
+    take_off(sim, 5.0)
+    fc.on_gcs_heartbeat(255, 190)
+    sim.run(fc.params["COM_DL_LOSS_T"] + 0.1)
+    assert fc.px4_mode == modes.RTL and fc.failsafe == "link"
+    fc.on_gcs_heartbeat(255, 190)
+    assert fc.failsafe is None
+    assert any("regained" in e[2] for e in fc.events if e[0] == "statustext")
+
+
+def test_switching_controller_in_flight_keeps_hovering():
+    sim = make_sim("quat")
+    fc = sim.fc
+    take_off(sim, 5.0)
+    fc.params.set("CTRL_TYPE", 1)
+    assert fc.controller.name == "lqr"
+    worst = 0.0
+    for _ in range(300):
+        sim.run(0.01)
+        worst = max(worst, float(np.linalg.norm(fc.pos_ned_m - [0, 0, -5.0])))
+    assert worst < 0.05

@@ -1,0 +1,82 @@
+"""The flight-controller loop in lockstep: task counts, instants, rate changes, determinism."""
+
+import time
+
+import numpy as np
+import pytest
+
+from fc.params import ParamError
+from fc.runner import Simulation, fly_trajectory
+from fc.tasks import TASKS
+from fc.trajectories import make_trajectory
+
+
+def counting_sim(**kw):
+    """A Simulation whose task functions also record the simulated instant they ran at."""
+    sim = Simulation("x500", **kw)
+    seen = {spec.name: [] for spec in TASKS}
+    for task in sim.scheduler.tasks:
+        inner = task.fn
+
+        def wrapped(inner=inner, name=task.spec.name):
+            seen[name].append(sim.scheduler.time_us)
+            inner()
+
+        task.fn = wrapped
+    return sim, seen
+
+
+def test_every_task_runs_rate_times_duration_at_the_right_instants():
+    sim, seen = counting_sim()
+    sim.run(2.0)
+    expected_hz = {"sensors": 1000, "attitude": 500, "motors": 500, "position": 100,
+                   "navigation": 50, "receive": 1000, "telemetry": 1000, "heartbeat": 1,
+                   "flight_log": 100}
+    for name, hz in expected_hz.items():
+        assert len(seen[name]) == 2 * hz, name
+        assert seen[name] == [k * 1_000_000 // hz for k in range(2 * hz)], name
+
+
+def test_rate_parameter_takes_effect_at_the_next_tick():
+    sim, seen = counting_sim()
+    sim.run(0.1)                    # position at 0, 10, ..., 90 ms
+    sim.fc.params.set("FC_POS_RATE", 250)
+    sim.run(0.02)                   # 4 ms interval from the last run at 90 ms
+    assert seen["position"][-6:] == [90_000, 100_000, 104_000, 108_000, 112_000, 116_000]
+    assert sim.scheduler.rate_hz("position") == 250
+
+
+@pytest.mark.parametrize("name", ["FC_ATT_RATE", "FC_POS_RATE", "FC_NAV_RATE"])
+def test_rate_that_does_not_divide_the_base_rate_is_refused_with_a_message(name):
+    sim = Simulation("x500")
+    before = sim.fc.params[name]
+    with pytest.raises(ParamError, match="does not divide the base rate 1000 Hz"):
+        sim.fc.params.set(name, 400)
+    assert sim.fc.params[name] == before
+
+
+def test_slow_task_is_counted_as_overrun_and_other_tasks_keep_their_rates():
+    sim, seen = counting_sim()
+    task = sim.scheduler.task("navigation")
+    inner = task.fn
+
+    def slow():
+        time.sleep(0.002)  # 2 ms, budget 300 us
+        inner()
+
+    task.fn = slow
+    sim.run(1.0)
+    report = sim.scheduler.report()
+    assert report["tasks"]["navigation"]["overruns"] == 50
+    assert report["tasks"]["navigation"]["max_us"] >= 2000
+    assert len(seen["attitude"]) == 500 and len(seen["sensors"]) == 1000
+
+
+def test_the_same_run_twice_gives_bit_identical_logs():
+    logs = [fly_trajectory("x500", "quat", make_trajectory("circle"), duration_s=8.0)
+            for _ in range(2)]
+    a, b = logs
+    assert a.state.shape[0] == 800
+    assert np.array_equal(a.state, b.state)
+    assert np.array_equal(a.rotor_cmd_rad_s, b.rotor_cmd_rad_s)
+    assert np.array_equal(a.torque_cmd_frd_nm, b.torque_cmd_frd_nm)
