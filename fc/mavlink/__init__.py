@@ -1,0 +1,18 @@
+"""The vehicle's MAVLink endpoint (MAVLink 2 over UDP, PX4 identity).
+
+Layout:
+
+- ``endpoint.py``  :class:`MavlinkEndpoint`: the three scheduler tasks and the dispatch table
+- ``transport.py`` UDP sockets, outputs and learned clients, per-destination sequence numbers
+- ``codec.py``     cheap encoding (:class:`~fc.mavlink.codec.Packer`), per-datagram decoding
+- ``streams.py``   the telemetry table (messages, default rates, MAVLink scaling)
+- ``commands.py``  COMMAND_LONG / COMMAND_INT -> COMMAND_ACK, SET_MODE
+- ``mission.py``   mission upload / download / clear / set current
+- ``params.py``    parameter protocol (bytewise INT32), FTP NAK
+- ``offboard.py``  SET_POSITION_TARGET_LOCAL_NED / SET_ATTITUDE_TARGET -> Setpoint
+"""
+
+from fc.mavlink.endpoint import DEFAULT_OUTPUTS, MavlinkEndpoint
+from fc.mavlink.transport import LinkStats
+
+__all__ = ["MavlinkEndpoint", "LinkStats", "DEFAULT_OUTPUTS"]

@@ -1,0 +1,309 @@
+"""The vehicle's MAVLink endpoint: the edge between the flight controller and the ground.
+
+The flight controller's scheduler calls three tasks from its fixed-rate loop, in its own
+thread (fc/tasks.py):
+
+* :meth:`MavlinkEndpoint.task_receive` every base tick: drain the sockets (non-blocking,
+  at most ``MAX_DATAGRAMS_PER_TICK`` per socket), decode each datagram on its own, and
+  dispatch each message to its handler (commands, mission, parameters, offboard);
+* :meth:`MavlinkEndpoint.task_telemetry` every base tick: the streams due in simulated
+  time, the flight controller's events (STATUSTEXT, MISSION_ITEM_REACHED, MISSION_CURRENT),
+  parameter list batches and the loop-timing report;
+* :meth:`MavlinkEndpoint.task_heartbeat` at 1 Hz.
+
+None of them blocks, sleeps or raises: an exception inside a handler is counted
+(``stats.handler_errors``), logged, and costs that one message only.
+
+Examples
+--------
+>>> ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", 14550)])     # doctest: +SKIP
+>>> ep.task_receive(); ep.task_telemetry(); ep.task_heartbeat()  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable, Sequence
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from fc.mavlink.codec import Decoder
+from fc.mavlink.commands import CommandHandler
+from fc.mavlink.mission import MissionProtocol
+from fc.mavlink.offboard import OffboardHandler
+from fc.mavlink.params import ParamProtocol
+from fc.mavlink.streams import P, StreamScheduler, Telemetry
+from fc.mavlink.transport import Address, Destination, LinkStats, Source, UdpTransport
+
+log = logging.getLogger(__name__)
+
+M = mavlink
+DEFAULT_OUTPUTS: tuple[Address, ...] = (("127.0.0.1", 14550), ("127.0.0.1", 14540))
+
+#: datagrams read per socket per tick (bounds the receive task's time under a flood)
+MAX_DATAGRAMS_PER_TICK = 64
+#: flight-controller events handled per tick
+MAX_EVENTS_PER_TICK = 32
+#: STATUSTEXT text field length
+STATUSTEXT_LEN = 50
+
+
+class MavlinkEndpoint:
+    """MAVLink 2 over UDP for one vehicle (PX4 identity, sysid/compid from ``fc``).
+
+    Parameters
+    ----------
+    fc : FlightController
+        The vehicle (see the interface in fc/vehicle.py).
+    outputs : sequence of (host, port)
+        Ground ports sent to from the first tick: QGC/MAVProxy 14550, MAVSDK 14540.
+    bind_ports : list of int, optional
+        Local port of each output's socket (PX4 SITL: 18570, 14580); None/0 = ephemeral.
+    wall_clock : callable() -> float
+        Monotonic wall time [s] for protocol timeouts (mission re-requests, retries): the
+        simulation may run 100x faster than a client can answer.
+    bind_host : str
+        Local address of the sockets.
+    signing_key : bytes, optional
+        MAVLink 2 message signing: a later issue. Only None is accepted now; the hook is
+        ``codec.frame`` (append the signature) and ``codec.Decoder`` (check it).
+
+    Attributes
+    ----------
+    stats : LinkStats
+        Counters: rx datagrams/bytes/messages, bad frames, unknown ids, tx messages/errors.
+    """
+
+    def __init__(self, fc, outputs: Sequence[Address] = DEFAULT_OUTPUTS,
+                 bind_ports: list[int] | None = None,
+                 wall_clock: Callable[[], float] = time.monotonic,
+                 bind_host: str = "127.0.0.1", signing_key: bytes | None = None):
+        if signing_key is not None:
+            raise NotImplementedError("MAVLink message signing is not implemented yet")
+        self.fc = fc
+        self.sysid = int(fc.sysid)
+        self.compid = int(fc.compid)
+        self.wall_clock = wall_clock
+        self.transport = UdpTransport(list(outputs), bind_ports, bind_host, self.sysid,
+                                      self.compid, wall_clock)
+        self.stats: LinkStats = self.transport.stats
+        self.decoder = Decoder()
+        self.telemetry = Telemetry(fc)
+        self.streams = StreamScheduler(self.min_stream_interval_us())
+        self.commands = CommandHandler(self)
+        self.mission = MissionProtocol(self)
+        self.params = ParamProtocol(self)
+        self.offboard = OffboardHandler(self)
+        self._timing_next_us: int | None = None
+        self._mission_key: tuple | None = None
+        self._mission_force = False
+        self._statustext_id = 0
+        self._n_errors_logged = 0
+        self._handlers: dict[int, Callable] = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
+            M.MAVLINK_MSG_ID_COMMAND_LONG: self.commands.handle_command_long,
+            M.MAVLINK_MSG_ID_COMMAND_INT: self.commands.handle_command_int,
+            M.MAVLINK_MSG_ID_SET_MODE: self.commands.handle_set_mode,
+            M.MAVLINK_MSG_ID_MISSION_COUNT: self.mission.handle_count,
+            M.MAVLINK_MSG_ID_MISSION_ITEM_INT: self.mission.handle_item_int,
+            M.MAVLINK_MSG_ID_MISSION_ITEM: self.mission.handle_item,
+            M.MAVLINK_MSG_ID_MISSION_ACK: self.mission.handle_ack,
+            M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST: self.mission.handle_request_list,
+            M.MAVLINK_MSG_ID_MISSION_REQUEST_INT: self.mission.handle_request_int,
+            M.MAVLINK_MSG_ID_MISSION_REQUEST: self.mission.handle_request,
+            M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL: self.mission.handle_clear_all,
+            M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self.mission.handle_set_current,
+            M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self.params.handle_request_list,
+            M.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self.params.handle_request_read,
+            M.MAVLINK_MSG_ID_PARAM_SET: self.params.handle_set,
+            M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self.params.handle_ftp,
+            M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self.offboard.handle_position_target,
+            M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self.offboard.handle_attitude_target,
+            M.MAVLINK_MSG_ID_PING: self._on_ping,
+            M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
+            # REQUEST_DATA_STREAM (MAVProxy, 4 Hz) is ArduPilot's: ignored, as PX4 does
+        }
+
+    # -- sockets ---------------------------------------------------------------------------
+    @property
+    def sockets(self) -> list:
+        """The UDP sockets (e.g. for a runner that wants to ``select()`` on them)."""
+        return self.transport.sockets
+
+    @property
+    def local_addresses(self) -> list[Address]:
+        """(host, port) each output's socket is bound to."""
+        return self.transport.local_addresses
+
+    def close(self) -> None:
+        self.transport.close()
+
+    def __enter__(self) -> MavlinkEndpoint:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # -- sending (used by the protocol modules) ------------------------------------------
+    def send(self, name: str, *fields, dest: Destination | None = None) -> None:
+        """Encode message ``name`` from its fields (pymavlink order); to ``dest`` or all."""
+        packer = P[name]
+        self.transport.send(packer.msg_id, packer.crc_extra, packer.payload(*fields), dest)
+
+    def send_payload(self, name: str, payload: bytes, dest: Destination | None = None) -> None:
+        """Send an already encoded payload of message ``name``."""
+        packer = P[name]
+        self.transport.send(packer.msg_id, packer.crc_extra, payload, dest)
+
+    def statustext(self, severity: int, text: str, dest: Destination | None = None) -> None:
+        """STATUSTEXT to every ground station; texts over 50 bytes go in chunks (id, seq)."""
+        data = text.encode("ascii", "replace")
+        if len(data) <= STATUSTEXT_LEN:
+            self.send("STATUSTEXT", int(severity), data, 0, 0, dest=dest)
+            return
+        self._statustext_id = self._statustext_id % 0xFFFF + 1
+        # a chunk shorter than 50 bytes (NUL-terminated) ends the text: add an empty one if
+        # the text is an exact multiple of 50
+        chunks = [data[i:i + STATUSTEXT_LEN] for i in range(0, len(data), STATUSTEXT_LEN)]
+        if len(chunks[-1]) == STATUSTEXT_LEN:
+            chunks.append(b"")
+        for seq, chunk in enumerate(chunks[:255]):
+            self.send("STATUSTEXT", int(severity), chunk, self._statustext_id, seq, dest=dest)
+
+    def note_error(self, where: str) -> None:
+        """Count (and log, rate-limited) an exception caught inside the endpoint."""
+        self.stats.handler_errors += 1
+        self._n_errors_logged += 1
+        if self._n_errors_logged <= 10 or self._n_errors_logged % 1000 == 0:
+            log.exception("MAVLink endpoint: error in %s (%d so far)", where,
+                          self.stats.handler_errors)
+
+    def min_stream_interval_us(self) -> int:
+        """Fastest stream interval: one attitude tick (1/FC_ATT_RATE), at least 1 ms."""
+        try:
+            rate_hz = float(self.fc.params.get("FC_ATT_RATE"))
+        except (KeyError, TypeError, ValueError, AttributeError):
+            rate_hz = 1000.0
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            rate_hz = 1000.0
+        return max(1000, int(round(1e6 / rate_hz)))
+
+    def force_mission_current(self) -> None:
+        """Send MISSION_CURRENT at the next telemetry task (MAVSDK waits for it)."""
+        self._mission_force = True
+
+    # -- tasks -----------------------------------------------------------------------------
+    def task_receive(self) -> None:
+        """Drain the sockets and handle every message (every base tick)."""
+        stats = self.stats
+        try:
+            for data, dest in self.transport.receive(MAX_DATAGRAMS_PER_TICK):
+                n_msgs = 0
+                bad_before = self.decoder.bad_frames
+                for msg, raw in self.decoder.split_datagram(data):
+                    n_msgs += 1
+                    self._dispatch(msg, raw, dest)
+                stats.rx_msgs += n_msgs
+                stats.rx_bad += self.decoder.bad_frames - bad_before
+                if n_msgs == 0 and self.decoder.bad_frames == bad_before:
+                    stats.rx_bad += 1  # nothing recognisable at all
+                stats.rx_unknown = self.decoder.unknown
+            self.mission.update(self.wall_clock())
+        except Exception:  # noqa: BLE001 - never out of the flight loop
+            self.note_error("task_receive")
+
+    def _dispatch(self, msg, raw: bytes, dest: Destination) -> None:
+        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        if sysid == self.sysid and compid == self.compid:
+            self.stats.rx_ignored += 1  # our own frame echoed back (a forwarding GCS)
+            return
+        handler = self._handlers.get(msg.get_msgId())
+        if handler is None:
+            return
+        try:
+            handler(msg, Source(sysid, compid, dest, raw))
+        except Exception:  # noqa: BLE001 - one bad message, not the loop
+            self.note_error(msg.get_type())
+
+    def task_telemetry(self) -> None:
+        """Streams due, events, parameter batches, timing report (every base tick)."""
+        try:
+            self._telemetry()
+        except Exception:  # noqa: BLE001
+            self.note_error("task_telemetry")
+
+    def _telemetry(self) -> None:
+        fc = self.fc
+        now_us = int(fc.time_us)
+        self._drain_events()
+        telemetry = self.telemetry
+        for spec in self.streams.due(now_us):
+            try:
+                self.send_payload(spec.name, spec.build(telemetry))
+            except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
+                self.note_error(spec.name)
+        # MISSION_CURRENT also at once on any change (MAVSDK set_current waits for it)
+        key = telemetry.mission_state_key()
+        if key != self._mission_key or self._mission_force:
+            if self._mission_key is not None or self._mission_force:
+                self.send_payload("MISSION_CURRENT", telemetry.mission_current())
+            self._mission_key = key
+            self._mission_force = False
+        self.params.update()
+        self._timing_report(now_us)
+
+    def _drain_events(self) -> None:
+        events = self.fc.events
+        for _ in range(MAX_EVENTS_PER_TICK):
+            if not events:
+                return
+            event = events.popleft()
+            kind = event[0]
+            if kind == "statustext":
+                self.statustext(int(event[1]), str(event[2]))
+            elif kind == "mission_item_reached":
+                self.send("MISSION_ITEM_REACHED", int(event[1]))
+            elif kind == "mission_current":
+                self._mission_force = True
+
+    def _timing_report(self, now_us: int) -> None:
+        """NAMED_VALUE_FLOAT T_* every FC_TIMING_RPT s of simulated time (0 = off)."""
+        try:
+            period_s = float(self.fc.params.get("FC_TIMING_RPT"))
+        except (KeyError, TypeError, ValueError):
+            return
+        if not (math.isfinite(period_s) and period_s > 0):
+            return
+        if self._timing_next_us is None:
+            self._timing_next_us = now_us + int(period_s * 1e6)
+            return
+        if now_us < self._timing_next_us:
+            return
+        self._timing_next_us = now_us + int(period_s * 1e6)
+        for payload in self.telemetry.timing():
+            self.send_payload("NAMED_VALUE_FLOAT", payload)
+
+    def task_heartbeat(self) -> None:
+        """HEARTBEAT to every destination (1 Hz); forget clients gone silent."""
+        try:
+            self.send_payload("HEARTBEAT", self.telemetry.heartbeat())
+            self.transport.forget_silent()
+        except Exception:  # noqa: BLE001
+            self.note_error("task_heartbeat")
+
+    # -- small messages --------------------------------------------------------------------
+    def _on_heartbeat(self, msg, src: Source) -> None:
+        # a ground station or other non-autopilot keeps the link-loss failsafe quiet
+        if msg.autopilot == M.MAV_AUTOPILOT_INVALID or msg.type == M.MAV_TYPE_GCS:
+            self.fc.on_gcs_heartbeat(src.sysid, src.compid)
+
+    def _on_ping(self, msg, src: Source) -> None:
+        # a request has target 0/0; a ping addressed to us would be an answer to ours
+        if msg.target_system == 0 and msg.target_component == 0:
+            self.send("PING", msg.time_usec, msg.seq, src.sysid, src.compid, dest=src.dest)
+
+    def _on_timesync(self, msg, src: Source) -> None:
+        if msg.tc1 == 0:  # a request: answer with our clock [ns of vehicle time]
+            self.send("TIMESYNC", int(self.fc.time_us) * 1000, msg.ts1, dest=src.dest)

@@ -1,0 +1,381 @@
+"""The mission protocol: upload, download, clear, set current (mission_type 0 only).
+
+Upload (GCS -> vehicle), as PX4's mavlink_mission.cpp with the fixes MAVLINK.md asks for::
+
+    GCS  MISSION_COUNT(n)          vehicle  MISSION_REQUEST_INT(0)   to the sender's ids
+    GCS  MISSION_ITEM_INT(0)       vehicle  MISSION_REQUEST_INT(1)   at once (pipelined)
+    ...
+    GCS  MISSION_ITEM_INT(n-1)     vehicle  MISSION_ACK(ACCEPTED)    fc.mission.replace()
+
+* Items are validated as they arrive (frame, command, finite coordinates in range, the
+  parameters the command needs); the first bad one ends the upload with the matching
+  MAV_MISSION_RESULT (e.g. INVALID_PARAM5_X for a latitude out of range).
+* Nothing is stored until the last item arrived: ``fc.mission.replace(items)`` is called
+  once, so a failed, cancelled or abandoned upload leaves the old mission in force.
+* Lost messages: when no new item arrived ``REQUEST_RETRY_S`` (wall time: the client's
+  speed, not the simulation's) after our last request, the same request is sent again, up
+  to ``MAX_RETRIES`` times; then the upload is abandoned (STATUSTEXT + MISSION_ACK ERROR).
+* Duplicates of items already stored are ignored (re-requesting on each duplicate
+  amplifies into a storm); an item ahead of the expected one is answered by re-requesting
+  the expected one. A new MISSION_COUNT from the same client restarts the upload; one
+  from another client while an upload runs is refused (MISSION_ERROR), as PX4.
+* The legacy MISSION_ITEM (float lat/lon) is accepted and converted; a client that sends
+  it (or NACKs our REQUEST_INT with MAV_MISSION_UNSUPPORTED) is then asked with
+  MISSION_REQUEST, as PX4.
+
+Download is stateless: MISSION_REQUEST_LIST -> MISSION_COUNT, and any MISSION_REQUEST_INT /
+MISSION_REQUEST for any seq, in any order, any number of times, is answered with that item
+verbatim (MAVProxy pipelines requests and never sends the final ACK). ``current`` is 1 on
+the item ``fc.mission.current_seq``.
+
+Fence and rally (mission_type 1, 2) are not implemented (AUTOPILOT_VERSION does not claim
+them): a download gets COUNT 0, an upload MISSION_ACK UNSUPPORTED, a clear is accepted.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+import fc.mission as fc_mission
+from fc.mavlink.transport import Destination, Source
+from fc.mission import MissionItem
+
+M = mavlink
+TYPE_MISSION = M.MAV_MISSION_TYPE_MISSION
+
+#: re-request an item after this long without it [s wall]; PX4 250 ms, MAVSDK waits 0.5 s
+REQUEST_RETRY_S = 0.5
+#: give up after this many re-requests of one item (~3 s of silence)
+MAX_RETRIES = 5
+
+# frames (MAV_FRAME) -> kind of x/y
+_GLOBAL = {M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+           M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+_LOCAL = {M.MAV_FRAME_LOCAL_NED}
+SUPPORTED_FRAMES = _GLOBAL | _LOCAL | {M.MAV_FRAME_MISSION}
+
+#: navigation commands the navigator flies; those with a position need a global/local frame
+NAV_COMMANDS = {M.MAV_CMD_NAV_WAYPOINT, M.MAV_CMD_NAV_LOITER_UNLIM, M.MAV_CMD_NAV_LOITER_TIME,
+                M.MAV_CMD_NAV_RETURN_TO_LAUNCH, M.MAV_CMD_NAV_LAND, M.MAV_CMD_NAV_TAKEOFF}
+POSITION_COMMANDS = NAV_COMMANDS - {M.MAV_CMD_NAV_RETURN_TO_LAUNCH}
+#: DO commands the navigator executes
+DO_COMMANDS = {M.MAV_CMD_DO_JUMP, M.MAV_CMD_DO_CHANGE_SPEED}
+#: stored verbatim and skipped by execution (camera, gimbal, ROI, markers, servos, relays:
+#: QGC and Mission Planner plans often carry them; the emulator has none of that hardware)
+IGNORED_COMMANDS = {
+    M.MAV_CMD_DO_LAND_START, M.MAV_CMD_DO_SET_ROI_LOCATION, M.MAV_CMD_DO_SET_ROI_NONE,
+    M.MAV_CMD_DO_SET_ROI, M.MAV_CMD_DO_DIGICAM_CONTROL, M.MAV_CMD_DO_MOUNT_CONTROL,
+    M.MAV_CMD_DO_SET_CAM_TRIGG_DIST, M.MAV_CMD_DO_SET_SERVO, M.MAV_CMD_DO_SET_RELAY,
+    M.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW, M.MAV_CMD_IMAGE_START_CAPTURE,
+    M.MAV_CMD_IMAGE_STOP_CAPTURE, M.MAV_CMD_VIDEO_START_CAPTURE, M.MAV_CMD_VIDEO_STOP_CAPTURE,
+    M.MAV_CMD_SET_CAMERA_MODE, M.MAV_CMD_SET_CAMERA_ZOOM, M.MAV_CMD_SET_CAMERA_FOCUS}
+SUPPORTED_COMMANDS = NAV_COMMANDS | DO_COMMANDS | IGNORED_COMMANDS
+
+
+def validate_item(item: MissionItem, count: int) -> int:
+    """MAV_MISSION_RESULT for one item of an upload of ``count`` items (0 = accepted).
+
+    NaN is allowed in param1..4 where the command has a default for it (MAVSDK sends yaw
+    NaN, QGC hold time 0 ...); infinities never are.
+    """
+    if item.frame not in SUPPORTED_FRAMES:
+        return M.MAV_MISSION_UNSUPPORTED_FRAME
+    if item.command not in SUPPORTED_COMMANDS:
+        return M.MAV_MISSION_UNSUPPORTED
+    params = (item.param1, item.param2, item.param3, item.param4)
+    for i, p in enumerate(params):
+        if math.isinf(p):
+            return M.MAV_MISSION_INVALID_PARAM1 + i
+    if item.command in POSITION_COMMANDS:
+        if item.frame == M.MAV_FRAME_MISSION:
+            return M.MAV_MISSION_UNSUPPORTED_FRAME
+        if item.frame in _GLOBAL:
+            if not -900_000_000 <= item.x <= 900_000_000:
+                return M.MAV_MISSION_INVALID_PARAM5_X
+            if not -1_800_000_000 <= item.y <= 1_800_000_000:
+                return M.MAV_MISSION_INVALID_PARAM6_Y
+        # altitude: needed except for a landing (lands where it is)
+        if math.isinf(item.z) or (math.isnan(item.z) and item.command != M.MAV_CMD_NAV_LAND) \
+                or (math.isfinite(item.z) and abs(item.z) > 100_000.0):
+            return M.MAV_MISSION_INVALID_PARAM7
+    p1, p2 = item.param1, item.param2
+    if item.command == M.MAV_CMD_NAV_WAYPOINT:
+        if p1 < 0:  # hold time [s] (NaN: none)
+            return M.MAV_MISSION_INVALID_PARAM1
+        if p2 < 0:  # acceptance radius [m] (NaN/0: NAV_ACC_RAD)
+            return M.MAV_MISSION_INVALID_PARAM2
+    elif item.command == M.MAV_CMD_NAV_LOITER_TIME:
+        if not (math.isfinite(p1) and p1 >= 0):  # loiter time [s]
+            return M.MAV_MISSION_INVALID_PARAM1
+    elif item.command == M.MAV_CMD_DO_JUMP:
+        if not (math.isfinite(p1) and p1 == int(p1) and 0 <= p1 < count):  # target item
+            return M.MAV_MISSION_INVALID_PARAM1
+        if not (math.isfinite(p2) and p2 == int(p2) and p2 >= -1):  # repeats (-1 forever)
+            return M.MAV_MISSION_INVALID_PARAM2
+    elif item.command == M.MAV_CMD_DO_CHANGE_SPEED:
+        if not (math.isfinite(p2) and p2 >= -2):  # speed [m/s] (-1 no change, -2 default)
+            return M.MAV_MISSION_INVALID_PARAM2
+    return M.MAV_MISSION_ACCEPTED
+
+
+def _to_int_coord(v: float, frame: int) -> int | None:
+    """Legacy MISSION_ITEM x/y (float) -> MISSION_ITEM_INT x/y; None if not finite."""
+    if not math.isfinite(v):
+        return None
+    scale = 1e7 if frame in _GLOBAL else 1e4 if frame in _LOCAL else 1.0
+    return max(-(2**31), min(2**31 - 1, int(round(v * scale))))
+
+
+def _to_float_coord(v: int, frame: int) -> float:
+    scale = 1e-7 if frame in _GLOBAL else 1e-4 if frame in _LOCAL else 1.0
+    return v * scale
+
+
+@dataclass
+class _Upload:
+    """An upload in progress."""
+
+    sysid: int
+    compid: int
+    dest: Destination
+    count: int
+    items: list[MissionItem]
+    int_mode: bool  # ask with MISSION_REQUEST_INT (else legacy MISSION_REQUEST)
+    last_request_s: float
+    retries: int = 0
+
+    @property
+    def next_seq(self) -> int:
+        return len(self.items)
+
+
+class MissionProtocol:
+    """Mission protocol state machine (upload) and stateless download.
+
+    Parameters
+    ----------
+    ep : MavlinkEndpoint
+        For ``fc``, ``send``, ``statustext``, ``wall_clock``, ``sysid``, ``compid``.
+    """
+
+    def __init__(self, ep):
+        self.ep = ep
+        self.fc = ep.fc
+        self.upload: _Upload | None = None
+        # (sysid, compid, count) of the last completed upload: its last item arriving again
+        # means the client missed our ACK, which is sent again
+        self._completed: tuple[int, int, int] | None = None
+
+    @property
+    def capacity(self) -> int:
+        return int(getattr(self.fc.mission, "capacity", fc_mission.MAX_ITEMS))
+
+    def _for_us(self, msg) -> bool:
+        # PX4 also accepts MAV_COMP_ID_MISSIONPLANNER (190) as the target component
+        ok = msg.target_system in (0, self.ep.sysid) and \
+            msg.target_component in (0, self.ep.compid, M.MAV_COMP_ID_MISSIONPLANNER)
+        if not ok:
+            self.ep.stats.rx_ignored += 1
+        return ok
+
+    def _ack(self, src_ids: tuple[int, int], dest: Destination, result: int,
+             mission_type: int = TYPE_MISSION) -> None:
+        self.ep.send("MISSION_ACK", src_ids[0], src_ids[1], result, mission_type, dest=dest)
+
+    def _request(self, up: _Upload) -> None:
+        name = "MISSION_REQUEST_INT" if up.int_mode else "MISSION_REQUEST"
+        self.ep.send(name, up.sysid, up.compid, up.next_seq, TYPE_MISSION, dest=up.dest)
+        up.last_request_s = self.ep.wall_clock()
+
+    def _abort(self, result: int, text: str | None = None) -> None:
+        up = self.upload
+        self.upload = None
+        if up is not None:
+            self._ack((up.sysid, up.compid), up.dest, result)
+        if text:
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, text)
+
+    # -- upload ------------------------------------------------------------------------
+    def handle_count(self, msg, src: Source) -> None:
+        if not self._for_us(msg):
+            return
+        ids = (src.sysid, src.compid)
+        mission_type = int(msg.mission_type)
+        if mission_type != TYPE_MISSION:
+            self._ack(ids, src.dest, M.MAV_MISSION_UNSUPPORTED, mission_type)
+            return
+        up = self.upload
+        if up is not None and (up.sysid, up.compid) != ids:
+            # another client is uploading: refuse the newcomer, do not disturb the transfer
+            self._ack(ids, src.dest, M.MAV_MISSION_ERROR)
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, "Mission upload refused: another "
+                               "upload in progress")
+            return
+        count = int(msg.count)
+        self.upload = None  # a new COUNT from the same client restarts
+        self._completed = None
+        if count > self.capacity:
+            self._ack(ids, src.dest, M.MAV_MISSION_NO_SPACE)
+            self.ep.statustext(M.MAV_SEVERITY_WARNING,
+                               f"Mission refused: {count} items, at most {self.capacity} fit")
+            return
+        if count == 0:  # PX4: an empty upload clears the mission
+            self.fc.mission.clear()
+            self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED)
+            return
+        self.upload = _Upload(src.sysid, src.compid, src.dest, count, [], True, 0.0)
+        self._request(self.upload)
+
+    def handle_item_int(self, msg, src: Source) -> None:
+        self._handle_item(msg, src, int(msg.x), int(msg.y), legacy=False)
+
+    def handle_item(self, msg, src: Source) -> None:
+        """Legacy MISSION_ITEM: x/y float (deg, or m in a local frame), converted."""
+        frame = int(msg.frame)
+        x = _to_int_coord(msg.x, frame)
+        y = _to_int_coord(msg.y, frame)
+        if frame == M.MAV_FRAME_MISSION or int(msg.command) == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            x = 0 if x is None else x  # x/y unused: NaN allowed
+            y = 0 if y is None else y
+        self._handle_item(msg, src, x, y, legacy=True)
+
+    def _handle_item(self, msg, src: Source, x: int | None, y: int | None,
+                     legacy: bool) -> None:
+        if not self._for_us(msg):
+            return
+        up = self.upload
+        seq = int(msg.seq)
+        ids = (src.sysid, src.compid)
+        if up is None or (up.sysid, up.compid) != ids:
+            if up is None and self._completed == ids + (seq + 1,):
+                self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED)  # our ACK was lost
+            else:
+                self.ep.stats.rx_ignored += 1
+            return
+        if int(msg.mission_type) != TYPE_MISSION:
+            self._abort(M.MAV_MISSION_ERROR, "Mission upload: item of another mission type")
+            return
+        if legacy and up.int_mode:
+            up.int_mode = False  # answer in the client's dialect from now on (PX4)
+        if seq < up.next_seq:
+            return  # duplicate of an item we have: ignore (no re-request storm)
+        if seq > up.next_seq:
+            self._request(up)  # out of sequence: ask again for the one we need
+            return
+        if x is None or y is None:
+            code = M.MAV_MISSION_INVALID_PARAM5_X if x is None else M.MAV_MISSION_INVALID_PARAM6_Y
+            self._abort(code, f"Mission item {seq}: latitude/longitude not finite")
+            return
+        item = MissionItem(seq=seq, frame=int(msg.frame), command=int(msg.command),
+                           current=int(msg.current), autocontinue=int(msg.autocontinue),
+                           param1=float(msg.param1), param2=float(msg.param2),
+                           param3=float(msg.param3), param4=float(msg.param4),
+                           x=x, y=y, z=float(msg.z), mission_type=TYPE_MISSION)
+        result = validate_item(item, up.count)
+        if result != M.MAV_MISSION_ACCEPTED:
+            name = M.enums["MAV_MISSION_RESULT"][result].name.replace("MAV_MISSION_", "")
+            self._abort(result, f"Mission item {seq} (command {item.command}, frame "
+                                f"{item.frame}) refused: {name}")
+            return
+        up.items.append(item)
+        up.retries = 0
+        if up.next_seq < up.count:
+            self._request(up)
+            return
+        self.upload = None
+        try:
+            self.fc.mission.replace(up.items)
+        except ValueError as exc:
+            self._ack(ids, up.dest, M.MAV_MISSION_NO_SPACE)
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, f"Mission refused: {exc}")
+            return
+        self._completed = ids + (up.count,)
+        self._ack(ids, up.dest, M.MAV_MISSION_ACCEPTED)
+        self.ep.statustext(M.MAV_SEVERITY_INFO, f"Mission uploaded: {up.count} items")
+
+    def handle_ack(self, msg, src: Source) -> None:
+        """A client's MISSION_ACK: the end of its download (nothing to do), or it cancels
+        or NACKs our upload request."""
+        up = self.upload
+        if up is None or (up.sysid, up.compid) != (src.sysid, src.compid):
+            return
+        if not self._for_us(msg):
+            return
+        if int(msg.type) == M.MAV_MISSION_UNSUPPORTED and up.int_mode:
+            up.int_mode = False  # the client cannot do REQUEST_INT: ask the legacy way
+            self._request(up)
+            return
+        if int(msg.type) != M.MAV_MISSION_ACCEPTED:
+            self.upload = None  # cancelled (or failed) on the client's side; old mission stays
+
+    def update(self, now_s: float) -> None:
+        """Re-request or abandon a stalled upload (called every tick; cheap when idle)."""
+        up = self.upload
+        if up is None or now_s - up.last_request_s < REQUEST_RETRY_S:
+            return
+        if up.retries >= MAX_RETRIES:
+            self._abort(M.MAV_MISSION_ERROR,
+                        f"Mission upload abandoned at item {up.next_seq}/{up.count}: no answer")
+            return
+        up.retries += 1
+        self._request(up)
+
+    # -- download ----------------------------------------------------------------------
+    def handle_request_list(self, msg, src: Source) -> None:
+        if not self._for_us(msg):
+            return
+        mission_type = int(msg.mission_type)
+        count = len(self.fc.mission.items) if mission_type == TYPE_MISSION else 0
+        self.ep.send("MISSION_COUNT", src.sysid, src.compid, count, mission_type, dest=src.dest)
+
+    def handle_request_int(self, msg, src: Source) -> None:
+        self._send_item(msg, src, legacy=False)
+
+    def handle_request(self, msg, src: Source) -> None:
+        self._send_item(msg, src, legacy=True)
+
+    def _send_item(self, msg, src: Source, legacy: bool) -> None:
+        if not self._for_us(msg):
+            return
+        items = self.fc.mission.items
+        seq = int(msg.seq)
+        if int(msg.mission_type) != TYPE_MISSION or not 0 <= seq < len(items):
+            self._ack((src.sysid, src.compid), src.dest, M.MAV_MISSION_INVALID_SEQUENCE,
+                      int(msg.mission_type))
+            return
+        it = items[seq]
+        current = 1 if seq == self.fc.mission.current_seq else 0
+        if legacy:
+            self.ep.send("MISSION_ITEM", src.sysid, src.compid, seq, it.frame, it.command,
+                         current, it.autocontinue, it.param1, it.param2, it.param3, it.param4,
+                         _to_float_coord(it.x, it.frame), _to_float_coord(it.y, it.frame),
+                         it.z, TYPE_MISSION, dest=src.dest)
+        else:
+            self.ep.send("MISSION_ITEM_INT", src.sysid, src.compid, seq, it.frame, it.command,
+                         current, it.autocontinue, it.param1, it.param2, it.param3, it.param4,
+                         it.x, it.y, it.z, TYPE_MISSION, dest=src.dest)
+
+    # -- clear, set current --------------------------------------------------------------
+    def handle_clear_all(self, msg, src: Source) -> None:
+        if not self._for_us(msg):
+            return
+        mission_type = int(msg.mission_type)
+        if mission_type in (TYPE_MISSION, M.MAV_MISSION_TYPE_ALL):
+            if self.upload is not None:
+                self._abort(M.MAV_MISSION_OPERATION_CANCELLED)
+            self.fc.mission.clear()
+            self._completed = None
+        self._ack((src.sysid, src.compid), src.dest, M.MAV_MISSION_ACCEPTED, mission_type)
+
+    def handle_set_current(self, msg, src: Source) -> None:
+        """MISSION_SET_CURRENT (deprecated message; MAVSDK uses it): the endpoint's
+        MISSION_CURRENT change detection reports the new item at once."""
+        if not self._for_us(msg):
+            return
+        result, reason = self.fc.cmd_set_mission_current(int(msg.seq))
+        if int(result) != M.MAV_RESULT_ACCEPTED:
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, reason or f"no mission item {msg.seq}")
+            self.ep.force_mission_current()  # MAVSDK waits for MISSION_CURRENT either way

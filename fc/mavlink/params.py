@@ -1,0 +1,209 @@
+"""The parameter protocol, and the NAK that sends MAVProxy from parameter FTP to it.
+
+* PARAM_REQUEST_LIST -> every parameter as PARAM_VALUE (0-based ``param_index``,
+  ``param_count``), streamed ``LIST_BATCH`` per tick to the requester (8 per 1 ms tick =
+  8000 params/s; a list request during a list restarts it, QGC does that on reconnect).
+* PARAM_REQUEST_READ by name (``param_index`` -1) or by index -> PARAM_VALUE to the
+  requester.
+* PARAM_SET -> ``fc.params.set``; the value in force is echoed as PARAM_VALUE to every
+  ground station (a refused set echoes the old value, which tells MAVSDK/MAVProxy/QGC the
+  set failed, plus a STATUSTEXT with the reason and a PARAM_ERROR).
+* Unknown name (read or set): STATUSTEXT + PARAM_ERROR(DOES_NOT_EXIST), no PARAM_VALUE —
+  PX4's behaviour (it logs "unknown param" and stays silent); the clients then time out on
+  their side, which is what they do with PX4.
+* Encoding: REAL32 as the float; INT32 **bytewise** (the int32's bytes in the float field,
+  ``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE``), which MAVSDK, MAVProxy and QGC all
+  expect from a PX4 autopilot. PARAM_SET is decoded by the type the client declares, from
+  the raw payload bytes (no float round trip that could alter an integer's bit pattern).
+* A change made by anyone else (the flight controller itself, a file load) is broadcast
+  as PARAM_VALUE too, so every ground station's copy stays true.
+
+FILE_TRANSFER_PROTOCOL: MAVProxy first tries to download ``@PARAM/param.pck`` over MAVLink
+FTP. There is no FTP server here: every request is answered with a NAK (opcode 129), which
+makes MAVProxy fall back to PARAM_REQUEST_LIST at once (12 s later if ignored).
+"""
+
+from __future__ import annotations
+
+import struct
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from fc.mavlink.codec import bytewise_decode
+from fc.mavlink.streams import P_PARAM_VALUE_INT32, P
+from fc.mavlink.transport import Destination, Source
+
+M = mavlink
+INT32 = M.MAV_PARAM_TYPE_INT32
+REAL32 = M.MAV_PARAM_TYPE_REAL32
+
+#: PARAM_VALUEs per tick while streaming a list
+LIST_BATCH = 8
+
+# MAV_PARAM_ERROR (pymavlink 2.4.50 has the message but not the enum)
+PARAM_ERROR_DOES_NOT_EXIST = 1
+PARAM_ERROR_VALUE_OUT_OF_RANGE = 2
+PARAM_ERROR_TYPE_UNSUPPORTED = 6
+
+# MAVLink FTP (mavlink.io/en/services/ftp.html)
+FTP_OP_OPEN_FILE_RO = 4
+FTP_OP_NAK = 129
+FTP_ERR_FAIL = 1
+FTP_ERR_UNKNOWN_COMMAND = 7
+FTP_ERR_FILE_NOT_FOUND = 10
+_FTP_HEADER = struct.Struct("<HBBBBBBI")  # seq, session, opcode, size, req_opcode, burst, pad, ofs
+
+
+def _name_bytes(name: str) -> bytes:
+    return name.encode("ascii", "replace")[:16]
+
+
+class ParamProtocol:
+    """Parameter protocol over ``fc.params`` (a :class:`fc.params.ParamStore`).
+
+    Parameters
+    ----------
+    ep : MavlinkEndpoint
+        For ``fc``, ``send``, ``statustext``, ``sysid``, ``compid``.
+    """
+
+    def __init__(self, ep):
+        self.ep = ep
+        self.store = ep.fc.params
+        self._lists: dict[Destination, int] = {}  # requester -> next index to send
+        self._changed: dict[str, None] = {}  # names changed by others, to broadcast
+        self._setting: str | None = None  # the name our own PARAM_SET is changing
+        if hasattr(self.store, "subscribe"):
+            self.store.subscribe(None, self._on_change)
+
+    # -- helpers -------------------------------------------------------------------------
+    def _on_change(self, name: str, _value) -> None:
+        if name != self._setting:
+            self._changed[name] = None  # sent from task_telemetry, not from inside set()
+
+    def _for_us(self, msg) -> bool:
+        ok = msg.target_system in (0, self.ep.sysid) and \
+            msg.target_component in (0, self.ep.compid)
+        if not ok:
+            self.ep.stats.rx_ignored += 1
+        return ok
+
+    def _send_value(self, index: int, dest: Destination | None) -> None:
+        store = self.store
+        spec = store.by_index(index)
+        value = store.get(spec.name)
+        if int(spec.type) == INT32:
+            payload = P_PARAM_VALUE_INT32.payload(_name_bytes(spec.name), int(value), INT32,
+                                                  len(store), index)
+        else:
+            payload = P["PARAM_VALUE"].payload(_name_bytes(spec.name), float(value), REAL32,
+                                               len(store), index)
+        self.ep.send_payload("PARAM_VALUE", payload, dest=dest)
+
+    def _error(self, src: Source, name: str, index: int, error: int) -> None:
+        self.ep.send("PARAM_ERROR", src.sysid, src.compid, _name_bytes(name), index, error,
+                     dest=src.dest)
+
+    @staticmethod
+    def _decode_name(raw_id: bytes | str) -> str:
+        if isinstance(raw_id, bytes):
+            raw_id = raw_id.decode("ascii", "replace")
+        return raw_id.split("\x00", 1)[0]
+
+    def _index_of(self, name: str) -> int | None:
+        try:
+            return self.store.index(name)
+        except KeyError:
+            return None
+
+    # -- messages ------------------------------------------------------------------------
+    def handle_request_list(self, msg, src: Source) -> None:
+        if self._for_us(msg):
+            self._lists[src.dest] = 0
+
+    def handle_request_read(self, msg, src: Source) -> None:
+        if not self._for_us(msg):
+            return
+        index = int(msg.param_index)
+        if index >= 0:
+            if index >= len(self.store):
+                self._error(src, "", index, PARAM_ERROR_DOES_NOT_EXIST)
+                return
+        else:
+            name = self._decode_name(msg.param_id)
+            found = self._index_of(name)
+            if found is None:
+                self.ep.statustext(M.MAV_SEVERITY_WARNING, f"Unknown parameter {name}")
+                self._error(src, name, -1, PARAM_ERROR_DOES_NOT_EXIST)
+                return
+            index = found
+        self._send_value(index, src.dest)
+
+    def handle_set(self, msg, src: Source) -> None:
+        if not self._for_us(msg):
+            return
+        name = self._decode_name(msg.param_id)
+        index = self._index_of(name)
+        if index is None:
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET: unknown parameter {name}")
+            self._error(src, name, -1, PARAM_ERROR_DOES_NOT_EXIST)
+            return
+        # PARAM_SET wire layout: param_value float at offset 0 (exact bytes from the raw
+        # payload), then target_system, target_component, param_id[16], param_type
+        value = bytewise_decode(src.raw[0:4], int(msg.param_type))
+        if value is None:
+            self.ep.statustext(M.MAV_SEVERITY_WARNING,
+                               f"PARAM_SET {name}: parameter type {msg.param_type} unsupported")
+            self._error(src, name, index, PARAM_ERROR_TYPE_UNSUPPORTED)
+        else:
+            self._setting = name
+            try:
+                self.store.set(name, value)
+            except ValueError as exc:  # fc.params.ParamError: refused, old value in force
+                self.ep.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {exc}")
+                self._error(src, name, index, PARAM_ERROR_VALUE_OUT_OF_RANGE)
+            finally:
+                self._setting = None
+        self._changed.pop(name, None)
+        self._send_value(index, None)  # the value in force, to every ground station
+
+    def update(self) -> None:
+        """Stream list batches and broadcast changes made by others (every tick)."""
+        if self._changed:
+            for name in list(self._changed)[:LIST_BATCH]:
+                del self._changed[name]
+                index = self._index_of(name)
+                if index is not None:
+                    self._send_value(index, None)
+        if not self._lists:
+            return
+        n = len(self.store)
+        for dest in list(self._lists):
+            start = self._lists[dest]
+            stop = min(start + LIST_BATCH, n)
+            for index in range(start, stop):
+                self._send_value(index, dest)
+            if stop >= n:
+                del self._lists[dest]
+            else:
+                self._lists[dest] = stop
+
+    # -- FTP -------------------------------------------------------------------------------
+    def handle_ftp(self, msg, src: Source) -> None:
+        if msg.target_system not in (0, self.ep.sysid) or \
+                msg.target_component not in (0, self.ep.compid):
+            self.ep.stats.rx_ignored += 1
+            return
+        payload = bytes(msg.payload)
+        if len(payload) < _FTP_HEADER.size:
+            return
+        seq, session, opcode, _size, _req, _burst, _pad, offset = \
+            _FTP_HEADER.unpack_from(payload)
+        if opcode in (FTP_OP_NAK, 128):  # a reply (ACK/NAK), not a request
+            return
+        error = FTP_ERR_FILE_NOT_FOUND if opcode == FTP_OP_OPEN_FILE_RO else \
+            FTP_ERR_UNKNOWN_COMMAND
+        header = _FTP_HEADER.pack((seq + 1) & 0xFFFF, session, FTP_OP_NAK, 1, opcode, 0, 0,
+                                  offset)
+        data = tuple(header + bytes((error,))) + (0,) * (251 - _FTP_HEADER.size - 1)
+        self.ep.send("FILE_TRANSFER_PROTOCOL", 0, src.sysid, src.compid, data, dest=src.dest)

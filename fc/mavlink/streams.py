@@ -1,0 +1,398 @@
+"""Telemetry: what the vehicle tells the ground unasked, how often, and in which units.
+
+:data:`STREAMS` is the table (one screen): message, default rate, and the method of
+:class:`Telemetry` that encodes it from the flight controller's state. MAVLink scaling
+(1e7 deg, mm, cm/s, cdeg, d%) happens here and nowhere else. All timestamps come from the
+vehicle's simulated clock ``fc.time_us``.
+
+:class:`StreamScheduler` sends each stream when it is due in *simulated* time. Intervals
+are kept in µs and scheduled by deadline accumulation (``next += interval``), so an
+interval that is not a whole number of base ticks is still exact on average: at a 1 kHz
+tick, 2500 µs (400 Hz) gives gaps of 3, 2, 3, 2 ... ms — 400 messages in every simulated
+second — while 2000 µs (500 Hz) gives exactly 2 ms every time. A loop that stalled does
+not then burst to catch up: a deadline already passed restarts one interval from now.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from fc.mavlink.codec import Packer
+
+# -- identity (MAVLINK.md section 1) ------------------------------------------------------
+MAV_TYPE = mavlink.MAV_TYPE_QUADROTOR
+MAV_AUTOPILOT = mavlink.MAV_AUTOPILOT_PX4
+#: PX4 v1.15.0 official (maj<<24 | min<<16 | patch<<8 | type); QGC nags below 1.4.1
+FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
+CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # MAVSDK refuses missions without
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
+                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
+#: "quadfc\0\0" where PX4 puts its git hash
+FLIGHT_CUSTOM_VERSION = tuple(b"quadfc\x00\x00")
+
+# -- SYS_STATUS sensor bits (MAV_SYS_STATUS_SENSOR) ----------------------------------------
+_S = mavlink
+SENSORS_PRESENT = (_S.MAV_SYS_STATUS_SENSOR_3D_GYRO | _S.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+                   | _S.MAV_SYS_STATUS_SENSOR_3D_MAG | _S.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+                   | _S.MAV_SYS_STATUS_SENSOR_GPS | _S.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+                   | _S.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+                   | _S.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+                   | _S.MAV_SYS_STATUS_SENSOR_Z_ALTITUDE_CONTROL
+                   | _S.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
+                   | _S.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS | _S.MAV_SYS_STATUS_GEOFENCE
+                   | _S.MAV_SYS_STATUS_AHRS | _S.MAV_SYS_STATUS_SENSOR_BATTERY
+                   | _S.MAV_SYS_STATUS_PREARM_CHECK)
+#: health bit set only while fc.prearm_ok() (MAVSDK health.is_armable)
+PREARM_BIT = _S.MAV_SYS_STATUS_PREARM_CHECK
+#: health bit cleared only during a geofence breach (MAVProxy prints "fence breach" if the
+#: present+enabled bit lacks health)
+GEOFENCE_BIT = _S.MAV_SYS_STATUS_GEOFENCE
+
+UINT16_MAX = 0xFFFF
+INT16_MAX = 0x7FFF
+
+# -- packers (one per message type, built once) --------------------------------------------
+P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name in (
+    "HEARTBEAT", "SYS_STATUS", "EXTENDED_SYS_STATE", "ATTITUDE", "ATTITUDE_QUATERNION",
+    "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "GPS_RAW_INT", "HOME_POSITION",
+    "BATTERY_STATUS", "VFR_HUD", "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS",
+    "MISSION_CURRENT", "MISSION_ITEM_REACHED", "HIGHRES_IMU", "AUTOPILOT_VERSION",
+    "NAMED_VALUE_FLOAT", "STATUSTEXT", "COMMAND_ACK", "MESSAGE_INTERVAL", "PING", "TIMESYNC",
+    "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
+    "MISSION_REQUEST_INT", "MISSION_REQUEST", "PARAM_VALUE", "PARAM_ERROR",
+    "FILE_TRANSFER_PROTOCOL")}
+#: PARAM_VALUE with the int32 bit pattern written straight into the float field
+P_PARAM_VALUE_INT32 = Packer(mavlink.MAVLink_param_value_message, fmt="<iHH16sB")
+
+
+def _i(x: float, lo: int, hi: int, default: int = 0) -> int:
+    """``x`` rounded and clamped to [lo, hi]; ``default`` if NaN/inf (never raises)."""
+    if not math.isfinite(x):
+        return default
+    v = int(round(float(x)))
+    return lo if v < lo else hi if v > hi else v
+
+
+def _list(v) -> list[float]:
+    """A numpy array or sequence as a list of Python floats (fast path for ndarray)."""
+    return v.tolist() if hasattr(v, "tolist") else [float(e) for e in v]
+
+
+def _cdeg(angle_rad: float) -> int:
+    """Heading [rad] -> 0..35999 cdeg (UINT16_MAX when unknown)."""
+    if not math.isfinite(angle_rad):
+        return UINT16_MAX
+    return int(round(math.degrees(angle_rad) * 100.0)) % 36000
+
+
+class Telemetry:
+    """Encodes the flight controller's state into message payloads (one method each).
+
+    Each method returns the payload bytes of one message (or a list of payloads for the
+    timing report); the endpoint frames and sends them. The geodetic position, the costly
+    conversion (PROJ), is computed once per simulated tick however many streams use it.
+    """
+
+    def __init__(self, fc):
+        self.fc = fc
+        self._geo_t: int | None = None
+        self._geo = (math.nan, math.nan, math.nan)
+
+    def _geodetic(self) -> tuple[float, float, float]:
+        t = self.fc.time_us
+        if t != self._geo_t:
+            self._geo = self.fc.geodetic()
+            self._geo_t = t
+        return self._geo
+
+    def _ms(self) -> int:
+        return (int(self.fc.time_us) // 1000) & 0xFFFFFFFF
+
+    # -- identity ------------------------------------------------------------------------
+    def heartbeat(self) -> bytes:
+        fc = self.fc
+        main, sub = fc.px4_mode
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if fc.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        custom = ((int(main) & 0xFF) << 16) | ((int(sub) & 0xFF) << 24)  # PX4 encoding
+        return P["HEARTBEAT"].payload(MAV_TYPE, MAV_AUTOPILOT, base, custom,
+                                      int(fc.system_status), 3)
+
+    def autopilot_version(self) -> bytes:
+        uid = (0x5155414446430000 | int(self.fc.sysid)) & 0xFFFFFFFFFFFFFFFF  # "QUADFC" + id
+        return P["AUTOPILOT_VERSION"].payload(
+            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, FLIGHT_CUSTOM_VERSION, (0,) * 8,
+            (0,) * 8, 0, 0, uid, (0,) * 18)
+
+    # -- state ---------------------------------------------------------------------------
+    def sys_status(self) -> bytes:
+        fc = self.fc
+        volt, amp, remaining = fc.battery
+        health = SENSORS_PRESENT & ~PREARM_BIT
+        if fc.prearm_ok()[0]:
+            health |= PREARM_BIT
+        if getattr(fc, "failsafe", None) == "geofence":
+            health &= ~GEOFENCE_BIT
+        return P["SYS_STATUS"].payload(
+            SENSORS_PRESENT, SENSORS_PRESENT, health,
+            _i(fc.load_percent * 10.0, 0, 1000),  # [d%]
+            _i(volt * 1000.0, 0, UINT16_MAX - 1, UINT16_MAX),  # [mV]
+            _i(amp * 100.0, -1, INT16_MAX, -1),  # [cA]
+            _i(remaining * 100.0, 0, 100, -1),  # [%]
+            0, 0, 0, 0, 0, 0)
+
+    def extended_sys_state(self) -> bytes:
+        return P["EXTENDED_SYS_STATE"].payload(mavlink.MAV_VTOL_STATE_UNDEFINED,
+                                               int(self.fc.landed_state))
+
+    def attitude(self) -> bytes:
+        fc = self.fc
+        r, p, y = _list(fc.euler_rad)
+        wx, wy, wz = _list(fc.rate_frd_rad_s)
+        return P["ATTITUDE"].payload(self._ms(), r, p, y, wx, wy, wz)
+
+    def attitude_quaternion(self) -> bytes:
+        fc = self.fc
+        w, x, y, z = _list(fc.quat)
+        wx, wy, wz = _list(fc.rate_frd_rad_s)
+        return P["ATTITUDE_QUATERNION"].payload(self._ms(), w, x, y, z, wx, wy, wz)
+
+    def local_position_ned(self) -> bytes:
+        fc = self.fc
+        x, y, z = _list(fc.pos_ned_m)
+        vx, vy, vz = _list(fc.vel_ned_m_s)
+        return P["LOCAL_POSITION_NED"].payload(self._ms(), x, y, z, vx, vy, vz)
+
+    def global_position_int(self) -> bytes:
+        fc = self.fc
+        lat, lon, alt = self._geodetic()
+        vn, ve, vd = _list(fc.vel_ned_m_s)
+        yaw = _list(fc.euler_rad)[2]
+        return P["GLOBAL_POSITION_INT"].payload(
+            self._ms(), _i(lat * 1e7, -900000000, 900000000),
+            _i(lon * 1e7, -1800000000, 1800000000),
+            _i(alt * 1000.0, -(2**31), 2**31 - 1),  # AMSL [mm]
+            _i((alt - fc.home[2]) * 1000.0, -(2**31), 2**31 - 1),  # above home [mm]
+            _i(vn * 100.0, -32768, 32767), _i(ve * 100.0, -32768, 32767),
+            _i(vd * 100.0, -32768, 32767), _cdeg(yaw))
+
+    def gps_raw_int(self) -> bytes:
+        fc = self.fc
+        lat, lon, alt = self._geodetic()
+        vn, ve, _ = _list(fc.vel_ned_m_s)
+        speed = math.hypot(vn, ve)
+        cog = _cdeg(math.atan2(ve, vn)) if speed > 0.2 else UINT16_MAX
+        alt_mm = _i(alt * 1000.0, -(2**31), 2**31 - 1)
+        # A perfect receiver: 3D fix, 12 satellites, HDOP 0.7 / VDOP 1.0; no geoid model, so
+        # the ellipsoid altitude equals AMSL (as fc.geo). h/v/vel accuracy [mm, mm, mm/s].
+        return P["GPS_RAW_INT"].payload(
+            int(fc.time_us), mavlink.GPS_FIX_TYPE_3D_FIX, _i(lat * 1e7, -900000000, 900000000),
+            _i(lon * 1e7, -1800000000, 1800000000), alt_mm, 70, 100,
+            _i(speed * 100.0, 0, UINT16_MAX - 1), cog, 12, alt_mm, 300, 500, 100, 0, 0)
+
+    def home_position(self) -> bytes:
+        fc = self.fc
+        lat, lon, alt = fc.home
+        # home is the origin of the local NED frame
+        return P["HOME_POSITION"].payload(
+            _i(lat * 1e7, -900000000, 900000000), _i(lon * 1e7, -1800000000, 1800000000),
+            _i(alt * 1000.0, -(2**31), 2**31 - 1), 0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0),
+            0.0, 0.0, 0.0, int(fc.time_us))
+
+    def battery_status(self) -> bytes:
+        fc = self.fc
+        volt, amp, remaining = fc.battery
+        params = fc.params
+        state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
+        if math.isfinite(remaining):
+            if "BAT_CRIT_THR" in params and remaining <= params.get("BAT_CRIT_THR"):
+                state = mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL
+            elif "BAT_LOW_THR" in params and remaining <= params.get("BAT_LOW_THR"):
+                state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
+        # no per-cell voltages: voltages[0] carries the pack voltage, the rest "unknown"
+        voltages = (_i(volt * 1000.0, 0, UINT16_MAX - 1, UINT16_MAX),) + (UINT16_MAX,) * 9
+        return P["BATTERY_STATUS"].payload(
+            0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO, INT16_MAX,
+            voltages, _i(amp * 100.0, -1, INT16_MAX, -1), -1, -1,
+            _i(remaining * 100.0, 0, 100, -1), 0, state, (0, 0, 0, 0), 0, 0)
+
+    def vfr_hud(self) -> bytes:
+        fc = self.fc
+        vn, ve, vd = _list(fc.vel_ned_m_s)
+        speed = math.hypot(vn, ve)  # no wind: airspeed = ground speed
+        outputs = _list(fc.actuator_outputs())
+        throttle = sum(outputs) / len(outputs) * 100.0 if outputs else 0.0
+        heading = _cdeg(_list(fc.euler_rad)[2])
+        heading = heading // 100 if heading != UINT16_MAX else 0
+        return P["VFR_HUD"].payload(speed, speed, heading, _i(throttle, 0, 100),
+                                    self._geodetic()[2], -vd)
+
+    def servo_output_raw(self) -> bytes:
+        # PWM-like view of the normalised outputs: 1000 µs = 0, 2000 µs = 1
+        pwm = [_i(1000.0 + 1000.0 * u, 1000, 2000, 1000) for u in _list(self.fc.actuator_outputs())]
+        pwm = (pwm + [0] * 16)[:16]
+        return P["SERVO_OUTPUT_RAW"].payload(int(self.fc.time_us) & 0xFFFFFFFF, 0, *pwm)
+
+    def actuator_output_status(self) -> bytes:
+        outputs = _list(self.fc.actuator_outputs())[:32]
+        active = (1 << len(outputs)) - 1
+        return P["ACTUATOR_OUTPUT_STATUS"].payload(int(self.fc.time_us), active,
+                                                   outputs + [0.0] * (32 - len(outputs)))
+
+    def highres_imu(self) -> bytes:
+        fc = self.fc
+        ax, ay, az = _list(fc.accel_frd_m_s2)
+        gx, gy, gz = _list(fc.rate_frd_rad_s)
+        # accel + gyro only (fields_updated bits 0..5); no magnetometer/baro model
+        return P["HIGHRES_IMU"].payload(int(fc.time_us), ax, ay, az, gx, gy, gz, 0.0, 0.0,
+                                        0.0, 0.0, 0.0, 0.0, 0.0, 0x3F, 0)
+
+    def mission_current(self) -> bytes:
+        fc = self.fc
+        total = len(fc.mission.items)
+        mode = 1 if tuple(fc.px4_mode) == (4, 4) else 2  # MISSION_MODE: in mission / suspended
+        return P["MISSION_CURRENT"].payload(
+            _i(fc.mission.current_seq, 0, UINT16_MAX), total if total else UINT16_MAX,
+            int(fc.mission_state), mode)
+
+    def mission_state_key(self) -> tuple:
+        """What MISSION_CURRENT reports; a change triggers an immediate send."""
+        fc = self.fc
+        return (fc.mission.current_seq, len(fc.mission.items), fc.mission_state,
+                tuple(fc.px4_mode) == (4, 4))
+
+    def timing(self) -> list[bytes]:
+        """The loop-timing report, one NAMED_VALUE_FLOAT per figure (names: timing_name)."""
+        ms = self._ms()
+        packer = P["NAMED_VALUE_FLOAT"]
+        return [packer.payload(ms, timing_name(key).encode(), float(value))
+                for key, value in self.fc.timing_report().items()]
+
+
+def timing_name(key: str) -> str:
+    """NAMED_VALUE_FLOAT name of a ``fc.timing_report()`` key: ``T_`` + key in capitals,
+    unit suffix (``_us``, ``_pct``) dropped, cut to MAVLink's 10 characters.
+
+    ``load_pct`` -> ``T_LOAD``, ``att_p99_us`` -> ``T_ATT_P99``, ``slips`` -> ``T_SLIPS``,
+    ``late_max_us`` -> ``T_LATE_MAX``. (``TIMING_`` would leave 3 characters.)
+    """
+    for suffix in ("_us", "_pct"):
+        if key.endswith(suffix):
+            key = key[: -len(suffix)]
+    return ("T_" + key.upper())[:10]
+
+
+@dataclass(frozen=True)
+class StreamSpec:
+    """One row of the stream table."""
+
+    name: str  # MAVLink message name
+    rate_hz: float  # default rate; 0 = only on request / SET_MESSAGE_INTERVAL
+    build: Callable[[Telemetry], bytes]
+
+    @property
+    def msg_id(self) -> int:
+        return P[self.name].msg_id
+
+
+# fmt: off
+#   message                  default [Hz]  builder           MAVLINK.md section 2 / issue
+STREAMS: tuple[StreamSpec, ...] = (
+    StreamSpec("ATTITUDE",               50.0, Telemetry.attitude),
+    StreamSpec("ATTITUDE_QUATERNION",    50.0, Telemetry.attitude_quaternion),
+    StreamSpec("LOCAL_POSITION_NED",     30.0, Telemetry.local_position_ned),
+    StreamSpec("GLOBAL_POSITION_INT",    10.0, Telemetry.global_position_int),
+    StreamSpec("SYS_STATUS",              2.0, Telemetry.sys_status),
+    StreamSpec("EXTENDED_SYS_STATE",      2.0, Telemetry.extended_sys_state),
+    StreamSpec("GPS_RAW_INT",             5.0, Telemetry.gps_raw_int),
+    StreamSpec("HOME_POSITION",           0.5, Telemetry.home_position),
+    StreamSpec("BATTERY_STATUS",          1.0, Telemetry.battery_status),
+    StreamSpec("VFR_HUD",                 4.0, Telemetry.vfr_hud),
+    StreamSpec("SERVO_OUTPUT_RAW",       10.0, Telemetry.servo_output_raw),
+    StreamSpec("ACTUATOR_OUTPUT_STATUS", 10.0, Telemetry.actuator_output_status),
+    StreamSpec("MISSION_CURRENT",         1.0, Telemetry.mission_current),  # + on change
+    StreamSpec("HIGHRES_IMU",             0.0, Telemetry.highres_imu),  # MAVSDK telemetry.imu
+)
+# fmt: on
+STREAMS_BY_ID: dict[int, StreamSpec] = {s.msg_id: s for s in STREAMS}
+
+#: MAVLink ids that REQUEST_MESSAGE can produce besides the streams
+ON_REQUEST = {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: Telemetry.autopilot_version,
+              mavlink.MAVLINK_MSG_ID_HEARTBEAT: Telemetry.heartbeat}
+
+
+class StreamScheduler:
+    """Per-stream intervals [µs of simulated time] and deadlines.
+
+    Parameters
+    ----------
+    min_interval_us : int
+        Fastest allowed stream; faster requests are clamped to it (the endpoint passes one
+        attitude tick: 1/FC_ATT_RATE, 2000 µs at the default 500 Hz).
+    """
+
+    #: slowest interval SET_MESSAGE_INTERVAL accepts [µs]; longer is refused as absurd
+    MAX_INTERVAL_US = 60_000_000
+
+    def __init__(self, min_interval_us: int = 1000):
+        self.min_interval_us = max(1, int(min_interval_us))
+        self.specs = STREAMS
+        self.interval_us: list[int] = [self.default_interval_us(s) for s in STREAMS]
+        self._next_us: list[int | None] = [None] * len(STREAMS)
+        self._index = {s.msg_id: i for i, s in enumerate(STREAMS)}
+
+    @staticmethod
+    def default_interval_us(spec: StreamSpec) -> int:
+        return int(round(1e6 / spec.rate_hz)) if spec.rate_hz > 0 else 0
+
+    def due(self, now_us: int) -> list[StreamSpec]:
+        """The streams to send at ``now_us`` (advances their deadlines)."""
+        out = []
+        nxt = self._next_us
+        for i, interval in enumerate(self.interval_us):
+            if interval <= 0:
+                continue
+            t = nxt[i]
+            if t is None:
+                # first tick: start every stream now, staggered by 1 ms per row so they do
+                # not all land on one tick
+                nxt[i] = now_us + (i * 1000) % interval
+                continue
+            if now_us >= t:
+                out.append(self.specs[i])
+                t += interval
+                nxt[i] = t if t > now_us else now_us + interval
+        return out
+
+    def interval_of(self, msg_id: int) -> int | None:
+        """Interval [µs] of a stream (0 = off), None if ``msg_id`` is not a stream."""
+        i = self._index.get(msg_id)
+        return None if i is None else self.interval_us[i]
+
+    def set_interval(self, msg_id: int, interval_us: int, now_us: int,
+                     min_interval_us: int | None = None) -> int:
+        """Apply SET_MESSAGE_INTERVAL semantics: -1 off, 0 default, else clamped.
+
+        Returns the interval now in force [µs] (0 = off). The caller has validated
+        ``msg_id`` and the range; ``min_interval_us`` overrides the fastest allowed.
+        """
+        floor = self.min_interval_us if min_interval_us is None else max(1, min_interval_us)
+        i = self._index[msg_id]
+        if interval_us < 0:
+            value = 0
+        elif interval_us == 0:
+            value = self.default_interval_us(self.specs[i])
+        else:
+            value = max(int(interval_us), floor)
+        self.interval_us[i] = value
+        self._next_us[i] = now_us  # first message at the next tick, then every interval
+        return value

@@ -1,0 +1,212 @@
+"""UDP transport: unconnected non-blocking sockets, the outputs and every client that talks.
+
+As PX4 SITL: one socket per output (bound to a local port, e.g. 18570 for 14550 and 14580
+for 14540), ``sendto`` the output from the first tick without waiting for traffic, and
+remember every address that sends to us so it gets the telemetry and our replies too. One
+destination per remote address (the socket it last used), so a client listening on an
+output port is never sent a message twice.
+
+Each destination has its own MAVLink sequence number: a reply unicast to one client must
+not show up as a gap (packet loss) in another client's link statistics.
+
+Errors are part of normal life on UDP and never leave this module: ECONNREFUSED (the
+ICMP port-unreachable of a ground station that is not running, reported on the next
+``sendto`` or ``recvfrom``), EAGAIN and ENOBUFS (a full buffer) are counted and dropped.
+"""
+
+from __future__ import annotations
+
+import errno
+import socket
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+from fc.mavlink.codec import frame
+
+Address = tuple[str, int]
+
+#: a datagram larger than this is dropped unread (MAVLink frames are <= 280 bytes; a
+#: datagram may carry a few)
+MAX_DATAGRAM = 4096
+#: receive buffer per socket: absorbs a burst while the loop is busy (a 1000-item mission
+#: upload from a fast client, a parameter storm)
+RCVBUF_BYTES = 1 << 20
+
+
+@dataclass(eq=False)
+class Destination:
+    """One remote address we send to."""
+
+    addr: Address
+    sock: socket.socket
+    permanent: bool  # an output: never forgotten
+    last_heard_s: float  # wall time of its last datagram (-inf if never)
+    seq: int = 0  # our MAVLink sequence number on this destination
+
+
+@dataclass(slots=True)
+class Source:
+    """Who sent a message: MAVLink ids, where to reply, and the raw payload."""
+
+    sysid: int
+    compid: int
+    dest: Destination
+    raw: bytes  # payload as received, zero-extended to the message's full length
+
+
+@dataclass
+class LinkStats:
+    """Counters for benchmarks and SYS_STATUS (all since start)."""
+
+    rx_datagrams: int = 0
+    rx_bytes: int = 0
+    rx_msgs: int = 0
+    rx_bad: int = 0  # corrupt/truncated frames and datagrams without any valid frame
+    rx_unknown: int = 0  # frames with a message id outside the common dialect
+    rx_oversized: int = 0
+    rx_ignored: int = 0  # valid, but for another system/component or our own echo
+    tx_msgs: int = 0  # frames handed to the kernel (one per destination)
+    tx_bytes: int = 0
+    tx_errors: int = 0  # sendto failures (ECONNREFUSED, EAGAIN, ENOBUFS ...)
+    handler_errors: int = 0  # exceptions caught inside the endpoint (a bug if not 0)
+
+
+class UdpTransport:
+    """Sockets and destinations.
+
+    Parameters
+    ----------
+    outputs : list of (host, port)
+        Where to send from the start (GCS 14550, MAVSDK 14540).
+    bind_ports : list of int, optional
+        Local port of each output's socket (PX4 SITL: 18570, 14580); None or 0 picks an
+        ephemeral port. A busy port raises ``OSError`` here, at construction.
+    bind_host : str
+        Local address of the sockets.
+    sysid, compid : int
+        Our MAVLink identity (frame headers).
+    wall_clock : callable() -> float
+        Monotonic wall time [s], for forgetting silent clients.
+    peer_timeout_s : float
+        A client not heard for this long is forgotten (outputs never are).
+    max_peers : int
+        At most this many learned clients (a spoofing flood cannot grow the list).
+    """
+
+    def __init__(self, outputs: list[Address], bind_ports: list[int] | None, bind_host: str,
+                 sysid: int, compid: int, wall_clock: Callable[[], float],
+                 peer_timeout_s: float = 15.0, max_peers: int = 16):
+        self.sysid = sysid
+        self.compid = compid
+        self.wall_clock = wall_clock
+        self.peer_timeout_s = peer_timeout_s
+        self.max_peers = max_peers
+        self.stats = LinkStats()
+        ports = list(bind_ports) if bind_ports else [0] * len(outputs)
+        if len(ports) != len(outputs):
+            raise ValueError(f"{len(ports)} bind ports for {len(outputs)} outputs")
+        if not outputs:
+            raise ValueError("at least one output is needed (it owns the socket we listen on)")
+        self.sockets: list[socket.socket] = []
+        self.dests: dict[Address, Destination] = {}
+        try:
+            for (host, port), local_port in zip(outputs, ports, strict=True):
+                sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                self.sockets.append(sock)
+                # no SO_REUSEADDR: two programs on one port would split the traffic
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+                sock.bind((bind_host, int(local_port or 0)))
+                sock.setblocking(False)
+                addr = (socket.gethostbyname(host), int(port))
+                self.dests[addr] = Destination(addr, sock, True, float("-inf"))
+        except OSError:
+            self.close()
+            raise
+
+    @property
+    def local_addresses(self) -> list[Address]:
+        """(host, port) each socket is bound to, in the order of the outputs."""
+        return [s.getsockname() for s in self.sockets]
+
+    def close(self) -> None:
+        for sock in self.sockets:
+            sock.close()
+        self.sockets = []
+        self.dests = {}
+
+    # -- receiving -------------------------------------------------------------------------
+    def receive(self, max_datagrams: int) -> Iterator[tuple[bytes, Destination]]:
+        """Yield up to ``max_datagrams`` datagrams per socket with their sender.
+
+        The sender becomes (or refreshes) a destination. Oversized datagrams are dropped.
+        """
+        stats = self.stats
+        for sock in self.sockets:
+            for _ in range(max_datagrams):
+                try:
+                    data, addr = sock.recvfrom(65536)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except ConnectionRefusedError:
+                    continue  # a stale ICMP port-unreachable from an earlier sendto
+                except OSError:
+                    stats.handler_errors += 1
+                    break
+                stats.rx_datagrams += 1
+                stats.rx_bytes += len(data)
+                if len(data) > MAX_DATAGRAM:
+                    stats.rx_oversized += 1
+                    continue
+                yield data, self._peer(addr, sock)
+
+    def _peer(self, addr: Address, sock: socket.socket) -> Destination:
+        now = self.wall_clock()
+        dest = self.dests.get(addr)
+        if dest is None:
+            dest = Destination(addr, sock, False, now)
+            if self._n_peers() >= self.max_peers:
+                self.forget_silent(now)
+            if self._n_peers() < self.max_peers:
+                self.dests[addr] = dest
+            # else: its replies still go to ``dest``, but it gets no telemetry
+        else:
+            dest.sock = sock
+            dest.last_heard_s = now
+        return dest
+
+    def _n_peers(self) -> int:
+        return sum(not d.permanent for d in self.dests.values())
+
+    def forget_silent(self, now: float | None = None) -> None:
+        """Drop learned clients not heard for ``peer_timeout_s`` (outputs stay)."""
+        now = self.wall_clock() if now is None else now
+        stale = [a for a, d in self.dests.items()
+                 if not d.permanent and now - d.last_heard_s > self.peer_timeout_s]
+        for addr in stale:
+            del self.dests[addr]
+
+    # -- sending ---------------------------------------------------------------------------
+    def send(self, msg_id: int, crc_extra: int, payload: bytes,
+             dest: Destination | None = None) -> None:
+        """Frame ``payload`` and send it to ``dest``, or to every destination when None."""
+        if dest is not None:
+            self._send_one(dest, msg_id, crc_extra, payload)
+            return
+        for d in self.dests.values():
+            self._send_one(d, msg_id, crc_extra, payload)
+
+    def _send_one(self, dest: Destination, msg_id: int, crc_extra: int, payload: bytes) -> None:
+        data = frame(msg_id, crc_extra, payload, dest.seq, self.sysid, self.compid)
+        dest.seq = (dest.seq + 1) & 0xFF
+        try:
+            dest.sock.sendto(data, dest.addr)
+        except OSError as exc:
+            # ECONNREFUSED: nobody listening yet; EAGAIN/ENOBUFS: buffer full. Drop it.
+            self.stats.tx_errors += 1
+            if exc.errno not in (errno.ECONNREFUSED, errno.EAGAIN, errno.ENOBUFS,
+                                 errno.EWOULDBLOCK, errno.EHOSTUNREACH, errno.ENETUNREACH,
+                                 errno.EPERM):
+                self.stats.handler_errors += 1
+            return
+        self.stats.tx_msgs += 1
+        self.stats.tx_bytes += len(data)
