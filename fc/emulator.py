@@ -93,6 +93,13 @@ class Emulator:
                 f"home {fc.home[0]:.6f},{fc.home[1]:.6f},{fc.home[2]:.1f}")
 
     def run(self, clock, duration_s: float | None = None) -> None:
+        # The first tick compiles or loads the numba kernels (tens of ms): run it unpaced,
+        # then start the clock, so boot is not counted as slipped ticks.
+        if self.sim.scheduler.tick == 0:
+            self.sim.tick()
+            clock.restart()
+            if duration_s is not None:
+                duration_s -= self.sim.dt_s
         self.sim.run(duration_s, clock=clock)
 
     def close(self) -> None:

@@ -40,6 +40,8 @@ class Storage:
     def __init__(self, data_dir: str | Path):
         self.dir = Path(data_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
+        for stale in self.dir.glob(".*.tmp"):  # left by a save that was killed mid-write
+            stale.unlink(missing_ok=True)
         self._queue: queue.Queue = queue.Queue()
         self._thread = threading.Thread(target=self._writer, name="quadfc-storage", daemon=True)
         self._thread.start()

@@ -96,6 +96,8 @@ class FlightController:
         self.output = _zero_output()
         self.rotor_cmd_rad_s = np.zeros(4)
         self.saturated = False
+        self.saturated_since_us: int | None = None  # for the saturation report
+        self._last_ctrl_text: str | None = None
         self.idle_rad_s = max(airframe.rotor_speed_min_rad_s,
                               0.35 * airframe.hover_rotor_speed_rad_s)
         self.max_thrust_n = airframe.max_thrust_n
@@ -273,11 +275,30 @@ class FlightController:
         self._detect_landing()
         self._check_failsafes()
         self.navigator.update()
+        self._report_control_health()
+        self._auto_disarm()
+
+    #: saturation lasting this long is reported to the ground [µs]
+    SATURATION_REPORT_US = 500_000
+
+    def _report_control_health(self) -> None:
+        """STATUSTEXT when the controller reports a condition (Euler singularity) or the
+        motors stay saturated: once at onset, once when it clears."""
         text = getattr(self.controller, "status_text", None)
-        if text and text != getattr(self, "_last_ctrl_text", None):
+        if text and text != self._last_ctrl_text:
             self.statustext(Severity.WARNING, text)
         self._last_ctrl_text = text
-        self._auto_disarm()
+        if self.saturated:
+            if self.saturated_since_us is None:
+                self.saturated_since_us = self.time_us
+            elif self.saturated_since_us >= 0 and \
+                    self.time_us - self.saturated_since_us >= self.SATURATION_REPORT_US:
+                self.statustext(Severity.WARNING, "Motors saturated: thrust/torque limited")
+                self.saturated_since_us = -1  # reported; wait for it to clear
+        elif self.saturated_since_us is not None:
+            if self.saturated_since_us < 0:
+                self.statustext(Severity.INFO, "Motor saturation cleared")
+            self.saturated_since_us = None
 
     # -- land detector, auto-disarm ------------------------------------------------------
     def _detect_landing(self) -> None:

@@ -271,3 +271,44 @@ def test_switching_controller_in_flight_keeps_hovering():
         sim.run(0.01)
         worst = max(worst, float(np.linalg.norm(fc.pos_ned_m - [0, 0, -5.0])))
     assert worst < 0.05
+
+
+def texts(fc):
+    return [e[2] for e in fc.events if e[0] == "statustext"]
+
+
+def test_motor_saturation_is_reported_at_onset_and_when_it_clears():
+    sim = make_sim()
+    fc = sim.fc
+    take_off(sim, 4.0)
+    climb = Setpoint(vel_ned_m_s=np.array([0.0, 0.0, -15.0]), yaw_rad=0.0)  # beyond T/W
+    fc.set_position_target(climb)
+    fc.cmd_set_mode(*modes.OFFBOARD)
+    for _ in range(20):
+        fc.set_position_target(climb)
+        sim.run(0.05)
+    assert "Motors saturated: thrust/torque limited" in texts(fc)
+    hold = Setpoint(vel_ned_m_s=np.zeros(3), yaw_rad=0.0)
+    for _ in range(60):
+        fc.set_position_target(hold)
+        sim.run(0.05)
+    assert "Motor saturation cleared" in texts(fc)
+
+
+def test_euler_lqr_singularity_is_reported_with_finite_torque():
+    from sim import quat
+
+    sim = make_sim("lqr")
+    fc = sim.fc
+    take_off(sim, 20.0)
+    weight = fc.airframe.mass_kg * fc.airframe.gravity_m_s2
+    nose_up = Setpoint(q_att=quat.from_euler(0.0, math.radians(89.9), 0.0), thrust_n=weight)
+    fc.set_position_target(nose_up)
+    fc.cmd_set_mode(*modes.OFFBOARD)
+    torques = []
+    for _ in range(40):
+        fc.set_position_target(nose_up)
+        sim.run(0.01)
+        torques.append(fc.output.torque_frd_nm.copy())
+    assert np.isfinite(torques).all()
+    assert any("singular" in t.lower() for t in texts(fc)), texts(fc)
