@@ -6,18 +6,22 @@ quad frames) in ``Ω²`` space, where the limits are ``[Ω_min², Ω_max²]`` pe
 
 Saturation priority (DESIGN.md: collective thrust and roll/pitch before yaw)::
 
-    w = M[:,0] T  +  α (M[:,1] τ_x + M[:,2] τ_y)  +  β M[:,3] τ_z
+    w = (M[:,0] T − shift)  +  α (M[:,1] τ_x + M[:,2] τ_y)  +  β M[:,3] τ_z
 
 1. thrust: ``T`` is clamped to what four rotors can give with equal speeds;
-2. roll/pitch: the largest ``α ∈ [0, 1]`` that keeps every rotor within its limits
-   (roll and pitch scaled together, so the torque direction is kept);
+2. roll/pitch, scaled together (the torque direction is kept): if their spread does not
+   fit between the limits, ``α`` scales it to fit; if rotors then exceed the top limit,
+   the collective is lowered by the excess (``shift``), as PX4's mixer does without
+   air-mode; if rotors fall below the bottom limit, ``α`` is reduced (the collective is
+   not raised: no air-mode);
 3. yaw: the largest ``β ∈ [0, 1]`` in what remains; yaw is given up first, as in PX4's
    and ArduPilot's mixers.
 
-``saturated`` is set when any of the three is cut. Unlike PX4 (which, without air-mode,
-lowers the collective at the top end to keep roll/pitch) the collective is never traded
-here; a law that asks for full thrust leaves no roll/pitch authority, which the output
-reports. The kernel is compiled with ``sim._jit.njit``.
+So the collective is kept except at the top end, where attitude wins: keeping it there
+(the literal priority) leaves no roll/pitch authority at full thrust, and a flip recovery
+that asks for full thrust then loses the attitude (tests/control/test_mixer.py and the
+flip test show both). ``saturated`` is set when anything is cut. The kernel is compiled with
+``sim._jit.njit``.
 """
 
 from __future__ import annotations
@@ -96,8 +100,23 @@ def mix_kernel(thrust, tx, ty, tz, m, a, lo, hi, out):
     for i in range(4):
         base[i] = m[i, 0] * t
         d[i] = m[i, 1] * tx + m[i, 2] * ty
-    # 2. roll/pitch, scaled together
-    alpha = _fit(base, d, lo, hi)
+    # 2. roll/pitch: fit the span, give up collective at the top, scale at the bottom
+    dmin, dmax = math.inf, -math.inf
+    for i in range(4):
+        dmin = min(dmin, d[i])
+        dmax = max(dmax, d[i])
+    alpha = 1.0
+    if dmax - dmin > hi - lo:
+        alpha = (hi - lo) / (dmax - dmin)
+    top = -math.inf
+    for i in range(4):
+        top = max(top, base[i] + alpha * d[i])
+    if top > hi:  # lower the collective rather than lose roll/pitch (PX4 without air-mode)
+        shift = top - hi
+        sat = 1
+        for i in range(4):
+            base[i] -= shift
+    alpha *= _fit(base, alpha * d, lo, hi)
     for i in range(4):
         base[i] += alpha * d[i]
         d[i] = m[i, 3] * tz

@@ -407,9 +407,9 @@ class PitchThrough90(_BodyRotation):
     def __init__(
         self,
         pitch_max_deg: float = 120.0,
-        maneuver_s: float = 2.0,
-        thrust_to_weight: float = 1.0,
-        start_ned_m=(0.0, 0.0, -20.0),
+        maneuver_s: float = 1.2,
+        thrust_to_weight: float = 0.5,
+        start_ned_m=(0.0, 0.0, -30.0),
         **kw,
     ):
         self.pitch_max = math.radians(pitch_max_deg)
