@@ -102,7 +102,7 @@ def _reference_output(c, af, x, sp):
     u = np.array([-m * a[2], 0, 0, 0]) - c.K @ err
     eta_dd = np.linalg.solve(inertia, u[1:])
     h = 1e-6
-    wdot = (_w(phi + h * eta_d[0], th + h * eta_d[1]) - _w(phi - h * eta_d[0], th - h * eta_d[1]))
+    wdot = _w(phi + h * eta_d[0], th + h * eta_d[1]) - _w(phi - h * eta_d[0], th - h * eta_d[1])
     wdot /= 2 * h
     om = x[10:13]
     tau = inertia @ (w @ eta_dd + wdot @ eta_d) + np.cross(om, inertia @ om)

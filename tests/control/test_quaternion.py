@@ -92,7 +92,9 @@ def test_converges_the_short_way_from_many_pairs(x500, q0, qd):
 
 def test_sign_of_target_does_not_matter(x500):
     c = QuaternionController(x500)
-    x = make_state(quat=from_axis_angle(np.array([0.0, 0.6, 0.8]), 2.0), rate_frd_rad_s=(0.3, -1, 2))
+    x = make_state(
+        quat=from_axis_angle(np.array([0.0, 0.6, 0.8]), 2.0), rate_frd_rad_s=(0.3, -1, 2)
+    )
     qd = from_axis_angle(np.array([1.0, 0.0, 0.0]), -0.7)
     c.update_position(x, Setpoint.attitude(qd, 10.0))
     a = c.update_attitude(x)
