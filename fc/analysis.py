@@ -558,3 +558,38 @@ def write_report(
     path = out / "report.md"
     path.write_text("\n".join(md))
     return path
+
+
+# ---------------------------------------------------------------------- the comparison
+def thesis_comparison(out_dir, cases: tuple[str, ...] | None = None) -> dict[str, dict]:
+    """Fly the thesis' comparison with both controllers; one report per case.
+
+    Cases: ``spiral_thesis`` (eq. 3.1, 40 s climb + 400 s, on the thesis airframe),
+    ``spiral_thesis_noff`` (same, position + velocity references only, like the thesis'
+    type-0 laws), ``spiral_x500``, ``pitch90_x500`` (through 90°, where Euler breaks),
+    ``flip_x500`` (360° roll), ``yaw180_x500`` (heading through ±180°). Returns
+    ``{case: {controller: metrics}}`` and writes ``out_dir/<case>/report.md``.
+    """
+    from fc.trajectories import WithoutAcceleration
+    from sim.airframe import load_airframe
+
+    thesis, x500 = load_airframe("thesis"), load_airframe("x500")
+
+    def traj(name, af):
+        return make_trajectory(name, mass_kg=af.mass_kg, gravity_m_s2=af.gravity_m_s2)
+
+    table = {
+        "spiral_thesis": (thesis, lambda: traj("spiral", thesis)),
+        "spiral_thesis_noff": (thesis, lambda: WithoutAcceleration(traj("spiral", thesis))),
+        "spiral_x500": (x500, lambda: traj("spiral", x500)),
+        "pitch90_x500": (x500, lambda: traj("pitch90", x500)),
+        "flip_x500": (x500, lambda: traj("flip", x500)),
+        "yaw180_x500": (x500, lambda: traj("yaw180", x500)),
+    }
+    results = {}
+    for case in cases or tuple(table):
+        af, make = table[case]
+        logs = {c: fly(af, c, make()) for c in ("quat", "lqr")}
+        write_report(logs, Path(out_dir) / case, f"{case}: quaternion vs Euler-LQR on {af.name}")
+        results[case] = {c: metrics(lg) for c, lg in logs.items()}
+    return results

@@ -705,6 +705,22 @@ def square_mission(
     return WaypointPath(pts, cruise_m_s=cruise_m_s, acceptance_m=acceptance_m, **kw)
 
 
+class WithoutAcceleration(Trajectory):
+    """``trajectory`` with its acceleration feed-forward removed (position + velocity
+    references only, as the thesis' type-0 laws use them)."""
+
+    def __init__(self, trajectory: Trajectory):
+        self.inner = trajectory
+        self.duration_s = trajectory.duration_s
+        self.start_on_ground = trajectory.start_on_ground
+
+    def sample(self, t_s: float) -> Setpoint:
+        sp = self.inner.sample(t_s)
+        if not sp.is_attitude:
+            sp.acc_ned_m_s2 = np.full(3, NAN)
+        return sp
+
+
 TRAJECTORIES: dict[str, Callable[..., Trajectory]] = {
     "hover": Hover,
     "step": Step,

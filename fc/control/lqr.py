@@ -40,6 +40,12 @@ Euler-Lagrange inverse dynamics in generalised coordinates, mapped to the body::
     τ_η  = 𝕀 η''_d + C η'                                      eq. 2.9
     τ    = W⁻ᵀ τ_η                                             generalised -> body torque
 
+Tilt limit (not in the thesis; the quaternion law has the same ``tilt_max``): the attitude
+the position part steers to, ``η_ref + K_ηη⁻¹ u_pos,η`` (``K_ηη = K[1:4, 6:9]``), has its
+roll/pitch scaled to at most ``tilt_max`` and ``u_pos,η`` is recomputed from the limited
+attitude. Without it a large position error makes the linear law command tilts far past
+90° (where the hover linearisation means nothing), e.g. recovering from a maneuver.
+
 The thrust through eq. 2.8 is ``T = (m g + δT) / (cφ cθ)`` (vertical component = m g + δT,
 ``cφ cθ`` floored at 0.5) in position modes; in attitude mode ``T = thrust_n``.
 
@@ -115,8 +121,10 @@ P_IINV = 11  # 9: inverse inertia
 P_TAU_MAX = 20  # 3: torque clip per axis [N m]
 P_TMAX = 23  # thrust limit [N]
 P_COS_MIN = 24  # sing_cos
-P_KEE_INV = 25  # 9: inverse of K[1:4, 6:9] (for the logged equivalent attitude target)
-P_SIZE = 34
+P_KEE_INV = 25  # 9: inverse of K[1:4, 6:9] (equivalent attitude target)
+P_KEE = 34  # 9: K[1:4, 6:9]
+P_TILT_MAX = 43  # tilt limit of the equivalent attitude target [rad]
+P_SIZE = 44
 
 # Held target.
 T_U = 0  # 4: u_pos = [δT, u_φ, u_θ, u_ψ] (attitude mode: [T, 0, 0, 0])
@@ -276,13 +284,25 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, k
         for j in range(6):
             u -= k[r, j] * e[j]
         tgt[T_U + r] = u
-    # attitude the law steers to (zero attitude-rate error): η_ref + K_ηη⁻¹ u_pos,η  (logs)
+    # attitude the law steers to (zero attitude-rate error): η_ref + K_ηη⁻¹ u_pos,η
     eff = np.empty(3)
     for i in range(3):
         s = 0.0
         for j in range(3):
             s += p[P_KEE_INV + 3 * i + j] * tgt[T_U + 1 + j]
         eff[i] = tgt[T_ETA + i] + s
+    # tilt limit (as the quaternion law's tilt_max, PX4 style): scale roll/pitch of that
+    # attitude and give the position part the torque that steers to the limited one
+    tilt = math.sqrt(eff[0] * eff[0] + eff[1] * eff[1])
+    if tilt > p[P_TILT_MAX]:
+        k = p[P_TILT_MAX] / tilt
+        eff[0] *= k
+        eff[1] *= k
+        for i in range(3):
+            s = 0.0
+            for j in range(3):
+                s += p[P_KEE + 3 * i + j] * (eff[j] - tgt[T_ETA + j])
+            tgt[T_U + 1 + i] = s
     qt = from_euler(eff[0], eff[1], eff[2])
     for i in range(4):
         tgt[T_QTGT + i] = qt[i]
@@ -372,6 +392,7 @@ class LqrController(ControllerBase):
         ("r_tilt", 1.0, 1e-9, 1e6, "1/(N m)^2", "R weight, roll and pitch torque"),
         ("r_yaw", 1.0, 1e-9, 1e6, "1/(N m)^2", "R weight, yaw torque"),
         ("sing_cos", 0.1, 0.01, 0.5, "", "|cos pitch| below which Euler singularity is declared"),
+        ("tilt_max", 60.0, 5.0, 170.0, "deg", "Max tilt of the position loop's attitude target"),
     )
 
     def __init__(self, airframe, gains: dict | None = None):
@@ -431,6 +452,8 @@ class LqrController(ControllerBase):
         kee = k[1:4, 6:9]
         self._k[:] = k
         self._p[P_KEE_INV : P_KEE_INV + 9] = np.linalg.inv(kee).ravel()
+        self._p[P_KEE : P_KEE + 9] = kee.ravel()
+        self._p[P_TILT_MAX] = math.radians(self._gains["tilt_max"])
         self._p[P_COS_MIN] = self._gains["sing_cos"]
 
     def reset(self, state) -> None:

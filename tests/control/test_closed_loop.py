@@ -113,7 +113,10 @@ def test_pitch_through_90(x500):
     assert ll.singular.any() and ml["singular_s"] > 0.0  # detected and reported ...
     assert np.all(np.isfinite(ll.torque_cmd_frd_nm))  # ... with finite, bounded torque
     assert np.all(np.abs(ll.torque_cmd_frd_nm) <= torque_limits_nm(x500) + 1e-9)
-    assert ml["max_att_err_deg"] > 90.0  # and the Euler law loses the attitude there
+    # with the singular band clamped, wrapped errors and the tilt limit, the Euler law gets
+    # through too, but loses more height and saturates longer than the quaternion law
+    assert not ml["crashed"]
+    assert ml["max_pos_err_m"] > mq["max_pos_err_m"] and ml["saturated_s"] > mq["saturated_s"]
 
 
 @pytest.mark.parametrize("ctrl", BOTH)

@@ -112,7 +112,7 @@ def _reference_output(c, af, x, sp):
 
 def test_split_over_two_loops_is_the_monolithic_law(x500):
     rng = np.random.default_rng(3)
-    c = LqrController(x500)
+    c = LqrController(x500, {"tilt_max": 170.0})  # the tilt limit is an output clamp, off here
     for _ in range(50):
         q = from_euler(*rng.uniform(-0.5, 0.5, 2), rng.uniform(-math.pi, math.pi))
         x = make_state(pos_ned_m=rng.normal(size=3) + (0, 0, -5), vel_ned_m_s=rng.normal(size=3),
@@ -168,3 +168,16 @@ def test_pitch_90_reports_singularity_and_stays_finite(x500, pitch_deg):
     c.status_text = None
     out = c.update(level, sp)
     assert not out.singular and "cleared" in c.status_text
+
+
+def test_tilt_limit_bounds_the_position_loop_attitude(x500):
+    c = LqrController(x500)
+    x = make_state(pos_ned_m=(0.0, 0.0, -10.0))
+    out = c.update(x, Setpoint.position((40.0, -30.0, -10.0), yaw_rad=0.0))
+    qt = out.q_target
+    tilt = math.degrees(math.acos(1.0 - 2.0 * (qt[1] ** 2 + qt[2] ** 2)))
+    assert 45.0 < tilt <= 60.0 + 1e-9  # |(φ, θ)| scaled to 60°; the tilt acos(cφ cθ) is below
+    free = LqrController(x500, {"tilt_max": 170.0}).update(
+        x, Setpoint.position((40.0, -30.0, -10.0), yaw_rad=0.0)
+    )
+    assert np.abs(free.torque_frd_nm).max() >= np.abs(out.torque_frd_nm).max()
