@@ -499,7 +499,7 @@ class LqrController(ControllerBase):
         """Attitude loop (~500 Hz): attitude part of the law and the Euler-Lagrange maps."""
         out = self._out
         _attitude_kernel(state, self._k, self._p, self._tgt, out)
-        singular = out[8] > 0.5
+        singular = bool(out[8] > 0.5)
         if singular != self._singular:
             self._singular = singular
             pitch = math.degrees(
