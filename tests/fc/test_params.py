@@ -101,3 +101,11 @@ def test_int_params_are_declared_int32():
     assert all(s.type in (ParamType.INT32, ParamType.REAL32) for s in BASE_PARAMS)
     assert {s.name for s in BASE_PARAMS if s.type is ParamType.INT32} >= {"CTRL_TYPE",
                                                                          "MAV_SYS_ID"}
+
+
+def test_docs_parameters_md_is_generated_from_the_table():
+    """docs/PARAMETERS.md is `python -m fc params-doc`; regenerate it when this fails."""
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[2] / "docs" / "PARAMETERS.md"
+    assert doc.read_text() == ParamStore(build_specs(load_airframe("x500"))).to_markdown()
