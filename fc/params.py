@@ -62,6 +62,12 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("MAV_SYS_ID", I, 1, 1, 250, "", "MAVLink system id of the vehicle", reboot=True),
     ParamSpec("MAV_COMP_ID", I, 1, 1, 250, "", "MAVLink component id of the autopilot",
               reboot=True),
+    # read by ground stations with PX4 identity; the emulator itself does not act on them
+    ParamSpec("SYS_AUTOSTART", I, 4001, 0, 9999999, "",
+              "Airframe id shown by ground stations (4001: generic quadcopter); informational"),
+    ParamSpec("COM_RC_IN_MODE", I, 4, 0, 4, "",
+              "Manual control input; the emulator has none (informational)",
+              values={4: "stick input disabled"}),
     # controller selection (the Crazyflie-style controller table, fc/control/__init__.py)
     ParamSpec("CTRL_TYPE", I, 0, 0, 1, "", "Attitude/position controller",
               values={0: "quaternion (thesis sec. 3.3)", 1: "Euler-LQR (thesis sec. 3.2)"}),
