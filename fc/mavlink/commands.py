@@ -172,10 +172,10 @@ class CommandHandler:
                 self._recent.move_to_end(key)
                 while len(self._recent) > 32:
                     self._recent.popitem(last=False)
-            if reason and result in (DENIED, FAILED, TEMPORARILY_REJECTED):
-                ep.statustext(mavlink.MAV_SEVERITY_WARNING, reason)
         ep.send("COMMAND_ACK", cmd.command, result, 0, 0, cmd.src.sysid, cmd.src.compid,
                 dest=cmd.src.dest)
+        if reason and result in (DENIED, FAILED, TEMPORARILY_REJECTED):
+            ep.statustext(mavlink.MAV_SEVERITY_WARNING, reason)  # after the ACK: it explains
         if after is not None and result == ACCEPTED:
             after()
 

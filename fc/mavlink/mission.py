@@ -185,10 +185,11 @@ class MissionProtocol:
              mission_type: int = TYPE_MISSION) -> None:
         self.ep.send("MISSION_ACK", src_ids[0], src_ids[1], result, mission_type, dest=dest)
 
-    def _request(self, up: _Upload) -> None:
+    def _request(self, up: _Upload, now_s: float | None = None) -> None:
+        # the time is taken before sending: a reply may be handled before this returns
+        up.last_request_s = self.ep.wall_clock() if now_s is None else now_s
         name = "MISSION_REQUEST_INT" if up.int_mode else "MISSION_REQUEST"
         self.ep.send(name, up.sysid, up.compid, up.next_seq, TYPE_MISSION, dest=up.dest)
-        up.last_request_s = self.ep.wall_clock()
 
     def _abort(self, result: int, text: str | None = None) -> None:
         up = self.upload
@@ -321,7 +322,7 @@ class MissionProtocol:
                         f"Mission upload abandoned at item {up.next_seq}/{up.count}: no answer")
             return
         up.retries += 1
-        self._request(up)
+        self._request(up, now_s)
 
     # -- download ----------------------------------------------------------------------
     def handle_request_list(self, msg, src: Source) -> None:

@@ -59,7 +59,7 @@ def _pick(values, bits, mask: int, names: str) -> list[float]:
         if mask & bit:
             out.append(NAN)
         elif not math.isfinite(value):
-            raise SetpointRefused(f"{name} is {value} but not ignored by type_mask")
+            raise SetpointRefused(f"{name}={value} in a used field")
         else:
             out.append(float(value))
     return out
@@ -68,10 +68,10 @@ def _pick(values, bits, mask: int, names: str) -> list[float]:
 def position_target_fields(msg) -> dict:
     """SET_POSITION_TARGET_LOCAL_NED -> Setpoint keyword arguments (raises SetpointRefused)."""
     if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
-        raise SetpointRefused(f"frame {msg.coordinate_frame} unsupported (LOCAL_NED = 1 only)")
+        raise SetpointRefused(f"frame {msg.coordinate_frame} unsupported (LOCAL_NED)")
     mask = int(msg.type_mask)
     if mask & _FORCE_BIT:
-        raise SetpointRefused("force setpoints (type_mask FORCE_SET) unsupported")
+        raise SetpointRefused("type_mask FORCE_SET unsupported")
     return dict(
         pos_ned_m=_pick((msg.x, msg.y, msg.z), _POS_BITS, mask, "x y z"),
         vel_ned_m_s=_pick((msg.vx, msg.vy, msg.vz), _VEL_BITS, mask, "vx vy vz"),
@@ -85,17 +85,17 @@ def attitude_target_fields(msg, thrust_from_normalized) -> dict:
     """SET_ATTITUDE_TARGET -> Setpoint keyword arguments (raises SetpointRefused)."""
     mask = int(msg.type_mask)
     if mask & _THRUST_BODY_BIT:
-        raise SetpointRefused("thrust_body (type_mask THRUST_BODY_SET) unsupported")
+        raise SetpointRefused("thrust_body unsupported")
     fields: dict = {}
     if mask & _ATTITUDE_BIT:
         fields["q_att"] = [NAN] * 4
     else:
         q = [float(v) for v in msg.q]
         if not all(math.isfinite(v) for v in q):
-            raise SetpointRefused(f"q {q} is not finite")
+            raise SetpointRefused("q not finite")
         norm = math.sqrt(sum(v * v for v in q))
         if not 0.5 < norm < 1.5:
-            raise SetpointRefused(f"q {q} is not a unit quaternion")
+            raise SetpointRefused("q not a unit quaternion")
         fields["q_att"] = [v / norm for v in q]  # float32 on the wire: renormalise
     fields["rate_frd_rad_s"] = _pick(
         (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate), _RATE_BITS, mask,
@@ -105,7 +105,7 @@ def attitude_target_fields(msg, thrust_from_normalized) -> dict:
     else:
         thrust = msg.thrust
         if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
-            raise SetpointRefused(f"thrust {thrust} outside 0..1")
+            raise SetpointRefused(f"thrust {thrust:.3g} outside 0..1")
         fields["thrust_n"] = float(thrust_from_normalized(float(thrust)))
     return fields
 
@@ -134,24 +134,23 @@ class OffboardHandler:
 
     def handle_position_target(self, msg, src: Source) -> None:
         if self._for_us(msg):
-            self._apply(lambda: position_target_fields(msg), "SET_POSITION_TARGET_LOCAL_NED")
+            self._apply(lambda: position_target_fields(msg))
 
     def handle_attitude_target(self, msg, src: Source) -> None:
         if self._for_us(msg):
-            self._apply(lambda: attitude_target_fields(msg, self.fc.thrust_from_normalized),
-                        "SET_ATTITUDE_TARGET")
+            self._apply(lambda: attitude_target_fields(msg, self.fc.thrust_from_normalized))
 
-    def _apply(self, fields_fn, what: str) -> None:
+    def _apply(self, fields_fn) -> None:
         try:
             sp = self._setpoint_cls(**fields_fn())
         except ValueError as exc:  # SetpointRefused, or the Setpoint's own shape checks
-            self._refuse(f"{what} refused: {exc}")
+            self._refuse(f"Offboard refused: {exc}")
             return
         ok, reason = self.fc.set_position_target(sp)
         if ok:
             self.accepted += 1
         else:
-            self._refuse(reason or f"{what} refused")
+            self._refuse(reason or "Offboard setpoint refused")
 
     def _refuse(self, text: str) -> None:
         self.refused += 1

@@ -133,8 +133,8 @@ class ParamProtocol:
             name = self._decode_name(msg.param_id)
             found = self._index_of(name)
             if found is None:
-                self.ep.statustext(M.MAV_SEVERITY_WARNING, f"Unknown parameter {name}")
                 self._error(src, name, -1, PARAM_ERROR_DOES_NOT_EXIST)
+                self.ep.statustext(M.MAV_SEVERITY_WARNING, f"Unknown parameter {name}")
                 return
             index = found
         self._send_value(index, src.dest)
@@ -145,27 +145,31 @@ class ParamProtocol:
         name = self._decode_name(msg.param_id)
         index = self._index_of(name)
         if index is None:
-            self.ep.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET: unknown parameter {name}")
             self._error(src, name, -1, PARAM_ERROR_DOES_NOT_EXIST)
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET: unknown parameter {name}")
             return
         # PARAM_SET wire layout: param_value float at offset 0 (exact bytes from the raw
         # payload), then target_system, target_component, param_id[16], param_type
         value = bytewise_decode(src.raw[0:4], int(msg.param_type))
+        refusal: tuple[int, str] | None = None
         if value is None:
-            self.ep.statustext(M.MAV_SEVERITY_WARNING,
-                               f"PARAM_SET {name}: parameter type {msg.param_type} unsupported")
-            self._error(src, name, index, PARAM_ERROR_TYPE_UNSUPPORTED)
+            refusal = (PARAM_ERROR_TYPE_UNSUPPORTED,
+                       f"PARAM_SET {name}: parameter type {msg.param_type} unsupported")
         else:
             self._setting = name
             try:
                 self.store.set(name, value)
             except ValueError as exc:  # fc.params.ParamError: refused, old value in force
-                self.ep.statustext(M.MAV_SEVERITY_WARNING, f"PARAM_SET refused: {exc}")
-                self._error(src, name, index, PARAM_ERROR_VALUE_OUT_OF_RANGE)
+                refusal = (PARAM_ERROR_VALUE_OUT_OF_RANGE, f"PARAM_SET refused: {exc}")
             finally:
                 self._setting = None
         self._changed.pop(name, None)
-        self._send_value(index, None)  # the value in force, to every ground station
+        # first the value in force, to every ground station (the answer clients wait for),
+        # then why it is not the requested one
+        self._send_value(index, None)
+        if refusal is not None:
+            self._error(src, name, index, refusal[0])
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, refusal[1])
 
     def update(self) -> None:
         """Stream list batches and broadcast changes made by others (every tick)."""
