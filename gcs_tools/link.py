@@ -1,0 +1,900 @@
+"""A small MAVLink client for one vehicle, on top of pymavlink: the ground side of quadfc.
+
+One URL picks the transport, as pymavlink's ``mavlink_connection`` (``udpin:127.0.0.1:14550``
+listens where the vehicle sends, the default; ``udpout:HOST:PORT``, ``tcp:HOST:PORT``,
+serial devices work too). Every call that waits has a timeout (``time.monotonic``), and
+failures raise typed exceptions (:mod:`gcs_tools.errors`)::
+
+    from gcs_tools.link import Vehicle
+
+    with Vehicle.connect("udpin:127.0.0.1:14550", timeout_s=10) as v:
+        v.arm()
+        v.takeoff(5.0)                      # [m above home]
+        v.wait_altitude(5.0, tol_m=0.3, timeout_s=30)
+        v.param_set("MPC_XY_CRUISE", 3.0)
+        v.land()
+
+While any call waits, the link keeps sending the ground station's HEARTBEAT (1 Hz): the
+vehicle's link-loss failsafe watches it, as PX4's does.
+
+Only MAVLink goes between this module and the vehicle; it never imports the vehicle's code.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import os
+import socket
+import struct
+import time
+from collections import defaultdict, deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+from gcs_tools import px4
+from gcs_tools.errors import (
+    CommandRejected,
+    LinkError,
+    MissionRejected,
+    NotReached,
+    NoVehicle,
+    ParamError,
+    Timeout,
+)
+from gcs_tools.missionfile import MissionItem
+
+os.environ.setdefault("MAVLINK20", "1")  # speak MAVLink 2 from the first message
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+DEFAULT_URL = "udpin:127.0.0.1:14550"
+GCS_SYSID, GCS_COMPID = 255, 190  # QGroundControl's identity
+
+# MAV_PARAM_TYPE -> struct code of the bytewise encoding (PX4: the value's bytes in the float)
+PARAM_TYPES = {1: "B", 2: "b", 3: "H", 4: "h", 5: "I", 6: "i", 9: "f"}
+PARAM_TYPE_NAMES = {1: "UINT8", 2: "INT8", 3: "UINT16", 4: "INT16", 5: "UINT32", 6: "INT32",
+                    9: "REAL32"}
+REAL32, INT32 = 9, 6
+
+MAV_RESULT_ACCEPTED, MAV_RESULT_IN_PROGRESS = 0, 5
+
+
+def raw_payload(msg) -> bytes:
+    """The message's payload bytes as received, zero-extended to its full length
+    (MAVLink 2 trims trailing zeros).
+
+    Read from the frame itself: pymavlink 2.4.50's ``get_payload()`` of a received
+    MAVLink 2 message starts 4 bytes early (it slices at the v1 header length, 6, not 10).
+    """
+    buf = bytes(msg.get_msgbuf())
+    header = 10 if buf[:1] == b"\xfd" else 6
+    payload = buf[header:header + buf[1]]
+    size = msg.unpacker.size
+    return payload + bytes(max(0, size - len(payload)))
+
+
+def decode_param_value(msg) -> float | int:
+    """PARAM_VALUE's value: REAL32 as float, integer types decoded bytewise (PX4)."""
+    ptype = int(msg.param_type)
+    raw = raw_payload(msg)[:4]
+    code = PARAM_TYPES.get(ptype)
+    if code is None or code == "f":
+        return float(msg.param_value)
+    return struct.unpack("<" + code, raw[:struct.calcsize(code)])[0]
+
+
+def param_name(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return raw.split("\x00", 1)[0]
+
+
+def float32(x: float) -> float:
+    """``x`` as the nearest float32 (what survives a MAVLink float field)."""
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
+@dataclass
+class Param:
+    """A parameter as the vehicle reported it."""
+
+    name: str
+    value: float | int
+    type: int
+    index: int = -1
+
+    @property
+    def type_name(self) -> str:
+        return PARAM_TYPE_NAMES.get(self.type, str(self.type))
+
+
+@dataclass
+class VehicleState:
+    """What the latest telemetry says (None: not heard yet). Units in the names."""
+
+    sysid: int = 0
+    compid: int = 0
+    autopilot: int | None = None
+    mav_type: int | None = None
+    armed: bool = False
+    mode: tuple[int, int] = (0, 0)
+    system_status: int | None = None
+    landed_state: int | None = None
+    battery_v: float | None = None
+    battery_pct: int | None = None
+    load_pct: float | None = None
+    pos_ned_m: tuple[float, float, float] | None = None
+    vel_ned_m_s: tuple[float, float, float] | None = None
+    attitude_rad: tuple[float, float, float] | None = None  # roll, pitch, yaw
+    global_pos: tuple[float, float, float, float] | None = None  # lat, lon, AMSL, rel [deg,m]
+    home: tuple[float, float, float] | None = None  # lat, lon [deg], alt AMSL [m]
+    mission_seq: int | None = None
+    mission_total: int | None = None
+    mission_state: int | None = None
+    reached: set[int] = field(default_factory=set)
+    named: dict[str, float] = field(default_factory=dict)  # NAMED_VALUE_FLOAT
+    time_boot_ms: int | None = None
+    last_heartbeat_s: float | None = None  # monotonic
+
+    @property
+    def mode_name(self) -> str:
+        return px4.mode_name(*self.mode)
+
+    @property
+    def altitude_m(self) -> float | None:
+        """Height above home [m] (from LOCAL_POSITION_NED)."""
+        return None if self.pos_ned_m is None else -self.pos_ned_m[2]
+
+
+class RateMeter:
+    """Message rates per type over a sliding window [Hz] (arrival, monotonic time)."""
+
+    def __init__(self, window_s: float = 3.0):
+        self.window_s = window_s
+        self._times: dict[str, deque] = defaultdict(deque)
+        self.counts: dict[str, int] = defaultdict(int)
+
+    def add(self, name: str, t: float) -> None:
+        q = self._times[name]
+        q.append(t)
+        self.counts[name] += 1
+        while q and t - q[0] > self.window_s:
+            q.popleft()
+
+    def rates(self, now: float | None = None) -> dict[str, float]:
+        now = time.monotonic() if now is None else now
+        out = {}
+        for name, q in self._times.items():
+            while q and now - q[0] > self.window_s:
+                q.popleft()
+            if len(q) >= 2:
+                span = max(now - q[0], q[-1] - q[0])
+                out[name] = (len(q) - 1) / span if span > 0 else 0.0
+            elif q:
+                out[name] = 1.0 / self.window_s
+        return dict(sorted(out.items()))
+
+
+def check_udp_port_free(host: str, port: int) -> None:
+    """Refuse a UDP port another program already listens on (its traffic would be split).
+
+    pymavlink binds ``udpin`` ports with SO_REUSEADDR; two listeners (MAVProxy and this
+    tool, say) would then each get part of the vehicle's messages. A probe bind without
+    SO_REUSEADDR fails when anyone holds the port.
+    """
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.bind((host, port))
+    except OSError as exc:
+        if exc.errno == errno.EADDRINUSE:
+            raise LinkError(f"UDP port {host}:{port} is already in use by another program "
+                            "(a ground station or MAVProxy?); it would split the vehicle's "
+                            "traffic. Stop it, or have the vehicle send to another port "
+                            "(python -m fc --out udp:127.0.0.1:PORT) and use udpin:...:PORT"
+                            ) from None
+        raise LinkError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
+    finally:
+        probe.close()
+
+
+def _open(url: str, source_system: int, source_component: int):
+    """pymavlink connection for ``url``, with usable error messages."""
+    if url.startswith("udpin:") or url.startswith("udp:"):
+        body = url.split(":", 1)[1]
+        host, _, port = body.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise LinkError(f"bad URL {url!r}: expected udpin:HOST:PORT")
+        check_udp_port_free(host, int(port))
+    try:
+        return mavutil.mavlink_connection(url, source_system=source_system,
+                                          source_component=source_component, autoreconnect=True)
+    except (OSError, ValueError) as exc:
+        raise LinkError(f"cannot open {url!r}: {exc}") from None
+
+
+class Vehicle:
+    """A MAVLink connection to one vehicle (the first autopilot that heartbeats, or ``sysid``).
+
+    Parameters
+    ----------
+    url : str
+        pymavlink connection string; default ``udpin:127.0.0.1:14550``.
+    sysid : int, optional
+        Talk to this system id only (several vehicles on one port).
+    source_system, source_component : int
+        Our MAVLink identity (default 255/190, as QGroundControl).
+    heartbeat_hz : float
+        Ground-station HEARTBEAT rate while waiting (0 = none).
+    """
+
+    def __init__(self, url: str = DEFAULT_URL, *, sysid: int | None = None,
+                 source_system: int = GCS_SYSID, source_component: int = GCS_COMPID,
+                 heartbeat_hz: float = 1.0):
+        self.url = url
+        self.conn = _open(url, source_system, source_component)
+        self.mav = self.conn.mav
+        self.source_system, self.source_component = source_system, source_component
+        self.want_sysid = sysid
+        self.state = VehicleState()
+        self.rates = RateMeter()
+        self.last: dict[str, object] = {}  # latest message of each type from the vehicle
+        self.statustexts: deque[tuple[float, int, str]] = deque(maxlen=200)
+        self.listeners: list[Callable[[object], None]] = []  # every message received
+        #: called with time.monotonic() whenever the link waits (>= 20 Hz): setpoint streams
+        self.periodic: list[Callable[[float], None]] = []
+        self.on_statustext: Callable[[int, str], None] | None = None
+        self.heartbeat_period_s = 1.0 / heartbeat_hz if heartbeat_hz > 0 else math.inf
+        self._next_heartbeat_s = 0.0
+        self._params: dict[str, Param] = {}
+        self._chunks: dict[int, dict[int, str]] = {}  # STATUSTEXT id -> chunk_seq -> text
+        #: oddities of the vehicle seen on this link (e.g. an ACK without the effect)
+        self.warnings: list[str] = []
+
+    # -- lifetime ----------------------------------------------------------------------
+    @classmethod
+    def connect(cls, url: str = DEFAULT_URL, timeout_s: float = 10.0, **kwargs) -> Vehicle:
+        """Open ``url`` and wait for the vehicle's heartbeat; raises NoVehicle."""
+        vehicle = cls(url, **kwargs)
+        try:
+            vehicle.wait_heartbeat(timeout_s)
+            # the basics most calls look at (vehicle clock, landed state), softly
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline and not (
+                    "LOCAL_POSITION_NED" in vehicle.last and "EXTENDED_SYS_STATE" in vehicle.last):
+                vehicle.recv(None, 0.1)
+        except BaseException:
+            vehicle.close()
+            raise
+        return vehicle
+
+    def close(self) -> None:
+        try:
+            self.conn.close()
+        except OSError:
+            pass
+
+    def __enter__(self) -> Vehicle:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def target_system(self) -> int:
+        return self.state.sysid
+
+    @property
+    def target_component(self) -> int:
+        return self.state.compid or 1
+
+    # -- receiving -----------------------------------------------------------------------
+    def _service(self) -> None:
+        now = time.monotonic()
+        for fn in self.periodic:
+            fn(now)
+        if now >= self._next_heartbeat_s:
+            self._next_heartbeat_s = now + self.heartbeat_period_s
+            self.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                    0, 0, mavlink.MAV_STATE_ACTIVE)
+
+    def _is_vehicle_heartbeat(self, msg) -> bool:
+        if msg.type == mavlink.MAV_TYPE_GCS or msg.autopilot == mavlink.MAV_AUTOPILOT_INVALID:
+            return False
+        if self.want_sysid is not None:
+            return msg.get_srcSystem() == self.want_sysid
+        return msg.get_srcComponent() == mavlink.MAV_COMP_ID_AUTOPILOT1
+
+    def _on_message(self, msg) -> bool:
+        """Update the state from one message; True if it came from our vehicle."""
+        for fn in self.listeners:
+            fn(msg)
+        name = msg.get_type()
+        st = self.state
+        if not st.sysid:
+            if name == "HEARTBEAT" and self._is_vehicle_heartbeat(msg):
+                st.sysid, st.compid = msg.get_srcSystem(), msg.get_srcComponent()
+            else:
+                return False
+        if msg.get_srcSystem() != st.sysid:
+            return False
+        now = time.monotonic()
+        self.rates.add(name, now)
+        self.last[name] = msg
+        if name == "HEARTBEAT":
+            if msg.get_srcComponent() != st.compid:
+                return True
+            st.autopilot, st.mav_type = msg.autopilot, msg.type
+            st.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            st.mode = px4.decode_custom_mode(msg.custom_mode)
+            st.system_status = msg.system_status
+            st.last_heartbeat_s = now
+        elif name == "SYS_STATUS":
+            st.battery_v = msg.voltage_battery / 1000.0 if msg.voltage_battery != 0xFFFF else None
+            st.battery_pct = msg.battery_remaining if msg.battery_remaining >= 0 else None
+            st.load_pct = msg.load / 10.0
+        elif name == "EXTENDED_SYS_STATE":
+            st.landed_state = msg.landed_state
+        elif name == "LOCAL_POSITION_NED":
+            st.pos_ned_m = (msg.x, msg.y, msg.z)
+            st.vel_ned_m_s = (msg.vx, msg.vy, msg.vz)
+            st.time_boot_ms = msg.time_boot_ms
+        elif name == "ATTITUDE":
+            st.attitude_rad = (msg.roll, msg.pitch, msg.yaw)
+        elif name == "GLOBAL_POSITION_INT":
+            st.global_pos = (msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0,
+                             msg.relative_alt / 1000.0)
+        elif name == "HOME_POSITION":
+            st.home = (msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+        elif name == "MISSION_CURRENT":
+            st.mission_seq, st.mission_total = msg.seq, msg.total
+            st.mission_state = getattr(msg, "mission_state", None)
+        elif name == "MISSION_ITEM_REACHED":
+            st.reached.add(int(msg.seq))
+        elif name == "NAMED_VALUE_FLOAT":
+            st.named[param_name(msg.name)] = float(msg.value)
+        elif name == "STATUSTEXT":
+            text = self._statustext(msg)
+            if text is not None:
+                self.statustexts.append((now, int(msg.severity), text))
+                if self.on_statustext is not None:
+                    self.on_statustext(int(msg.severity), text)
+        return True
+
+    def _statustext(self, msg) -> str | None:
+        """The text of a STATUSTEXT, or None while a chunked one (id != 0) is incomplete.
+
+        A text longer than 50 characters comes in chunks sharing ``id``; the last one is
+        shorter than 50 (NUL-terminated).
+        """
+        raw = msg.text if isinstance(msg.text, bytes) else msg.text.encode("utf-8", "replace")
+        part = raw.split(b"\x00", 1)[0].decode("utf-8", "replace")
+        ident = int(getattr(msg, "id", 0) or 0)
+        if ident == 0:
+            return part
+        chunks = self._chunks.setdefault(ident, {})
+        chunks[int(msg.chunk_seq)] = part
+        if len(part) == 50:
+            return None
+        del self._chunks[ident]
+        return "".join(chunks[k] for k in sorted(chunks))
+
+    def recv(self, types: str | Iterable[str] | None = None, timeout_s: float = 1.0,
+             condition: Callable[[object], bool] | None = None):
+        """Next message from the vehicle of ``types`` satisfying ``condition``, or None.
+
+        Every message received meanwhile updates :attr:`state` (and the listeners).
+        """
+        if isinstance(types, str):
+            types = {types}
+        elif types is not None:
+            types = set(types)
+        deadline = time.monotonic() + timeout_s
+        while True:
+            self._service()
+            msg = self.conn.recv_msg()
+            if msg is not None:
+                if msg.get_type() == "BAD_DATA":
+                    continue
+                if not self._on_message(msg):
+                    continue
+                if (types is None or msg.get_type() in types) and \
+                        (condition is None or condition(msg)):
+                    return msg
+                continue
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                return None
+            self.conn.select(min(remaining, 0.05))
+
+    def wait(self, types: str | Iterable[str], timeout_s: float,
+             condition: Callable[[object], bool] | None = None, what: str | None = None):
+        """Like :meth:`recv`, but raises Timeout (``what`` names what was awaited)."""
+        msg = self.recv(types, timeout_s, condition)
+        if msg is None:
+            raise Timeout(f"no {what or types} from the vehicle within {timeout_s:g} s")
+        return msg
+
+    def pump(self, duration_s: float) -> None:
+        """Process incoming messages for ``duration_s`` (keeps state and heartbeats fresh)."""
+        deadline = time.monotonic() + duration_s
+        while (remaining := deadline - time.monotonic()) > 0:
+            self.recv(None, remaining, condition=lambda _m: False)
+
+    def wait_until(self, predicate: Callable[[VehicleState], bool], timeout_s: float,
+                   what: str) -> VehicleState:
+        """Process messages until ``predicate(state)`` holds; raises NotReached (NoVehicle
+        if the vehicle's heartbeat stops meanwhile)."""
+        deadline = time.monotonic() + timeout_s
+        while not predicate(self.state):
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise NotReached(f"{what}: not within {timeout_s:g} s")
+            self.recv(None, min(remaining, 0.2), condition=lambda _m: predicate(self.state))
+            self.check_link()
+        return self.state
+
+    def check_link(self, lost_after_s: float = 3.0) -> None:
+        """Raise NoVehicle when the vehicle's HEARTBEAT stopped (MAVSDK's 3 s rule)."""
+        last = self.state.last_heartbeat_s
+        if last is not None and time.monotonic() - last > lost_after_s:
+            raise NoVehicle(f"vehicle {self.state.sysid} lost: no HEARTBEAT for "
+                            f"{time.monotonic() - last:.1f} s")
+
+    def wait_heartbeat(self, timeout_s: float = 10.0):
+        """Wait for the vehicle's HEARTBEAT; raises NoVehicle."""
+        msg = self.recv("HEARTBEAT", timeout_s,
+                        condition=lambda m: self.state.sysid and
+                        m.get_srcComponent() == self.state.compid)
+        if msg is None:
+            where = self.url
+            raise NoVehicle(f"no vehicle heartbeat on {where} within {timeout_s:g} s "
+                            "(is the emulator running and sending here? python -m fc --out "
+                            "udp:HOST:PORT)")
+        return msg
+
+    # -- sending -------------------------------------------------------------------------
+    def _reason_since(self, t0: float) -> str:
+        texts = [text for t, sev, text in self.statustexts if t >= t0 and sev <= 4]
+        return texts[-1] if texts else ""
+
+    def _await_ack(self, command: int, timeout_s: float):
+        return self.recv("COMMAND_ACK", timeout_s, condition=lambda m: m.command == command and
+                         m.target_system in (0, self.source_system))
+
+    def command(self, command: int, *, param1: float = 0.0, param2: float = 0.0,
+                param3: float = 0.0, param4: float = 0.0, param5: float = 0.0,
+                param6: float = 0.0, param7: float = 0.0, timeout_s: float = 1.0,
+                retries: int = 3, check: bool = True, name: str | None = None) -> int:
+        """Send COMMAND_LONG and wait for its COMMAND_ACK; return the MAV_RESULT.
+
+        Resends up to ``retries`` times (``confirmation`` counting up) when no ACK arrives
+        within ``timeout_s``; an IN_PROGRESS ACK extends the wait. With ``check`` (default)
+        a result other than ACCEPTED raises :class:`CommandRejected` (with the vehicle's
+        STATUSTEXT reason); no ACK at all raises :class:`Timeout`.
+        """
+        name = name or _command_name(command)
+        params = (param1, param2, param3, param4, param5, param6, param7)
+        t0 = time.monotonic()
+        for confirmation in range(retries + 1):
+            self.mav.command_long_send(self.target_system, self.target_component, command,
+                                       confirmation, *params)
+            ack = self._await_ack(command, timeout_s)
+            while ack is not None and ack.result == MAV_RESULT_IN_PROGRESS:
+                ack = self._await_ack(command, max(timeout_s, 3.0))
+            if ack is not None:
+                return self._result(command, int(ack.result), name, t0, check)
+        raise Timeout(f"{name}: no COMMAND_ACK after {retries + 1} attempts of "
+                      f"{timeout_s:g} s")
+
+    def command_int(self, command: int, frame: int, *, param1: float = 0.0,
+                    param2: float = 0.0, param3: float = 0.0, param4: float = 0.0, x: int = 0,
+                    y: int = 0, z: float = 0.0, timeout_s: float = 1.0, retries: int = 3,
+                    check: bool = True, name: str | None = None) -> int:
+        """Send COMMAND_INT (positions as int lat/lon 1e7) and wait for its ACK."""
+        name = name or _command_name(command)
+        t0 = time.monotonic()
+        for _ in range(retries + 1):
+            self.mav.command_int_send(self.target_system, self.target_component, frame,
+                                      command, 0, 0, param1, param2, param3, param4, int(x),
+                                      int(y), z)
+            ack = self._await_ack(command, timeout_s)
+            if ack is not None:
+                return self._result(command, int(ack.result), name, t0, check)
+        raise Timeout(f"{name}: no COMMAND_ACK after {retries + 1} attempts of "
+                      f"{timeout_s:g} s")
+
+    def _result(self, command: int, result: int, name: str, t0: float, check: bool) -> int:
+        if result != MAV_RESULT_ACCEPTED and check:
+            self.pump(0.05)  # the STATUSTEXT with the reason may trail the ACK
+            raise CommandRejected(command, result, name, self._reason_since(t0))
+        return result
+
+    # -- vehicle actions -----------------------------------------------------------------
+    def set_mode(self, mode: str | tuple[int, int], *, timeout_s: float = 1.0,
+                 wait_heartbeat_s: float = 3.0) -> None:
+        """Switch PX4 mode (name or (main, sub)) with DO_SET_MODE; wait for the HEARTBEAT."""
+        main, sub = px4.parse_mode(mode) if isinstance(mode, str) else mode
+        base = px4.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | \
+            (px4.MAV_MODE_FLAG_SAFETY_ARMED if self.state.armed else 0)
+        self.command(mavlink.MAV_CMD_DO_SET_MODE, param1=base, param2=main, param3=sub,
+                     timeout_s=timeout_s, name=f"set mode {px4.mode_name(main, sub)}")
+        want = (main, sub if main == 4 else 0)
+        if wait_heartbeat_s <= 0:
+            return
+
+        def shown(s: VehicleState) -> bool:
+            return s.mode == want or (want[0] == 4 and want[1] in (0, 1) and s.mode[0] == 4)
+
+        what = f"HEARTBEAT showing {px4.mode_name(*want)}"
+        try:
+            self.wait_until(shown, wait_heartbeat_s, what)
+        except NotReached:
+            # ACCEPTED but not switched: ask once more the way QGC does (SET_MODE message,
+            # no ACK) and say so; a vehicle that swallows a repeated command needs this
+            self.warnings.append(f"DO_SET_MODE {px4.mode_name(*want)} was ACCEPTED but the "
+                                 "mode did not change; retried with SET_MODE")
+            self.mav.set_mode_send(self.target_system, base,
+                                   px4.encode_custom_mode(*want))
+            self.wait_until(shown, wait_heartbeat_s, what)
+
+    def arm(self, force: bool = False, *, timeout_s: float = 1.0) -> None:
+        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, param1=1.0,
+                     param2=21196.0 if force else 0.0, timeout_s=timeout_s, name="arm")
+        self.wait_until(lambda s: s.armed, 3.0, "HEARTBEAT showing armed")
+
+    def disarm(self, force: bool = False, *, timeout_s: float = 1.0) -> None:
+        self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, param1=0.0,
+                     param2=21196.0 if force else 0.0, timeout_s=timeout_s, name="disarm")
+        self.wait_until(lambda s: not s.armed, 3.0, "HEARTBEAT showing disarmed")
+
+    def takeoff(self, alt_m: float | None = None, *, timeout_s: float = 1.0) -> None:
+        """NAV_TAKEOFF to ``alt_m`` above home (None: the vehicle's MIS_TAKEOFF_ALT)."""
+        if alt_m is None:
+            p7 = math.nan
+        else:
+            p7 = self.home(timeout_s=max(timeout_s, 3.0))[2] + float(alt_m)  # AMSL, as QGC
+        self.command(mavlink.MAV_CMD_NAV_TAKEOFF, param1=-1.0, param4=math.nan,
+                     param5=math.nan, param6=math.nan, param7=p7, timeout_s=timeout_s,
+                     name="takeoff")
+
+    def land(self, *, timeout_s: float = 1.0) -> None:
+        self.command(mavlink.MAV_CMD_NAV_LAND, param4=math.nan, param5=math.nan,
+                     param6=math.nan, param7=math.nan, timeout_s=timeout_s, name="land")
+
+    def rtl(self, *, timeout_s: float = 1.0) -> None:
+        self.command(mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH, timeout_s=timeout_s, name="RTL")
+
+    def goto(self, north_m: float, east_m: float, up_m: float, *, yaw_deg: float = math.nan,
+             speed_m_s: float = -1.0, timeout_s: float = 1.0) -> None:
+        """Fly to a point in metres from home and hold there (DO_REPOSITION, COMMAND_INT)."""
+        home = self.home(timeout_s=max(timeout_s, 3.0))
+        lat, lon = px4.ned_to_geodetic(home[0], home[1], north_m, east_m)
+        self.command_int(mavlink.MAV_CMD_DO_REPOSITION,
+                         mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, param1=speed_m_s,
+                         param2=1.0, param3=0.0, param4=yaw_deg, x=int(round(lat * 1e7)),
+                         y=int(round(lon * 1e7)), z=float(up_m), timeout_s=timeout_s,
+                         name="goto")
+
+    def wait_altitude(self, alt_m: float, *, tol_m: float = 0.3, timeout_s: float = 30.0
+                      ) -> None:
+        self.wait_until(lambda s: s.altitude_m is not None and abs(s.altitude_m - alt_m) <= tol_m,
+                        timeout_s, f"altitude {alt_m:g} m ± {tol_m:g}")
+
+    def wait_position(self, north_m: float, east_m: float, up_m: float, *, radius_m: float = 0.5,
+                      timeout_s: float = 30.0) -> None:
+        target = (north_m, east_m, -up_m)
+
+        def near(s: VehicleState) -> bool:
+            return s.pos_ned_m is not None and math.dist(s.pos_ned_m, target) <= radius_m
+
+        self.wait_until(near, timeout_s,
+                        f"position N {north_m:g} E {east_m:g} up {up_m:g} within {radius_m:g} m")
+
+    def wait_landed(self, *, disarmed: bool = True, timeout_s: float = 60.0) -> None:
+        def done(s: VehicleState) -> bool:
+            return s.landed_state == 1 and (not disarmed or not s.armed)
+
+        self.wait_until(done, timeout_s, "landed" + (" and disarmed" if disarmed else ""))
+
+    # -- requests ------------------------------------------------------------------------
+    def request_message(self, msg_id: int, name: str, *, timeout_s: float = 1.0,
+                        retries: int = 2):
+        """MAV_CMD_REQUEST_MESSAGE and wait for the message; returns it."""
+        for _ in range(retries + 1):
+            t0 = time.monotonic()
+            self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, param1=msg_id, timeout_s=timeout_s,
+                         retries=retries, name=f"request {name}")
+            msg = self.recv(name, max(0.0, timeout_s - (time.monotonic() - t0)) + 0.2)
+            if msg is not None:
+                return msg
+        raise Timeout(f"{name} requested but not received")
+
+    def home(self, *, timeout_s: float = 3.0) -> tuple[float, float, float]:
+        """Home (lat, lon [deg], alt AMSL [m]); requests HOME_POSITION if not heard yet."""
+        if self.state.home is None:
+            msg = self.recv("HOME_POSITION", min(0.3, timeout_s))
+            if msg is None:
+                self.request_message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION",
+                                     timeout_s=min(1.0, timeout_s))
+        return self.state.home
+
+    def autopilot_version(self, *, timeout_s: float = 1.0):
+        return self.request_message(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                    "AUTOPILOT_VERSION", timeout_s=timeout_s)
+
+    def set_message_interval(self, msg_id: int, interval_us: float, *,
+                             timeout_s: float = 1.0) -> None:
+        """SET_MESSAGE_INTERVAL (µs; -1 off, 0 the vehicle's default)."""
+        self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, param1=msg_id, param2=interval_us,
+                     timeout_s=timeout_s, name="set message interval")
+
+    def get_message_interval(self, msg_id: int, *, timeout_s: float = 1.0) -> int:
+        """The vehicle's interval for a message [µs] (-1 off, 0 unknown)."""
+        self.command(mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, param1=msg_id, timeout_s=timeout_s,
+                     name="get message interval")
+        msg = self.wait("MESSAGE_INTERVAL", timeout_s, lambda m: m.message_id == msg_id,
+                        "MESSAGE_INTERVAL")
+        return int(msg.interval_us)
+
+    # -- parameters ----------------------------------------------------------------------
+    def _param_from(self, msg) -> Param:
+        p = Param(param_name(msg.param_id), decode_param_value(msg), int(msg.param_type),
+                  int(msg.param_index))
+        self._params[p.name] = p
+        return p
+
+    def param_get(self, name: str, *, timeout_s: float = 1.0, retries: int = 2) -> Param:
+        """Read one parameter by name; raises ParamError if the vehicle has no such name."""
+        if len(name) > 16:
+            raise ParamError(f"parameter name {name!r} longer than 16 characters")
+        t0 = time.monotonic()
+        for _ in range(retries + 1):
+            self.mav.param_request_read_send(self.target_system, self.target_component,
+                                             name.encode(), -1)
+            msg = self.recv(("PARAM_VALUE", "PARAM_ERROR"), timeout_s,
+                            lambda m: param_name(m.param_id) == name)
+            if msg is None:
+                continue
+            if msg.get_type() == "PARAM_ERROR":
+                raise ParamError(f"{name}: unknown to the vehicle "
+                                 f"({self._reason_since(t0) or f'PARAM_ERROR {msg.error}'})")
+            return self._param_from(msg)
+        raise Timeout(f"{name}: no PARAM_VALUE after {retries + 1} requests of {timeout_s:g} s "
+                      "(unknown name?)")
+
+    def param_set(self, name: str, value: float | int, *, ptype: int | None = None,
+                  timeout_s: float = 1.0, retries: int = 2) -> Param:
+        """Set a parameter and return it as the vehicle echoes it.
+
+        The type is the vehicle's (read first when not cached). INT32 goes bytewise (PX4):
+        the integer's bytes in the float field, exact for any value. Raises ParamError when
+        the vehicle keeps another value (out of range, refused) or does not know the name.
+        """
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ParamError(f"{name}: value {value} is not finite")
+        if ptype is None:
+            known = self._params.get(name) or self.param_get(name, timeout_s=timeout_s,
+                                                             retries=retries)
+            ptype = known.type
+        code = PARAM_TYPES.get(ptype)
+        if code is None:
+            raise ParamError(f"{name}: parameter type {ptype} not supported")
+        if code != "f":
+            if float(value) != int(value):
+                raise ParamError(f"{name}: {value} is not an integer ({PARAM_TYPE_NAMES[ptype]})")
+            value = int(value)
+            raw = struct.pack("<" + code, value).ljust(4, b"\x00")
+        else:
+            value = float(value)
+            raw = struct.pack("<f", value)
+        payload = raw + struct.pack("<BB16sB", self.target_system, self.target_component,
+                                    name.encode(), ptype)
+        t0 = time.monotonic()
+        for _ in range(retries + 1):
+            self._send_raw(self.mav.param_set_encode(self.target_system, self.target_component,
+                                                     name.encode(), 0.0, ptype), payload)
+            msg = self.recv(("PARAM_VALUE", "PARAM_ERROR"), timeout_s,
+                            lambda m: param_name(m.param_id) == name)
+            if msg is None:
+                continue
+            if msg.get_type() == "PARAM_ERROR":
+                self.pump(0.05)
+                raise ParamError(f"{name}: set to {value} refused "
+                                 f"({self._reason_since(t0) or f'PARAM_ERROR {msg.error}'})")
+            p = self._param_from(msg)
+            same = p.value == value if code != "f" else float32(p.value) == float32(value)
+            if not same:
+                self.pump(0.05)
+                reason = self._reason_since(t0)
+                raise ParamError(f"{name}: set to {value} refused, value in force {p.value}"
+                                 + (f" ({reason})" if reason else ""))
+            return p
+        raise Timeout(f"{name}: no PARAM_VALUE echo after {retries + 1} attempts")
+
+    def _send_raw(self, msg, payload: bytes) -> None:
+        """Send ``msg`` with exactly ``payload`` as its payload (pymavlink would pack the
+        fields, round-tripping an INT32's bit pattern through a float)."""
+        buf = msg._pack(self.mav, msg.crc_extra, payload)
+        self.mav.file.write(buf)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        self.mav.total_packets_sent += 1
+        self.mav.total_bytes_sent += len(buf)
+
+    def param_list(self, *, timeout_s: float = 20.0, quiet_s: float = 0.5,
+                   progress: Callable[[int, int], None] | None = None) -> dict[str, Param]:
+        """Every parameter (PARAM_REQUEST_LIST, then the missing ones by index)."""
+        by_index: dict[int, Param] = {}
+        count = None
+        deadline = time.monotonic() + timeout_s
+        self.mav.param_request_list_send(self.target_system, self.target_component)
+        requested_missing = 0
+        while count is None or len(by_index) < count:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                got = len(by_index)
+                raise Timeout(f"parameter list incomplete after {timeout_s:g} s "
+                              f"({got} of {count if count is not None else '?'})")
+            msg = self.recv("PARAM_VALUE", min(quiet_s, remaining))
+            if msg is None:
+                if count is None:
+                    self.mav.param_request_list_send(self.target_system, self.target_component)
+                    continue
+                missing = [i for i in range(count) if i not in by_index][:20]
+                requested_missing += len(missing)
+                for i in missing:
+                    self.mav.param_request_read_send(self.target_system, self.target_component,
+                                                     b"", i)
+                continue
+            count = int(msg.param_count)
+            p = self._param_from(msg)
+            if 0 <= p.index < count:
+                by_index[p.index] = p
+            if progress is not None:
+                progress(len(by_index), count)
+        return {p.name: p for p in sorted(by_index.values(), key=lambda p: p.index)}
+
+    # -- missions ------------------------------------------------------------------------
+    def _for_us(self, msg) -> bool:
+        return msg.target_system in (0, self.source_system) and \
+            msg.target_component in (0, self.source_component) and \
+            getattr(msg, "mission_type", 0) == 0
+
+    def mission_upload(self, items: list[MissionItem], *, timeout_s: float = 1.0,
+                       retries: int = 5, progress: Callable[[int, int], None] | None = None
+                       ) -> None:
+        """Upload a mission (MISSION_COUNT, answer each MISSION_REQUEST(_INT), MISSION_ACK).
+
+        Raises :class:`MissionRejected` with the vehicle's MAV_MISSION_RESULT when it
+        refuses (the old mission stays in force), :class:`Timeout` when it falls silent.
+        """
+        n = len(items)
+        for i, it in enumerate(items):
+            if it.seq != i:
+                raise ValueError(f"item {i} has seq {it.seq}")
+        t0 = time.monotonic()
+        self.mav.mission_count_send(self.target_system, self.target_component, n, 0)
+        requested: set[int] = set()
+        last_seq = None
+        silent = 0
+        kinds = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
+        while True:
+            msg = self.recv(kinds, timeout_s, self._for_us)
+            if msg is None:
+                silent += 1
+                if silent > retries:
+                    raise Timeout(f"mission upload: vehicle silent for {timeout_s:g} s "
+                                  f"{silent} times (last item requested: {last_seq})")
+                if not requested:
+                    self.mav.mission_count_send(self.target_system, self.target_component, n, 0)
+                continue
+            silent = 0
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type == 0 and len(requested) == n:
+                    return
+                if msg.type == 0:
+                    # an ACK ACCEPTED before all items: a stale ACK from an earlier transfer
+                    continue
+                self.pump(0.05)
+                raise MissionRejected(msg.type, last_seq, self._reason_since(t0))
+            seq = int(msg.seq)
+            if not 0 <= seq < n:
+                raise MissionRejected(13, seq, f"vehicle requested item {seq} of {n}")
+            requested.add(seq)
+            last_seq = seq
+            it = items[seq]
+            if msg.get_type() == "MISSION_REQUEST_INT":
+                self.mav.mission_item_int_send(
+                    self.target_system, self.target_component, seq, it.frame, it.command,
+                    int(seq == 0), it.autocontinue, it.param1, it.param2, it.param3,
+                    it.param4, it.x, it.y, it.z, 0)
+            else:  # legacy MISSION_REQUEST: float coordinates
+                from gcs_tools.missionfile import from_int_xy
+
+                self.mav.mission_item_send(
+                    self.target_system, self.target_component, seq, it.frame, it.command,
+                    int(seq == 0), it.autocontinue, it.param1, it.param2, it.param3,
+                    it.param4, from_int_xy(it.x, it.frame), from_int_xy(it.y, it.frame),
+                    it.z, 0)
+            if progress is not None:
+                progress(len(requested), n)
+
+    def mission_download(self, *, timeout_s: float = 1.0, retries: int = 5,
+                         progress: Callable[[int, int], None] | None = None
+                         ) -> list[MissionItem]:
+        """Download the mission (MISSION_REQUEST_LIST, COUNT, REQUEST_INT per item, ACK)."""
+        msg = None
+        for _ in range(retries + 1):
+            self.mav.mission_request_list_send(self.target_system, self.target_component, 0)
+            msg = self.recv("MISSION_COUNT", timeout_s, self._for_us)
+            if msg is not None:
+                break
+        if msg is None:
+            raise Timeout("mission download: no MISSION_COUNT")
+        n = int(msg.count)
+        items: list[MissionItem] = []
+        for seq in range(n):
+            item = None
+            for _ in range(retries + 1):
+                self.mav.mission_request_int_send(self.target_system, self.target_component,
+                                                  seq, 0)
+                item = self.recv(("MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"), timeout_s,
+                                 lambda m, s=seq: self._for_us(m) and
+                                 (m.get_type() == "MISSION_ACK" or m.seq == s))
+                if item is not None:
+                    break
+            if item is None:
+                raise Timeout(f"mission download: item {seq} of {n} not received")
+            if item.get_type() == "MISSION_ACK":
+                raise MissionRejected(item.type, seq, "download refused")
+            if item.get_type() == "MISSION_ITEM":
+                from gcs_tools.missionfile import to_int_xy
+
+                x, y = to_int_xy(item.x, item.frame), to_int_xy(item.y, item.frame)
+            else:
+                x, y = int(item.x), int(item.y)
+            items.append(MissionItem(seq=seq, frame=int(item.frame), command=int(item.command),
+                                     current=int(item.current),
+                                     autocontinue=int(item.autocontinue), param1=item.param1,
+                                     param2=item.param2, param3=item.param3,
+                                     param4=item.param4, x=x, y=y, z=item.z))
+            if progress is not None:
+                progress(seq + 1, n)
+        self.mav.mission_ack_send(self.target_system, self.target_component, 0, 0)
+        return items
+
+    def mission_clear(self, *, timeout_s: float = 1.0, retries: int = 3) -> None:
+        """MISSION_CLEAR_ALL and its MISSION_ACK."""
+        t0 = time.monotonic()
+        for _ in range(retries + 1):
+            self.mav.mission_clear_all_send(self.target_system, self.target_component, 0)
+            ack = self.recv("MISSION_ACK", timeout_s, self._for_us)
+            if ack is None:
+                continue
+            if ack.type != 0:
+                raise MissionRejected(ack.type, None, self._reason_since(t0))
+            return
+        raise Timeout("mission clear: no MISSION_ACK")
+
+    def mission_start(self, first_seq: int = 0, *, timeout_s: float = 1.0) -> None:
+        """MAV_CMD_MISSION_START from item ``first_seq`` (MISSION mode)."""
+        self.command(mavlink.MAV_CMD_MISSION_START, param1=first_seq, param2=0,
+                     timeout_s=timeout_s, name="mission start")
+
+
+_COMMAND_NAMES = {v.name.removeprefix("MAV_CMD_"): k for k, v in mavlink.enums["MAV_CMD"].items()}
+_COMMAND_IDS = {k: n for n, k in _COMMAND_NAMES.items()}
+
+
+def _command_name(command: int) -> str:
+    return _COMMAND_IDS.get(int(command), f"command {command}")
+
+
+def command_id(text: str) -> int:
+    """``"NAV_TAKEOFF"``, ``"MAV_CMD_NAV_TAKEOFF"`` or ``"22"`` -> 22."""
+    key = text.strip().upper().removeprefix("MAV_CMD_")
+    if key.isdigit():
+        return int(key)
+    if key not in _COMMAND_NAMES:
+        raise ValueError(f"unknown MAV_CMD {text!r}")
+    return _COMMAND_NAMES[key]
