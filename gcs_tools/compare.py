@@ -3,12 +3,13 @@
 This is a local batch job, not a ground-station function: it runs the vehicle side's own
 ``python -m fc compare --trajectory NAME --out DIR`` as a subprocess (the lockstep
 simulation, no MAVLink), which draws a tqdm progress bar per controller on the terminal,
-then prints the metrics table of ``DIR/report.md`` (figures beside it).
+and checks that ``DIR/report.md`` (metrics table, figures beside it) was written.
 
 Why a subprocess rather than importing ``fc.runner``: gcs_tools stays free of the vehicle's
 code (it can be installed on a ground machine alone), the numba-compiled simulation runs
 in its own process, and there is one implementation of the comparison, the vehicle's.
-Exit code 0 when the report was written, 1 when the job failed (its stderr is shown).
+Exit code 0 when the report was written, 2 when ``fc compare`` refused the arguments
+(e.g. an unknown trajectory), 1 when the job failed (its stderr is shown).
 """
 
 from __future__ import annotations
@@ -60,17 +61,23 @@ def metrics_table(report: Path) -> list[str]:
 
 def run(args) -> int:
     cmd = compare_command(args)
-    print("running: " + " ".join(cmd[1:]), file=sys.stderr, flush=True)
-    # stderr passes through (tqdm's bars on a terminal); stdout is read for the report path
+    print("running: python " + " ".join(cmd[1:]), file=sys.stderr, flush=True)
+    # stderr passes through (tqdm's bars on a terminal, errors); stdout is echoed and read
+    # for the report path
     proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, env=dict(os.environ))
-    sys.stdout.write("".join(ln + "\n" for ln in proc.stdout.splitlines()
-                             if not ln.startswith("report:")))
+    sys.stdout.write(proc.stdout)
+    if proc.returncode == 2:
+        raise UsageError("python -m fc compare refused the arguments (exit 2)")
     if proc.returncode != 0:
         raise CheckFailed(f"python -m fc compare failed (exit {proc.returncode})")
     match = re.search(r"^report: (.+)$", proc.stdout, re.M)
     report = Path(match.group(1).strip()) if match else args.out / "report.md"
     if not report.exists():
         raise CheckFailed(f"no report written ({report})")
-    print("\n".join(metrics_table(report)))
-    print(f"report: {report}")
+    if not metrics_table(report):
+        raise CheckFailed(f"{report} has no metrics table")
     return Exit.OK
+
+
+class UsageError(CheckFailed):
+    exit = Exit.USAGE

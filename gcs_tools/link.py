@@ -42,6 +42,7 @@ from gcs_tools.errors import (
     ParamError,
     Timeout,
 )
+from gcs_tools.geo import ned_to_geodetic
 from gcs_tools.missionfile import MissionItem
 
 os.environ.setdefault("MAVLINK20", "1")  # speak MAVLink 2 from the first message
@@ -569,7 +570,7 @@ class Vehicle:
              speed_m_s: float = -1.0, timeout_s: float = 1.0) -> None:
         """Fly to a point in metres from home and hold there (DO_REPOSITION, COMMAND_INT)."""
         home = self.home(timeout_s=max(timeout_s, 3.0))
-        lat, lon = px4.ned_to_geodetic(home[0], home[1], north_m, east_m)
+        lat, lon, _ = ned_to_geodetic(home, north_m, east_m, -up_m)
         self.command_int(mavlink.MAV_CMD_DO_REPOSITION,
                          mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, param1=speed_m_s,
                          param2=1.0, param3=0.0, param4=yaw_deg, x=int(round(lat * 1e7)),

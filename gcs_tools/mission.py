@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 from gcs_tools import missionfile as mf
-from gcs_tools import px4
 from gcs_tools.errors import CheckFailed, Exit, FileFormatError, Timeout
 from gcs_tools.link import Vehicle, _command_name
 
@@ -55,7 +54,7 @@ def add_parser(sub, common) -> None:
 
     q = msub.add_parser("check", help="parse a mission file and print its items (no vehicle)")
     file_args(q)
-    q.add_argument("--origin", default=None, metavar="LAT,LON",
+    q.add_argument("--origin", default=None, metavar="LAT,LON[,ALT]",
                    help="origin for a YAML mission in frame 'relative' without one")
     q.set_defaults(func=cmd_check)
 
@@ -89,8 +88,7 @@ def load_for_vehicle(path: Path, home_item: str, v: Vehicle | None) -> mf.Missio
     """Read a mission file; a YAML in frame 'relative' without origin uses the vehicle's home."""
     origin = None
     if v is not None and mf.needs_origin(path):
-        home = v.home()
-        origin = (home[0], home[1])
+        origin = v.home()
     return mf.load(path, origin=origin, home_item=home_item)
 
 
@@ -123,10 +121,11 @@ def cmd_check(args) -> int:
     origin = None
     if args.origin:
         try:
-            lat, lon = (float(t) for t in args.origin.split(","))
+            origin = tuple(float(t) for t in args.origin.split(","))
         except ValueError:
-            raise FileFormatError(f"--origin {args.origin!r}: expected LAT,LON") from None
-        origin = (lat, lon)
+            origin = ()
+        if len(origin) not in (2, 3):
+            raise FileFormatError(f"--origin {args.origin!r}: expected LAT,LON[,ALT]")
     m = mf.load(args.file, origin=origin, home_item=args.home_item)
     print(f"{args.file}: {m.source}, {len(m)} items"
           + (f", planned home {m.home[0]:.7f} {m.home[1]:.7f} {m.home[2]:.1f} m" if m.home else ""))
@@ -368,4 +367,4 @@ def cmd_run(args) -> int:
     return Exit.OK
 
 
-__all__ = ["run_mission", "cross_track_m", "planned_path", "px4"]
+__all__ = ["run_mission", "cross_track_m", "planned_path"]

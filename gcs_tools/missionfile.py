@@ -29,7 +29,7 @@ Local waypoints, YAML (``.yaml``/``.yml``), metres from home, ``up`` positive::
     frame: local            # local (default): LOCAL_NED, x/y = m*1e4, z = -up
                             # relative: GLOBAL_RELATIVE_ALT_INT, needs origin (or the
                             # vehicle's home, which `mission upload` reads)
-    origin: [47.397742, 8.545594]   # lat, lon [deg]; only for frame: relative
+    origin: [47.397742, 8.545594]   # lat, lon [deg] (, alt AMSL [m]); frame: relative only
     takeoff: 5              # optional NAV_TAKEOFF to 5 m first
     speed: 4                # optional DO_CHANGE_SPEED [m/s] before the first waypoint
     radius: 1.0             # default acceptance radius [m] (0 = the vehicle's NAV_ACC_RAD)
@@ -58,7 +58,7 @@ from pathlib import Path
 import yaml
 
 from gcs_tools.errors import FileFormatError
-from gcs_tools.px4 import geodetic_to_ned, ned_to_geodetic
+from gcs_tools.geo import geodetic_to_ned, ned_to_geodetic
 
 # MAV_FRAME
 FRAME_GLOBAL, FRAME_LOCAL_NED, FRAME_MISSION, FRAME_GLOBAL_RELATIVE_ALT = 0, 1, 2, 3
@@ -478,14 +478,15 @@ def _waypoint(entry, k: int, defaults: dict, path, line) -> LocalWaypoint:
 
 
 def local_items(waypoints: list[LocalWaypoint], frame: str = "local",
-                origin: tuple[float, float] | None = None, takeoff_m: float | None = None,
+                origin: tuple[float, ...] | None = None, takeoff_m: float | None = None,
                 speed_m_s: float | None = None, end: str | None = None,
                 path: str | None = None) -> list[MissionItem]:
     """Waypoints in metres from home -> mission items.
 
     ``frame="local"``: MAV_FRAME_LOCAL_NED, x/y = north/east * 1e4, z = -up.
-    ``frame="relative"``: MAV_FRAME_GLOBAL_RELATIVE_ALT_INT around ``origin`` (lat, lon),
-    z = up (above home).
+    ``frame="relative"``: MAV_FRAME_GLOBAL_RELATIVE_ALT_INT around ``origin`` (lat, lon[,
+    alt AMSL]; the vehicle's home when uploading), z = up (above home). Positions go
+    through the vehicle's own local frame (:mod:`gcs_tools.geo`).
     """
     if frame == "relative" and origin is None:
         raise FileFormatError("frame: relative needs an origin [lat, lon] (in the file, or "
@@ -496,7 +497,7 @@ def local_items(waypoints: list[LocalWaypoint], frame: str = "local",
     def position(n: float, e: float, up: float) -> tuple[int, int, float]:
         if frame == "local":
             return to_int_xy(n, fr), to_int_xy(e, fr), -up
-        lat, lon = ned_to_geodetic(origin[0], origin[1], n, e)
+        lat, lon, _ = ned_to_geodetic(origin, n, e, -up)
         return to_int_xy(lat, fr), to_int_xy(lon, fr), up
 
     if takeoff_m is not None:
@@ -528,7 +529,7 @@ _YAML_KEYS = {"frame", "origin", "takeoff", "speed", "radius", "hold", "waypoint
 
 
 def read_yaml(text: str, path: str | None = None,
-              origin: tuple[float, float] | None = None) -> Mission:
+              origin: tuple[float, ...] | None = None) -> Mission:
     """Parse a local-waypoint YAML mission (see the module docstring)."""
     doc = load_yaml_with_lines(text, path)
     if isinstance(doc, list):
@@ -547,10 +548,12 @@ def read_yaml(text: str, path: str | None = None,
     if "origin" in doc:
         o = doc["origin"]
         oline = getattr(o, "line", line)
-        if not isinstance(o, list) or len(o) != 2:
-            raise FileFormatError("origin must be [lat, lon]", path, oline)
+        if not isinstance(o, list) or len(o) not in (2, 3):
+            raise FileFormatError("origin must be [lat, lon] or [lat, lon, alt]", path, oline)
         origin = (_finite(o[0], "origin latitude", path, oline, -90, 90),
-                  _finite(o[1], "origin longitude", path, oline, -180, 180))
+                  _finite(o[1], "origin longitude", path, oline, -180, 180),
+                  _finite(o[2], "origin altitude", path, oline, -500, 10000) if len(o) == 3
+                  else 0.0)
     wps = doc.get("waypoints")
     if not isinstance(wps, list) or not wps:
         raise FileFormatError("'waypoints' must be a non-empty list", path,
@@ -627,7 +630,7 @@ def sniff_format(path: Path, text: str) -> str:
                           ".plan, .yaml or .csv)", str(path), None)
 
 
-def load(path: str | Path, origin: tuple[float, float] | None = None,
+def load(path: str | Path, origin: tuple[float, ...] | None = None,
          home_item: str = "auto") -> Mission:
     """Read a mission file of any supported format (by extension, else by content)."""
     path = Path(path)
@@ -687,10 +690,6 @@ def item_ned(item: MissionItem, home: tuple[float, float, float] | None
             return None
         return item.x / 1e4, item.y / 1e4, item.z
     if item.frame in GLOBAL_FRAMES and home is not None and (item.x or item.y):
-        n, e = geodetic_to_ned(home[0], home[1], item.x / 1e7, item.y / 1e7)
-        if item.frame in (FRAME_GLOBAL, FRAME_GLOBAL_INT):
-            down = -(item.z - home[2])
-        else:
-            down = -item.z
-        return n, e, down
+        alt = item.z if item.frame in (FRAME_GLOBAL, FRAME_GLOBAL_INT) else home[2] + item.z
+        return geodetic_to_ned(home, item.x / 1e7, item.y / 1e7, alt)
     return None

@@ -6,8 +6,6 @@ MAVLink only, as QGroundControl does with px4_custom_mode.h); names are QGC's.
 
 from __future__ import annotations
 
-import math
-
 # (main, sub) -> name; sub is 0 outside AUTO (main 4)
 MODES: dict[tuple[int, int], str] = {
     (1, 0): "MANUAL", (2, 0): "ALTCTL", (3, 0): "POSCTL", (4, 1): "READY",
@@ -58,37 +56,3 @@ def parse_mode(text: str) -> tuple[int, int]:
     if len(parts) != 2 or not all(0 <= p <= 255 for p in parts):
         raise ValueError(f"PX4 mode {text!r}: expected main or main,sub (0..255)")
     return parts[0], parts[1]
-
-
-# -- a flat-earth local frame (metres from home) -------------------------------------------
-WGS84_A = 6378137.0
-WGS84_E2 = 6.69437999014e-3
-
-
-def radii_m(lat_deg: float) -> tuple[float, float]:
-    """Meridian and prime-vertical radii of curvature of WGS-84 at ``lat_deg`` [m]."""
-    s = math.sin(math.radians(lat_deg))
-    w = 1.0 - WGS84_E2 * s * s
-    return WGS84_A * (1.0 - WGS84_E2) / w ** 1.5, WGS84_A / math.sqrt(w)
-
-
-def ned_to_geodetic(origin_lat_deg: float, origin_lon_deg: float, north_m: float,
-                    east_m: float) -> tuple[float, float]:
-    """Local north/east offset [m] -> (lat, lon) [deg], tangent plane at the origin.
-
-    Good to ~1 mm per 100 m (the error grows as d^2/R): plenty for goto targets and
-    mission files of a few kilometres, and free of any geodesy dependency.
-    """
-    rn, re = radii_m(origin_lat_deg)
-    lat = origin_lat_deg + math.degrees(north_m / rn)
-    lon = origin_lon_deg + math.degrees(east_m / (re * math.cos(math.radians(origin_lat_deg))))
-    return lat, lon
-
-
-def geodetic_to_ned(origin_lat_deg: float, origin_lon_deg: float, lat_deg: float,
-                    lon_deg: float) -> tuple[float, float]:
-    """(lat, lon) [deg] -> local (north, east) [m] from the origin; inverse of the above."""
-    rn, re = radii_m(origin_lat_deg)
-    north = math.radians(lat_deg - origin_lat_deg) * rn
-    east = math.radians(lon_deg - origin_lon_deg) * re * math.cos(math.radians(origin_lat_deg))
-    return north, east
