@@ -1,12 +1,11 @@
-"""Flight logs, a minimal lockstep flight loop, metrics and the comparison report.
+"""Flight logs, metrics and the comparison report.
 
-:func:`fly` is a small, explicit lockstep loop (plant at ``physics_hz``, attitude loop and
-mixer at ``attitude_hz``, position loop at ``position_hz``, trajectory sampled at
-``nav_hz``, everything zero-order held, logging at ``log_hz``), enough for closed-loop
-tests and the report. The emulator's scheduler (fc/scheduler.py) runs the same objects.
-
-:func:`metrics` turns a :class:`FlightLog` into numbers; :func:`write_report` writes
-``report.md`` with a metrics table and figures modelled on the thesis' Figures 10-18.
+A :class:`FlightLog` is what a flight records; :func:`fc.runner.fly_trajectory` (the one
+closed-loop flight: plant + the real flight controller on its task table) returns one.
+:func:`metrics` turns a log into numbers; :func:`write_report` writes ``report.md`` with a
+metrics table and figures modelled on the thesis' Figures 10-18; :func:`compare` flies one
+trajectory with both controllers and writes the report; :func:`thesis_comparison` does
+that for the thesis' cases (:data:`COMPARISON_CASES`).
 """
 
 from __future__ import annotations
@@ -17,10 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fc.control import make_controller
-from fc.control.base import ControllerBase
-from fc.mixer import Mixer
-from fc.trajectories import Trajectory, make_trajectory
+from fc.trajectories import make_trajectory
 
 POS, VEL, QUAT, RATE, ROTOR = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), slice(13, 17)
 
@@ -50,7 +46,9 @@ class FlightLog:
     saturated, singular : (N,) bool
         Mixer saturation; Euler-LQR singularity flag.
     meta : dict
-        Free-form description (airframe, controller, trajectory, rates).
+        Description of the flight (fc.runner.fly_trajectory fills: airframe, controller,
+        trajectory, rates_hz, params set for the flight, statustext sent, and crashed /
+        failsafe when they happened).
     """
 
     t_s: np.ndarray
@@ -137,159 +135,6 @@ class FlightLog:
 
 
 assert {f.name for f in fields(FlightLog)} == {*FlightLog._ARRAYS, "meta"}
-
-
-# ------------------------------------------------------------------------------ the loop
-def _airframe(airframe):
-    if isinstance(airframe, str):
-        from sim.airframe import load_airframe
-
-        return load_airframe(airframe)
-    return airframe
-
-
-def initial_state(quad, trajectory: Trajectory) -> np.ndarray:
-    """Landed with motors stopped, or hovering, where the trajectory starts."""
-    from sim.quadrotor import make_state
-
-    pos = trajectory.start_pos_ned_m
-    yaw = trajectory.start_yaw_rad
-    if trajectory.start_on_ground:
-        h = 0.5 * yaw
-        return make_state(pos_ned_m=pos, quat=(math.cos(h), 0.0, 0.0, math.sin(h)))
-    return quad.hover_state(pos, yaw_rad=yaw)
-
-
-def fly(
-    airframe,
-    controller,
-    trajectory,
-    duration_s: float | None = None,
-    *,
-    gains: dict | None = None,
-    physics_hz: int = 1000,
-    attitude_hz: int = 500,
-    position_hz: int = 100,
-    nav_hz: int = 50,
-    log_hz: int = 100,
-    state0: np.ndarray | None = None,
-    stop_on_crash: bool = True,
-    events: dict | None = None,
-) -> FlightLog:
-    """Fly ``trajectory`` with ``controller`` on ``airframe`` in lockstep; return the log.
-
-    Parameters
-    ----------
-    airframe : Airframe or str
-        The vehicle (a preset name is loaded).
-    controller : str, int or controller object
-        ``"quat"``/``"lqr"`` (or table index) to make one with ``gains``, or an instance.
-    trajectory : Trajectory or str
-        A trajectory or a registry name (made with the airframe's mass and gravity).
-    duration_s : float, optional
-        Flight time [s]; default ``trajectory.duration_s``.
-    physics_hz, attitude_hz, position_hz, nav_hz, log_hz : int
-        Loop rates; each must divide the next faster one (``physics_hz`` by
-        ``attitude_hz``, which the others divide).
-    state0 : ndarray (17,), optional
-        Initial plant state; default: landed/hovering at the trajectory's start.
-    stop_on_crash : bool
-        Stop (log truncated) if the plant diverges or the vehicle, once above 0.3 m,
-        touches the ground again (``log.meta["crashed"]`` says which).
-    events : dict, optional
-        ``{time_s: callable(t_s, state, controller) -> controller | None}`` run before the
-        tick at that time (e.g. a controller switch); a returned controller replaces it.
-
-    Returns
-    -------
-    FlightLog
-    """
-    from sim.quadrotor import Quadrotor
-
-    af = _airframe(airframe)
-    if isinstance(trajectory, str):
-        trajectory = make_trajectory(trajectory, mass_kg=af.mass_kg, gravity_m_s2=af.gravity_m_s2)
-    ctrl = (
-        controller
-        if isinstance(controller, ControllerBase)
-        else make_controller(controller, af, gains)
-    )
-    duration = trajectory.duration_s if duration_s is None else float(duration_s)
-    for slow in (position_hz, nav_hz, log_hz):
-        if attitude_hz % slow:
-            raise ValueError(f"rate {slow} Hz must divide attitude_hz {attitude_hz}")
-    if physics_hz % attitude_hz:
-        raise ValueError("attitude_hz must divide physics_hz")
-    sub = physics_hz // attitude_hz
-    dt = 1.0 / physics_hz
-    div_pos, div_nav, div_log = (
-        attitude_hz // position_hz,
-        attitude_hz // nav_hz,
-        attitude_hz // log_hz,
-    )
-
-    quad = Quadrotor(af)
-    mixer = Mixer(af)
-    x = initial_state(quad, trajectory) if state0 is None else np.array(state0, dtype=float)
-    ctrl.reset(x)
-    n_att = int(round(duration * attitude_hz))
-    log = FlightLog.empty(
-        n_att // div_log + 1,
-        meta={
-            "airframe": af.name,
-            "controller": ctrl.name,
-            "trajectory": type(trajectory).__name__,
-            "rates_hz": (physics_hz, attitude_hz, position_hz, nav_hz, log_hz),
-        },
-    )
-    pending = sorted((events or {}).items())
-    alloc = np.asarray(af.allocation_matrix)
-    sp = trajectory.sample(0.0)
-    n_log = 0
-    airborne = False
-    for k in range(n_att + 1):
-        t = k / attitude_hz
-        while pending and pending[0][0] <= t + 1e-12:
-            new = pending.pop(0)[1](t, x, ctrl)
-            if new is not None:
-                ctrl = new
-        if k % div_nav == 0:
-            sp = trajectory.sample(t)
-        if k % div_pos == 0:
-            ctrl.update_position(x, sp)
-        out = ctrl.update_attitude(x)
-        mix = mixer.mix(out.thrust_n, out.torque_frd_nm)
-        if k % div_log == 0:
-            i = n_log
-            log.t_s[i] = t
-            log.state[i] = x
-            log.sp_pos_ned_m[i] = sp.pos_ned_m
-            log.sp_vel_ned_m_s[i] = sp.vel_ned_m_s
-            log.sp_acc_ned_m_s2[i] = sp.acc_ned_m_s2
-            log.sp_yaw_rad[i] = sp.yaw_rad
-            log.q_target[i] = out.q_target
-            log.thrust_cmd_n[i] = out.thrust_n
-            log.torque_cmd_frd_nm[i] = out.torque_frd_nm
-            w = x[ROTOR]
-            wrench = alloc @ (w * w)
-            log.thrust_act_n[i] = wrench[0]
-            log.torque_act_frd_nm[i] = wrench[1:]
-            log.rotor_cmd_rad_s[i] = mix.rotor_cmd_rad_s
-            log.saturated[i] = mix.saturated
-            log.singular[i] = out.singular
-            n_log += 1
-        if k == n_att:
-            break
-        try:
-            x = quad.step_n(x, mix.rotor_cmd_rad_s, dt, sub)
-        except ValueError:
-            log.meta["crashed"] = f"plant diverged at t = {t:.3f} s"
-            break
-        airborne = airborne or x[2] < -0.3
-        if stop_on_crash and airborne and x[2] >= 0.0:
-            log.meta["crashed"] = f"hit the ground at t = {t:.3f} s"
-            break
-    return log.truncated(n_log)
 
 
 # ------------------------------------------------------------------------------- metrics
@@ -561,35 +406,92 @@ def write_report(
 
 
 # ---------------------------------------------------------------------- the comparison
-def thesis_comparison(out_dir, cases: tuple[str, ...] | None = None) -> dict[str, dict]:
-    """Fly the thesis' comparison with both controllers; one report per case.
+CONTROLLER_NAMES = ("quat", "lqr")
 
-    Cases: ``spiral_thesis`` (eq. 3.1, 40 s climb + 400 s, on the thesis airframe),
-    ``spiral_thesis_noff`` (same, position + velocity references only, like the thesis'
-    type-0 laws), ``spiral_x500``, ``pitch90_x500`` (through 90°, where Euler breaks),
-    ``flip_x500`` (360° roll), ``yaw180_x500`` (heading through ±180°). Returns
-    ``{case: {controller: metrics}}`` and writes ``out_dir/<case>/report.md``.
-    """
+#: the thesis comparison: case -> (airframe preset, trajectory name, acceleration
+#: feed-forward kept?, what it shows)
+COMPARISON_CASES: dict[str, tuple[str, str, bool, str]] = {
+    "spiral_thesis": ("thesis", "spiral", True, "eq. 3.1, 40 s climb + 400 s"),
+    "spiral_thesis_noff": ("thesis", "spiral", False,
+                           "same, position + velocity references only (the thesis' type-0 "
+                           "laws)"),
+    "spiral_x500": ("x500", "spiral", True, "eq. 3.1 on the x500"),
+    "pitch90_x500": ("x500", "pitch90", True, "pitch through 90°, where Euler angles break"),
+    "flip_x500": ("x500", "flip", True, "360° roll"),
+    "yaw180_x500": ("x500", "yaw180", True, "heading through ±180°"),
+}
+
+
+def comparison_case(case: str):
+    """``(airframe, trajectory)`` of a :data:`COMPARISON_CASES` entry."""
     from fc.trajectories import WithoutAcceleration
     from sim.airframe import load_airframe
 
-    thesis, x500 = load_airframe("thesis"), load_airframe("x500")
+    try:
+        af_name, traj_name, feed_forward, _ = COMPARISON_CASES[case]
+    except KeyError:
+        raise ValueError(f"unknown case {case!r}; known: {', '.join(COMPARISON_CASES)}") from None
+    af = load_airframe(af_name)
+    traj = make_trajectory(traj_name, mass_kg=af.mass_kg, gravity_m_s2=af.gravity_m_s2)
+    return af, traj if feed_forward else WithoutAcceleration(traj)
 
-    def traj(name, af):
-        return make_trajectory(name, mass_kg=af.mass_kg, gravity_m_s2=af.gravity_m_s2)
 
-    table = {
-        "spiral_thesis": (thesis, lambda: traj("spiral", thesis)),
-        "spiral_thesis_noff": (thesis, lambda: WithoutAcceleration(traj("spiral", thesis))),
-        "spiral_x500": (x500, lambda: traj("spiral", x500)),
-        "pitch90_x500": (x500, lambda: traj("pitch90", x500)),
-        "flip_x500": (x500, lambda: traj("flip", x500)),
-        "yaw180_x500": (x500, lambda: traj("yaw180", x500)),
-    }
+def _rates_note(log: FlightLog) -> str:
+    r = (log.meta or {}).get("rates_hz", {})
+    if not r:
+        return ""
+    return (f"Flown with `fc.runner.fly_trajectory` (plant and flight controller in lockstep): "
+            f"base {r['base']:g} Hz, attitude + mixer {r['FC_ATT_RATE']:g} Hz, position "
+            f"(reference sampled) {r['FC_POS_RATE']:g} Hz, navigation {r['FC_NAV_RATE']:g} Hz, "
+            f"log {r['flight_log']:g} Hz.")
+
+
+def compare(airframe, trajectory, out_dir, *, title: str | None = None,
+            duration_s: float | None = None, base_rate_hz: int = 1000,
+            controllers: tuple[str, ...] = CONTROLLER_NAMES,
+            progress=None) -> dict[str, FlightLog]:
+    """Fly ``trajectory`` with each controller through :func:`fc.runner.fly_trajectory`
+    (same airframe, parameters as its defaults) and write ``out_dir/report.md``.
+
+    ``progress(simulated_s)`` is called as the flights advance. Returns the logs.
+    """
+    from fc.runner import fly_trajectory
+    from sim.airframe import load_airframe
+
+    af = load_airframe(airframe) if isinstance(airframe, str) else airframe
+    if isinstance(trajectory, str):
+        trajectory = make_trajectory(trajectory, mass_kg=af.mass_kg, gravity_m_s2=af.gravity_m_s2)
+    logs = {c: fly_trajectory(af, c, trajectory, duration_s, base_rate_hz=base_rate_hz,
+                              progress=progress) for c in controllers}
+    notes = [_rates_note(next(iter(logs.values())))]
+    for c, lg in logs.items():
+        if (lg.meta or {}).get("crashed"):
+            notes.append(f"**{c}: crashed** ({lg.meta['crashed']}).")
+        if (lg.meta or {}).get("failsafe"):
+            notes.append(f"**{c}: failsafe {lg.meta['failsafe']}** (setpoints after it are "
+                         "the failsafe's).")
+    name = type(trajectory).__name__
+    write_report(logs, out_dir, title or f"{name}: quaternion vs Euler-LQR on {af.name}",
+                 notes="\n\n".join(n for n in notes if n))
+    return logs
+
+
+def thesis_comparison(out_dir, cases: tuple[str, ...] | None = None, *,
+                      base_rate_hz: int = 1000, progress=None) -> dict[str, dict]:
+    """Fly the thesis' comparison with both controllers; one report per case.
+
+    Cases (:data:`COMPARISON_CASES`): ``spiral_thesis`` (eq. 3.1, 40 s climb + 400 s, on
+    the thesis airframe), ``spiral_thesis_noff`` (same, position + velocity references
+    only, like the thesis' type-0 laws), ``spiral_x500``, ``pitch90_x500`` (through 90°,
+    where Euler breaks), ``flip_x500`` (360° roll), ``yaw180_x500`` (heading through
+    ±180°). Every flight goes through :func:`fc.runner.fly_trajectory`, the loop a user
+    runs. Returns ``{case: {controller: metrics}}`` and writes ``out_dir/<case>/report.md``.
+    """
     results = {}
-    for case in cases or tuple(table):
-        af, make = table[case]
-        logs = {c: fly(af, c, make()) for c in ("quat", "lqr")}
-        write_report(logs, Path(out_dir) / case, f"{case}: quaternion vs Euler-LQR on {af.name}")
+    for case in cases or tuple(COMPARISON_CASES):
+        af, traj = comparison_case(case)
+        logs = compare(af, traj, Path(out_dir) / case,
+                       title=f"{case}: quaternion vs Euler-LQR on {af.name}",
+                       base_rate_hz=base_rate_hz, progress=progress)
         results[case] = {c: metrics(lg) for c, lg in logs.items()}
     return results

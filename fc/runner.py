@@ -3,8 +3,9 @@
 :class:`Simulation` is the world (plant, battery) and the vehicle's flight controller wired
 to the task table of fc/tasks.py. It has no sockets and no clock of its own: a MAVLink
 endpoint is attached with :meth:`Simulation.attach_link` and a clock (fc/clock.py) paces
-:meth:`Simulation.run`. :func:`fly_trajectory` is the headless lockstep flight behind
-``python -m fc run`` and ``python -m fc compare``.
+:meth:`Simulation.run`. :func:`fly_trajectory` is the one headless lockstep flight: behind
+``python -m fc run`` and ``compare``, :func:`fc.analysis.thesis_comparison` and the
+closed-loop tests.
 
 Order within a tick: the scheduler runs the FC tasks due at time t_n (they read the plant
 state at t_n), then the plant integrates from t_n to t_n+1 with the rotor commands held —
@@ -19,8 +20,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fc.params import ParamStore, build_specs
-from fc.scheduler import Scheduler
+from fc.control import CONTROLLERS
+from fc.params import ParamError, ParamStore, build_specs
+from fc.scheduler import RateError, Scheduler, ticks_per_run
 from fc.tasks import TASKS
 from fc.vehicle import DEFAULT_HOME, FlightController
 from sim.airframe import Airframe, load_airframe
@@ -76,7 +78,8 @@ class FlightRecorder:
             return np.empty((0, self._width))
         return np.concatenate(self._blocks)[: self.n]
 
-    def flight_log(self):
+    def flight_log(self, meta: dict | None = None):
+        """The rows so far as a :class:`fc.analysis.FlightLog` (``meta`` attached)."""
         from fc.analysis import FlightLog  # noqa: PLC0415 - matplotlib-free import path
 
         a = self.array()
@@ -87,7 +90,7 @@ class FlightRecorder:
             sp_yaw_rad=a[:, k + 9], q_target=a[:, k + 10:k + 14], thrust_cmd_n=a[:, k + 14],
             torque_cmd_frd_nm=a[:, k + 15:k + 18], thrust_act_n=a[:, k + 18],
             torque_act_frd_nm=a[:, k + 19:k + 22], rotor_cmd_rad_s=a[:, k + 22:k + 26],
-            saturated=a[:, k + 26] > 0.5, singular=a[:, k + 27] > 0.5)
+            saturated=a[:, k + 26] > 0.5, singular=a[:, k + 27] > 0.5, meta=dict(meta or {}))
 
 
 class Simulation:
@@ -200,32 +203,179 @@ def controller_index(controller: str | int) -> int:
     raise ValueError(f"unknown controller {controller!r} (known: {names})")
 
 
-def fly_trajectory(airframe: str | Airframe, controller: str | int, trajectory,
-                   duration_s: float | None = None, base_rate_hz: int = 1000,
+#: parameters ``fly_trajectory(rates=...)`` may set (the loop rates of fc/tasks.py)
+RATE_PARAMS = ("FC_ATT_RATE", "FC_POS_RATE", "FC_NAV_RATE")
+
+#: parameter-name prefix of each controller's gains (fc/params.py, _controller_param_specs)
+GAIN_PARAM_PREFIX = {"quat": "QC_", "lqr": "LQR_"}
+
+#: above this height [m] a flight counts as airborne; touching the ground after is a crash
+AIRBORNE_M = 0.3
+
+
+def initial_state(plant: Quadrotor, trajectory) -> np.ndarray:
+    """Where a trajectory starts: landed with motors stopped (``start_on_ground``) or
+    hovering, at ``trajectory.start_pos_ned_m`` with heading ``start_yaw_rad``."""
+    pos = trajectory.start_pos_ned_m
+    yaw = trajectory.start_yaw_rad
+    if trajectory.start_on_ground:
+        h = 0.5 * yaw
+        return make_state(pos_ned_m=pos, quat=(math.cos(h), 0.0, 0.0, math.sin(h)))
+    return plant.hover_state(pos, yaw_rad=yaw)
+
+
+def gain_param_name(params: ParamStore, controller_name: str, key: str) -> str:
+    """The parameter holding a gain: ``key`` is a full name (``QC_KP_TRS``) or a gain key
+    of ``controller_name``'s ``GAIN_SPECS`` (``kp_trs`` -> ``QC_KP_TRS``)."""
+    if key in params:
+        return key
+    name = GAIN_PARAM_PREFIX[controller_name] + key.upper()
+    if name not in params:
+        raise ParamError(f"{controller_name} has no gain {key!r} (no parameter {name})")
+    return name
+
+
+def fly_trajectory(airframe: str | Airframe, controller: str | int | None, trajectory,
+                   duration_s: float | None = None, *, gains: dict | None = None,
+                   base_rate_hz: int = 1000, rates: dict | None = None,
+                   state0: np.ndarray | None = None, stop_on_crash: bool = True,
+                   events: dict | None = None,
                    progress: Callable[[float], None] | None = None):
     """Fly a reference trajectory in lockstep through the full flight controller.
 
-    The vehicle starts at the trajectory's first point: hovering there when it is in the
-    air, on the ground otherwise. Returns the flight's :class:`fc.analysis.FlightLog`.
+    The one closed-loop flight of the project: ``python -m fc run/compare``,
+    :func:`fc.analysis.thesis_comparison` and the closed-loop tests all fly through it.
+    It is a :class:`Simulation` (plant, battery, the FlightController on the task table of
+    fc/tasks.py) whose position task samples ``trajectory`` at FC_POS_RATE
+    (:meth:`FlightController.follow_reference`), recorded at the flight_log task's rate.
+    The battery is kept full (SIM_BAT_MIN_PCT = 100) and there is no offboard stream to
+    lose, so no failsafe takes over a reference flight unless something else is wrong
+    (then ``log.meta["failsafe"]`` names it).
+
+    Parameters
+    ----------
+    airframe : str or Airframe
+        Preset name, TOML path, or a loaded airframe.
+    controller : str or int or None
+        ``"quat"`` / ``"lqr"`` or the CTRL_TYPE index; None: the parameter's default.
+    trajectory : Trajectory or str
+        A trajectory, or a registry name (made with the airframe's mass and gravity).
+    duration_s : float, optional
+        Simulated time [s]; default ``trajectory.duration_s``.
+    gains : dict, optional
+        Controller gains set through the parameter table (validated as any parameter):
+        gain keys of the flown controller (``{"kp_trs": 8}`` -> QC_KP_TRS) or full
+        parameter names (``{"LQR_Q_XY": 2}``, e.g. for a law switched to in flight).
+    base_rate_hz : int
+        Physics and scheduler base rate.
+    rates : dict, optional
+        ``{"FC_ATT_RATE": ..., "FC_POS_RATE": ..., "FC_NAV_RATE": ...}`` [Hz] (parameters;
+        each must divide the base rate).
+    state0 : ndarray (17,), optional
+        Initial plant state; default :func:`initial_state` of the trajectory.
+    stop_on_crash : bool
+        Stop when the vehicle, once above 0.3 m, touches the ground again. A plant that
+        diverges (ValueError from sim.quadrotor) always stops the flight. Either way
+        ``log.meta["crashed"]`` says why and when.
+    events : dict, optional
+        ``{time_s: callable(sim) -> None}``, each run once before the first tick at or
+        after ``time_s`` (e.g. ``lambda sim: sim.fc.params.set("CTRL_TYPE", 1)``, an
+        in-flight controller switch). The tick at that time already sees the change.
+    progress : callable(float), optional
+        Called with each chunk of simulated seconds flown (e.g. ``tqdm.update``).
+
+    Returns
+    -------
+    fc.analysis.FlightLog
+        With ``meta``: airframe, controller, trajectory, rates_hz, params (set here),
+        statustext (``(t_s, severity, text)`` the flight controller sent), and
+        ``crashed`` / ``failsafe`` when they happened.
     """
     af = load_airframe(airframe) if isinstance(airframe, str) else airframe
-    sp0 = trajectory.sample(0.0)
-    pos0 = np.nan_to_num(sp0.pos_ned_m)
+    if isinstance(trajectory, str):
+        from fc.trajectories import make_trajectory  # noqa: PLC0415
+
+        trajectory = make_trajectory(trajectory, mass_kg=af.mass_kg,
+                                     gravity_m_s2=af.gravity_m_s2)
     plant = Quadrotor(af)
-    state = plant.hover_state(pos0) if pos0[2] < -0.05 else make_state(pos_ned_m=(pos0[0],
-                                                                                   pos0[1], 0))
-    sim = Simulation(af, controller, base_rate_hz=base_rate_hz, record=True,
+    state = initial_state(plant, trajectory) if state0 is None else np.array(state0, float)
+    # Parameters are set before the flight controller and scheduler are built from them:
+    # the controller starts with its gains and every task keeps its phase (due at tick 0).
+    params = ParamStore(build_specs(af))
+    if controller is not None:
+        params.set("CTRL_TYPE", controller_index(controller))
+    flown = CONTROLLERS[int(params["CTRL_TYPE"])].name
+    # A reference flight compares control laws: the battery (which only feeds telemetry and
+    # the failsafes, not the plant) is kept full, else e.g. the thesis airframe reaches
+    # BAT_LOW_THR at 437 s of the 440 s spiral and the RTL failsafe takes over.
+    changed: dict[str, float | int] = {"SIM_BAT_MIN_PCT": params.set("SIM_BAT_MIN_PCT", 100.0)}
+    for name, value in (rates or {}).items():
+        if name not in RATE_PARAMS:
+            raise ParamError(f"{name} is not a loop rate ({', '.join(RATE_PARAMS)})")
+        changed[name] = params.set(name, value)
+        try:  # the flight controller's check, before there is one: divides the base rate
+            ticks_per_run(base_rate_hz, changed[name])
+        except RateError as exc:
+            raise ParamError(f"{name}: {exc}") from None
+    for key, value in (gains or {}).items():
+        name = gain_param_name(params, flown, key)
+        changed[name] = params.set(name, value)
+    sim = Simulation(af, base_rate_hz=base_rate_hz, params=params, record=True,
                      initial_state=state)
-    sim.fc.follow_reference(trajectory, airborne=pos0[2] < -0.05)
-    duration = trajectory.duration_s if duration_s is None else duration_s
-    if progress is None:
-        sim.run(duration)
-    else:
-        step = max(1.0, duration / 100.0)
-        t = 0.0
-        while t < duration:
-            chunk = min(step, duration - t)
-            sim.run(chunk)
-            t += chunk
-            progress(chunk)
-    return sim.recorder.flight_log()
+    fc = sim.fc
+    messages: list[tuple[float, int, str]] = []
+    fc.text_listeners.append(
+        lambda sev, text: messages.append((sim.scheduler.time_us * 1e-6, sev, text)))
+    fc.follow_reference(trajectory, airborne=bool(state[2] < -0.05))
+    # The reference is generated on board: there is no offboard stream whose loss the
+    # OFFBOARD failsafe should catch (FlightController._check_failsafes would otherwise
+    # switch to HOLD at the first navigation tick in the air, and the hold script's
+    # setpoints would overwrite the reference's in the log at every navigation tick).
+    fc.offboard_wall_s = math.inf
+    meta = {"airframe": af.name, "controller": fc.controller.name,
+            "trajectory": type(trajectory).__name__,
+            "rates_hz": {"base": sim.base_rate_hz,
+                         **{n: int(params[n]) for n in RATE_PARAMS},
+                         "flight_log": sim.scheduler.rate_hz("flight_log")},
+            "params": changed}
+
+    rate = sim.base_rate_hz
+    duration = trajectory.duration_s if duration_s is None else float(duration_s)
+    end_tick = int(round(duration * rate))
+    pending = sorted(((max(0, math.ceil(t * rate - 1e-6)), i, fn)
+                      for i, (t, fn) in enumerate((events or {}).items())),
+                     key=lambda e: (e[0], e[1]))
+    chunk = max(1, int(round(max(1.0, duration / 100.0) * rate))) if progress else end_tick
+    airborne = [False]
+
+    def touched_down() -> bool:
+        z = sim.state[2]
+        if z < -AIRBORNE_M:
+            airborne[0] = True
+        return airborne[0] and z >= 0.0
+
+    until = touched_down if stop_on_crash else None
+    while sim.scheduler.tick < end_tick:
+        tick = sim.scheduler.tick
+        while pending and pending[0][0] <= tick:
+            pending.pop(0)[2](sim)
+        stop = min(end_tick, (tick // chunk + 1) * chunk, *(e[0] for e in pending[:1]))
+        try:
+            sim.run((stop - tick) / rate, until=until)
+        except ValueError as exc:
+            if not str(exc).startswith("Quadrotor"):
+                raise
+            t = (sim.scheduler.tick - 1) / rate
+            meta["crashed"] = f"plant diverged at t = {t:.3f} s ({exc})"
+            break
+        finally:
+            if progress is not None:
+                progress((sim.scheduler.tick - tick) / rate)
+        if until is not None and touched_down():
+            t = (sim.scheduler.tick - 1) / rate
+            meta["crashed"] = f"hit the ground at t = {t:.3f} s"
+            break
+    meta["statustext"] = messages
+    if fc.failsafe is not None:
+        meta["failsafe"] = fc.failsafe
+    return sim.recorder.flight_log(meta)

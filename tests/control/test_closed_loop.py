@@ -1,9 +1,11 @@
-"""Closed loop on the plant (sim.quadrotor) with fc.analysis.fly: take-off and hover, 1 m
-steps, flip, pitch through 90°, yaw through ±180°, the square mission, bumpless switching,
-and the pure-Python (QUADFC_NO_JIT=1) path."""
+"""Closed loop through fc.runner.fly_trajectory (plant + the flight controller on its task
+table, reference sampled at FC_POS_RATE): take-off and hover, 1 m steps, flip, pitch through
+90°, yaw through ±180°, the square mission, bumpless switching in flight, and the
+pure-Python (QUADFC_NO_JIT=1) path."""
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 import os
@@ -18,16 +20,28 @@ from fc.analysis import (
     FlightLog,
     corner_overshoot_m,
     cross_track_m,
-    fly,
     metrics,
     write_report,
 )
 from fc.control import LqrController, QuaternionController, Setpoint, switch_controller
 from fc.control.lqr import torque_limits_nm
+from fc.runner import fly_trajectory as fly
 from fc.trajectories import Circle, Hover, Step, make_trajectory, square_mission
 from sim.quadrotor import Quadrotor
 
 BOTH = ["quat", "lqr"]
+
+
+def every_tick(t0_s: float, t1_s: float, fn, rate_hz: int = 1000) -> dict:
+    """Events calling ``fn(sim)`` before each base tick in [t0, t1] (the flight log is
+    100 Hz; this sees the state at the base rate)."""
+    k0, k1 = round(t0_s * rate_hz), round(t1_s * rate_hz)
+    return {k / rate_hz: fn for k in range(k0, k1 + 1)}
+
+
+def tilt_deg(state) -> float:
+    q = state[6:10]
+    return math.degrees(math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (q[1] ** 2 + q[2] ** 2)))))
 
 
 @pytest.mark.parametrize("name", ["thesis", "x500"])
@@ -89,9 +103,12 @@ def test_thesis_table1_gains_exceed_the_rotors_on_a_horizontal_step(thesis):
 
 def test_quaternion_flies_the_flip(x500):
     traj = make_trajectory("flip", mass_kg=x500.mass_kg, gravity_m_s2=x500.gravity_m_s2)
-    log = fly(x500, "quat", traj)
+    tilts = []
+    probe = every_tick(traj.t0, traj.t0 + traj.T, lambda sim: tilts.append(tilt_deg(sim.state)))
+    log = fly(x500, "quat", traj, events=probe)
     m = metrics(log)
-    assert not m["crashed"] and m["max_tilt_deg"] > 179.0  # went over
+    # went over: upside down at the base rate (the 100 Hz log can miss the top by ~6°)
+    assert not m["crashed"] and max(tilts) > 179.0
     during = (log.t_s >= traj.t0) & (log.t_s <= traj.t0 + traj.T)
     q, qt = log.state[during, 6:10], log.q_target[during]
     err = np.degrees(2 * np.arccos(np.clip(np.abs(np.sum(q * qt, axis=1)), 0, 1)))
@@ -138,7 +155,7 @@ def test_square_mission_on_x500(x500, ctrl):
     """20 m square at 10 m, 5 m/s, 2 m acceptance: cross-track RMS <= 0.2 m (to the legs'
     polyline, corner cuts included), corner overshoot <= 0.1 m, last waypoint <= 23.6 s."""
     path = square_mission(side_m=20.0, altitude_m=10.0, cruise_m_s=5.0, acceptance_m=2.0)
-    log = fly(x500, ctrl, path, path.duration_s + 3.0)  # navigator at 50 Hz (fly default)
+    log = fly(x500, ctrl, path, path.duration_s + 3.0)  # sampled at FC_POS_RATE, 100 Hz
     p = log.state[:, 0:3]
     ct = cross_track_m(p, path.waypoints)
     assert math.sqrt(np.mean(ct**2)) <= 0.2
@@ -150,40 +167,96 @@ def test_square_mission_on_x500(x500, ctrl):
     assert t_reach <= 23.6 and t_stop <= 23.6
 
 
-def test_switching_in_flight_is_bumpless(x500):
+def _fresh_first_output(cls, airframe, old_yaw_hold, x_switch, sp, x_first):
+    """What a new instance of ``cls`` emits first when started at ``x_switch`` with the held
+    heading carried over and one position update on ``sp``, then run at ``x_first``."""
+    ref = cls(airframe)
+    ref.reset(x_switch)
+    if not math.isnan(old_yaw_hold):
+        ref.yaw_hold_rad = old_yaw_hold
+    ref.update_position(x_switch, sp)
+    out = ref.update_attitude(x_first)
+    return out.thrust_n, out.torque_frd_nm.copy()
+
+
+def test_switch_controller_discards_a_stale_target(x500):
+    """Unit level: a law used before somewhere else (target 40 m away, heading 1 rad off)
+    gives, after switch_controller, exactly a fresh instance's first output; used as it
+    is (no hand-over) it would kick the torque."""
     quad = Quadrotor(x500)
     circle = Circle(radius_m=3.0, speed_m_s=3.0, center_ned_m=(0, 0, -5), duration_s=12.0)
-    stale = LqrController(x500)  # used before, somewhere else: holds an old target
+    sp = circle.sample(5.0)
+    x = quad.hover_state(sp.pos_ned_m)
+    x[3:6] = sp.vel_ned_m_s
+    old = QuaternionController(x500)
+    old.reset(x)
+    old.update_position(x, sp)
+    stale = LqrController(x500)
     far = quad.hover_state((30.0, -20.0, -40.0))
     stale.update_position(far, Setpoint.position((30.0, -20.0, -40.0), yaw_rad=1.0))
-    seen = {}
+    naive = copy.deepcopy(stale).update_attitude(x)
+    old_out = old.update_attitude(x)
+    old_thrust = old_out.thrust_n
+    new = switch_controller(old, stale, x, sp).update_attitude(x)
+    thrust, torque = _fresh_first_output(LqrController, x500, old.yaw_hold_rad, x, sp, x)
+    np.testing.assert_array_equal(new.torque_frd_nm, torque)
+    assert new.thrust_n == thrust
+    assert np.abs(naive.torque_frd_nm - torque).max() > 0.5
+    assert abs(new.thrust_n - old_thrust) < 0.05 * x500.mass_kg * 9.81
 
-    def to_lqr(t, x, old):
-        sp = circle.sample(t)
-        naive = stale.update_attitude(x)  # what a switch without the helper would emit
-        new = switch_controller(old, stale, x, sp)
-        ref = LqrController(x500)  # the new law, computed fresh at this state and setpoint
-        ref.reset(x)
-        ref.yaw_hold_rad = (
-            old.yaw_hold_rad if not math.isnan(old.yaw_hold_rad) else ref.yaw_hold_rad
-        )
-        ref.update_position(x, sp)
-        seen.update(old=old.update_attitude(x), new=new.update_attitude(x),
-                    ref=ref.update_attitude(x), naive=naive)  # fmt: skip
-        return new
 
-    def to_quat(t, x, old):
-        return switch_controller(old, QuaternionController(x500), x, circle.sample(t))
+def test_switching_in_flight_is_bumpless(x500):
+    """In flight, through the flight controller: CTRL_TYPE set at 1 s (quat -> lqr, first
+    use), 3 s (-> quat, kept since 1 s), 5 s (-> lqr again: the instance the FC kept holds
+    its target from 3 s, elsewhere on the circle) and 9 s (-> quat). Each new law's first
+    output in the loop is exactly a fresh instance's at that state; a kept instance's
+    stale target, used as it was, would have kicked the torque; the thrust does not jump."""
+    circle = Circle(radius_m=3.0, speed_m_s=3.0, center_ned_m=(0, 0, -5), duration_s=12.0)
+    classes = {0: QuaternionController, 1: LqrController}
+    seen: dict[float, dict] = {}
+    kept = {}  # the flight controller's instances, as the loop used them
 
-    log = fly(x500, "quat", circle, events={5.0: to_lqr, 9.0: to_quat})
-    # the new law's first output is exactly its own law's, not a stale target's
-    np.testing.assert_array_equal(seen["new"].torque_frd_nm, seen["ref"].torque_frd_nm)
-    assert seen["new"].thrust_n == seen["ref"].thrust_n
-    # without the helper, the stale target (yaw 1 rad elsewhere) would kick the torque
-    assert np.abs(seen["naive"].torque_frd_nm - seen["ref"].torque_frd_nm).max() > 0.5
-    # both laws ask about the same on the circle: no jump beyond their difference
-    assert abs(seen["new"].thrust_n - seen["old"].thrust_n) < 0.05 * x500.mass_kg * 9.81
-    around = (log.t_s > 4.8) & (log.t_s < 9.5)
+    def switch_at(t, index):
+        def event(sim):
+            fc = sim.fc
+            kept[fc.controller.name] = fc.controller
+            new_name = "lqr" if index == 1 else "quat"
+            naive = copy.deepcopy(kept[new_name]) if new_name in kept else None
+            seen[t] = dict(index=index, x=fc.est.copy(), sp=copy.deepcopy(fc.setpoint),
+                           yaw_hold=fc.controller.yaw_hold_rad, naive=naive,
+                           old=(fc.output.thrust_n, fc.output.torque_frd_nm.copy()))
+            fc.params.set("CTRL_TYPE", index)
+
+        def first(sim):  # after the tick at t: its attitude task ran the new law
+            fc = sim.fc
+            rec = seen[t]
+            rec.update(name=fc.controller.name, x1=fc.est.copy(),
+                       new=(fc.output.thrust_n, fc.output.torque_frd_nm.copy()))
+            if rec["naive"] is not None:
+                rec["naive"] = rec["naive"].update_attitude(fc.est).torque_frd_nm.copy()
+
+        return {t: event, t + 0.0005: first}
+
+    events = {}
+    for t, index in ((1.0, 1), (3.0, 0), (5.0, 1), (9.0, 0)):
+        events.update(switch_at(t, index))
+    log = fly(x500, "quat", circle, events=events)
+    assert [seen[t]["name"] for t in (1.0, 3.0, 5.0, 9.0)] == ["lqr", "quat", "lqr", "quat"]
+    assert [m[2] for m in log.meta["statustext"] if m[2].startswith("Controller")] == [
+        "Controller: lqr", "Controller: quat", "Controller: lqr", "Controller: quat"]
+    for t, rec in seen.items():
+        # the new law's first output is exactly its own law's, fresh at that state
+        thrust, torque = _fresh_first_output(classes[rec["index"]], x500, rec["yaw_hold"],
+                                             rec["x"], rec["sp"], rec["x1"])
+        np.testing.assert_array_equal(rec["new"][1], torque, err_msg=f"switch at {t} s")
+        assert rec["new"][0] == thrust
+        # both laws ask about the same on the circle: no jump beyond their difference
+        assert abs(rec["new"][0] - rec["old"][0]) < 0.05 * x500.mass_kg * 9.81
+        if rec["naive"] is not None:  # an instance the FC kept from before (3, 5, 9 s):
+            # used without the hand-over, the target it held would kick the torque
+            assert np.abs(rec["naive"] - rec["new"][1]).max() > 0.5, f"switch at {t} s"
+    assert all(seen[t]["naive"] is not None for t in (3.0, 5.0, 9.0))
+    around = (log.t_s > 0.8) & (log.t_s < 9.5)
     assert np.abs(np.diff(log.thrust_cmd_n[around])).max() < 1.0
     err = np.linalg.norm(log.state[:, 0:3] - log.sp_pos_ned_m, axis=1)
     assert err[log.t_s > 3.0].max() < 0.1
@@ -210,7 +283,7 @@ from sim.airframe import load_airframe
 from sim.quadrotor import Quadrotor
 from fc.control import make_controller, Setpoint
 from fc.mixer import Mixer
-from fc.analysis import fly
+from fc.runner import fly_trajectory
 af = load_airframe("x500")
 x = Quadrotor(af).hover_state((0.2, -0.1, -5.0))
 x[10:13] = (0.3, -0.2, 0.1)
@@ -220,8 +293,9 @@ for name in ("quat", "lqr"):
     o = c.update(x, Setpoint.position((1.0, 0.5, -4.0), (0.5, 0, 0), (0.1, 0, 0), yaw_rad=0.4))
     m = Mixer(af).mix(o.thrust_n, o.torque_frd_nm)
     out[name] = [o.thrust_n, *o.torque_frd_nm.tolist(), *m.rotor_cmd_rad_s.tolist()]
-log = fly(af, "quat", "step", 0.2)
-out["fly"] = log.state[-1].tolist()
+log = fly_trajectory(af, "quat", "step", 0.2)
+out["fly"] = [*log.state[-1].tolist(), log.thrust_cmd_n[-1], *log.torque_cmd_frd_nm[-1].tolist(),
+              *log.rotor_cmd_rad_s[-1].tolist()]
 print(json.dumps(out))
 """
 
