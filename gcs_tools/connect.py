@@ -73,6 +73,7 @@ def status_dict(v: Vehicle, version=None) -> dict:
                     "state": px4.MISSION_STATES.get(s.mission_state, s.mission_state)},
         "timing": dict(sorted(s.named.items())),
         "rates_hz": {k: round(r, 2) for k, r in v.rates.rates().items()},
+        "vehicle_clock_speed": v.vehicle_clock_speed,
     }
     if version is not None:
         d["version"] = _version_text(version)
@@ -117,13 +118,17 @@ def format_status(v: Vehicle, version=None, lost_s: float | None = None) -> list
                      f"reached {sorted(s.reached) if s.reached else '-'}")
     if s.named:
         lines.append("timing    " + "  ".join(f"{k} {val:g}" for k, val in sorted(s.named.items())))
+    speed = v.vehicle_clock_speed
+    if speed is not None and s.time_boot_ms is not None:
+        lines.append(f"clock     vehicle time {s.time_boot_ms / 1000:.1f} s, running x{speed:.2f} "
+                     "of wall time")
     return lines
 
 
 def format_rates(v: Vehicle, columns: int = 3) -> list[str]:
     rates = v.rates.rates()
     cells = [f"{name[:24]:<24} {hz:6.1f} Hz" for name, hz in rates.items()]
-    rows = ["streams   (arrival rate over the last 3 s)"]
+    rows = ["streams   (arrival rate over the last 3 s, wall time)"]
     for i in range(0, len(cells), columns):
         rows.append("  " + "   ".join(cells[i:i + columns]))
     return rows

@@ -342,9 +342,10 @@ class Flight:
         self.v.takeoff(alt_m)
         tol = tol_m if tol_m is not None else max(0.3, 0.05 * alt_m)
         self.v.wait_altitude(alt_m, tol_m=tol, timeout_s=max(0.1, timeout - (time.monotonic()
-                                                                            - t0)))
+                                                                            - t0)),
+                             limit_s=timeout)
         self.v.wait_until(lambda s: s.mode != (4, 2), max(0.1, timeout - (time.monotonic() - t0)),
-                          "takeoff finished (HOLD)")
+                          "takeoff finished (HOLD)", timeout)
 
     def goto(self, north: float, east: float, up: float, yaw: float = math.nan,
              radius: float = 0.5, speed: float = -1.0, timeout_s: float | None = None) -> None:
@@ -353,7 +354,8 @@ class Flight:
         t0 = time.monotonic()
         self.v.goto(north, east, up, yaw_deg=yaw, speed_m_s=speed)
         self.v.wait_position(north, east, up, radius_m=radius,
-                             timeout_s=max(0.1, timeout - (time.monotonic() - t0)))
+                             timeout_s=max(0.1, timeout - (time.monotonic() - t0)),
+                             limit_s=timeout)
 
     def offboard(self, setpoints: list[dict], rate: float = 20.0,
                  timeout_s: float | None = None) -> None:
@@ -375,7 +377,7 @@ class Flight:
                 if sp.get("until_reached"):
                     r = float(sp.get("radius", 0.5))
                     self.v.wait_position(sp["north"], sp["east"], sp["up"], radius_m=r,
-                                         timeout_s=max(0.1, left))
+                                         timeout_s=max(0.1, left), limit_s=timeout)
                 if "for" in sp:
                     self.wait(sp["for"], timeout_s=max(0.1, deadline - time.monotonic()))
                 if self.v.state.mode != (6, 0):

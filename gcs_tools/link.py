@@ -249,6 +249,7 @@ class Vehicle:
         self._next_heartbeat_s = 0.0
         self._params: dict[str, Param] = {}
         self._chunks: dict[int, dict[int, str]] = {}  # STATUSTEXT id -> chunk_seq -> text
+        self._clock: deque[tuple[float, int]] = deque()  # (wall s, time_boot_ms), last 3 s
         #: oddities of the vehicle seen on this link (e.g. an ACK without the effect)
         self.warnings: list[str] = []
 
@@ -280,6 +281,16 @@ class Vehicle:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    @property
+    def vehicle_clock_speed(self) -> float | None:
+        """Vehicle seconds per wall second over the last 3 s (an emulator's --speedup)."""
+        if len(self._clock) < 2:
+            return None
+        (w0, b0), (w1, b1) = self._clock[0], self._clock[-1]
+        if w1 - w0 < 0.2:
+            return None
+        return ((b1 - b0) & 0xFFFFFFFF) / 1000.0 / (w1 - w0)
 
     @property
     def target_system(self) -> int:
@@ -340,6 +351,10 @@ class Vehicle:
             st.pos_ned_m = (msg.x, msg.y, msg.z)
             st.vel_ned_m_s = (msg.vx, msg.vy, msg.vz)
             st.time_boot_ms = msg.time_boot_ms
+            clock = self._clock
+            clock.append((now, msg.time_boot_ms))
+            while len(clock) > 2 and now - clock[0][0] > 3.0:
+                clock.popleft()
         elif name == "ATTITUDE":
             st.attitude_rad = (msg.roll, msg.pitch, msg.yaw)
         elif name == "GLOBAL_POSITION_INT":
@@ -423,14 +438,15 @@ class Vehicle:
             self.recv(None, remaining, condition=lambda _m: False)
 
     def wait_until(self, predicate: Callable[[VehicleState], bool], timeout_s: float,
-                   what: str) -> VehicleState:
+                   what: str, limit_s: float | None = None) -> VehicleState:
         """Process messages until ``predicate(state)`` holds; raises NotReached (NoVehicle
         if the vehicle's heartbeat stops meanwhile)."""
         deadline = time.monotonic() + timeout_s
         while not predicate(self.state):
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                raise NotReached(f"{what}: not within {timeout_s:g} s")
+                limit = timeout_s if limit_s is None else limit_s
+                raise NotReached(f"{what}: not within {limit:g} s")
             self.recv(None, min(remaining, 0.2), condition=lambda _m: predicate(self.state))
             self.check_link()
         return self.state
@@ -577,26 +593,29 @@ class Vehicle:
                          y=int(round(lon * 1e7)), z=float(up_m), timeout_s=timeout_s,
                          name="goto")
 
-    def wait_altitude(self, alt_m: float, *, tol_m: float = 0.3, timeout_s: float = 30.0
-                      ) -> None:
+    def wait_altitude(self, alt_m: float, *, tol_m: float = 0.3, timeout_s: float = 30.0,
+                      limit_s: float | None = None) -> None:
         self.wait_until(lambda s: s.altitude_m is not None and abs(s.altitude_m - alt_m) <= tol_m,
-                        timeout_s, f"altitude {alt_m:g} m ± {tol_m:g}")
+                        timeout_s, f"altitude {alt_m:g} m ± {tol_m:g}", limit_s)
 
     def wait_position(self, north_m: float, east_m: float, up_m: float, *, radius_m: float = 0.5,
-                      timeout_s: float = 30.0) -> None:
+                      timeout_s: float = 30.0, limit_s: float | None = None) -> None:
         target = (north_m, east_m, -up_m)
 
         def near(s: VehicleState) -> bool:
             return s.pos_ned_m is not None and math.dist(s.pos_ned_m, target) <= radius_m
 
         self.wait_until(near, timeout_s,
-                        f"position N {north_m:g} E {east_m:g} up {up_m:g} within {radius_m:g} m")
+                        f"position N {north_m:g} E {east_m:g} up {up_m:g} within {radius_m:g} m",
+                        limit_s)
 
-    def wait_landed(self, *, disarmed: bool = True, timeout_s: float = 60.0) -> None:
+    def wait_landed(self, *, disarmed: bool = True, timeout_s: float = 60.0,
+                    limit_s: float | None = None) -> None:
         def done(s: VehicleState) -> bool:
             return s.landed_state == 1 and (not disarmed or not s.armed)
 
-        self.wait_until(done, timeout_s, "landed" + (" and disarmed" if disarmed else ""))
+        self.wait_until(done, timeout_s, "landed" + (" and disarmed" if disarmed else ""),
+                        limit_s)
 
     # -- requests ------------------------------------------------------------------------
     def request_message(self, msg_id: int, name: str, *, timeout_s: float = 1.0,
