@@ -1,0 +1,211 @@
+"""Integration: the real emulator (``python -m fc``) with unmodified MAVProxy and MAVSDK.
+
+Each test starts the emulator on its own free port (``--out``), with a temporary data
+directory, and drives the real client as a user would. Skipped if the client is missing.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import queue
+import re
+import shutil
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+T0 = time.monotonic()
+
+
+def free_port(kind: int = socket.SOCK_DGRAM) -> int:
+    s = socket.socket(socket.AF_INET, kind)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+class Process:
+    """A child process with its output lines in a queue, and an ``expect``."""
+
+    def __init__(self, args: list[str], cwd: Path, stdin: bool = False):
+        self.proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True,
+                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL)
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.seen: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.put(line.rstrip())
+
+    def expect(self, pattern: str, timeout: float = 10.0) -> re.Match:
+        end = time.monotonic() + timeout
+        rx = re.compile(pattern)
+        while (left := end - time.monotonic()) > 0:
+            try:
+                line = self.lines.get(timeout=left)
+            except queue.Empty:
+                break
+            self.seen.append(f"{time.monotonic() - T0:6.2f} {line}")
+            if m := rx.search(line):
+                return m
+        raise AssertionError(f"{pattern!r} not seen in {timeout} s; last lines:\n"
+                             + "\n".join(self.seen[-30:]))
+
+    def send(self, line: str) -> None:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def stop(self, quit_command: str | None = None, grace_s: float = 3.0,
+             kill: bool = False) -> None:
+        if self.proc.poll() is None and quit_command is not None:
+            try:
+                self.send(quit_command)
+                self.proc.wait(grace_s)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+        if self.proc.poll() is None and kill:
+            self.proc.kill()
+            self.proc.wait(5)
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)
+
+
+def start_emulator(port: int, data_dir: Path, speedup: float = 1.0) -> Process:
+    emu = Process([sys.executable, "-m", "fc", "--out", f"udp:127.0.0.1:{port}",
+                   "--data-dir", str(data_dir), "--duration", "600", "--quiet",
+                   "--speedup", str(speedup)], cwd=REPO)
+    emu.expect(r"quadfc: .*MAVLink to", timeout=30)
+    return emu
+
+
+@pytest.mark.skipif(shutil.which("mavproxy.py", path=os.path.dirname(sys.executable)) is None,
+                    reason="MAVProxy not installed")
+def test_mavproxy(tmp_path):
+    """Parameters (FTP NAK -> PARAM_REQUEST_LIST), bytewise INT32, a WPL mission with a home
+    item, arming and a PX4 mode by DO_SET_MODE, the mode shown from HEARTBEAT."""
+    port = free_port()
+    emu = start_emulator(port, tmp_path / "data")
+    wpl = tmp_path / "mission.txt"
+    wpl.write_text("QGC WPL 110\n"
+                   "0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1\n"
+                   "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t5.0\t1\n"
+                   "2\t0\t3\t16\t0\t2\t0\t0\t47.398\t8.5458\t10.0\t1\n"
+                   "3\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1\n")
+    mp = Process([os.path.join(os.path.dirname(sys.executable), "mavproxy.py"),
+                  f"--master=udpin:127.0.0.1:{port}", f"--state-basedir={tmp_path}"],
+                 cwd=tmp_path, stdin=True)
+    try:
+        mp.expect(r"online system 1", timeout=15)
+        t0 = time.monotonic()
+        n = int(mp.expect(r"Received (\d+) parameters", timeout=10).group(1))
+        assert n > 30 and time.monotonic() - t0 < 6  # FTP NAK: no 12 s FTP timeout
+        mp.send("param show NAV_DLL_ACT")
+        mp.expect(r"NAV_DLL_ACT\s+2\b")  # INT32, bytewise
+        mp.send("param set MIS_TAKEOFF_ALT 4.5")
+        for _ in range(10):  # "show" prints MAVProxy's copy: updated by the PARAM_VALUE echo
+            mp.send("param show MIS_TAKEOFF_ALT")
+            if mp.expect(r"MIS_TAKEOFF_ALT\s+(\S+)").group(1) == "4.5":
+                break
+            time.sleep(0.2)
+        else:
+            raise AssertionError("PARAM_SET not echoed")
+        mp.send(f"wp load {wpl}")
+        mp.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", timeout=10)
+        mp.send("wp list")
+        mp.expect(r"Requesting 4 waypoints")
+        mp.expect(r"Saved 4 waypoints", timeout=5)  # the download completed (no final ACK)
+        mp.send("arm throttle")
+        mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED")
+        mp.send("long DO_SET_MODE 1 4 4")  # MISSION (MAVProxy's "mode" is broken for PX4)
+        mp.expect(r"DO_SET_MODE: ACCEPTED")
+        mp.expect(r"Mode (MISSION|AUTO)", timeout=5)
+    finally:
+        mp.stop(quit_command="exit", grace_s=1.0, kill=True)  # MAVProxy ignores SIGTERM
+        emu.stop()
+
+
+def _mavsdk_available() -> bool:
+    try:
+        import mavsdk  # noqa: F401, PLC0415
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.mark.skipif(not _mavsdk_available(), reason="MAVSDK-Python not installed")
+@pytest.mark.filterwarnings("ignore::FutureWarning")
+def test_mavsdk(tmp_path):
+    """Connect and health, params, a mission round trip, arm, takeoff, mission to the end,
+    offboard, land: MAVSDK's PX4 paths, unmodified."""
+    from mavsdk import System  # noqa: PLC0415
+    from mavsdk.mission import MissionItem, MissionPlan  # noqa: PLC0415
+    from mavsdk.offboard import PositionNedYaw  # noqa: PLC0415
+
+    port = free_port()
+    emu = start_emulator(port, tmp_path / "data", speedup=2.0)
+
+    async def fly() -> None:
+        drone = System(port=free_port(socket.SOCK_STREAM))
+        await drone.connect(system_address=f"udpin://127.0.0.1:{port}")
+        async for state in drone.core.connection_state():
+            if state.is_connected:
+                break
+        async for health in drone.telemetry.health():
+            if health.is_global_position_ok and health.is_home_position_ok and \
+                    health.is_armable:
+                break
+        version = await drone.info.get_version()
+        assert (version.flight_sw_major, version.flight_sw_minor) == (1, 15)
+        await drone.param.set_param_float("MPC_XY_CRUISE", 6.0)
+        assert await drone.param.get_param_float("MPC_XY_CRUISE") == 6.0
+        await drone.param.set_param_int("NAV_DLL_ACT", 1)
+        assert await drone.param.get_param_int("NAV_DLL_ACT") == 1
+        await drone.action.set_takeoff_altitude(3.0)
+        home = await anext(drone.telemetry.position())
+        nan = math.nan
+        items = [MissionItem(home.latitude_deg + 2e-5 * i, home.longitude_deg, 4.0, 5.0, True,
+                             nan, nan, MissionItem.CameraAction.NONE, nan, nan, nan, nan, nan,
+                             MissionItem.VehicleAction.NONE) for i in range(1, 4)]
+        await drone.mission.upload_mission(MissionPlan(items))
+        plan = await drone.mission.download_mission()
+        assert [round(i.latitude_deg, 7) for i in plan.mission_items] == \
+            [round(i.latitude_deg, 7) for i in items]
+        await drone.action.arm()
+        await drone.action.takeoff()
+        async for in_air in drone.telemetry.in_air():
+            if in_air:
+                break
+        async for pos in drone.telemetry.position():
+            if pos.relative_altitude_m > 2.5:
+                break
+        await drone.mission.start_mission()
+        async for progress in drone.mission.mission_progress():
+            if progress.current == progress.total:
+                break
+        assert await drone.mission.is_mission_finished()
+        await drone.offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
+        await drone.offboard.start()
+        await asyncio.sleep(1.0)
+        await drone.offboard.stop()
+        await drone.action.land()
+
+    try:
+        asyncio.run(asyncio.wait_for(fly(), timeout=60))
+    finally:
+        emu.stop()
