@@ -198,17 +198,40 @@ def cross_track_m(p, path) -> float:
 
 
 def planned_path(items, home, start_ned) -> list[tuple[float, float, float]]:
+    """The polyline the mission should follow, from ``start_ned`` (NED, m).
+
+    Navigation items with a position in order; a takeoff climbs straight up; a landing
+    goes to its point (or stays where it is) and descends to the ground (z = 0). Stops at
+    an RTL item (its path depends on RTL_RETURN_ALT; not judged).
+    """
     path = [tuple(start_ned)]
     for it in items:
         if it.command == mf.NAV_RETURN_TO_LAUNCH:
             break
         pos = mf.item_ned(it, home)
+        last = path[-1]
+        if it.command == mf.NAV_LAND:
+            has_xy = pos is not None and not any(math.isnan(c) for c in pos[:2])
+            x, y = (pos[0], pos[1]) if has_xy else (last[0], last[1])
+            path += [(x, y, last[2]), (x, y, 0.0)]
+            break
         if pos is None or any(math.isnan(c) for c in pos):
+            # a global item at x = y = 0 means "here": a climb or descent where it is
+            if it.command in mf.NAV_POSITION_COMMANDS and it.frame in mf.GLOBAL_FRAMES and \
+                    it.x == 0 and it.y == 0 and math.isfinite(it.z):
+                relative = it.frame not in (mf.FRAME_GLOBAL, mf.FRAME_GLOBAL_INT)
+                if relative or home is not None:
+                    path.append((last[0], last[1], -(it.z if relative else it.z - home[2])))
             continue
         if it.command == mf.NAV_TAKEOFF:
-            pos = (path[-1][0], path[-1][1], pos[2])  # straight up from where it is
+            pos = (last[0], last[1], pos[2])  # straight up from where it is
         path.append(pos)
     return path
+
+
+def judged_until(items) -> int:
+    """Items before this seq are judged for cross-track (the first RTL ends it)."""
+    return next((it.seq for it in items if it.command == mf.NAV_RETURN_TO_LAUNCH), len(items))
 
 
 def _takeoff_alt(items, home, default) -> float:
@@ -255,6 +278,7 @@ def run_mission(v: Vehicle, mission: mf.Mission, *, takeoff_alt_m: float | None 
         v.wait_until(lambda st: st.mode != (4, 2), step_timeout_s, "takeoff finished (HOLD)")
     start = s.pos_ned_m
     path = planned_path(items, home, start)
+    judge_end = judged_until(items)
     s.reached.clear()
     s.mission_state = None
     mission_boot0 = s.time_boot_ms
@@ -272,7 +296,8 @@ def run_mission(v: Vehicle, mission: mf.Mission, *, takeoff_alt_m: float | None 
             continue
         if s.mission_state == 3:
             seen_active = True
-        if msg.get_type() == "LOCAL_POSITION_NED" and seen_active and s.mode == (4, 4):
+        if msg.get_type() == "LOCAL_POSITION_NED" and seen_active and s.mode == (4, 4) and \
+                (s.mission_seq is None or s.mission_seq < judge_end):
             p = (msg.x, msg.y, msg.z)
             max_xt = max(max_xt, cross_track_m(p, path))
             max_alt = max(max_alt, -msg.z)

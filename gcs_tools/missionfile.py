@@ -37,7 +37,8 @@ Local waypoints, YAML (``.yaml``/``.yml``), metres from home, ``up`` positive::
     waypoints:
       - [20, 0, 5]                              # north, east, up [m]
       - {north: 20, east: 20, up: 5, hold: 2, yaw: 90, radius: 0.5}
-    end: land               # optional: land | rtl (a NAV_LAND / NAV_RETURN_TO_LAUNCH item)
+    end: land               # optional: land (NAV_LAND at the last waypoint) | rtl
+                            # (NAV_RETURN_TO_LAUNCH)
 
 Local waypoints, CSV (``.csv``): a header naming the columns ``north,east,up`` and
 optionally ``hold,yaw,radius``; ``#`` starts a comment; frame LOCAL_NED.
@@ -514,9 +515,11 @@ def local_items(waypoints: list[LocalWaypoint], frame: str = "local",
         items.append(MissionItem(seq=0, frame=fr, command=NAV_WAYPOINT, param1=wp.hold_s,
                                  param2=wp.radius_m, param4=wp.yaw_deg, x=x, y=y, z=z,
                                  line=wp.line))
-    if end == "land":
-        items.append(MissionItem(seq=0, frame=fr, command=NAV_LAND, param4=math.nan, z=math.nan
-                                 if frame == "local" else 0.0))
+    if end == "land":  # where the last waypoint is (x = y = 0 would be home in LOCAL_NED)
+        last = waypoints[-1]
+        x, y, _z = position(last.north_m, last.east_m, 0.0)
+        items.append(MissionItem(seq=0, frame=fr, command=NAV_LAND, param4=math.nan, x=x, y=y,
+                                 z=math.nan if frame == "local" else 0.0))
     elif end == "rtl":
         items.append(MissionItem(seq=0, frame=FRAME_MISSION, command=NAV_RETURN_TO_LAUNCH))
     items = renumber(items)

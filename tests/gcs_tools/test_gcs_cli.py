@@ -15,7 +15,7 @@ import pytest
 from gcs_tools import fly, timing
 from gcs_tools.errors import Exit, FileFormatError
 from gcs_tools.link import Param
-from gcs_tools.mission import cross_track_m, planned_path
+from gcs_tools.mission import cross_track_m, judged_until, planned_path
 from gcs_tools.missionfile import read_yaml
 from gcs_tools.param import read_param_file, same_value
 
@@ -169,6 +169,15 @@ def test_cross_track_is_the_distance_to_the_planned_polyline():
     assert cross_track_m((21.0, 10.0, -5.0), path) == pytest.approx(1.0)
     assert cross_track_m((10.0, 0.0, -3.0), path) == pytest.approx(2.0)  # vertical too
     assert cross_track_m((-3.0, -4.0, -5.0), path) == pytest.approx(5.0)  # before the start
+    # a landing descends at the item's point (here: the last waypoint's); RTL ends judging
+    m = read_yaml("takeoff: 5\nwaypoints:\n  - [20, 0, 5]\n  - [20, 20, 5]\nend: land\n")
+    path = planned_path(m.items, None, (0.0, 0.0, 0.0))
+    assert path == [(0.0, 0.0, 0.0), (0.0, 0.0, -5.0), (20.0, 0.0, -5.0), (20.0, 20.0, -5.0),
+                    (20.0, 20.0, -5.0), (20.0, 20.0, 0.0)]
+    assert cross_track_m((20.0, 20.0, -2.0), path) == pytest.approx(0.0)
+    rtl = read_yaml("waypoints:\n  - [20, 0, 5]\nend: rtl\n")
+    assert planned_path(rtl.items, None, (0.0, 0.0, -5.0))[-1] == (20.0, 0.0, -5.0)
+    assert judged_until(rtl.items) == 1
 
 
 def _report(**over) -> timing.TimingReport:

@@ -157,6 +157,9 @@ def test_yaml_local_waypoints_become_local_ned_items():
     assert (third.param1, third.param2, third.param4) == (1.0, 0.5, 90.0)
     assert m.items[1].param2 == 4.0
     assert m.items[2].line == 5
+    land = mf.read_yaml(SQUARE.replace("  - [0, 0, 5]\n", "")).items[-1]
+    assert (land.command, land.frame, land.x, land.y) == (21, 1, 0, 200000)  # at the last wp
+    assert math.isnan(land.z)
 
 
 def test_yaml_relative_frame_uses_the_origin():

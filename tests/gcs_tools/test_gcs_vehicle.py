@@ -280,7 +280,7 @@ def test_mission_run_flies_the_20m_square(gcs, emulator, tmp_path):
     assert r.code == 0, r.out + r.err
     s = json.loads(out.read_text())
     assert s["completed"] and s["items_reached"] == 5 and s["reached"] == [0, 1, 2, 3, 4]
-    assert s["max_cross_track_m"] < 2.0
+    assert s["max_cross_track_m"] < 1.0  # corners blended within the 2 m acceptance radius
     assert s["max_alt_m"] == pytest.approx(5.0, abs=0.3)
     assert s["final_position_ned_m"][:2] == pytest.approx([0, 0], abs=1.0)
     assert s["final_position_ned_m"][2] == pytest.approx(0, abs=0.1)
@@ -308,8 +308,12 @@ def test_mission_run_with_a_cross_track_limit_it_cannot_meet(gcs, emulator, tmp_
 
 
 def test_takeoff_to_5m_ends_at_z_minus_5_in_the_ulog(gcs, emulator, tmp_path):
-    f = tmp_path / "hover.yaml"
-    f.write_text("steps:\n  - arm\n  - takeoff: 5\n  - wait: 3\n  - check: {up: 5, tol: 0.2}\n")
+    f = tmp_path / "hover.py"  # the Python form of a flight script: fly(flight)
+    f.write_text("def fly(flight):\n"
+                 "    flight.arm()\n"
+                 "    flight.takeoff(5.0, timeout_s=40)\n"
+                 "    flight.wait(3.0)\n"
+                 "    flight.check(up=5.0, tol=0.2, armed=True, mode='HOLD')\n")
     r = gcs("fly", f, "--url", emulator.url)
     assert r.code == 0, r.out + r.err
     assert emulator.stop() == 0  # SIGTERM while hovering: the ULog is closed cleanly
