@@ -4,8 +4,9 @@ The flight controller's scheduler calls three tasks from its fixed-rate loop, in
 thread (fc/tasks.py):
 
 * :meth:`MavlinkEndpoint.task_receive` every base tick: drain the sockets (non-blocking,
-  at most ``MAX_DATAGRAMS_PER_TICK`` per socket), decode each datagram on its own, and
-  dispatch each message to its handler (commands, mission, parameters, offboard);
+  at most ``MAX_DATAGRAMS_PER_TICK`` per socket and ``RECEIVE_BUDGET_S`` of CPU), decode
+  each datagram on its own, and dispatch each message to its handler (commands, mission,
+  parameters, offboard);
 * :meth:`MavlinkEndpoint.task_telemetry` every base tick: the streams due in simulated
   time, the flight controller's events (STATUSTEXT, MISSION_ITEM_REACHED, MISSION_CURRENT),
   parameter list batches and the loop-timing report;
@@ -42,8 +43,11 @@ log = logging.getLogger(__name__)
 M = mavlink
 DEFAULT_OUTPUTS: tuple[Address, ...] = (("127.0.0.1", 14550), ("127.0.0.1", 14540))
 
-#: datagrams read per socket per tick (bounds the receive task's time under a flood)
-MAX_DATAGRAMS_PER_TICK = 64
+#: datagrams read per socket per tick, and the time after which the receive task stops
+#: reading for this tick [s]: a flood costs the loop at most this much per tick (the rest
+#: waits in the socket buffer); normal traffic is a few datagrams per tick
+MAX_DATAGRAMS_PER_TICK = 32
+RECEIVE_BUDGET_S = 250e-6
 #: flight-controller events handled per tick
 MAX_EVENTS_PER_TICK = 32
 #: STATUSTEXT text field length
@@ -198,6 +202,7 @@ class MavlinkEndpoint:
     def task_receive(self) -> None:
         """Drain the sockets and handle every message (every base tick)."""
         stats = self.stats
+        t_end = time.perf_counter() + RECEIVE_BUDGET_S  # CPU budget, not a protocol time
         try:
             for data, dest in self.transport.receive(MAX_DATAGRAMS_PER_TICK):
                 n_msgs = 0
@@ -210,6 +215,8 @@ class MavlinkEndpoint:
                 if n_msgs == 0 and self.decoder.bad_frames == bad_before:
                     stats.rx_bad += 1  # nothing recognisable at all
                 stats.rx_unknown = self.decoder.unknown
+                if time.perf_counter() > t_end:
+                    break
             self.mission.update(self.wall_clock())
         except Exception:  # noqa: BLE001 - never out of the flight loop
             self.note_error("task_receive")

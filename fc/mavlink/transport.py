@@ -109,6 +109,7 @@ class UdpTransport:
             raise ValueError("at least one output is needed (it owns the socket we listen on)")
         self.sockets: list[socket.socket] = []
         self.dests: dict[Address, Destination] = {}
+        self._rx_first = 0
         try:
             for (host, port), local_port in zip(outputs, ports, strict=True):
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -141,7 +142,9 @@ class UdpTransport:
         The sender becomes (or refreshes) a destination. Oversized datagrams are dropped.
         """
         stats = self.stats
-        for sock in self.sockets:
+        # start with another socket each call: a flood on one cannot starve the others
+        self._rx_first = (self._rx_first + 1) % max(1, len(self.sockets))
+        for sock in self.sockets[self._rx_first:] + self.sockets[:self._rx_first]:
             for _ in range(max_datagrams):
                 try:
                     data, addr = sock.recvfrom(65536)
