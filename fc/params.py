@@ -76,7 +76,7 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("FC_POS_RATE", I, 100, 10, 1000, "Hz", "Position controller rate"),
     ParamSpec("FC_NAV_RATE", I, 50, 1, 1000, "Hz", "Navigation, flight modes and mission rate"),
     ParamSpec("FC_TIMING_RPT", R, 1.0, 0.0, 10.0, "s",
-              "Interval of the TIMING_* named-value report to the ground (0 = off)"),
+              "Interval of the loop-timing report (NAMED_VALUE_FLOAT T_*) to the ground (0 = off)"),
     # takeoff, mission, navigation
     ParamSpec("MIS_TAKEOFF_ALT", R, 2.5, 0.5, 100.0, "m", "Takeoff altitude above home"),
     ParamSpec("NAV_ACC_RAD", R, 2.0, 0.05, 200.0, "m",
@@ -125,6 +125,15 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
 # fmt: on
 
 
+#: parameter-name prefix of each controller's gains: QC_KP_TRS is the quaternion law's kp_trs
+GAIN_PREFIX = {"quat": "QC_", "lqr": "LQR_"}
+
+
+def gain_param(controller_name: str, key: str) -> str:
+    """The parameter holding gain ``key`` of controller ``controller_name``."""
+    return GAIN_PREFIX[controller_name] + key.upper()
+
+
 def _controller_param_specs(airframe) -> tuple[ParamSpec, ...]:
     """Controller gains as parameters: QC_<KEY> for the quaternion law, LQR_<KEY> for LQR.
 
@@ -134,14 +143,13 @@ def _controller_param_specs(airframe) -> tuple[ParamSpec, ...]:
     """
     from fc.control import CONTROLLERS  # noqa: PLC0415 - the control package imports numba
 
-    prefixes = {"quat": "QC_", "lqr": "LQR_"}
     specs = []
     for entry in CONTROLLERS.values():
         overrides = (airframe.controller or {}).get(entry.name, {}) if airframe else {}
         for key, default, lo, hi, unit, description in entry.factory.GAIN_SPECS:
             value = float(overrides.get(key, default))
             specs.append(
-                ParamSpec(prefixes[entry.name] + key.upper(), R, value, lo, hi, unit, description)
+                ParamSpec(gain_param(entry.name, key), R, value, lo, hi, unit, description)
             )
     return tuple(specs)
 

@@ -21,7 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from fc.control import CONTROLLERS
-from fc.params import ParamError, ParamStore, build_specs
+from fc.params import ParamError, ParamStore, build_specs, gain_param
 from fc.scheduler import RateError, Scheduler, ticks_per_run
 from fc.tasks import TASKS
 from fc.vehicle import DEFAULT_HOME, FlightController
@@ -206,9 +206,6 @@ def controller_index(controller: str | int) -> int:
 #: parameters ``fly_trajectory(rates=...)`` may set (the loop rates of fc/tasks.py)
 RATE_PARAMS = ("FC_ATT_RATE", "FC_POS_RATE", "FC_NAV_RATE")
 
-#: parameter-name prefix of each controller's gains (fc/params.py, _controller_param_specs)
-GAIN_PARAM_PREFIX = {"quat": "QC_", "lqr": "LQR_"}
-
 #: above this height [m] a flight counts as airborne; touching the ground after is a crash
 AIRBORNE_M = 0.3
 
@@ -229,7 +226,7 @@ def gain_param_name(params: ParamStore, controller_name: str, key: str) -> str:
     of ``controller_name``'s ``GAIN_SPECS`` (``kp_trs`` -> ``QC_KP_TRS``)."""
     if key in params:
         return key
-    name = GAIN_PARAM_PREFIX[controller_name] + key.upper()
+    name = gain_param(controller_name, key)
     if name not in params:
         raise ParamError(f"{controller_name} has no gain {key!r} (no parameter {name})")
     return name
@@ -248,9 +245,8 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
     It is a :class:`Simulation` (plant, battery, the FlightController on the task table of
     fc/tasks.py) whose position task samples ``trajectory`` at FC_POS_RATE
     (:meth:`FlightController.follow_reference`), recorded at the flight_log task's rate.
-    The battery is kept full (SIM_BAT_MIN_PCT = 100) and there is no offboard stream to
-    lose, so no failsafe takes over a reference flight unless something else is wrong
-    (then ``log.meta["failsafe"]`` names it).
+    Failsafes do not act on a reference flight (there is no link or stream to lose, and
+    it is an experiment on the control laws, not a flight a battery or fence protects).
 
     Parameters
     ----------
@@ -305,10 +301,7 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
     if controller is not None:
         params.set("CTRL_TYPE", controller_index(controller))
     flown = CONTROLLERS[int(params["CTRL_TYPE"])].name
-    # A reference flight compares control laws: the battery (which only feeds telemetry and
-    # the failsafes, not the plant) is kept full, else e.g. the thesis airframe reaches
-    # BAT_LOW_THR at 437 s of the 440 s spiral and the RTL failsafe takes over.
-    changed: dict[str, float | int] = {"SIM_BAT_MIN_PCT": params.set("SIM_BAT_MIN_PCT", 100.0)}
+    changed: dict[str, float | int] = {}
     for name, value in (rates or {}).items():
         if name not in RATE_PARAMS:
             raise ParamError(f"{name} is not a loop rate ({', '.join(RATE_PARAMS)})")
@@ -327,11 +320,6 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
     fc.text_listeners.append(
         lambda sev, text: messages.append((sim.scheduler.time_us * 1e-6, sev, text)))
     fc.follow_reference(trajectory, airborne=bool(state[2] < -0.05))
-    # The reference is generated on board: there is no offboard stream whose loss the
-    # OFFBOARD failsafe should catch (FlightController._check_failsafes would otherwise
-    # switch to HOLD at the first navigation tick in the air, and the hold script's
-    # setpoints would overwrite the reference's in the log at every navigation tick).
-    fc.offboard_wall_s = math.inf
     meta = {"airframe": af.name, "controller": fc.controller.name,
             "trajectory": type(trajectory).__name__,
             "rates_hz": {"base": sim.base_rate_hz,

@@ -180,7 +180,10 @@ class Scheduler:
 
     def set_rate(self, name: str, rate_hz: float) -> None:
         """Change a task's rate; it takes effect at the next tick."""
-        self._by_name[name].interval_ticks = ticks_per_run(self.base_rate_hz, rate_hz)
+        task = self._by_name[name]
+        task.interval_ticks = ticks_per_run(self.base_rate_hz, rate_hz)
+        if task.runs == 0:  # not started yet: keep it phase-aligned with tick 0
+            task.last_tick = -task.interval_ticks
 
     def rate_hz(self, name: str) -> float:
         return self.base_rate_hz / self._by_name[name].interval_ticks

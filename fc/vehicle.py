@@ -25,7 +25,7 @@ from fc.mission import MissionStore
 from fc.mixer import Mixer
 from fc.modes import Landed, Result, Severity
 from fc.navigator import Navigator
-from fc.params import ParamError, ParamStore, build_specs
+from fc.params import GAIN_PREFIX, ParamError, ParamStore, build_specs, gain_param
 from sim import quat
 from sim.quadrotor import POS, QUAT, RATE, ROTOR, VEL, make_state
 
@@ -118,8 +118,7 @@ class FlightController:
     def _get_controller(self, index: int):
         if index not in self._controllers:
             entry = CONTROLLERS[index]
-            prefix = {"quat": "QC_", "lqr": "LQR_"}[entry.name]
-            gains = {key: float(self.params[prefix + key.upper()])
+            gains = {key: float(self.params[gain_param(entry.name, key)])
                      for key, *_ in entry.factory.GAIN_SPECS}
             self._controllers[index] = make_controller(index, self.airframe, gains)
         return self._controllers[index]
@@ -134,11 +133,10 @@ class FlightController:
         """Push a changed parameter into the module that uses it (PX4's pattern)."""
         if name == "CTRL_TYPE":
             self.select_controller(int(value))
-        elif name.startswith(("QC_", "LQR_")):
-            prefix = name.split("_", 1)[0] + "_"
+        elif name.startswith(tuple(GAIN_PREFIX.values())):
             for index, entry in CONTROLLERS.items():
-                if {"quat": "QC_", "lqr": "LQR_"}[entry.name] == prefix and \
-                        index in self._controllers:
+                prefix = GAIN_PREFIX[entry.name]
+                if name.startswith(prefix) and index in self._controllers:
                     self._controllers[index].set_gains({name[len(prefix):].lower(): value})
         elif self.scheduler is not None:
             task = {"FC_ATT_RATE": ("attitude", "motors"), "FC_POS_RATE": ("position",),
@@ -342,7 +340,9 @@ class FlightController:
 
     # -- failsafes -----------------------------------------------------------------------
     def _check_failsafes(self) -> None:
-        if not self.armed or self.landed:
+        # an on-board reference (headless runs) has no link or stream to lose; the
+        # battery and fence still apply to flights a user flies, not to these experiments
+        if not self.armed or self.landed or self.reference is not None:
             return
         now = self.wall_clock()
         mode = self.px4_mode
