@@ -139,7 +139,8 @@ def _gather(v: Vehicle, timeout_s: float = 2.0) -> None:
     need = ("SYS_STATUS", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "EXTENDED_SYS_STATE",
             "ATTITUDE")
     try:
-        v.wait_until(lambda s: all(n in v.last for n in need), timeout_s, "telemetry")
+        v.wait_until(lambda s: all(n in v.last for n in need) and
+                     v.vehicle_clock_speed is not None, timeout_s, "telemetry")
     except NotReached:
         pass
 

@@ -288,7 +288,7 @@ class Vehicle:
         if len(self._clock) < 2:
             return None
         (w0, b0), (w1, b1) = self._clock[0], self._clock[-1]
-        if w1 - w0 < 0.2:
+        if w1 - w0 < 0.5:  # shorter spans are dominated by socket-buffer bursts
             return None
         return ((b1 - b0) & 0xFFFFFFFF) / 1000.0 / (w1 - w0)
 
