@@ -1,0 +1,119 @@
+"""MAVSDK-Python (from PyPI, with its bundled mavsdk_server) flies the real emulator."""
+
+import asyncio
+import math
+import warnings
+
+import pytest
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", FutureWarning)  # mavsdk<4 announces its rename
+    from mavsdk import System
+    from mavsdk.mission import MissionItem, MissionPlan
+    from mavsdk.offboard import PositionNedYaw
+
+from tests.emulator_process import free_udp_port
+
+BOTH = pytest.mark.parametrize("emulator", ["quat", "lqr"], indirect=True)
+TIMEOUT_S = 60
+
+
+async def first(stream, predicate=lambda _v: True, timeout=TIMEOUT_S):
+    async def scan():
+        async for value in stream:
+            if predicate(value):
+                return value
+    return await asyncio.wait_for(scan(), timeout)
+
+
+async def connect(emulator) -> System:
+    drone = System(port=free_udp_port())  # mavsdk_server's gRPC port, free per test
+    await drone.connect(system_address=f"udpin://127.0.0.1:{emulator.ports[0]}")
+    await first(drone.core.connection_state(), lambda s: s.is_connected)
+    health = await first(drone.telemetry.health(),
+                         lambda h: h.is_global_position_ok and h.is_home_position_ok)
+    assert health.is_armable and health.is_local_position_ok
+    return drone
+
+
+async def take_off(drone, alt_m):
+    await drone.action.set_takeoff_altitude(alt_m)
+    assert await drone.action.get_takeoff_altitude() == pytest.approx(alt_m)
+    await drone.action.arm()
+    await drone.action.takeoff()
+    await first(drone.telemetry.position(), lambda p: p.relative_altitude_m > alt_m - 0.2)
+
+
+@BOTH
+def test_connect_arm_takeoff_and_land(emulator):
+    async def run():
+        drone = await connect(emulator)
+        await take_off(drone, 4.0)
+        assert await first(drone.telemetry.in_air())
+        await drone.action.land()
+        await first(drone.telemetry.armed(), lambda armed: not armed)  # auto-disarm
+        pos = await first(drone.telemetry.position())
+        assert abs(pos.relative_altitude_m) < 0.1
+    asyncio.run(run())
+
+
+def plan_square(lat0, lon0):
+    # ~15 m square at 8 m, 4 m/s; MAVSDK turns each into NAV_WAYPOINT + DO_CHANGE_SPEED
+    d_lat, d_lon = 15 / 111_320, 15 / (111_320 * math.cos(math.radians(lat0)))
+    corners = [(lat0 + d_lat, lon0), (lat0 + d_lat, lon0 + d_lon), (lat0, lon0 + d_lon),
+               (lat0, lon0)]
+    items = [MissionItem(lat, lon, 8.0, 4.0, True, math.nan, math.nan,
+                         MissionItem.CameraAction.NONE, math.nan, math.nan, 1.0, math.nan,
+                         math.nan, MissionItem.VehicleAction.NONE) for lat, lon in corners]
+    return MissionPlan(items)
+
+
+@BOTH
+def test_mission_upload_download_start_finish_and_rtl(emulator):
+    async def run():
+        drone = await connect(emulator)
+        home = await first(drone.telemetry.home())
+        plan = plan_square(home.latitude_deg, home.longitude_deg)
+        await drone.mission.set_return_to_launch_after_mission(False)
+        await drone.mission.upload_mission(plan)
+        back = await drone.mission.download_mission()
+        assert len(back.mission_items) == 4
+        for a, b in zip(back.mission_items, plan.mission_items, strict=True):
+            assert a.latitude_deg == pytest.approx(b.latitude_deg, abs=1e-7)
+            assert a.longitude_deg == pytest.approx(b.longitude_deg, abs=1e-7)
+            assert a.relative_altitude_m == pytest.approx(8.0)
+            assert a.speed_m_s == pytest.approx(4.0)
+        await drone.action.arm()
+        await drone.mission.start_mission()
+        progress = await first(drone.mission.mission_progress(), lambda p: p.current == p.total)
+        assert progress.total == 4
+        assert await asyncio.wait_for(drone.mission.is_mission_finished(), 5)
+        await drone.action.return_to_launch()
+        await first(drone.telemetry.armed(), lambda armed: not armed, timeout=90)
+        pos = await first(drone.telemetry.position())
+        assert abs(pos.latitude_deg - home.latitude_deg) < 1e-5
+        assert abs(pos.longitude_deg - home.longitude_deg) < 1e-5
+    asyncio.run(run())
+
+
+@BOTH
+def test_offboard_position_setpoints(emulator):
+    async def run():
+        drone = await connect(emulator)
+        await take_off(drone, 3.0)
+        await drone.offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -3.0, 0.0))
+        await drone.offboard.start()
+        await drone.offboard.set_position_ned(PositionNedYaw(4.0, -2.0, -5.0, 90.0))
+        pv = await first(drone.telemetry.position_velocity_ned(),
+                         lambda p: abs(p.position.north_m - 4.0) < 0.1
+                         and abs(p.position.east_m + 2.0) < 0.1
+                         and abs(p.position.down_m + 5.0) < 0.1)
+        assert pv is not None
+        heading = await first(drone.telemetry.heading())
+        assert heading.heading_deg == pytest.approx(90.0, abs=2.0)
+        await drone.offboard.stop()
+        mode = await first(drone.telemetry.flight_mode())
+        assert str(mode) == "HOLD"
+        await drone.action.land()
+        await first(drone.telemetry.armed(), lambda armed: not armed)
+    asyncio.run(run())
