@@ -1,9 +1,10 @@
 """``compare``: fly a trajectory with both controllers (quaternion and Euler-LQR), report.
 
 This is a local batch job, not a ground-station function: it runs the vehicle side's own
-``python -m fc compare --trajectory NAME --out DIR`` as a subprocess (the lockstep
-simulation, no MAVLink), which draws a tqdm progress bar per controller on the terminal,
-and checks that ``DIR/report.md`` (metrics table, figures beside it) was written.
+``python -m fc compare --trajectory NAME --out DIR`` (or ``--case NAME``) as a subprocess
+(the lockstep simulation, no MAVLink), which draws a tqdm progress bar per controller on
+the terminal and prints the metrics; then it checks that ``DIR/report.md`` (metrics table,
+figures beside it) was written.
 
 Why a subprocess rather than importing ``fc.runner``: gcs_tools stays free of the vehicle's
 code (it can be installed on a ground machine alone), the numba-compiled simulation runs
@@ -28,9 +29,12 @@ def add_parser(sub, common) -> None:
     p = sub.add_parser("compare", help="compare the two controllers on a trajectory "
                        "(runs python -m fc compare)", description=__doc__,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--trajectory", default="spiral",
+    p.add_argument("--trajectory", default=None,
                    help="trajectory name (hover, step, circle, figure8, spiral, flip, pitch90, "
-                        "yaw180, square ...; default %(default)s)")
+                        "yaw180, square ...; default: fc compare's, spiral)")
+    p.add_argument("--case", default=None,
+                   help="a case of the thesis comparison (fixes airframe and trajectory; "
+                        "'all' flies every case into OUT/<case>/); see python -m fc compare -h")
     p.add_argument("--out", type=Path, default=Path("runs/compare"),
                    help="report directory (default %(default)s)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
@@ -41,8 +45,11 @@ def add_parser(sub, common) -> None:
 
 
 def compare_command(args) -> list[str]:
-    cmd = [sys.executable, "-m", "fc", "compare", "--trajectory", args.trajectory,
-           "--out", str(args.out)]
+    cmd = [sys.executable, "-m", "fc", "compare", "--out", str(args.out)]
+    if args.trajectory is not None:
+        cmd += ["--trajectory", args.trajectory]
+    if args.case is not None:
+        cmd += ["--case", args.case]
     if args.duration is not None:
         cmd += ["--duration", f"{args.duration:g}"]
     if args.airframe is not None:
@@ -70,12 +77,12 @@ def run(args) -> int:
         raise UsageError("python -m fc compare refused the arguments (exit 2)")
     if proc.returncode != 0:
         raise CheckFailed(f"python -m fc compare failed (exit {proc.returncode})")
-    match = re.search(r"^report: (.+)$", proc.stdout, re.M)
-    report = Path(match.group(1).strip()) if match else args.out / "report.md"
-    if not report.exists():
-        raise CheckFailed(f"no report written ({report})")
-    if not metrics_table(report):
-        raise CheckFailed(f"{report} has no metrics table")
+    reports = [Path(m.strip()) for m in re.findall(r"^report: (.+)$", proc.stdout, re.M)]
+    for report in reports or [args.out / "report.md"]:
+        if not report.exists():
+            raise CheckFailed(f"no report written ({report})")
+        if not metrics_table(report):
+            raise CheckFailed(f"{report} has no metrics table")
     return Exit.OK
 
 

@@ -312,3 +312,13 @@ def test_json_safe():
     assert timing.json_safe({"a": [1.0, math.nan], "b": np.float64(2.0).item()}) == \
         {"a": [1.0, None], "b": 2.0}
     json.dumps(timing.json_safe({"x": math.inf}), allow_nan=False)
+
+
+def test_compare_writes_the_report(gcs, tmp_path):
+    out = tmp_path / "cmp"
+    r = gcs("compare", "--trajectory", "hover", "--duration", "0.5", "--out", out)
+    assert r.code == 0, r.err
+    text = (out / "report.md").read_text()
+    assert "| rms_pos_err_m |" in text and "quat" in text and "lqr" in text
+    assert f"report: {out / 'report.md'}" in r.out
+    assert any(p.suffix == ".png" for p in out.iterdir())
