@@ -1,0 +1,316 @@
+"""One vehicle under measurement, in its own process: ``python benchmarks/bench_vehicle.py CFG``.
+
+The vehicle is built exactly as ``python -m fc --out udp:127.0.0.1:PORT`` builds it
+(:class:`fc.emulator.Emulator`: Simulation + MAVLink endpoint + storage, explicit output
+sent from an ephemeral port), paced by :class:`fc.clock.LockstepClock` (free-running for
+lockstep, speed-up 1 for real time). The benchmark's client listens on PORT and drains
+everything the vehicle sends, so every telemetry message is encoded, framed and handed to
+a kernel socket that a client really reads.
+
+Flight setup goes through the flight controller's own command entry points (the ones the
+MAVLink command handler calls): arm, NAV_TAKEOFF to MIS_TAKEOFF_ALT, and for the mission
+scenario a 40 m square at 5 m above home looped forever by DO_JUMP, started with
+MISSION_START. Setup (boot, take-off, the first seconds of the mission) runs free; only
+the measurement windows are paced by the configured clock. Streams are changed with the
+same ``StreamScheduler.set_interval`` that SET_MESSAGE_INTERVAL calls.
+
+Each measurement window reports deltas of the scheduler's own counters (run counts,
+total run time and histograms per task and per tick, lateness, slipped ticks), the wall
+and CPU time of the window, and link counters. CFG is a JSON object (see ``DEFAULTS``);
+the result is one line ``BENCH_RESULT {json}`` on stdout.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+from bench_procs import machine_jiffies  # noqa: E402
+
+DEFAULTS = {
+    "controller": "quat",
+    "airframe": "x500",
+    "port": None,               # the client's UDP port (required)
+    "instance": 0,
+    "clock": "lockstep",        # or "realtime"
+    "takeoff_s": 6.0,           # simulated seconds from NAV_TAKEOFF to the first window
+    "mission_settle_s": 3.0,    # after MISSION_START, before a mission window
+    "streams": None,            # {"all": interval_us} or {"<msg id>": interval_us}
+    "windows": [{"name": "hover", "scenario": "hover", "sim_s": 10.0}],
+    "wait_go": False,           # print READY and wait for a line on stdin before windows
+    "profile": None,            # path: cProfile the windows into this file
+}
+
+
+def _hist_counts(h) -> list[int]:
+    return list(h.counts)
+
+
+def _quantile_us(counts: list[int], edges, q: float) -> float | None:
+    n = sum(counts)
+    if n == 0:
+        return None
+    target = q * n
+    acc = 0
+    for i, c in enumerate(counts):
+        acc += c
+        if acc >= target:
+            return float(edges[min(i + 1, len(edges) - 1)]) / 1e3
+    return float(edges[-1]) / 1e3
+
+
+class Snapshot:
+    """The scheduler's cumulative counters at one instant."""
+
+    def __init__(self, emu, plant_timer):
+        s = emu.sim.scheduler
+        self.wall = time.perf_counter()
+        self.mono = time.monotonic()
+        self.cpu = time.process_time()
+        self.tick = s.tick
+        self.tick_ns = s.tick_hist.total_ns
+        self.tick_counts = _hist_counts(s.tick_hist)
+        self.late_counts = _hist_counts(s.late_hist)
+        self.slips = s.slipped_ticks
+        self.tasks = {t.spec.name: (t.runs, t.hist.total_ns, t.overruns, _hist_counts(t.hist))
+                      for t in s.tasks}
+        st = emu.link.stats
+        self.tx_msgs, self.tx_bytes, self.tx_errors = st.tx_msgs, st.tx_bytes, st.tx_errors
+        self.rx_msgs = st.rx_msgs
+        self.handler_errors = st.handler_errors
+        self.plant_ns = plant_timer.ns if plant_timer else 0
+        self.plant_n = plant_timer.n if plant_timer else 0
+
+
+def window_delta(a: Snapshot, b: Snapshot, edges, base_rate_hz: int) -> dict:
+    def sub(x, y):
+        return [j - i for i, j in zip(x, y, strict=True)]
+
+    sim_s = (b.tick - a.tick) / base_rate_hz
+    wall = b.wall - a.wall
+    tasks = {}
+    for name, (runs1, ns1, over1, c1) in b.tasks.items():
+        runs0, ns0, over0, c0 = a.tasks[name]
+        counts = sub(c0, c1)
+        runs = runs1 - runs0
+        tasks[name] = {"runs": runs, "total_us": (ns1 - ns0) / 1e3,
+                       "mean_us": (ns1 - ns0) / 1e3 / runs if runs else None,
+                       "p99_us": _quantile_us(counts, edges, 0.99),
+                       "overruns": over1 - over0}
+    late = sub(a.late_counts, b.late_counts)
+    tick = sub(a.tick_counts, b.tick_counts)
+    return {
+        "sim_s": sim_s, "wall_s": wall, "cpu_s": b.cpu - a.cpu,
+        "speed": sim_s / wall if wall > 0 else None,
+        "ticks": b.tick - a.tick,
+        "tick_total_us": (b.tick_ns - a.tick_ns) / 1e3,
+        "tick_p99_us": _quantile_us(tick, edges, 0.99),
+        "late_p50_us": _quantile_us(late, edges, 0.5),
+        "late_p99_us": _quantile_us(late, edges, 0.99),
+        "slips": b.slips - a.slips,
+        "tasks": tasks,
+        "tx_msgs": b.tx_msgs - a.tx_msgs, "tx_bytes": b.tx_bytes - a.tx_bytes,
+        "tx_errors": b.tx_errors - a.tx_errors, "rx_msgs": b.rx_msgs - a.rx_msgs,
+        "handler_errors": b.handler_errors - a.handler_errors,
+        "plant_total_us": (b.plant_ns - a.plant_ns) / 1e3, "plant_steps": b.plant_n - a.plant_n,
+    }
+
+
+class PlantTimer:
+    """Wraps ``Quadrotor.step`` of one simulation to time it (the plant runs outside the
+    scheduler, in Simulation.tick). Costs two perf_counter_ns calls per step."""
+
+    def __init__(self, plant):
+        self.ns = 0
+        self.n = 0
+        self._step = plant.step
+        timer = time.perf_counter_ns
+
+        def step(state, cmd, dt):
+            t0 = timer()
+            out = self._step(state, cmd, dt)
+            self.ns += timer() - t0
+            self.n += 1
+            return out
+
+        plant.step = step
+
+
+def square_mission(fc, side_m: float = 40.0, alt_m: float = 5.0):
+    """A 40 m square at 5 m above home, flown for ever (DO_JUMP to item 0, repeat -1)."""
+    from pymavlink.dialects.v20 import common as m  # noqa: PLC0415
+
+    from fc.mission import MissionItem  # noqa: PLC0415
+
+    items = []
+    for seq, (n, e) in enumerate(((side_m, 0.0), (side_m, side_m), (0.0, side_m), (0.0, 0.0))):
+        lat, lon, _ = fc.geo.to_geodetic((n, e, 0.0))
+        items.append(MissionItem(seq=seq, frame=m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                 command=m.MAV_CMD_NAV_WAYPOINT, param4=math.nan,
+                                 x=int(round(lat * 1e7)), y=int(round(lon * 1e7)), z=alt_m))
+    items.append(MissionItem(seq=4, frame=m.MAV_FRAME_MISSION, command=m.MAV_CMD_DO_JUMP,
+                             param1=0.0, param2=-1.0))
+    return items
+
+
+def apply_streams(emu, streams: dict) -> None:
+    ep = emu.link
+    now = int(emu.sim.fc.time_us)
+    floor = ep.min_stream_interval_us()
+    from fc.mavlink.streams import STREAMS  # noqa: PLC0415
+
+    if "all" in streams:
+        for spec in STREAMS:
+            ep.streams.set_interval(spec.msg_id, int(streams["all"]), now, floor)
+    for key, interval in streams.items():
+        if key != "all":
+            ep.streams.set_interval(int(key), int(interval), now, floor)
+
+
+def state_of(emu) -> dict:
+    fc = emu.sim.fc
+    return {"armed": bool(fc.armed), "mode": list(fc.px4_mode), "landed": bool(fc.landed),
+            "alt_m": -float(fc.est[2]), "controller": fc.controller.name,
+            "controller_active": bool(fc.controller_active),
+            "mission_seq": int(fc.mission.current_seq)}
+
+
+class WaitTimer:
+    """Wraps ``LockstepClock.wait_tick`` to measure the wall and CPU time the loop spends
+    waiting for the next tick (sleep, then the spin of the last ``SPIN_NS``). Costs two
+    clock reads of each kind per tick."""
+
+    def __init__(self, clock):
+        self.wall_ns = 0
+        self.cpu_ns = 0
+        self.n = 0
+        wait = clock.wait_tick
+        wall, cpu = time.perf_counter_ns, time.thread_time_ns
+
+        def wait_tick(tick):
+            w0, c0 = wall(), cpu()
+            late = wait(tick)
+            self.cpu_ns += cpu() - c0
+            self.wall_ns += wall() - w0
+            self.n += 1
+            return late
+
+        clock.wait_tick = wait_tick
+
+
+def run_one(cfg: dict) -> dict:
+    from fc.clock import LockstepClock  # noqa: PLC0415
+    from fc.emulator import Emulator  # noqa: PLC0415
+    from fc.scheduler import Histogram  # noqa: PLC0415
+
+    t0 = time.perf_counter()
+    data_dir = Path(tempfile.mkdtemp(prefix="quadfc-bench-vehicle-"))
+    emu = Emulator(airframe=cfg["airframe"], controller=cfg["controller"],
+                   instance=int(cfg["instance"]), outputs=[("127.0.0.1", int(cfg["port"]))],
+                   data_dir=data_dir)
+    sim, fc = emu.sim, emu.sim.fc
+    realtime = cfg["clock"] == "realtime"
+    # setup (boot, take-off, mission start) always free-running; the windows at cfg's pace
+    setup = LockstepClock(sim.base_rate_hz, None)
+    clock = LockstepClock(sim.base_rate_hz, 1.0 if realtime else None)
+    waits = WaitTimer(clock) if realtime else None
+    t_built = time.perf_counter()
+    result = {"cfg": cfg, "build_s": t_built - t0, "windows": []}
+    try:
+        emu.run(setup, 0.001)  # boot: the first (unpaced) tick compiles/loads the kernels
+        result["first_tick_s"] = time.perf_counter() - t_built
+        sim.run(0.099, clock=setup)
+        res, why = fc.cmd_arm(True)
+        res2, why2 = fc.cmd_takeoff(math.nan)
+        result["arm"] = [int(res), why, int(res2), why2]  # MAV_RESULT: 0 = accepted
+        sim.run(float(cfg["takeoff_s"]), clock=setup)
+        if cfg["streams"]:
+            apply_streams(emu, cfg["streams"])
+        mission_started = False
+        plant_timer = None
+        if cfg["wait_go"]:
+            print("READY", flush=True)
+            sys.stdin.readline()
+        profiler = None
+        if cfg["profile"]:
+            import cProfile  # noqa: PLC0415
+
+            profiler = cProfile.Profile()
+        for w in cfg["windows"]:
+            if w.get("scenario") == "mission" and not mission_started:
+                fc.mission.replace(square_mission(fc))
+                result["mission_start"] = list(fc.cmd_mission_start(None))
+                sim.run(float(cfg["mission_settle_s"]), clock=setup)
+                mission_started = True
+            if w.get("streams"):
+                apply_streams(emu, w["streams"])
+            if w.get("plant_timer") and plant_timer is None:
+                plant_timer = PlantTimer(sim.plant)
+            clock.restart()
+            m0 = machine_jiffies()
+            wait0 = (waits.wall_ns, waits.cpu_ns, waits.n) if waits else None
+            a = Snapshot(emu, plant_timer)
+            if profiler is not None:
+                profiler.enable()
+            sim.run(float(w["sim_s"]), clock=clock)
+            if profiler is not None:
+                profiler.disable()
+            b = Snapshot(emu, plant_timer)
+            m1 = machine_jiffies()
+            d = window_delta(a, b, Histogram.EDGES_NS, sim.base_rate_hz)
+            d["name"] = w["name"]
+            d["t_start"], d["t_end"] = a.mono, b.mono
+            if m0 and m1 and m1[1] > m0[1]:
+                d["machine_busy_cores"] = (m1[0] - m0[0]) / (m1[1] - m0[1]) * m1[2]
+            if waits:
+                d["wait_wall_us"] = (waits.wall_ns - wait0[0]) / 1e3
+                d["wait_cpu_us"] = (waits.cpu_ns - wait0[1]) / 1e3
+                d["waits"] = waits.n - wait0[2]
+            d["state"] = state_of(emu)
+            result["windows"].append(d)
+        if profiler is not None:
+            profiler.dump_stats(cfg["profile"])
+        result["report"] = sim.scheduler.report()
+        result["link"] = vars(emu.link.stats)
+    finally:
+        emu.close()
+        shutil.rmtree(data_dir, ignore_errors=True)
+    return result
+
+
+def main() -> int:
+    """CFG is one run's configuration, or {"runs": [cfg, ...], ...shared keys}: several
+    vehicles built and flown one after the other in this process (imports paid once)."""
+    top = json.loads(sys.argv[1])
+    runs = top.pop("runs", None) or [{}]
+    t_start = time.perf_counter()
+    import fc.emulator  # noqa: F401, PLC0415 - the import cost, measured once
+
+    out = {"import_s": time.perf_counter() - t_start, "runs": []}
+    for i, run in enumerate(runs):
+        cfg = dict(DEFAULTS)
+        cfg.update(top)
+        cfg.update(run)
+        cfg["wait_go"] = bool(cfg["wait_go"]) and i == 0
+        try:
+            out["runs"].append(run_one(cfg))
+        except Exception as exc:  # noqa: BLE001 - reported, the next run still goes
+            import traceback  # noqa: PLC0415
+
+            out["runs"].append({"cfg": cfg, "error": f"{type(exc).__name__}: {exc}",
+                                "traceback": traceback.format_exc()[-1500:]})
+    print("BENCH_RESULT " + json.dumps(out, default=float), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,790 @@
+#!/usr/bin/env python3
+"""quadfc benchmarks: speed, CPU, loop timing and protocol latency, measured, not asserted.
+
+    python benchmarks/run.py            full run (5 repeats, ~10 min)
+    python benchmarks/run.py --quick    short run (3 repeats, ~2 min)
+    ./dev bench [--quick] [...]         the same through the project's entry point
+
+Prints the figure table (median [min–max] over repeats, target, ArduPilot SITL's number on
+this kind of machine, verdict), the cost of a simulated second split by task, how the cost
+grows with telemetry streams and with vehicles side by side, and the micro-benchmarks; and
+writes everything, raw samples included, to ``--json`` (default ./bench-results.json).
+What each figure measures and how: docs/BENCHMARKS.md.
+
+Only 127.0.0.1 is used, on ports the kernel hands out (bind port 0), so a benchmark never
+collides with a running emulator or ground station. Every child process is stopped on
+exit, also on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import importlib.metadata
+import json
+import os
+import platform
+import selectors
+import subprocess
+import sys
+import time
+import traceback
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+try:
+    import bench_procs as procs
+    from bench_client import Client, Drain
+    from bench_report import Figure, figure_table, fmt, fmt_spread, median, percentile
+    from bench_report import table as text_table
+    from bench_session import realtime_session
+except ImportError as exc:  # pymavlink missing: not the project's venv
+    sys.exit(f"benchmarks/run.py: {exc}; run it with the project's venv: ./dev bench "
+             "(or .venv/bin/python benchmarks/run.py)")
+
+PLANS = {
+    "quick": {
+        "repeat": 3, "lockstep_s": 10.0, "split_s": 5.0, "takeoff_s": 5.0,
+        "rt_window_s": 5.0, "n_rtt": 200, "n_reads": 200, "aq_s": 0.5,
+        "aq_rates": [1000.0, 400.0],
+        "micro_number": 10000,
+        "streams_s": 4.0, "streams_repeat": 1,
+        "vehicles_lockstep": [1, 2, 4], "vehicles_lockstep_s": 4.0,
+        "vehicles_rt": [1, 2], "vehicles_rt_s": 4.0, "vehicles_repeat": 1,
+    },
+    "full": {
+        "repeat": 5, "lockstep_s": 20.0, "split_s": 10.0, "takeoff_s": 5.0,
+        "rt_window_s": 30.0, "n_rtt": 200, "n_reads": 200, "aq_s": 2.0,
+        "aq_rates": [1000.0, 500.0, 400.0],
+        "micro_number": 50000,
+        "streams_s": 10.0, "streams_repeat": 3,
+        "vehicles_lockstep": [1, 2, 4], "vehicles_lockstep_s": 10.0,
+        "vehicles_rt": [1, 2, 4], "vehicles_rt_s": 10.0, "vehicles_repeat": 2,
+    },
+}
+SECTIONS = ("micro", "lockstep", "streams", "vehicles", "realtime")
+CONTROLLERS = ("quat", "lqr")
+#: stream configurations of the telemetry scaling: name -> interval of every stream [µs]
+#: (0 = the defaults; SET_MESSAGE_INTERVAL clamps to one attitude tick, 2000 µs)
+STREAM_CONFIGS = [("default (13 streams)", 0), ("all 14 at 50 Hz", 20000),
+                  ("all 14 at 100 Hz", 10000), ("all 14 at 250 Hz", 4000),
+                  ("all 14 at 500 Hz", 2000)]
+
+
+def log(*args) -> None:
+    print(*args, file=sys.stderr, flush=True)
+
+
+# -- machine -----------------------------------------------------------------------------
+def _read(path: str) -> str:
+    try:
+        with open(path) as f:
+            return f.read()
+    except OSError:
+        return ""
+
+
+def _version(dist: str) -> str:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _git(*args: str) -> str:
+    try:
+        return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True,
+                              timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+
+
+def machine() -> dict:
+    cpuinfo = _read("/proc/cpuinfo")
+    model = next((ln.split(":", 1)[1].strip() for ln in cpuinfo.splitlines()
+                  if ln.startswith("model name")), platform.processor() or "unknown")
+    mhz = next((ln.split(":", 1)[1].strip() for ln in cpuinfo.splitlines()
+                if ln.startswith("cpu MHz")), None)
+    mem = next((ln.split(":", 1)[1].strip() for ln in _read("/proc/meminfo").splitlines()
+                if ln.startswith("MemTotal")), None)
+    dirty = [ln[3:] for ln in _git("status", "--porcelain").splitlines()
+             if ln[3:].startswith(("fc/", "sim/")) and not ln.startswith("??")]
+    env_keys = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                "NUMBA_NUM_THREADS", "QUADFC_NO_JIT", "PYTHONDONTWRITEBYTECODE")
+    return {
+        "cpu_model": model, "cpu_mhz": mhz, "logical_cpus": os.cpu_count(),
+        "usable_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+        else os.cpu_count(), "mem_total": mem,
+        "os": platform.platform(), "python": platform.python_version(),
+        "python_executable": sys.executable,
+        "packages": {d: _version(d) for d in ("numpy", "numba", "llvmlite", "pymavlink",
+                                              "pyproj", "scipy")},
+        "env": {k: os.environ.get(k, "unset") for k in env_keys},
+        "loadavg_start": _read("/proc/loadavg").split()[:3],
+        "git_commit": _git("rev-parse", "--short", "HEAD"),
+        "git_uncommitted_product_files": dirty,
+        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+    }
+
+
+def machine_text(m: dict) -> str:
+    p, e = m["packages"], m["env"]
+    lines = [
+        f"machine: {m['cpu_model']} ({m['cpu_mhz']} MHz), {m['logical_cpus']} logical CPUs "
+        f"({m['usable_cpus']} usable), {m['mem_total']}; {m['os']}",
+        f"python {m['python']}  numpy {p['numpy']}  numba {p['numba']} (llvmlite "
+        f"{p['llvmlite']})  pymavlink {p['pymavlink']}  pyproj {p['pyproj']}",
+        "env: " + "  ".join(f"{k}={v}" for k, v in e.items()),
+        f"load average at start: {' '.join(m['loadavg_start'])}"
+        + (f", at end: {' '.join(m['loadavg_end'])}" if m.get("loadavg_end") else ""),
+        f"code: git {m['git_commit']}" + (
+            f" + uncommitted changes in {', '.join(m['git_uncommitted_product_files'])}"
+            if m["git_uncommitted_product_files"] else " (clean fc/, sim/)"),
+    ]
+    return "\n".join(lines)
+
+
+# -- child processes ---------------------------------------------------------------------
+def _result_of(out: str) -> dict | None:
+    for line in reversed(out.splitlines()):
+        if line.startswith("BENCH_RESULT "):
+            return json.loads(line[len("BENCH_RESULT "):])
+    return None
+
+
+def run_micro(number: int, repeat: int) -> dict:
+    m0 = procs.machine_jiffies()
+    proc = procs.spawn([str(HERE / "bench_micro.py"),
+                        json.dumps({"number": number, "repeat": repeat})])
+    try:
+        out, err = proc.communicate(timeout=300)
+    except subprocess.TimeoutExpired:
+        procs.stop(proc)
+        raise RuntimeError("micro-benchmarks did not finish in 300 s") from None
+    procs.stop(proc)
+    m1 = procs.machine_jiffies()
+    res = _result_of(out)
+    if res is not None and m0 and m1 and m1[1] > m0[1]:
+        res["machine_busy_cores"] = (m1[0] - m0[0]) / (m1[1] - m0[1]) * m1[2]
+    if res is None:
+        raise RuntimeError(f"micro-benchmarks failed (rc {proc.returncode}): "
+                           f"{err.strip()[-400:]}")
+    return res
+
+
+def run_vehicles(cfgs: list[dict], timeout_s: float = 300.0) -> list[list[dict]]:
+    """Run vehicle workers side by side, each with a draining client; start their
+    measurement windows together (READY / go) when there are several. Returns, per worker,
+    the list of its runs' results (one unless its cfg has "runs")."""
+    clients = [Client() for _ in cfgs]
+    drain = Drain(clients).start()
+    together = len(cfgs) > 1
+    children = []
+    results: list[list[dict]] = []
+    try:
+        for cfg, c in zip(cfgs, clients, strict=True):
+            cfg = dict(cfg, port=c.port, wait_go=together)
+            children.append(procs.spawn([str(HERE / "bench_vehicle.py"), json.dumps(cfg)],
+                                        stdin=subprocess.PIPE if together else
+                                        subprocess.DEVNULL))
+        if together:
+            sel = selectors.DefaultSelector()
+            for ch in children:
+                sel.register(ch.stdout, selectors.EVENT_READ, ch)
+            waiting = set(children)
+            deadline = time.monotonic() + 120.0
+            while waiting and time.monotonic() < deadline:
+                for key, _ in sel.select(1.0):
+                    line = key.data.stdout.readline()
+                    if line.strip() == "READY" or not line:
+                        waiting.discard(key.data)
+                        sel.unregister(key.fileobj)
+            sel.close()
+            for ch in children:
+                if ch.poll() is None:
+                    ch.stdin.write("go\n")
+                    ch.stdin.flush()
+        t_end = time.monotonic() + timeout_s
+        for ch, c in zip(children, clients, strict=True):
+            try:
+                out, err = ch.communicate(timeout=max(1.0, t_end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                out, err = procs.stop(ch)
+                err = "timed out; " + err
+            procs.stop(ch)
+            res = _result_of(out)
+            if res is None:
+                runs = [{"error": f"vehicle worker failed (rc {ch.returncode}): "
+                                  f"{err.strip()[-400:]}"}]
+            else:
+                runs = res["runs"]
+            for run in runs:
+                run["import_s"] = (res or {}).get("import_s")
+                run["client"] = {"datagrams": c.n_datagrams, "bytes": c.n_bytes}
+                if "error" in run:
+                    log(f"    vehicle worker: {run['error']}")
+            results.append(runs)
+    finally:
+        for ch in children:
+            procs.stop(ch)
+        drain.stop()
+        for c in clients:
+            c.close()
+    return results
+
+
+def _window(res: dict, name: str) -> dict | None:
+    return next((w for w in res.get("windows", []) if w["name"] == name), None)
+
+
+# -- sections ----------------------------------------------------------------------------
+def section_micro(plan, R, figs, out):
+    res = run_micro(plan["micro_number"], R)
+    out["micro"] = res
+    us = res["us"]
+    figs["plant_step"].samples = us["plant_step"]
+    for c in CONTROLLERS:
+        figs[f"{c}_update"].samples = us.get(f"{c}_update", [])
+    busy = res.get("machine_busy_cores")
+    for k in ("plant_step", "quat_update", "lqr_update"):
+        figs[k].note = ("" if res.get("jit") else "numba JIT off; ") + \
+            (f"machine busy {busy:.1f} cores" if busy is not None else "")
+
+
+def section_lockstep(plan, R, figs, out):
+    runs = {c: [] for c in CONTROLLERS}
+    for r in range(R):
+        order = CONTROLLERS if r % 2 == 0 else CONTROLLERS[::-1]  # no order bias
+        cfgs = [{"controller": c, "windows": [
+            {"name": "hover", "scenario": "hover", "sim_s": plan["lockstep_s"]},
+            {"name": "mission", "scenario": "mission", "sim_s": plan["lockstep_s"]},
+            {"name": "split", "scenario": "mission", "sim_s": plan["split_s"],
+             "plant_timer": True}]} for c in order]
+        results = run_vehicles([{"clock": "lockstep", "takeoff_s": plan["takeoff_s"],
+                                 "runs": cfgs}])[0]
+        tx = sum((x.get("link") or {}).get("tx_msgs", 0) for x in results)
+        for c, res in zip(order, results, strict=False):
+            runs[c].append(res)
+            if "error" in res:
+                log(f"    lockstep {c} #{r + 1}: {res['error']}")
+                continue
+            speeds = []
+            for scen in ("hover", "mission"):
+                w = _window(res, scen)
+                ok = w and w["state"]["armed"] and not w["state"]["landed"] and \
+                    w["state"]["controller"] == c
+                if ok:
+                    figs[f"lockstep_{c}_{scen}"].samples.append(w["speed"])
+                    speeds.append(w["speed"])
+                else:
+                    figs[f"lockstep_{c}_{scen}"].reason = f"vehicle not flying: {w and w['state']}"
+            log(f"    lockstep {c} #{r + 1}: " + ", ".join(f"{s:.1f}×" for s in speeds))
+        if results and "client" in results[0]:
+            log(f"    (client received {100 * results[0]['client']['datagrams'] / max(1, tx):.1f}"
+                " % of the vehicle's frames)")
+    out["lockstep"] = runs
+    for c in CONTROLLERS:
+        for scen in ("hover", "mission"):
+            ws = [_window(r, scen) for r in runs[c] if "error" not in r]
+            ws = [w for w in ws if w]
+            per_cpu = median([w["sim_s"] / w["cpu_s"] for w in ws if w["cpu_s"] > 0])
+            busy = median([w.get("machine_busy_cores") for w in ws])
+            if per_cpu:
+                figs[f"lockstep_{c}_{scen}"].note = \
+                    f"{per_cpu:.1f}× per CPU-s; machine busy {fmt(busy, '{:.1f}')} cores"
+
+
+SPLIT_ROWS = [
+    ("plant step (Quadrotor.step, timed inline)", "plant"),
+    ("controller (attitude + position tasks)", "controller"),
+    ("mixer (motors task)", "mixer"),
+    ("navigation task (modes, mission, failsafes)", "navigation"),
+    ("sensors task", "sensors"),
+    ("MAVLink send (telemetry + heartbeat tasks)", "send"),
+    ("MAVLink receive (receive task)", "receive"),
+    ("flight_log task (idle: not recording)", "flight_log"),
+    ("scheduler overhead (tick total − tasks)", "sched"),
+    ("clock wait between ticks (sleep + spin; real time only)", "wait"),
+    ("outside the scheduler, rest (tick loop, battery, wrappers)", "rest"),
+]
+
+
+def split_of(w: dict, use_cpu: bool = False) -> dict:
+    """µs per simulated second of each part of a window (see SPLIT_ROWS)."""
+    t = w["tasks"]
+    sim_s = w["sim_s"]
+
+    def task(*names):
+        return sum(t[n]["total_us"] for n in names if n in t) / sim_s
+
+    total = (w["cpu_s"] if use_cpu else w["wall_s"]) * 1e6 / sim_s
+    tick = w["tick_total_us"] / sim_s
+    plant = w["plant_total_us"] / sim_s if w.get("plant_steps") else None
+    tasks_sum = task(*t.keys())
+    d = {"plant": plant, "controller": task("attitude", "position"), "mixer": task("motors"),
+         "navigation": task("navigation"), "sensors": task("sensors"),
+         "send": task("telemetry", "heartbeat"), "receive": task("receive"),
+         "flight_log": task("flight_log"), "sched": tick - tasks_sum}
+    wait = w["wait_cpu_us"] / sim_s if use_cpu and "wait_cpu_us" in w else None
+    d.update(wait=wait, rest=total - tick - (plant or 0.0) - (wait or 0.0), total=total)
+    return d
+
+
+def section_streams(plan, R, figs, out):
+    runs = []
+    for r in range(plan["streams_repeat"]):
+        windows = [{"name": name, "scenario": "hover", "sim_s": plan["streams_s"],
+                    "streams": {"all": interval}} for name, interval in STREAM_CONFIGS]
+        res = run_vehicles([{"controller": "quat", "clock": "lockstep",
+                             "takeoff_s": plan["takeoff_s"], "windows": windows}])[0][0]
+        runs.append(res)
+        if "error" in res:
+            log(f"    streams #{r + 1}: {res['error']}")
+        else:
+            log(f"    streams #{r + 1}: " + ", ".join(
+                f"{w['tx_msgs'] / w['sim_s']:.0f} msg/s {w['speed']:.1f}×" for w in res["windows"]))
+    out["streams"] = runs
+
+
+def section_vehicles(plan, R, figs, out):
+    lock, rt = {}, {}
+    for rep in range(plan["vehicles_repeat"]):
+        for n in plan["vehicles_lockstep"]:
+            cfgs = [{"controller": "quat", "clock": "lockstep", "instance": i,
+                     "takeoff_s": plan["takeoff_s"],
+                     "windows": [{"name": "mission", "scenario": "mission",
+                                  "sim_s": plan["vehicles_lockstep_s"]}]} for i in range(n)]
+            res = [x[0] for x in run_vehicles(cfgs)]
+            lock.setdefault(str(n), []).append(res)
+            ws = [_window(x, "mission") for x in res]
+            if all(ws):
+                span = max(w["t_end"] for w in ws) - min(w["t_start"] for w in ws)
+                agg = sum(w["sim_s"] for w in ws) / span
+                log(f"    {n} vehicle(s) lockstep #{rep + 1}: per vehicle "
+                    + ", ".join(f"{w['speed']:.1f}×" for w in ws) + f"; aggregate {agg:.1f}×")
+            else:
+                log(f"    {n} vehicle(s) lockstep #{rep + 1}: " + "; ".join(
+                    x.get("error", "") for x in res))
+        for n in plan["vehicles_rt"]:
+            cfgs = [{"controller": "quat", "clock": "realtime", "instance": i,
+                     "takeoff_s": plan["takeoff_s"],
+                     "windows": [{"name": "hover", "scenario": "hover",
+                                  "sim_s": plan["vehicles_rt_s"], "plant_timer": True}]}
+                    for i in range(n)]
+            res = [x[0] for x in run_vehicles(cfgs)]
+            rt.setdefault(str(n), []).append(res)
+            ws = [_window(x, "hover") for x in res]
+            if all(ws):
+                log(f"    {n} vehicle(s) real time #{rep + 1}: CPU per vehicle "
+                    + ", ".join(f"{100 * w['cpu_s'] / w['wall_s']:.1f} %" for w in ws)
+                    + "; slips " + ", ".join(str(w["slips"]) for w in ws))
+            else:
+                log(f"    {n} vehicle(s) real time #{rep + 1}: " + "; ".join(
+                    x.get("error", "") for x in res))
+    out["vehicles"] = {"lockstep": lock, "realtime": rt}
+
+
+def section_realtime(plan, R, figs, out):
+    sessions = []
+    for r in range(R):
+        log(f"  real-time session {r + 1}/{R}")
+        s = realtime_session(plan["rt_window_s"], plan["n_rtt"], plan["n_reads"],
+                             plan["aq_s"], plan["aq_rates"], log=log)
+        sessions.append(s)
+        for e in s["errors"]:
+            log(f"    problem: {e}")
+        _session_figures(s, figs)
+    out["realtime"] = sessions
+    for scen in ("hover", "mission"):
+        busy = median([(s.get(scen) or {}).get("machine_busy_cores") for s in sessions])
+        if busy is not None:
+            figs[f"cpu_rt_{scen}"].note = f"machine busy {busy:.1f} cores (all processes)"
+    for key in ("cpu_rt_hover", "cpu_rt_mission", "rt_slips_60s", "rt_late_p99", "cmd_rtt_p50",
+                "cmd_rtt_p99", "param_read_p50", "mission_upload_500", "param_list_rate",
+                "boot_to_armable", "aq_max_rate"):
+        f = figs[key]
+        if not f.samples and not f.reason:
+            errs = "; ".join(e for s in sessions for e in s["errors"])
+            f.reason = errs[:160] or "no sample"
+
+
+def _session_figures(s: dict, figs: dict) -> None:
+    for scen in ("hover", "mission"):
+        w = s.get(scen) or {}
+        if "cpu_pct" in w:
+            figs[f"cpu_rt_{scen}"].samples.append(w["cpu_pct"])
+        elif w.get("error"):
+            figs[f"cpu_rt_{scen}"].reason = w["error"]
+    ws = [s.get("hover") or {}, s.get("mission") or {}]
+    if all("slips" in w for w in ws):
+        span = sum(w["slip_span_s"] for w in ws)
+        figs["rt_slips_60s"].samples.append(sum(w["slips"] for w in ws) * 60.0 / span)
+    else:
+        figs["rt_slips_60s"].reason = next((w.get("slips_error") for w in ws
+                                            if w.get("slips_error")), None)
+    t = s.get("timing_after_flight") or {}
+    if "T_LATE_P99" in t:
+        figs["rt_late_p99"].samples.append(t["T_LATE_P99"])
+    elif s.get("hover"):
+        figs["rt_late_p99"].reason = "no T_LATE_P99 report (NAMED_VALUE_FLOAT)"
+    rtt = s.get("rtt") or {}
+    if rtt.get("ms"):
+        figs["cmd_rtt_p50"].samples.append(percentile(rtt["ms"], 50))
+        figs["cmd_rtt_p99"].samples.append(percentile(rtt["ms"], 99))
+        if rtt.get("lost"):
+            figs["cmd_rtt_p99"].note = f"{rtt['lost']} ACKs missing"
+    pr = s.get("param_read") or {}
+    if pr.get("ms"):
+        figs["param_read_p50"].samples.append(percentile(pr["ms"], 50))
+    mu = s.get("mission_upload") or {}
+    if mu.get("s") is not None and mu.get("result") == 0:
+        figs["mission_upload_500"].samples.append(mu["s"])
+    elif mu:
+        figs["mission_upload_500"].reason = mu.get("error") or f"MISSION_ACK {mu.get('result')}"
+    pl = s.get("param_list") or {}
+    if pl.get("rate"):
+        figs["param_list_rate"].samples.append(pl["rate"])
+        figs["param_list_rate"].note = f"{pl['count']} params"
+    elif pl:
+        figs["param_list_rate"].reason = pl.get("error")
+    b = s.get("boot") or {}
+    if b.get("armable_s") is not None:
+        figs["boot_to_armable"].samples.append(b["armable_s"])
+    aq = s.get("aq") or {}
+    rates = [e.get("sim_hz") for e in aq.values() if e.get("sim_hz")]
+    if rates:
+        figs["aq_max_rate"].samples.append(max(rates))
+    elif aq:
+        figs["aq_max_rate"].reason = "no ATTITUDE_QUATERNION at the requested rates"
+
+
+def section_profile(plan, out, prof_dir: Path) -> str:
+    import pstats  # noqa: PLC0415
+
+    text = []
+    for c in CONTROLLERS:
+        path = prof_dir / f"bench-profile-{c}.prof"
+        res = run_vehicles([{"controller": c, "clock": "lockstep", "profile": str(path),
+                             "takeoff_s": plan["takeoff_s"],
+                             "windows": [{"name": "mission", "scenario": "mission",
+                                          "sim_s": 10.0}]}])[0][0]
+        if "error" in res or not path.exists():
+            text.append(f"profile {c}: n/a ({res.get('error', 'no profile written')})")
+            continue
+        st = pstats.Stats(str(path))
+        total = st.total_tt
+        rows = sorted(st.stats.items(), key=lambda kv: kv[1][2], reverse=True)[:25]
+        text.append(f"cProfile, lockstep mission, {c}, 10 simulated s: {total:.3f} s profiled "
+                    f"(cProfile inflates call-heavy code; compare shares, not absolutes); "
+                    f"{path}")
+        trs = []
+        for (file, line, fn), (_cc, nc, tt, ct, _callers) in rows:
+            where = file.replace(str(REPO) + "/", "")
+            if "site-packages" in where:
+                where = where.split("site-packages/", 1)[1]
+            trs.append([f"{where}:{line}({fn})", f"{nc}", f"{tt * 1e3:.1f}",
+                        f"{100 * tt / total:.1f}", f"{ct * 1e3:.1f}"])
+        text.append(text_table(["function", "calls", "self ms", "self %", "cum ms"], trs,
+                               "lrrrr"))
+        out.setdefault("profile", {})[c] = {"path": str(path), "total_s": total,
+                                            "top": [dict(zip(["function", "calls", "self_ms",
+                                                              "self_pct", "cum_ms"], r,
+                                                             strict=True)) for r in trs]}
+    return "\n\n".join(text)
+
+
+# -- output ------------------------------------------------------------------------------
+def figures_text(figs: dict[str, Figure]) -> str:
+    rows = []
+    for f in figs.values():
+        rows.append([f.label, f.value_text(), f.target_text(), f.ardupilot, f.status(),
+                     f.note])
+    return text_table(["figure", "measured: median [min–max]", "target", "ArduPilot SITL",
+                       "verdict (runs met)", "note"], rows, "llllll")
+
+
+def split_text(out: dict) -> tuple[str, dict]:
+    cols = {}
+    for c in CONTROLLERS:
+        ws = [_window(r, "split") for r in out.get("lockstep", {}).get(c, []) if "error" not in r]
+        ws = [w for w in ws if w]
+        if ws:
+            cols[f"lockstep {c}"] = [split_of(w) for w in ws]
+    rt1 = [x for rep in out.get("vehicles", {}).get("realtime", {}).get("1", []) for x in rep]
+    ws = [_window(x, "hover") for x in rt1 if "error" not in x]
+    ws = [w for w in ws if w]
+    if ws:
+        cols["real time quat (hover)"] = [split_of(w, use_cpu=True) for w in ws]
+    if not cols:
+        return "cost split: n/a (no lockstep or real-time window measured)", {}
+    med = {name: {k: median([s[k] for s in splits if s[k] is not None])
+                  for k in splits[0]} for name, splits in cols.items()}
+    headers = ["µs per simulated second"]
+    for name in cols:
+        headers += [name, "%"]
+    rows = []
+    for label, key in [*SPLIT_ROWS, ("total (wall; RT: process CPU)", "total")]:
+        row = [label]
+        for name in cols:
+            v, tot = med[name][key], med[name]["total"]
+            row += [fmt(v, "{:.0f}"), fmt(100 * v / tot if v is not None and tot else None,
+                                          "{:.1f}")]
+        rows.append(row)
+    return text_table(headers, rows), med
+
+
+def streams_text(out: dict) -> tuple[str, dict]:
+    runs = [r for r in out.get("streams", []) if "error" not in r]
+    if not runs:
+        errs = "; ".join(r.get("error", "") for r in out.get("streams", []))
+        return f"telemetry scaling: n/a ({errs or 'not measured'})", {}
+    rows, summary = [], {}
+    xs, ys = [], []
+    for name, _ in STREAM_CONFIGS:
+        ws = [_window(r, name) for r in runs]
+        ws = [w for w in ws if w]
+        msgs = [w["tx_msgs"] / w["sim_s"] for w in ws]
+        tel = [(w["tasks"]["telemetry"]["total_us"] + w["tasks"]["heartbeat"]["total_us"])
+               / w["sim_s"] for w in ws]
+        wall = [w["wall_s"] * 1e6 / w["sim_s"] for w in ws]
+        speed = [w["speed"] for w in ws]
+        xs += msgs
+        ys += tel
+        summary[name] = {"msgs_per_sim_s": median(msgs), "send_us_per_sim_s": median(tel),
+                         "wall_us_per_sim_s": median(wall), "speed": median(speed)}
+        rows.append([name, fmt(median(msgs), "{:.0f}"), fmt_spread(tel, "{:.0f}"),
+                     fmt_spread(wall, "{:.0f}"), fmt_spread(speed, "{:.1f}"),
+                     fmt(median(wall) / 1e4 if median(wall) else None, "{:.2f}")])
+    slope = None
+    if len(set(xs)) > 1:
+        mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+        slope = sum((x - mx) * (y - my) for x, y in zip(xs, ys, strict=True)) / \
+            sum((x - mx) ** 2 for x in xs)
+    summary["us_per_message"] = slope
+    text = text_table(["streams (lockstep, quat, hovering)", "msgs/sim s",
+                       "send µs/sim s", "wall µs/sim s", "speed ×",
+                       "≈ % core at 1×"], rows)
+    text += (f"\nmarginal cost of one more message: {fmt(slope, '{:.1f}')} µs "
+             "(least-squares slope of send time against messages per simulated second)")
+    return text, summary
+
+
+def vehicles_text(out: dict) -> tuple[str, dict]:
+    v = out.get("vehicles") or {}
+    parts, summary = [], {"lockstep": {}, "realtime": {}}
+    rows = []
+    for n, reps in (v.get("lockstep") or {}).items():
+        per, agg, cpu = [], [], []
+        for res in reps:
+            ws = [_window(x, "mission") for x in res if "error" not in x]
+            ws = [w for w in ws if w]
+            if len(ws) != int(n):
+                continue
+            span = max(w["t_end"] for w in ws) - min(w["t_start"] for w in ws)
+            agg.append(sum(w["sim_s"] for w in ws) / span)
+            per += [w["speed"] for w in ws]
+            cpu += [w["cpu_s"] / w["wall_s"] for w in ws]
+        summary["lockstep"][n] = {"per_vehicle_speed": median(per), "aggregate_speed":
+                                  median(agg), "cpu_per_wall": median(cpu)}
+        rows.append([n, fmt_spread(per, "{:.1f}"), fmt_spread(agg, "{:.1f}"),
+                     fmt_spread(cpu, "{:.2f}")])
+    if rows:
+        parts.append(text_table(["vehicles (lockstep, mission)", "speed per vehicle ×",
+                                 "aggregate sim-s/wall-s", "CPU/wall per vehicle"], rows))
+    rows = []
+    for n, reps in (v.get("realtime") or {}).items():
+        cpu, slips, p99 = [], [], []
+        for res in reps:
+            for x in res:
+                w = _window(x, "hover") if "error" not in x else None
+                if w:
+                    cpu.append(100 * w["cpu_s"] / w["wall_s"])
+                    slips.append(w["slips"] * 60.0 / w["sim_s"])
+                    p99.append(w["late_p99_us"])
+        summary["realtime"][n] = {"cpu_pct_per_vehicle": median(cpu),
+                                  "slips_per_60s": median(slips), "late_p99_us": median(p99)}
+        rows.append([n, fmt_spread(cpu, "{:.1f}"), fmt(sum(cpu) if cpu else None, "{:.1f}"),
+                     fmt_spread(slips, "{:.0f}"), fmt_spread(p99, "{:.0f}")])
+    if rows:
+        parts.append(text_table(["vehicles (real time, hovering)", "CPU % per vehicle",
+                                 "Σ CPU % (all runs)", "slips / 60 s", "p99 lateness µs"],
+                                rows))
+    return "\n\n".join(parts) or "vehicle scaling: n/a (not measured)", summary
+
+
+def micro_text(out: dict) -> str:
+    us = (out.get("micro") or {}).get("us")
+    if not us:
+        return "micro-benchmarks: n/a"
+    rows = [[k, fmt_spread(v, "{:.2f}")] for k, v in us.items()]
+    return text_table(["call (µs per call)", "median [min–max]"], rows, "lr")
+
+
+def details_text(out: dict) -> str:
+    lines = []
+    for i, s in enumerate(out.get("realtime", [])):
+        b = s.get("boot") or {}
+        aq = s.get("aq") or {}
+        h, m = s.get("hover") or {}, s.get("mission") or {}
+        rtt = (s.get("rtt") or {}).get("ms") or []
+        lines.append(
+            f"session {i + 1}: boot first datagram {fmt(b.get('first_datagram_s'), '{:.2f}')} s,"
+            f" armable {fmt(b.get('armable_s'), '{:.2f}')} s at vehicle time "
+            f"{fmt(b.get('armable_time_boot_ms'), '{:.0f}')} ms; CPU hover "
+            f"{fmt(h.get('cpu_pct'), '{:.2f}')} % mission {fmt(m.get('cpu_pct'), '{:.2f}')} %"
+            f" (machine busy {fmt(h.get('machine_busy_cores'), '{:.2f}')} / "
+            f"{fmt(m.get('machine_busy_cores'), '{:.2f}')} cores); slips "
+            f"{h.get('slips', 'n/a')} + {m.get('slips', 'n/a')} in "
+            f"{fmt((h.get('slip_span_s') or 0) + (m.get('slip_span_s') or 0), '{:.0f}')} s; "
+            f"RTT max {fmt(max(rtt) if rtt else None, '{:.2f}')} ms; ATTITUDE_QUATERNION "
+            + ", ".join(f"{k} Hz asked -> {fmt(e.get('sim_hz'), '{:.0f}')} Hz vehicle time / "
+                        f"{fmt(e.get('arrival_hz'), '{:.0f}')} Hz arrival"
+                        for k, e in aq.items()))
+        ex = s.get("exit_report")
+        if ex:
+            lines.append(f"  exit table (whole session, {ex['ticks'] / 1000:.0f} s): load "
+                         f"{ex['load_pct']} %, slipped {ex['slipped']}, overruns "
+                         f"{ex['overruns']}, lateness p99 {ex['late_p99_us']:.0f} µs max "
+                         f"{ex['late_max_us']:.0f} µs")
+    imp = (out.get("micro") or {}).get("import_s") or {}
+    if imp and "error" not in imp:
+        lines.append("python -X importtime -c 'import fc.emulator' (cumulative s): " + ", ".join(
+            f"{k} {v:.2f}" for k, v in imp.items()))
+    boots = [(x.get("import_s"), x.get("build_s"), x.get("first_tick_s"))
+             for c in CONTROLLERS for x in out.get("lockstep", {}).get(c, []) if "import_s" in x]
+    if boots:
+        lines.append("vehicle start-up inside the process (lockstep workers, median): imports "
+                     f"{fmt(median([b[0] for b in boots]), '{:.2f}')} s, Emulator build "
+                     f"{fmt(median([b[1] for b in boots]), '{:.3f}')} s, first tick "
+                     f"{fmt(median([b[2] for b in boots]), '{:.3f}')} s")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="benchmarks/run.py", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="short run (3 repeats, ~2 min)")
+    ap.add_argument("--repeat", type=int, default=None,
+                    help="repeats of each figure (default: quick 3, full 5)")
+    ap.add_argument("--json", type=Path, default=Path("bench-results.json"),
+                    help="where to write the results (default ./bench-results.json)")
+    ap.add_argument("--only", default=None,
+                    help=f"comma-separated sections to run ({', '.join(SECTIONS)})")
+    ap.add_argument("--rt-seconds", type=float, default=None,
+                    help="length of each real-time CPU window, hover and mission "
+                         "(default: quick 5, full 30: 10 / 60 s of loop per session)")
+    ap.add_argument("--profile", action="store_true",
+                    help="also cProfile a lockstep mission per controller and print the top "
+                         "functions (.prof files next to the JSON)")
+    args = ap.parse_args(argv)
+    plan = dict(PLANS["quick" if args.quick else "full"])
+    if args.rt_seconds:
+        plan["rt_window_s"] = args.rt_seconds
+    R = args.repeat or plan["repeat"]
+    plan["repeat"] = R
+    only = SECTIONS if not args.only else tuple(s.strip() for s in args.only.split(","))
+    unknown = set(only) - set(SECTIONS)
+    if unknown:
+        ap.error(f"unknown sections {sorted(unknown)}; known: {', '.join(SECTIONS)}")
+
+    procs.install()
+    t0 = time.perf_counter()
+    m = machine()
+    log(machine_text(m))
+    figs = figure_table()
+    out: dict = {"plan": plan, "mode": "quick" if args.quick else "full"}
+    errors = []
+    funcs = {"micro": section_micro, "lockstep": section_lockstep, "streams": section_streams,
+             "vehicles": section_vehicles, "realtime": section_realtime}
+    skipped = []
+    try:
+        for name in SECTIONS:
+            if name not in only:
+                skipped.append(name)
+                continue
+            ts = time.perf_counter()
+            log(f"[{time.perf_counter() - t0:5.0f} s] {name} ...")
+            try:
+                funcs[name](plan, R, figs, out)
+            except KeyboardInterrupt:
+                raise
+            except Exception as exc:  # noqa: BLE001 - one section lost, not the run
+                msg = f"{name}: {type(exc).__name__}: {exc}"
+                errors.append(msg)
+                log("  " + msg)
+                log(traceback.format_exc())
+            out.setdefault("section_s", {})[name] = time.perf_counter() - ts
+        profile = None
+        if args.profile:
+            log(f"[{time.perf_counter() - t0:5.0f} s] profile ...")
+            try:
+                profile = section_profile(plan, out, args.json.resolve().parent)
+            except Exception as exc:  # noqa: BLE001
+                errors.append(f"profile: {exc}")
+    except KeyboardInterrupt:
+        log("interrupted: stopping the children, printing what was measured")
+        errors.append("interrupted")
+        profile = None
+    finally:
+        procs.cleanup()
+    sect_of = {"micro": ("plant_step", "quat_update", "lqr_update"),
+               "lockstep": tuple(k for k in figs if k.startswith("lockstep_")),
+               "realtime": ("cpu_rt_hover", "cpu_rt_mission", "rt_slips_60s", "rt_late_p99",
+                            "cmd_rtt_p50", "cmd_rtt_p99", "param_read_p50",
+                            "mission_upload_500", "param_list_rate", "boot_to_armable",
+                            "aq_max_rate")}
+    for sect, keys in sect_of.items():
+        for k in keys:
+            if not figs[k].samples and not figs[k].reason:
+                figs[k].reason = "section skipped" if sect in skipped else \
+                    next((e for e in errors if e.startswith(sect)),
+                         "interrupted" if "interrupted" in errors else "not measured")
+    m["loadavg_end"] = _read("/proc/loadavg").split()[:3]
+    duration = time.perf_counter() - t0
+    split, split_summary = split_text(out)
+    streams, streams_summary = streams_text(out)
+    vehicles, vehicles_summary = vehicles_text(out)
+    mode = "quick" if args.quick else "full"
+    print(f"quadfc benchmarks ({mode}, {R} repeats, {duration:.0f} s)")
+    print(machine_text(m))
+    print()
+    print(figures_text(figs))
+    print("\ncost of one simulated second, by part (median over repeats; lockstep split "
+          "window flies the mission)")
+    print(split)
+    print("\ntelemetry streams")
+    print(streams)
+    print("\nvehicles side by side (--instance N, each with its own client)")
+    print(vehicles)
+    print("\nmicro-benchmarks")
+    print(micro_text(out))
+    det = details_text(out)
+    if det:
+        print("\ndetails")
+        print(det)
+    if profile:
+        print("\nprofile")
+        print(profile)
+    if errors:
+        print("\nproblems")
+        for e in errors:
+            print("  " + e)
+    result = {"machine": m, "duration_s": duration, "figures": [f.to_json() for f in
+                                                                  figs.values()],
+              "cost_split_us_per_sim_s": split_summary, "streams": streams_summary,
+              "vehicles": vehicles_summary, "errors": errors, "raw": out}
+    try:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=1, default=str) + "\n")
+        print(f"\nresults: {args.json}")
+    except OSError as exc:
+        print(f"\nresults not written: {exc}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
