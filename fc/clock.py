@@ -29,13 +29,17 @@ class LockstepClock:
 
     def __init__(self, base_rate_hz: int, speedup: float | None = None,
                  monotonic_ns: Callable[[], int] = time.monotonic_ns,
-                 sleep: Callable[[float], None] = time.sleep):
+                 sleep: Callable[[float], None] = time.sleep,
+                 idle: Callable[[float], None] | None = None):
         if speedup is not None and not speedup > 0:
             raise ValueError(f"speed-up must be positive, got {speedup}")
         self.base_rate_hz = int(base_rate_hz)
         self.speedup = speedup
         self.monotonic_ns = monotonic_ns
         self.sleep = sleep
+        #: how to spend a wait of t seconds; the emulator waits on its sockets instead of
+        #: sleeping, so a request arriving between ticks is answered at once (fc/emulator.py)
+        self.idle = idle or sleep
         self.wall_period_ns = (
             0 if speedup is None else int(round(1e9 / (self.base_rate_hz * speedup))))
         self._t0_ns: int | None = None
@@ -56,15 +60,16 @@ class LockstepClock:
         if self._t0_ns is None:
             self._t0_ns = now - tick * self.wall_period_ns
         deadline = self._t0_ns + tick * self.wall_period_ns
-        remaining = deadline - now
-        if remaining > self.SPIN_NS:
-            self.sleep((remaining - self.SPIN_NS) / 1e9)
         while True:
+            remaining = deadline - now
+            if remaining <= 0:
+                return -remaining
+            if remaining > self.SPIN_NS:
+                self.idle((remaining - self.SPIN_NS) / 1e9)
+            else:
+                # spin out the last stretch: sleep(0) yields the core without timer slack
+                self.sleep(0)
             now = self.monotonic_ns()
-            if now >= deadline:
-                return now - deadline
-            # spin out the last stretch: sleep(0) yields the core without timer slack
-            self.sleep(0)
 
 
 class RealTimeClock(LockstepClock):

@@ -13,6 +13,7 @@ Explicit outputs (``--out``) are sent from ephemeral local ports instead.
 
 from __future__ import annotations
 
+import select
 import time
 from pathlib import Path
 
@@ -92,9 +93,22 @@ class Emulator:
                 f"sysid {fc.sysid}, {self.sim.base_rate_hz} Hz, {pace}; MAVLink to {outs}; "
                 f"home {fc.home[0]:.6f},{fc.home[1]:.6f},{fc.home[2]:.1f}")
 
+    def _idle(self, timeout_s: float) -> None:
+        """Wait for a datagram instead of sleeping; handle it at once if one comes.
+
+        Between ticks the loop is idle, so a command, a mission item or a parameter request
+        answered here costs the loop nothing and the ground sees a sub-millisecond round
+        trip instead of waiting for the next tick's receive task.
+        """
+        readable, _, _ = select.select(self.link.sockets, [], [], timeout_s)
+        if readable:
+            self.link.task_receive()
+
     def run(self, clock, duration_s: float | None = None) -> None:
         # The first tick compiles or loads the numba kernels (tens of ms): run it unpaced,
         # then start the clock, so boot is not counted as slipped ticks.
+        if clock.paced:
+            clock.idle = self._idle
         if self.sim.scheduler.tick == 0:
             self.sim.tick()
             clock.restart()

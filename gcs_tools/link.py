@@ -543,17 +543,7 @@ class Vehicle:
         def shown(s: VehicleState) -> bool:
             return s.mode == want or (want[0] == 4 and want[1] in (0, 1) and s.mode[0] == 4)
 
-        what = f"HEARTBEAT showing {px4.mode_name(*want)}"
-        try:
-            self.wait_until(shown, wait_heartbeat_s, what)
-        except NotReached:
-            # ACCEPTED but not switched: ask once more the way QGC does (SET_MODE message,
-            # no ACK) and say so; a vehicle that swallows a repeated command needs this
-            self.warnings.append(f"DO_SET_MODE {px4.mode_name(*want)} was ACCEPTED but the "
-                                 "mode did not change; retried with SET_MODE")
-            self.mav.set_mode_send(self.target_system, base,
-                                   px4.encode_custom_mode(*want))
-            self.wait_until(shown, wait_heartbeat_s, what)
+        self.wait_until(shown, wait_heartbeat_s, f"HEARTBEAT showing {px4.mode_name(*want)}")
 
     def arm(self, force: bool = False, *, timeout_s: float = 1.0) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, param1=1.0,

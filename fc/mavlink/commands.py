@@ -7,11 +7,13 @@ Rules (MAVLINK.md section 3):
 * Accepted targets: ``target_system`` ours or 0, ``target_component`` ours or 0; anything
   else is for another vehicle or component and is ignored without an ACK.
 * Retries: MAVSDK and QGC resend a command whose ACK they missed (COMMAND_LONG with
-  ``confirmation`` + 1; COMMAND_INT has no such field). The same command (sender, command
-  and parameters, confirmation aside) arriving within ``RETRY_WINDOW_S`` of an ACCEPTED
-  one is a retry: it is answered with the same ACK (and the same reply message, for
-  message requests) without executing it again. A refused command is simply executed
-  again, which gives a fresh verdict and cannot have side effects twice.
+  ``confirmation`` + 1; COMMAND_INT has no such field). A command is a retry when it is
+  the same as the *last* command from that sender (command and parameters, confirmation
+  aside), that one was ACCEPTED less than ``RETRY_WINDOW_S`` ago, and — for COMMAND_LONG —
+  its confirmation is above 0. A retry is answered with the same ACK (and the same reply
+  message, for message requests) without executing it again. Anything else is executed:
+  a user who sends OFFBOARD, HOLD, OFFBOARD means all three, and a refused command is
+  simply executed again, which gives a fresh verdict and cannot have side effects twice.
 * Every parameter is checked for finiteness and range *before* use: MAVSDK puts NaN in
   every unused slot, and ``int(nan)`` raises in Python (ArduCopter SITL crashes on it).
   A bad parameter gives MAV_RESULT_DENIED and a STATUSTEXT naming it; nothing raises out.
@@ -95,7 +97,8 @@ class CommandHandler:
     def __init__(self, ep):
         self.ep = ep
         self.fc = ep.fc
-        self._recent: OrderedDict[tuple, tuple[float, int, str, Callable | None]] = \
+        # per sender: its last accepted command (key, time, result, reason, reply)
+        self._recent: OrderedDict[tuple, tuple[tuple, float, int, str, Callable | None]] = \
             OrderedDict()
         C = mavlink
         self._table: dict[int, Callable[[Command], Reply]] = {
@@ -122,13 +125,14 @@ class CommandHandler:
         cmd = Command(int(msg.command), msg.param1, msg.param2, msg.param3, msg.param4,
                       msg.param5, msg.param6, msg.param7, None, 0, 0, src)
         # the confirmation byte (offset 32) is left out of the retry key
-        self._handle(cmd, msg, ("L", src.raw[:32] + src.raw[33:]))
+        self._handle(cmd, msg, ("L", src.raw[:32] + src.raw[33:]),
+                     may_be_retry=int(msg.confirmation) > 0)
 
     def handle_command_int(self, msg, src: Source) -> None:
         cmd = Command(int(msg.command), msg.param1, msg.param2, msg.param3, msg.param4,
                       float(msg.x), float(msg.y), msg.z, int(msg.frame), int(msg.x),
                       int(msg.y), src)
-        self._handle(cmd, msg, ("I", src.raw))
+        self._handle(cmd, msg, ("I", src.raw), may_be_retry=True)
 
     def handle_set_mode(self, msg, src: Source) -> None:
         """SET_MODE (QGC): full 32-bit PX4 custom_mode; no ACK expected (QGC watches the
@@ -147,16 +151,18 @@ class CommandHandler:
                                reason or f"mode change refused ({int(result)})")
 
     # -- dispatch ------------------------------------------------------------------------
-    def _handle(self, cmd: Command, msg, key_tail: tuple) -> None:
+    def _handle(self, cmd: Command, msg, key_tail: tuple, may_be_retry: bool) -> None:
         ep = self.ep
         if msg.target_system not in (0, ep.sysid) or msg.target_component not in (0, ep.compid):
             ep.stats.rx_ignored += 1
             return
         now = ep.wall_clock()
-        key = (cmd.src.sysid, cmd.src.compid, cmd.command) + key_tail
-        cached = self._recent.get(key)
-        if cached is not None and now - cached[0] < RETRY_WINDOW_S:
-            _, result, reason, after = cached  # a retry: same answer, no second execution
+        sender = (cmd.src.sysid, cmd.src.compid)
+        key = (cmd.command,) + key_tail
+        cached = self._recent.get(sender)
+        if may_be_retry and cached is not None and cached[0] == key and \
+                now - cached[1] < RETRY_WINDOW_S:
+            _, _, result, reason, after = cached  # a retry: same answer, no second execution
         else:
             try:
                 handler = self._table.get(cmd.command)
@@ -168,10 +174,12 @@ class CommandHandler:
                 ep.note_error(f"command {cmd.command}")
                 result, reason, after = FAILED, f"command {cmd.command}: internal error", None
             if result == ACCEPTED:
-                self._recent[key] = (now, result, reason, after)
-                self._recent.move_to_end(key)
+                self._recent[sender] = (key, now, result, reason, after)
+                self._recent.move_to_end(sender)
                 while len(self._recent) > 32:
                     self._recent.popitem(last=False)
+            else:
+                self._recent.pop(sender, None)
         ep.send("COMMAND_ACK", cmd.command, result, 0, 0, cmd.src.sysid, cmd.src.compid,
                 dest=cmd.src.dest)
         if reason and result in (DENIED, FAILED, TEMPORARILY_REJECTED):

@@ -385,10 +385,6 @@ def test_fly_step_timeouts_and_rejections_fail_the_flight(gcs, emulator, tmp_pat
     assert r.code == Exit.FAILED and "expected 50" in r.err
 
 
-@pytest.mark.xfail(reason="vehicle bug (reported): fc/mavlink/commands.py treats a repeated "
-                          "identical COMMAND_LONG within RETRY_WINDOW_S (3 s) as a retry even "
-                          "with confirmation 0 and another command in between, and ACKs it "
-                          "ACCEPTED without executing it", strict=False)
 def test_a_repeated_mode_command_is_executed(shared_emulator):
     """HOLD -> POSCTL -> HOLD -> POSCTL with DO_SET_MODE, each a new command (confirmation 0)."""
     from gcs_tools.link import mavlink

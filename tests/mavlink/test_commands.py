@@ -246,6 +246,22 @@ def test_retries_reacked_without_second_execution(vehicle):
     assert [c[0] for c in fc.calls].count("rtl") == 2
 
 
+def test_a_repeated_command_with_confirmation_0_is_a_new_command(vehicle):
+    """OFFBOARD, HOLD, OFFBOARD within a second are three commands, and so is the same
+    command sent twice with confirmation 0, or a retry once another command came between."""
+    g, fc = vehicle.gcs, vehicle.fc
+    for main, sub in ((4, 3), (3, 0), (4, 3)):
+        g.command_long(M.MAV_CMD_DO_SET_MODE, 1, main, sub, *[NAN] * 4)
+        g.ack(M.MAV_CMD_DO_SET_MODE)
+    g.command_long(M.MAV_CMD_DO_SET_MODE, 1, 4, 3, *[NAN] * 4, confirmation=1)  # not the last
+    g.ack(M.MAV_CMD_DO_SET_MODE)
+    for _ in range(2):
+        g.command_long(M.MAV_CMD_NAV_TAKEOFF, *[NAN] * 7)
+        g.ack(M.MAV_CMD_NAV_TAKEOFF)
+    calls = [c for c in fc.calls if c[0] in ("set_mode", "takeoff")]
+    assert [c[0] for c in calls] == ["set_mode"] * 3 + ["takeoff"] * 2
+
+
 def test_retried_request_message_sends_the_message_again(vehicle):
     g = vehicle.gcs
     for confirmation in (0, 1):
