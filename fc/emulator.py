@@ -83,6 +83,7 @@ class Emulator:
             self.ulog = ULogRecorder(self.sim, Path(log_dir))
             self.sim.scheduler.task("flight_log").fn = self.ulog.task_flight_log
             fc.text_listeners.append(self.ulog.log_statustext)
+            self.link.text_listeners.append(self.ulog.log_statustext)
 
     def banner(self, clock) -> str:
         fc = self.sim.fc
@@ -111,6 +112,7 @@ class Emulator:
             clock.idle = self._idle
         if self.sim.scheduler.tick == 0:
             self.sim.tick()
+            self.sim.scheduler.reset_stats()
             clock.restart()
             if duration_s is not None:
                 duration_s -= self.sim.dt_s

@@ -100,6 +100,27 @@ class Histogram:
                 return float(min(upper, self.max_ns))
         return float(self.max_ns)
 
+    def copy(self) -> Histogram:
+        h = Histogram()
+        h.counts = list(self.counts)
+        h.n, h.total_ns, h.max_ns = self.n, self.total_ns, self.max_ns
+        return h
+
+    def since(self, earlier: Histogram) -> Histogram:
+        """What was added after the snapshot ``earlier`` (a copy taken then).
+
+        The maximum of the window is the upper edge of its highest bin (never above the
+        true maximum so far), so windows cost nothing in the tick.
+        """
+        h = Histogram()
+        h.counts = [a - b for a, b in zip(self.counts, earlier.counts, strict=True)]
+        h.n, h.total_ns = self.n - earlier.n, self.total_ns - earlier.total_ns
+        top = max((i for i, c in enumerate(h.counts) if c), default=None)
+        if top is not None:
+            edge = self.EDGES_NS[top + 1] if top + 1 < len(self.EDGES_NS) else self.max_ns
+            h.max_ns = int(min(edge, self.max_ns))
+        return h
+
     def summary_us(self) -> dict[str, float]:
         mean = self.total_ns / self.n / 1e3 if self.n else 0.0
         return {"n": self.n, "mean_us": mean, "p50_us": self.quantile_ns(0.5) / 1e3,
@@ -226,6 +247,41 @@ class Scheduler:
             self.load_percent = 100.0 * window[0] / window[1]
             window[0] = window[1] = 0
         self.tick = tick + 1
+
+    def reset_stats(self) -> None:
+        """Forget the timing statistics so far (e.g. the boot tick that loads the kernels)."""
+        for t in self.tasks:
+            t.hist = Histogram()
+            t.overruns = 0
+        self.tick_hist, self.late_hist = Histogram(), Histogram()
+        self.slipped_ticks = 0
+        self.busy_ns = self.elapsed_ns = 0
+        self._load_window = [0, 0]
+
+    def window(self) -> dict:
+        """Timing since the previous call (µs): what the ground's loop-timing test sees.
+
+        Counters (slipped ticks, overruns) are cumulative, so a ground station takes their
+        difference over its own window; percentiles, maxima and load are of this window.
+        """
+        prev = getattr(self, "_window_prev", None)
+        snap = {"tick": self.tick_hist.copy(), "late": self.late_hist.copy(),
+                "busy": self.busy_ns, "elapsed": self.elapsed_ns,
+                "tasks": {t.spec.name: t.hist.copy() for t in self.tasks}}
+        self._window_prev = snap
+        if prev is None:
+            prev = {"tick": Histogram(), "late": Histogram(), "busy": 0, "elapsed": 0,
+                    "tasks": {t.spec.name: Histogram() for t in self.tasks}}
+        elapsed = snap["elapsed"] - prev["elapsed"]
+        return {
+            "tick": snap["tick"].since(prev["tick"]).summary_us(),
+            "lateness": snap["late"].since(prev["late"]).summary_us(),
+            "load_pct": 100.0 * (snap["busy"] - prev["busy"]) / elapsed if elapsed else 0.0,
+            "slipped_ticks": self.slipped_ticks,
+            "overruns": sum(t.overruns for t in self.tasks),
+            "tasks": {name: h.since(prev["tasks"][name]).summary_us()
+                      for name, h in snap["tasks"].items()},
+        }
 
     # -- reporting ---------------------------------------------------------------------
     def report(self) -> dict:

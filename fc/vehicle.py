@@ -222,17 +222,19 @@ class FlightController:
         return self.scheduler.load_percent if self.scheduler is not None else 0.0
 
     def timing_report(self) -> dict[str, float]:
-        """Loop timing figures for the ground (NAMED_VALUE_FLOAT TIMING_*)."""
+        """Loop timing for the ground (NAMED_VALUE_FLOAT T_*): load, lateness and run-time
+        percentiles of the window since the previous report; slips and overruns counted
+        since boot (the ground differences them over its own window)."""
         if self.scheduler is None:
             return {}
-        r = self.scheduler.report()
-        out = {"load_pct": r["load_pct"], "slips": float(r["slipped_ticks"]),
-               "overruns": float(r["overruns"]), "late_p99_us": r["lateness"]["p99_us"],
-               "late_max_us": r["lateness"]["max_us"], "tick_p99_us": r["tick"]["p99_us"],
-               "tick_max_us": r["tick"]["max_us"]}
+        w = self.scheduler.window()
+        out = {"load_pct": w["load_pct"], "slips": float(w["slipped_ticks"]),
+               "overruns": float(w["overruns"]), "late_p99_us": w["lateness"]["p99_us"],
+               "late_max_us": w["lateness"]["max_us"], "tick_p99_us": w["tick"]["p99_us"],
+               "tick_max_us": w["tick"]["max_us"]}
         for name in ("attitude", "position"):
-            if name in r["tasks"]:
-                out[f"{name[:3]}_p99_us"] = r["tasks"][name]["p99_us"]
+            if name in w["tasks"]:
+                out[f"{name[:3]}_p99_us"] = w["tasks"][name]["p99_us"]
         return out
 
     def statustext(self, severity: int, text: str) -> None:

@@ -104,6 +104,9 @@ class MavlinkEndpoint:
         self._mission_key: tuple | None = None
         self._mission_force = False
         self._statustext_id = 0
+        #: called with (severity, text) for the texts the endpoint itself says (refusals,
+        #: upload results); the flight controller's own texts reach fc.text_listeners
+        self.text_listeners: list = []
         self._n_errors_logged = 0
         self._handlers: dict[int, Callable] = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
@@ -161,8 +164,12 @@ class MavlinkEndpoint:
         packer = P[name]
         self.transport.send(packer.msg_id, packer.crc_extra, payload, dest)
 
-    def statustext(self, severity: int, text: str, dest: Destination | None = None) -> None:
+    def statustext(self, severity: int, text: str, dest: Destination | None = None,
+                   _from_fc: bool = False) -> None:
         """STATUSTEXT to every ground station; texts over 50 bytes go in chunks (id, seq)."""
+        if not _from_fc:
+            for fn in self.text_listeners:
+                fn(int(severity), text)
         data = text.encode("ascii", "replace")
         if len(data) <= STATUSTEXT_LEN:
             self.send("STATUSTEXT", int(severity), data, 0, 0, dest=dest)
@@ -269,7 +276,7 @@ class MavlinkEndpoint:
             event = events.popleft()
             kind = event[0]
             if kind == "statustext":
-                self.statustext(int(event[1]), str(event[2]))
+                self.statustext(int(event[1]), str(event[2]), _from_fc=True)
             elif kind == "mission_item_reached":
                 self.send("MISSION_ITEM_REACHED", int(event[1]))
             elif kind == "mission_current":

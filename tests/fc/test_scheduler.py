@@ -158,3 +158,28 @@ def test_free_running_lockstep_never_waits():
     clock = LockstepClock(1000, speedup=None, monotonic_ns=ft.monotonic_ns, sleep=ft.sleep)
     assert [clock.wait_tick(n) for n in range(100)] == [0] * 100
     assert ft.sleeps == []
+
+
+def test_window_reports_only_what_happened_since_the_previous_window():
+    now = [0]
+    cost = [1_000]
+
+    def work():
+        now[0] += cost[0]
+
+    sched = Scheduler(1000, [(TaskSpec("w", "base", 10), work)], timer_ns=lambda: now[0])
+    for _ in range(1000):
+        sched.run_tick()
+    first = sched.window()
+    assert first["tasks"]["w"]["n"] == 1000 and first["tasks"]["w"]["p99_us"] < 1.2
+    cost[0] = 50_000  # 50 us per run from now on
+    for _ in range(500):
+        sched.run_tick(lateness_ns=3_000_000)
+    second = sched.window()
+    assert second["tasks"]["w"]["n"] == 500
+    assert 50.0 <= second["tasks"]["w"]["p50_us"] <= 56.5  # upper bin edge, within 12 %
+    assert second["load_pct"] == pytest.approx(5.0)
+    assert second["slipped_ticks"] == 500  # counters stay cumulative
+    assert second["lateness"]["max_us"] == pytest.approx(3000.0, rel=0.13)
+    sched.reset_stats()
+    assert sched.report()["tasks"]["w"]["runs"] == 1500 and sched.slipped_ticks == 0
