@@ -74,7 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="where parameters and the mission persist "
                              "(default ./quadfc-data/vehicle<N>)")
     parser.add_argument("--log-dir", type=Path, default=None,
-                        help="write a ULog flight log per run into this directory")
+                        help="where the ULog flight logs go, one per arming "
+                             "(default <data-dir>/logs)")
+    parser.add_argument("--no-log", action="store_true", help="write no flight log")
     parser.add_argument("--duration", type=_positive, default=None,
                         help="stop after this many simulated seconds")
     parser.add_argument("--quiet", action="store_true", help="no timing summary on exit")
@@ -215,7 +217,7 @@ def cmd_emulate(args) -> int:
 
     emu = Emulator(airframe=args.airframe, controller=args.controller, base_rate_hz=args.rate,
                    home=args.home, instance=args.instance, outputs=args.out,
-                   data_dir=args.data_dir, log_dir=args.log_dir)
+                   data_dir=args.data_dir, log_dir=args.log_dir, log=not args.no_log)
     clock = LockstepClock(args.rate, None if args.lockstep else args.speedup)
 
     def stop(_signum, _frame):

@@ -39,7 +39,7 @@ class Emulator:
     def __init__(self, airframe: str = "x500", controller: str | None = None,
                  base_rate_hz: int = 1000, home=None, instance: int = 0,
                  outputs: list[tuple[str, int]] | None = None,
-                 data_dir: Path | None = None, log_dir: Path | None = None,
+                 data_dir: Path | None = None, log_dir: Path | None = None, log: bool = True,
                  bind_ports: list[int] | None = None, wall_clock=time.monotonic):
         from fc.mavlink import MavlinkEndpoint  # noqa: PLC0415 - pymavlink import is slow
 
@@ -77,10 +77,10 @@ class Emulator:
         self.sim.attach_link(self.link)
         self.outputs = outputs
         self.ulog = None
-        if log_dir is not None:
+        if log:
             from fc.ulog import ULogRecorder  # noqa: PLC0415
 
-            self.ulog = ULogRecorder(self.sim, Path(log_dir))
+            self.ulog = ULogRecorder(self.sim, Path(log_dir or self.storage.dir / "logs"))
             self.sim.scheduler.task("flight_log").fn = self.ulog.task_flight_log
             fc.text_listeners.append(self.ulog.log_statustext)
             self.link.text_listeners.append(self.ulog.log_statustext)

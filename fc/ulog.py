@@ -12,7 +12,9 @@ signals (controller status, rotor speeds, loop timing) have topics of their own.
 
 from __future__ import annotations
 
+import queue
 import struct
+import threading
 import time
 from pathlib import Path
 
@@ -61,6 +63,40 @@ def _msg(msg_type: bytes, payload: bytes) -> bytes:
     return struct.pack("<HB", len(payload), msg_type[0]) + payload
 
 
+class _BackgroundFile:
+    """Bytes appended in the loop, written to disk by a thread: the tick never waits on
+    the disk (a write can stall for hundreds of ms when the page cache is under pressure)."""
+
+    CHUNK = 64 * 1024
+
+    def __init__(self, path: Path):
+        self._f = open(path, "wb")  # noqa: SIM115 - closed by the writer thread
+        self._buf = bytearray()
+        self._queue: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._run, name="quadfc-ulog", daemon=True)
+        self._thread.start()
+        self.closed = False
+
+    def write(self, data: bytes) -> None:
+        self._buf += data
+        if len(self._buf) >= self.CHUNK:
+            self._queue.put(bytes(self._buf))
+            self._buf.clear()
+
+    def _run(self) -> None:
+        while (chunk := self._queue.get()) is not None:
+            self._f.write(chunk)
+        self._f.close()
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        self._queue.put(bytes(self._buf))
+        self._queue.put(None)
+        self._thread.join()
+
+
 class ULogWriter:
     """Writes a ULog file: call :meth:`write` per topic sample, :meth:`close` at the end."""
 
@@ -68,7 +104,7 @@ class ULogWriter:
                  params: dict[str, float | int] | None = None, start_us: int = 0):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "wb", buffering=256 * 1024)  # noqa: SIM115 - closed in close()
+        self._f = _BackgroundFile(self.path)
         self._f.write(HEADER_MAGIC + bytes([ULOG_VERSION]) + struct.pack("<Q", start_us))
         # flag bits: no compat/incompat flags, no appended data
         self._f.write(_msg(b"B", bytes(16) + struct.pack("<3Q", 0, 0, 0)))
@@ -104,27 +140,40 @@ class ULogWriter:
         self._f.write(_msg(b"L", struct.pack("<BQ", ord("0") + level, timestamp_us) + raw))
 
     def close(self) -> None:
-        if not self._f.closed:
-            self._f.close()
+        self._f.close()
 
 
 class ULogRecorder:
-    """The flight_log task of the emulator: one ULog per process run, 100 Hz rows."""
+    """The flight_log task of the emulator: one ULog per arming (PX4's default, SDLOG_MODE
+    0: from arming to disarming), 100 Hz rows, named by wall-clock start time."""
 
     def __init__(self, sim, log_dir: Path):
         self.sim = sim
-        fc = sim.fc
-        stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
-        info = {"sys_name": "quadfc", "ver_hw": "SITL", "ver_sw": "quadfc-0.1.0",
-                "sys_uuid": f"quadfc-{fc.sysid}", "airframe": sim.airframe.name}
-        params = {name: value for name, value in fc.params.items()}
-        self.writer = ULogWriter(Path(log_dir) / f"{stamp}_vehicle{fc.sysid}.ulg", info, params)
-        self.path = self.writer.path
-        self._events_seen = 0
+        self.log_dir = Path(log_dir)
+        self.writer: ULogWriter | None = None
+        self.paths: list[Path] = []
         self._n = 0
 
+    def _open(self) -> ULogWriter:
+        fc, sim = self.sim.fc, self.sim
+        stamp = time.strftime("%Y-%m-%d_%H-%M-%S")
+        info = {"sys_name": "quadfc", "ver_hw": "SITL", "ver_sw": "quadfc-0.1.0",
+                "sys_uuid": f"quadfc-{fc.sysid}", "airframe": sim.airframe.name,
+                "controller": fc.controller.name}
+        path = self.log_dir / f"{stamp}_vehicle{fc.sysid}_{len(self.paths):03d}.ulg"
+        self.paths.append(path)
+        return ULogWriter(path, info, dict(fc.params.items()), start_us=fc.time_us)
+
     def task_flight_log(self) -> None:
-        sim, fc, w = self.sim, self.sim.fc, self.writer
+        sim, fc = self.sim, self.sim.fc
+        if not fc.armed:
+            if self.writer is not None:
+                self.writer.close()
+                self.writer = None
+            return
+        if self.writer is None:
+            self.writer = self._open()
+        w = self.writer
         t = fc.time_us
         s = sim.state
         sp, out = fc.setpoint, fc.output
@@ -152,8 +201,13 @@ class ULogRecorder:
                     sum(task.overruns for task in sched.tasks))
 
     def log_statustext(self, severity: int, text: str) -> None:
-        self.writer.log_string(self.sim.fc.time_us, severity, text)
+        if self.writer is None and self.sim.fc.armed:  # "Armed" opens the log it is in
+            self.writer = self._open()
+        if self.writer is not None:
+            self.writer.log_string(self.sim.fc.time_us, severity, text)
 
     def close(self) -> None:
-        self.writer.close()
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
 

@@ -296,7 +296,7 @@ def test_mission_run_flies_the_20m_square(gcs, emulator, tmp_path):
     assert pos["y"].max() == pytest.approx(20.0, abs=1.0)
     assert pos["z"][-1] == pytest.approx(0.0, abs=0.05)
     status = _ulog_topic(log, "controller_status")
-    assert status["armed"].any() and not status["armed"][-1]
+    assert status["armed"].all()  # one log per arming: it ends at the disarm
 
 
 def test_mission_run_with_a_cross_track_limit_it_cannot_meet(gcs, emulator, tmp_path):

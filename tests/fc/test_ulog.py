@@ -1,0 +1,59 @@
+"""The vehicle's ULog: one file per arming, read back with pyulog against the flight."""
+
+import math
+
+import numpy as np
+import pytest
+from pyulog import ULog
+
+from fc.emulator import Emulator
+from fc.ulog import TOPICS, ULogWriter
+
+
+def test_writer_round_trip_through_pyulog(tmp_path):
+    path = tmp_path / "t.ulg"
+    w = ULogWriter(path, {"sys_name": "quadfc"}, {"MIS_TAKEOFF_ALT": 2.5, "CTRL_TYPE": 1})
+    for i in range(250):
+        w.write("vehicle_local_position", 10_000 * i, 0.1 * i, -0.2 * i, -1.0, 1, 2, 3, 0.5)
+    w.log_string(5_000, 4, "a warning")
+    w.close()
+    log = ULog(str(path))
+    assert log.msg_info_dict["sys_name"] == "quadfc"
+    assert log.initial_parameters == {"MIS_TAKEOFF_ALT": 2.5, "CTRL_TYPE": 1}
+    d = log.get_dataset("vehicle_local_position").data
+    np.testing.assert_array_equal(d["timestamp"], 10_000 * np.arange(250))
+    np.testing.assert_allclose(d["x"], 0.1 * np.arange(250), rtol=1e-6)
+    assert [m.message for m in log.logged_messages] == ["a warning"]
+    assert log.logged_messages[0].log_level_str() == "WARNING"
+    assert set(TOPICS) >= {"vehicle_attitude", "vehicle_local_position", "rotor_speeds"}
+
+
+def test_a_flight_is_logged_from_arming_to_disarming(tmp_path):
+    emu = Emulator(data_dir=tmp_path, outputs=[("127.0.0.1", 9)])
+    sim, fc = emu.sim, emu.sim.fc
+    fc.params.set("MIS_TAKEOFF_ALT", 5.0)
+    sim.run(1.0)
+    assert emu.ulog.paths == []  # nothing logged while disarmed
+    fc.cmd_takeoff(math.nan)
+    fc.cmd_arm(True)
+    sim.run(12.0)
+    fc.cmd_land()
+    sim.run(15.0, until=lambda: not fc.armed)
+    assert not fc.armed
+    sim.run(1.0)
+    emu.close()
+    (path,) = emu.ulog.paths
+    log = ULog(str(path))
+    pos = log.get_dataset("vehicle_local_position").data
+    t_s = pos["timestamp"] * 1e-6
+    assert t_s[0] == pytest.approx(1.0, abs=0.02)  # from arming
+    assert np.all(np.diff(pos["timestamp"]) == 10_000)  # 100 Hz, vehicle clock
+    hover = (t_s > 8.0) & (t_s < 13.0)
+    assert np.abs(pos["z"][hover] + 5.0).max() < 0.05
+    rotors = log.get_dataset("rotor_speeds").data
+    assert rotors["speed_rad_s[0]"][hover].mean() == pytest.approx(
+        fc.airframe.hover_rotor_speed_rad_s, rel=0.02)
+    texts = [m.message for m in log.logged_messages]
+    assert "Armed" in texts and "Landing detected" in texts
+    status = log.get_dataset("controller_status").data
+    assert set(status["main_mode"]) >= {4} and status["armed"].all()
