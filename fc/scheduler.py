@@ -18,12 +18,15 @@ tick), from which mean, p50, p99 and max are read on demand:
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -131,7 +134,7 @@ class Task:
     """A task of the table bound to its function, with its statistics."""
 
     __slots__ = ("spec", "fn", "interval_ticks", "last_tick", "runs", "overruns", "budget_ns",
-                 "hist")
+                 "hist", "errors")
 
     def __init__(self, spec: TaskSpec, fn: Callable[[], None], interval_ticks: int):
         self.spec = spec
@@ -142,6 +145,7 @@ class Task:
         self.overruns = 0
         self.budget_ns = int(spec.budget_us * 1000)
         self.hist = Histogram()
+        self.errors = 0
 
 
 class Scheduler:
@@ -222,7 +226,10 @@ class Scheduler:
         for task in self.tasks:
             if tick - task.last_tick >= task.interval_ticks:
                 t0 = timer()
-                task.fn()
+                try:
+                    task.fn()
+                except Exception:  # noqa: BLE001 - a faulting task must not stop the loop
+                    self._task_failed(task)
                 dt = timer() - t0
                 task.last_tick = tick
                 task.runs += 1
@@ -283,6 +290,12 @@ class Scheduler:
                       for name, h in snap["tasks"].items()},
         }
 
+    def _task_failed(self, task: Task) -> None:
+        """Count a task's exception; log the first ones (a bug, reported, not fatal)."""
+        task.errors += 1
+        if task.errors <= 3 or task.errors % 1000 == 0:
+            log.exception("task %s raised (%d times so far)", task.spec.name, task.errors)
+
     # -- reporting ---------------------------------------------------------------------
     def report(self) -> dict:
         """Timing statistics per task and for the loop (all times in µs)."""
@@ -290,7 +303,7 @@ class Scheduler:
         for t in self.tasks:
             s = t.hist.summary_us()
             s.update(rate_hz=self.base_rate_hz / t.interval_ticks, runs=t.runs,
-                     overruns=t.overruns, budget_us=t.spec.budget_us)
+                     overruns=t.overruns, budget_us=t.spec.budget_us, errors=t.errors)
             tasks[t.spec.name] = s
         late = self.late_hist.summary_us()
         return {

@@ -269,7 +269,16 @@ class FlightController:
         if self.reference is not None:
             self.setpoint = self.reference.sample((self.time_us - self.reference_t0_us) * 1e-6)
         if self.controller_active:
-            self.controller.update_position(self.est, self.setpoint)
+            try:
+                self.controller.update_position(self.est, self.setpoint)
+            except SetpointError as exc:
+                # cannot happen with validated inputs; if it does, hold here rather than
+                # fly a stale target, and say why
+                self.statustext(Severity.ERROR, f"Setpoint refused: {exc}"[:50])
+                self.setpoint = Setpoint(pos_ned_m=self.est[POS].copy(), vel_ned_m_s=np.zeros(3),
+                                         yaw_rad=float(self.euler_rad[2]))
+                self.reference = None
+                self._set_mode(modes.HOLD)
 
     def task_navigation(self) -> None:
         self._detect_landing()

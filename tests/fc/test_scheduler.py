@@ -183,3 +183,17 @@ def test_window_reports_only_what_happened_since_the_previous_window():
     assert second["lateness"]["max_us"] == pytest.approx(3000.0, rel=0.13)
     sched.reset_stats()
     assert sched.report()["tasks"]["w"]["runs"] == 1500 and sched.slipped_ticks == 0
+
+
+def test_a_task_that_raises_is_counted_and_the_loop_goes_on():
+    def broken():
+        raise RuntimeError("bug")
+
+    runs = []
+    table = [(TaskSpec("broken", 100, 10), broken), (TaskSpec("ok", "base", 10),
+                                                       lambda: runs.append(1))]
+    sched = Scheduler(1000, table)
+    for _ in range(1000):
+        sched.run_tick()
+    assert sched.report()["tasks"]["broken"]["errors"] == 100
+    assert len(runs) == 1000
