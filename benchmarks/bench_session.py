@@ -326,18 +326,65 @@ def _cpu_window(client: Client, pid: int, seconds: float, timing: Timing) -> dic
         out["cpu_pct"] = 100.0 * (c1 - c0) / (w1 - w0)
     end_ms = timing.latest()[0] if timing.latest() else None
     after = timing.next_after(client, end_ms) if end_ms is not None else None
-    if before and after and "T_SLIPS" in before[1] and "T_SLIPS" in after[1]:
+    if before and after:
         out["slips"] = after[1]["T_SLIPS"] - before[1]["T_SLIPS"]
         out["slip_span_s"] = (after[0] - before[0]) / 1e3
         out["timing_end"] = after[1]
+        # the reports' percentiles are of the second before each (since a0edf41)
+        out["reports"] = [(ms, rep) for ms, rep in timing.reports
+                          if before[0] < ms <= after[0] and timing._complete(rep)]
     else:
         out["slips_error"] = "no T_SLIPS reports around the window (NAMED_VALUE_FLOAT)"
     return out
 
 
+def _start(client: Client) -> tuple:
+    data_dir = procs.scratch_dir()
+    t0 = time.perf_counter()
+    proc = procs.spawn(["-m", "fc", "--out", f"udp:127.0.0.1:{client.port}",
+                        "--data-dir", str(data_dir), "--speedup", "1"])
+    return proc, t0
+
+
+def _boot(client: Client, proc, t0: float) -> dict:
+    """Wait for the first SYS_STATUS with the PREARM_CHECK health bit; the boot figures."""
+    first = None
+    deadline = t0 + 30.0
+    while time.perf_counter() < deadline and proc.poll() is None:
+        got = client.poll(0.2, (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_HEARTBEAT))
+        if first is None and client.n_datagrams:
+            first = time.perf_counter() - t0
+            client.heartbeat()
+        armable = [(t, m) for t, m in got if m.get_msgId() == M.MAVLINK_MSG_ID_SYS_STATUS
+                   and m.onboard_control_sensors_health & PREARM_BIT]
+        if armable:
+            boot = {"first_datagram_s": first, "armable_s": armable[0][0] - t0,
+                    "armable_time_boot_ms": None}
+            # SYS_STATUS has no timestamp: the vehicle clock from the next ATTITUDE
+            att = client.wait_for(M.MAVLINK_MSG_ID_ATTITUDE, None, 1.0)
+            if att:
+                boot["armable_time_boot_ms"] = att[1].time_boot_ms - \
+                    (att[0] - armable[0][0]) * 1e3
+            return boot
+    why = "exited" if proc.poll() is not None else "no armable SYS_STATUS in 30 s"
+    raise RuntimeError(f"boot: vehicle {why}")
+
+
+def _stop(proc, r: dict, key: str) -> None:
+    out, err = procs.stop(proc)
+    r[key] = parse_exit_report(out)
+    if r[key] is None:
+        r["errors"].append(f"no exit timing table from the vehicle ({key}, rc "
+                           f"{proc.returncode}): {err.strip()[-300:]}")
+    elif err.strip():
+        r.setdefault("stderr_tail", {})[key] = err.strip()[-500:]
+
+
 def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: float,
                      aq_rates_hz=(1000.0, 500.0, 400.0), mission_items: int = 500,
                      log=print) -> dict:
+    """Two vehicle processes: the flight (boot, hover, mission; its exit table is the
+    loop timing of that flight alone) and the protocol figures (on the ground)."""
     r: dict = {"errors": [], "phase_s": {}}
     t_phase = [time.perf_counter()]
 
@@ -346,39 +393,14 @@ def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: floa
         r["phase_s"][name] = now - t_phase[0]
         t_phase[0] = now
 
+    # -- the flight ------------------------------------------------------------------------
     client = Client()
     timing = Timing(client)
-    data_dir = procs.scratch_dir()
-    t0 = time.perf_counter()
-    proc = procs.spawn(["-m", "fc", "--out", f"udp:127.0.0.1:{client.port}",
-                        "--data-dir", str(data_dir), "--speedup", "1"])
+    proc, t0 = _start(client)
     try:
-        # 1. boot
-        first = None
-        deadline = t0 + 30.0
-        while time.perf_counter() < deadline and proc.poll() is None:
-            got = client.poll(0.2, (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_HEARTBEAT))
-            if first is None and client.n_datagrams:
-                first = time.perf_counter() - t0
-                client.heartbeat()
-            armable = [(t, m) for t, m in got if m.get_msgId() == M.MAVLINK_MSG_ID_SYS_STATUS
-                       and m.onboard_control_sensors_health & PREARM_BIT]
-            if armable:
-                r["boot"] = {"first_datagram_s": first, "armable_s": armable[0][0] - t0,
-                             "armable_time_boot_ms": None}
-                # SYS_STATUS has no timestamp: the vehicle clock from the next ATTITUDE
-                att = client.wait_for(M.MAVLINK_MSG_ID_ATTITUDE, None, 1.0)
-                if att:
-                    r["boot"]["armable_time_boot_ms"] = att[1].time_boot_ms - \
-                        (att[0] - armable[0][0]) * 1e3
-                break
-        if "boot" not in r:
-            why = "exited" if proc.poll() is not None else "no armable SYS_STATUS in 30 s"
-            r["errors"].append(f"boot: vehicle {why}")
-            return r
+        r["boot"] = _boot(client, proc, t0)
         log(f"    boot to armable {r['boot']['armable_s']:.2f} s")
         phase("boot")
-        # 2. arm, take off, hover
         res, _ = command(client, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
         res2, _ = command(client, M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7))
         r["arm_takeoff"] = [res, res2]
@@ -392,7 +414,6 @@ def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: floa
         phase("takeoff")
         r["hover"] = _cpu_window(client, proc.pid, window_s, timing)
         log(f"    hover: {r['hover'].get('cpu_pct', float('nan')):.2f} % of a core")
-        # 3. mission
         up = upload_mission(client, square_items())
         res, _ = command(client, M.MAV_CMD_MISSION_START, 0.0, 0.0)
         r["mission_start"] = {"upload": up, "ack": res}
@@ -401,35 +422,31 @@ def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: floa
         client.pump(1.5)
         r["mission"] = _cpu_window(client, proc.pid, window_s, timing)
         log(f"    mission: {r['mission'].get('cpu_pct', float('nan')):.2f} % of a core")
-        r["timing_after_flight"] = r["mission"].get("timing_end")
+        r["flight_link"] = {"datagrams": client.n_datagrams, "bytes": client.n_bytes}
+    except Exception as exc:  # noqa: BLE001 - a figure missing, not a crash
+        r["errors"].append(f"flight: {type(exc).__name__}: {exc}")
+    finally:
+        _stop(proc, r, "exit_report")
+        client.close()
         phase("flight")
-        # 4. protocol figures, holding
-        res, _ = command(client, M.MAV_CMD_DO_SET_MODE, 1.0, 4.0, 3.0)
-        r["hold_ack"] = res
-        client.pump(0.5)
+
+    # -- the protocol figures, on the ground -------------------------------------------------
+    client = Client()
+    proc, t0 = _start(client)
+    try:
+        r["boot_protocol"] = _boot(client, proc, t0)
+        client.pump(0.2)
         r["param_list"] = param_list(client)
-        phase("param_list")
         names = r["param_list"].get("names") or ["MIS_TAKEOFF_ALT", "MPC_XY_CRUISE"]
         r["param_read"] = param_reads(client, names, n_reads)
-        phase("param_read")
         r["rtt"] = command_rtts(client, n_rtt)
-        phase("rtt")
         r["mission_upload"] = upload_mission(client, grid_items(mission_items))
-        phase("mission_upload")
         r["aq"] = aq_rates(client, list(aq_rates_hz), aq_seconds)
-        phase("aq")
-        r["link_counts"] = {"datagrams": client.n_datagrams, "bytes": client.n_bytes}
-    except Exception as exc:  # noqa: BLE001 - a figure missing, not a crash
-        r["errors"].append(f"session: {type(exc).__name__}: {exc}")
+        r["protocol_link"] = {"datagrams": client.n_datagrams, "bytes": client.n_bytes}
+    except Exception as exc:  # noqa: BLE001
+        r["errors"].append(f"protocol: {type(exc).__name__}: {exc}")
     finally:
-        out, err = procs.stop(proc)
+        _stop(proc, r, "exit_report_protocol")
         client.close()
-        phase("stop")
-        r["exit_report"] = parse_exit_report(out)
-        r["returncode"] = proc.returncode
-        if r["exit_report"] is None:
-            r["errors"].append("no exit timing table from the vehicle "
-                               f"(rc {proc.returncode}): {err.strip()[-300:]}")
-        elif err.strip():
-            r["stderr_tail"] = err.strip()[-500:]
+        phase("protocol")
     return r

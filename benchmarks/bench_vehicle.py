@@ -228,11 +228,11 @@ def run_one(cfg: dict) -> dict:
     try:
         emu.run(setup, 0.001)  # boot: the first (unpaced) tick compiles/loads the kernels
         result["first_tick_s"] = time.perf_counter() - t_built
-        sim.run(0.099, clock=setup)
+        emu.run(setup, 0.099)
         res, why = fc.cmd_arm(True)
         res2, why2 = fc.cmd_takeoff(math.nan)
         result["arm"] = [int(res), why, int(res2), why2]  # MAV_RESULT: 0 = accepted
-        sim.run(float(cfg["takeoff_s"]), clock=setup)
+        emu.run(setup, float(cfg["takeoff_s"]))
         if cfg["streams"]:
             apply_streams(emu, cfg["streams"])
         mission_started = False
@@ -249,7 +249,7 @@ def run_one(cfg: dict) -> dict:
             if w.get("scenario") == "mission" and not mission_started:
                 fc.mission.replace(square_mission(fc))
                 result["mission_start"] = list(fc.cmd_mission_start(None))
-                sim.run(float(cfg["mission_settle_s"]), clock=setup)
+                emu.run(setup, float(cfg["mission_settle_s"]))
                 mission_started = True
             if w.get("streams"):
                 apply_streams(emu, w["streams"])
@@ -261,7 +261,7 @@ def run_one(cfg: dict) -> dict:
             a = Snapshot(emu, plant_timer)
             if profiler is not None:
                 profiler.enable()
-            sim.run(float(w["sim_s"]), clock=clock)
+            emu.run(clock, float(w["sim_s"]))  # as the CLI: Emulator.run
             if profiler is not None:
                 profiler.disable()
             b = Snapshot(emu, plant_timer)

@@ -306,7 +306,7 @@ SPLIT_ROWS = [
     ("sensors task", "sensors"),
     ("MAVLink send (telemetry + heartbeat tasks)", "send"),
     ("MAVLink receive (receive task)", "receive"),
-    ("flight_log task (idle: not recording)", "flight_log"),
+    ("flight_log task (the ULog, when recording)", "flight_log"),
     ("scheduler overhead (tick total − tasks)", "sched"),
     ("clock wait between ticks (sleep + spin; real time only)", "wait"),
     ("outside the scheduler, rest (tick loop, battery, wrappers)", "rest"),
@@ -426,11 +426,11 @@ def _session_figures(s: dict, figs: dict) -> None:
     else:
         figs["rt_slips_60s"].reason = next((w.get("slips_error") for w in ws
                                             if w.get("slips_error")), None)
-    t = s.get("timing_after_flight") or {}
-    if "T_LATE_P99" in t:
-        figs["rt_late_p99"].samples.append(t["T_LATE_P99"])
-    elif s.get("hover"):
-        figs["rt_late_p99"].reason = "no T_LATE_P99 report (NAMED_VALUE_FLOAT)"
+    ex = s.get("exit_report") or {}
+    if "late_p99_us" in ex:
+        figs["rt_late_p99"].samples.append(ex["late_p99_us"])
+    else:
+        figs["rt_late_p99"].reason = "no exit timing table from the flight's vehicle"
     rtt = s.get("rtt") or {}
     if rtt.get("ms"):
         figs["cmd_rtt_p50"].samples.append(percentile(rtt["ms"], 50))
@@ -646,10 +646,18 @@ def details_text(out: dict) -> str:
                         for k, e in aq.items()))
         ex = s.get("exit_report")
         if ex:
-            lines.append(f"  exit table (whole session, {ex['ticks'] / 1000:.0f} s): load "
-                         f"{ex['load_pct']} %, slipped {ex['slipped']}, overruns "
-                         f"{ex['overruns']}, lateness p99 {ex['late_p99_us']:.0f} µs max "
-                         f"{ex['late_max_us']:.0f} µs")
+            lines.append(f"  flight's exit table ({ex['ticks'] / 1000:.0f} s: take-off, hover,"
+                         f" mission): load {ex['load_pct']} %, slipped {ex['slipped']}, "
+                         f"overruns {ex['overruns']}, lateness p99 {ex['late_p99_us']:.0f} µs"
+                         f" max {ex['late_max_us']:.0f} µs")
+        per_s = [rep["T_LATE_P99"] for w in (h, m) for _, rep in w.get("reports", [])]
+        if per_s:
+            lines.append(f"  T_LATE_P99 of each second in the windows: median "
+                         f"{median(per_s):.0f} µs, worst {max(per_s):.0f} µs "
+                         f"({len(per_s)} reports)")
+        bp = s.get("boot_protocol") or {}
+        if bp:
+            lines.append(f"  protocol vehicle: armable {fmt(bp.get('armable_s'), '{:.2f}')} s")
     imp = (out.get("micro") or {}).get("import_s") or {}
     if imp and "error" not in imp:
         lines.append("python -X importtime -c 'import fc.emulator' (cumulative s): " + ", ".join(
