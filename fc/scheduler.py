@@ -24,8 +24,6 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import numpy as np
-
 log = logging.getLogger(__name__)
 
 
@@ -66,32 +64,43 @@ def _divisors(n: int) -> list[int]:
 
 
 class Histogram:
-    """Log-spaced histogram of durations in ns (0.1 µs .. 1 s), fixed memory."""
+    """Histogram of durations in ns with 8 bins per octave (12.5 % wide), fixed memory.
 
-    EDGES_NS = np.concatenate(([0.0], np.logspace(2, 9, 141)))  # 100 ns .. 1 s, 20 bins/decade
+    The bin of a value is found with integer operations only (``int.bit_length`` and a
+    shift), so adding a sample costs a few hundred nanoseconds in the tick: values below
+    16 ns have a bin each; above, bin ``8 b + s`` holds ``[(8 + s) 2^(b-4), (9 + s) 2^(b-4))``
+    with ``b`` the bit length and ``s`` the next three bits.
+    """
+
+    SIZE = 8 * 40  # up to 2^39 ns, ~9 minutes
 
     def __init__(self) -> None:
-        self.counts = [0] * (len(self.EDGES_NS))
+        self.counts = [0] * self.SIZE
         self.n = 0
         self.total_ns = 0
         self.max_ns = 0
-        # bin index from log10: cheap to compute in the tick without numpy
-        self._lo = 2.0
-        self._per_decade = 20.0
 
     def add(self, ns: int) -> None:
         self.n += 1
         self.total_ns += ns
         if ns > self.max_ns:
             self.max_ns = ns
-        if ns < 100:
-            self.counts[0] += 1
+        if ns < 16:
+            self.counts[ns if ns > 0 else 0] += 1
             return
-        i = int((math.log10(ns) - self._lo) * self._per_decade) + 1
-        self.counts[i if i < len(self.counts) else -1] += 1
+        b = ns.bit_length()
+        self.counts[min((b << 3) | ((ns >> (b - 4)) & 7), self.SIZE - 1)] += 1
+
+    @staticmethod
+    def upper_edge_ns(i: int) -> int:
+        """Exclusive upper edge of bin ``i``."""
+        if i < 32:
+            return i + 1
+        b, s = i >> 3, i & 7
+        return (9 + s) << (b - 4)
 
     def quantile_ns(self, q: float) -> float:
-        """Upper edge of the bin holding quantile ``q`` (an upper bound, within 12 %)."""
+        """Upper edge of the bin holding quantile ``q`` (an upper bound, within 12.5 %)."""
         if self.n == 0:
             return 0.0
         target = q * self.n
@@ -99,8 +108,7 @@ class Histogram:
         for i, c in enumerate(self.counts):
             acc += c
             if acc >= target:
-                upper = self.EDGES_NS[i + 1] if i + 1 < len(self.EDGES_NS) else self.max_ns
-                return float(min(upper, self.max_ns))
+                return float(min(self.upper_edge_ns(i), self.max_ns))
         return float(self.max_ns)
 
     def copy(self) -> Histogram:
@@ -120,8 +128,7 @@ class Histogram:
         h.n, h.total_ns = self.n - earlier.n, self.total_ns - earlier.total_ns
         top = max((i for i, c in enumerate(h.counts) if c), default=None)
         if top is not None:
-            edge = self.EDGES_NS[top + 1] if top + 1 < len(self.EDGES_NS) else self.max_ns
-            h.max_ns = int(min(edge, self.max_ns))
+            h.max_ns = int(min(self.upper_edge_ns(top), self.max_ns))
         return h
 
     def summary_us(self) -> dict[str, float]:
@@ -222,21 +229,24 @@ class Scheduler:
         """
         timer = self.timer_ns
         tick = self.tick
-        start = timer()
+        # one timer read per task run: a task's time runs from the previous read (so the
+        # due checks of the tasks skipped before it, tens of ns, count as its time)
+        start = prev = timer()
         for task in self.tasks:
             if tick - task.last_tick >= task.interval_ticks:
-                t0 = timer()
                 try:
                     task.fn()
                 except Exception:  # noqa: BLE001 - a faulting task must not stop the loop
                     self._task_failed(task)
-                dt = timer() - t0
+                now = timer()
+                dt = now - prev
+                prev = now
                 task.last_tick = tick
                 task.runs += 1
                 task.hist.add(dt)
                 if dt > task.budget_ns:
                     task.overruns += 1
-        busy = timer() - start
+        busy = prev - start
         self.tick_hist.add(busy)
         if lateness_ns > 0:
             self.late_hist.add(lateness_ns)

@@ -247,7 +247,9 @@ class FlightController:
         if self.scheduler is not None:
             self.time_us = self.scheduler.time_us
         if self.sensor_source is not None:
-            self.est[:] = self.sensor_source()
+            # the plant's step is pure (a new array each tick), so the estimate can be the
+            # state itself, read-only here, without a copy
+            self.est = self.sensor_source()
 
     def task_attitude(self) -> None:
         if self.controller_active:
