@@ -63,7 +63,6 @@ from __future__ import annotations
 
 import math
 
-import control
 import numpy as np
 
 from fc.control.base import ControllerBase, rotor_thrust_n
@@ -109,6 +108,10 @@ def hover_model(mass_kg: float, inertia_kg_m2, gravity_m_s2: float):
 
 def lqr_gain(a, b, q, r) -> np.ndarray:
     """``K`` minimising ∫ xᵀQx + uᵀRu for x' = Ax + Bu (``control.lqr``)."""
+    # imported here: python-control pulls in scipy.signal and matplotlib (~1 s), which a
+    # vehicle flying the quaternion law never needs
+    import control  # noqa: PLC0415
+
     k, _, _ = control.lqr(a, b, q, r)
     return np.asarray(k, dtype=np.float64)
 
