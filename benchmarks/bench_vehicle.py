@@ -51,38 +51,44 @@ DEFAULTS = {
 }
 
 
-def _hist_counts(h) -> list[int]:
-    return list(h.counts)
+def _copy(h):
+    """A snapshot of one of the scheduler's histograms (its own ``copy`` when it has one)."""
+    if hasattr(h, "copy"):
+        return h.copy()
+    import copy  # noqa: PLC0415
+
+    return copy.deepcopy(h)
 
 
-def _quantile_us(counts: list[int], edges, q: float) -> float | None:
-    n = sum(counts)
-    if n == 0:
-        return None
-    target = q * n
-    acc = 0
-    for i, c in enumerate(counts):
-        acc += c
-        if acc >= target:
-            return float(edges[min(i + 1, len(edges) - 1)]) / 1e3
-    return float(edges[-1]) / 1e3
+def _since(later, earlier) -> dict:
+    """n, total, mean, p50, p99 of what a histogram got between two snapshots.
+
+    Uses the scheduler's ``Histogram.since`` (percentiles are its bins' upper edges); if
+    the product lacks it, only counts and totals are given."""
+    n = later.n - earlier.n
+    total_ns = later.total_ns - earlier.total_ns
+    out = {"n": n, "total_us": total_ns / 1e3, "mean_us": total_ns / 1e3 / n if n else None,
+           "p50_us": None, "p99_us": None}
+    if n and hasattr(later, "since"):
+        summ = later.since(earlier).summary_us()
+        out["p50_us"], out["p99_us"] = summ["p50_us"], summ["p99_us"]
+    return out
 
 
 class Snapshot:
     """The scheduler's cumulative counters at one instant."""
 
-    def __init__(self, emu, plant_timer):
+    def __init__(self, emu, plant_timer, task_timers):
         s = emu.sim.scheduler
         self.wall = time.perf_counter()
         self.mono = time.monotonic()
         self.cpu = time.process_time()
         self.tick = s.tick
-        self.tick_ns = s.tick_hist.total_ns
-        self.tick_counts = _hist_counts(s.tick_hist)
-        self.late_counts = _hist_counts(s.late_hist)
+        self.tick_hist = _copy(s.tick_hist)
+        self.late_hist = _copy(s.late_hist)
         self.slips = s.slipped_ticks
-        self.tasks = {t.spec.name: (t.runs, t.hist.total_ns, t.overruns, _hist_counts(t.hist))
-                      for t in s.tasks}
+        self.tasks = {t.spec.name: (t.runs, t.overruns, _copy(t.hist)) for t in s.tasks}
+        self.fn_ns = {name: tt.ns for name, tt in task_timers.items()}
         st = emu.link.stats
         self.tx_msgs, self.tx_bytes, self.tx_errors = st.tx_msgs, st.tx_bytes, st.tx_errors
         self.rx_msgs = st.rx_msgs
@@ -91,31 +97,26 @@ class Snapshot:
         self.plant_n = plant_timer.n if plant_timer else 0
 
 
-def window_delta(a: Snapshot, b: Snapshot, edges, base_rate_hz: int) -> dict:
-    def sub(x, y):
-        return [j - i for i, j in zip(x, y, strict=True)]
-
+def window_delta(a: Snapshot, b: Snapshot, base_rate_hz: int) -> dict:
     sim_s = (b.tick - a.tick) / base_rate_hz
     wall = b.wall - a.wall
     tasks = {}
-    for name, (runs1, ns1, over1, c1) in b.tasks.items():
-        runs0, ns0, over0, c0 = a.tasks[name]
-        counts = sub(c0, c1)
-        runs = runs1 - runs0
-        tasks[name] = {"runs": runs, "total_us": (ns1 - ns0) / 1e3,
-                       "mean_us": (ns1 - ns0) / 1e3 / runs if runs else None,
-                       "p99_us": _quantile_us(counts, edges, 0.99),
+    for name, (runs1, over1, h1) in b.tasks.items():
+        runs0, over0, h0 = a.tasks[name]
+        d = _since(h1, h0)
+        tasks[name] = {"runs": runs1 - runs0, "total_us": d["total_us"],
+                       "mean_us": d["mean_us"], "p99_us": d["p99_us"],
                        "overruns": over1 - over0}
-    late = sub(a.late_counts, b.late_counts)
-    tick = sub(a.tick_counts, b.tick_counts)
+        if name in b.fn_ns:
+            tasks[name]["fn_total_us"] = (b.fn_ns[name] - a.fn_ns.get(name, 0)) / 1e3
+    tick = _since(b.tick_hist, a.tick_hist)
+    late = _since(b.late_hist, a.late_hist)
     return {
         "sim_s": sim_s, "wall_s": wall, "cpu_s": b.cpu - a.cpu,
         "speed": sim_s / wall if wall > 0 else None,
         "ticks": b.tick - a.tick,
-        "tick_total_us": (b.tick_ns - a.tick_ns) / 1e3,
-        "tick_p99_us": _quantile_us(tick, edges, 0.99),
-        "late_p50_us": _quantile_us(late, edges, 0.5),
-        "late_p99_us": _quantile_us(late, edges, 0.99),
+        "tick_total_us": tick["total_us"], "tick_p99_us": tick["p99_us"],
+        "late_p50_us": late["p50_us"], "late_p99_us": late["p99_us"],
         "slips": b.slips - a.slips,
         "tasks": tasks,
         "tx_msgs": b.tx_msgs - a.tx_msgs, "tx_bytes": b.tx_bytes - a.tx_bytes,
@@ -123,6 +124,25 @@ def window_delta(a: Snapshot, b: Snapshot, edges, base_rate_hz: int) -> dict:
         "handler_errors": b.handler_errors - a.handler_errors,
         "plant_total_us": (b.plant_ns - a.plant_ns) / 1e3, "plant_steps": b.plant_n - a.plant_n,
     }
+
+
+class TaskTimer:
+    """Wraps one task's function to time the function alone (the scheduler's own figure
+    for a task also holds some of its bookkeeping). Two perf_counter_ns reads per run."""
+
+    def __init__(self, task):
+        self.ns = 0
+        fn = task.fn
+        timer = time.perf_counter_ns
+
+        def timed():
+            t0 = timer()
+            try:
+                fn()
+            finally:
+                self.ns += timer() - t0
+
+        task.fn = timed
 
 
 class PlantTimer:
@@ -210,8 +230,6 @@ class WaitTimer:
 def run_one(cfg: dict) -> dict:
     from fc.clock import LockstepClock  # noqa: PLC0415
     from fc.emulator import Emulator  # noqa: PLC0415
-    from fc.scheduler import Histogram  # noqa: PLC0415
-
     t0 = time.perf_counter()
     data_dir = Path(tempfile.mkdtemp(prefix="quadfc-bench-vehicle-"))
     emu = Emulator(airframe=cfg["airframe"], controller=cfg["controller"],
@@ -237,6 +255,7 @@ def run_one(cfg: dict) -> dict:
             apply_streams(emu, cfg["streams"])
         mission_started = False
         plant_timer = None
+        task_timers: dict = {}
         if cfg["wait_go"]:
             print("READY", flush=True)
             sys.stdin.readline()
@@ -255,18 +274,19 @@ def run_one(cfg: dict) -> dict:
                 apply_streams(emu, w["streams"])
             if w.get("plant_timer") and plant_timer is None:
                 plant_timer = PlantTimer(sim.plant)
+                task_timers = {t.spec.name: TaskTimer(t) for t in sim.scheduler.tasks}
             clock.restart()
             m0 = machine_jiffies()
             wait0 = (waits.wall_ns, waits.cpu_ns, waits.n) if waits else None
-            a = Snapshot(emu, plant_timer)
+            a = Snapshot(emu, plant_timer, task_timers)
             if profiler is not None:
                 profiler.enable()
             emu.run(clock, float(w["sim_s"]))  # as the CLI: Emulator.run
             if profiler is not None:
                 profiler.disable()
-            b = Snapshot(emu, plant_timer)
+            b = Snapshot(emu, plant_timer, task_timers)
             m1 = machine_jiffies()
-            d = window_delta(a, b, Histogram.EDGES_NS, sim.base_rate_hz)
+            d = window_delta(a, b, sim.base_rate_hz)
             d["name"] = w["name"]
             d["t_start"], d["t_end"] = a.mono, b.mono
             if m0 and m1 and m1[1] > m0[1]:

@@ -307,19 +307,22 @@ SPLIT_ROWS = [
     ("MAVLink send (telemetry + heartbeat tasks)", "send"),
     ("MAVLink receive (receive task)", "receive"),
     ("flight_log task (the ULog, when recording)", "flight_log"),
-    ("scheduler overhead (tick total − tasks)", "sched"),
-    ("clock wait between ticks (sleep + spin; real time only)", "wait"),
-    ("outside the scheduler, rest (tick loop, battery, wrappers)", "rest"),
+    ("scheduler inside the tick (tick total − task functions)", "sched"),
+    ("clock wait between ticks (sleep, spin, idle handler; RT)", "wait"),
+    ("outside the tick (Simulation.tick/run, battery, tick stats)", "rest"),
 ]
 
 
 def split_of(w: dict, use_cpu: bool = False) -> dict:
-    """µs per simulated second of each part of a window (see SPLIT_ROWS)."""
+    """µs per simulated second of each part of a window (see SPLIT_ROWS).
+
+    Task rows are the task functions alone (timed by wrappers in the split windows) when
+    available, else the scheduler's figure for the task."""
     t = w["tasks"]
     sim_s = w["sim_s"]
 
     def task(*names):
-        return sum(t[n]["total_us"] for n in names if n in t) / sim_s
+        return sum(t[n].get("fn_total_us", t[n]["total_us"]) for n in names if n in t) / sim_s
 
     total = (w["cpu_s"] if use_cpu else w["wall_s"]) * 1e6 / sim_s
     tick = w["tick_total_us"] / sim_s
