@@ -18,8 +18,7 @@ from gcs_tools.link import Param
 from gcs_tools.mission import cross_track_m, judged_until, planned_path
 from gcs_tools.missionfile import read_yaml
 from gcs_tools.param import read_param_file, same_value
-
-from .conftest import ROOT, free_udp_port
+from tests.emulator_process import ROOT, free_udp_port
 
 SUBCOMMANDS = [
     ["connect"], ["status"], ["mission"], ["mission", "upload"], ["mission", "download"],

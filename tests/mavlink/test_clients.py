@@ -12,7 +12,6 @@ import os
 import queue
 import re
 import shutil
-import socket
 import subprocess
 import sys
 import threading
@@ -21,16 +20,10 @@ from pathlib import Path
 
 import pytest
 
+from tests.emulator_process import EmulatorProcess, free_tcp_port, free_udp_port
+
 REPO = Path(__file__).resolve().parents[2]
 T0 = time.monotonic()
-
-
-def free_port(kind: int = socket.SOCK_DGRAM) -> int:
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 class Process:
@@ -86,12 +79,8 @@ class Process:
                 self.proc.wait(5)
 
 
-def start_emulator(port: int, data_dir: Path, speedup: float = 1.0) -> Process:
-    emu = Process([sys.executable, "-m", "fc", "--out", f"udp:127.0.0.1:{port}",
-                   "--data-dir", str(data_dir), "--duration", "600", "--quiet",
-                   "--speedup", str(speedup)], cwd=REPO)
-    emu.expect(r"quadfc: .*MAVLink to", timeout=30)
-    return emu
+def start_emulator(port: int, data_dir: Path, speedup: float = 1.0) -> EmulatorProcess:
+    return EmulatorProcess(data_dir, [port], speedup=speedup, extra=["--duration", "600"])
 
 
 @pytest.mark.skipif(shutil.which("mavproxy.py", path=os.path.dirname(sys.executable)) is None,
@@ -99,7 +88,7 @@ def start_emulator(port: int, data_dir: Path, speedup: float = 1.0) -> Process:
 def test_mavproxy(tmp_path):
     """Parameters (FTP NAK -> PARAM_REQUEST_LIST), bytewise INT32, a WPL mission with a home
     item, arming and a PX4 mode by DO_SET_MODE, the mode shown from HEARTBEAT."""
-    port = free_port()
+    port = free_udp_port()
     emu = start_emulator(port, tmp_path / "data")
     wpl = tmp_path / "mission.txt"
     wpl.write_text("QGC WPL 110\n"
@@ -157,11 +146,11 @@ def test_mavsdk(tmp_path):
     from mavsdk.mission import MissionItem, MissionPlan  # noqa: PLC0415
     from mavsdk.offboard import PositionNedYaw  # noqa: PLC0415
 
-    port = free_port()
+    port = free_udp_port()
     emu = start_emulator(port, tmp_path / "data", speedup=2.0)
 
     async def fly() -> None:
-        drone = System(port=free_port(socket.SOCK_STREAM))
+        drone = System(port=free_tcp_port())
         await drone.connect(system_address=f"udpin://127.0.0.1:{port}")
         async for state in drone.core.connection_state():
             if state.is_connected:
