@@ -213,8 +213,22 @@ class WaitTimer:
         self.wall_ns = 0
         self.cpu_ns = 0
         self.n = 0
+        self.spin_cpu_ns = 0  # inside clock.sleep(0): the spin of the last SPIN_NS
+        self.spins = 0
         wait = clock.wait_tick
         wall, cpu = time.perf_counter_ns, time.thread_time_ns
+        sleep = clock.sleep
+
+        def timed_sleep(seconds):
+            c0 = cpu()
+            sleep(seconds)
+            if seconds == 0:
+                self.spin_cpu_ns += cpu() - c0
+                self.spins += 1
+
+        clock.sleep = timed_sleep
+        if getattr(clock, "idle", None) is sleep:
+            clock.idle = timed_sleep  # no idle handler: sleeping is the idle
 
         def wait_tick(tick):
             w0, c0 = wall(), cpu()
@@ -277,7 +291,8 @@ def run_one(cfg: dict) -> dict:
                 task_timers = {t.spec.name: TaskTimer(t) for t in sim.scheduler.tasks}
             clock.restart()
             m0 = machine_jiffies()
-            wait0 = (waits.wall_ns, waits.cpu_ns, waits.n) if waits else None
+            wait0 = (waits.wall_ns, waits.cpu_ns, waits.n, waits.spin_cpu_ns, waits.spins) \
+                if waits else None
             a = Snapshot(emu, plant_timer, task_timers)
             if profiler is not None:
                 profiler.enable()
@@ -295,6 +310,8 @@ def run_one(cfg: dict) -> dict:
                 d["wait_wall_us"] = (waits.wall_ns - wait0[0]) / 1e3
                 d["wait_cpu_us"] = (waits.cpu_ns - wait0[1]) / 1e3
                 d["waits"] = waits.n - wait0[2]
+                d["spin_cpu_us"] = (waits.spin_cpu_ns - wait0[3]) / 1e3
+                d["spins"] = waits.spins - wait0[4]
             d["state"] = state_of(emu)
             result["windows"].append(d)
         if profiler is not None:

@@ -308,8 +308,9 @@ SPLIT_ROWS = [
     ("MAVLink receive (receive task)", "receive"),
     ("flight_log task (the ULog, when recording)", "flight_log"),
     ("scheduler inside the tick (tick total − task functions)", "sched"),
-    ("clock wait between ticks (sleep, spin, idle handler; RT)", "wait"),
-    ("outside the tick (Simulation.tick/run, battery, tick stats)", "rest"),
+    ("clock wait: idle until 120 µs before the tick (RT)", "idle"),
+    ("clock wait: spin of the last 120 µs, sleep(0) loop (RT)", "spin"),
+    ("outside the tick (Simulation.tick/run, battery, tick stats; RT: remainder)", "rest"),
 ]
 
 
@@ -333,7 +334,9 @@ def split_of(w: dict, use_cpu: bool = False) -> dict:
          "send": task("telemetry", "heartbeat"), "receive": task("receive"),
          "flight_log": task("flight_log"), "sched": tick - tasks_sum}
     wait = w["wait_cpu_us"] / sim_s if use_cpu and "wait_cpu_us" in w else None
-    d.update(wait=wait, rest=total - tick - (plant or 0.0) - (wait or 0.0), total=total)
+    spin = w["spin_cpu_us"] / sim_s if wait is not None and "spin_cpu_us" in w else None
+    d.update(idle=None if wait is None else wait - (spin or 0.0), spin=spin,
+             rest=total - tick - (plant or 0.0) - (wait or 0.0), total=total)
     return d
 
 
