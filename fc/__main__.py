@@ -80,6 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=_positive, default=None,
                         help="stop after this many simulated seconds")
     parser.add_argument("--quiet", action="store_true", help="no timing summary on exit")
+    parser.add_argument("--signing-key-file", type=Path, default=None, metavar="PATH",
+                        help="MAVLink 2 signing: accept only frames signed with this key "
+                             "and sign what is sent (file mode 0600; `python -m gcs_tools "
+                             "signing setup` writes one; docs/SECURITY.md)")
     sub = parser.add_subparsers(dest="command")
 
     run = sub.add_parser("run", help="fly a trajectory headless in lockstep")
@@ -215,9 +219,16 @@ def cmd_emulate(args) -> int:
     from fc.clock import LockstepClock
     from fc.emulator import Emulator
 
-    emu = Emulator(airframe=args.airframe, controller=args.controller, base_rate_hz=args.rate,
-                   home=args.home, instance=args.instance, outputs=args.out,
-                   data_dir=args.data_dir, log_dir=args.log_dir, log=not args.no_log)
+    try:
+        emu = Emulator(airframe=args.airframe, controller=args.controller,
+                       base_rate_hz=args.rate, home=args.home, instance=args.instance,
+                       outputs=args.out, data_dir=args.data_dir, log_dir=args.log_dir,
+                       log=not args.no_log, signing_key_file=args.signing_key_file)
+    except (OSError, ValueError) as exc:
+        if args.signing_key_file is None:
+            raise
+        print(f"error: signing key: {exc}", file=sys.stderr)
+        return 2
     clock = LockstepClock(args.rate, None if args.lockstep else args.speedup)
 
     def stop(_signum, _frame):

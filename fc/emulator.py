@@ -40,12 +40,19 @@ class Emulator:
                  base_rate_hz: int = 1000, home=None, instance: int = 0,
                  outputs: list[tuple[str, int]] | None = None,
                  data_dir: Path | None = None, log_dir: Path | None = None, log: bool = True,
-                 bind_ports: list[int] | None = None, wall_clock=time.monotonic):
+                 bind_ports: list[int] | None = None, wall_clock=time.monotonic,
+                 signing_key_file: Path | None = None):
         from fc.mavlink import MavlinkEndpoint  # noqa: PLC0415 - pymavlink import is slow
 
         if not 0 <= instance <= 200:
             raise ValueError(f"instance {instance} outside 0..200")
         self.instance = instance
+        # MAVLink 2 signing (docs/SECURITY.md): the key file must be private (mode 0600)
+        self.signing_key = None
+        if signing_key_file is not None:
+            from fc.mavlink.signing import load_key_file  # noqa: PLC0415
+
+            self.signing_key = load_key_file(signing_key_file)
         af = load_airframe(airframe)
         params = ParamStore(build_specs(af))
         self.storage = Storage(data_dir or Path("quadfc-data") / f"vehicle{instance}")
@@ -73,7 +80,7 @@ class Emulator:
                 if outputs is None else [0] * len(outputs)
         outputs = outputs or default_outputs(instance)
         self.link = MavlinkEndpoint(fc, outputs=outputs, bind_ports=bind_ports,
-                                    wall_clock=wall_clock)
+                                    wall_clock=wall_clock, signing_key=self.signing_key)
         self.sim.attach_link(self.link)
         self.outputs = outputs
         self.ulog = None
@@ -86,13 +93,17 @@ class Emulator:
             self.link.text_listeners.append(self.ulog.log_statustext)
 
     def banner(self, clock) -> str:
+        from fc.mavlink.signing import fingerprint  # noqa: PLC0415
+
         fc = self.sim.fc
         pace = "lockstep, free-running" if not clock.paced else (
             "real time" if clock.speedup == 1 else f"lockstep at {clock.speedup:g}x")
         outs = ", ".join(f"{h}:{p}" for h, p in self.outputs)
         return (f"quadfc: {self.sim.airframe.name}, controller {fc.controller.name}, "
                 f"sysid {fc.sysid}, {self.sim.base_rate_hz} Hz, {pace}; MAVLink to {outs}; "
-                f"home {fc.home[0]:.6f},{fc.home[1]:.6f},{fc.home[2]:.1f}")
+                f"home {fc.home[0]:.6f},{fc.home[1]:.6f},{fc.home[2]:.1f}"
+                + (f"; MAVLink signing on (key {fingerprint(self.signing_key)})"
+                   if self.signing_key is not None else ""))
 
     def _idle(self, timeout_s: float) -> None:
         """Wait for a datagram instead of sleeping; handle it at once if one comes.

@@ -7,6 +7,7 @@
     fly       run a scripted flight (YAML or Python steps)
     timing    the loop-timing test: stream jitter, vehicle task timing, command RTT
     log       record a telemetry log (.tlog); info about a .tlog/.ulg
+    signing   MAVLink 2 signing key: setup (key file 0600) | show
     plot      PNG figures from a vehicle ULog (or a .tlog)
     compare   fly a trajectory with both controllers (python -m fc compare), report
 
@@ -24,7 +25,8 @@ import sys
 
 from gcs_tools.errors import Exit, GcsError
 
-SUBCOMMANDS = ("connect", "mission", "param", "fly", "timing", "log", "plot", "compare")
+SUBCOMMANDS = ("connect", "mission", "param", "fly", "timing", "log", "plot", "compare",
+               "signing")
 
 
 def _positive(text: str) -> float:
@@ -47,17 +49,20 @@ def connection_options() -> argparse.ArgumentParser:
                    help="wait this long for the vehicle's heartbeat [s] (default %(default)g)")
     g.add_argument("--sysid", type=int, default=None,
                    help="talk to this system id (default: the first autopilot heard)")
+    g.add_argument("--signing-key-file", default=None, metavar="PATH",
+                   help="sign with this MAVLink 2 key and accept only signed frames "
+                        "(default $QUADFC_SIGNING_KEY_FILE; `signing setup` writes one)")
     return p
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from gcs_tools import compare, connect, fly, log, mission, param, plot, timing
+    from gcs_tools import compare, connect, fly, log, mission, param, plot, signing, timing
 
     parser = argparse.ArgumentParser(prog="python -m gcs_tools", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     common = connection_options()
-    for module in (connect, mission, param, fly, timing, log, plot, compare):
+    for module in (connect, mission, param, fly, timing, log, plot, compare, signing):
         module.add_parser(sub, common)
     return parser
 
@@ -68,7 +73,12 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help(sys.stderr)
         return Exit.USAGE
+    key_file = getattr(args, "signing_key_file", None)
     try:
+        if key_file:
+            from gcs_tools.link import set_default_signing_key_file  # noqa: PLC0415
+
+            set_default_signing_key_file(key_file)
         return int(args.func(args))
     except GcsError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -78,6 +88,11 @@ def main(argv: list[str] | None = None) -> int:
         return int(Exit.INTERRUPTED)
     except BrokenPipeError:  # `... | head`
         return int(Exit.OK)
+    finally:
+        if key_file:  # main() may run again in this process (tests): no leftover key
+            from gcs_tools.link import set_default_signing_key_file  # noqa: PLC0415
+
+            set_default_signing_key_file(None)
 
 
 if __name__ == "__main__":

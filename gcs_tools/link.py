@@ -17,6 +17,11 @@ failures raise typed exceptions (:mod:`gcs_tools.errors`)::
 While any call waits, the link keeps sending the ground station's HEARTBEAT (1 Hz): the
 vehicle's link-loss failsafe watches it, as PX4's does.
 
+MAVLink 2 signing: ``Vehicle(url, signing_key=KEY)`` (32 bytes) signs everything sent and
+accepts from the vehicle only correctly signed frames (and unsigned RADIO_STATUS). Without
+the argument the key file of :func:`set_default_signing_key_file` or
+``$QUADFC_SIGNING_KEY_FILE`` is used, if any (the CLI's ``--signing-key-file``).
+
 Only MAVLink goes between this module and the vehicle; it never imports the vehicle's code.
 """
 
@@ -199,6 +204,34 @@ def check_udp_port_free(host: str, port: int) -> None:
         probe.close()
 
 
+#: the key every Vehicle signs with unless told otherwise (see set_default_signing_key_file)
+_default_signing_key: bytes | None = None
+#: message ids accepted unsigned while signing (radio modems inject them): RADIO_STATUS,
+#: RADIO (ArduPilot); as the vehicle and MAVProxy
+UNSIGNED_ALLOWED = frozenset({109, 166})
+
+
+def set_default_signing_key_file(path) -> None:
+    """Sign every later :class:`Vehicle` with the key in ``path`` (None: stop)."""
+    global _default_signing_key
+    from gcs_tools.signing import load_key_file  # noqa: PLC0415
+
+    _default_signing_key = None if path is None else load_key_file(path)
+
+
+def _resolve_signing_key(key):
+    if key is not None:
+        return key or None  # b"" / False: explicitly unsigned
+    if _default_signing_key is not None:
+        return _default_signing_key
+    env = os.environ.get("QUADFC_SIGNING_KEY_FILE")
+    if env:
+        from gcs_tools.signing import load_key_file  # noqa: PLC0415
+
+        return load_key_file(env)
+    return None
+
+
 def _open(url: str, source_system: int, source_component: int):
     """pymavlink connection for ``url``, with usable error messages."""
     if url.startswith("udpin:") or url.startswith("udp:"):
@@ -227,14 +260,26 @@ class Vehicle:
         Our MAVLink identity (default 255/190, as QGroundControl).
     heartbeat_hz : float
         Ground-station HEARTBEAT rate while waiting (0 = none).
+    signing_key : bytes, optional
+        MAVLink 2 signing key (32 bytes); default: the process default or
+        ``$QUADFC_SIGNING_KEY_FILE``; ``b""`` forces an unsigned link.
     """
 
     def __init__(self, url: str = DEFAULT_URL, *, sysid: int | None = None,
                  source_system: int = GCS_SYSID, source_component: int = GCS_COMPID,
-                 heartbeat_hz: float = 1.0):
+                 heartbeat_hz: float = 1.0, signing_key: bytes | None = None):
         self.url = url
+        key = _resolve_signing_key(signing_key)
         self.conn = _open(url, source_system, source_component)
         self.mav = self.conn.mav
+        self.signing_key = key
+        if key is not None:
+            if len(key) != 32:
+                self.conn.close()
+                raise ValueError(f"a MAVLink signing key has 32 bytes, got {len(key)}")
+            self.conn.setup_signing(bytes(key), sign_outgoing=True, link_id=0,
+                                    allow_unsigned_callback=lambda _mav, msg_id:
+                                    msg_id in UNSIGNED_ALLOWED)
         self.source_system, self.source_component = source_system, source_component
         self.want_sysid = sysid
         self.state = VehicleState()
@@ -465,9 +510,17 @@ class Vehicle:
                         m.get_srcComponent() == self.state.compid)
         if msg is None:
             where = self.url
-            raise NoVehicle(f"no vehicle heartbeat on {where} within {timeout_s:g} s "
-                            "(is the emulator running and sending here? python -m fc --out "
-                            "udp:HOST:PORT)")
+            signing = self.mav.signing
+            if self.signing_key is not None and signing.reject_count:
+                hint = (f"{signing.reject_count} frames refused: the vehicle sends unsigned "
+                        "or with another key (started with the same --signing-key-file?)")
+            elif self.signing_key is None and signing.sig_count:
+                hint = ("the vehicle signs its frames: it uses a signing key "
+                        "(give --signing-key-file)")
+            else:
+                hint = ("is the emulator running and sending here? python -m fc --out "
+                        "udp:HOST:PORT")
+            raise NoVehicle(f"no vehicle heartbeat on {where} within {timeout_s:g} s ({hint})")
         return msg
 
     # -- sending -------------------------------------------------------------------------

@@ -5,6 +5,7 @@ Layout:
 - ``endpoint.py``  :class:`MavlinkEndpoint`: the three scheduler tasks and the dispatch table
 - ``transport.py`` UDP sockets, outputs and learned clients, per-destination sequence numbers
 - ``codec.py``     cheap encoding (:class:`~fc.mavlink.codec.Packer`), per-datagram decoding
+- ``signing.py``   MAVLink 2 message signing: signatures, replay protection, key files
 - ``streams.py``   the telemetry table (messages, default rates, MAVLink scaling)
 - ``commands.py``  COMMAND_LONG / COMMAND_INT -> COMMAND_ACK, SET_MODE
 - ``mission.py``   mission upload / download / clear / set current

@@ -16,9 +16,16 @@ fed datagram after datagram, can). Frames that fail (bad CRC, bad length, unknow
 incompatibility flags) are skipped and the scan resumes one byte after their magic, so a
 good frame behind garbage in the same datagram is still found.
 
-Message signing is a later issue: the hook is :func:`frame` (where a signature would be
-appended) and the ``signing_key`` argument of the endpoint, which refuses a key for now.
-Signed frames that arrive are accepted without checking their signature.
+Candidate frames are checked cheaply first (length, incompatibility flags, the CRC with
+the message's CRC_EXTRA, by the C CRC of ``fastcrc``) and only a frame that passes is
+handed to pymavlink: a datagram of junk costs a few microseconds, not a pymavlink
+exception per magic byte.
+
+Signing (fc/mavlink/signing.py): with a :class:`~fc.mavlink.signing.Signing` the decoder
+verifies each signed frame (signature, then replay) and drops unsigned ones except the few
+ids in ``UNSIGNED_ALLOWED``; :func:`frame` signs what we send. Without one, signed frames
+that arrive are accepted without checking their signature (MAVLink's rule for a system
+without a key) and nothing we send is signed.
 """
 
 from __future__ import annotations
@@ -28,6 +35,8 @@ import struct
 from collections.abc import Iterator
 
 from pymavlink.dialects.v20 import common as mavlink
+
+from fc.mavlink import signing as sig
 
 try:  # pymavlink's own fast CRC (a C extension); pure-Python fallback below
     from fastcrc.crc16 import mcrf4xx as _mcrf4xx
@@ -132,12 +141,16 @@ class Packer:
 
 
 def frame(msg_id: int, crc_extra: int, payload: bytes, seq: int, sysid: int,
-          compid: int) -> bytes:
-    """A complete MAVLink 2 frame (unsigned) around ``payload``."""
-    body = _HEADER_V2.pack(MAGIC_V2, len(payload), 0, 0, seq, sysid, compid,
+          compid: int, signing: sig.Signing | None = None, link_id: int = 0) -> bytes:
+    """A complete MAVLink 2 frame around ``payload``; signed when ``signing`` is given."""
+    flags = IFLAG_SIGNED if signing is not None else 0
+    body = _HEADER_V2.pack(MAGIC_V2, len(payload), flags, 0, seq, sysid, compid,
                            msg_id & 0xFFFF, msg_id >> 16) + payload
     crc = crc16(bytes((crc_extra,)), crc16(body[1:]))
-    return body + crc.to_bytes(2, "little")
+    data = body + crc.to_bytes(2, "little")
+    if signing is not None:
+        data += signing.signature_block(data, link_id)
+    return data
 
 
 class Decoder:
@@ -150,17 +163,24 @@ class Decoder:
         truncated at the end of the datagram.
     unknown : int
         Frames with a message id the common dialect does not have (CRC unverifiable).
+    unsigned, bad_signature, replay : int
+        With signing: valid frames dropped because they were unsigned (and not allowed
+        unsigned), wrongly signed, or replayed (an old timestamp).
     """
 
     #: give up on a datagram after this many failed candidate frames (a datagram full of
     #: magic bytes would otherwise cost one decode attempt per byte)
     MAX_FAILURES_PER_DATAGRAM = 32
 
-    def __init__(self) -> None:
+    def __init__(self, signing: sig.Signing | None = None) -> None:
         self._mav = mavlink.MAVLink(None)
         self._known = mavlink.mavlink_map
+        self.signing = signing
         self.bad_frames = 0
         self.unknown = 0
+        self.unsigned = 0
+        self.bad_signature = 0
+        self.replay = 0
 
     def split_datagram(self, data: bytes) -> Iterator[tuple[mavlink.MAVLink_message, bytes]]:
         """Yield ``(message, raw_payload)`` for each valid frame in ``data``.
@@ -211,10 +231,34 @@ class Decoder:
                 failures += 1
                 i += 1
                 continue
+            signed = hlen == HEADER_LEN_V2 and incompat & IFLAG_SIGNED
+            crc_end = i + hlen + plen
+            crc = crc16(bytes((cls.crc_extra,)), crc16(data[i + 1:crc_end]))
+            if crc != data[crc_end] | (data[crc_end + 1] << 8):
+                self.bad_frames += 1  # corrupt, or a magic byte inside other data
+                failures += 1
+                i += 1
+                continue
+            # a well-formed frame from here on: whatever its fate, the scan goes past it
+            signing = self.signing
+            if signing is not None:
+                if signed:
+                    verdict = signing.check(data[i:i + flen], data[i + 5], data[i + 6])
+                    if verdict != sig.OK:
+                        if verdict == sig.REPLAY:
+                            self.replay += 1
+                        else:
+                            self.bad_signature += 1
+                        i += flen
+                        continue
+                elif msg_id not in sig.UNSIGNED_ALLOWED:
+                    self.unsigned += 1
+                    i += flen
+                    continue
             buf = bytearray(data[i:i + flen])
             try:
                 msg = self._mav.decode(buf)
-            except Exception:  # noqa: BLE001 - MAVError (CRC, length) or a struct error
+            except Exception:  # noqa: BLE001 - MAVError (length) or a struct error
                 self.bad_frames += 1
                 failures += 1
                 i += 1

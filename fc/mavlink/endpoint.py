@@ -35,6 +35,7 @@ from fc.mavlink.commands import CommandHandler
 from fc.mavlink.mission import MissionProtocol
 from fc.mavlink.offboard import OffboardHandler
 from fc.mavlink.params import ParamProtocol
+from fc.mavlink.signing import Signing
 from fc.mavlink.streams import P, StreamScheduler, Telemetry
 from fc.mavlink.transport import Address, Destination, LinkStats, Source, UdpTransport
 
@@ -71,8 +72,12 @@ class MavlinkEndpoint:
     bind_host : str
         Local address of the sockets.
     signing_key : bytes, optional
-        MAVLink 2 message signing: a later issue. Only None is accepted now; the hook is
-        ``codec.frame`` (append the signature) and ``codec.Decoder`` (check it).
+        MAVLink 2 message signing (fc/mavlink/signing.py, docs/SECURITY.md): the 32-byte
+        secret. With a key, everything sent is signed, and of what arrives only correctly
+        signed frames with a fresh timestamp are handled (unsigned ones are dropped
+        silently except RADIO_STATUS; all counted in ``stats``). None: no signing.
+    signing_clock : callable() -> float
+        Unix time [s] for the signing timestamps (``time.time``).
 
     Attributes
     ----------
@@ -83,9 +88,10 @@ class MavlinkEndpoint:
     def __init__(self, fc, outputs: Sequence[Address] = DEFAULT_OUTPUTS,
                  bind_ports: list[int] | None = None,
                  wall_clock: Callable[[], float] = time.monotonic,
-                 bind_host: str = "127.0.0.1", signing_key: bytes | None = None):
-        if signing_key is not None:
-            raise NotImplementedError("MAVLink message signing is not implemented yet")
+                 bind_host: str = "127.0.0.1", signing_key: bytes | None = None,
+                 signing_clock: Callable[[], float] = time.time):
+        self.signing = Signing(signing_key, signing_clock) if signing_key is not None \
+            else None
         self.fc = fc
         self.sysid = int(fc.sysid)
         self.compid = int(fc.compid)
@@ -93,7 +99,9 @@ class MavlinkEndpoint:
         self.transport = UdpTransport(list(outputs), bind_ports, bind_host, self.sysid,
                                       self.compid, wall_clock)
         self.stats: LinkStats = self.transport.stats
-        self.decoder = Decoder()
+        self.transport.signing = self.signing
+        self.decoder = Decoder(self.signing)
+        self._setup_signing_text_s = -math.inf
         self.telemetry = Telemetry(fc)
         self.streams = StreamScheduler(self.min_stream_interval_us())
         self.commands = CommandHandler(self)
@@ -130,6 +138,7 @@ class MavlinkEndpoint:
             M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self.offboard.handle_attitude_target,
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
+            M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
             # REQUEST_DATA_STREAM (MAVProxy, 4 Hz) is ArduPilot's: ignored, as PX4 does
         }
 
@@ -208,25 +217,42 @@ class MavlinkEndpoint:
     # -- tasks -----------------------------------------------------------------------------
     def task_receive(self) -> None:
         """Drain the sockets and handle every message (every base tick)."""
-        stats = self.stats
         t_end = time.perf_counter() + RECEIVE_BUDGET_S  # CPU budget, not a protocol time
         try:
             for data, dest in self.transport.receive(MAX_DATAGRAMS_PER_TICK):
-                n_msgs = 0
-                bad_before = self.decoder.bad_frames
-                for msg, raw in self.decoder.split_datagram(data):
-                    n_msgs += 1
-                    self._dispatch(msg, raw, dest)
-                stats.rx_msgs += n_msgs
-                stats.rx_bad += self.decoder.bad_frames - bad_before
-                if n_msgs == 0 and self.decoder.bad_frames == bad_before:
-                    stats.rx_bad += 1  # nothing recognisable at all
-                stats.rx_unknown = self.decoder.unknown
+                self.handle_datagram(data, dest)
                 if time.perf_counter() > t_end:
                     break
             self.mission.update(self.wall_clock())
         except Exception:  # noqa: BLE001 - never out of the flight loop
             self.note_error("task_receive")
+
+    def handle_datagram(self, data: bytes, dest: Destination) -> int:
+        """Decode one datagram and dispatch each valid message; return how many there were.
+
+        The receive path without sockets (the fuzz tests drive it directly). A sender
+        becomes a known client (telemetry, replies) only through a valid frame.
+        """
+        stats = self.stats
+        dec = self.decoder
+        bad_before = dec.bad_frames
+        refused_before = dec.unsigned + dec.bad_signature + dec.replay
+        n_msgs = 0
+        for msg, raw in dec.split_datagram(data):
+            if n_msgs == 0:
+                self.transport.confirm(dest)
+            n_msgs += 1
+            self._dispatch(msg, raw, dest)
+        stats.rx_msgs += n_msgs
+        stats.rx_bad += dec.bad_frames - bad_before
+        if n_msgs == 0 and dec.bad_frames == bad_before and \
+                dec.unsigned + dec.bad_signature + dec.replay == refused_before:
+            stats.rx_bad += 1  # nothing recognisable at all
+        stats.rx_unknown = dec.unknown
+        stats.rx_unsigned = dec.unsigned
+        stats.rx_bad_signature = dec.bad_signature
+        stats.rx_replay = dec.replay
+        return n_msgs
 
     def _dispatch(self, msg, raw: bytes, dest: Destination) -> None:
         sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
@@ -317,6 +343,17 @@ class MavlinkEndpoint:
         # a request has target 0/0; a ping addressed to us would be an answer to ours
         if msg.target_system == 0 and msg.target_component == 0:
             self.send("PING", msg.time_usec, msg.seq, src.sysid, src.compid, dest=src.dest)
+
+    def _on_setup_signing(self, msg, src: Source) -> None:
+        """SETUP_SIGNING over the link is refused, signed or not: the key is the vehicle's
+        start-up configuration (``python -m fc --signing-key-file``). Installing a key
+        sent in clear over the link would let anyone who can reach the link lock out its
+        owner (docs/SECURITY.md)."""
+        now = self.wall_clock()
+        if now - self._setup_signing_text_s >= 1.0:  # MAVProxy may repeat it
+            self._setup_signing_text_s = now
+            self.statustext(M.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused: the key is set "
+                            "at start (--signing-key-file)")
 
     def _on_timesync(self, msg, src: Source) -> None:
         if msg.tc1 == 0:  # a request: answer with our clock [ns of vehicle time]

@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from fc.mavlink.codec import frame
+from fc.mavlink.signing import Signing
 
 Address = tuple[str, int]
 
@@ -40,7 +41,7 @@ class Destination:
     addr: Address
     sock: socket.socket
     permanent: bool  # an output: never forgotten
-    last_heard_s: float  # wall time of its last datagram (-inf if never)
+    last_heard_s: float  # wall time of its last valid frame (-inf if never)
     seq: int = 0  # our MAVLink sequence number on this destination
 
 
@@ -65,6 +66,10 @@ class LinkStats:
     rx_unknown: int = 0  # frames with a message id outside the common dialect
     rx_oversized: int = 0
     rx_ignored: int = 0  # valid, but for another system/component or our own echo
+    rx_unsigned: int = 0  # signing on: valid frames dropped for lack of a signature
+    rx_bad_signature: int = 0  # signing on: frames whose signature is wrong
+    rx_replay: int = 0  # signing on: correctly signed frames with an old timestamp
+    rx_shed: int = 0  # datagrams dropped unread by the per-source fairness limit
     tx_msgs: int = 0  # frames handed to the kernel (one per destination)
     tx_bytes: int = 0
     tx_errors: int = 0  # sendto failures (ECONNREFUSED, EAGAIN, ENOBUFS ...)
@@ -110,6 +115,9 @@ class UdpTransport:
         self.sockets: list[socket.socket] = []
         self.dests: dict[Address, Destination] = {}
         self._rx_first = 0
+        #: MAVLink 2 signing of everything sent (None: unsigned); set by the endpoint
+        self.signing: Signing | None = None
+        self._link_ids: dict[socket.socket, int] = {}
         try:
             for (host, port), local_port in zip(outputs, ports, strict=True):
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -118,6 +126,7 @@ class UdpTransport:
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
                 sock.bind((bind_host, int(local_port or 0)))
                 sock.setblocking(False)
+                self._link_ids[sock] = len(self.sockets) - 1  # signing link id
                 addr = (socket.gethostbyname(host), int(port))
                 self.dests[addr] = Destination(addr, sock, True, float("-inf"))
         except OSError:
@@ -139,7 +148,10 @@ class UdpTransport:
     def receive(self, max_datagrams: int) -> Iterator[tuple[bytes, Destination]]:
         """Yield up to ``max_datagrams`` datagrams per socket with their sender.
 
-        The sender becomes (or refreshes) a destination. Oversized datagrams are dropped.
+        The sender's :class:`Destination` is the known one, or a new one that is not yet
+        remembered: the endpoint calls :meth:`confirm` once a datagram carried a valid
+        (and, with signing, authenticated) frame, so junk and unsigned traffic never makes
+        a client of its sender. Oversized datagrams are dropped.
         """
         stats = self.stats
         # start with another socket each call: a flood on one cannot starve the others
@@ -163,19 +175,24 @@ class UdpTransport:
                 yield data, self._peer(addr, sock)
 
     def _peer(self, addr: Address, sock: socket.socket) -> Destination:
-        now = self.wall_clock()
         dest = self.dests.get(addr)
         if dest is None:
-            dest = Destination(addr, sock, False, now)
-            if self._n_peers() >= self.max_peers:
-                self.forget_silent(now)
-            if self._n_peers() < self.max_peers:
-                self.dests[addr] = dest
-            # else: its replies still go to ``dest``, but it gets no telemetry
-        else:
-            dest.sock = sock
-            dest.last_heard_s = now
+            return Destination(addr, sock, False, float("-inf"))
+        if not dest.permanent:
+            dest.sock = sock  # replies go back through the socket it last used
         return dest
+
+    def confirm(self, dest: Destination) -> None:
+        """``dest`` sent something valid: remember it (it gets telemetry), refresh it."""
+        now = self.wall_clock()
+        dest.last_heard_s = now
+        if dest.permanent or self.dests.get(dest.addr) is dest:
+            return
+        if self._n_peers() >= self.max_peers:
+            self.forget_silent(now)
+        if self._n_peers() < self.max_peers:
+            self.dests[dest.addr] = dest
+        # else: its replies still go to ``dest``, but it gets no telemetry
 
     def _n_peers(self) -> int:
         return sum(not d.permanent for d in self.dests.values())
@@ -199,7 +216,12 @@ class UdpTransport:
             self._send_one(d, msg_id, crc_extra, payload)
 
     def _send_one(self, dest: Destination, msg_id: int, crc_extra: int, payload: bytes) -> None:
-        data = frame(msg_id, crc_extra, payload, dest.seq, self.sysid, self.compid)
+        signing = self.signing
+        if signing is None:
+            data = frame(msg_id, crc_extra, payload, dest.seq, self.sysid, self.compid)
+        else:
+            data = frame(msg_id, crc_extra, payload, dest.seq, self.sysid, self.compid,
+                         signing, self._link_ids.get(dest.sock, 0))
         dest.seq = (dest.seq + 1) & 0xFF
         try:
             dest.sock.sendto(data, dest.addr)

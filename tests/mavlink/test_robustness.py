@@ -190,9 +190,13 @@ def test_busy_bind_port_is_refused():
         holder.close()
 
 
-def test_signing_not_implemented_yet():
-    with pytest.raises(NotImplementedError):
-        MavlinkEndpoint(FakeFC(), outputs=[("127.0.0.1", 9)], signing_key=b"k" * 32)
+def test_signing_key_is_checked():
+    """Signing is implemented (tests/hardening/test_signing.py); a bad key is refused."""
+    for bad in (b"k" * 31, bytes(32)):  # wrong length; all zero means "signing off"
+        with pytest.raises(ValueError):
+            MavlinkEndpoint(FakeFC(), outputs=[("127.0.0.1", 9)], signing_key=bad)
+    with MavlinkEndpoint(FakeFC(), outputs=[("127.0.0.1", 9)], signing_key=b"k" * 32) as ep:
+        assert ep.signing is not None
 
 
 def test_flood_is_bounded_per_tick(vehicle):
