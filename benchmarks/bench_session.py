@@ -374,8 +374,11 @@ def _stop(proc, r: dict, key: str) -> None:
     out, err = procs.stop(proc)
     r[key] = parse_exit_report(out)
     if r[key] is None:
-        r["errors"].append(f"no exit timing table from the vehicle ({key}, rc "
-                           f"{proc.returncode}): {err.strip()[-300:]}")
+        part = "flight" if key == "exit_report" else "protocol"
+        last = (err.strip().splitlines() or [""])[-1]
+        r["errors"].append(f"{part}: no exit timing table from the vehicle (rc "
+                           f"{proc.returncode}) {last[-200:]}".rstrip())
+        r.setdefault("stderr_tail", {})[key] = err.strip()[-1500:]
     elif err.strip():
         r.setdefault("stderr_tail", {})[key] = err.strip()[-500:]
 
@@ -405,11 +408,11 @@ def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: floa
         res2, _ = command(client, M.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 7))
         r["arm_takeoff"] = [res, res2]
         if res != 0 or res2 != 0:
-            r["errors"].append(f"arm/takeoff refused: ACK results {res}, {res2}")
+            r["errors"].append(f"flight: arm/takeoff refused: ACK results {res}, {res2}")
         got = client.wait_for(M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
                               lambda m: m.relative_alt > 2300, 20.0)
         if got is None:
-            r["errors"].append("takeoff: not at 2.3 m within 20 s")
+            r["errors"].append("flight: take-off not at 2.3 m within 20 s")
         client.pump(0.5)
         phase("takeoff")
         r["hover"] = _cpu_window(client, proc.pid, window_s, timing)
@@ -418,7 +421,7 @@ def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: floa
         res, _ = command(client, M.MAV_CMD_MISSION_START, 0.0, 0.0)
         r["mission_start"] = {"upload": up, "ack": res}
         if up.get("result") != 0 or res != 0:
-            r["errors"].append(f"mission: upload {up}, MISSION_START ACK {res}")
+            r["errors"].append(f"flight: mission upload {up}, MISSION_START ACK {res}")
         client.pump(1.5)
         r["mission"] = _cpu_window(client, proc.pid, window_s, timing)
         log(f"    mission: {r['mission'].get('cpu_pct', float('nan')):.2f} % of a core")

@@ -271,6 +271,9 @@ def section_lockstep(plan, R, figs, out):
             runs[c].append(res)
             if "error" in res:
                 log(f"    lockstep {c} #{r + 1}: {res['error']}")
+                out.setdefault("problems", []).append(f"lockstep {c} #{r + 1}: {res['error']}")
+                for scen in ("hover", "mission"):
+                    figs[f"lockstep_{c}_{scen}"].reason = short(res["error"])
                 continue
             speeds = []
             for scen in ("hover", "mission"):
@@ -281,7 +284,8 @@ def section_lockstep(plan, R, figs, out):
                     figs[f"lockstep_{c}_{scen}"].samples.append(w["speed"])
                     speeds.append(w["speed"])
                 else:
-                    figs[f"lockstep_{c}_{scen}"].reason = f"vehicle not flying: {w and w['state']}"
+                    figs[f"lockstep_{c}_{scen}"].reason = short(
+                        f"vehicle not flying: {w and w['state']}")
             log(f"    lockstep {c} #{r + 1}: " + ", ".join(f"{s:.1f}×" for s in speeds))
         if results and "client" in results[0]:
             log(f"    (client received {100 * results[0]['client']['datagrams'] / max(1, tx):.1f}"
@@ -409,13 +413,23 @@ def section_realtime(plan, R, figs, out):
         busy = median([(s.get(scen) or {}).get("machine_busy_cores") for s in sessions])
         if busy is not None:
             figs[f"cpu_rt_{scen}"].note = f"machine busy {busy:.1f} cores (all processes)"
-    for key in ("cpu_rt_hover", "cpu_rt_mission", "rt_slips_60s", "rt_late_p99", "cmd_rtt_p50",
-                "cmd_rtt_p99", "param_read_p50", "mission_upload_500", "param_list_rate",
-                "boot_to_armable", "aq_max_rate"):
-        f = figs[key]
-        if not f.samples and not f.reason:
-            errs = "; ".join(e for s in sessions for e in s["errors"])
-            f.reason = errs[:160] or "no sample"
+    groups = {"flight": ("cpu_rt_hover", "cpu_rt_mission", "rt_slips_60s", "rt_late_p99",
+                         "boot_to_armable"),
+              "protocol": ("cmd_rtt_p50", "cmd_rtt_p99", "param_read_p50",
+                           "mission_upload_500", "param_list_rate", "aq_max_rate")}
+    for part, keys in groups.items():
+        errs = [e for s in sessions for e in s["errors"] if e.startswith(part)]
+        for key in keys:
+            f = figs[key]
+            if not f.samples and not f.reason:
+                f.reason = short(errs[0]) if errs else "no sample"
+    out.setdefault("problems", []).extend(
+        f"real-time session {i + 1}: {e}" for i, s in enumerate(sessions) for e in s["errors"])
+
+
+def short(text: str, n: int = 70) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= n else text[:n - 1] + "…"
 
 
 def _session_figures(s: dict, figs: dict) -> None:
@@ -443,9 +457,16 @@ def _session_figures(s: dict, figs: dict) -> None:
         figs["cmd_rtt_p99"].samples.append(percentile(rtt["ms"], 99))
         if rtt.get("lost"):
             figs["cmd_rtt_p99"].note = f"{rtt['lost']} ACKs missing"
+    elif rtt:
+        for k in ("cmd_rtt_p50", "cmd_rtt_p99"):
+            figs[k].reason = f"no COMMAND_ACK to {rtt.get('lost')} DO_CHANGE_SPEED within 1 s"
     pr = s.get("param_read") or {}
     if pr.get("ms"):
         figs["param_read_p50"].samples.append(percentile(pr["ms"], 50))
+        if pr.get("lost"):
+            figs["param_read_p50"].note = f"{pr['lost']} PARAM_VALUEs missing"
+    elif pr:
+        figs["param_read_p50"].reason = f"no PARAM_VALUE to {pr.get('lost')} reads within 1 s"
     mu = s.get("mission_upload") or {}
     if mu.get("s") is not None and mu.get("result") == 0:
         figs["mission_upload_500"].samples.append(mu["s"])
@@ -755,8 +776,8 @@ def main(argv: list[str] | None = None) -> int:
         for k in keys:
             if not figs[k].samples and not figs[k].reason:
                 figs[k].reason = "section skipped" if sect in skipped else \
-                    next((e for e in errors if e.startswith(sect)),
-                         "interrupted" if "interrupted" in errors else "not measured")
+                    short(next((e for e in errors if e.startswith(sect)),
+                               "interrupted" if "interrupted" in errors else "not measured"))
     m["loadavg_end"] = _read("/proc/loadavg").split()[:3]
     duration = time.perf_counter() - t0
     split, split_summary = split_text(out)
@@ -783,14 +804,15 @@ def main(argv: list[str] | None = None) -> int:
     if profile:
         print("\nprofile")
         print(profile)
-    if errors:
+    problems = errors + out.get("problems", [])
+    if problems:
         print("\nproblems")
-        for e in errors:
+        for e in problems:
             print("  " + e)
     result = {"machine": m, "duration_s": duration, "figures": [f.to_json() for f in
                                                                   figs.values()],
               "cost_split_us_per_sim_s": split_summary, "streams": streams_summary,
-              "vehicles": vehicles_summary, "errors": errors, "raw": out}
+              "vehicles": vehicles_summary, "errors": problems, "raw": out}
     try:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=1, default=str) + "\n")
