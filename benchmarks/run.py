@@ -689,13 +689,16 @@ def details_text(out: dict) -> str:
     if imp and "error" not in imp:
         lines.append("python -X importtime -c 'import fc.emulator' (cumulative s): " + ", ".join(
             f"{k} {v:.2f}" for k, v in imp.items()))
-    boots = [(x.get("import_s"), x.get("build_s"), x.get("first_tick_s"))
-             for c in CONTROLLERS for x in out.get("lockstep", {}).get(c, []) if "import_s" in x]
-    if boots:
-        lines.append("vehicle start-up inside the process (lockstep workers, median): imports "
-                     f"{fmt(median([b[0] for b in boots]), '{:.2f}')} s, Emulator build "
-                     f"{fmt(median([b[1] for b in boots]), '{:.3f}')} s, first tick "
-                     f"{fmt(median([b[2] for b in boots]), '{:.3f}')} s")
+    ls = out.get("lockstep", {})
+    imps = [x.get("import_s") for c in CONTROLLERS for x in ls.get(c, []) if "error" not in x]
+    if imps:
+        lines.append("vehicle start-up in the lockstep workers (median): import fc.emulator "
+                     f"{fmt(median(imps), '{:.2f}')} s; " + "; ".join(
+                         f"{c}: Emulator build "
+                         f"{fmt(median([x.get('build_s') for x in ls.get(c, [])]), '{:.3f}')} s,"
+                         f" first tick "
+                         f"{fmt(median([x.get('first_tick_s') for x in ls.get(c, [])]), '{:.3f}')}"
+                         " s" for c in CONTROLLERS))
     return "\n".join(lines)
 
 
