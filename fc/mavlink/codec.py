@@ -231,6 +231,12 @@ class Decoder:
                 failures += 1
                 i += 1
                 continue
+            if plen > cls.unpacker.size:
+                # longer than the message can be (MAVLink 2 only ever trims): not a frame
+                self.bad_frames += 1
+                failures += 1
+                i += 1
+                continue
             signed = hlen == HEADER_LEN_V2 and incompat & IFLAG_SIGNED
             crc_end = i + hlen + plen
             crc = crc16(bytes((cls.crc_extra,)), crc16(data[i + 1:crc_end]))

@@ -37,7 +37,14 @@ from fc.mavlink.offboard import OffboardHandler
 from fc.mavlink.params import ParamProtocol
 from fc.mavlink.signing import Signing
 from fc.mavlink.streams import P, StreamScheduler, Telemetry
-from fc.mavlink.transport import Address, Destination, LinkStats, Source, UdpTransport
+from fc.mavlink.transport import (
+    MAX_DATAGRAM,
+    Address,
+    Destination,
+    LinkStats,
+    Source,
+    UdpTransport,
+)
 
 log = logging.getLogger(__name__)
 
@@ -102,6 +109,7 @@ class MavlinkEndpoint:
         self.transport.signing = self.signing
         self.decoder = Decoder(self.signing)
         self._setup_signing_text_s = -math.inf
+        self._carry = None  # the rest of a datagram whose handling ran out of budget
         self.telemetry = Telemetry(fc)
         self.streams = StreamScheduler(self.min_stream_interval_us())
         self.commands = CommandHandler(self)
@@ -216,43 +224,79 @@ class MavlinkEndpoint:
 
     # -- tasks -----------------------------------------------------------------------------
     def task_receive(self) -> None:
-        """Drain the sockets and handle every message (every base tick)."""
+        """Drain the sockets and handle every message (every base tick).
+
+        At most ``RECEIVE_BUDGET_S`` of CPU per call: the budget is checked after every
+        message, and the rest of a datagram that held many frames is carried over to the
+        next call (a 4 kB datagram can hold 90 commands, each answered).
+        """
         t_end = time.perf_counter() + RECEIVE_BUDGET_S  # CPU budget, not a protocol time
         try:
+            if self._carry is not None:
+                if not self._run_frames(self._carry, t_end):
+                    return
             for data, dest in self.transport.receive(MAX_DATAGRAMS_PER_TICK):
-                self.handle_datagram(data, dest)
+                if not self._run_frames(self._frames(data, dest), t_end):
+                    return
                 if time.perf_counter() > t_end:
                     break
-            self.mission.update(self.wall_clock())
         except Exception:  # noqa: BLE001 - never out of the flight loop
+            self._carry = None
             self.note_error("task_receive")
+        finally:
+            try:
+                self.mission.update(self.wall_clock())
+            except Exception:  # noqa: BLE001
+                self.note_error("mission.update")
+
+    def _run_frames(self, frames, t_end: float) -> bool:
+        """Advance a datagram's frame generator until done (True) or out of time (False:
+        the generator is kept for the next call)."""
+        self._carry = None
+        for _ in frames:
+            if time.perf_counter() > t_end:
+                self._carry = frames
+                return False
+        return True
 
     def handle_datagram(self, data: bytes, dest: Destination) -> int:
         """Decode one datagram and dispatch each valid message; return how many there were.
 
-        The receive path without sockets (the fuzz tests drive it directly). A sender
-        becomes a known client (telemetry, replies) only through a valid frame.
+        The receive path without sockets and without a time budget (the fuzz tests drive
+        it directly). A sender becomes a known client only through a valid frame.
         """
+        n = 0
+        for _ in self._frames(data, dest):
+            n += 1
+        return n
+
+    def _frames(self, data: bytes, dest: Destination):
+        """Handle the frames of one datagram, yielding after each message dispatched."""
         stats = self.stats
+        if len(data) > MAX_DATAGRAM:
+            stats.rx_oversized += 1
+            return
         dec = self.decoder
         bad_before = dec.bad_frames
         refused_before = dec.unsigned + dec.bad_signature + dec.replay
         n_msgs = 0
-        for msg, raw in dec.split_datagram(data):
-            if n_msgs == 0:
-                self.transport.confirm(dest)
-            n_msgs += 1
-            self._dispatch(msg, raw, dest)
-        stats.rx_msgs += n_msgs
-        stats.rx_bad += dec.bad_frames - bad_before
-        if n_msgs == 0 and dec.bad_frames == bad_before and \
-                dec.unsigned + dec.bad_signature + dec.replay == refused_before:
-            stats.rx_bad += 1  # nothing recognisable at all
-        stats.rx_unknown = dec.unknown
-        stats.rx_unsigned = dec.unsigned
-        stats.rx_bad_signature = dec.bad_signature
-        stats.rx_replay = dec.replay
-        return n_msgs
+        try:
+            for msg, raw in dec.split_datagram(data):
+                if n_msgs == 0:
+                    self.transport.confirm(dest)
+                n_msgs += 1
+                stats.rx_msgs += 1
+                self._dispatch(msg, raw, dest)
+                yield msg
+        finally:
+            stats.rx_bad += dec.bad_frames - bad_before
+            if n_msgs == 0 and dec.bad_frames == bad_before and \
+                    dec.unsigned + dec.bad_signature + dec.replay == refused_before:
+                stats.rx_bad += 1  # nothing recognisable at all
+            stats.rx_unknown = dec.unknown
+            stats.rx_unsigned = dec.unsigned
+            stats.rx_bad_signature = dec.bad_signature
+            stats.rx_replay = dec.replay
 
     def _dispatch(self, msg, raw: bytes, dest: Destination) -> None:
         sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import errno
 import socket
+import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
@@ -32,6 +34,16 @@ MAX_DATAGRAM = 4096
 #: receive buffer per socket: absorbs a burst while the loop is busy (a 1000-item mission
 #: upload from a fast client, a parameter storm)
 RCVBUF_BYTES = 1 << 20
+#: datagrams read per socket per call, and the CPU time after which reading stops [s]:
+#: reading is ~1 µs a datagram, handling several, so reading ahead keeps the kernel buffer
+#: from overflowing under a flood (where it would drop good clients' datagrams too)
+READ_PER_SOCKET = 128
+READ_BUDGET_S = 100e-6
+#: datagrams queued per source address (a burst of 1000 from one client is kept), bytes
+#: queued in all, and source addresses with queued datagrams at once; beyond, dropped
+SOURCE_QUEUE = 1024
+QUEUE_BYTES = 4 << 20
+MAX_SOURCES = 64
 
 
 @dataclass(eq=False)
@@ -115,6 +127,9 @@ class UdpTransport:
         self.sockets: list[socket.socket] = []
         self.dests: dict[Address, Destination] = {}
         self._rx_first = 0
+        self._read_first = 0
+        self._queued_bytes = 0
+        self._queues: dict[Address, deque[tuple[bytes, socket.socket]]] = {}
         #: MAVLink 2 signing of everything sent (None: unsigned); set by the endpoint
         self.signing: Signing | None = None
         self._link_ids: dict[socket.socket, int] = {}
@@ -143,21 +158,67 @@ class UdpTransport:
             sock.close()
         self.sockets = []
         self.dests = {}
+        self._queues = {}
+        self._queued_bytes = 0
 
     # -- receiving -------------------------------------------------------------------------
     def receive(self, max_datagrams: int) -> Iterator[tuple[bytes, Destination]]:
-        """Yield up to ``max_datagrams`` datagrams per socket with their sender.
+        """Yield waiting datagrams with their sender, fairly: round-robin over senders,
+        at most ``max_datagrams`` per sender per call.
+
+        Reading and handling are split, so that a flood cannot starve a well-behaved client
+        that shares its socket (a ground station and a flooder both sending to 14550): the
+        sockets are first read cheaply (``recvfrom`` only, up to ``READ_PER_SOCKET`` per
+        socket and ``READ_BUDGET_S``) into one queue per source address, which drains the
+        kernel buffer faster than a flooder fills it, so the kernel does not drop the good
+        client's datagrams behind the flood's. A source whose queue holds
+        ``SOURCE_QUEUE`` datagrams (or when ``QUEUE_BYTES`` are queued in all) has the excess
+        dropped unread (``stats.rx_shed``).
+        Then the queues are served in turn; what the caller does not consume (its CPU
+        budget ran out) waits for the next call.
 
         The sender's :class:`Destination` is the known one, or a new one that is not yet
         remembered: the endpoint calls :meth:`confirm` once a datagram carried a valid
         (and, with signing, authenticated) frame, so junk and unsigned traffic never makes
         a client of its sender. Oversized datagrams are dropped.
         """
+        self._read()
+        queues = self._queues
+        if not queues:
+            return
+        served = dict.fromkeys(queues, 0)
+        # rotate the starting source each call: no sender is always first
+        order = list(queues)
+        self._rx_first = (self._rx_first + 1) % len(order)
+        order = order[self._rx_first:] + order[:self._rx_first]
+        while order:
+            still = []
+            for addr in order:
+                q = queues.get(addr)
+                if not q:
+                    queues.pop(addr, None)
+                    continue
+                data, sock = q.popleft()
+                self._queued_bytes -= len(data)
+                served[addr] += 1
+                yield data, self._peer(addr, sock)
+                if q and served[addr] < max_datagrams:
+                    still.append(addr)
+                elif not q:
+                    queues.pop(addr, None)
+            order = still
+
+    def _read(self) -> None:
+        """Move waiting datagrams from the sockets into the per-source queues."""
         stats = self.stats
-        # start with another socket each call: a flood on one cannot starve the others
-        self._rx_first = (self._rx_first + 1) % max(1, len(self.sockets))
-        for sock in self.sockets[self._rx_first:] + self.sockets[:self._rx_first]:
-            for _ in range(max_datagrams):
+        queues = self._queues
+        t_end = time.perf_counter() + READ_BUDGET_S
+        socks = self.sockets
+        self._read_first = (self._read_first + 1) % max(1, len(socks))
+        for sock in socks[self._read_first:] + socks[:self._read_first]:
+            for n in range(READ_PER_SOCKET):
+                if n & 15 == 15 and time.perf_counter() > t_end:
+                    return
                 try:
                     data, addr = sock.recvfrom(65536)
                 except (BlockingIOError, InterruptedError):
@@ -172,7 +233,17 @@ class UdpTransport:
                 if len(data) > MAX_DATAGRAM:
                     stats.rx_oversized += 1
                     continue
-                yield data, self._peer(addr, sock)
+                q = queues.get(addr)
+                if q is None:
+                    if len(queues) >= MAX_SOURCES:
+                        stats.rx_shed += 1  # more senders at once than we queue for
+                        continue
+                    q = queues[addr] = deque()
+                if len(q) >= SOURCE_QUEUE or self._queued_bytes + len(data) > QUEUE_BYTES:
+                    stats.rx_shed += 1
+                    continue
+                q.append((data, sock))
+                self._queued_bytes += len(data)
 
     def _peer(self, addr: Address, sock: socket.socket) -> Destination:
         dest = self.dests.get(addr)

@@ -79,3 +79,66 @@ def bench():
 def arm_msg(g: Gcs, arm: float = 1.0):
     return g.mav.command_long_encode(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, arm,
                                      *[float("nan")] * 6)
+
+
+class Process:
+    """A child process whose output lines are read by a thread; ``expect`` a pattern."""
+
+    def __init__(self, args: list[str], cwd, stdin: bool = False):
+        import queue  # noqa: PLC0415
+        import subprocess  # noqa: PLC0415
+        import threading  # noqa: PLC0415
+
+        self.proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True,
+                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL)
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.seen: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.put(line.rstrip())
+
+    def expect(self, pattern: str, timeout: float = 10.0):
+        import queue  # noqa: PLC0415
+        import re  # noqa: PLC0415
+
+        end = time.monotonic() + timeout
+        rx = re.compile(pattern)
+        while (left := end - time.monotonic()) > 0:
+            try:
+                line = self.lines.get(timeout=left)
+            except queue.Empty:
+                break
+            self.seen.append(line)
+            if m := rx.search(line):
+                return m
+        raise AssertionError(f"{pattern!r} not seen in {timeout} s; last lines:\n"
+                             + "\n".join(self.seen[-30:]))
+
+    def send(self, line: str) -> None:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def stop(self, quit_command: str | None = None, grace_s: float = 3.0,
+             kill: bool = False) -> None:
+        """Quit command, then SIGTERM (or SIGKILL with ``kill``: MAVProxy ignores TERM)."""
+        import subprocess  # noqa: PLC0415
+
+        if self.proc.poll() is None and quit_command is not None:
+            try:
+                self.send(quit_command)
+                self.proc.wait(grace_s)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+        if self.proc.poll() is None and kill:
+            self.proc.kill()
+            self.proc.wait(5)
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)

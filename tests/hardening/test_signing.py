@@ -304,7 +304,9 @@ MAVPROXY = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
 def test_mavproxy_signing_key_passphrase(tmp_path, capsys):
     """MAVProxy 1.8.75: `signing key PASSPHRASE` (key = SHA-256 of it) talks to a vehicle
     started with the key file `signing setup --passphrase` wrote; unsigned, it cannot."""
-    from tests.mavlink.test_clients import Process, free_port
+    from tests.emulator_process import free_udp_port as free_port
+
+    from .conftest import Process
 
     passphrase = "quadfc test passphrase"  # MAVProxy takes one word: spaces become args
     word = passphrase.replace(" ", "-")
@@ -330,5 +332,5 @@ def test_mavproxy_signing_key_passphrase(tmp_path, capsys):
         mp.send("signing setup another-passphrase")  # SETUP_SIGNING over the link: refused
         mp.expect(r"SETUP_SIGNING refused", timeout=5)
     finally:
-        mp.stop(quit_command="exit", grace_s=1.0, kill=True)  # MAVProxy ignores SIGTERM
+        mp.stop(quit_command="exit", grace_s=1.0, kill=True)
         emu.stop()
