@@ -823,10 +823,31 @@ class Vehicle:
             msg.target_component in (0, self.source_component) and \
             getattr(msg, "mission_type", 0) == 0
 
+    def _send_item(self, it: MissionItem, legacy: bool) -> None:
+        seq = it.seq
+        if not legacy:
+            self.mav.mission_item_int_send(
+                self.target_system, self.target_component, seq, it.frame, it.command,
+                int(seq == 0), it.autocontinue, it.param1, it.param2, it.param3,
+                it.param4, it.x, it.y, it.z, 0)
+        else:  # legacy MISSION_REQUEST: float coordinates
+            from gcs_tools.missionfile import from_int_xy
+
+            self.mav.mission_item_send(
+                self.target_system, self.target_component, seq, it.frame, it.command,
+                int(seq == 0), it.autocontinue, it.param1, it.param2, it.param3,
+                it.param4, from_int_xy(it.x, it.frame), from_int_xy(it.y, it.frame),
+                it.z, 0)
+
     def mission_upload(self, items: list[MissionItem], *, timeout_s: float = 1.0,
-                       retries: int = 5, progress: Callable[[int, int], None] | None = None
-                       ) -> None:
+                       retries: int = 5, progress: Callable[[int, int], None] | None = None,
+                       resend_s: float = 0.25) -> None:
         """Upload a mission (MISSION_COUNT, answer each MISSION_REQUEST(_INT), MISSION_ACK).
+
+        Made for lossy links: after ``resend_s`` without an answer the last message is sent
+        again (the COUNT, or the last item, which makes the vehicle re-request or re-send
+        its ACK); duplicated and late requests are answered again. Gives up after
+        ``timeout_s`` x (``retries`` + 1) without any answer.
 
         Raises :class:`MissionRejected` with the vehicle's MAV_MISSION_RESULT when it
         refuses (the old mission stays in force), :class:`Timeout` when it falls silent.
@@ -838,93 +859,115 @@ class Vehicle:
         t0 = time.monotonic()
         self.mav.mission_count_send(self.target_system, self.target_component, n, 0)
         requested: set[int] = set()
-        last_seq = None
-        silent = 0
+        last: tuple[int, bool] | None = None  # last item sent (seq, legacy)
+        last_answer = last_send = time.monotonic()
+        give_up_s = timeout_s * (retries + 1)
         kinds = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
         while True:
-            msg = self.recv(kinds, timeout_s, self._for_us)
+            msg = self.recv(kinds, min(resend_s, timeout_s), self._for_us)
+            now = time.monotonic()
             if msg is None:
-                silent += 1
-                if silent > retries:
-                    raise Timeout(f"mission upload: vehicle silent for {timeout_s:g} s "
-                                  f"{silent} times (last item requested: {last_seq})")
-                if not requested:
-                    self.mav.mission_count_send(self.target_system, self.target_component, n, 0)
+                if now - last_answer > give_up_s:
+                    raise Timeout(f"mission upload: vehicle silent for {now - last_answer:.1f} s "
+                                  f"(last item requested: {last[0] if last else None})")
+                if now - last_send >= resend_s:
+                    last_send = now
+                    if last is None:
+                        self.mav.mission_count_send(self.target_system, self.target_component,
+                                                    n, 0)
+                    else:
+                        self._send_item(items[last[0]], last[1])
                 continue
-            silent = 0
+            last_answer = now
             if msg.get_type() == "MISSION_ACK":
-                if msg.type == 0 and len(requested) == n:
+                if msg.type == 0 and last is not None and last[0] == n - 1 or \
+                        msg.type == 0 and n == 0:
                     return
                 if msg.type == 0:
-                    # an ACK ACCEPTED before all items: a stale ACK from an earlier transfer
+                    # an ACK ACCEPTED before the last item: a stale ACK of an earlier transfer
                     continue
                 self.pump(0.05)
-                raise MissionRejected(msg.type, last_seq, self._reason_since(t0))
+                raise MissionRejected(msg.type, last[0] if last else None,
+                                      self._reason_since(t0))
             seq = int(msg.seq)
             if not 0 <= seq < n:
                 raise MissionRejected(13, seq, f"vehicle requested item {seq} of {n}")
+            if last is not None and seq < last[0] and seq in requested:
+                continue  # a late duplicate of a request already answered
             requested.add(seq)
-            last_seq = seq
-            it = items[seq]
-            if msg.get_type() == "MISSION_REQUEST_INT":
-                self.mav.mission_item_int_send(
-                    self.target_system, self.target_component, seq, it.frame, it.command,
-                    int(seq == 0), it.autocontinue, it.param1, it.param2, it.param3,
-                    it.param4, it.x, it.y, it.z, 0)
-            else:  # legacy MISSION_REQUEST: float coordinates
-                from gcs_tools.missionfile import from_int_xy
-
-                self.mav.mission_item_send(
-                    self.target_system, self.target_component, seq, it.frame, it.command,
-                    int(seq == 0), it.autocontinue, it.param1, it.param2, it.param3,
-                    it.param4, from_int_xy(it.x, it.frame), from_int_xy(it.y, it.frame),
-                    it.z, 0)
+            last = (seq, msg.get_type() == "MISSION_REQUEST")
+            last_send = now
+            self._send_item(items[seq], last[1])
             if progress is not None:
                 progress(len(requested), n)
 
     def mission_download(self, *, timeout_s: float = 1.0, retries: int = 5,
-                         progress: Callable[[int, int], None] | None = None
-                         ) -> list[MissionItem]:
-        """Download the mission (MISSION_REQUEST_LIST, COUNT, REQUEST_INT per item, ACK)."""
+                         progress: Callable[[int, int], None] | None = None,
+                         window: int = 8, resend_s: float = 0.25) -> list[MissionItem]:
+        """Download the mission (MISSION_REQUEST_LIST, COUNT, REQUEST_INT per item, ACK).
+
+        Pipelined as MAVProxy does: up to ``window`` requests in flight, each asked again
+        after ``resend_s`` without its item; items may come in any order, duplicated.
+        Gives up after ``timeout_s`` x (``retries`` + 1) without a new item.
+        """
+        give_up_s = timeout_s * (retries + 1)
         msg = None
-        for _ in range(retries + 1):
+        t_start = time.monotonic()
+        while msg is None:
             self.mav.mission_request_list_send(self.target_system, self.target_component, 0)
-            msg = self.recv("MISSION_COUNT", timeout_s, self._for_us)
-            if msg is not None:
-                break
-        if msg is None:
-            raise Timeout("mission download: no MISSION_COUNT")
+            msg = self.recv("MISSION_COUNT", min(resend_s, timeout_s), self._for_us)
+            if msg is None and time.monotonic() - t_start > give_up_s:
+                raise Timeout("mission download: no MISSION_COUNT")
         n = int(msg.count)
-        items: list[MissionItem] = []
-        for seq in range(n):
-            item = None
-            for _ in range(retries + 1):
+        got: dict[int, MissionItem] = {}
+        asked: dict[int, float] = {}  # seq -> when last requested
+        next_seq = 0
+        last_progress = time.monotonic()
+        kinds = ("MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK")
+        while len(got) < n:
+            now = time.monotonic()
+            while len(asked) < window and next_seq < n:
                 self.mav.mission_request_int_send(self.target_system, self.target_component,
-                                                  seq, 0)
-                item = self.recv(("MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK"), timeout_s,
-                                 lambda m, s=seq: self._for_us(m) and
-                                 (m.get_type() == "MISSION_ACK" or m.seq == s))
-                if item is not None:
-                    break
+                                                  next_seq, 0)
+                asked[next_seq] = now
+                next_seq += 1
+            for seq, t in list(asked.items()):
+                if now - t >= resend_s:
+                    self.mav.mission_request_int_send(self.target_system,
+                                                      self.target_component, seq, 0)
+                    asked[seq] = now
+            if now - last_progress > give_up_s:
+                missing = sorted(set(range(n)) - set(got))
+                raise Timeout(f"mission download: item {missing[0]} of {n} not received "
+                              f"({len(got)} of {n} after {give_up_s:g} s without progress)")
+            item = self.recv(kinds, min(resend_s, timeout_s) / 2, self._for_us)
             if item is None:
-                raise Timeout(f"mission download: item {seq} of {n} not received")
+                continue
             if item.get_type() == "MISSION_ACK":
-                raise MissionRejected(item.type, seq, "download refused")
+                if item.type == 0:
+                    continue  # stale (e.g. the end of an upload): not for this download
+                raise MissionRejected(item.type, min(asked) if asked else None,
+                                      "download refused")
+            seq = int(item.seq)
+            if seq in got or not 0 <= seq < n:
+                continue  # a duplicate
             if item.get_type() == "MISSION_ITEM":
                 from gcs_tools.missionfile import to_int_xy
 
                 x, y = to_int_xy(item.x, item.frame), to_int_xy(item.y, item.frame)
             else:
                 x, y = int(item.x), int(item.y)
-            items.append(MissionItem(seq=seq, frame=int(item.frame), command=int(item.command),
-                                     current=int(item.current),
-                                     autocontinue=int(item.autocontinue), param1=item.param1,
-                                     param2=item.param2, param3=item.param3,
-                                     param4=item.param4, x=x, y=y, z=item.z))
+            got[seq] = MissionItem(seq=seq, frame=int(item.frame), command=int(item.command),
+                                   current=int(item.current),
+                                   autocontinue=int(item.autocontinue), param1=item.param1,
+                                   param2=item.param2, param3=item.param3,
+                                   param4=item.param4, x=x, y=y, z=item.z)
+            asked.pop(seq, None)
+            last_progress = time.monotonic()
             if progress is not None:
-                progress(seq + 1, n)
+                progress(len(got), n)
         self.mav.mission_ack_send(self.target_system, self.target_component, 0, 0)
-        return items
+        return [got[i] for i in range(n)]
 
     def mission_clear(self, *, timeout_s: float = 1.0, retries: int = 3) -> None:
         """MISSION_CLEAR_ALL and its MISSION_ACK."""

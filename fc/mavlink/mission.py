@@ -12,9 +12,16 @@ Upload (GCS -> vehicle), as PX4's mavlink_mission.cpp with the fixes MAVLINK.md 
   MAV_MISSION_RESULT (e.g. INVALID_PARAM5_X for a latitude out of range).
 * Nothing is stored until the last item arrived: ``fc.mission.replace(items)`` is called
   once, so a failed, cancelled or abandoned upload leaves the old mission in force.
-* Lost messages: when no new item arrived ``REQUEST_RETRY_S`` (wall time: the client's
-  speed, not the simulation's) after our last request, the same request is sent again, up
-  to ``MAX_RETRIES`` times; then the upload is abandoned (STATUSTEXT + MISSION_ACK ERROR).
+* Lost messages: when the requested item has not arrived after a retransmission timeout
+  (wall time: the client's speed, not the simulation's), the same request is sent again.
+  The timeout adapts to the client as TCP's does (RFC 6298: smoothed round trip + 4 x its
+  variation, measured on first requests only, doubled per retry of one item), between
+  ``MIN_RETRY_S`` and ``REQUEST_RETRY_S``: a client on the same machine is re-asked after
+  50 ms, one behind a slow radio after up to 0.5 s, so a lossy link costs little time.
+  The upload is abandoned (STATUSTEXT + MISSION_ACK ERROR) when ``MAX_RETRIES`` requests
+  of one item went unanswered *and* no new item came for ``UPLOAD_STALL_S``. The items of
+  an abandoned or refused upload that still arrive get its MISSION_ACK again (the client
+  missed it).
 * Duplicates of items already stored are ignored (re-requesting on each duplicate
   amplifies into a storm); an item ahead of the expected one is answered by re-requesting
   the expected one. A new MISSION_COUNT from the same client restarts the upload; one
@@ -46,10 +53,14 @@ from fc.mission import MissionItem
 M = mavlink
 TYPE_MISSION = M.MAV_MISSION_TYPE_MISSION
 
-#: re-request an item after this long without it [s wall]; PX4 250 ms, MAVSDK waits 0.5 s
+#: re-request an item after this long without it at most [s wall] (and before the first
+#: round trip was measured); PX4 250 ms, MAVSDK waits 0.5 s
 REQUEST_RETRY_S = 0.5
-#: give up after this many re-requests of one item (~3 s of silence)
+#: the shortest retransmission timeout [s wall]
+MIN_RETRY_S = 0.05
+#: give up after this many re-requests of one item, once no item came for UPLOAD_STALL_S
 MAX_RETRIES = 5
+UPLOAD_STALL_S = 3.0
 
 # frames (MAV_FRAME) -> kind of x/y
 _GLOBAL = {M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT,
@@ -146,6 +157,23 @@ class _Upload:
     int_mode: bool  # ask with MISSION_REQUEST_INT (else legacy MISSION_REQUEST)
     last_request_s: float
     retries: int = 0
+    first_request_s: float = 0.0  # when next_seq was first asked for (round-trip sample)
+    progress_s: float = 0.0  # when the last new item (or the start) was
+    srtt_s: float | None = None  # smoothed round trip and its variation (RFC 6298)
+    rttvar_s: float = 0.0
+    rto_s: float = REQUEST_RETRY_S
+
+    def sample_rtt(self, rtt_s: float) -> None:
+        rtt_s = max(0.0, rtt_s)
+        if self.srtt_s is None:
+            self.srtt_s, self.rttvar_s = rtt_s, rtt_s / 2
+        else:
+            self.rttvar_s = 0.75 * self.rttvar_s + 0.25 * abs(self.srtt_s - rtt_s)
+            self.srtt_s = 0.875 * self.srtt_s + 0.125 * rtt_s
+        self.rto_s = min(REQUEST_RETRY_S, max(MIN_RETRY_S, self.srtt_s + 4 * self.rttvar_s))
+
+    def retry_interval_s(self) -> float:
+        return min(REQUEST_RETRY_S, self.rto_s * (1 << min(self.retries, 8)))
 
     @property
     def next_seq(self) -> int:
@@ -168,6 +196,9 @@ class MissionProtocol:
         # (sysid, compid, count) of the last completed upload: its last item arriving again
         # means the client missed our ACK, which is sent again
         self._completed: tuple[int, int, int] | None = None
+        # (sysid, compid, MAV_MISSION_RESULT) of the last upload that failed: its items
+        # arriving later mean the client missed our error ACK, which is sent again
+        self._failed: tuple[int, int, int] | None = None
 
     @property
     def capacity(self) -> int:
@@ -185,9 +216,11 @@ class MissionProtocol:
              mission_type: int = TYPE_MISSION) -> None:
         self.ep.send("MISSION_ACK", src_ids[0], src_ids[1], result, mission_type, dest=dest)
 
-    def _request(self, up: _Upload, now_s: float | None = None) -> None:
+    def _request(self, up: _Upload, now_s: float | None = None, retry: bool = False) -> None:
         # the time is taken before sending: a reply may be handled before this returns
         up.last_request_s = self.ep.wall_clock() if now_s is None else now_s
+        if not retry:
+            up.first_request_s = up.last_request_s
         name = "MISSION_REQUEST_INT" if up.int_mode else "MISSION_REQUEST"
         self.ep.send(name, up.sysid, up.compid, up.next_seq, TYPE_MISSION, dest=up.dest)
 
@@ -195,6 +228,7 @@ class MissionProtocol:
         up = self.upload
         self.upload = None
         if up is not None:
+            self._failed = (up.sysid, up.compid, result)
             self._ack((up.sysid, up.compid), up.dest, result)
         if text:
             self.ep.statustext(M.MAV_SEVERITY_WARNING, text)
@@ -218,6 +252,7 @@ class MissionProtocol:
         count = int(msg.count)
         self.upload = None  # a new COUNT from the same client restarts
         self._completed = None
+        self._failed = None
         if count > self.capacity:
             self._ack(ids, src.dest, M.MAV_MISSION_NO_SPACE)
             self.ep.statustext(M.MAV_SEVERITY_WARNING,
@@ -227,8 +262,10 @@ class MissionProtocol:
             self.fc.mission.clear()
             self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED)
             return
-        self.upload = _Upload(src.sysid, src.compid, src.dest, count, [], True, 0.0)
-        self._request(self.upload)
+        now = self.ep.wall_clock()
+        self.upload = _Upload(src.sysid, src.compid, src.dest, count, [], True, now,
+                              progress_s=now)
+        self._request(self.upload, now)
 
     def handle_item_int(self, msg, src: Source) -> None:
         self._handle_item(msg, src, int(msg.x), int(msg.y), legacy=False)
@@ -253,6 +290,8 @@ class MissionProtocol:
         if up is None or (up.sysid, up.compid) != ids:
             if up is None and self._completed == ids + (seq + 1,):
                 self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED)  # our ACK was lost
+            elif up is None and self._failed is not None and self._failed[:2] == ids:
+                self._ack(ids, src.dest, self._failed[2])  # our error ACK was lost
             else:
                 self.ep.stats.rx_ignored += 1
             return
@@ -281,10 +320,14 @@ class MissionProtocol:
             self._abort(result, f"Mission item {seq} (command {item.command}, frame "
                                 f"{item.frame}) refused: {name}")
             return
+        now = self.ep.wall_clock()
+        if up.retries == 0:  # Karn: only an unambiguous answer is a round-trip sample
+            up.sample_rtt(now - up.first_request_s)
         up.items.append(item)
         up.retries = 0
+        up.progress_s = now
         if up.next_seq < up.count:
-            self._request(up)
+            self._request(up, now)
             return
         self.upload = None
         try:
@@ -310,19 +353,22 @@ class MissionProtocol:
             self._request(up)
             return
         if int(msg.type) != M.MAV_MISSION_ACCEPTED:
-            self.upload = None  # cancelled (or failed) on the client's side; old mission stays
+            # cancelled (or failed) on the client's side; the old mission stays
+            self.upload = None
+            self.ep.statustext(M.MAV_SEVERITY_INFO, f"Mission upload cancelled at item "
+                               f"{up.next_seq}/{up.count}: the mission in force is kept")
 
     def update(self, now_s: float) -> None:
         """Re-request or abandon a stalled upload (called every tick; cheap when idle)."""
         up = self.upload
-        if up is None or now_s - up.last_request_s < REQUEST_RETRY_S:
+        if up is None or now_s - up.last_request_s < up.retry_interval_s():
             return
-        if up.retries >= MAX_RETRIES:
+        if up.retries >= MAX_RETRIES and now_s - up.progress_s >= UPLOAD_STALL_S:
             self._abort(M.MAV_MISSION_ERROR,
                         f"Mission upload abandoned at item {up.next_seq}/{up.count}: no answer")
             return
         up.retries += 1
-        self._request(up, now_s)
+        self._request(up, now_s, retry=True)
 
     # -- download ----------------------------------------------------------------------
     def handle_request_list(self, msg, src: Source) -> None:

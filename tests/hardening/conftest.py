@@ -166,9 +166,13 @@ class EmulatorRun:
         self.proc = Process(args, cwd=Path(__file__).resolve().parents[2])
         self.banner = self.proc.expect(r"^quadfc: .*", timeout=60).group(0)
 
-    def finish(self, timeout_s: float = 60.0) -> dict:
+    def finish(self, timeout_s: float = 60.0, now: bool = False) -> dict:
+        """The RESULT at the end of the run; ``now``: end it first (SIGTERM, clean stop)."""
         import json  # noqa: PLC0415
+        import signal  # noqa: PLC0415
 
+        if now and self.proc.proc.poll() is None:
+            self.proc.proc.send_signal(signal.SIGTERM)
         try:
             line = self.proc.expect(r"^RESULT (.*)$", timeout=timeout_s).group(1)
         finally:
