@@ -338,11 +338,11 @@ def _cpu_window(client: Client, pid: int, seconds: float, timing: Timing) -> dic
     return out
 
 
-def _start(client: Client) -> tuple:
+def _start(client: Client, *extra: str) -> tuple:
     data_dir = procs.scratch_dir()
     t0 = time.perf_counter()
     proc = procs.spawn(["-m", "fc", "--out", f"udp:127.0.0.1:{client.port}",
-                        "--data-dir", str(data_dir), "--speedup", "1"])
+                        "--data-dir", str(data_dir), "--speedup", "1", *extra])
     return proc, t0
 
 
@@ -386,8 +386,9 @@ def _stop(proc, r: dict, key: str) -> None:
 def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: float,
                      aq_rates_hz=(1000.0, 500.0, 400.0), mission_items: int = 500,
                      log=print) -> dict:
-    """Two vehicle processes: the flight (boot, hover, mission; its exit table is the
-    loop timing of that flight alone) and the protocol figures (on the ground)."""
+    """Two vehicle processes: the flight (default controller; boot, hover, mission; its
+    exit table is the loop timing of that flight alone) and the protocol figures (on the
+    ground, ``--controller lqr``, so its boot is the other controller's)."""
     r: dict = {"errors": [], "phase_s": {}}
     t_phase = [time.perf_counter()]
 
@@ -433,9 +434,9 @@ def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: floa
         client.close()
         phase("flight")
 
-    # -- the protocol figures, on the ground -------------------------------------------------
+    # -- the protocol figures, on the ground (this vehicle boots the other controller) ------
     client = Client()
-    proc, t0 = _start(client)
+    proc, t0 = _start(client, "--controller", "lqr")
     try:
         r["boot_protocol"] = _boot(client, proc, t0)
         client.pump(0.2)

@@ -416,7 +416,8 @@ def section_realtime(plan, R, figs, out):
     groups = {"flight": ("cpu_rt_hover", "cpu_rt_mission", "rt_slips_60s", "rt_late_p99",
                          "boot_to_armable"),
               "protocol": ("cmd_rtt_p50", "cmd_rtt_p99", "param_read_p50",
-                           "mission_upload_500", "param_list_rate", "aq_max_rate")}
+                           "mission_upload_500", "param_list_rate", "aq_max_rate",
+                           "boot_to_armable_lqr")}
     for part, keys in groups.items():
         errs = [e for s in sessions for e in s["errors"] if e.startswith(part)]
         for key in keys:
@@ -481,6 +482,9 @@ def _session_figures(s: dict, figs: dict) -> None:
     b = s.get("boot") or {}
     if b.get("armable_s") is not None:
         figs["boot_to_armable"].samples.append(b["armable_s"])
+    b = s.get("boot_protocol") or {}
+    if b.get("armable_s") is not None:
+        figs["boot_to_armable_lqr"].samples.append(b["armable_s"])
     aq = s.get("aq") or {}
     rates = [e.get("sim_hz") for e in aq.values() if e.get("sim_hz")]
     if rates:
@@ -624,21 +628,24 @@ def vehicles_text(out: dict) -> tuple[str, dict]:
                                  "aggregate sim-s/wall-s", "CPU/wall per vehicle"], rows))
     rows = []
     for n, reps in (v.get("realtime") or {}).items():
-        cpu, slips, p99 = [], [], []
+        cpu, slips, p99, sums = [], [], [], []
         for res in reps:
-            for x in res:
-                w = _window(x, "hover") if "error" not in x else None
-                if w:
-                    cpu.append(100 * w["cpu_s"] / w["wall_s"])
-                    slips.append(w["slips"] * 60.0 / w["sim_s"])
-                    p99.append(w["late_p99_us"])
+            ws = [_window(x, "hover") for x in res if "error" not in x]
+            ws = [w for w in ws if w]
+            for w in ws:
+                cpu.append(100 * w["cpu_s"] / w["wall_s"])
+                slips.append(w["slips"] * 60.0 / w["sim_s"])
+                p99.append(w["late_p99_us"])
+            if len(ws) == int(n):
+                sums.append(sum(100 * w["cpu_s"] / w["wall_s"] for w in ws))
         summary["realtime"][n] = {"cpu_pct_per_vehicle": median(cpu),
                                   "slips_per_60s": median(slips), "late_p99_us": median(p99)}
-        rows.append([n, fmt_spread(cpu, "{:.1f}"), fmt(sum(cpu) if cpu else None, "{:.1f}"),
+        summary["realtime"][n]["cpu_pct_all_vehicles"] = median(sums)
+        rows.append([n, fmt_spread(cpu, "{:.1f}"), fmt_spread(sums, "{:.1f}"),
                      fmt_spread(slips, "{:.0f}"), fmt_spread(p99, "{:.0f}")])
     if rows:
         parts.append(text_table(["vehicles (real time, hovering)", "CPU % per vehicle",
-                                 "Σ CPU % (all runs)", "slips / 60 s", "p99 lateness µs"],
+                                 "CPU % all vehicles", "slips / 60 s", "p99 lateness µs"],
                                 rows))
     return "\n\n".join(parts) or "vehicle scaling: n/a (not measured)", summary
 
@@ -684,7 +691,9 @@ def details_text(out: dict) -> str:
                          f"({len(per_s)} reports)")
         bp = s.get("boot_protocol") or {}
         if bp:
-            lines.append(f"  protocol vehicle: armable {fmt(bp.get('armable_s'), '{:.2f}')} s")
+            lines.append(f"  protocol vehicle (--controller lqr): first datagram "
+                         f"{fmt(bp.get('first_datagram_s'), '{:.2f}')} s, armable "
+                         f"{fmt(bp.get('armable_s'), '{:.2f}')} s")
     imp = (out.get("micro") or {}).get("import_s") or {}
     if imp and "error" not in imp:
         lines.append("python -X importtime -c 'import fc.emulator' (cumulative s): " + ", ".join(
@@ -774,7 +783,7 @@ def main(argv: list[str] | None = None) -> int:
                "realtime": ("cpu_rt_hover", "cpu_rt_mission", "rt_slips_60s", "rt_late_p99",
                             "cmd_rtt_p50", "cmd_rtt_p99", "param_read_p50",
                             "mission_upload_500", "param_list_rate", "boot_to_armable",
-                            "aq_max_rate")}
+                            "boot_to_armable_lqr", "aq_max_rate")}
     for sect, keys in sect_of.items():
         for k in keys:
             if not figs[k].samples and not figs[k].reason:
