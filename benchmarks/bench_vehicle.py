@@ -241,6 +241,42 @@ class WaitTimer:
         clock.wait_tick = wait_tick
 
 
+class GcTimer:
+    """Python's cyclic garbage collections (gc.callbacks): count, total and longest pause."""
+
+    def __init__(self):
+        import gc  # noqa: PLC0415
+
+        self.n = 0
+        self.total_ns = 0
+        self.max_ns = 0
+        self.by_gen = [0, 0, 0]
+        self._t0 = 0
+        gc.callbacks.append(self._cb)
+
+    def _cb(self, phase, info):
+        if phase == "start":
+            self._t0 = time.perf_counter_ns()
+        else:
+            dt = time.perf_counter_ns() - self._t0
+            self.n += 1
+            self.total_ns += dt
+            self.max_ns = max(self.max_ns, dt)
+            self.by_gen[info.get("generation", 0)] += 1
+
+    def snapshot(self):
+        return (self.n, self.total_ns, list(self.by_gen))
+
+    def since(self, snap, max_reset=True) -> dict:
+        n0, t0, g0 = snap
+        out = {"n": self.n - n0, "total_us": (self.total_ns - t0) / 1e3,
+               "max_us": self.max_ns / 1e3,
+               "by_generation": [a - b for a, b in zip(self.by_gen, g0, strict=True)]}
+        if max_reset:
+            self.max_ns = 0
+        return out
+
+
 def run_one(cfg: dict) -> dict:
     from fc.clock import LockstepClock  # noqa: PLC0415
     from fc.emulator import Emulator  # noqa: PLC0415
@@ -255,6 +291,7 @@ def run_one(cfg: dict) -> dict:
     setup = LockstepClock(sim.base_rate_hz, None)
     clock = LockstepClock(sim.base_rate_hz, 1.0 if realtime else None)
     waits = WaitTimer(clock) if realtime else None
+    gc_timer = GcTimer()
     t_built = time.perf_counter()
     result = {"cfg": cfg, "build_s": t_built - t0, "windows": []}
     try:
@@ -290,6 +327,8 @@ def run_one(cfg: dict) -> dict:
                 plant_timer = PlantTimer(sim.plant)
                 task_timers = {t.spec.name: TaskTimer(t) for t in sim.scheduler.tasks}
             clock.restart()
+            gc0 = gc_timer.snapshot()
+            gc_timer.max_ns = 0
             m0 = machine_jiffies()
             wait0 = (waits.wall_ns, waits.cpu_ns, waits.n, waits.spin_cpu_ns, waits.spins) \
                 if waits else None
@@ -312,6 +351,7 @@ def run_one(cfg: dict) -> dict:
                 d["waits"] = waits.n - wait0[2]
                 d["spin_cpu_us"] = (waits.spin_cpu_ns - wait0[3]) / 1e3
                 d["spins"] = waits.spins - wait0[4]
+            d["gc"] = gc_timer.since(gc0)
             d["state"] = state_of(emu)
             result["windows"].append(d)
         if profiler is not None:

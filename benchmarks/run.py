@@ -694,6 +694,34 @@ def details_text(out: dict) -> str:
             lines.append(f"  protocol vehicle (--controller lqr): first datagram "
                          f"{fmt(bp.get('first_datagram_s'), '{:.2f}')} s, armable "
                          f"{fmt(bp.get('armable_s'), '{:.2f}')} s")
+    gcs = []
+    for c in CONTROLLERS:
+        for x in out.get("lockstep", {}).get(c, []):
+            w = _window(x, "mission") if "error" not in x else None
+            if w and w.get("gc"):
+                gcs.append(("lockstep " + c, w))
+    for n, reps in ((out.get("vehicles") or {}).get("realtime") or {}).items():
+        for res in reps:
+            for x in res:
+                w = _window(x, "hover") if "error" not in x else None
+                if w and w.get("gc"):
+                    gcs.append((f"real time, {n} vehicle(s)", w))
+    if gcs:
+        per = {}
+        for name, w in gcs:
+            g = w["gc"]
+            e = per.setdefault(name, {"n": 0, "sim_s": 0.0, "total_us": 0.0, "max_us": 0.0,
+                                      "slips": 0})
+            e["n"] += g["n"]
+            e["sim_s"] += w["sim_s"]
+            e["total_us"] += g["total_us"]
+            e["max_us"] = max(e["max_us"], g["max_us"])
+            e["slips"] += w["slips"]
+        lines.append("Python GC in the windows: " + "; ".join(
+            f"{k}: {e['n'] / e['sim_s']:.1f} collections per sim s, "
+            f"{e['total_us'] / e['sim_s']:.0f} µs per sim s, longest {e['max_us']:.0f} µs"
+            + (f" (slipped ticks {e['slips']})" if k.startswith("real") else "")
+            for k, e in per.items()))
     imp = (out.get("micro") or {}).get("import_s") or {}
     if imp and "error" not in imp:
         lines.append("python -X importtime -c 'import fc.emulator' (cumulative s): " + ", ".join(
