@@ -32,6 +32,7 @@ import math
 import os
 import socket
 import struct
+import sys
 import time
 from collections import defaultdict, deque
 from collections.abc import Callable, Iterable
@@ -305,6 +306,11 @@ class Vehicle:
         vehicle = cls(url, **kwargs)
         try:
             vehicle.wait_heartbeat(timeout_s)
+            if vehicle.signing_key is None and vehicle.mav.signing.sig_count:
+                note = ("the vehicle signs its frames (MAVLink 2 signing): without its key "
+                        "(--signing-key-file) nothing we send will be obeyed")
+                vehicle.warnings.append(note)
+                print(f"warning: {note}", file=sys.stderr)
             # the basics most calls look at (vehicle clock, landed state), softly
             deadline = time.monotonic() + 1.0
             while time.monotonic() < deadline and not (

@@ -277,7 +277,7 @@ def test_emulator_with_a_key_file(tmp_path, capsys):
                          "--timeout", "3"])
         err = capsys.readouterr().err
         assert code == 3, err
-        assert "signing" in err or "no PARAM_VALUE" in err
+        assert "the vehicle signs its frames" in err and "no PARAM_VALUE" in err
         code = gcs_main(["param", "get", "MIS_TAKEOFF_ALT", "--url", emu.url,
                          "--signing-key-file", str(key_file)])
         assert code == 0 and "7" not in capsys.readouterr().out.split()[-1]
