@@ -13,6 +13,7 @@ Explicit outputs (``--out``) are sent from ephemeral local ports instead.
 
 from __future__ import annotations
 
+import gc
 import select
 import time
 from pathlib import Path
@@ -124,6 +125,10 @@ class Emulator:
         if self.sim.scheduler.tick == 0:
             self.sim.tick()
             self.sim.scheduler.reset_stats()
+            # everything built so far lives for the whole run: keep it out of the garbage
+            # collector's sweeps, so a full collection does not stall a tick for milliseconds
+            gc.collect()
+            gc.freeze()
             clock.restart()
             if duration_s is not None:
                 duration_s -= self.sim.dt_s

@@ -7,8 +7,8 @@ tick at a time (lockstep or real-time pacing is the clock's business, fc/clock.p
 ``timer_ns`` function (``time.perf_counter_ns`` by default, injectable in tests) measures
 how long each task ran.
 
-Timing statistics are kept as counters and fixed log-spaced histograms (no allocation per
-tick), from which mean, p50, p99 and max are read on demand:
+Timing statistics are kept as counters and log-spaced histograms (a sample is appended per
+task run and binned with numpy every 1024 ticks), from which mean, p50, p99 and max are read:
 - run time per task and for the whole tick,
 - overruns: a task run longer than its budget,
 - tick lateness: how late a tick started against its deadline (real time only),
@@ -23,6 +23,8 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+
+import numpy as np
 
 log = logging.getLogger(__name__)
 
@@ -66,30 +68,38 @@ def _divisors(n: int) -> list[int]:
 class Histogram:
     """Histogram of durations in ns with 8 bins per octave (12.5 % wide), fixed memory.
 
-    The bin of a value is found with integer operations only (``int.bit_length`` and a
-    shift), so adding a sample costs a few hundred nanoseconds in the tick: values below
-    16 ns have a bin each; above, bin ``8 b + s`` holds ``[(8 + s) 2^(b-4), (9 + s) 2^(b-4))``
-    with ``b`` the bit length and ``s`` the next three bits.
+    The tick only appends a sample to ``pending`` (tens of nanoseconds); :meth:`flush`
+    bins the pending samples with numpy, and runs every ``Scheduler.FLUSH_TICKS`` and
+    before any figure is read. Bins: values below 16 ns have a bin each; above, bin
+    ``8 b + s`` holds ``[(8 + s) 2^(b-4), (9 + s) 2^(b-4))``, ``b`` the bit length of the
+    value and ``s`` its next three bits.
     """
 
     SIZE = 8 * 40  # up to 2^39 ns, ~9 minutes
 
     def __init__(self) -> None:
-        self.counts = [0] * self.SIZE
+        self.counts = np.zeros(self.SIZE, dtype=np.int64)
+        self.pending: list[int] = []
         self.n = 0
         self.total_ns = 0
         self.max_ns = 0
 
     def add(self, ns: int) -> None:
-        self.n += 1
-        self.total_ns += ns
-        if ns > self.max_ns:
-            self.max_ns = ns
-        if ns < 16:
-            self.counts[ns if ns > 0 else 0] += 1
+        self.pending.append(ns)
+
+    def flush(self) -> None:
+        if not self.pending:
             return
-        b = ns.bit_length()
-        self.counts[min((b << 3) | ((ns >> (b - 4)) & 7), self.SIZE - 1)] += 1
+        a = np.maximum(np.asarray(self.pending, dtype=np.int64), 0)
+        self.pending.clear()
+        self.n += int(a.size)
+        self.total_ns += int(a.sum())
+        self.max_ns = max(self.max_ns, int(a.max()))
+        small = a < 16
+        _, bits = np.frexp(a.astype(np.float64))  # a = m 2^bits, m in [0.5, 1): bit length
+        shift = np.where(small, 0, bits - 4)
+        idx = np.where(small, a, (bits << 3) | ((a >> shift) & 7))
+        self.counts += np.bincount(np.minimum(idx, self.SIZE - 1), minlength=self.SIZE)
 
     @staticmethod
     def upper_edge_ns(i: int) -> int:
@@ -101,19 +111,16 @@ class Histogram:
 
     def quantile_ns(self, q: float) -> float:
         """Upper edge of the bin holding quantile ``q`` (an upper bound, within 12.5 %)."""
+        self.flush()
         if self.n == 0:
             return 0.0
-        target = q * self.n
-        acc = 0
-        for i, c in enumerate(self.counts):
-            acc += c
-            if acc >= target:
-                return float(min(self.upper_edge_ns(i), self.max_ns))
-        return float(self.max_ns)
+        i = int(np.searchsorted(np.cumsum(self.counts), q * self.n))
+        return float(min(self.upper_edge_ns(min(i, self.SIZE - 1)), self.max_ns))
 
     def copy(self) -> Histogram:
+        self.flush()
         h = Histogram()
-        h.counts = list(self.counts)
+        h.counts = self.counts.copy()
         h.n, h.total_ns, h.max_ns = self.n, self.total_ns, self.max_ns
         return h
 
@@ -123,15 +130,17 @@ class Histogram:
         The maximum of the window is the upper edge of its highest bin (never above the
         true maximum so far), so windows cost nothing in the tick.
         """
+        self.flush()
         h = Histogram()
-        h.counts = [a - b for a, b in zip(self.counts, earlier.counts, strict=True)]
+        h.counts = self.counts - earlier.counts
         h.n, h.total_ns = self.n - earlier.n, self.total_ns - earlier.total_ns
-        top = max((i for i, c in enumerate(h.counts) if c), default=None)
-        if top is not None:
-            h.max_ns = int(min(self.upper_edge_ns(top), self.max_ns))
+        nonzero = np.flatnonzero(h.counts)
+        if nonzero.size:
+            h.max_ns = int(min(self.upper_edge_ns(int(nonzero[-1])), self.max_ns))
         return h
 
     def summary_us(self) -> dict[str, float]:
+        self.flush()
         mean = self.total_ns / self.n / 1e3 if self.n else 0.0
         return {"n": self.n, "mean_us": mean, "p50_us": self.quantile_ns(0.5) / 1e3,
                 "p99_us": self.quantile_ns(0.99) / 1e3, "max_us": self.max_ns / 1e3}
@@ -243,17 +252,16 @@ class Scheduler:
                 prev = now
                 task.last_tick = tick
                 task.runs += 1
-                task.hist.add(dt)
+                task.hist.pending.append(dt)
                 if dt > task.budget_ns:
                     task.overruns += 1
         busy = prev - start
-        self.tick_hist.add(busy)
-        if lateness_ns > 0:
-            self.late_hist.add(lateness_ns)
-            if lateness_ns >= 2 * self.period_ns:
-                self.slipped_ticks += 1
-        else:
-            self.late_hist.add(0)
+        self.tick_hist.pending.append(busy)
+        self.late_hist.pending.append(lateness_ns)
+        if lateness_ns >= 2 * self.period_ns:
+            self.slipped_ticks += 1
+        if not tick & (self.FLUSH_TICKS - 1):
+            self._flush()
         allowed = self.period_ns if period_ns is None else period_ns
         self.busy_ns += busy
         self.elapsed_ns += allowed
@@ -264,6 +272,15 @@ class Scheduler:
             self.load_percent = 100.0 * window[0] / window[1]
             window[0] = window[1] = 0
         self.tick = tick + 1
+
+    #: bin the pending timing samples every this many ticks (a power of two)
+    FLUSH_TICKS = 1024
+
+    def _flush(self) -> None:
+        for t in self.tasks:
+            t.hist.flush()
+        self.tick_hist.flush()
+        self.late_hist.flush()
 
     def reset_stats(self) -> None:
         """Forget the timing statistics so far (e.g. the boot tick that loads the kernels)."""

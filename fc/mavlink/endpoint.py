@@ -57,6 +57,8 @@ DEFAULT_OUTPUTS: tuple[Address, ...] = (("127.0.0.1", 14550), ("127.0.0.1", 1454
 MAX_DATAGRAMS_PER_TICK = 32
 RECEIVE_BUDGET_S = 250e-6
 #: flight-controller events handled per tick
+#: how often MISSION_CURRENT's content is compared for changes [µs of vehicle time]
+MISSION_CHECK_US = 10_000
 MAX_EVENTS_PER_TICK = 32
 #: STATUSTEXT text field length
 STATUSTEXT_LEN = 50
@@ -119,6 +121,7 @@ class MavlinkEndpoint:
         self._timing_next_us: int | None = None
         self._mission_key: tuple | None = None
         self._mission_force = False
+        self._mission_check_us = 0
         self._statustext_id = 0
         #: called with (severity, text) for the texts the endpoint itself says (refusals,
         #: upload results); the flight controller's own texts reach fc.text_listeners
@@ -328,15 +331,19 @@ class MavlinkEndpoint:
                 self.send_payload(spec.name, spec.build(telemetry))
             except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
                 self.note_error(spec.name)
-        # MISSION_CURRENT also at once on any change (MAVSDK set_current waits for it)
-        key = telemetry.mission_state_key()
-        if key != self._mission_key or self._mission_force:
-            if self._mission_key is not None or self._mission_force:
-                self.send_payload("MISSION_CURRENT", telemetry.mission_current())
-            self._mission_key = key
-            self._mission_force = False
+        # MISSION_CURRENT also at once on any change (MAVSDK set_current waits for it);
+        # looked at every MISSION_CHECK_US, or at once when the FC says it changed
+        if self._mission_force or now_us >= self._mission_check_us:
+            self._mission_check_us = now_us + MISSION_CHECK_US
+            key = telemetry.mission_state_key()
+            if key != self._mission_key or self._mission_force:
+                if self._mission_key is not None or self._mission_force:
+                    self.send_payload("MISSION_CURRENT", telemetry.mission_current())
+                self._mission_key = key
+                self._mission_force = False
         self.params.update()
-        self._timing_report(now_us)
+        if self._timing_next_us is None or now_us >= self._timing_next_us:
+            self._timing_report(now_us)
 
     def _drain_events(self) -> None:
         events = self.fc.events
@@ -359,6 +366,7 @@ class MavlinkEndpoint:
         except (KeyError, TypeError, ValueError):
             return
         if not (math.isfinite(period_s) and period_s > 0):
+            self._timing_next_us = now_us + 1_000_000  # off: look at the parameter again in 1 s
             return
         if self._timing_next_us is None:
             self._timing_next_us = now_us + int(period_s * 1e6)

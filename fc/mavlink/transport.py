@@ -17,6 +17,7 @@ ICMP port-unreachable of a ground station that is not running, reported on the n
 from __future__ import annotations
 
 import errno
+import select
 import socket
 import time
 from collections import deque
@@ -147,6 +148,11 @@ class UdpTransport:
         except OSError:
             self.close()
             raise
+        # one poll(0) syscall tells whether any socket has data: the common, idle tick
+        # costs that instead of a failing recvfrom per socket
+        self._poller = select.poll()
+        for sock in self.sockets:
+            self._poller.register(sock, select.POLLIN)
 
     @property
     def local_addresses(self) -> list[Address]:
@@ -210,6 +216,8 @@ class UdpTransport:
 
     def _read(self) -> None:
         """Move waiting datagrams from the sockets into the per-source queues."""
+        if not self._poller.poll(0):
+            return
         stats = self.stats
         queues = self._queues
         t_end = time.perf_counter() + READ_BUDGET_S
