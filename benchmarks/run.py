@@ -145,6 +145,11 @@ def machine_text(m: dict) -> str:
             f" + uncommitted changes in {', '.join(m['git_uncommitted_product_files'])}"
             if m["git_uncommitted_product_files"] else " (clean fc/, sim/)"),
     ]
+    if m.get("git_commit_end") and (m["git_commit_end"], m["git_uncommitted_product_files_end"]) \
+            != (m["git_commit"], m["git_uncommitted_product_files"]):
+        lines.append(f"CODE CHANGED DURING THE RUN: at the end git {m['git_commit_end']}"
+                     + (f" + uncommitted {', '.join(m['git_uncommitted_product_files_end'])}"
+                        if m["git_uncommitted_product_files_end"] else ""))
     return "\n".join(lines)
 
 
@@ -819,6 +824,15 @@ def main(argv: list[str] | None = None) -> int:
                     short(next((e for e in errors if e.startswith(sect)),
                                "interrupted" if "interrupted" in errors else "not measured"))
     m["loadavg_end"] = _read("/proc/loadavg").split()[:3]
+    end = machine()
+    m["git_commit_end"] = end["git_commit"]
+    m["git_uncommitted_product_files_end"] = end["git_uncommitted_product_files"]
+    if (end["git_commit"], end["git_uncommitted_product_files"]) != \
+            (m["git_commit"], m["git_uncommitted_product_files"]):
+        errors.append(f"the code changed during the run: git {m['git_commit']} -> "
+                      f"{end['git_commit']} (uncommitted: "
+                      f"{', '.join(end['git_uncommitted_product_files']) or 'none'}); "
+                      "later sections measured newer code")
     duration = time.perf_counter() - t0
     split, split_summary = split_text(out)
     streams, streams_summary = streams_text(out)
