@@ -126,6 +126,7 @@ def machine() -> dict:
         "env": {k: os.environ.get(k, "unset") for k in env_keys},
         "loadavg_start": _read("/proc/loadavg").split()[:3],
         "git_commit": _git("rev-parse", "--short", "HEAD"),
+        "product_trees": _git("rev-parse", "--short", "HEAD:fc", "HEAD:sim").split(),
         "git_uncommitted_product_files": dirty,
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
     }
@@ -145,9 +146,8 @@ def machine_text(m: dict) -> str:
             f" + uncommitted changes in {', '.join(m['git_uncommitted_product_files'])}"
             if m["git_uncommitted_product_files"] else " (clean fc/, sim/)"),
     ]
-    if m.get("git_commit_end") and (m["git_commit_end"], m["git_uncommitted_product_files_end"]) \
-            != (m["git_commit"], m["git_uncommitted_product_files"]):
-        lines.append(f"CODE CHANGED DURING THE RUN: at the end git {m['git_commit_end']}"
+    if m.get("product_changed"):
+        lines.append(f"fc/ OR sim/ CHANGED DURING THE RUN: at the end git {m['git_commit_end']}"
                      + (f" + uncommitted {', '.join(m['git_uncommitted_product_files_end'])}"
                         if m["git_uncommitted_product_files_end"] else ""))
     return "\n".join(lines)
@@ -827,9 +827,10 @@ def main(argv: list[str] | None = None) -> int:
     end = machine()
     m["git_commit_end"] = end["git_commit"]
     m["git_uncommitted_product_files_end"] = end["git_uncommitted_product_files"]
-    if (end["git_commit"], end["git_uncommitted_product_files"]) != \
-            (m["git_commit"], m["git_uncommitted_product_files"]):
-        errors.append(f"the code changed during the run: git {m['git_commit']} -> "
+    m["product_changed"] = (end["product_trees"], end["git_uncommitted_product_files"]) != \
+        (m["product_trees"], m["git_uncommitted_product_files"])
+    if m["product_changed"]:
+        errors.append(f"fc/ or sim/ changed during the run: git {m['git_commit']} -> "
                       f"{end['git_commit']} (uncommitted: "
                       f"{', '.join(end['git_uncommitted_product_files']) or 'none'}); "
                       "later sections measured newer code")
