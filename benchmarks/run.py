@@ -126,7 +126,7 @@ def machine() -> dict:
         "env": {k: os.environ.get(k, "unset") for k in env_keys},
         "loadavg_start": _read("/proc/loadavg").split()[:3],
         "git_commit": _git("rev-parse", "--short", "HEAD"),
-        "product_trees": _git("rev-parse", "--short", "HEAD:fc", "HEAD:sim").split(),
+        "product_trees": _git("rev-parse", "HEAD:fc", "HEAD:sim").split(),
         "git_uncommitted_product_files": dirty,
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
     }
