@@ -123,6 +123,7 @@ class Emulator:
         if clock.paced:
             clock.idle = self._idle
         if self.sim.scheduler.tick == 0:
+            self.sim.fc.warm_up()
             self.sim.tick()
             self.sim.scheduler.reset_stats()
             # everything built so far lives for the whole run: keep it out of the garbage

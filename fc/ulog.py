@@ -12,13 +12,12 @@ signals (controller status, rotor speeds, loop timing) have topics of their own.
 
 from __future__ import annotations
 
+import math
 import queue
 import struct
 import threading
 import time
 from pathlib import Path
-
-from sim import quat
 
 HEADER_MAGIC = b"ULog\x01\x12\x35"
 ULOG_VERSION = 1
@@ -123,17 +122,18 @@ class ULogWriter:
                 k = f"float {name}".encode()
                 raw = struct.pack("<f", value)
             self._f.write(_msg(b"P", bytes([len(k)]) + k + raw))
-        self._structs = {}
-        self._ids = {}
+        # per topic: one Struct for the whole 'D' message (header, msg_id, timestamp,
+        # fields), so a sample is one pack() call
+        self._packers: dict[str, tuple[struct.Struct, int, int]] = {}
         for msg_id, (topic, fields) in enumerate(TOPICS.items()):
-            self._ids[topic] = msg_id
-            self._structs[topic] = _struct_for(fields)
+            body = _struct_for(fields)
+            packer = struct.Struct("<HBH" + body.format[1:])
+            self._packers[topic] = (packer, 2 + body.size, msg_id)
             self._f.write(_msg(b"A", struct.pack("<BH", 0, msg_id) + topic.encode()))
 
     def write(self, topic: str, timestamp_us: int, *values) -> None:
-        payload = struct.pack("<H", self._ids[topic]) + \
-            self._structs[topic].pack(timestamp_us, *values)
-        self._f.write(struct.pack("<HB", len(payload), 68) + payload)  # 68 = 'D'
+        packer, size, msg_id = self._packers[topic]
+        self._f.write(packer.pack(size, 68, msg_id, timestamp_us, *values))  # 68 = 'D'
 
     def log_string(self, timestamp_us: int, level: int, text: str) -> None:
         raw = text.encode("utf-8", "replace")
@@ -175,19 +175,20 @@ class ULogRecorder:
             self.writer = self._open()
         w = self.writer
         t = fc.time_us
-        s = sim.state
+        s = sim.state.tolist()  # plain floats: unpacking them is cheaper than numpy scalars
         sp, out = fc.setpoint, fc.output
-        yaw = float(quat.to_euler(s[6:10])[2])
-        w.write("vehicle_attitude", t, *s[6:10])
+        w0, x, y, z = s[6:10]
+        yaw = math.atan2(2.0 * (w0 * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        w.write("vehicle_attitude", t, w0, x, y, z)
         w.write("vehicle_local_position", t, *s[0:6], yaw)
-        w.write("vehicle_local_position_setpoint", t, *sp.pos_ned_m, *sp.vel_ned_m_s,
-                *sp.acc_ned_m_s2, sp.yaw_rad)
+        w.write("vehicle_local_position_setpoint", t, *sp.pos_ned_m.tolist(),
+                *sp.vel_ned_m_s.tolist(), *sp.acc_ned_m_s2.tolist(), sp.yaw_rad)
         w.write("vehicle_angular_velocity", t, *s[10:13])
-        w.write("vehicle_attitude_setpoint", t, *out.q_target, 0.0, 0.0,
+        w.write("vehicle_attitude_setpoint", t, *out.q_target.tolist(), 0.0, 0.0,
                 -out.thrust_n / max(fc.max_thrust_n, 1e-9))
         w.write("vehicle_thrust_setpoint", t, 0.0, 0.0, -out.thrust_n)
-        w.write("vehicle_torque_setpoint", t, *out.torque_frd_nm)
-        w.write("rotor_speeds", t, *fc.rotor_cmd_rad_s, *s[13:17])
+        w.write("vehicle_torque_setpoint", t, *out.torque_frd_nm.tolist())
+        w.write("rotor_speeds", t, *fc.rotor_cmd_rad_s.tolist(), *s[13:17])
         w.write("controller_status", t, int(fc.params["CTRL_TYPE"]), bool(out.singular),
                 bool(fc.saturated), fc.armed, fc.px4_mode[0], fc.px4_mode[1],
                 int(fc.landed_state))

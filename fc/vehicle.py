@@ -144,6 +144,17 @@ class FlightController:
             for t in task:
                 self.scheduler.set_rate(t, float(value))
 
+    def warm_up(self) -> None:
+        """Load the compiled kernels of the selected law and the mixer now, on scratch
+        instances, so the first takeoff does not stall a tick for ~10 ms loading them."""
+        index = int(self.params["CTRL_TYPE"])
+        scratch = make_controller(index, self.airframe, self.controller.gains)
+        hover = make_state(pos_ned_m=(0.0, 0.0, -5.0),
+                           rotor_rad_s=(self.airframe.hover_rotor_speed_rad_s,) * 4)
+        out = scratch.update(hover, Setpoint(pos_ned_m=np.array([0.0, 0.0, -5.0]),
+                                             yaw_rad=0.0))
+        Mixer(self.airframe).mix(out.thrust_n, out.torque_frd_nm)
+
     def select_controller(self, index: int) -> None:
         """Switch the control law, in flight too: the new one starts from the current state."""
         new = self._get_controller(index)
