@@ -1,7 +1,8 @@
 """Start the real emulator (`python -m fc`) as a child process for integration tests.
 
 One helper for every test that needs a running vehicle (tests/integration,
-tests/gcs_tools, tests/mavlink/test_clients.py). Ports are picked free on 127.0.0.1 and
+tests/gcs_tools, tests/mavlink/test_clients.py), and one for an interactive client
+(MAVProxy) driven through its console. Ports are picked free on 127.0.0.1 and
 checked: a port something already listens on is refused, since two listeners on one UDP
 port split the traffic. The child gets its own data and log directories, is waited for
 until it prints its banner, and is stopped with SIGTERM (it then saves and closes its
@@ -11,11 +12,14 @@ files) or killed when it does not exit; its exit status and output are kept.
 from __future__ import annotations
 
 import os
+import queue
+import re
 import select
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -108,3 +112,59 @@ class EmulatorProcess:
             out, _ = self.proc.communicate()
         self.output = out.decode(errors="replace") if out else ""
         return self.proc.returncode
+
+
+class ChildProcess:
+    """An interactive program (MAVProxy) whose output lines a thread reads into a queue;
+    :meth:`expect` waits for a pattern, :meth:`send` types a line."""
+
+    def __init__(self, args: list[str], cwd: Path, stdin: bool = False):
+        self.proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True,
+                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL)
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.seen: list[str] = []
+        self._t0 = time.monotonic()
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.put(line.rstrip())
+
+    def expect(self, pattern: str, timeout: float = 10.0) -> re.Match:
+        end = time.monotonic() + timeout
+        rx = re.compile(pattern)
+        while (left := end - time.monotonic()) > 0:
+            try:
+                line = self.lines.get(timeout=left)
+            except queue.Empty:
+                break
+            self.seen.append(f"{time.monotonic() - self._t0:6.2f} {line}")
+            if m := rx.search(line):
+                return m
+        raise AssertionError(f"{pattern!r} not seen in {timeout} s; last lines:\n"
+                             + "\n".join(self.seen[-30:]))
+
+    def send(self, line: str) -> None:
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+
+    def stop(self, quit_command: str | None = None, grace_s: float = 3.0,
+             kill: bool = False) -> None:
+        """Quit command, then SIGTERM (or SIGKILL with ``kill``: MAVProxy ignores TERM)."""
+        if self.proc.poll() is None and quit_command is not None:
+            try:
+                self.send(quit_command)
+                self.proc.wait(grace_s)
+            except (OSError, subprocess.TimeoutExpired):
+                pass
+        if self.proc.poll() is None and kill:
+            self.proc.kill()
+            self.proc.wait(5)
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5)

@@ -13,6 +13,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from fc.mavlink import MavlinkEndpoint
+from tests.emulator_process import ChildProcess
 from tests.mavlink.conftest import ManualClock, run_ticks
 from tests.mavlink.fake_fc import FakeFC
 from tests.mavlink.gcs import Gcs
@@ -81,69 +82,6 @@ def arm_msg(g: Gcs, arm: float = 1.0):
                                      *[float("nan")] * 6)
 
 
-class Process:
-    """A child process whose output lines are read by a thread; ``expect`` a pattern."""
-
-    def __init__(self, args: list[str], cwd, stdin: bool = False):
-        import queue  # noqa: PLC0415
-        import subprocess  # noqa: PLC0415
-        import threading  # noqa: PLC0415
-
-        self.proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True,
-                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL)
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.seen: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.lines.put(line.rstrip())
-
-    def expect(self, pattern: str, timeout: float = 10.0):
-        import queue  # noqa: PLC0415
-        import re  # noqa: PLC0415
-
-        end = time.monotonic() + timeout
-        rx = re.compile(pattern)
-        while (left := end - time.monotonic()) > 0:
-            try:
-                line = self.lines.get(timeout=left)
-            except queue.Empty:
-                break
-            self.seen.append(line)
-            if m := rx.search(line):
-                return m
-        raise AssertionError(f"{pattern!r} not seen in {timeout} s; last lines:\n"
-                             + "\n".join(self.seen[-30:]))
-
-    def send(self, line: str) -> None:
-        self.proc.stdin.write(line + "\n")
-        self.proc.stdin.flush()
-
-    def stop(self, quit_command: str | None = None, grace_s: float = 3.0,
-             kill: bool = False) -> None:
-        """Quit command, then SIGTERM (or SIGKILL with ``kill``: MAVProxy ignores TERM)."""
-        import subprocess  # noqa: PLC0415
-
-        if self.proc.poll() is None and quit_command is not None:
-            try:
-                self.send(quit_command)
-                self.proc.wait(grace_s)
-            except (OSError, subprocess.TimeoutExpired):
-                pass
-        if self.proc.poll() is None and kill:
-            self.proc.kill()
-            self.proc.wait(5)
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-
-
 # -- the real emulator with an inside view, and a ground station that measures in vehicle time
 class EmulatorRun:
     """``python -m tests.hardening.run_emulator`` (the real emulator) sending to ``ports``;
@@ -163,7 +101,7 @@ class EmulatorRun:
                 str(tmp_path / "data"), "--no-log", *(extra or [])]
         for p in ports:
             args += ["--out", f"udp:127.0.0.1:{p}"]
-        self.proc = Process(args, cwd=Path(__file__).resolve().parents[2])
+        self.proc = ChildProcess(args, cwd=Path(__file__).resolve().parents[2])
         self.banner = self.proc.expect(r"^quadfc: .*", timeout=60).group(0)
 
     def finish(self, timeout_s: float = 60.0, now: bool = False) -> dict:

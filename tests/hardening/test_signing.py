@@ -304,9 +304,8 @@ MAVPROXY = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
 def test_mavproxy_signing_key_passphrase(tmp_path, capsys):
     """MAVProxy 1.8.75: `signing key PASSPHRASE` (key = SHA-256 of it) talks to a vehicle
     started with the key file `signing setup --passphrase` wrote; unsigned, it cannot."""
+    from tests.emulator_process import ChildProcess
     from tests.emulator_process import free_udp_port as free_port
-
-    from .conftest import Process
 
     passphrase = "quadfc test passphrase"  # MAVProxy takes one word: spaces become args
     word = passphrase.replace(" ", "-")
@@ -314,11 +313,11 @@ def test_mavproxy_signing_key_passphrase(tmp_path, capsys):
     assert gcs_main(["signing", "setup", "--key-file", str(key_file), "--passphrase",
                      word]) == 0
     port = free_port()
-    emu = Process([sys.executable, "-m", "fc", "--out", f"udp:127.0.0.1:{port}",
+    emu = ChildProcess([sys.executable, "-m", "fc", "--out", f"udp:127.0.0.1:{port}",
                    "--data-dir", str(tmp_path / "data"), "--duration", "600", "--quiet",
                    "--speedup", "2", "--signing-key-file", str(key_file)], cwd=os.getcwd())
     emu.expect(r"quadfc: .*MAVLink signing on", timeout=30)
-    mp = Process([MAVPROXY, f"--master=udpin:127.0.0.1:{port}", f"--state-basedir={tmp_path}",
+    mp = ChildProcess([MAVPROXY, f"--master=udpin:127.0.0.1:{port}", f"--state-basedir={tmp_path}",
                   "--default-modules=signing,cmdlong,arm,param,wp"], cwd=tmp_path, stdin=True)
     try:
         mp.expect(r"online system 1", timeout=15)  # unsigned pymavlink accepts signed frames

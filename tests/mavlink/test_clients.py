@@ -9,74 +9,22 @@ from __future__ import annotations
 import asyncio
 import math
 import os
-import queue
-import re
 import shutil
-import subprocess
 import sys
-import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from tests.emulator_process import EmulatorProcess, free_tcp_port, free_udp_port
+from tests.emulator_process import (
+    ChildProcess,
+    EmulatorProcess,
+    free_tcp_port,
+    free_udp_port,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 T0 = time.monotonic()
-
-
-class Process:
-    """A child process with its output lines in a queue, and an ``expect``."""
-
-    def __init__(self, args: list[str], cwd: Path, stdin: bool = False):
-        self.proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, text=True,
-                                     stdin=subprocess.PIPE if stdin else subprocess.DEVNULL)
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.seen: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        for line in self.proc.stdout:
-            self.lines.put(line.rstrip())
-
-    def expect(self, pattern: str, timeout: float = 10.0) -> re.Match:
-        end = time.monotonic() + timeout
-        rx = re.compile(pattern)
-        while (left := end - time.monotonic()) > 0:
-            try:
-                line = self.lines.get(timeout=left)
-            except queue.Empty:
-                break
-            self.seen.append(f"{time.monotonic() - T0:6.2f} {line}")
-            if m := rx.search(line):
-                return m
-        raise AssertionError(f"{pattern!r} not seen in {timeout} s; last lines:\n"
-                             + "\n".join(self.seen[-30:]))
-
-    def send(self, line: str) -> None:
-        self.proc.stdin.write(line + "\n")
-        self.proc.stdin.flush()
-
-    def stop(self, quit_command: str | None = None, grace_s: float = 3.0,
-             kill: bool = False) -> None:
-        if self.proc.poll() is None and quit_command is not None:
-            try:
-                self.send(quit_command)
-                self.proc.wait(grace_s)
-            except (OSError, subprocess.TimeoutExpired):
-                pass
-        if self.proc.poll() is None and kill:
-            self.proc.kill()
-            self.proc.wait(5)
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
 
 
 def start_emulator(port: int, data_dir: Path, speedup: float = 1.0) -> EmulatorProcess:
@@ -96,7 +44,7 @@ def test_mavproxy(tmp_path):
                    "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t5.0\t1\n"
                    "2\t0\t3\t16\t0\t2\t0\t0\t47.398\t8.5458\t10.0\t1\n"
                    "3\t0\t3\t20\t0\t0\t0\t0\t0\t0\t0\t1\n")
-    mp = Process([os.path.join(os.path.dirname(sys.executable), "mavproxy.py"),
+    mp = ChildProcess([os.path.join(os.path.dirname(sys.executable), "mavproxy.py"),
                   f"--master=udpin:127.0.0.1:{port}", f"--state-basedir={tmp_path}"],
                  cwd=tmp_path, stdin=True)
     try:
