@@ -66,7 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--home", type=_home, default=None,
                         help="home as lat,lon,alt_amsl (default PX4 SITL's, Zurich)")
     parser.add_argument("--instance", "-I", type=int, default=0,
-                        help="vehicle instance N: sysid 1+N, ports offset by 10 N")
+                        help="vehicle instance N (0..9): sysid 1+N, MAVSDK port 14540+N, own ports "
+                             "18570+N/14580+N, as PX4's multi-vehicle SITL")
     parser.add_argument("--out", type=_udp_out, action="append", default=None,
                         help="MAVLink output udp:HOST:PORT (repeatable; default "
                              "127.0.0.1:14550 and 127.0.0.1:14540)")

@@ -6,8 +6,9 @@ saved when they change (in the background, fc/storage.py), and on exit (Ctrl-C, 
 ``--duration``) everything is flushed.
 
 Instances (``--instance N``, as ArduPilot's ``-I``): sysid 1 + N, the vehicle's own UDP
-ports 18570 + 10 N and 14580 + 10 N (PX4 SITL's), outputs 14550 (the ground station's, shared:
-QGC shows several vehicles on one link) and 14540 + 10 N (one MAVSDK/offboard port each).
+ports 18570 + N and 14580 + N, outputs 14550 (the ground station's, shared: QGC shows
+several vehicles on one link) and 14540 + N (one MAVSDK/offboard port each), as PX4's
+multi-vehicle SITL. N is 0..9, so the API ports (14540..14549) never reach 14550.
 Explicit outputs (``--out``) are sent from ephemeral local ports instead.
 """
 
@@ -28,10 +29,11 @@ GCS_PORT = 14550
 API_PORT = 14540
 LOCAL_GCS_PORT = 18570
 LOCAL_API_PORT = 14580
+MAX_INSTANCE = 9  # 14540 + 10 would be the ground station's port
 
 
 def default_outputs(instance: int) -> list[tuple[str, int]]:
-    return [("127.0.0.1", GCS_PORT), ("127.0.0.1", API_PORT + 10 * instance)]
+    return [("127.0.0.1", GCS_PORT), ("127.0.0.1", API_PORT + instance)]
 
 
 class Emulator:
@@ -45,8 +47,8 @@ class Emulator:
                  signing_key_file: Path | None = None):
         from fc.mavlink import MavlinkEndpoint  # noqa: PLC0415 - pymavlink import is slow
 
-        if not 0 <= instance <= 200:
-            raise ValueError(f"instance {instance} outside 0..200")
+        if not 0 <= instance <= MAX_INSTANCE:
+            raise ValueError(f"instance {instance} outside 0..{MAX_INSTANCE}")
         self.instance = instance
         # MAVLink 2 signing (docs/SECURITY.md): the key file must be private (mode 0600)
         self.signing_key = None
@@ -77,7 +79,7 @@ class Emulator:
         if bind_ports is None:
             # PX4 SITL's local ports for its two default links; explicit --out links get
             # ephemeral ones (clients answer whatever source address the vehicle sends from)
-            bind_ports = [LOCAL_GCS_PORT + 10 * instance, LOCAL_API_PORT + 10 * instance] \
+            bind_ports = [LOCAL_GCS_PORT + instance, LOCAL_API_PORT + instance] \
                 if outputs is None else [0] * len(outputs)
         outputs = outputs or default_outputs(instance)
         self.link = MavlinkEndpoint(fc, outputs=outputs, bind_ports=bind_ports,
