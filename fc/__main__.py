@@ -226,9 +226,11 @@ def cmd_emulate(args) -> int:
                        outputs=args.out, data_dir=args.data_dir, log_dir=args.log_dir,
                        log=not args.no_log, signing_key_file=args.signing_key_file)
     except (OSError, ValueError) as exc:
-        if args.signing_key_file is None:
-            raise
-        print(f"error: signing key: {exc}", file=sys.stderr)
+        # a configuration the vehicle cannot start with (unknown airframe, a rate that does
+        # not divide the base rate, a busy port, a bad key file): say it, no traceback
+        what = "signing key: " if args.signing_key_file is not None and \
+            "key" in str(exc).lower() else ""
+        print(f"python -m fc: error: {what}{exc}", file=sys.stderr)
         return 2
     clock = LockstepClock(args.rate, None if args.lockstep else args.speedup)
 
