@@ -315,11 +315,15 @@ class MavlinkEndpoint:
             self.note_error(msg.get_type())
 
     def task_telemetry(self) -> None:
-        """Streams due, events, parameter batches, timing report (every base tick)."""
+        """Streams due, events, parameter batches, timing report (every base tick), sent
+        as one datagram per destination (Transport.begin_batch)."""
+        self.transport.begin_batch()
         try:
             self._telemetry()
         except Exception:  # noqa: BLE001
             self.note_error("task_telemetry")
+        finally:
+            self.transport.flush()
 
     def _telemetry(self) -> None:
         fc = self.fc

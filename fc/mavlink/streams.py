@@ -366,9 +366,9 @@ class StreamScheduler:
                 continue
             t = nxt[i]
             if t is None:
-                # first tick: start every stream now, staggered by 1 ms per row so they do
-                # not all land on one tick
-                nxt[i] = now_us + (i * 1000) % interval
+                # first tick: every stream starts now, so streams of commensurate rates
+                # share ticks and go out in one datagram (Transport.begin_batch)
+                nxt[i] = now_us
                 continue
             if now_us >= t:
                 out.append(self.specs[i])

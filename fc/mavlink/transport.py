@@ -134,6 +134,7 @@ class UdpTransport:
         #: MAVLink 2 signing of everything sent (None: unsigned); set by the endpoint
         self.signing: Signing | None = None
         self._link_ids: dict[socket.socket, int] = {}
+        self._batch: dict[Destination, list[bytes]] | None = None  # see begin_batch
         try:
             for (host, port), local_port in zip(outputs, ports, strict=True):
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -285,6 +286,33 @@ class UdpTransport:
             del self.dests[addr]
 
     # -- sending ---------------------------------------------------------------------------
+    #: largest datagram a batch makes [bytes]: a few frames, well under any MTU
+    BATCH_BYTES = 1200
+
+    def begin_batch(self) -> None:
+        """Collect what is sent from now on, per destination, until :meth:`flush`.
+
+        PX4 does the same with its UDP links: the frames of one loop go out together, one
+        ``sendto`` per destination instead of one per frame (a syscall costs more than
+        encoding a message). Every MAVLink parser reads several frames from a datagram.
+        """
+        self._batch = {}
+
+    def flush(self) -> None:
+        """Send what :meth:`begin_batch` collected, as few datagrams as fit."""
+        batch, self._batch = self._batch, None
+        if not batch:
+            return
+        for dest, frames in batch.items():
+            chunk = bytearray()
+            for data in frames:
+                if chunk and len(chunk) + len(data) > self.BATCH_BYTES:
+                    self._sendto(dest, bytes(chunk))
+                    chunk.clear()
+                chunk += data
+            if chunk:
+                self._sendto(dest, bytes(chunk))
+
     def send(self, msg_id: int, crc_extra: int, payload: bytes,
              dest: Destination | None = None) -> None:
         """Frame ``payload`` and send it to ``dest``, or to every destination when None."""
@@ -302,6 +330,13 @@ class UdpTransport:
             data = frame(msg_id, crc_extra, payload, dest.seq, self.sysid, self.compid,
                          signing, self._link_ids.get(dest.sock, 0))
         dest.seq = (dest.seq + 1) & 0xFF
+        self.stats.tx_msgs += 1
+        if self._batch is not None:
+            self._batch.setdefault(dest, []).append(data)
+            return
+        self._sendto(dest, data)
+
+    def _sendto(self, dest: Destination, data: bytes) -> None:
         try:
             dest.sock.sendto(data, dest.addr)
         except OSError as exc:
@@ -312,5 +347,4 @@ class UdpTransport:
                                  errno.EPERM):
                 self.stats.handler_errors += 1
             return
-        self.stats.tx_msgs += 1
         self.stats.tx_bytes += len(data)

@@ -66,6 +66,12 @@ class RecordingTransport:
     def confirm(self, dest):
         self.dests.setdefault(dest.addr, dest)
 
+    def begin_batch(self):
+        pass
+
+    def flush(self):
+        pass
+
     def receive(self, _max):
         return iter(())
 

@@ -30,15 +30,21 @@ ARM = M.MAV_CMD_COMPONENT_ARM_DISARM
 
 
 def frames_from_vehicle(g, duration_s: float = 0.05) -> list[bytes]:
-    """Raw datagrams the ground station got (without parsing)."""
+    """Raw MAVLink 2 frames the ground station got (without parsing); a datagram may hold
+    several (the vehicle batches a tick's telemetry)."""
     out = []
     g.sock.settimeout(duration_s)
     end = time.monotonic() + duration_s
     while time.monotonic() < end:
         try:
-            out.append(g.sock.recvfrom(65536)[0])
+            data = g.sock.recvfrom(65536)[0]
         except TimeoutError:
             break
+        i = 0
+        while i + 10 <= len(data) and data[i] == 0xFD:
+            size = 10 + data[i + 1] + 2 + (13 if data[i + 2] & 0x01 else 0)
+            out.append(data[i:i + size])
+            i += size
     return out
 
 

@@ -35,6 +35,7 @@ class Gcs:
         self.mav.robust_parsing = True
         self.sysid, self.compid = sysid, compid
         self.vehicle = vehicle
+        self._pending: list = []  # messages received but not yet matched (recv_match)
 
     def close(self) -> None:
         self.sock.close()
@@ -85,21 +86,32 @@ class Gcs:
 
     def recv_match(self, type: str | tuple | None = None,  # noqa: A002 - pymavlink's name
                    condition: Callable | None = None, timeout: float = 2.0):
-        """The first message of ``type`` (a name or tuple of names) satisfying ``condition``."""
+        """The first message of ``type`` (a name or tuple of names) satisfying ``condition``.
+
+        A datagram may carry several frames (the vehicle batches a tick's telemetry): the
+        messages after the match are kept for the next call, as pymavlink's own does.
+        """
         types = (type,) if isinstance(type, str) else type
         end = time.monotonic() + timeout
-        while (left := end - time.monotonic()) > 0:
-            for m in self.recv(left):
+        pending = self._pending
+        while True:
+            while pending:
+                m = pending.pop(0)
                 if (types is None or m.get_type() in types) and \
                         (condition is None or condition(m)):
                     return m
-        return None
+            left = end - time.monotonic()
+            if left <= 0:
+                return None
+            pending.extend(self.recv(left))
 
     def collect(self, duration_s: float, type: str | tuple | None = None,  # noqa: A002
                 condition: Callable | None = None) -> list:
         """All messages (of ``type``) received during ``duration_s`` of wall time."""
         types = (type,) if isinstance(type, str) else type
-        out = []
+        out = [m for m in self._pending if (types is None or m.get_type() in types)
+               and (condition is None or condition(m))]
+        self._pending.clear()
         end = time.monotonic() + duration_s
         while (left := end - time.monotonic()) > 0:
             out.extend(m for m in self.recv(left)
@@ -109,6 +121,7 @@ class Gcs:
 
     def drain(self) -> None:
         """Discard everything already queued."""
+        self._pending.clear()
         self.sock.setblocking(False)
         try:
             while True:
