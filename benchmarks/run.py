@@ -271,7 +271,7 @@ def section_lockstep(plan, R, figs, out):
              "plant_timer": True}]} for c in order]
         results = run_vehicles([{"clock": "lockstep", "takeoff_s": plan["takeoff_s"],
                                  "runs": cfgs}])[0]
-        tx = sum((x.get("link") or {}).get("tx_msgs", 0) for x in results)
+        tx = sum((x.get("link") or {}).get("tx_bytes", 0) for x in results)
         for c, res in zip(order, results, strict=False):
             runs[c].append(res)
             if "error" in res:
@@ -293,8 +293,9 @@ def section_lockstep(plan, R, figs, out):
                         f"vehicle not flying: {w and w['state']}")
             log(f"    lockstep {c} #{r + 1}: " + ", ".join(f"{s:.1f}×" for s in speeds))
         if results and "client" in results[0]:
-            log(f"    (client received {100 * results[0]['client']['datagrams'] / max(1, tx):.1f}"
-                " % of the vehicle's frames)")
+            # bytes, not datagrams: the vehicle batches a tick's frames into one datagram
+            log(f"    (client received {100 * results[0]['client']['bytes'] / max(1, tx):.1f}"
+                " % of the bytes the vehicle sent)")
     out["lockstep"] = runs
     for c in CONTROLLERS:
         for scen in ("hover", "mission"):
