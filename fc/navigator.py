@@ -44,6 +44,12 @@ FRAME_GLOBAL, FRAME_LOCAL_NED, FRAME_MISSION, FRAME_GLOBAL_REL = 0, 1, 2, 3
 FRAME_GLOBAL_INT, FRAME_GLOBAL_REL_INT = 5, 6
 GLOBAL_FRAMES = frozenset({FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_REL, FRAME_GLOBAL_REL_INT})
 
+#: a target is given up on this long after the reference reached its end [s], so a mission
+#: never stalls on a point the vehicle cannot get within its radius of
+REACH_GRACE_S = 5.0
+#: acceptance radius of the vertical legs of takeoffs [m]
+TAKEOFF_RADIUS_M = 0.3
+
 
 class Navigator:
     """Runs the current mode's script at the navigation rate and sets ``fc.setpoint``."""
@@ -254,7 +260,7 @@ class Navigator:
                 target, radius, passed_t = pending[0]
                 dist = float(np.linalg.norm(pos - target))
                 if dist <= radius or (t >= passed_t and dist <= 2.0 * radius) or \
-                        t >= path.duration_s + 5.0:
+                        t >= path.duration_s + REACH_GRACE_S:
                     pending.pop(0)
                     if on_reached is not None:
                         on_reached(target)
@@ -287,7 +293,7 @@ class Navigator:
         start[2] = min(start[2], 0.0)
         target = np.array([start[0], start[1], -alt_rel_m])
         if abs(target[2] - start[2]) > 1e-3:
-            path = self._path([start, target], fc.params["MPC_TKO_SPEED"], 0.3)
+            path = self._path([start, target], fc.params["MPC_TKO_SPEED"], TAKEOFF_RADIUS_M)
             yield from self._follow(path, yaw)
 
     def _land(self, yaw: float | None = None) -> Iterator[Setpoint]:
@@ -299,7 +305,7 @@ class Navigator:
         p = fc.params
         while not fc.landed:
             alt = -float(fc.est[2])
-            vz = p["MPC_Z_VEL_MAX_DN"] if alt > 5.0 else p["MPC_LAND_SPEED"]
+            vz = p["MPC_Z_VEL_MAX_DN"] if alt > p["MPC_LAND_ALT2"] else p["MPC_LAND_SPEED"]
             yield Setpoint(pos_ned_m=np.array([x, y, math.nan]),
                            vel_ned_m_s=np.array([0.0, 0.0, vz]), acc_ned_m_s2=np.zeros(3),
                            yaw_rad=yaw)
@@ -418,7 +424,8 @@ class Navigator:
                 target = self.item_position(item)
                 alt = -target[2] if target is not None else fc.params["MIS_TAKEOFF_ALT"]
                 pos = fc.est[0:3].copy()
-                yield from self._fly_to(np.array([pos[0], pos[1], -alt]), yaw, radius_m=0.5)
+                yield from self._fly_to(np.array([pos[0], pos[1], -alt]), yaw,
+                                        radius_m=TAKEOFF_RADIUS_M)
                 self._reached(seq)
             elif cmd in (NAV_LOITER_TIME, NAV_LOITER_UNLIM):
                 target = self.item_position(item)

@@ -88,6 +88,8 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_ACC_HOR", R, 3.0, 0.5, 15.0, "m/s^2", "Horizontal acceleration limit"),
     ParamSpec("MPC_ACC_VERT", R, 3.0, 0.5, 10.0, "m/s^2", "Vertical acceleration limit"),
     ParamSpec("MPC_LAND_SPEED", R, 0.7, 0.2, 3.0, "m/s", "Final landing descent speed"),
+    ParamSpec("MPC_LAND_ALT2", R, 5.0, 0.0, 122.0, "m",
+              "Below this height a landing descends at MPC_LAND_SPEED (above: MPC_Z_VEL_MAX_DN)"),
     ParamSpec("MPC_TKO_SPEED", R, 1.5, 0.5, 5.0, "m/s", "Takeoff climb speed"),
     ParamSpec("RTL_RETURN_ALT", R, 30.0, 0.0, 150.0, "m",
               "Return altitude above home (climb to it first when lower)"),

@@ -38,6 +38,21 @@ FORCE_MAGIC = (21196.0, 2989.0)
 #: a setpoint younger than this is "fresh" when entering offboard [s wall] (PX4: 0.5 s)
 OFFBOARD_FRESH_S = 0.5
 
+#: idle rotor speed when armed on the ground, as a fraction of hover speed (~12 % of the
+#: hover thrust: the props turn visibly, the vehicle stays put)
+IDLE_FRACTION_OF_HOVER = 0.35
+
+#: land detector (PX4's land_detector in spirit): on the ground means below this height
+#: [m] and slower than this [m/s] on every axis, with the law asking less than this
+#: fraction of the weight (so a vehicle about to lift off is not "landed")
+LANDED_ALT_M, LANDED_SPEED_M_S, LANDED_THRUST_FRACTION = 0.05, 0.3, 0.9
+#: height above which a landed vehicle counts as in the air again [m]
+AIRBORNE_ALT_M = 0.1
+
+#: offboard lost with COM_OBL_ACT = hold: hover this long, then land [s] (PX4 holds, then
+#: lands when no pilot takes over; there is no pilot here)
+OFFBOARD_LOSS_HOLD_S = 5.0
+
 
 def _zero_output() -> ControlOutput:
     return ControlOutput(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
@@ -99,7 +114,7 @@ class FlightController:
         self.saturated_since_us: int | None = None  # for the saturation report
         self._last_ctrl_text: str | None = None
         self.idle_rad_s = max(airframe.rotor_speed_min_rad_s,
-                              0.35 * airframe.hover_rotor_speed_rad_s)
+                              IDLE_FRACTION_OF_HOVER * airframe.hover_rotor_speed_rad_s)
         self.max_thrust_n = airframe.max_thrust_n
 
         self.reference = None  # a trajectory flown by the position task (headless runs)
@@ -326,10 +341,10 @@ class FlightController:
     def _detect_landing(self) -> None:
         alt_m = -float(self.est[2])
         speed = float(np.abs(self.est[VEL]).max())
-        on_ground = alt_m < 0.05 and speed < 0.3
+        on_ground = alt_m < LANDED_ALT_M and speed < LANDED_SPEED_M_S
         if self.controller_active and on_ground:
             # touching the ground counts as landed only when the law is not trying to climb
-            on_ground = self.output.thrust_n < 0.9 * self.airframe.mass_kg * \
+            on_ground = self.output.thrust_n < LANDED_THRUST_FRACTION * self.airframe.mass_kg * \
                 self.airframe.gravity_m_s2 and self.navigator.wants_ground()
         if on_ground and not self.landed:
             self.landed = True
@@ -337,7 +352,7 @@ class FlightController:
             self.controller_active = False
             self.statustext(Severity.INFO, "Landing detected")
             self.navigator.on_landed()
-        elif not on_ground and self.landed and alt_m > 0.1:
+        elif not on_ground and self.landed and alt_m > AIRBORNE_ALT_M:
             self.landed = False
             self.land_time_us = None
         if self.landed:
@@ -376,7 +391,7 @@ class FlightController:
             action = {0: modes.HOLD, 1: modes.LAND, 2: modes.RTL}[int(p["COM_OBL_ACT"])]
             self._enter_failsafe("offboard setpoints lost", action)
             if action == modes.HOLD:
-                self.navigator.land_after_s = 5.0
+                self.navigator.land_after_s = OFFBOARD_LOSS_HOLD_S
         # ground-station link lost (only once a ground station was seen)
         if self.gcs_seen_wall_s is not None and now - self.gcs_seen_wall_s > p["COM_DL_LOSS_T"]:
             action = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND}.get(int(p["NAV_DLL_ACT"]))
