@@ -46,6 +46,12 @@ def _positive(text: str) -> float:
     return value
 
 
+def _positive_int(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return int(text)
+
+
 def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--airframe", default=DEFAULT_AIRFRAME,
                    help="airframe preset name or TOML path (default %(default)s; "
@@ -61,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_vehicle_args(parser)
     parser.add_argument("--speedup", type=_positive, default=1.0,
                         help="simulated time per wall time (default 1 = real time)")
+    parser.add_argument("--ticks-per-wake", type=_positive_int, default=1, metavar="N",
+                        help="paced runs: wake every N ticks and run them together (less CPU, "
+                             "ticks up to N-1 periods early; default 1)")
     parser.add_argument("--lockstep", action="store_true",
                         help="run ticks back to back, as fast as the CPU allows")
     parser.add_argument("--home", type=_home, default=None,
@@ -232,7 +241,8 @@ def cmd_emulate(args) -> int:
             "key" in str(exc).lower() else ""
         print(f"python -m fc: error: {what}{exc}", file=sys.stderr)
         return 2
-    clock = LockstepClock(args.rate, None if args.lockstep else args.speedup)
+    clock = LockstepClock(args.rate, None if args.lockstep else args.speedup,
+                          ticks_per_wake=args.ticks_per_wake)
 
     def stop(_signum, _frame):
         emu.sim.stop_requested = True

@@ -30,7 +30,7 @@ class LockstepClock:
     def __init__(self, base_rate_hz: int, speedup: float | None = None,
                  monotonic_ns: Callable[[], int] = time.monotonic_ns,
                  sleep: Callable[[float], None] = time.sleep,
-                 idle: Callable[[float], None] | None = None):
+                 idle: Callable[[float], None] | None = None, ticks_per_wake: int = 1):
         if speedup is not None and not speedup > 0:
             raise ValueError(f"speed-up must be positive, got {speedup}")
         self.base_rate_hz = int(base_rate_hz)
@@ -40,6 +40,13 @@ class LockstepClock:
         #: how to spend a wait of t seconds; the emulator waits on its sockets instead of
         #: sleeping, so a request arriving between ticks is answered at once (fc/emulator.py)
         self.idle = idle or sleep
+        if ticks_per_wake < 1:
+            raise ValueError(f"ticks per wake must be >= 1, got {ticks_per_wake}")
+        #: wake once every this many ticks and run them back to back: the first at its
+        #: deadline, the others up to (n - 1) periods early. Each wake-up costs CPU (on a VM
+        #: a bare 1 kHz sleep loop alone is ~3 % of a core), so n > 1 trades the timing of
+        #: single ticks for CPU; simulated time is the same either way.
+        self.ticks_per_wake = int(ticks_per_wake)
         self.wall_period_ns = (
             0 if speedup is None else int(round(1e9 / (self.base_rate_hz * speedup))))
         self._t0_ns: int | None = None
@@ -54,7 +61,7 @@ class LockstepClock:
 
     def wait_tick(self, tick: int) -> int:
         """Wait until tick ``tick`` is due; return how late it starts [ns] (0 when free)."""
-        if self.speedup is None:
+        if self.speedup is None or tick % self.ticks_per_wake:
             return 0
         now = self.monotonic_ns()
         if self._t0_ns is None:

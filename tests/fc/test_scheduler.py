@@ -197,3 +197,18 @@ def test_a_task_that_raises_is_counted_and_the_loop_goes_on():
         sched.run_tick()
     assert sched.report()["tasks"]["broken"]["errors"] == 100
     assert len(runs) == 1000
+
+
+def test_waking_every_n_ticks_runs_the_others_at_once_and_keeps_deadlines():
+    ft = FakeTime()
+    clock = LockstepClock(1000, speedup=1.0, monotonic_ns=ft.monotonic_ns, sleep=ft.sleep,
+                          ticks_per_wake=4)
+    clock.wait_tick(0)
+    start = ft.ns
+    sleeps_before = len(ft.sleeps)
+    assert [clock.wait_tick(n) for n in (1, 2, 3)] == [0, 0, 0]
+    assert len(ft.sleeps) == sleeps_before and ft.ns == start  # no waiting in between
+    clock.wait_tick(4)  # the next wake is at tick 4's own deadline
+    assert start + 4_000_000 <= ft.ns < start + 4_000_000 + 2_000
+    with pytest.raises(ValueError, match="ticks per wake"):
+        LockstepClock(1000, speedup=1.0, ticks_per_wake=0)
