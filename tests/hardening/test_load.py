@@ -44,12 +44,6 @@ FLOOD_S = 10.0
 FLOOD_RATE = 2000
 
 
-def _mavsdk():
-    try:
-        import mavsdk  # noqa: F401, PLC0415
-    except ImportError:
-        return False
-    return True
 
 
 class MavsdkClient(threading.Thread):
@@ -108,7 +102,6 @@ def free_tcp_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.mark.skipif(not _mavsdk(), reason="MAVSDK-Python not installed")
 @pytest.mark.filterwarnings("ignore::FutureWarning")
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")
 def test_three_clients_mission_and_command_flood(tmp_path):

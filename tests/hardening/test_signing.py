@@ -306,7 +306,6 @@ def test_emulator_refuses_a_key_file_others_can_read(tmp_path):
 MAVPROXY = os.path.join(os.path.dirname(sys.executable), "mavproxy.py")
 
 
-@pytest.mark.skipif(not os.path.exists(MAVPROXY), reason="MAVProxy not installed")
 def test_mavproxy_signing_key_passphrase(tmp_path, capsys):
     """MAVProxy 1.8.75: `signing key PASSPHRASE` (key = SHA-256 of it) talks to a vehicle
     started with the key file `signing setup --passphrase` wrote; unsigned, it cannot."""

@@ -1,7 +1,8 @@
 """Integration: the real emulator (``python -m fc``) with unmodified MAVProxy and MAVSDK.
 
 Each test starts the emulator on its own free port (``--out``), with a temporary data
-directory, and drives the real client as a user would. Skipped if the client is missing.
+directory, and drives the real client as a user would. The clients are test dependencies
+(pyproject.toml): a missing one is a failure, not a skip.
 """
 
 from __future__ import annotations
@@ -9,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import math
 import os
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -31,8 +31,6 @@ def start_emulator(port: int, data_dir: Path, speedup: float = 1.0) -> EmulatorP
     return EmulatorProcess(data_dir, [port], speedup=speedup, extra=["--duration", "600"])
 
 
-@pytest.mark.skipif(shutil.which("mavproxy.py", path=os.path.dirname(sys.executable)) is None,
-                    reason="MAVProxy not installed")
 def test_mavproxy(tmp_path):
     """Parameters (FTP NAK -> PARAM_REQUEST_LIST), bytewise INT32, a WPL mission with a home
     item, arming and a PX4 mode by DO_SET_MODE, the mode shown from HEARTBEAT."""
@@ -77,15 +75,6 @@ def test_mavproxy(tmp_path):
         emu.stop()
 
 
-def _mavsdk_available() -> bool:
-    try:
-        import mavsdk  # noqa: F401, PLC0415
-    except ImportError:
-        return False
-    return True
-
-
-@pytest.mark.skipif(not _mavsdk_available(), reason="MAVSDK-Python not installed")
 @pytest.mark.filterwarnings("ignore::FutureWarning")
 def test_mavsdk(tmp_path):
     """Connect and health, params, a mission round trip, arm, takeoff, mission to the end,

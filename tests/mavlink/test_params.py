@@ -159,8 +159,7 @@ def test_sixteen_char_name(vehicle):
     """A 16-character name fills param_id without a terminator."""
     store = vehicle.fc.params
     names = [s.name for s in store.specs if len(s.name) == 16]
-    if not names:
-        pytest.skip("no 16-character parameter in the table")
+    assert names, "the table has no 16-character name to test with"
     g = vehicle.gcs
     g.send(g.mav.param_request_read_encode(1, 1, names[0].encode(), -1))
     assert value_msg(g, names[0]) is not None
