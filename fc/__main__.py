@@ -225,7 +225,9 @@ def cmd_compare(args) -> int:
     return 0
 
 
-def cmd_emulate(args) -> int:
+def cmd_emulate(args, on_exit=None) -> int:
+    """Run the emulator until --duration, Ctrl-C or SIGTERM; ``on_exit(emu)`` is called
+    before it closes (test harnesses read its counters there)."""
     from fc.clock import LockstepClock
     from fc.emulator import Emulator
 
@@ -253,6 +255,8 @@ def cmd_emulate(args) -> int:
     try:
         emu.run(clock, args.duration)
     finally:
+        if on_exit is not None:
+            on_exit(emu)
         emu.close()
         if not args.quiet:
             print(emu.sim.scheduler.format_report(), flush=True)
