@@ -8,7 +8,7 @@ tick at a time (lockstep or real-time pacing is the clock's business, fc/clock.p
 how long each task ran.
 
 Timing statistics are kept as counters and log-spaced histograms (a sample is appended per
-task run and binned with numpy every 1024 ticks), from which mean, p50, p99 and max are read:
+task run and binned with numpy every 256 ticks), from which mean, p50, p99 and max are read:
 - run time per task and for the whole tick,
 - overruns: a task run longer than its budget,
 - tick lateness: how late a tick started against its deadline (real time only),
@@ -77,12 +77,20 @@ class Histogram:
 
     SIZE = 8 * 40  # up to 2^39 ns, ~9 minutes
 
-    def __init__(self) -> None:
+    def __init__(self, limit_ns: int | None = None) -> None:
         self.counts = np.zeros(self.SIZE, dtype=np.int64)
         self.pending: list[int] = []
         self.n = 0
         self.total_ns = 0
         self.max_ns = 0
+        #: samples at or above ``limit_ns`` are counted exactly in ``over`` (overruns,
+        #: slipped ticks): counted when binned, so the tick does not compare each sample
+        self.limit_ns = limit_ns
+        self.over = 0
+
+    def count(self) -> int:
+        """Samples so far, binned or pending."""
+        return self.n + len(self.pending)
 
     def add(self, ns: int) -> None:
         self.pending.append(ns)
@@ -95,6 +103,8 @@ class Histogram:
         self.n += int(a.size)
         self.total_ns += int(a.sum())
         self.max_ns = max(self.max_ns, int(a.max()))
+        if self.limit_ns is not None:
+            self.over += int(np.count_nonzero(a >= self.limit_ns))
         small = a < 16
         _, bits = np.frexp(a.astype(np.float64))  # a = m 2^bits, m in [0.5, 1): bit length
         shift = np.where(small, 0, bits - 4)
@@ -119,9 +129,9 @@ class Histogram:
 
     def copy(self) -> Histogram:
         self.flush()
-        h = Histogram()
+        h = Histogram(self.limit_ns)
         h.counts = self.counts.copy()
-        h.n, h.total_ns, h.max_ns = self.n, self.total_ns, self.max_ns
+        h.n, h.total_ns, h.max_ns, h.over = self.n, self.total_ns, self.max_ns, self.over
         return h
 
     def since(self, earlier: Histogram) -> Histogram:
@@ -131,9 +141,10 @@ class Histogram:
         true maximum so far), so windows cost nothing in the tick.
         """
         self.flush()
-        h = Histogram()
+        h = Histogram(self.limit_ns)
         h.counts = self.counts - earlier.counts
         h.n, h.total_ns = self.n - earlier.n, self.total_ns - earlier.total_ns
+        h.over = self.over - earlier.over
         nonzero = np.flatnonzero(h.counts)
         if nonzero.size:
             h.max_ns = int(min(self.upper_edge_ns(int(nonzero[-1])), self.max_ns))
@@ -147,21 +158,41 @@ class Histogram:
 
 
 class Task:
-    """A task of the table bound to its function, with its statistics."""
+    """A task of the table bound to its function, with its statistics.
 
-    __slots__ = ("spec", "fn", "interval_ticks", "last_tick", "runs", "overruns", "budget_ns",
-                 "hist", "errors")
+    The tick only calls ``fn``, appends its run time to ``samples`` and sets ``next_tick``;
+    run and overrun counts come from the histogram (``hist.over`` counts runs over the
+    budget when the samples are binned)."""
+
+    __slots__ = ("spec", "fn", "interval_ticks", "next_tick", "hist", "samples", "errors",
+                 "_runs_before")
 
     def __init__(self, spec: TaskSpec, fn: Callable[[], None], interval_ticks: int):
         self.spec = spec
         self.fn = fn
         self.interval_ticks = interval_ticks
-        self.last_tick = -interval_ticks  # due at tick 0
-        self.runs = 0
-        self.overruns = 0
-        self.budget_ns = int(spec.budget_us * 1000)
-        self.hist = Histogram()
+        self.next_tick = 0  # due at tick 0
         self.errors = 0
+        self._runs_before = 0  # runs forgotten by reset_stats (the count stays cumulative)
+        self._new_hist()
+
+    def _new_hist(self) -> None:
+        # an overrun is a run longer than the budget: at or above budget + 1 ns
+        self.hist = Histogram(limit_ns=int(self.spec.budget_us * 1000) + 1)
+        self.samples = self.hist.pending  # the list the tick appends to
+
+    @property
+    def runs(self) -> int:
+        return self._runs_before + self.hist.count()
+
+    @property
+    def overruns(self) -> int:
+        self.hist.flush()
+        return self.hist.over
+
+    @property
+    def budget_ns(self) -> int:
+        return int(self.spec.budget_us * 1000)
 
 
 class Scheduler:
@@ -179,6 +210,12 @@ class Scheduler:
         Monotonic timer used for run-time statistics.
     """
 
+    #: bin the pending timing samples every this many ticks (a power of two): binning
+    #: costs tens of µs per histogram whatever the number of samples
+    FLUSH_TICKS = 1024
+    #: refresh the load figure every this many ticks (a power of two; 0.256 s at 1 kHz)
+    LOAD_TICKS = 256
+
     def __init__(self, base_rate_hz: int, tasks: Sequence[tuple[TaskSpec, Callable[[], None]]],
                  rate_of: Callable[[str], float] | None = None,
                  timer_ns: Callable[[], int] = time.perf_counter_ns):
@@ -190,12 +227,19 @@ class Scheduler:
                       for spec, fn in tasks]
         self._by_name = {t.spec.name: t for t in self.tasks}
         self.tick = 0
-        self.tick_hist = Histogram()      # whole-tick run time
-        self.late_hist = Histogram()      # tick start lateness (real time)
-        self.slipped_ticks = 0
-        self.busy_ns = 0
-        self.elapsed_ns = 0
-        self._load_window = [0, 0]        # busy, elapsed over the current load window
+        #: wall time a tick is allowed [ns]: the base period, shorter with a speed-up
+        self._allowed_ns = self.period_ns
+        self._reset_loop_stats()
+
+    def _reset_loop_stats(self) -> None:
+        self.tick_hist = Histogram()  # whole-tick run time
+        # tick start lateness (real time); two base periods late or more is a slipped tick
+        self.late_hist = Histogram(limit_ns=2 * self.period_ns)
+        self._tick_samples = self.tick_hist.pending
+        self._late_samples = self.late_hist.pending
+        self._busy_binned_ns = 0      # busy time of the ticks binned so far
+        self._elapsed_binned_ns = 0   # their allowed wall time
+        self._load_from = 0           # first pending tick sample of the load window
         self.load_percent = 0.0
 
     def _resolve(self, spec: TaskSpec) -> float:
@@ -220,11 +264,13 @@ class Scheduler:
         return ticks_per_run(self.base_rate_hz, rate_hz)
 
     def set_rate(self, name: str, rate_hz: float) -> None:
-        """Change a task's rate; it takes effect at the next tick."""
+        """Change a task's rate; it takes effect at the next tick (due again ``interval``
+        ticks after its last run)."""
         task = self._by_name[name]
-        task.interval_ticks = ticks_per_run(self.base_rate_hz, rate_hz)
-        if task.runs == 0:  # not started yet: keep it phase-aligned with tick 0
-            task.last_tick = -task.interval_ticks
+        interval = ticks_per_run(self.base_rate_hz, rate_hz)
+        if task.runs:
+            task.next_tick += interval - task.interval_ticks
+        task.interval_ticks = interval  # not started yet: stays due at tick 0
 
     def rate_hz(self, name: str) -> float:
         return self.base_rate_hz / self._by_name[name].interval_ticks
@@ -235,62 +281,85 @@ class Scheduler:
         ``lateness_ns`` is how late the tick started against its deadline (from the clock);
         ``period_ns`` the wall time the tick is allowed (default: the base period; with a
         speed-up it is shorter), used for the load figure.
+
+        This is the hot path of the whole emulator (thousands of times per second), so it
+        only runs the due tasks and appends raw samples; counting, binning and the load
+        figure happen every ``FLUSH_TICKS`` ticks.
         """
+        if period_ns is not None and period_ns != self._allowed_ns:
+            self._flush()
+            self._allowed_ns = period_ns
         timer = self.timer_ns
         tick = self.tick
         # one timer read per task run: a task's time runs from the previous read (so the
         # due checks of the tasks skipped before it, tens of ns, count as its time)
         start = prev = timer()
         for task in self.tasks:
-            if tick - task.last_tick >= task.interval_ticks:
+            if tick >= task.next_tick:
                 try:
                     task.fn()
                 except Exception:  # noqa: BLE001 - a faulting task must not stop the loop
                     self._task_failed(task)
                 now = timer()
-                dt = now - prev
+                task.samples.append(now - prev)
                 prev = now
-                task.last_tick = tick
-                task.runs += 1
-                task.hist.pending.append(dt)
-                if dt > task.budget_ns:
-                    task.overruns += 1
-        busy = prev - start
-        self.tick_hist.pending.append(busy)
-        self.late_hist.pending.append(lateness_ns)
-        if lateness_ns >= 2 * self.period_ns:
-            self.slipped_ticks += 1
-        if not tick & (self.FLUSH_TICKS - 1):
-            self._flush()
-        allowed = self.period_ns if period_ns is None else period_ns
-        self.busy_ns += busy
-        self.elapsed_ns += allowed
-        window = self._load_window
-        window[0] += busy
-        window[1] += allowed
-        if window[1] >= 1_000_000_000 // 4:  # refresh the load figure 4 times a second
-            self.load_percent = 100.0 * window[0] / window[1]
-            window[0] = window[1] = 0
+                task.next_tick = tick + task.interval_ticks
+        self._tick_samples.append(prev - start)
+        self._late_samples.append(lateness_ns)
         self.tick = tick + 1
+        if not tick & (self.LOAD_TICKS - 1):
+            if tick & (self.FLUSH_TICKS - 1):
+                self._refresh_load()
+            else:
+                self._flush()
 
-    #: bin the pending timing samples every this many ticks (a power of two)
-    FLUSH_TICKS = 1024
+    def _refresh_load(self) -> None:
+        """Load over the ticks since the previous refresh: busy / allowed wall time."""
+        samples = self._tick_samples
+        window = samples[self._load_from:]
+        self._load_from = len(samples)
+        if window:
+            self.load_percent = 100.0 * sum(window) / (len(window) * self._allowed_ns)
 
     def _flush(self) -> None:
+        """Bin the pending samples; account their busy and allowed time."""
+        if len(self._tick_samples) > self._load_from:
+            self._refresh_load()
         for t in self.tasks:
             t.hist.flush()
+        ticks = len(self._tick_samples)
+        busy_before = self.tick_hist.total_ns
         self.tick_hist.flush()
         self.late_hist.flush()
+        self._load_from = 0
+        self._busy_binned_ns += self.tick_hist.total_ns - busy_before
+        self._elapsed_binned_ns += ticks * self._allowed_ns
+
+    @property
+    def slipped_ticks(self) -> int:
+        """Ticks started two or more base periods late."""
+        self.late_hist.flush()
+        return self.late_hist.over
+
+    @property
+    def busy_ns(self) -> int:
+        """Time spent in ticks since boot (or the last reset_stats) [ns]."""
+        self._flush()
+        return self._busy_binned_ns
+
+    @property
+    def elapsed_ns(self) -> int:
+        """Wall time those ticks were allowed [ns]."""
+        self._flush()
+        return self._elapsed_binned_ns
 
     def reset_stats(self) -> None:
-        """Forget the timing statistics so far (e.g. the boot tick that loads the kernels)."""
+        """Forget the timing statistics so far (e.g. the boot tick that loads the kernels);
+        run counts stay cumulative."""
         for t in self.tasks:
-            t.hist = Histogram()
-            t.overruns = 0
-        self.tick_hist, self.late_hist = Histogram(), Histogram()
-        self.slipped_ticks = 0
-        self.busy_ns = self.elapsed_ns = 0
-        self._load_window = [0, 0]
+            t._runs_before = t.runs
+            t._new_hist()
+        self._reset_loop_stats()
 
     def window(self) -> dict:
         """Timing since the previous call (µs): what the ground's loop-timing test sees.
