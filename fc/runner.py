@@ -164,12 +164,16 @@ class Simulation:
 
     def tick(self, lateness_ns: int = 0, period_ns: int | None = None) -> None:
         """One base tick: FC tasks at t_n, then the plant from t_n to t_n+1."""
-        self.scheduler.run_tick(lateness_ns, period_ns)
+        scheduler = self.scheduler
+        scheduler.run_tick(lateness_ns, period_ns)
         self.state = self.plant.step(self.state, self.fc.rotor_cmd_rad_s, self.dt_s)
-        if self.scheduler.tick % 10 == 0:  # battery at 100 Hz: its dynamics are minutes
-            w = self.state[13:17]
-            power_w = self._k_drag * float(w[0] ** 3 + w[1] ** 3 + w[2] ** 3 + w[3] ** 3)
-            self.battery.update(power_w, self.fc.armed, 10 * self.dt_s)
+        if not scheduler.tick % 10:  # battery at 100 Hz: its dynamics are minutes
+            self._battery_update()
+
+    def _battery_update(self) -> None:
+        w0, w1, w2, w3 = self.state[13:17].tolist()
+        power_w = self._k_drag * (w0 ** 3 + w1 ** 3 + w2 ** 3 + w3 ** 3)
+        self.battery.update(power_w, self.fc.armed, 10 * self.dt_s)
 
     def run(self, duration_s: float | None = None, clock=None,
             until: Callable[[], bool] | None = None) -> None:
@@ -180,9 +184,14 @@ class Simulation:
         end_tick = math.inf if duration_s is None else \
             self.scheduler.tick + int(round(duration_s * self.base_rate_hz))
         period = clock.wall_period_ns if clock is not None and clock.paced else None
-        while self.scheduler.tick < end_tick and not self.stop_requested:
-            lateness = clock.wait_tick(self.scheduler.tick) if clock is not None else 0
-            self.tick(lateness, period)
+        scheduler, tick = self.scheduler, self.tick
+        if period is None and until is None:  # lockstep, free-running: the tight loop
+            while scheduler.tick < end_tick and not self.stop_requested:
+                tick()
+            return
+        while scheduler.tick < end_tick and not self.stop_requested:
+            lateness = clock.wait_tick(scheduler.tick) if clock is not None else 0
+            tick(lateness, period)
             if until is not None and until():
                 break
 
