@@ -118,7 +118,7 @@ class MavlinkEndpoint:
         self.mission = MissionProtocol(self)
         self.params = ParamProtocol(self)
         self.offboard = OffboardHandler(self)
-        self._timing_next_us: int | None = None
+        self._timing_next_us = -1  # -1: not scheduled yet (the first tick does)
         self._mission_key: tuple | None = None
         self._mission_force = False
         self._mission_check_us = 0
@@ -233,6 +233,10 @@ class MavlinkEndpoint:
         message, and the rest of a datagram that held many frames is carried over to the
         next call (a 4 kB datagram can hold 90 commands, each answered).
         """
+        if self._carry is None and not self.transport.waiting():  # the common, idle tick
+            if self.mission.upload is not None:
+                self._mission_update()
+            return
         t_end = time.perf_counter() + RECEIVE_BUDGET_S  # CPU budget, not a protocol time
         try:
             if self._carry is not None:
@@ -247,10 +251,13 @@ class MavlinkEndpoint:
             self._carry = None
             self.note_error("task_receive")
         finally:
-            try:
-                self.mission.update(self.wall_clock())
-            except Exception:  # noqa: BLE001
-                self.note_error("mission.update")
+            self._mission_update()
+
+    def _mission_update(self) -> None:
+        try:
+            self.mission.update(self.wall_clock())
+        except Exception:  # noqa: BLE001
+            self.note_error("mission.update")
 
     def _run_frames(self, frames, t_end: float) -> bool:
         """Advance a datagram's frame generator until done (True) or out of time (False:
@@ -317,6 +324,12 @@ class MavlinkEndpoint:
     def task_telemetry(self) -> None:
         """Streams due, events, parameter batches, timing report (every base tick), sent
         as one datagram per destination (Transport.begin_batch)."""
+        now_us = self.fc.time_us
+        # most ticks have nothing to send: find that out before building a batch
+        if now_us < self.streams.next_due_us and now_us < self._mission_check_us and \
+                now_us < self._timing_next_us and not self._mission_force and \
+                not self.fc.events and self.params.idle:
+            return
         self.transport.begin_batch()
         try:
             self._telemetry()
@@ -346,7 +359,7 @@ class MavlinkEndpoint:
                 self._mission_key = key
                 self._mission_force = False
         self.params.update()
-        if self._timing_next_us is None or now_us >= self._timing_next_us:
+        if now_us >= self._timing_next_us:
             self._timing_report(now_us)
 
     def _drain_events(self) -> None:
@@ -372,7 +385,7 @@ class MavlinkEndpoint:
         if not (math.isfinite(period_s) and period_s > 0):
             self._timing_next_us = now_us + 1_000_000  # off: look at the parameter again in 1 s
             return
-        if self._timing_next_us is None:
+        if self._timing_next_us < 0:
             self._timing_next_us = now_us + int(period_s * 1e6)
             return
         if now_us < self._timing_next_us:

@@ -171,6 +171,11 @@ class ParamProtocol:
             self._error(src, name, index, refusal[0])
             self.ep.statustext(M.MAV_SEVERITY_WARNING, refusal[1])
 
+    @property
+    def idle(self) -> bool:
+        """Nothing to send: no list download running, no change to broadcast."""
+        return not self._changed and not self._lists
+
     def update(self) -> None:
         """Stream list batches and broadcast changes made by others (every tick)."""
         if self._changed:

@@ -348,7 +348,8 @@ class StreamScheduler:
         self.specs = STREAMS
         self.interval_us: list[int] = [self.default_interval_us(s) for s in STREAMS]
         self._next_us: list[int | None] = [None] * len(STREAMS)
-        self._earliest_us = -1  # no stream is due before this: most ticks stop here
+        #: no stream is due before this [µs]: most ticks stop here (-1: look again)
+        self.next_due_us = -1
         self._index = {s.msg_id: i for i, s in enumerate(STREAMS)}
 
     @staticmethod
@@ -357,7 +358,7 @@ class StreamScheduler:
 
     def due(self, now_us: int) -> list[StreamSpec]:
         """The streams to send at ``now_us`` (advances their deadlines)."""
-        if now_us < self._earliest_us:
+        if now_us < self.next_due_us:
             return []
         out = []
         nxt = self._next_us
@@ -374,7 +375,7 @@ class StreamScheduler:
                 out.append(self.specs[i])
                 t += interval
                 nxt[i] = t if t > now_us else now_us + interval
-        self._earliest_us = min((t for t, iv in zip(nxt, self.interval_us, strict=True)
+        self.next_due_us = min((t for t, iv in zip(nxt, self.interval_us, strict=True)
                                  if iv > 0 and t is not None), default=now_us + 1_000_000)
         return out
 
@@ -400,5 +401,5 @@ class StreamScheduler:
             value = max(int(interval_us), floor)
         self.interval_us[i] = value
         self._next_us[i] = now_us  # first message at the next tick, then every interval
-        self._earliest_us = -1
+        self.next_due_us = -1
         return value

@@ -215,6 +215,10 @@ class UdpTransport:
                     queues.pop(addr, None)
             order = still
 
+    def waiting(self) -> bool:
+        """Whether :meth:`receive` has anything to yield (queued or on a socket)."""
+        return bool(self._queues) or bool(self._poller.poll(0))
+
     def _read(self) -> None:
         """Move waiting datagrams from the sockets into the per-source queues."""
         if not self._poller.poll(0):
