@@ -14,8 +14,9 @@ Design model (hover linearisation, NED, about the current heading ψ = 0)::
          [0, 0,  0, I3],           [0,        0  ],
          [0, 0,  0, 0 ]]           [0,        I⁻¹]]      G = [[0, −g, 0], [g, 0, 0], [0, 0, 0]]
 
-``K = control.lqr(A, B, Q, R)`` with diagonal ``Q``, ``R`` from the gains; K is recomputed
-when they change. The law is ``u = u_ff − K (x − x_ref)``.
+``K = R⁻¹ Bᵀ P`` (P: the stabilising continuous Riccati solution, ``scipy.linalg``; the
+``K`` of ``control.lqr``) with diagonal ``Q``, ``R`` from the gains; K is recomputed when
+they change. The law is ``u = u_ff − K (x − x_ref)``.
 
 Reference and heading frame. Horizontal position and velocity errors are rotated by −ψ
 (the vehicle's heading), so the ψ = 0 linearisation holds at any heading; the heading error
@@ -107,13 +108,20 @@ def hover_model(mass_kg: float, inertia_kg_m2, gravity_m_s2: float):
 
 
 def lqr_gain(a, b, q, r) -> np.ndarray:
-    """``K`` minimising ∫ xᵀQx + uᵀRu for x' = Ax + Bu (``control.lqr``)."""
-    # imported here: python-control pulls in scipy.signal and matplotlib (~1 s), which a
-    # vehicle flying the quaternion law never needs
-    import control  # noqa: PLC0415
+    """``K`` minimising ∫ xᵀQx + uᵀRu for x' = Ax + Bu: ``K = R⁻¹ Bᵀ P``, P the stabilising
+    solution of the continuous algebraic Riccati equation (``scipy.linalg``).
 
-    k, _, _ = control.lqr(a, b, q, r)
-    return np.asarray(k, dtype=np.float64)
+    The ``K`` of ``control.lqr`` to 1e-9 relative (test_lqr_gain.py: every airframe preset,
+    several weight sets).
+    """
+    # not control.lqr: importing python-control pulls in scipy.signal and matplotlib
+    # (~0.9 s of a ~1.6 s boot). Imported here: a vehicle flying the quaternion law never
+    # needs scipy.linalg (~80 ms)
+    from scipy.linalg import solve_continuous_are  # noqa: PLC0415
+
+    a, b, q, r = (np.asarray(m, dtype=np.float64) for m in (a, b, q, r))
+    p = solve_continuous_are(a, b, q, r)
+    return np.linalg.solve(r, b.T @ p)  # R⁻¹ Bᵀ P without forming R⁻¹
 
 
 # Packed constants (one float64 vector for the kernels).
