@@ -76,8 +76,9 @@ def _fit(base, d, lo, hi):
 
 
 @njit
-def mix_kernel(thrust, tx, ty, tz, m, a, lo, hi, out):
-    """Rotor commands into ``out[0:4]``; ``out[4:8]`` wrench produced, ``out[8:10]`` α, β.
+def mix_kernel(thrust, tx, ty, tz, m, a, lo, hi, rotor_out, out):
+    """Rotor commands into ``rotor_out[0:4]``; ``out[0:4]`` wrench produced, ``out[4:6]``
+    α, β.
 
     Returns 1 if saturated, else 0.
     """
@@ -127,11 +128,11 @@ def mix_kernel(thrust, tx, ty, tz, m, a, lo, hi, out):
     for i in range(4):
         w2 = min(max(base[i] + beta * d[i], lo), hi)
         base[i] = w2
-        out[i] = math.sqrt(w2)
+        rotor_out[i] = math.sqrt(w2)
     for r in range(4):
-        out[4 + r] = a[r, 0] * base[0] + a[r, 1] * base[1] + a[r, 2] * base[2] + a[r, 3] * base[3]
-    out[8] = alpha
-    out[9] = beta
+        out[r] = a[r, 0] * base[0] + a[r, 1] * base[1] + a[r, 2] * base[2] + a[r, 3] * base[3]
+    out[4] = alpha
+    out[5] = beta
     return sat
 
 
@@ -158,22 +159,20 @@ class Mixer:
         self.inverse = np.linalg.pinv(self.allocation)
         self.lo = float(airframe.rotor_speed_min_rad_s) ** 2
         self.hi = float(airframe.rotor_speed_max_rad_s) ** 2
-        self._out = np.empty(10)
+        self._out = np.empty(6)
 
     def mix(self, thrust_n: float, torque_frd_nm) -> MixerOutput:
         """Rotor speed commands for a collective thrust [N] and body torque FRD [N m]."""
+        rotor = np.empty(4)
+        sat = self.mix_into(thrust_n, torque_frd_nm, rotor)
         out = self._out
-        sat = mix_kernel(
-            float(thrust_n),
-            float(torque_frd_nm[0]),
-            float(torque_frd_nm[1]),
-            float(torque_frd_nm[2]),
-            self.inverse,
-            self.allocation,
-            self.lo,
-            self.hi,
-            out,
-        )
-        return MixerOutput(
-            out[0:4].copy(), bool(sat), float(out[4]), out[5:8].copy(), float(out[8]), float(out[9])
-        )
+        return MixerOutput(rotor, sat, float(out[0]), out[1:4].copy(), float(out[4]),
+                           float(out[5]))
+
+    def mix_into(self, thrust_n: float, torque_frd_nm, rotor_cmd_rad_s: np.ndarray) -> bool:
+        """:meth:`mix` writing the rotor commands into ``rotor_cmd_rad_s`` (float64, 4);
+        returns whether it saturated. The motors task's path: it runs at the attitude
+        rate, where building a MixerOutput cost more than the mixing."""
+        tx, ty, tz = np.asarray(torque_frd_nm, dtype=np.float64).tolist()
+        return bool(mix_kernel(float(thrust_n), tx, ty, tz, self.inverse, self.allocation,
+                               self.lo, self.hi, rotor_cmd_rad_s, self._out))

@@ -289,9 +289,9 @@ class FlightController:
             self.rotor_cmd_rad_s[:] = self.idle_rad_s
             self.saturated = False
         else:
-            out = self.mixer.mix(self.output.thrust_n, self.output.torque_frd_nm)
-            self.rotor_cmd_rad_s[:] = out.rotor_cmd_rad_s
-            self.saturated = out.saturated
+            out = self.output
+            self.saturated = self.mixer.mix_into(out.thrust_n, out.torque_frd_nm,
+                                                 self.rotor_cmd_rad_s)
 
     def task_position(self) -> None:
         if self.reference is not None:
