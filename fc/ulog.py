@@ -49,6 +49,12 @@ TOPICS: dict[str, tuple[tuple[str, str], ...]] = {
 }
 
 
+#: the topics of the recorder's 100 Hz row, in the order it packs them
+ROW_TOPICS = ("vehicle_attitude", "vehicle_local_position", "vehicle_local_position_setpoint",
+              "vehicle_angular_velocity", "vehicle_attitude_setpoint", "vehicle_thrust_setpoint",
+              "vehicle_torque_setpoint", "rotor_speeds", "controller_status")
+
+
 def _struct_for(fields) -> struct.Struct:
     fmt = "<Q"
     for ctype, _name in fields:
@@ -135,6 +141,21 @@ class ULogWriter:
         packer, size, msg_id = self._packers[topic]
         self._f.write(packer.pack(size, 68, msg_id, timestamp_us, *values))  # 68 = 'D'
 
+    def row_packer(self, topics: tuple[str, ...]) -> tuple[struct.Struct, list[tuple]]:
+        """One Struct packing a 'D' message of each of ``topics`` back to back, and each
+        topic's header (size, 'D', msg_id) to pass before its timestamp and fields: a row
+        of samples in one ``pack`` call, the same bytes as a :meth:`write` per topic."""
+        fmt, headers = "<", []
+        for topic in topics:
+            packer, size, msg_id = self._packers[topic]
+            fmt += packer.format[1:]  # "HBHQ..." without the byte-order mark
+            headers.append((size, 68, msg_id))
+        return struct.Struct(fmt), headers
+
+    def write_bytes(self, data: bytes) -> None:
+        """Raw ULog messages (from :meth:`row_packer`'s Struct)."""
+        self._f.write(data)
+
     def log_string(self, timestamp_us: int, level: int, text: str) -> None:
         raw = text.encode("utf-8", "replace")
         self._f.write(_msg(b"L", struct.pack("<BQ", ord("0") + level, timestamp_us) + raw))
@@ -162,7 +183,9 @@ class ULogRecorder:
                 "controller": fc.controller.name}
         path = self.log_dir / f"{stamp}_vehicle{fc.sysid}_{len(self.paths):03d}.ulg"
         self.paths.append(path)
-        return ULogWriter(path, info, dict(fc.params.items()), start_us=fc.time_us)
+        writer = ULogWriter(path, info, dict(fc.params.items()), start_us=fc.time_us)
+        self._row, self._row_headers = writer.row_packer(ROW_TOPICS)
+        return writer
 
     def task_flight_log(self) -> None:
         sim, fc = self.sim, self.sim.fc
@@ -179,23 +202,27 @@ class ULogRecorder:
         sp, out = fc.setpoint, fc.output
         w0, x, y, z = s[6:10]
         yaw = math.atan2(2.0 * (w0 * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-        w.write("vehicle_attitude", t, w0, x, y, z)
-        w.write("vehicle_local_position", t, *s[0:6], yaw)
-        w.write("vehicle_local_position_setpoint", t, *sp.pos_ned_m.tolist(),
-                *sp.vel_ned_m_s.tolist(), *sp.acc_ned_m_s2.tolist(), sp.yaw_rad)
-        w.write("vehicle_angular_velocity", t, *s[10:13])
-        w.write("vehicle_attitude_setpoint", t, *out.q_target.tolist(), 0.0, 0.0,
-                -out.thrust_n / max(fc.max_thrust_n, 1e-9))
-        w.write("vehicle_thrust_setpoint", t, 0.0, 0.0, -out.thrust_n)
-        w.write("vehicle_torque_setpoint", t, *out.torque_frd_nm.tolist())
-        w.write("rotor_speeds", t, *fc.rotor_cmd_rad_s.tolist(), *s[13:17])
-        w.write("controller_status", t, int(fc.params["CTRL_TYPE"]), bool(out.singular),
-                bool(fc.saturated), fc.armed, fc.px4_mode[0], fc.px4_mode[1],
-                int(fc.landed_state))
+        thrust_n = out.thrust_n
+        h = self._row_headers
+        # one pack for the row (ROW_TOPICS, in order): header, timestamp, fields
+        w.write_bytes(self._row.pack(
+            *h[0], t, w0, x, y, z,                                         # vehicle_attitude
+            *h[1], t, *s[0:6], yaw,                                  # vehicle_local_position
+            *h[2], t, *sp.pos_ned_m.tolist(), *sp.vel_ned_m_s.tolist(),  # ..._setpoint
+            *sp.acc_ned_m_s2.tolist(), sp.yaw_rad,
+            *h[3], t, *s[10:13],                                   # vehicle_angular_velocity
+            *h[4], t, *out.q_target.tolist(), 0.0, 0.0,           # vehicle_attitude_setpoint
+            -thrust_n / max(fc.max_thrust_n, 1e-9),
+            *h[5], t, 0.0, 0.0, -thrust_n,                          # vehicle_thrust_setpoint
+            *h[6], t, *out.torque_frd_nm.tolist(),                  # vehicle_torque_setpoint
+            *h[7], t, *fc.rotor_cmd_rad_s.tolist(), *s[13:17],                 # rotor_speeds
+            *h[8], t, int(fc.params["CTRL_TYPE"]), bool(out.singular),      # controller_status
+            bool(fc.saturated), fc.armed, *fc.px4_mode[0:2], int(fc.landed_state)))
         self._n += 1
-        if self._n % 10 == 0:  # 10 Hz is plenty for these
+        if self._n % 10 == 0:  # 10 Hz is plenty for the battery
             v, a, rem = fc.battery
             w.write("battery_status", t, v, a, rem)
+        if self._n % 100 == 0:  # loop timing at 1 Hz, as PX4's cpuload (percentiles cost)
             sched = sim.scheduler
             w.write("loop_timing", t, sched.load_percent, sched.tick_hist.quantile_ns(0.99) / 1e3,
                     sched.late_hist.quantile_ns(0.99) / 1e3, sched.slipped_ticks,
