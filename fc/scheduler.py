@@ -361,20 +361,24 @@ class Scheduler:
             t._new_hist()
         self._reset_loop_stats()
 
-    def window(self) -> dict:
+    def window(self, tasks: Sequence[str] | None = None) -> dict:
         """Timing since the previous call (µs): what the ground's loop-timing test sees.
 
         Counters (slipped ticks, overruns) are cumulative, so a ground station takes their
         difference over its own window; percentiles, maxima and load are of this window.
+        ``tasks``: the tasks whose run times to report, those of them in the table
+        (default all; each costs a copy and two percentiles of its histogram).
         """
+        names = [t.spec.name for t in self.tasks] if tasks is None else \
+            [name for name in tasks if name in self._by_name]
         prev = getattr(self, "_window_prev", None)
         snap = {"tick": self.tick_hist.copy(), "late": self.late_hist.copy(),
                 "busy": self.busy_ns, "elapsed": self.elapsed_ns,
-                "tasks": {t.spec.name: t.hist.copy() for t in self.tasks}}
+                "tasks": {name: self._by_name[name].hist.copy() for name in names}}
         self._window_prev = snap
         if prev is None:
             prev = {"tick": Histogram(), "late": Histogram(), "busy": 0, "elapsed": 0,
-                    "tasks": {t.spec.name: Histogram() for t in self.tasks}}
+                    "tasks": {}}
         elapsed = snap["elapsed"] - prev["elapsed"]
         return {
             "tick": snap["tick"].since(prev["tick"]).summary_us(),
@@ -382,7 +386,7 @@ class Scheduler:
             "load_pct": 100.0 * (snap["busy"] - prev["busy"]) / elapsed if elapsed else 0.0,
             "slipped_ticks": self.slipped_ticks,
             "overruns": sum(t.overruns for t in self.tasks),
-            "tasks": {name: h.since(prev["tasks"][name]).summary_us()
+            "tasks": {name: h.since(prev["tasks"].get(name) or Histogram()).summary_us()
                       for name, h in snap["tasks"].items()},
         }
 

@@ -253,7 +253,7 @@ class FlightController:
         since boot (the ground differences them over its own window)."""
         if self.scheduler is None:
             return {}
-        w = self.scheduler.window()
+        w = self.scheduler.window(tasks=("attitude", "position"))
         out = {"load_pct": w["load_pct"], "slips": float(w["slipped_ticks"]),
                "overruns": float(w["overruns"]), "late_p99_us": w["lateness"]["p99_us"],
                "late_max_us": w["lateness"]["max_us"], "tick_p99_us": w["tick"]["p99_us"],
