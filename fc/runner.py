@@ -186,8 +186,15 @@ class Simulation:
         period = clock.wall_period_ns if clock is not None and clock.paced else None
         scheduler, tick = self.scheduler, self.tick
         if period is None and until is None:  # lockstep, free-running: the tight loop
-            while scheduler.tick < end_tick and not self.stop_requested:
-                tick()
+            link = self.link
+            if link is not None:
+                link.hold_across_ticks(True)  # ~10 µs ticks: fill datagrams across ticks
+            try:
+                while scheduler.tick < end_tick and not self.stop_requested:
+                    tick()
+            finally:
+                if link is not None:
+                    link.hold_across_ticks(False)
             return
         while scheduler.tick < end_tick and not self.stop_requested:
             lateness = clock.wait_tick(scheduler.tick) if clock is not None else 0

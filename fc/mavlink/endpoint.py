@@ -167,6 +167,13 @@ class MavlinkEndpoint:
     def close(self) -> None:
         self.transport.close()
 
+    def hold_across_ticks(self, on: bool) -> None:
+        """Let telemetry fill datagrams across ticks (Transport.flush), for a free-running
+        lockstep loop; turning it off sends what is held at once."""
+        self.transport.hold = bool(on)
+        if not on:
+            self.transport.flush_held()
+
     def __enter__(self) -> MavlinkEndpoint:
         return self
 

@@ -135,6 +135,10 @@ class UdpTransport:
         self.signing: Signing | None = None
         self._link_ids: dict[socket.socket, int] = {}
         self._batch: dict[Destination, list[bytes]] | None = None  # see begin_batch
+        self._held: dict[Destination, bytearray] = {}  # see flush
+        #: fill datagrams across ticks (see flush); off by default, set by the loop
+        self.hold = False
+        self._flushed_ns = 0  # monotonic time of the last flush that sent
         try:
             for (host, port), local_port in zip(outputs, ports, strict=True):
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -161,6 +165,7 @@ class UdpTransport:
         return [s.getsockname() for s in self.sockets]
 
     def close(self) -> None:
+        self.flush_held()
         for sock in self.sockets:
             sock.close()
         self.sockets = []
@@ -302,18 +307,55 @@ class UdpTransport:
         """
         self._batch = {}
 
+    #: with holding on, a batch flushed sooner than this after the previous one is held
+    #: for the next [ns]
+    HOLD_NS = 500_000
+
     def flush(self) -> None:
-        """Send what :meth:`begin_batch` collected, as few datagrams as fit."""
+        """Send what :meth:`begin_batch` collected, as few datagrams as fit.
+
+        With :attr:`hold` on (a free-running lockstep loop, which ticks every ~10 µs of
+        wall time) and the previous flush less than ``HOLD_NS`` of wall time ago, the last,
+        partly filled datagram of each destination is held and topped up by the next
+        batches: a few full datagrams instead of one syscall per tick. Wall time, not the
+        injectable protocol clock: this is about the cost of syscalls. Held bytes go out
+        before any direct send to their destination (sequence numbers stay in order),
+        and when holding is turned off (the loop does when it returns) and at :meth:`close`.
+        """
         batch, self._batch = self._batch, None
         if not batch:
+            if self._held:
+                self.flush_held(only_if_due=True)
             return
+        now = time.monotonic_ns()
+        hold = self.hold and now - self._flushed_ns < self.HOLD_NS
+        held = self._held
         for dest, frames in batch.items():
-            chunk = bytearray()
+            chunk = held.pop(dest, None) or bytearray()
             for data in frames:
                 if chunk and len(chunk) + len(data) > self.BATCH_BYTES:
                     self._sendto(dest, bytes(chunk))
                     chunk.clear()
                 chunk += data
+            if hold:
+                held[dest] = chunk
+            elif chunk:
+                self._sendto(dest, bytes(chunk))
+        if not hold:
+            self._flushed_ns = now
+            if held:
+                self.flush_held()
+
+    def flush_held(self, only_if_due: bool = False) -> None:
+        """Send the bytes :meth:`flush` held (if ``only_if_due``: once ``HOLD_NS`` passed)."""
+        if not self._held:
+            return
+        now = time.monotonic_ns()
+        if only_if_due and now - self._flushed_ns < self.HOLD_NS:
+            return
+        held, self._held = self._held, {}
+        self._flushed_ns = now
+        for dest, chunk in held.items():
             if chunk:
                 self._sendto(dest, bytes(chunk))
 
@@ -338,6 +380,8 @@ class UdpTransport:
         if self._batch is not None:
             self._batch.setdefault(dest, []).append(data)
             return
+        if self._held:
+            self.flush_held()  # earlier frames first: sequence numbers stay in order
         self._sendto(dest, data)
 
     def _sendto(self, dest: Destination, data: bytes) -> None:

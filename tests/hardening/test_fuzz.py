@@ -75,6 +75,9 @@ class RecordingTransport:
     def receive(self, _max):
         return iter(())
 
+    def waiting(self):
+        return False
+
     def forget_silent(self, now=None):
         pass
 

@@ -217,3 +217,51 @@ def _free_port() -> int:
     port = s.getsockname()[1]
     s.close()
     return port
+
+
+def _datagrams(sock: socket.socket) -> list[bytes]:
+    out = []
+    sock.setblocking(False)
+    try:
+        while True:
+            out.append(sock.recvfrom(65536)[0])
+    except BlockingIOError:
+        return out
+    finally:
+        sock.setblocking(True)
+
+
+def _run_held_or_not(hold: bool) -> tuple[list, list[bytes], int]:
+    fc = FakeFC()
+    out = Gcs()
+    ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", out.port)])
+    try:
+        ep.hold_across_ticks(hold)
+        for _ in range(200):
+            fc.tick()
+            ep.task_receive()
+            ep.task_telemetry()
+        ep.hold_across_ticks(False)
+        time.sleep(0.05)
+        datagrams = _datagrams(out.sock)
+        frames = [(m.get_type(), m.get_seq(), m.get_payload())
+                  for d in datagrams for m in out.mav.parse_buffer(d) or []]
+        return frames, datagrams, ep.stats.tx_msgs
+    finally:
+        ep.close()
+        out.close()
+
+
+def test_holding_across_ticks_sends_the_same_frames_in_fewer_datagrams():
+    """A free-running loop lets telemetry fill datagrams across ticks
+    (hold_across_ticks): the client gets exactly the frames of the unheld run, byte for
+    byte and in order, in fewer datagrams, and nothing stays held once holding is off."""
+    frames, datagrams, sent = _run_held_or_not(False)
+    held_frames, held_datagrams, held_sent = _run_held_or_not(True)
+    assert sent == len(frames) == held_sent == len(held_frames) > 20
+    assert held_frames == frames
+    seqs = [seq for _, seq, _ in held_frames]
+    assert seqs == [(seqs[0] + i) % 256 for i in range(len(seqs))]
+    assert all(len(d) <= 1200 for d in held_datagrams)
+    # 200 back-to-back ticks take well under HOLD_NS each: most batches were held
+    assert len(held_datagrams) < len(datagrams) / 2
