@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim._jit import njit
+
 log = logging.getLogger(__name__)
 
 
@@ -65,6 +67,35 @@ def _divisors(n: int) -> list[int]:
     return [d for d in range(1, n + 1) if n % d == 0]
 
 
+@njit
+def _bin_samples(samples, counts, limit_ns):
+    """Add ``samples`` [ns] (negative ones as 0) to the bins ``counts`` of
+    :class:`Histogram`; return their total, maximum and how many are >= ``limit_ns``
+    (none when it is negative). Compiled: numpy's per-call overhead made binning a
+    handful of samples cost ~14 µs, and the loop bins 11 histograms per second."""
+    total = 0
+    top = 0
+    over = 0
+    last = counts.shape[0] - 1
+    for k in range(samples.shape[0]):
+        a = max(samples[k], 0)
+        total += a
+        top = max(top, a)
+        if 0 <= limit_ns <= a:
+            over += 1
+        if a < 16:
+            i = a
+        else:
+            bits = 0  # the bit length of a
+            v = a
+            while v:
+                v >>= 1
+                bits += 1
+            i = (bits << 3) | ((a >> (bits - 4)) & 7)
+        counts[min(i, last)] += 1
+    return total, top, over
+
+
 class Histogram:
     """Histogram of durations in ns with 8 bins per octave (12.5 % wide), fixed memory.
 
@@ -98,18 +129,14 @@ class Histogram:
     def flush(self) -> None:
         if not self.pending:
             return
-        a = np.maximum(np.asarray(self.pending, dtype=np.int64), 0)
+        a = np.array(self.pending, dtype=np.int64)
         self.pending.clear()
+        limit = -1 if self.limit_ns is None else int(self.limit_ns)
+        total, top, over = _bin_samples(a, self.counts, limit)
         self.n += int(a.size)
-        self.total_ns += int(a.sum())
-        self.max_ns = max(self.max_ns, int(a.max()))
-        if self.limit_ns is not None:
-            self.over += int(np.count_nonzero(a >= self.limit_ns))
-        small = a < 16
-        _, bits = np.frexp(a.astype(np.float64))  # a = m 2^bits, m in [0.5, 1): bit length
-        shift = np.where(small, 0, bits - 4)
-        idx = np.where(small, a, (bits << 3) | ((a >> shift) & 7))
-        self.counts += np.bincount(np.minimum(idx, self.SIZE - 1), minlength=self.SIZE)
+        self.total_ns += int(total)
+        self.max_ns = max(self.max_ns, int(top))
+        self.over += int(over)
 
     @staticmethod
     def upper_edge_ns(i: int) -> int:
@@ -344,14 +371,12 @@ class Scheduler:
     @property
     def busy_ns(self) -> int:
         """Time spent in ticks since boot (or the last reset_stats) [ns]."""
-        self._flush()
-        return self._busy_binned_ns
+        return self._busy_binned_ns + sum(self._tick_samples)
 
     @property
     def elapsed_ns(self) -> int:
         """Wall time those ticks were allowed [ns]."""
-        self._flush()
-        return self._elapsed_binned_ns
+        return self._elapsed_binned_ns + len(self._tick_samples) * self._allowed_ns
 
     def reset_stats(self) -> None:
         """Forget the timing statistics so far (e.g. the boot tick that loads the kernels);

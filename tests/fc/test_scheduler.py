@@ -212,3 +212,29 @@ def test_waking_every_n_ticks_runs_the_others_at_once_and_keeps_deadlines():
     assert start + 4_000_000 <= ft.ns < start + 4_000_000 + 2_000
     with pytest.raises(ValueError, match="ticks per wake"):
         LockstepClock(1000, speedup=1.0, ticks_per_wake=0)
+
+
+def test_histogram_bins_match_the_bit_length_rule():
+    """Each sample lands in bin ``8 b + s`` (b its bit length, s its next three bits),
+    below 16 ns in a bin of its own, beyond the last bin in the last; negative as 0.
+    Checked against Python's int.bit_length, sample by sample."""
+    import random
+
+    from fc.scheduler import Histogram
+
+    rng = random.Random(7)
+    samples = [-5, 0, 1, 15, 16, 17, 31, 32, 1023, 1024, 2**39, 2**45] + \
+        [rng.randrange(0, 2**38) >> rng.randrange(0, 38) for _ in range(3000)]
+    h = Histogram(limit_ns=1000)
+    for ns in samples:
+        h.add(ns)
+    h.flush()
+    expected = [0] * Histogram.SIZE
+    for ns in samples:
+        a = max(ns, 0)
+        b = a.bit_length()
+        i = a if a < 16 else (b << 3) | ((a >> (b - 4)) & 7)
+        expected[min(i, Histogram.SIZE - 1)] += 1
+    assert h.counts.tolist() == expected
+    assert h.n == len(samples) and h.total_ns == sum(max(ns, 0) for ns in samples)
+    assert h.max_ns == 2**45 and h.over == sum(ns >= 1000 for ns in samples)
