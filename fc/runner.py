@@ -188,13 +188,13 @@ class Simulation:
         if period is None and until is None:  # lockstep, free-running: the tight loop
             link = self.link
             if link is not None:
-                link.hold_across_ticks(True)  # ~10 µs ticks: fill datagrams across ticks
+                link.free_running(True)  # ~10 µs ticks: fewer syscalls (MavlinkEndpoint)
             try:
                 while scheduler.tick < end_tick and not self.stop_requested:
                     tick()
             finally:
                 if link is not None:
-                    link.hold_across_ticks(False)
+                    link.free_running(False)
             return
         while scheduler.tick < end_tick and not self.stop_requested:
             lateness = clock.wait_tick(scheduler.tick) if clock is not None else 0

@@ -112,6 +112,8 @@ class MavlinkEndpoint:
         self.decoder = Decoder(self.signing)
         self._setup_signing_text_s = -math.inf
         self._carry = None  # the rest of a datagram whose handling ran out of budget
+        self._poll_gap_ns = 0  # see free_running
+        self._polled_ns = 0
         self.telemetry = Telemetry(fc)
         self.streams = StreamScheduler(self.min_stream_interval_us())
         self.commands = CommandHandler(self)
@@ -167,10 +169,17 @@ class MavlinkEndpoint:
     def close(self) -> None:
         self.transport.close()
 
-    def hold_across_ticks(self, on: bool) -> None:
-        """Let telemetry fill datagrams across ticks (Transport.flush), for a free-running
-        lockstep loop; turning it off sends what is held at once."""
+    #: free-running, the receive task looks at the sockets at most this often [ns of
+    #: wall time]: ticks then come every ~10 µs, and a poll syscall costs ~0.5 µs
+    FREE_RUNNING_POLL_NS = 50_000
+
+    def free_running(self, on: bool) -> None:
+        """The loop runs ticks back to back (free-running lockstep): telemetry fills
+        datagrams across ticks (Transport.flush) and the sockets are polled every
+        ``FREE_RUNNING_POLL_NS`` of wall time instead of every tick. Turning it off sends
+        what is held at once."""
         self.transport.hold = bool(on)
+        self._poll_gap_ns = self.FREE_RUNNING_POLL_NS if on else 0
         if not on:
             self.transport.flush_held()
 
@@ -240,10 +249,16 @@ class MavlinkEndpoint:
         message, and the rest of a datagram that held many frames is carried over to the
         next call (a 4 kB datagram can hold 90 commands, each answered).
         """
-        if self._carry is None and not self.transport.waiting():  # the common, idle tick
-            if self.mission.upload is not None:
-                self._mission_update()
-            return
+        if self._carry is None:
+            if self._poll_gap_ns:
+                now_ns = time.monotonic_ns()
+                if now_ns - self._polled_ns < self._poll_gap_ns:
+                    return
+                self._polled_ns = now_ns
+            if not self.transport.waiting():  # the common, idle tick
+                if self.mission.upload is not None:
+                    self._mission_update()
+                return
         t_end = time.perf_counter() + RECEIVE_BUDGET_S  # CPU budget, not a protocol time
         try:
             if self._carry is not None:

@@ -236,12 +236,12 @@ def _run_held_or_not(hold: bool) -> tuple[list, list[bytes], int]:
     out = Gcs()
     ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", out.port)])
     try:
-        ep.hold_across_ticks(hold)
+        ep.free_running(hold)
         for _ in range(200):
             fc.tick()
             ep.task_receive()
             ep.task_telemetry()
-        ep.hold_across_ticks(False)
+        ep.free_running(False)
         time.sleep(0.05)
         datagrams = _datagrams(out.sock)
         frames = [(m.get_type(), m.get_seq(), m.get_payload())
@@ -254,7 +254,7 @@ def _run_held_or_not(hold: bool) -> tuple[list, list[bytes], int]:
 
 def test_holding_across_ticks_sends_the_same_frames_in_fewer_datagrams():
     """A free-running loop lets telemetry fill datagrams across ticks
-    (hold_across_ticks): the client gets exactly the frames of the unheld run, byte for
+    (free_running): the client gets exactly the frames of the unheld run, byte for
     byte and in order, in fewer datagrams, and nothing stays held once holding is off."""
     frames, datagrams, sent = _run_held_or_not(False)
     held_frames, held_datagrams, held_sent = _run_held_or_not(True)
@@ -265,3 +265,38 @@ def test_holding_across_ticks_sends_the_same_frames_in_fewer_datagrams():
     assert all(len(d) <= 1200 for d in held_datagrams)
     # 200 back-to-back ticks take well under HOLD_NS each: most batches were held
     assert len(held_datagrams) < len(datagrams) / 2
+
+
+def test_free_running_still_answers_a_command_and_polls_less_than_every_tick():
+    """Free-running, the sockets are polled every FREE_RUNNING_POLL_NS of wall time, not
+    every tick: a command is still handled, within that time and a tick, and no tick
+    handles the datagram twice."""
+    fc = FakeFC()
+    g = Gcs()
+    ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
+    polls = []
+    waiting = ep.transport.waiting
+    ep.transport.waiting = lambda: polls.append(1) or waiting()
+    try:
+        g.vehicle = ep.local_addresses[0]
+        ep.free_running(True)
+        g.command_long(ARM, 1)
+        time.sleep(0.01)  # the datagram is in the socket before the first tick
+        ticks, t0 = 0, time.monotonic()
+        while not fc.calls and time.monotonic() - t0 < 2.0:
+            fc.tick()
+            ep.task_receive()
+            ticks += 1
+        handled_s = time.monotonic() - t0
+        for _ in range(200):  # back-to-back ticks, much faster than one poll interval
+            fc.tick()
+            ep.task_receive()
+        ep.free_running(False)
+        assert fc.calls == [("arm", True, False)]
+        assert handled_s < 0.05
+        assert ep.stats.rx_msgs == 1
+        assert 1 <= len(polls) < (ticks + 200) / 2  # not a poll per tick
+        assert g.ack(ARM).result == M.MAV_RESULT_ACCEPTED
+    finally:
+        ep.close()
+        g.close()
