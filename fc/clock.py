@@ -11,26 +11,85 @@ in wall time:
 
 Pacing uses absolute deadlines ``t0 + n · period / speedup`` on the monotonic clock, so a
 late tick does not push every later tick back (error does not accumulate): a loop that fell
-behind runs its ticks back to back until it has caught up. ``sleep`` on Linux overshoots by
-~50–100 µs, so the clock sleeps to just before the deadline and then spins the remainder.
+behind runs its ticks back to back until it has caught up. A timed wait on Linux wakes
+late by the thread's timer slack (50 µs by default) plus the wake-up latency, so the
+thread that paces the loop asks for a 1 µs slack and a short scheduler slice
+(:func:`tune_pacing_thread`), and the clock can spin the last ``spin_ns`` before a deadline
+with ``sleep(0)`` (0 by default: a spin costs CPU on every wake-up).
 """
 
 from __future__ import annotations
 
+import ctypes
+import platform
+import sys
 import time
 from collections.abc import Callable
+
+#: prctl(2) option: the calling thread's timer slack [ns]
+PR_SET_TIMERSLACK = 29
+#: the slack the pacing thread asks for: timed waits wake within ~1 µs of their timeout
+#: (plus the scheduler's wake-up latency) instead of up to 50 µs after it
+PACING_TIMER_SLACK_NS = 1_000
+#: the time slice the pacing thread asks the fair scheduler for (EEVDF, Linux >= 6.12:
+#: ``sched_attr.sched_runtime`` of a SCHED_OTHER thread, 0.1..100 ms). A shorter slice
+#: means an earlier virtual deadline, so the woken loop preempts a CPU-bound process at
+#: once instead of waiting for the end of its slice (~1.4–3 ms on 2 cores); its CPU share
+#: stays the fair one. Older kernels ignore it.
+PACING_SLICE_NS = 100_000
+_SCHED_OTHER = 0
+#: (sched_setattr, sched_getattr) syscall numbers; glibc < 2.41 has no wrapper
+_SCHED_ATTR_SYSCALLS = {"x86_64": (314, 315), "aarch64": (274, 275)}
+
+
+class _SchedAttr(ctypes.Structure):
+    _fields_ = [("size", ctypes.c_uint32), ("sched_policy", ctypes.c_uint32),
+                ("sched_flags", ctypes.c_uint64), ("sched_nice", ctypes.c_int32),
+                ("sched_priority", ctypes.c_uint32), ("sched_runtime", ctypes.c_uint64),
+                ("sched_deadline", ctypes.c_uint64), ("sched_period", ctypes.c_uint64)]
+
+
+def tune_pacing_thread(timer_slack_ns: int = PACING_TIMER_SLACK_NS,
+                       slice_ns: int = PACING_SLICE_NS) -> dict[str, int]:
+    """Make the calling thread's wake-ups precise and prompt; returns what was applied.
+
+    Linux only, unprivileged, this thread only: ``prctl(PR_SET_TIMERSLACK)`` and, for a
+    thread of the normal policy (a ``chrt``/``nice`` choice of the user is kept),
+    ``sched_setattr`` with a short slice. Elsewhere, or when a call fails, nothing changes.
+    """
+    applied: dict[str, int] = {}
+    if not sys.platform.startswith("linux"):
+        return applied
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(timer_slack_ns), 0, 0, 0) == 0:
+            applied["timer_slack_ns"] = timer_slack_ns
+        calls = _SCHED_ATTR_SYSCALLS.get(platform.machine())
+        if calls and slice_ns:
+            attr = _SchedAttr()
+            if libc.syscall(calls[1], 0, ctypes.byref(attr), ctypes.sizeof(attr), 0) == 0 \
+                    and attr.sched_policy == _SCHED_OTHER:
+                attr.size = ctypes.sizeof(attr)
+                attr.sched_flags = 0
+                attr.sched_runtime = slice_ns
+                if libc.syscall(calls[0], 0, ctypes.byref(attr), 0) == 0:
+                    applied["slice_ns"] = slice_ns
+    except (OSError, AttributeError):
+        pass
+    return applied
 
 
 class LockstepClock:
     """Simulated time paced at ``speedup`` × real time, or free-running when None."""
 
-    #: sleep this much short of a deadline, then spin (Linux timer slack is ~50 µs)
+    #: the spin a thread with the default 50 µs timer slack needs to start on time
     SPIN_NS = 120_000
 
     def __init__(self, base_rate_hz: int, speedup: float | None = None,
                  monotonic_ns: Callable[[], int] = time.monotonic_ns,
                  sleep: Callable[[float], None] = time.sleep,
-                 idle: Callable[[float], None] | None = None, ticks_per_wake: int = 1):
+                 idle: Callable[[float], None] | None = None, ticks_per_wake: int = 1,
+                 spin_ns: int = 0):
         if speedup is not None and not speedup > 0:
             raise ValueError(f"speed-up must be positive, got {speedup}")
         self.base_rate_hz = int(base_rate_hz)
@@ -47,6 +106,13 @@ class LockstepClock:
         #: a bare 1 kHz sleep loop alone is ~3 % of a core), so n > 1 trades the timing of
         #: single ticks for CPU; simulated time is the same either way.
         self.ticks_per_wake = int(ticks_per_wake)
+        if spin_ns < 0:
+            raise ValueError(f"spin must be >= 0 ns, got {spin_ns}")
+        #: idle until this long before a deadline, then spin (``sleep(0)``) to it: on time
+        #: to a few µs, at the CPU cost of the spin on every wake-up (120 µs at 1 kHz is
+        #: ~6 % of a core on a VM). 0: idle up to the deadline and accept the wake-up
+        #: latency (tens of µs with a 1 µs timer slack, see :func:`tune_pacing_thread`).
+        self.spin_ns = int(spin_ns)
         self.wall_period_ns = (
             0 if speedup is None else int(round(1e9 / (self.base_rate_hz * speedup))))
         self._t0_ns: int | None = None
@@ -60,19 +126,26 @@ class LockstepClock:
         self._t0_ns = None
 
     def wait_tick(self, tick: int) -> int:
-        """Wait until tick ``tick`` is due; return how late it starts [ns] (0 when free)."""
-        if self.speedup is None or tick % self.ticks_per_wake:
+        """Wait until tick ``tick`` is due; return how late it starts [ns] (0 when free).
+
+        A tick that starts early (the 2nd..nth of a wake-up) is 0 late; one that starts
+        after its own deadline (a wake-up or a tick before it ran late) reports that.
+        """
+        if self.speedup is None:
             return 0
         now = self.monotonic_ns()
         if self._t0_ns is None:
             self._t0_ns = now - tick * self.wall_period_ns
         deadline = self._t0_ns + tick * self.wall_period_ns
+        if tick % self.ticks_per_wake:
+            return max(0, now - deadline)
+        spin_ns = self.spin_ns
         while True:
             remaining = deadline - now
             if remaining <= 0:
                 return -remaining
-            if remaining > self.SPIN_NS:
-                self.idle((remaining - self.SPIN_NS) / 1e9)
+            if remaining > spin_ns:
+                self.idle((remaining - spin_ns) / 1e9)
             else:
                 # spin out the last stretch: sleep(0) yields the core without timer slack
                 self.sleep(0)

@@ -19,6 +19,7 @@ import select
 import time
 from pathlib import Path
 
+from fc.clock import tune_pacing_thread
 from fc.params import ParamStore, build_specs
 from fc.runner import Simulation, controller_index
 from fc.storage import Storage
@@ -87,6 +88,8 @@ class Emulator:
         self.sim.attach_link(self.link)
         self.outputs = outputs
         self.ulog = None
+        #: what :meth:`run` changed in its thread's scheduling when paced (fc/clock.py)
+        self.pacing_tuning: dict[str, int] = {}
         if log:
             from fc.ulog import ULogRecorder  # noqa: PLC0415
 
@@ -124,6 +127,9 @@ class Emulator:
         # then start the clock, so boot is not counted as slipped ticks.
         if clock.paced:
             clock.idle = self._idle
+            # this thread paces the loop: precise timed waits (no spin needed) and a short
+            # scheduler slice, so a busy machine delays its wake-ups less (fc/clock.py)
+            self.pacing_tuning = tune_pacing_thread()
         if self.sim.scheduler.tick == 0:
             self.sim.fc.warm_up()
             self.sim.tick()

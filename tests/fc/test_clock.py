@@ -1,0 +1,102 @@
+"""fc/clock.py: pacing logic with an injected clock (no wall-clock assertions)."""
+
+import sys
+import threading
+
+import numpy as np
+import pytest
+
+from fc.clock import LockstepClock, tune_pacing_thread
+from fc.runner import Simulation
+
+
+class FakeTime:
+    """A monotonic clock that only moves when something waits (or a test moves it)."""
+
+    def __init__(self):
+        self.ns = 1_000_000_000
+        self.idles, self.sleeps = [], []
+
+    def monotonic_ns(self):
+        return self.ns
+
+    def idle(self, s):
+        self.idles.append(s)
+        self.ns += int(round(s * 1e9))
+
+    def sleep(self, s):
+        self.sleeps.append(s)
+        self.ns += max(int(round(s * 1e9)), 1000)
+
+
+def paced(ft, **kw):
+    return LockstepClock(1000, speedup=1.0, monotonic_ns=ft.monotonic_ns, sleep=ft.sleep,
+                         idle=ft.idle, **kw)
+
+
+def test_without_spin_the_clock_idles_to_the_deadline_and_never_spins():
+    ft = FakeTime()
+    clock = paced(ft)
+    assert clock.wait_tick(0) == 0
+    start = ft.ns
+    ft.ns += 300_000  # the tick took 0.3 ms
+    assert clock.wait_tick(1) == 0
+    assert ft.ns == start + 1_000_000
+    assert ft.idles == [pytest.approx(700e-6)] and ft.sleeps == []
+
+
+def test_a_spin_idles_to_spin_ns_before_the_deadline_then_yields():
+    ft = FakeTime()
+    clock = paced(ft, spin_ns=120_000)
+    clock.wait_tick(0)
+    start = ft.ns
+    assert clock.wait_tick(1) == 0
+    assert ft.idles == [pytest.approx(880e-6)]
+    assert ft.sleeps == [0] * 120  # each fake sleep(0) moves 1 us
+    assert ft.ns == start + 1_000_000
+
+
+def test_batched_ticks_start_early_and_report_lateness_against_their_own_deadline():
+    ft = FakeTime()
+    clock = paced(ft, ticks_per_wake=4)
+    assert clock.wait_tick(0) == 0
+    t0 = ft.ns
+    assert [clock.wait_tick(n) for n in (1, 2, 3)] == [0, 0, 0]  # early: not waited for
+    assert ft.ns == t0 and ft.idles == []
+    assert clock.wait_tick(4) == 0 and ft.ns == t0 + 4_000_000  # the next wake-up
+    ft.ns += 6_500_000  # the loop stalls 6.5 ms after tick 4 started
+    late = [clock.wait_tick(n) for n in (5, 6, 7)]
+    assert late == [5_500_000, 4_500_000, 3_500_000]  # 0 before this change
+    assert clock.wait_tick(8) == 2_500_000  # a wake-up that is already late does not wait
+    assert len(ft.idles) == 1
+
+
+def test_spin_must_not_be_negative():
+    with pytest.raises(ValueError, match="spin"):
+        LockstepClock(1000, speedup=1.0, spin_ns=-1)
+
+
+def test_tuning_applies_to_the_calling_thread_only_and_never_raises():
+    got = {}
+    linux = sys.platform.startswith("linux")
+    before = open("/proc/self/timerslack_ns").read() if linux else None  # noqa: SIM115
+    t = threading.Thread(target=lambda: got.update(tune_pacing_thread()))
+    t.start()
+    t.join()
+    if linux:
+        assert got.get("timer_slack_ns") == 1000
+        with open("/proc/self/timerslack_ns") as f:  # the main thread's: untouched
+            assert f.read() == before
+    else:
+        assert got == {}
+
+
+@pytest.mark.parametrize("ticks_per_wake", [1, 3])
+def test_simulated_time_and_state_do_not_depend_on_pacing(ticks_per_wake):
+    ref = Simulation("x500")
+    ref.run(0.05)
+    ft = FakeTime()
+    sim = Simulation("x500")
+    sim.run(0.05, clock=paced(ft, ticks_per_wake=ticks_per_wake))
+    assert sim.scheduler.tick == ref.scheduler.tick == 50
+    assert np.array_equal(sim.state, ref.state)
