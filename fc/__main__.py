@@ -67,9 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_vehicle_args(parser)
     parser.add_argument("--speedup", type=_positive, default=1.0,
                         help="simulated time per wall time (default 1 = real time)")
-    parser.add_argument("--ticks-per-wake", type=_positive_int, default=1, metavar="N",
-                        help="paced runs: wake every N ticks and run them together (less CPU, "
-                             "ticks up to N-1 periods early; default 1)")
+    parser.add_argument("--ticks-per-wake", type=_positive_int, default=10, metavar="N",
+                        help="paced runs: wake every N ticks and run them back to back "
+                             "(default %(default)s: 100 wake-ups/s at 1 kHz, ~4 %% of a core "
+                             "instead of ~8 %% with 1; ticks up to N-1 periods early, telemetry "
+                             "in bursts; datagrams are still answered between wake-ups)")
     parser.add_argument("--lockstep", action="store_true",
                         help="run ticks back to back, as fast as the CPU allows")
     parser.add_argument("--home", type=_home, default=None,
