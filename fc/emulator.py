@@ -132,6 +132,7 @@ class Emulator:
             self.pacing_tuning = tune_pacing_thread()
         if self.sim.scheduler.tick == 0:
             self.sim.fc.warm_up()
+            self.link.warm_up()
             self.sim.tick()
             self.sim.scheduler.reset_stats()
             # everything built so far lives for the whole run: keep it out of the garbage

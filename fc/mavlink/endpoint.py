@@ -36,7 +36,7 @@ from fc.mavlink.mission import MissionProtocol
 from fc.mavlink.offboard import OffboardHandler
 from fc.mavlink.params import ParamProtocol
 from fc.mavlink.signing import Signing
-from fc.mavlink.streams import P, StreamScheduler, Telemetry
+from fc.mavlink.streams import ON_REQUEST, P, StreamScheduler, Telemetry
 from fc.mavlink.transport import (
     MAX_DATAGRAM,
     Address,
@@ -172,6 +172,15 @@ class MavlinkEndpoint:
     #: free-running, the receive task looks at the sockets at most this often [ns of
     #: wall time]: ticks then come every ~10 µs, and a poll syscall costs ~0.5 µs
     FREE_RUNNING_POLL_NS = 50_000
+
+    def warm_up(self) -> None:
+        """Build every stream's payload once, unsent: the first build of some loads a
+        compiled kernel from numba's cache (5 ms for ATTITUDE's Euler angles), which
+        would otherwise stall the first telemetry tick."""
+        for spec in self.streams.specs:
+            spec.build(self.telemetry)
+        for build in ON_REQUEST.values():
+            build(self.telemetry)
 
     def free_running(self, on: bool) -> None:
         """The loop runs ticks back to back (free-running lockstep): telemetry fills
