@@ -206,14 +206,14 @@ def state_of(emu) -> dict:
 
 class WaitTimer:
     """Wraps ``LockstepClock.wait_tick`` to measure the wall and CPU time the loop spends
-    waiting for the next tick (sleep, then the spin of the last ``SPIN_NS``). Costs two
+    waiting for the next tick (idle, then the clock's ``spin_ns`` spin, if any). Costs two
     clock reads of each kind per tick."""
 
     def __init__(self, clock):
         self.wall_ns = 0
         self.cpu_ns = 0
         self.n = 0
-        self.spin_cpu_ns = 0  # inside clock.sleep(0): the spin of the last SPIN_NS
+        self.spin_cpu_ns = 0  # inside clock.sleep(0): the spin of the last spin_ns
         self.spins = 0
         wait = clock.wait_tick
         wall, cpu = time.perf_counter_ns, time.thread_time_ns

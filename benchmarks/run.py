@@ -318,8 +318,8 @@ SPLIT_ROWS = [
     ("MAVLink receive (receive task)", "receive"),
     ("flight_log task (the ULog, when recording)", "flight_log"),
     ("scheduler inside the tick (tick total − task functions)", "sched"),
-    ("clock wait: idle until 120 µs before the tick (RT)", "idle"),
-    ("clock wait: spin of the last 120 µs, sleep(0) loop (RT)", "spin"),
+    ("clock wait: idle until the tick (RT; spin_ns before it, if set)", "idle"),
+    ("clock wait: spin of the last spin_ns, sleep(0) loop (RT)", "spin"),
     ("outside the tick (Simulation.tick/run, battery, tick stats; RT: remainder)", "rest"),
 ]
 

@@ -82,9 +82,6 @@ def tune_pacing_thread(timer_slack_ns: int = PACING_TIMER_SLACK_NS,
 class LockstepClock:
     """Simulated time paced at ``speedup`` × real time, or free-running when None."""
 
-    #: the spin a thread with the default 50 µs timer slack needs to start on time
-    SPIN_NS = 120_000
-
     def __init__(self, base_rate_hz: int, speedup: float | None = None,
                  monotonic_ns: Callable[[], int] = time.monotonic_ns,
                  sleep: Callable[[float], None] = time.sleep,

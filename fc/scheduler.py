@@ -8,7 +8,8 @@ tick at a time (lockstep or real-time pacing is the clock's business, fc/clock.p
 how long each task ran.
 
 Timing statistics are kept as counters and log-spaced histograms (a sample is appended per
-task run and binned with numpy every 256 ticks), from which mean, p50, p99 and max are read:
+task run and binned by a compiled kernel every 1024 ticks), from which mean, p50, p99 and
+max are read:
 - run time per task and for the whole tick,
 - overruns: a task run longer than its budget,
 - tick lateness: how late a tick started against its deadline (real time only),
@@ -217,10 +218,6 @@ class Task:
         self.hist.flush()
         return self.hist.over
 
-    @property
-    def budget_ns(self) -> int:
-        return int(self.spec.budget_us * 1000)
-
 
 class Scheduler:
     """Runs the task table, one base tick per :meth:`run_tick` call.
@@ -237,8 +234,7 @@ class Scheduler:
         Monotonic timer used for run-time statistics.
     """
 
-    #: bin the pending timing samples every this many ticks (a power of two): binning
-    #: costs tens of µs per histogram whatever the number of samples
+    #: bin the pending timing samples every this many ticks (a power of two)
     FLUSH_TICKS = 1024
     #: refresh the load figure every this many ticks (a power of two; 0.256 s at 1 kHz)
     LOAD_TICKS = 256
@@ -264,8 +260,9 @@ class Scheduler:
         self.late_hist = Histogram(limit_ns=2 * self.period_ns)
         self._tick_samples = self.tick_hist.pending
         self._late_samples = self.late_hist.pending
-        self._busy_binned_ns = 0      # busy time of the ticks binned so far
-        self._elapsed_binned_ns = 0   # their allowed wall time
+        # allowed wall time of the ticks before the current _allowed_ns, and their count
+        self._elapsed_prior_ns = 0
+        self._ticks_prior = 0
         self._load_from = 0           # first pending tick sample of the load window
         self.load_percent = 0.0
 
@@ -314,7 +311,9 @@ class Scheduler:
         figure happen every ``FLUSH_TICKS`` ticks.
         """
         if period_ns is not None and period_ns != self._allowed_ns:
-            self._flush()
+            self._refresh_load()
+            self._elapsed_prior_ns = self.elapsed_ns
+            self._ticks_prior = self.tick_hist.count()
             self._allowed_ns = period_ns
         timer = self.timer_ns
         tick = self.tick
@@ -349,18 +348,13 @@ class Scheduler:
             self.load_percent = 100.0 * sum(window) / (len(window) * self._allowed_ns)
 
     def _flush(self) -> None:
-        """Bin the pending samples; account their busy and allowed time."""
-        if len(self._tick_samples) > self._load_from:
-            self._refresh_load()
+        """Bin the pending samples (the load figure first: it reads them)."""
+        self._refresh_load()
+        self._load_from = 0
         for t in self.tasks:
             t.hist.flush()
-        ticks = len(self._tick_samples)
-        busy_before = self.tick_hist.total_ns
         self.tick_hist.flush()
         self.late_hist.flush()
-        self._load_from = 0
-        self._busy_binned_ns += self.tick_hist.total_ns - busy_before
-        self._elapsed_binned_ns += ticks * self._allowed_ns
 
     @property
     def slipped_ticks(self) -> int:
@@ -371,12 +365,13 @@ class Scheduler:
     @property
     def busy_ns(self) -> int:
         """Time spent in ticks since boot (or the last reset_stats) [ns]."""
-        return self._busy_binned_ns + sum(self._tick_samples)
+        return self.tick_hist.total_ns + sum(self._tick_samples)
 
     @property
     def elapsed_ns(self) -> int:
         """Wall time those ticks were allowed [ns]."""
-        return self._elapsed_binned_ns + len(self._tick_samples) * self._allowed_ns
+        return self._elapsed_prior_ns + \
+            (self.tick_hist.count() - self._ticks_prior) * self._allowed_ns
 
     def reset_stats(self) -> None:
         """Forget the timing statistics so far (e.g. the boot tick that loads the kernels);

@@ -289,6 +289,12 @@ class Setpoint:
         self.yaw_rate_rad_s = float(self.yaw_rate_rad_s)
         self.thrust_n = float(self.thrust_n)
 
+    def kernel_fields(self) -> tuple:
+        """The fields in the order the controllers' position kernels take them (after
+        the state): pos, vel, acc, yaw, yaw rate, q_att, thrust, body-rate feed-forward."""
+        return (self.pos_ned_m, self.vel_ned_m_s, self.acc_ned_m_s2, self.yaw_rad,
+                self.yaw_rate_rad_s, self.q_att, self.thrust_n, self.rate_frd_rad_s)
+
     # -- constructors for the common cases -------------------------------------------------
     @classmethod
     def position(
