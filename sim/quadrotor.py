@@ -56,6 +56,8 @@ from sim._jit import njit
 from sim.airframe import Airframe
 
 STATE_SIZE = 17
+_STATE_SHAPE, _CMD_SHAPE = (STATE_SIZE,), (4,)
+_NDARRAY, _F64 = np.ndarray, np.dtype(np.float64)  # Quadrotor.step's fast-path checks
 POS = slice(0, 3)
 VEL = slice(3, 6)
 QUAT = slice(6, 10)
@@ -398,10 +400,12 @@ class Quadrotor:
         ValueError
             On a wrong shape, NaN/inf in any input, ``dt_s <= 0``, or a non-finite result.
         """
-        x = np.asarray(state, dtype=np.float64)
-        cmd = np.asarray(rotor_cmd_rad_s, dtype=np.float64)
-        if x.shape != (STATE_SIZE,) or cmd.shape != (4,):
-            self._raise_shape(x, cmd)
+        x, cmd = state, rotor_cmd_rad_s
+        # every tick passes the arrays the plant and the FC made: hand those to the kernel
+        # as they are (np.asarray twice and the shape tuples cost a fifth of a step)
+        if not (type(x) is _NDARRAY and type(cmd) is _NDARRAY and x.dtype is _F64
+                and cmd.dtype is _F64 and x.shape == _STATE_SHAPE and cmd.shape == _CMD_SHAPE):
+            x, cmd = self._coerce(state, rotor_cmd_rad_s)
         out = np.empty(STATE_SIZE)
         status = _step_kernel(x, cmd, float(dt_s), self._params, out)
         if status:
@@ -410,10 +414,7 @@ class Quadrotor:
 
     def step_n(self, state, rotor_cmd_rad_s, dt_s, n: int) -> np.ndarray:
         """``n`` calls of :meth:`step` with the same command, in one kernel call."""
-        x = np.asarray(state, dtype=np.float64)
-        cmd = np.asarray(rotor_cmd_rad_s, dtype=np.float64)
-        if x.shape != (STATE_SIZE,) or cmd.shape != (4,):
-            self._raise_shape(x, cmd)
+        x, cmd = self._coerce(state, rotor_cmd_rad_s)
         n = int(n)
         if n < 0:
             raise ValueError(f"Quadrotor.step_n: n must be >= 0, got {n}")
@@ -424,11 +425,15 @@ class Quadrotor:
         return out
 
     @staticmethod
-    def _raise_shape(x, cmd):
-        raise ValueError(
-            f"Quadrotor: state must have shape ({STATE_SIZE},) and rotor command (4,), "
-            f"got {x.shape} and {cmd.shape}"
-        )
+    def _coerce(state, rotor_cmd_rad_s) -> tuple[np.ndarray, np.ndarray]:
+        x = np.asarray(state, dtype=np.float64)
+        cmd = np.asarray(rotor_cmd_rad_s, dtype=np.float64)
+        if x.shape != _STATE_SHAPE or cmd.shape != _CMD_SHAPE:
+            raise ValueError(
+                f"Quadrotor: state must have shape ({STATE_SIZE},) and rotor command (4,), "
+                f"got {x.shape} and {cmd.shape}"
+            )
+        return x, cmd
 
     # -- helpers ------------------------------------------------------------------------
     def hover_state(self, pos_ned_m=(0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> np.ndarray:
