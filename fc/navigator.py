@@ -250,15 +250,17 @@ class Navigator:
         passed it and the vehicle is within twice the radius.
         """
         t0 = self.now_s
-        pending = list(targets)
+        # each target also as plain floats: the distance is taken every navigator tick
+        pending = [(target, [float(c) for c in target], radius, passed_t)
+                   for target, radius, passed_t in targets]
         while True:
             t = self.now_s - t0
             sp = path.sample(min(t, path.duration_s))
             sp.yaw_rad = yaw
-            pos = self.fc.est[0:3]
+            pos = self.fc.est[0:3].tolist()
             while pending:
-                target, radius, passed_t = pending[0]
-                dist = float(np.linalg.norm(pos - target))
+                target, target_f, radius, passed_t = pending[0]
+                dist = math.dist(pos, target_f)
                 if dist <= radius or (t >= passed_t and dist <= 2.0 * radius) or \
                         t >= path.duration_s + REACH_GRACE_S:
                     pending.pop(0)

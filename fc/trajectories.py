@@ -548,6 +548,8 @@ class WaypointPath(Trajectory):
         seg = np.diff(wp, axis=0)
         self.lengths = np.linalg.norm(seg, axis=1)
         self.dirs = seg / self.lengths[:, None]
+        self._points_f, self._dirs_f = wp.tolist(), self.dirs.tolist()  # for sample()
+        self._lengths_f = self.lengths.tolist()
         n = len(self.lengths)
         # corner k between leg k-1 and leg k, k = 1..n-1; index 0 and n: start/stop at rest
         d = np.zeros(n + 1)
@@ -672,16 +674,19 @@ class WaypointPath(Trajectory):
         k = bisect.bisect_right(self._leg_start, t_s) - 1
         k = min(max(k, 0), len(self._legs) - 1)
         s, v, a = self._leg_eval(k, t_s)
-        u = self.dirs[k]
-        pos = self.waypoints[k] + u * s
-        vel = u * v
-        acc = u * a
+        # plain floats (the same operations, so the same bits as on numpy 3-vectors, which
+        # would cost most of a sample): this runs at the navigator rate
+        (wx, wy, wz), (ux, uy, uz) = self._points_f[k], self._dirs_f[k]
+        pos = [wx + ux * s, wy + uy * s, wz + uz * s]
+        vel = [ux * v, uy * v, uz * v]
+        acc = [ux * a, uy * a, uz * a]
         if k > 0 and t_s < self._leg_end[k - 1]:  # still finishing the previous leg's blend
             sp, vp, ap = self._leg_eval(k - 1, t_s)
-            up = self.dirs[k - 1]
-            pos = pos - up * (self.lengths[k - 1] - sp)
-            vel = vel + up * vp
-            acc = acc + up * ap
+            px, py, pz = self._dirs_f[k - 1]
+            back = self._lengths_f[k - 1] - sp
+            pos = [pos[0] - px * back, pos[1] - py * back, pos[2] - pz * back]
+            vel = [vel[0] + px * vp, vel[1] + py * vp, vel[2] + pz * vp]
+            acc = [acc[0] + px * ap, acc[1] + py * ap, acc[2] + pz * ap]
         return Setpoint(
             pos_ned_m=pos,
             vel_ned_m_s=vel,

@@ -339,8 +339,9 @@ class FlightController:
 
     # -- land detector, auto-disarm ------------------------------------------------------
     def _detect_landing(self) -> None:
-        alt_m = -float(self.est[2])
-        speed = float(np.abs(self.est[VEL]).max())
+        z, vx, vy, vz = self.est[2:6].tolist()
+        alt_m = -z
+        speed = max(abs(vx), abs(vy), abs(vz))
         on_ground = alt_m < LANDED_ALT_M and speed < LANDED_SPEED_M_S
         if self.controller_active and on_ground:
             # touching the ground counts as landed only when the law is not trying to climb

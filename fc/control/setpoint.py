@@ -229,7 +229,21 @@ class SetpointError(ValueError):
     """A setpoint combination the controllers refuse; the message names the field."""
 
 
+_F64 = np.dtype(np.float64)
+_NAN3, _NAN4 = np.full(3, NAN), np.full(4, NAN)
+_NAN3.setflags(write=False)
+_NAN4.setflags(write=False)
+
+
 def _vec(value, n: int, name: str) -> np.ndarray:
+    # a float vector or a list of the right length (what the navigator passes, 50 times a
+    # second) skips the reshape and the shape check
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (n,):
+        return value.copy()
+    if type(value) is list and len(value) == n:  # floats, as the trajectories sample them
+        a = np.array(value, dtype=np.float64)
+        if a.ndim == 1:
+            return a
     a = np.array(value, dtype=np.float64).reshape(-1)
     if a.shape != (n,):
         raise SetpointError(f"{name} must have {n} components, got shape {np.shape(value)}")
@@ -237,7 +251,7 @@ def _vec(value, n: int, name: str) -> np.ndarray:
 
 
 def _nan3() -> np.ndarray:
-    return np.full(3, NAN)
+    return _NAN3.copy()  # np.full costs ten times more
 
 
 @dataclass
@@ -274,7 +288,7 @@ class Setpoint:
     acc_ned_m_s2: np.ndarray = field(default_factory=_nan3)
     yaw_rad: float = NAN
     yaw_rate_rad_s: float = NAN
-    q_att: np.ndarray = field(default_factory=lambda: np.full(4, NAN))
+    q_att: np.ndarray = field(default_factory=_NAN4.copy)
     thrust_n: float = NAN
     rate_frd_rad_s: np.ndarray = field(default_factory=_nan3)
 
