@@ -362,6 +362,7 @@ class StreamScheduler:
             return []
         out = []
         nxt = self._next_us
+        soonest = now_us + 1_000_000  # nothing on: look again in a second
         for i, interval in enumerate(self.interval_us):
             if interval <= 0:
                 continue
@@ -369,14 +370,16 @@ class StreamScheduler:
             if t is None:
                 # first tick: every stream starts now, so streams of commensurate rates
                 # share ticks and go out in one datagram (Transport.begin_batch)
-                nxt[i] = now_us
-                continue
-            if now_us >= t:
+                nxt[i] = t = now_us
+            elif now_us >= t:
                 out.append(self.specs[i])
                 t += interval
-                nxt[i] = t if t > now_us else now_us + interval
-        self.next_due_us = min((t for t, iv in zip(nxt, self.interval_us, strict=True)
-                                 if iv > 0 and t is not None), default=now_us + 1_000_000)
+                if t <= now_us:
+                    t = now_us + interval
+                nxt[i] = t
+            if t < soonest:
+                soonest = t
+        self.next_due_us = soonest
         return out
 
     def interval_of(self, msg_id: int) -> int | None:
