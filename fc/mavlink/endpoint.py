@@ -123,6 +123,7 @@ class MavlinkEndpoint:
         self._timing_next_us = -1  # -1: not scheduled yet (the first tick does)
         self._mission_key: tuple | None = None
         self._mission_force = False
+        self._mission_send = False  # a MISSION_CURRENT is due (_check_mission)
         self._mission_check_us = 0
         self._statustext_id = 0
         #: called with (severity, text) for the texts the endpoint itself says (refusals,
@@ -356,8 +357,14 @@ class MavlinkEndpoint:
         """Streams due, events, parameter batches, timing report (every base tick), sent
         as one datagram per destination (Transport.begin_batch)."""
         now_us = self.fc.time_us
-        # most ticks have nothing to send: find that out before building a batch
-        if now_us < self.streams.next_due_us and now_us < self._mission_check_us and \
+        # most ticks have nothing to send: find that out before building a batch (the
+        # mission check, every 10 ms, only needs one when MISSION_CURRENT changed)
+        if now_us >= self._mission_check_us:
+            try:
+                self._check_mission(now_us)
+            except Exception:  # noqa: BLE001
+                self.note_error("mission check")
+        if now_us < self.streams.next_due_us and not self._mission_send and \
                 now_us < self._timing_next_us and not self._mission_force and \
                 not self.fc.events and self.params.idle:
             return
@@ -379,19 +386,26 @@ class MavlinkEndpoint:
                 self.send_payload(spec.name, spec.build(telemetry))
             except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
                 self.note_error(spec.name)
-        # MISSION_CURRENT also at once on any change (MAVSDK set_current waits for it);
-        # looked at every MISSION_CHECK_US, or at once when the FC says it changed
-        if self._mission_force or now_us >= self._mission_check_us:
-            self._mission_check_us = now_us + MISSION_CHECK_US
-            key = telemetry.mission_state_key()
-            if key != self._mission_key or self._mission_force:
-                if self._mission_key is not None or self._mission_force:
-                    self.send_payload("MISSION_CURRENT", telemetry.mission_current())
-                self._mission_key = key
-                self._mission_force = False
+        if self._mission_force:
+            self._check_mission(now_us)
+        if self._mission_send:
+            self._mission_send = False
+            self.send_payload("MISSION_CURRENT", telemetry.mission_current())
         self.params.update()
         if now_us >= self._timing_next_us:
             self._timing_report(now_us)
+
+    def _check_mission(self, now_us: int) -> None:
+        """MISSION_CURRENT also at once on any change (MAVSDK set_current waits for it):
+        looked at every MISSION_CHECK_US, or at once when the FC says it changed; sets
+        ``_mission_send`` for the telemetry task."""
+        self._mission_check_us = now_us + MISSION_CHECK_US
+        key = self.telemetry.mission_state_key()
+        if key != self._mission_key or self._mission_force:
+            if self._mission_key is not None or self._mission_force:
+                self._mission_send = True
+            self._mission_key = key
+            self._mission_force = False
 
     def _drain_events(self) -> None:
         events = self.fc.events
