@@ -54,6 +54,7 @@ IFLAG_SIGNED = 0x01
 MAX_FRAME_LEN = HEADER_LEN_V2 + 255 + 2 + SIGNATURE_LEN
 
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_BYTE = tuple(bytes((i,)) for i in range(256))
 
 
 def crc16(data: bytes, crc: int = 0xFFFF) -> int:
@@ -146,7 +147,8 @@ def frame(msg_id: int, crc_extra: int, payload: bytes, seq: int, sysid: int,
     flags = IFLAG_SIGNED if signing is not None else 0
     body = _HEADER_V2.pack(MAGIC_V2, len(payload), flags, 0, seq, sysid, compid,
                            msg_id & 0xFFFF, msg_id >> 16) + payload
-    crc = crc16(bytes((crc_extra,)), crc16(body[1:]))
+    # the CRC covers the frame after the magic byte, then the message's CRC_EXTRA byte
+    crc = crc16(body[1:] + _BYTE[crc_extra])
     data = body + crc.to_bytes(2, "little")
     if signing is not None:
         data += signing.signature_block(data, link_id)
@@ -239,7 +241,7 @@ class Decoder:
                 continue
             signed = hlen == HEADER_LEN_V2 and incompat & IFLAG_SIGNED
             crc_end = i + hlen + plen
-            crc = crc16(bytes((cls.crc_extra,)), crc16(data[i + 1:crc_end]))
+            crc = crc16(_BYTE[cls.crc_extra], crc16(data[i + 1:crc_end]))
             if crc != data[crc_end] | (data[crc_end + 1] << 8):
                 self.bad_frames += 1  # corrupt, or a magic byte inside other data
                 failures += 1

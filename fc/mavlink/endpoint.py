@@ -380,10 +380,10 @@ class MavlinkEndpoint:
         fc = self.fc
         now_us = int(fc.time_us)
         self._drain_events()
-        telemetry = self.telemetry
+        telemetry, send = self.telemetry, self.transport.send
         for spec in self.streams.due(now_us):
             try:
-                self.send_payload(spec.name, spec.build(telemetry))
+                send(spec.msg_id, spec.crc_extra, spec.build(telemetry))
             except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
                 self.note_error(spec.name)
         if self._mission_force:

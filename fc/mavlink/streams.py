@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -298,10 +298,12 @@ class StreamSpec:
     name: str  # MAVLink message name
     rate_hz: float  # default rate; 0 = only on request / SET_MESSAGE_INTERVAL
     build: Callable[[Telemetry], bytes]
+    msg_id: int = field(init=False)  # from the packer, for the send of every sample
+    crc_extra: int = field(init=False)
 
-    @property
-    def msg_id(self) -> int:
-        return P[self.name].msg_id
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "msg_id", P[self.name].msg_id)
+        object.__setattr__(self, "crc_extra", P[self.name].crc_extra)
 
 
 # fmt: off
