@@ -420,7 +420,6 @@ class LqrController(ControllerBase):
         self._p[P_TMAX] = airframe.max_thrust_n
         self._k = np.zeros((N_INPUT, N_STATE))
         self._tgt = np.zeros(T_SIZE)
-        self._out = np.empty(9)
         self._singular = False
         super().__init__(airframe, gains)
         self._tgt[T_QTGT] = 1.0
@@ -495,7 +494,7 @@ class LqrController(ControllerBase):
 
     def update_attitude(self, state) -> ControlOutput:
         """Attitude loop (~500 Hz): attitude part of the law and the Euler-Lagrange maps."""
-        out = self._out
+        out = np.empty(9)  # fresh: the ControlOutput keeps views of it, not copies
         _attitude_kernel(state, self._k, self._p, self._tgt, out)
         singular = bool(out[8] > 0.5)
         if singular != self._singular:
@@ -510,4 +509,4 @@ class LqrController(ControllerBase):
                 if singular
                 else f"LQR: Euler singularity cleared, pitch {pitch:.1f} deg"
             )
-        return ControlOutput(float(out[0]), out[1:4].copy(), out[4:8].copy(), singular)
+        return ControlOutput(out.item(0), out[1:4], out[4:8], singular)

@@ -225,7 +225,6 @@ class QuaternionController(ControllerBase):
         self._g[G_TMAX] = airframe.max_thrust_n
         self._g[G_I : G_I + 9] = np.asarray(airframe.inertia_kg_m2, dtype=np.float64).ravel()
         self._tgt = np.zeros(T_SIZE)
-        self._out = np.empty(8)
         super().__init__(airframe, gains)
         self._tgt[T_Q] = 1.0
         self._tgt[T_MODE] = 1.0  # until reset/update: level, zero thrust
@@ -263,9 +262,9 @@ class QuaternionController(ControllerBase):
 
     def update_attitude(self, state) -> ControlOutput:
         """Attitude loop (~500 Hz) on the held target."""
-        out = self._out
+        out = np.empty(8)  # fresh: the ControlOutput keeps views of it, not copies
         _attitude_kernel(state, self._g, self._tgt, out)
-        return ControlOutput(float(out[0]), out[1:4].copy(), out[4:8].copy(), False)
+        return ControlOutput(out.item(0), out[1:4], out[4:8], False)
 
     @property
     def force_target_ned_n(self) -> np.ndarray:
