@@ -68,6 +68,10 @@ def crc16(data: bytes, crc: int = 0xFFFF) -> int:
     return crc
 
 
+#: the CRC function frame() calls: the C one itself when there is one (a call less per frame)
+_crc16 = _mcrf4xx or crc16
+
+
 class Packer:
     """Payload encoder for one message type (a pymavlink ``MAVLink_*_message`` class).
 
@@ -148,7 +152,7 @@ def frame(msg_id: int, crc_extra: int, payload: bytes, seq: int, sysid: int,
     body = _HEADER_V2.pack(MAGIC_V2, len(payload), flags, 0, seq, sysid, compid,
                            msg_id & 0xFFFF, msg_id >> 16) + payload
     # the CRC covers the frame after the magic byte, then the message's CRC_EXTRA byte
-    crc = crc16(body[1:] + _BYTE[crc_extra])
+    crc = _crc16(body[1:] + _BYTE[crc_extra])
     data = body + crc.to_bytes(2, "little")
     if signing is not None:
         data += signing.signature_block(data, link_id)

@@ -377,8 +377,13 @@ class UdpTransport:
                          signing, self._link_ids.get(dest.sock, 0))
         dest.seq = (dest.seq + 1) & 0xFF
         self.stats.tx_msgs += 1
-        if self._batch is not None:
-            self._batch.setdefault(dest, []).append(data)
+        batch = self._batch
+        if batch is not None:
+            frames = batch.get(dest)
+            if frames is None:
+                batch[dest] = [data]
+            else:
+                frames.append(data)
             return
         if self._held:
             self.flush_held()  # earlier frames first: sequence numbers stay in order
