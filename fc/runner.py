@@ -30,6 +30,8 @@ from sim.battery import Battery
 from sim.quadrotor import STATE_SIZE, Quadrotor, make_state
 
 LINK_TASKS = ("receive", "telemetry", "heartbeat")
+#: free-running lockstep runs the receive task once every this many ticks (Simulation.run)
+FREE_RUNNING_RECEIVE_TICKS = 5
 
 
 def _idle() -> None:
@@ -188,12 +190,19 @@ class Simulation:
         if period is None and until is None:  # lockstep, free-running: the tight loop
             link = self.link
             if link is not None:
-                link.free_running(True)  # ~10 µs ticks: fewer syscalls (MavlinkEndpoint)
+                # ticks ~10 µs apart: telemetry fills datagrams across ticks, and the
+                # sockets are looked at every FREE_RUNNING_RECEIVE_TICKS ticks (~50 µs of
+                # wall time) instead of a poll syscall per tick; when a datagram comes in
+                # wall time is arbitrary in this mode, so nothing is lost by the grid
+                link.free_running(True)
+                receive_hz = scheduler.rate_hz("receive")
+                scheduler.set_rate("receive", receive_hz / FREE_RUNNING_RECEIVE_TICKS)
             try:
                 while scheduler.tick < end_tick and not self.stop_requested:
                     tick()
             finally:
                 if link is not None:
+                    scheduler.set_rate("receive", receive_hz)
                     link.free_running(False)
             return
         while scheduler.tick < end_tick and not self.stop_requested:

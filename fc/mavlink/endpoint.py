@@ -112,8 +112,6 @@ class MavlinkEndpoint:
         self.decoder = Decoder(self.signing)
         self._setup_signing_text_s = -math.inf
         self._carry = None  # the rest of a datagram whose handling ran out of budget
-        self._poll_gap_ns = 0  # see free_running
-        self._polled_ns = 0
         self.telemetry = Telemetry(fc)
         self.streams = StreamScheduler(self.min_stream_interval_us())
         self.commands = CommandHandler(self)
@@ -170,10 +168,6 @@ class MavlinkEndpoint:
     def close(self) -> None:
         self.transport.close()
 
-    #: free-running, the receive task looks at the sockets at most this often [ns of
-    #: wall time]: ticks then come every ~10 µs, and a poll syscall costs ~0.5 µs
-    FREE_RUNNING_POLL_NS = 50_000
-
     def warm_up(self) -> None:
         """Build every stream's payload once, unsent: the first build of some loads a
         compiled kernel from numba's cache (5 ms for ATTITUDE's Euler angles), which
@@ -185,11 +179,9 @@ class MavlinkEndpoint:
 
     def free_running(self, on: bool) -> None:
         """The loop runs ticks back to back (free-running lockstep): telemetry fills
-        datagrams across ticks (Transport.flush) and the sockets are polled every
-        ``FREE_RUNNING_POLL_NS`` of wall time instead of every tick. Turning it off sends
-        what is held at once."""
+        datagrams across ticks (Transport.flush). Turning it off sends what is held at
+        once. (The loop also runs the receive task less often then: Simulation.run.)"""
         self.transport.hold = bool(on)
-        self._poll_gap_ns = self.FREE_RUNNING_POLL_NS if on else 0
         if not on:
             self.transport.flush_held()
 
@@ -260,11 +252,6 @@ class MavlinkEndpoint:
         next call (a 4 kB datagram can hold 90 commands, each answered).
         """
         if self._carry is None:
-            if self._poll_gap_ns:
-                now_ns = time.monotonic_ns()
-                if now_ns - self._polled_ns < self._poll_gap_ns:
-                    return
-                self._polled_ns = now_ns
             if not self.transport.waiting():  # the common, idle tick
                 if self.mission.upload is not None:
                     self._mission_update()

@@ -267,36 +267,32 @@ def test_holding_across_ticks_sends_the_same_frames_in_fewer_datagrams():
     assert len(held_datagrams) < len(datagrams) / 2
 
 
-def test_free_running_still_answers_a_command_and_polls_less_than_every_tick():
-    """Free-running, the sockets are polled every FREE_RUNNING_POLL_NS of wall time, not
-    every tick: a command is still handled, within that time and a tick, and no tick
-    handles the datagram twice."""
-    fc = FakeFC()
+def test_free_running_lockstep_reads_the_sockets_every_fifth_tick_and_still_answers(tmp_path):
+    """Free-running, the receive task runs once every FREE_RUNNING_RECEIVE_TICKS ticks
+    (ticks come every ~10 µs of wall time: no poll syscall per tick): exactly 200 runs in
+    1000 ticks, a command waiting in the socket is answered, and the task is back at the
+    base rate once the loop returns."""
+    from fc.clock import LockstepClock  # noqa: PLC0415
+    from fc.emulator import Emulator  # noqa: PLC0415
+    from fc.runner import FREE_RUNNING_RECEIVE_TICKS  # noqa: PLC0415
+
     g = Gcs()
-    ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
-    polls = []
-    waiting = ep.transport.waiting
-    ep.transport.waiting = lambda: polls.append(1) or waiting()
+    emu = Emulator(data_dir=tmp_path, outputs=[("127.0.0.1", g.port)], bind_ports=[0],
+                   log=False)
     try:
-        g.vehicle = ep.local_addresses[0]
-        ep.free_running(True)
-        g.command_long(ARM, 1)
+        clock = LockstepClock(1000)
+        sched, task = emu.sim.scheduler, emu.sim.scheduler.task("receive")
+        emu.run(clock, 0.1)
+        assert sched.rate_hz("receive") == 1000
+        g.vehicle = emu.link.local_addresses[0]
+        g.command_long(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         time.sleep(0.01)  # the datagram is in the socket before the first tick
-        ticks, t0 = 0, time.monotonic()
-        while not fc.calls and time.monotonic() - t0 < 2.0:
-            fc.tick()
-            ep.task_receive()
-            ticks += 1
-        handled_s = time.monotonic() - t0
-        for _ in range(200):  # back-to-back ticks, much faster than one poll interval
-            fc.tick()
-            ep.task_receive()
-        ep.free_running(False)
-        assert fc.calls == [("arm", True, False)]
-        assert handled_s < 0.05
-        assert ep.stats.rx_msgs == 1
-        assert 1 <= len(polls) < (ticks + 200) / 2  # not a poll per tick
-        assert g.ack(ARM).result == M.MAV_RESULT_ACCEPTED
+        runs = task.runs
+        emu.run(clock, 1.0)
+        assert task.runs - runs == 1000 // FREE_RUNNING_RECEIVE_TICKS == 200
+        assert sched.rate_hz("receive") == 1000
+        assert emu.link.stats.rx_msgs == 1
+        assert g.ack(M.MAV_CMD_REQUEST_MESSAGE).result == M.MAV_RESULT_ACCEPTED
     finally:
-        ep.close()
+        emu.close()
         g.close()
