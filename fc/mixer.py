@@ -173,6 +173,7 @@ class Mixer:
         """:meth:`mix` writing the rotor commands into ``rotor_cmd_rad_s`` (float64, 4);
         returns whether it saturated. The motors task's path: it runs at the attitude
         rate, where building a MixerOutput cost more than the mixing."""
-        tx, ty, tz = np.asarray(torque_frd_nm, dtype=np.float64).tolist()
+        tx, ty, tz = (torque_frd_nm if type(torque_frd_nm) is np.ndarray
+                      else np.asarray(torque_frd_nm, dtype=np.float64)).tolist()
         return bool(mix_kernel(float(thrust_n), tx, ty, tz, self.inverse, self.allocation,
                                self.lo, self.hi, rotor_cmd_rad_s, self._out))

@@ -496,7 +496,7 @@ class LqrController(ControllerBase):
         """Attitude loop (~500 Hz): attitude part of the law and the Euler-Lagrange maps."""
         out = np.empty(9)  # fresh: the ControlOutput keeps views of it, not copies
         _attitude_kernel(state, self._k, self._p, self._tgt, out)
-        singular = bool(out[8] > 0.5)
+        singular = out.item(8) > 0.5
         if singular != self._singular:
             self._singular = singular
             pitch = math.degrees(

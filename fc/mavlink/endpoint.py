@@ -366,7 +366,8 @@ class MavlinkEndpoint:
     def _telemetry(self) -> None:
         fc = self.fc
         now_us = int(fc.time_us)
-        self._drain_events()
+        if self.fc.events:
+            self._drain_events()
         telemetry, send = self.telemetry, self.transport.send
         for spec in self.streams.due(now_us):
             try:
@@ -378,7 +379,8 @@ class MavlinkEndpoint:
         if self._mission_send:
             self._mission_send = False
             self.send_payload("MISSION_CURRENT", telemetry.mission_current())
-        self.params.update()
+        if not self.params.idle:
+            self.params.update()
         if now_us >= self._timing_next_us:
             self._timing_report(now_us)
 
