@@ -42,6 +42,7 @@ DEFAULTS = {
     "port": None,               # the client's UDP port (required)
     "instance": 0,
     "clock": "lockstep",        # or "realtime"
+    "ticks_per_wake": None,     # realtime: None = python -m fc's default
     "takeoff_s": 6.0,           # simulated seconds from NAV_TAKEOFF to the first window
     "mission_settle_s": 3.0,    # after MISSION_START, before a mission window
     "streams": None,            # {"all": interval_us} or {"<msg id>": interval_us}
@@ -278,7 +279,7 @@ class GcTimer:
 
 
 def run_one(cfg: dict) -> dict:
-    from fc.clock import LockstepClock  # noqa: PLC0415
+    from fc.clock import DEFAULT_TICKS_PER_WAKE, LockstepClock  # noqa: PLC0415
     from fc.emulator import Emulator  # noqa: PLC0415
     t0 = time.perf_counter()
     data_dir = Path(tempfile.mkdtemp(prefix="quadfc-bench-vehicle-"))
@@ -289,7 +290,10 @@ def run_one(cfg: dict) -> dict:
     realtime = cfg["clock"] == "realtime"
     # setup (boot, take-off, mission start) always free-running; the windows at cfg's pace
     setup = LockstepClock(sim.base_rate_hz, None)
-    clock = LockstepClock(sim.base_rate_hz, 1.0 if realtime else None)
+    # real time as the CLI paces it (its --ticks-per-wake default), lockstep free-running
+    clock = LockstepClock(sim.base_rate_hz, 1.0, ticks_per_wake=int(
+        cfg["ticks_per_wake"] or DEFAULT_TICKS_PER_WAKE)) if realtime else \
+        LockstepClock(sim.base_rate_hz, None)
     waits = WaitTimer(clock) if realtime else None
     gc_timer = GcTimer()
     t_built = time.perf_counter()

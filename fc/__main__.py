@@ -16,6 +16,8 @@ import signal
 import sys
 from pathlib import Path
 
+from fc.clock import DEFAULT_TICKS_PER_WAKE  # stdlib only: --help stays quick
+
 DEFAULT_AIRFRAME = "x500"
 
 
@@ -67,9 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_vehicle_args(parser)
     parser.add_argument("--speedup", type=_positive, default=1.0,
                         help="simulated time per wall time (default 1 = real time)")
-    parser.add_argument("--ticks-per-wake", type=_positive_int, default=10, metavar="N",
+    parser.add_argument("--ticks-per-wake", type=_positive_int, default=DEFAULT_TICKS_PER_WAKE,
+                        metavar="N",
                         help="paced runs: wake every N ticks and run them back to back "
-                             "(default %(default)s: 100 wake-ups/s at 1 kHz, ~4 %% of a core "
+                             "(default %(default)s: 100 wake-ups/s at 1 kHz, ~3 %% of a core "
                              "instead of ~8 %% with 1; ticks up to N-1 periods early, telemetry "
                              "in bursts; datagrams are still answered between wake-ups)")
     parser.add_argument("--lockstep", action="store_true",
