@@ -36,6 +36,10 @@ if str(REPO) not in sys.path:
 
 from bench_procs import machine_jiffies  # noqa: E402
 
+from fc import single_threaded_blas  # noqa: E402
+
+single_threaded_blas()  # as python -m fc does, before numpy loads
+
 DEFAULTS = {
     "controller": "quat",
     "airframe": "x500",

@@ -16,7 +16,10 @@ import signal
 import sys
 from pathlib import Path
 
+from fc import single_threaded_blas
 from fc.clock import DEFAULT_TICKS_PER_WAKE  # stdlib only: --help stays quick
+
+single_threaded_blas()  # before anything loads numpy
 
 DEFAULT_AIRFRAME = "x500"
 
