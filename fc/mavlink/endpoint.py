@@ -366,7 +366,7 @@ class MavlinkEndpoint:
     def _telemetry(self) -> None:
         fc = self.fc
         now_us = int(fc.time_us)
-        if self.fc.events:
+        if fc.events:
             self._drain_events()
         telemetry, send = self.telemetry, self.transport.send
         for spec in self.streams.due(now_us):
