@@ -147,18 +147,26 @@ T_SIZE = 15
 
 
 @njit
-def _w_matrices(phi, s_th, c_th):
-    """W and W⁻¹ for ω = W η' (ZYX), with the given (possibly clamped) cos θ."""
+def _w_matrices_into(phi, s_th, c_th, w, wi):
+    """W and W⁻¹ for ω = W η' (ZYX), with the given (possibly clamped) cos θ, into the
+    3x3 arrays ``w``, ``wi``."""
     cp, sp = math.cos(phi), math.sin(phi)
-    w = np.zeros((3, 3))
+    w[:] = 0.0
     w[0, 0], w[0, 2] = 1.0, -s_th
     w[1, 1], w[1, 2] = cp, sp * c_th
     w[2, 1], w[2, 2] = -sp, cp * c_th
-    wi = np.zeros((3, 3))
+    wi[:] = 0.0
     t = s_th / c_th
     wi[0, 0], wi[0, 1], wi[0, 2] = 1.0, sp * t, cp * t
     wi[1, 1], wi[1, 2] = cp, -sp
     wi[2, 1], wi[2, 2] = sp / c_th, cp / c_th
+
+
+@njit
+def _w_matrices(phi, s_th, c_th):
+    """:func:`_w_matrices_into` into new arrays: ``(W, W⁻¹)``."""
+    w, wi = np.empty((3, 3)), np.empty((3, 3))
+    _w_matrices_into(phi, s_th, c_th, w, wi)
     return w, wi
 
 
@@ -169,68 +177,98 @@ def _clamped_cos(c, c_min):
     return c_min if c >= 0.0 else -c_min
 
 
+# Small products written into a caller's array (scalar loops: no BLAS call, and no heap
+# allocation in the 500 Hz attitude loop; ``out`` must not alias an input).
 @njit
-def _mm(a, b):
-    """3x3 @ 3x3 (scalar loops: no BLAS call for tiny matrices)."""
-    c = np.empty((3, 3))
+def _mm_into(a, b, out):
+    """a @ b for 3x3."""
     for i in range(3):
         for j in range(3):
-            c[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
-    return c
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
 
 
 @njit
-def _mtm(a, b):
+def _mtm_into(a, b, out):
     """aᵀ @ b for 3x3."""
-    c = np.empty((3, 3))
     for i in range(3):
         for j in range(3):
-            c[i, j] = a[0, i] * b[0, j] + a[1, i] * b[1, j] + a[2, i] * b[2, j]
-    return c
+            out[i, j] = a[0, i] * b[0, j] + a[1, i] * b[1, j] + a[2, i] * b[2, j]
+
+
+@njit
+def _mv_into(a, v, out):
+    """3x3 @ 3-vector."""
+    for i in range(3):
+        out[i] = a[i, 0] * v[0] + a[i, 1] * v[1] + a[i, 2] * v[2]
 
 
 @njit
 def _mv(a, v):
-    """3x3 @ 3-vector."""
     out = np.empty(3)
-    for i in range(3):
-        out[i] = a[i, 0] * v[0] + a[i, 1] * v[1] + a[i, 2] * v[2]
+    _mv_into(a, v, out)
     return out
 
 
-@njit
-def _mtv(a, v):
-    """aᵀ @ 3-vector."""
-    out = np.empty(3)
-    for i in range(3):
-        out[i] = a[0, i] * v[0] + a[1, i] * v[1] + a[2, i] * v[2]
-    return out
+#: 3x3 scratch matrices of the Euler-Lagrange terms (:func:`_euler_lagrange_into`)
+EL_WORK = 9
 
 
 @njit
-def euler_lagrange_terms(eta, eta_d, inertia, c_min):
-    """``(W, W⁻¹, 𝕀(η), C(η, η'))`` of eqs. 2.5/2.9 (``|cos θ|`` clamped to ``c_min``)."""
+def _euler_lagrange_into(eta, eta_d, inertia, c_min, work):
+    """``(W, W⁻¹, 𝕀(η), C(η, η'))`` of eqs. 2.5/2.9 as views of ``work`` (EL_WORK, 3, 3)
+    (``|cos θ|`` clamped to ``c_min``)."""
+    w, wi, wdot, iw, skew, t1, t2, j, c = (work[0], work[1], work[2], work[3], work[4],
+                                           work[5], work[6], work[7], work[8])
     phi, th = eta[0], eta[1]
     s_th = math.sin(th)
     c_th = _clamped_cos(math.cos(th), c_min)
-    w, wi = _w_matrices(phi, s_th, c_th)
+    _w_matrices_into(phi, s_th, c_th, w, wi)
     cp, sp = math.cos(phi), math.sin(phi)
     dphi, dth = eta_d[0], eta_d[1]
     # Ẇ (θ' enters through s_th and c_th; the clamp is treated as a constant)
-    wdot = np.zeros((3, 3))
+    wdot[:] = 0.0
     wdot[0, 2] = -c_th * dth
     wdot[1, 1] = -sp * dphi
     wdot[1, 2] = cp * dphi * c_th - sp * s_th * dth
     wdot[2, 1] = -cp * dphi
     wdot[2, 2] = -sp * dphi * c_th - cp * s_th * dth
-    iw = _mm(inertia, w)
-    j = _mtm(w, iw)  # 𝕀(η) = Wᵀ I W
-    om = _mv(w, eta_d)
-    skew = np.zeros((3, 3))
-    skew[0, 1], skew[0, 2], skew[1, 0] = -om[2], om[1], om[2]
-    skew[1, 2], skew[2, 0], skew[2, 1] = -om[0], -om[1], om[0]
-    c = _mtm(w, _mm(inertia, wdot)) + _mtm(w, _mm(skew, iw))  # C(η, η')
+    _mm_into(inertia, w, iw)
+    _mtm_into(w, iw, j)  # 𝕀(η) = Wᵀ I W
+    om0 = w[0, 0] * eta_d[0] + w[0, 1] * eta_d[1] + w[0, 2] * eta_d[2]  # ω = W η'
+    om1 = w[1, 0] * eta_d[0] + w[1, 1] * eta_d[1] + w[1, 2] * eta_d[2]
+    om2 = w[2, 0] * eta_d[0] + w[2, 1] * eta_d[1] + w[2, 2] * eta_d[2]
+    skew[:] = 0.0
+    skew[0, 1], skew[0, 2], skew[1, 0] = -om2, om1, om2
+    skew[1, 2], skew[2, 0], skew[2, 1] = -om0, -om1, om0
+    _mm_into(inertia, wdot, t1)
+    _mtm_into(w, t1, c)  # Wᵀ I Ẇ
+    _mm_into(skew, iw, t1)
+    _mtm_into(w, t1, t2)  # Wᵀ [ω]x I W
+    for r in range(3):
+        for q in range(3):
+            c[r, q] += t2[r, q]  # C(η, η') = Wᵀ I Ẇ + Wᵀ [ω]x I W
     return w, wi, j, c
+
+
+@njit
+def euler_lagrange_terms(eta, eta_d, inertia, c_min):
+    """``(W, W⁻¹, 𝕀(η), C(η, η'))`` of eqs. 2.5/2.9 (``|cos θ|`` clamped to ``c_min``)."""
+    return _euler_lagrange_into(eta, eta_d, inertia, c_min, np.empty((EL_WORK, 3, 3)))
+
+
+@njit
+def _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min, work, tau):
+    """:func:`euler_lagrange_torque` into ``tau`` (3,), ``work`` as in
+    :func:`_euler_lagrange_into`."""
+    _, wi, j, c = _euler_lagrange_into(eta, eta_d, inertia, c_min, work)
+    te0 = (j[0, 0] * eta_dd[0] + j[0, 1] * eta_dd[1] + j[0, 2] * eta_dd[2]) + \
+        (c[0, 0] * eta_d[0] + c[0, 1] * eta_d[1] + c[0, 2] * eta_d[2])  # eq. 2.9
+    te1 = (j[1, 0] * eta_dd[0] + j[1, 1] * eta_dd[1] + j[1, 2] * eta_dd[2]) + \
+        (c[1, 0] * eta_d[0] + c[1, 1] * eta_d[1] + c[1, 2] * eta_d[2])
+    te2 = (j[2, 0] * eta_dd[0] + j[2, 1] * eta_dd[1] + j[2, 2] * eta_dd[2]) + \
+        (c[2, 0] * eta_d[0] + c[2, 1] * eta_d[1] + c[2, 2] * eta_d[2])
+    for i in range(3):
+        tau[i] = wi[0, i] * te0 + wi[1, i] * te1 + wi[2, i] * te2  # W⁻ᵀ τ_η
 
 
 @njit
@@ -239,9 +277,10 @@ def euler_lagrange_torque(eta, eta_d, eta_dd, inertia, c_min):
 
     ``|cos θ|`` is clamped to ``c_min`` (the documented degradation near θ = ±90°).
     """
-    _, wi, j, c = euler_lagrange_terms(eta, eta_d, inertia, c_min)
-    tau_eta = _mv(j, eta_dd) + _mv(c, eta_d)  # eq. 2.9
-    return _mtv(wi, tau_eta)  # W⁻ᵀ τ_η
+    tau = np.empty(3)
+    _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min,
+                                np.empty((EL_WORK, 3, 3)), tau)
+    return tau
 
 
 @njit
@@ -333,8 +372,14 @@ def _attitude_kernel(state, k, p, tgt, out):
     singular = abs(c_th) < c_min
     if tgt[T_MODE] > 0.5 and abs(math.cos(tgt[T_ETA + 1])) < c_min:
         singular = True
-    _, wi = _w_matrices(eta[0], math.sin(eta[1]), _clamped_cos(c_th, c_min))
-    eta_d = _mv(wi, state[10:13])  # Euler rates from body rates (singular at cos θ = 0)
+    # one scratch block for the whole loop: rows 0..EL_WORK-1 the Euler-Lagrange terms,
+    # then W and W⁻¹ here, I and I⁻¹, and three 3-vectors (no other heap allocation)
+    work = np.empty((EL_WORK + 5, 3, 3))
+    w, wi = work[EL_WORK], work[EL_WORK + 1]
+    inertia, iinv, vecs = work[EL_WORK + 2], work[EL_WORK + 3], work[EL_WORK + 4]
+    eta_d, eta_dd, tau = vecs[0], vecs[1], vecs[2]
+    _w_matrices_into(eta[0], math.sin(eta[1]), _clamped_cos(c_th, c_min), w, wi)
+    _mv_into(wi, state[10:13], eta_d)  # Euler rates from body rates (singular at cos θ = 0)
     e = np.empty(6)
     for i in range(3):
         e[i] = wrap_pi(eta[i] - tgt[T_ETA + i])
@@ -345,10 +390,12 @@ def _attitude_kernel(state, k, p, tgt, out):
         for j in range(6):
             s -= k[r, 6 + j] * e[j]
         u[r] = s
-    inertia = p[P_I : P_I + 9].copy().reshape((3, 3))
-    iinv = p[P_IINV : P_IINV + 9].copy().reshape((3, 3))
-    eta_dd = _mv(iinv, u[1:4])
-    tau = euler_lagrange_torque(eta, eta_d, eta_dd, inertia, c_min)
+    for r in range(3):
+        for q in range(3):
+            inertia[r, q] = p[P_I + 3 * r + q]
+            iinv[r, q] = p[P_IINV + 3 * r + q]
+    _mv_into(iinv, u[1:4], eta_dd)
+    _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min, work, tau)
     for i in range(3):
         lim = p[P_TAU_MAX + i]
         out[1 + i] = min(max(tau[i], -lim), lim)
