@@ -134,8 +134,10 @@ class UdpTransport:
         #: MAVLink 2 signing of everything sent (None: unsigned); set by the endpoint
         self.signing: Signing | None = None
         self._link_ids: dict[socket.socket, int] = {}
-        self._batch: dict[Destination, list[bytes]] | None = None  # see begin_batch
-        self._held: dict[Destination, bytearray] = {}  # see flush
+        self._batching = False  # see begin_batch
+        #: frames framed but not sent yet, per destination: a batch's, and with hold on
+        #: those of the batches since the last send (see flush)
+        self._pending: dict[Destination, bytearray] = {}
         #: fill datagrams across ticks (see flush); off by default, set by the loop
         self.hold = False
         self._flushed_ns = 0  # monotonic time of the last flush that sent
@@ -305,57 +307,35 @@ class UdpTransport:
         ``sendto`` per destination instead of one per frame (a syscall costs more than
         encoding a message). Every MAVLink parser reads several frames from a datagram.
         """
-        self._batch = {}
+        self._batching = True
 
     #: with holding on, a batch flushed sooner than this after the previous one is held
     #: for the next [ns]
     HOLD_NS = 500_000
 
     def flush(self) -> None:
-        """Send what :meth:`begin_batch` collected, as few datagrams as fit.
+        """End the batch: send what is pending, as few datagrams as fit.
 
         With :attr:`hold` on (a free-running lockstep loop, which ticks every ~10 µs of
-        wall time) and the previous flush less than ``HOLD_NS`` of wall time ago, the last,
-        partly filled datagram of each destination is held and topped up by the next
-        batches: a few full datagrams instead of one syscall per tick. Wall time, not the
-        injectable protocol clock: this is about the cost of syscalls. Held bytes go out
-        before any direct send to their destination (sequence numbers stay in order),
-        and when holding is turned off (the loop does when it returns) and at :meth:`close`.
+        wall time) and the previous send less than ``HOLD_NS`` of wall time ago, the
+        pending frames are held and topped up by the next batches: a few full datagrams
+        instead of one syscall per tick. Wall time, not the injectable protocol clock: this
+        is about the cost of syscalls. Held bytes go out before any direct send (sequence
+        numbers stay in order), and when holding is turned off (the loop does when it
+        returns) and at :meth:`close`.
         """
-        batch, self._batch = self._batch, None
-        if not batch:
-            if self._held:
-                self.flush_held(only_if_due=True)
-            return
-        now = time.monotonic_ns()
-        hold = self.hold and now - self._flushed_ns < self.HOLD_NS
-        held = self._held
-        for dest, frames in batch.items():
-            chunk = held.pop(dest, None) or bytearray()
-            for data in frames:
-                if chunk and len(chunk) + len(data) > self.BATCH_BYTES:
-                    self._sendto(dest, bytes(chunk))
-                    chunk.clear()
-                chunk += data
-            if hold:
-                held[dest] = chunk
-            elif chunk:
-                self._sendto(dest, bytes(chunk))
-        if not hold:
-            self._flushed_ns = now
-            if held:
-                self.flush_held()
+        self._batching = False
+        if self._pending and not (
+                self.hold and time.monotonic_ns() - self._flushed_ns < self.HOLD_NS):
+            self.flush_held()
 
-    def flush_held(self, only_if_due: bool = False) -> None:
-        """Send the bytes :meth:`flush` held (if ``only_if_due``: once ``HOLD_NS`` passed)."""
-        if not self._held:
+    def flush_held(self) -> None:
+        """Send every pending frame now."""
+        if not self._pending:
             return
-        now = time.monotonic_ns()
-        if only_if_due and now - self._flushed_ns < self.HOLD_NS:
-            return
-        held, self._held = self._held, {}
-        self._flushed_ns = now
-        for dest, chunk in held.items():
+        pending, self._pending = self._pending, {}
+        self._flushed_ns = time.monotonic_ns()
+        for dest, chunk in pending.items():
             if chunk:
                 self._sendto(dest, bytes(chunk))
 
@@ -377,15 +357,17 @@ class UdpTransport:
                          signing, self._link_ids.get(dest.sock, 0))
         dest.seq = (dest.seq + 1) & 0xFF
         self.stats.tx_msgs += 1
-        batch = self._batch
-        if batch is not None:
-            frames = batch.get(dest)
-            if frames is None:
-                batch[dest] = [data]
+        if self._batching:  # appended to the destination's datagram-to-be
+            chunk = self._pending.get(dest)
+            if chunk is None:
+                self._pending[dest] = bytearray(data)
             else:
-                frames.append(data)
+                if len(chunk) + len(data) > self.BATCH_BYTES:
+                    self._sendto(dest, bytes(chunk))  # full: out it goes, in order
+                    chunk.clear()
+                chunk += data
             return
-        if self._held:
+        if self._pending:
             self.flush_held()  # earlier frames first: sequence numbers stay in order
         self._sendto(dest, data)
 
