@@ -354,6 +354,8 @@ class MavlinkEndpoint:
         if now_us < self.streams.next_due_us and not self._mission_send and \
                 now_us < self._timing_next_us and not self._mission_force and \
                 not self.fc.events and self.params.idle:
+            if self.transport.pending:  # held across batches (free-running): once due
+                self.transport.flush()
             return
         self.transport.begin_batch()
         try:

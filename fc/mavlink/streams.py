@@ -364,7 +364,7 @@ class StreamScheduler:
             return []
         out = []
         nxt = self._next_us
-        soonest = now_us + 1_000_000  # nothing on: look again in a second
+        soonest = math.inf
         for i, interval in enumerate(self.interval_us):
             if interval <= 0:
                 continue
@@ -381,7 +381,8 @@ class StreamScheduler:
                 nxt[i] = t
             if t < soonest:
                 soonest = t
-        self.next_due_us = soonest
+        # nothing on: look again in a second
+        self.next_due_us = soonest if soonest != math.inf else now_us + 1_000_000
         return out
 
     def interval_of(self, msg_id: int) -> int | None:

@@ -136,8 +136,8 @@ class UdpTransport:
         self._link_ids: dict[socket.socket, int] = {}
         self._batching = False  # see begin_batch
         #: frames framed but not sent yet, per destination: a batch's, and with hold on
-        #: those of the batches since the last send (see flush)
-        self._pending: dict[Destination, bytearray] = {}
+        #: those of the batches since the last send (see flush; read-only outside)
+        self.pending: dict[Destination, bytearray] = {}
         #: fill datagrams across ticks (see flush); off by default, set by the loop
         self.hold = False
         self._flushed_ns = 0  # monotonic time of the last flush that sent
@@ -325,15 +325,15 @@ class UdpTransport:
         returns) and at :meth:`close`.
         """
         self._batching = False
-        if self._pending and not (
+        if self.pending and not (
                 self.hold and time.monotonic_ns() - self._flushed_ns < self.HOLD_NS):
             self.flush_held()
 
     def flush_held(self) -> None:
         """Send every pending frame now."""
-        if not self._pending:
+        if not self.pending:
             return
-        pending, self._pending = self._pending, {}
+        pending, self.pending = self.pending, {}
         self._flushed_ns = time.monotonic_ns()
         for dest, chunk in pending.items():
             if chunk:
@@ -358,16 +358,16 @@ class UdpTransport:
         dest.seq = (dest.seq + 1) & 0xFF
         self.stats.tx_msgs += 1
         if self._batching:  # appended to the destination's datagram-to-be
-            chunk = self._pending.get(dest)
+            chunk = self.pending.get(dest)
             if chunk is None:
-                self._pending[dest] = bytearray(data)
+                self.pending[dest] = bytearray(data)
             else:
                 if len(chunk) + len(data) > self.BATCH_BYTES:
                     self._sendto(dest, bytes(chunk))  # full: out it goes, in order
                     chunk.clear()
                 chunk += data
             return
-        if self._pending:
+        if self.pending:
             self.flush_held()  # earlier frames first: sequence numbers stay in order
         self._sendto(dest, data)
 

@@ -32,11 +32,15 @@ def test_instances_outside_the_range_are_refused(tmp_path, instance):
 
 
 def test_single_threaded_blas_asks_for_one_thread_and_keeps_a_users_choice(monkeypatch):
-    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
-    monkeypatch.setenv("MKL_NUM_THREADS", "4")
+    for name in BLAS_THREAD_VARS:
+        monkeypatch.delenv(name, raising=False)
     single_threaded_blas()
-    assert os.environ["OPENBLAS_NUM_THREADS"] == "1"
-    assert os.environ["MKL_NUM_THREADS"] == "4"
+    assert os.environ["OPENBLAS_NUM_THREADS"] == os.environ["MKL_NUM_THREADS"] == "1"
+    for name in BLAS_THREAD_VARS:
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "2")  # a user's size: OpenBLAS would honour it
+    single_threaded_blas()
+    assert "OPENBLAS_NUM_THREADS" not in os.environ and "MKL_NUM_THREADS" not in os.environ
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts Linux threads")

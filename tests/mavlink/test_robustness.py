@@ -267,6 +267,35 @@ def test_holding_across_ticks_sends_the_same_frames_in_fewer_datagrams():
     assert len(held_datagrams) < len(datagrams) / 2
 
 
+def test_held_frames_go_out_on_an_idle_tick_once_the_hold_time_passed():
+    """Free-running with every stream off: a STATUSTEXT held to fill a datagram goes out
+    on a later idle tick once HOLD_NS of wall time passed, not at the next batch (which
+    could be a second of simulated time away)."""
+    fc = FakeFC()
+    g = Gcs()
+    ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
+    try:
+        ep.streams.interval_us[:] = [0] * len(ep.streams.interval_us)
+        ep.streams.next_due_us = -1
+        fc.params.set("FC_TIMING_RPT", 0.0)
+        ep.free_running(True)
+        for text in ("first", "second"):  # the first goes at once, the second is held
+            fc.statustext(6, text)
+            fc.tick()
+            ep.task_telemetry()
+        assert ep.transport.pending
+        time.sleep(2 * ep.transport.HOLD_NS / 1e9)
+        for _ in range(3):  # idle ticks: nothing due, no event
+            fc.tick()
+            ep.task_telemetry()
+        assert not ep.transport.pending
+        texts = [m.text for m in g.collect(0.3, "STATUSTEXT")]
+        assert texts == ["first", "second"]
+    finally:
+        ep.close()
+        g.close()
+
+
 def test_free_running_lockstep_reads_the_sockets_every_fifth_tick_and_still_answers(tmp_path):
     """Free-running, the receive task runs once every FREE_RUNNING_RECEIVE_TICKS ticks
     (ticks come every ~10 µs of wall time: no poll syscall per tick): exactly 200 runs in

@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from fc.mavlink.streams import CAPABILITIES, FLIGHT_SW_VERSION, STREAMS, timing_name
+from fc.mavlink.streams import (
+    CAPABILITIES,
+    FLIGHT_SW_VERSION,
+    STREAMS,
+    StreamScheduler,
+    timing_name,
+)
 
 from .conftest import close_vehicle, make_vehicle
 
@@ -282,3 +288,18 @@ def test_timing_report_named_values(vehicle):
     assert names == {"T_LOAD": 12.5, "T_ATT_P99": 41.0, "T_SLIPS": 0.0, "T_OVERRUNS": 2.0}
     assert timing_name("late_max_us") == "T_LATE_MAX"
     assert all(len(timing_name(k)) <= 10 for k in ("tick_p99_us", "overruns", "load_pct"))
+
+
+def test_next_due_is_the_earliest_deadline_even_beyond_a_second():
+    """next_due_us (what lets idle ticks return at once) is the earliest stream deadline,
+    also when that is more than a second away; with every stream off, a second from now."""
+    s = StreamScheduler()
+    s.interval_us[:] = [0] * len(s.interval_us)
+    s.interval_us[0] = 2_500_000
+    assert s.due(0) == [] and s.next_due_us == 0  # the first tick starts the stream
+    assert [spec.name for spec in s.due(0)] == [STREAMS[0].name]
+    assert s.next_due_us == 2_500_000
+    assert s.due(1_000_000) == [] and s.next_due_us == 2_500_000
+    s.interval_us[0] = 0
+    s.next_due_us = -1
+    assert s.due(3_000_000) == [] and s.next_due_us == 4_000_000
