@@ -58,6 +58,7 @@ class RecordingTransport:
         self.dests: dict = {}
         self.sockets: list = []
         self.local_addresses: list = []
+        self.pending: dict = {}  # nothing is ever held: sends are recorded at once
 
     def send(self, msg_id, crc_extra, payload, dest=None):
         self.sent.append((dest, msg_id, bytes(payload)))
