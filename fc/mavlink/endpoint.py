@@ -346,16 +346,16 @@ class MavlinkEndpoint:
         now_us = self.fc.time_us
         # most ticks have nothing to send: find that out before building a batch (the
         # mission check, every 10 ms, only needs one when MISSION_CURRENT changed)
-        if now_us >= self._mission_check_us:
+        if now_us >= self._mission_check_us:  # every 10 ms
             try:
                 self._check_mission(now_us)
             except Exception:  # noqa: BLE001
                 self.note_error("mission check")
+            if self.transport.pending:  # held across batches (free-running): out once due,
+                self.transport.flush()  # however rare the batches
         if now_us < self.streams.next_due_us and not self._mission_send and \
                 now_us < self._timing_next_us and not self._mission_force and \
                 not self.fc.events and self.params.idle:
-            if self.transport.pending:  # held across batches (free-running): once due
-                self.transport.flush()
             return
         self.transport.begin_batch()
         try:

@@ -269,8 +269,8 @@ def test_holding_across_ticks_sends_the_same_frames_in_fewer_datagrams():
 
 def test_held_frames_go_out_on_an_idle_tick_once_the_hold_time_passed():
     """Free-running with every stream off: a STATUSTEXT held to fill a datagram goes out
-    on a later idle tick once HOLD_NS of wall time passed, not at the next batch (which
-    could be a second of simulated time away)."""
+    on an idle tick (the 10 ms mission check's) once HOLD_NS of wall time passed, not at
+    the next batch (which could be a second of simulated time away)."""
     fc = FakeFC()
     g = Gcs()
     ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
@@ -285,7 +285,7 @@ def test_held_frames_go_out_on_an_idle_tick_once_the_hold_time_passed():
             ep.task_telemetry()
         assert ep.transport.pending
         time.sleep(2 * ep.transport.HOLD_NS / 1e9)
-        for _ in range(3):  # idle ticks: nothing due, no event
+        for _ in range(11):  # idle ticks, nothing due, no event: a mission check among them
             fc.tick()
             ep.task_telemetry()
         assert not ep.transport.pending
