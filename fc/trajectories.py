@@ -687,13 +687,8 @@ class WaypointPath(Trajectory):
             pos = [pos[0] - px * back, pos[1] - py * back, pos[2] - pz * back]
             vel = [vel[0] + px * vp, vel[1] + py * vp, vel[2] + pz * vp]
             acc = [acc[0] + px * ap, acc[1] + py * ap, acc[2] + pz * ap]
-        return Setpoint(
-            pos_ned_m=pos,
-            vel_ned_m_s=vel,
-            acc_ned_m_s2=acc,
-            yaw_rad=self.yaw_rad,
-            yaw_rate_rad_s=NAN if math.isnan(self.yaw_rad) else 0.0,
-        )
+        return Setpoint.of_floats(pos, vel, acc, self.yaw_rad,
+                                  NAN if math.isnan(self.yaw_rad) else 0.0)
 
 
 def square_mission(

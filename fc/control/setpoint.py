@@ -324,6 +324,24 @@ class Setpoint:
         )
 
     @classmethod
+    def of_floats(cls, pos_ned_m: list, vel_ned_m_s: list, acc_ned_m_s2: list,
+                  yaw_rad: float, yaw_rate_rad_s: float) -> Setpoint:
+        """A position setpoint from three lists of 3 floats and two floats, as a trajectory
+        computes them at the navigator rate: the arrays are built directly, without the
+        coercion and checks of the constructor (a third of a navigator tick). Sets every
+        field (test_setpoint.py checks it against the constructor)."""
+        sp = cls.__new__(cls)
+        sp.pos_ned_m = np.array(pos_ned_m, dtype=np.float64)
+        sp.vel_ned_m_s = np.array(vel_ned_m_s, dtype=np.float64)
+        sp.acc_ned_m_s2 = np.array(acc_ned_m_s2, dtype=np.float64)
+        sp.yaw_rad = float(yaw_rad)
+        sp.yaw_rate_rad_s = float(yaw_rate_rad_s)
+        sp.q_att = _NAN4.copy()
+        sp.thrust_n = NAN
+        sp.rate_frd_rad_s = _NAN3.copy()
+        return sp
+
+    @classmethod
     def attitude(cls, q_att, thrust_n, rate_frd_rad_s=None) -> Setpoint:
         """Direct attitude target with collective thrust and optional body-rate feed-forward."""
         return cls(

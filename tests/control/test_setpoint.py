@@ -120,3 +120,27 @@ def test_yaw_unset_holds_heading_captured_when_it_became_unset(x500):
     c.update_position(x2, Setpoint.position((0, 0, -3)))
     assert c.yaw_hold_rad == pytest.approx(0.7)
     assert c.update_attitude(x2).torque_frd_nm[2] < 0.0  # turns back, nose left (yaw −)
+
+
+def test_of_floats_is_the_constructor_without_its_checks():
+    """Setpoint.of_floats (the trajectories' fast path) sets every field as the
+    constructor does, with arrays of its own: a field added to Setpoint and not to
+    of_floats fails here."""
+    import dataclasses
+
+    pos, vel, acc = [1.0, -2.0, -10.0], [0.5, 0.0, -0.25], [0.0, 0.1, 0.0]
+    for yaw, yaw_rate in ((0.3, 0.0), (math.nan, math.nan)):
+        fast = Setpoint.of_floats(pos, vel, acc, yaw, yaw_rate)
+        ref = Setpoint(pos_ned_m=pos, vel_ned_m_s=vel, acc_ned_m_s2=acc, yaw_rad=yaw,
+                       yaw_rate_rad_s=yaw_rate)
+        assert set(vars(fast)) == {f.name for f in dataclasses.fields(Setpoint)}
+        for f in dataclasses.fields(Setpoint):
+            a, b = getattr(fast, f.name), getattr(ref, f.name)
+            assert type(a) is type(b)
+            np.testing.assert_array_equal(a, b)  # NaN == NaN here
+            if isinstance(a, np.ndarray):
+                assert a.dtype == np.float64 and a.flags.writeable
+        fast.q_att[0] = 1.0  # its own arrays: the shared NaN defaults stay NaN
+        assert math.isnan(Setpoint.of_floats(pos, vel, acc, yaw, yaw_rate).q_att[0])
+    pos[0] = 99.0
+    assert fast.pos_ned_m[0] == 1.0  # copied, not a view of the list's values
