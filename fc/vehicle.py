@@ -412,8 +412,8 @@ class FlightController:
                 self.statustext(Severity.WARNING, "Battery low")
         # geofence
         hor, ver = p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"]
-        pos = self.est[POS]
-        breach = (hor > 0 and math.hypot(pos[0], pos[1]) > hor) or (ver > 0 and -pos[2] > ver)
+        x, y, z = self.est[0:3].tolist()
+        breach = (hor > 0 and math.hypot(x, y) > hor) or (ver > 0 and -z > ver)
         if breach and self.failsafe != "geofence" and mode not in (modes.RTL, modes.LAND):
             action = {2: modes.RTL, 3: modes.LAND}.get(int(p["GF_ACTION"]))
             if action is not None:
