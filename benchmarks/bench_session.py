@@ -22,6 +22,7 @@ Every step records its figure or the reason it has none; nothing raises out.
 
 from __future__ import annotations
 
+import json
 import math
 import random
 import re
@@ -338,6 +339,15 @@ def _cpu_window(client: Client, pid: int, seconds: float, timing: Timing) -> dic
     return out
 
 
+def _probe_result(probe) -> dict:
+    """Stop bench_probe.py; its count of slipped ticks (or why there is none)."""
+    out, err = procs.stop(probe)
+    try:
+        return json.loads(out.strip().splitlines()[-1])
+    except (ValueError, IndexError):
+        return {"error": f"no result from bench_probe.py: {err.strip()[-200:]}"}
+
+
 def _start(client: Client, *extra: str) -> tuple:
     data_dir = procs.scratch_dir()
     t0 = time.perf_counter()
@@ -401,6 +411,7 @@ def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: floa
     client = Client()
     timing = Timing(client)
     proc, t0 = _start(client)
+    probe = None
     try:
         r["boot"] = _boot(client, proc, t0)
         log(f"    boot to armable {r['boot']['armable_s']:.2f} s")
@@ -416,6 +427,9 @@ def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: floa
             r["errors"].append("flight: take-off not at 2.3 m within 20 s")
         client.pump(0.5)
         phase("takeoff")
+        # the machine's own stalls over the same windows: the pacing without the work
+        probe = procs.spawn([str(procs.REPO / "benchmarks" / "bench_probe.py"),
+                             str(2 * window_s + 60)])
         r["hover"] = _cpu_window(client, proc.pid, window_s, timing)
         log(f"    hover: {r['hover'].get('cpu_pct', float('nan')):.2f} % of a core")
         up = upload_mission(client, square_items())
@@ -426,10 +440,13 @@ def realtime_session(window_s: float, n_rtt: int, n_reads: int, aq_seconds: floa
         client.pump(1.5)
         r["mission"] = _cpu_window(client, proc.pid, window_s, timing)
         log(f"    mission: {r['mission'].get('cpu_pct', float('nan')):.2f} % of a core")
+        r["probe"] = _probe_result(probe)
         r["flight_link"] = {"datagrams": client.n_datagrams, "bytes": client.n_bytes}
     except Exception as exc:  # noqa: BLE001 - a figure missing, not a crash
         r["errors"].append(f"flight: {type(exc).__name__}: {exc}")
     finally:
+        if probe is not None and "probe" not in r:
+            procs.stop(probe)
         _stop(proc, r, "exit_report")
         client.close()
         phase("flight")

@@ -419,6 +419,13 @@ def section_realtime(plan, R, figs, out):
         busy = median([(s.get(scen) or {}).get("machine_busy_cores") for s in sessions])
         if busy is not None:
             figs[f"cpu_rt_{scen}"].note = f"machine busy {busy:.1f} cores (all processes)"
+    probes = [s["probe"] for s in sessions if "slips" in (s.get("probe") or {})]
+    if probes:  # the same pacing with no work in the ticks, over the same windows
+        per_60 = [p["slips"] * 60.0 / max(p["seconds"], 1e-9) for p in probes]
+        worst = max(p["worst_late_us"] for p in probes) / 1e3
+        figs["rt_slips_60s"].note = (f"the bare pacing loop beside it: "
+                                     f"{fmt_spread(per_60, '{:.0f}')} / 60 s, worst start "
+                                     f"{worst:.1f} ms late (bench_probe.py)")
     groups = {"flight": ("cpu_rt_hover", "cpu_rt_mission", "rt_slips_60s", "rt_late_p99",
                          "boot_to_armable"),
               "protocol": ("cmd_rtt_p50", "cmd_rtt_p99", "param_read_p50",
@@ -684,6 +691,12 @@ def details_text(out: dict) -> str:
             + ", ".join(f"{k} Hz asked -> {fmt(e.get('sim_hz'), '{:.0f}')} Hz vehicle time / "
                         f"{fmt(e.get('arrival_hz'), '{:.0f}')} Hz arrival"
                         for k, e in aq.items()))
+        pr = s.get("probe") or {}
+        if "slips" in pr:
+            lines.append(f"  bare pacing loop beside it (bench_probe.py, {pr['seconds']:.0f} s):"
+                         f" slipped {pr['slips']}, worst start {pr['worst_late_us']:.0f} µs late")
+        elif pr.get("error"):
+            lines.append(f"  bare pacing loop: {pr['error']}")
         ex = s.get("exit_report")
         if ex:
             lines.append(f"  flight's exit table ({ex['ticks'] / 1000:.0f} s: take-off, hover,"
