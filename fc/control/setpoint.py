@@ -236,11 +236,11 @@ _NAN4.setflags(write=False)
 
 
 def _vec(value, n: int, name: str) -> np.ndarray:
-    # a float vector or a list of the right length (what the navigator passes, 50 times a
-    # second) skips the reshape and the shape check
+    # a float vector or a list of the right length, the common inputs, skips the reshape
+    # and the shape check
     if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (n,):
         return value.copy()
-    if type(value) is list and len(value) == n:  # floats, as the trajectories sample them
+    if type(value) is list and len(value) == n:
         a = np.array(value, dtype=np.float64)
         if a.ndim == 1:
             return a
