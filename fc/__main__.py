@@ -75,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--ticks-per-wake", type=_positive_int, default=DEFAULT_TICKS_PER_WAKE,
                         metavar="N",
                         help="paced runs: wake every N ticks and run them back to back "
-                             "(default %(default)s: 100 wake-ups/s at 1 kHz, ~3 %% of a core "
+                             "(default %(default)s: 100 wake-ups/s at 1 kHz, ~3.5 %% of a core "
                              "instead of ~8 %% with 1; ticks up to N-1 periods early, telemetry "
                              "in bursts; datagrams are still answered between wake-ups)")
     parser.add_argument("--lockstep", action="store_true",
