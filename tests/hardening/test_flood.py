@@ -105,7 +105,11 @@ def test_udp_junk_flood_then_next_command_answered(tmp_path):
             name
     s = result["stats"]
     assert not result["armed"] and s["handler_errors"] == 0
-    assert s["rx_datagrams"] >= 0.2 * N_JUNK  # it did read the flood (the kernel drops the rest)
+    # it did read the flood: at least what its socket buffer holds (1 MiB, ~3000 of these
+    # datagrams). The flood takes ~30 ms; how many more the vehicle reads meanwhile depends
+    # on the scheduler (5 000-10 000 here, ~3 700 when the VM stalled it through the burst),
+    # and the kernel drops the rest
+    assert s["rx_datagrams"] >= 2000
     print(f"vehicle: {s['rx_datagrams']} datagrams read, {s['rx_bad']} bad, "
           f"{s['rx_unknown']} unknown ids, {s['rx_oversized']} oversized, "
           f"{s['rx_shed']} shed, {s['rx_ignored']} for others; slipped ticks "
