@@ -5,11 +5,11 @@
 
 It paces a 1 kHz loop exactly as ``python -m fc`` does (``fc.clock.LockstepClock`` at
 speed-up 1 with the CLI's ``--ticks-per-wake``, the pacing thread tuned by
-``tune_pacing_thread``) but runs nothing in the ticks, and counts the ticks that start two
-base periods late or more, as the vehicle's scheduler counts slipped ticks. The real-time
-session runs it beside the vehicle over the same windows: a stall of the machine (the
-hypervisor taking the CPU away for tens of ms) shows up in both, a slow tick only in the
-vehicle's count.
+``tune_pacing_thread``) and ticks its scheduler, with no task in the table: the slipped
+ticks (two base periods late or more) are counted by the same code as the vehicle's.
+The real-time session runs it beside the vehicle over the same windows: a stall of the
+machine (the hypervisor taking the CPU away for tens of ms) shows up in both, a slow
+tick only in the vehicle's count.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
 from fc.clock import DEFAULT_TICKS_PER_WAKE, LockstepClock, tune_pacing_thread  # noqa: E402
+from fc.scheduler import Histogram, Scheduler  # noqa: E402
 
 BASE_RATE_HZ = 1000
 
@@ -34,20 +35,22 @@ def main() -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     tune_pacing_thread()
     clock = LockstepClock(BASE_RATE_HZ, 1.0, ticks_per_wake=DEFAULT_TICKS_PER_WAKE)
-    slip_ns = 2 * clock.wall_period_ns  # the scheduler's definition of a slipped tick
-    tick = slips = worst_ns = 0
+    # the vehicle's scheduler with an empty task table counts the slipped ticks as the
+    # vehicle's does; its binning kernel is loaded first, not in the first flush's tick
+    warm = Histogram()
+    warm.add(1)
+    warm.flush()
+    sched = Scheduler(BASE_RATE_HZ, [])
     t0 = time.monotonic()
     try:
-        while tick < duration_s * BASE_RATE_HZ:
-            late_ns = clock.wait_tick(tick)
-            if late_ns >= slip_ns:
-                slips += 1
-            worst_ns = max(worst_ns, late_ns)
-            tick += 1
+        while sched.tick < duration_s * BASE_RATE_HZ:
+            sched.run_tick(clock.wait_tick(sched.tick), clock.wall_period_ns)
     except KeyboardInterrupt:
         pass
-    print(json.dumps({"ticks": tick, "seconds": time.monotonic() - t0, "slips": slips,
-                      "worst_late_us": worst_ns / 1e3}), flush=True)
+    late = sched.late_hist.summary_us()
+    print(json.dumps({"ticks": sched.tick, "seconds": time.monotonic() - t0,
+                      "slips": sched.slipped_ticks, "worst_late_us": late["max_us"]}),
+          flush=True)
     return 0
 
 

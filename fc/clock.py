@@ -38,12 +38,12 @@ PACING_TIMER_SLACK_NS = 1_000
 #: stays the fair one. Older kernels ignore it.
 PACING_SLICE_NS = 100_000
 _SCHED_OTHER = 0
+#: (sched_setattr, sched_getattr) syscall numbers; glibc < 2.41 has no wrapper
+_SCHED_ATTR_SYSCALLS = {"x86_64": (314, 315), "aarch64": (274, 275)}
 #: ticks per wake-up of a paced ``python -m fc`` (its ``--ticks-per-wake`` default; a
 #: LockstepClock built in code wakes every tick unless told otherwise): 100 wake-ups a
 #: second at 1 kHz instead of 1 000, each of which costs CPU (LockstepClock.ticks_per_wake)
 DEFAULT_TICKS_PER_WAKE = 10
-#: (sched_setattr, sched_getattr) syscall numbers; glibc < 2.41 has no wrapper
-_SCHED_ATTR_SYSCALLS = {"x86_64": (314, 315), "aarch64": (274, 275)}
 
 
 class _SchedAttr(ctypes.Structure):

@@ -12,12 +12,13 @@ signals (controller status, rotor speeds, loop timing) have topics of their own.
 
 from __future__ import annotations
 
-import math
 import queue
 import struct
 import threading
 import time
 from pathlib import Path
+
+from sim import quat
 
 HEADER_MAGIC = b"ULog\x01\x12\x35"
 ULOG_VERSION = 1
@@ -201,7 +202,7 @@ class ULogRecorder:
         s = sim.state.tolist()  # plain floats: unpacking them is cheaper than numpy scalars
         sp, out = fc.setpoint, fc.output
         w0, x, y, z = s[6:10]
-        yaw = math.atan2(2.0 * (w0 * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+        yaw = float(quat.to_euler(sim.state[6:10])[2])  # the kernel telemetry warmed up
         thrust_n = out.thrust_n
         h = self._row_headers
         # one pack for the row (ROW_TOPICS, in order): header, timestamp, fields

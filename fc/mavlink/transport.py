@@ -335,9 +335,8 @@ class UdpTransport:
             return
         pending, self.pending = self.pending, {}
         self._flushed_ns = time.monotonic_ns()
-        for dest, chunk in pending.items():
-            if chunk:
-                self._sendto(dest, bytes(chunk))
+        for dest, chunk in pending.items():  # never empty: a chunk starts with a frame
+            self._sendto(dest, bytes(chunk))
 
     def send(self, msg_id: int, crc_extra: int, payload: bytes,
              dest: Destination | None = None) -> None:
