@@ -123,6 +123,13 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
               "Simulated battery: seconds from full to empty when flying (0 = use capacity)"),
     ParamSpec("SIM_BAT_MIN_PCT", R, 0.0, 0.0, 100.0, "%",
               "Simulated battery never drains below this percentage"),
+    ParamSpec("SIM_SEED", I, 1, 0, 2**31 - 1, "",
+              "Seed of all sensor noise: the same seed gives the same flight bit for bit",
+              reboot=True),
+    # estimator (fc/estimator/)
+    ParamSpec("FC_EST_TYPE", I, 0, 0, 1, "", "State estimator the controllers fly on",
+              values={0: "truth (the plant's state, ideal sensors)",
+                      1: "EKF on the simulated sensors"}, reboot=True),
 )
 # fmt: on
 
@@ -156,9 +163,28 @@ def _controller_param_specs(airframe) -> tuple[ParamSpec, ...]:
     return tuple(specs)
 
 
+def _sensor_param_specs(airframe) -> tuple[ParamSpec, ...]:
+    """Sensor-model constants (sim/sensors.py SENSOR_SPECS) as SIM_* parameters, defaults
+    from the airframe file's ``[sensors]`` table where it gives them; and the estimator's
+    EKF2_* parameters (fc/estimator/ekf.py EKF_SPECS)."""
+    from fc.estimator.ekf import EKF_SPECS  # noqa: PLC0415 - numba import path
+    from sim.sensors import SENSOR_SPECS  # noqa: PLC0415
+
+    overrides = getattr(airframe, "sensors", None) or {}
+    specs = []
+    for key, name, default, lo, hi, unit, description in SENSOR_SPECS:
+        kind = I if name == "SIM_GPS_NSAT" else R
+        specs.append(ParamSpec(name, kind, overrides.get(key, default), lo, hi, unit,
+                               description))
+    for name, default, lo, hi, unit, description in EKF_SPECS:
+        kind = I if name == "EKF2_PREDICT_US" else R
+        specs.append(ParamSpec(name, kind, default, lo, hi, unit, description))
+    return tuple(specs)
+
+
 def build_specs(airframe=None) -> tuple[ParamSpec, ...]:
     """The whole table for one airframe, in a stable order (the protocol's indices)."""
-    return BASE_PARAMS + _controller_param_specs(airframe)
+    return BASE_PARAMS + _controller_param_specs(airframe) + _sensor_param_specs(airframe)
 
 
 class ParamError(ValueError):

@@ -21,6 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from fc.control import CONTROLLERS
+from fc.estimator import EKF, make_estimator
 from fc.params import ParamError, ParamStore, build_specs, gain_param
 from fc.scheduler import RateError, Scheduler, ticks_per_run
 from fc.tasks import TASKS
@@ -28,6 +29,7 @@ from fc.vehicle import DEFAULT_HOME, FlightController
 from sim.airframe import Airframe, load_airframe
 from sim.battery import Battery
 from sim.quadrotor import STATE_SIZE, Quadrotor, make_state
+from sim.sensors import SENSOR_SPECS, Sensors
 
 LINK_TASKS = ("receive", "telemetry", "heartbeat")
 #: free-running lockstep runs the receive task once every this many ticks (Simulation.run)
@@ -130,6 +132,10 @@ class Simulation:
         if controller is not None:
             params.set("CTRL_TYPE", controller_index(controller))
         self.fc.sensor_source = self._sensor
+        self.sensors = self._make_sensors(params, home)
+        self.fc.estimator = make_estimator(int(params["FC_EST_TYPE"]), self._sensor,
+                                           self.sensors, params, self.fc.geo, self.airframe,
+                                           self.base_rate_hz)
         self.fc.battery_source = self.battery.reading
         params.subscribe(("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT"), self._on_battery_param)
         self._on_battery_param("", 0)
@@ -150,6 +156,17 @@ class Simulation:
     def _sensor(self) -> np.ndarray:
         return self.state
 
+    def _make_sensors(self, params: ParamStore, home) -> Sensors | None:
+        """The simulated sensors when the EKF flies (the truth estimator needs none)."""
+        if int(params["FC_EST_TYPE"]) != EKF:
+            return None
+        keys = {name: key for key, name, *_ in SENSOR_SPECS}
+        sensors = Sensors(self.airframe, {k: params[n] for n, k in keys.items()},
+                          seed=int(params["SIM_SEED"]), base_rate_hz=self.base_rate_hz,
+                          home=home, to_geodetic=self.fc.geo.to_geodetic)
+        params.subscribe(tuple(keys), lambda name, value: sensors.set(keys[name], value))
+        return sensors
+
     def _on_battery_param(self, _name, _value) -> None:
         self.battery.drain_s = float(self.fc.params["SIM_BAT_DRAIN"])
         self.battery.min_remaining = float(self.fc.params["SIM_BAT_MIN_PCT"]) / 100.0
@@ -167,6 +184,8 @@ class Simulation:
     def tick(self, lateness_ns: int = 0, period_ns: int | None = None) -> None:
         """One base tick: FC tasks at t_n, then the plant from t_n to t_n+1."""
         scheduler = self.scheduler
+        if self.sensors is not None:  # the world's sensors read the state at t_n
+            self.sensors.sample(self.state)
         scheduler.run_tick(lateness_ns, period_ns)
         self.state = self.plant.step(self.state, self.fc.rotor_cmd_rad_s, self.dt_s)
         if not scheduler.tick % 10:  # battery at 100 Hz: its dynamics are minutes

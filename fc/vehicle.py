@@ -89,6 +89,7 @@ class FlightController:
         self.events: deque = deque(maxlen=512)
         self.text_listeners: list[Callable[[int, str], None]] = []  # e.g. the flight log
         self.sensor_source: Callable[[], np.ndarray] | None = None
+        self.estimator = None  # fc.estimator: the state the laws fly on (runner sets it)
         self.battery_source: Callable[[], tuple[float, float, float]] | None = None
         self.scheduler = None
         self.base_rate_hz = 1000
@@ -272,7 +273,9 @@ class FlightController:
     def task_sensors(self) -> None:
         if self.scheduler is not None:
             self.time_us = self.scheduler.time_us
-        if self.sensor_source is not None:
+        if self.estimator is not None:
+            self.est = self.estimator.update(self.time_us)
+        elif self.sensor_source is not None:
             # the plant's step is pure (a new array each tick), so the estimate can be the
             # state itself, read-only here, without a copy
             self.est = self.sensor_source()
@@ -437,6 +440,9 @@ class FlightController:
     def prearm_ok(self) -> tuple[bool, str]:
         if not np.isfinite(self.est).all():
             return False, "state estimate not finite"
+        why = self.estimator.preflight() if self.estimator is not None else None
+        if why is not None:
+            return False, f"Preflight Fail: {why}"
         if not self.landed:
             return False, "not landed"
         _, _, remaining = self.battery
@@ -454,7 +460,9 @@ class FlightController:
                 return Result.ACCEPTED, ""
             ok, why = self.prearm_ok()
             if not ok and not force:
-                return Result.DENIED, f"Arming denied: {why}"
+                # PX4 words an estimator/sensor refusal "Preflight Fail: ..."
+                return Result.DENIED, why if why.startswith("Preflight") else \
+                    f"Arming denied: {why}"
             if not self.landed and not force:
                 return Result.DENIED, "Arming denied: in air"
             self.armed = True

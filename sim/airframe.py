@@ -126,6 +126,8 @@ class Airframe:
         Default controller gains, ``{"quat": {...}, "lqr": {...}}``, carried through.
     battery : dict
         Battery description (``cells``, ``capacity_mah``, ...), carried through.
+    sensors : dict
+        Sensor-model overrides (keys of ``sim.sensors.SENSOR_SPECS``), checked on load.
     rotor_pos_frd_m : ndarray (4, 3)
         Rotor positions [m], motor order of the frame (generated).
     rotor_spin : ndarray (4,)
@@ -148,6 +150,7 @@ class Airframe:
     arm_length_m: float = 0.2
     controller: dict = field(default_factory=dict)
     battery: dict = field(default_factory=dict)
+    sensors: dict = field(default_factory=dict)
     rotor_pos_frd_m: np.ndarray = field(init=False, repr=False)
     rotor_spin: np.ndarray = field(init=False, repr=False)
 
@@ -186,6 +189,12 @@ class Airframe:
         put("drag_n_s_m", _readonly(drag))
         put("controller", {k: dict(v) for k, v in self.controller.items()})
         put("battery", dict(self.battery))
+        from sim.sensors import check_overrides  # noqa: PLC0415 - sensors imports this module
+
+        try:
+            put("sensors", check_overrides(dict(self.sensors), f"airframe {self.name!r}"))
+        except ValueError as e:
+            raise AirframeError(str(e)) from None
         positions, spin = _rotor_geometry(self.frame, self.arm_length_m)
         put("rotor_pos_frd_m", _readonly(positions))
         put("rotor_spin", _readonly(spin))
@@ -260,7 +269,7 @@ class Airframe:
 
 # Keys accepted in each table; anything else is a typo and is reported.
 _TOP_KEYS = {"name", "description", "source", "body", "rotor", "geometry", "controller",
-             "battery"}  # fmt: skip
+             "battery", "sensors"}  # fmt: skip
 _BODY_KEYS = {"mass_kg", "inertia_kg_m2", "gravity_m_s2", "drag_n_s_m"}
 _ROTOR_KEYS = {
     "k_thrust",
@@ -348,6 +357,7 @@ def airframe_from_dict(data: dict, name: str = "", where: str = "<dict>") -> Air
             arm_length_m=geometry.get("arm_length_m", 0.2),
             controller=data.get("controller", {}),
             battery=data.get("battery", {}),
+            sensors=table("sensors", set(), required=False),
         )
     except KeyError as e:
         raise AirframeError(f"{where}: missing key {e}") from None

@@ -1,0 +1,152 @@
+"""State estimators the controllers fly on, selected by ``FC_EST_TYPE`` (at boot).
+
+- ``truth`` (0, default): the plant's true state, a perfect estimate (ideal mode: the
+  comparisons of the control laws and the exact-number tests use it).
+- ``ekf`` (1): :class:`fc.estimator.ekf.Ekf` fed by the simulated sensors (sim/sensors.py):
+  IMU every tick, baro 20 Hz, mag 50 Hz, GPS 8 Hz with its latency.
+
+Each estimator has ``update(time_us) -> ndarray (17,)`` in the plant's state layout
+(sim/quadrotor.py: pos, vel, quat, rate, rotor) and a ``status`` for preflight checks and
+telemetry. No I/O.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fc.estimator.ekf import E_P, E_TH, E_V, Ekf
+from sim.sensors import isa_altitude_m
+
+#: FC_EST_TYPE values
+TRUTH, EKF = 0, 1
+NAMES = {TRUTH: "truth", EKF: "ekf"}
+
+# convergence for arming (PX4 commander's preflight checks in spirit, EKF2_REQ_* style):
+#: GPS must have been fused this long [s], the horizontal position/velocity/tilt standard
+#: deviations below these [m, m/s, rad]; a fix with at least REQ_NSATS satellites and eph
+#: below REQ_EPH (PX4 EKF2_REQ_NSATS 6, EKF2_REQ_EPH 3 m)
+REQ_GPS_FUSED_S, REQ_POS_SD_M, REQ_VEL_SD_M_S, REQ_TILT_SD_RAD = 1.0, 1.0, 0.5, 0.05
+REQ_NSATS, REQ_EPH_M = 6, 3.0
+#: accelerometer/magnetometer averaging time for the initial alignment at rest [s]
+ALIGN_S = 0.3
+#: GPS not fused for this long counts as lost (PX4: EKF2 gps timeout 0.5 s .. a few s) [s]
+GPS_TIMEOUT_S = 1.0
+
+
+class TruthEstimator:
+    """The plant's state as the estimate (``source()`` returns it each tick)."""
+
+    name = "truth"
+
+    def __init__(self, source):
+        self.source = source
+
+    def update(self, time_us: int) -> np.ndarray:
+        # the plant's step is pure (a new array each tick): no copy needed
+        return self.source()
+
+    def preflight(self) -> str | None:
+        return None
+
+    @property
+    def healthy(self) -> bool:
+        return True
+
+
+class EkfEstimator:
+    """The EKF on the simulated sensors. ``sensors`` is a :class:`sim.sensors.Sensors`
+    sampled by the world before the FC's tasks run; ``geo`` the home frame."""
+
+    name = "ekf"
+
+    def __init__(self, sensors, params, geo, gravity_m_s2: float, imu_dt_s: float):
+        self.sensors = sensors
+        self.geo = geo
+        self.home_alt_m = geo.home[2]
+        self.ekf = Ekf(params, sensors.field_ned_gauss, gravity_m_s2, imu_dt_s)
+        self.out = self.ekf.out
+        self.out[6] = 1.0
+        self.have_fix = False
+        self.gps = None
+        self.blocked: set[str] = set()  # aiding sensors cut by failure injection
+        self._align_sum = np.zeros(6)
+        self._align_n = [0, 0]
+
+    def update(self, time_us: int) -> np.ndarray:
+        s, ekf = self.sensors, self.ekf
+        imu = s.imu
+        if not ekf.aligned:
+            # at rest after boot: average the accelerometer and magnetometer over
+            # ALIGN_S before taking tilt and heading from them (EKF2 low-passes them too)
+            self._align_sum[0:3] += imu[3:6]
+            self._align_n[0] += 1
+            if s.new_mag:
+                self._align_sum[3:6] += s.mag_frd_gauss
+                self._align_n[1] += 1
+            if self._align_n[0] * ekf.imu_dt >= ALIGN_S and self._align_n[1] > 0:
+                ekf.align(self._align_sum[0:3] / self._align_n[0],
+                          self._align_sum[3:6] / self._align_n[1],
+                          (0.0, 0.0, -(s.baro_alt_amsl_m - self.home_alt_m)))
+            return self.out
+        ekf.predict(imu[0:3], imu[3:6], time_us)
+        if s.new_baro and "baro" not in self.blocked:
+            ekf.fuse_baro(isa_altitude_m(s.baro_pa) - self.home_alt_m)
+        if s.new_mag and "mag" not in self.blocked:
+            ekf.fuse_mag(s.mag_frd_gauss)
+        if s.new_gps and "gps" not in self.blocked:
+            self._gps(s.gps)
+        return self.out
+
+    def _gps(self, g) -> None:
+        self.gps = g
+        ok = g.fix_type >= 3 and g.satellites >= REQ_NSATS and g.eph_m <= REQ_EPH_M
+        if not ok:
+            self.have_fix = False
+            return
+        pos = self.geo.to_ned(g.lat_deg, g.lon_deg, g.alt_amsl_m)
+        ekf = self.ekf
+        if not self.have_fix:  # first good fix: horizontal reset to it, as EKF2
+            ekf.reset_horizontal(pos[0:2], g.vel_ned_m_s[0:2], max(g.eph_m, 0.5),
+                                 max(g.sacc_m_s, 0.3))
+            self.have_fix = True
+        ekf.fuse_gps(pos, g.vel_ned_m_s, g.time_us, g.eph_m, g.sacc_m_s)
+
+    # -- status ---------------------------------------------------------------------------
+    def gps_ok(self, time_us: int | None = None) -> bool:
+        t = self.ekf.time_us if time_us is None else time_us
+        last = self.ekf.last_gps_fuse_us
+        return last is not None and t - last <= GPS_TIMEOUT_S * 1e6
+
+    def preflight(self) -> str | None:
+        """Why the estimate is not good enough to arm on, or None (PX4's wording)."""
+        ekf = self.ekf
+        if not ekf.aligned:
+            return "attitude not aligned"
+        if self.gps is None or self.gps.fix_type < 3:
+            return "GPS fix too low"
+        if self.gps.satellites < REQ_NSATS:
+            return "not enough GPS satellites"
+        if not self.gps_ok() or ekf.gps_fused_since_us is None or \
+                ekf.time_us - ekf.gps_fused_since_us < REQ_GPS_FUSED_S * 1e6:
+            return "estimate not converged (GPS)"
+        if ekf.sd(E_P)[0:2].max() > REQ_POS_SD_M:
+            return "horizontal position estimate error too high"
+        if ekf.sd(E_V).max() > REQ_VEL_SD_M_S:
+            return "velocity estimate error too high"
+        if ekf.sd(E_TH)[0:2].max() > REQ_TILT_SD_RAD:
+            return "attitude estimate error too high"
+        if max(ekf.test_ratio.values()) > 1.0:
+            return "estimator innovation test failed"
+        return None
+
+    @property
+    def healthy(self) -> bool:
+        return self.ekf.aligned and all(math.isfinite(v) for v in self.ekf.nom)
+
+
+def make_estimator(kind: int, sim_state_source, sensors, params, geo, airframe, base_rate_hz):
+    if kind == EKF:
+        return EkfEstimator(sensors, params, geo, airframe.gravity_m_s2, 1.0 / base_rate_hz)
+    return TruthEstimator(sim_state_source)

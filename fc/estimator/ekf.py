@@ -1,0 +1,433 @@
+"""Error-state extended Kalman filter: IMU dead reckoning corrected by GPS, baro and mag.
+
+Formulation (as PX4's EKF2, reduced to the states a quadrotor in still air needs):
+
+- Nominal state (layout ``N_*``): attitude quaternion body->NED, velocity and position NED,
+  gyro bias [rad/s] and accelerometer bias [m/s²] in the body frame. It is integrated at
+  the IMU rate (strapdown: ``q ← q ⊗ exp((ω_m − b_g) dt)``, ``v ← v + (R (f_m − b_a) + g e3)
+  dt``, ``p ← p + v dt + ½ a dt²``), so the controllers get an estimate every tick.
+- Error state (15, layout ``E_*``): ``δθ`` (rotation vector in NED, true ``q = exp(δθ) ⊗
+  q̂``, EKF2's choice), ``δv``, ``δp``, ``δb_g``, ``δb_a``. Its covariance is predicted at
+  ``EKF2_PREDICT_US`` (10 ms, EKF2's default) with the first-order transition
+  ``F = I + A Δt`` built from the interval's mean rotation ``R̄`` and specific force
+  ``f̄``::
+
+      δθ' = −R̄ δb_g            δv' = −[R̄ f̄]× δθ − R̄ δb_a            δp' = δv
+
+  and process noise per step (EKF2's parameters and units): ``(EKF2_GYR_NOISE Δt)²`` on
+  δθ, ``(EKF2_ACC_NOISE Δt)²`` on δv, ``(EKF2_GYR_B_NOISE Δt)²`` and
+  ``(EKF2_ACC_B_NOISE Δt)²`` on the biases.
+- Measurements are fused one scalar at a time (as EKF2) with the innovation computed
+  against the nominal state the measurement was linearised at, so a vector measurement
+  gives exactly the batch update; the error is injected and reset afterwards. Each
+  measurement has an innovation gate (EKF2_*_GATE, in standard deviations): the test ratio
+  ``ν² / (gate² S)`` above 1 rejects the whole measurement (as EKF2 does per sensor).
+  GPS position/velocity (delayed by ``EKF2_GPS_DELAY``: compared with the nominal state
+  of that time, kept in a short history, and the correction applied now), baro height
+  (ISA altitude minus home altitude), magnetometer as a 3D vector against the World
+  Magnetic Model field at home (``h = R̂ᵀ m``, ``H_θ = R̂ᵀ [m]×``).
+
+Tested against filterpy's ExtendedKalmanFilter running the same model on recorded sensor
+data, and for consistency (NEES/NIS) over a Monte-Carlo set (tests/fc/test_ekf.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sim._jit import njit
+
+# nominal state layout
+N_Q, N_V, N_P, N_BG, N_BA, N_SIZE = slice(0, 4), slice(4, 7), slice(7, 10), slice(10, 13), \
+    slice(13, 16), 16
+# error state layout
+E_TH, E_V, E_P, E_BG, E_BA, E_SIZE = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), \
+    slice(12, 15), 15
+
+# fmt: off
+#: the estimator's parameters: name, default, min, max, unit, description (PX4 EKF2's
+#: names; defaults PX4 v1.15 ekf2_params.c unless said)
+EKF_SPECS: tuple[tuple[str, float, float, float, str, str], ...] = (
+    ("EKF2_PREDICT_US", 10000, 1000, 20000, "us",
+     "Covariance prediction period (EKF2 default 10 ms)"),
+    ("EKF2_GYR_NOISE", 1.5e-2, 1e-4, 1.0, "rad/s", "Rate gyro noise for covariance prediction"),
+    ("EKF2_ACC_NOISE", 3.5e-1, 1e-3, 5.0, "m/s^2", "Accelerometer noise for covariance prediction"),
+    ("EKF2_GYR_B_NOISE", 1.0e-3, 0.0, 0.1, "rad/s^2", "Process noise for gyro bias prediction"),
+    ("EKF2_ACC_B_NOISE", 3.0e-3, 0.0, 0.1, "m/s^3",
+     "Process noise for accelerometer bias prediction"),
+    ("EKF2_GPS_P_NOISE", 0.5, 0.01, 10.0, "m", "GPS position measurement noise"),
+    ("EKF2_GPS_V_NOISE", 0.3, 0.01, 5.0, "m/s", "GPS velocity measurement noise"),
+    ("EKF2_GPS_P_GATE", 5.0, 1.0, 10.0, "SD", "GPS position innovation gate"),
+    ("EKF2_GPS_V_GATE", 5.0, 1.0, 10.0, "SD", "GPS velocity innovation gate"),
+    ("EKF2_GPS_DELAY", 110.0, 0.0, 300.0, "ms", "GPS measurement delay relative to the IMU"),
+    ("EKF2_BARO_NOISE", 3.5, 0.01, 15.0, "m", "Barometric height measurement noise"),
+    ("EKF2_BARO_GATE", 5.0, 1.0, 10.0, "SD", "Baro height innovation gate"),
+    ("EKF2_MAG_NOISE", 5.0e-2, 1e-3, 1.0, "gauss", "Magnetometer measurement noise"),
+    ("EKF2_MAG_GATE", 3.0, 1.0, 10.0, "SD", "Magnetometer innovation gate"),
+)
+# fmt: on
+EKF_DEFAULTS = {s[0]: float(s[1]) for s in EKF_SPECS}
+
+#: initial standard deviations: attitude [rad] (tilt from one accel sample, heading from one
+#: mag sample), velocity [m/s], position [m], biases (the sensor models' turn-on sigmas x ~2)
+INIT_SD = (0.1, 0.5, 1.0, 0.02, 0.4)
+
+# per-step accumulators of the strapdown for the covariance prediction (layout A_*)
+_A_R, _A_F, _A_DT, _A_SIZE = 0, 9, 12, 13
+
+
+@njit
+def _dcm(q, r):
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    r[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    r[0, 1] = 2.0 * (x * y - w * z)
+    r[0, 2] = 2.0 * (x * z + w * y)
+    r[1, 0] = 2.0 * (x * y + w * z)
+    r[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    r[1, 2] = 2.0 * (y * z - w * x)
+    r[2, 0] = 2.0 * (x * z - w * y)
+    r[2, 1] = 2.0 * (y * z + w * x)
+    r[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@njit
+def _rotate_q(q, vx, vy, vz, right):
+    """``q ← q ⊗ exp(v)`` (right, body increment) or ``exp(v) ⊗ q`` (left, NED error)."""
+    a = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if a < 1e-12:
+        dw, s = 1.0, 0.5
+    else:
+        dw, s = math.cos(0.5 * a), math.sin(0.5 * a) / a
+    dx, dy, dz = vx * s, vy * s, vz * s
+    if right:
+        pw, px, py, pz, qw, qx, qy, qz = q[0], q[1], q[2], q[3], dw, dx, dy, dz
+    else:
+        pw, px, py, pz, qw, qx, qy, qz = dw, dx, dy, dz, q[0], q[1], q[2], q[3]
+    w = pw * qw - px * qx - py * qy - pz * qz
+    x = pw * qx + px * qw + py * qz - pz * qy
+    y = pw * qy - px * qz + py * qw + pz * qx
+    z = pw * qz + px * qy - py * qx + pz * qw
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    q[0], q[1], q[2], q[3] = w / n, x / n, y / n, z / n
+
+
+@njit
+def strapdown(nom, gyro, accel, dt, g, acc, out):
+    """One IMU sample: integrate the nominal state, accumulate ``R dt`` and ``R f dt`` for
+    the covariance step, and write the controllers' estimate ``out`` (plant layout:
+    pos, vel, quat, rate; the rotor slots are left alone)."""
+    r = np.empty((3, 3))
+    _dcm(nom, r)  # attitude at the start of the sample
+    fx, fy, fz = accel[0] - nom[13], accel[1] - nom[14], accel[2] - nom[15]
+    an = np.empty(3)
+    for i in range(3):
+        an[i] = r[i, 0] * fx + r[i, 1] * fy + r[i, 2] * fz
+        for j in range(3):
+            acc[_A_R + 3 * i + j] += r[i, j] * dt
+        acc[_A_F + i] += an[i] * dt
+    acc[_A_DT] += dt
+    an[2] += g
+    for i in range(3):
+        nom[7 + i] += nom[4 + i] * dt + 0.5 * an[i] * dt * dt
+        nom[4 + i] += an[i] * dt
+    wx, wy, wz = gyro[0] - nom[10], gyro[1] - nom[11], gyro[2] - nom[12]
+    _rotate_q(nom, wx * dt, wy * dt, wz * dt, True)
+    for i in range(3):
+        out[i] = nom[7 + i]
+        out[3 + i] = nom[4 + i]
+    for i in range(4):
+        out[6 + i] = nom[i]
+    out[10], out[11], out[12] = wx, wy, wz
+
+
+@njit
+def transition(acc, f_mat):
+    """``F = I + A Δt`` of the error state over the accumulated interval (``acc``)."""
+    for i in range(15):
+        for j in range(15):
+            f_mat[i, j] = 1.0 if i == j else 0.0
+    for i in range(3):
+        for j in range(3):
+            rdt = acc[_A_R + 3 * i + j]
+            f_mat[0 + i, 9 + j] = -rdt  # δθ' = −R δb_g
+            f_mat[3 + i, 12 + j] = -rdt  # δv' = −R δb_a
+        f_mat[6 + i, 3 + i] = acc[_A_DT]  # δp' = δv
+    fx, fy, fz = acc[_A_F], acc[_A_F + 1], acc[_A_F + 2]  # R f Δt
+    # δv' = −[R f]× δθ
+    f_mat[3, 1], f_mat[3, 2] = fz, -fy
+    f_mat[4, 0], f_mat[4, 2] = -fz, fx
+    f_mat[5, 0], f_mat[5, 1] = fy, -fx
+
+
+@njit
+def predict_covariance(p_mat, acc, noise):
+    """``P ← F P Fᵀ + Q`` over the accumulated interval; resets the accumulators.
+    ``noise`` = [gyro, accel, gyro bias, accel bias] (EKF2_*_NOISE)."""
+    f_mat = np.empty((15, 15))
+    transition(acc, f_mat)
+    dt = acc[_A_DT]
+    tmp = f_mat @ p_mat
+    p_new = tmp @ f_mat.T
+    for k in range(4):
+        q = (noise[k] * dt) ** 2
+        for i in range(3):
+            p_new[3 * k + i + (3 if k >= 2 else 0), 3 * k + i + (3 if k >= 2 else 0)] += q
+    for i in range(15):
+        for j in range(15):
+            p_mat[i, j] = 0.5 * (p_new[i, j] + p_new[j, i])
+    for i in range(_A_SIZE):
+        acc[i] = 0.0
+
+
+@njit
+def fuse(p_mat, dx, h_mat, innov, var, gate):
+    """Sequential scalar fusion of ``len(innov)`` rows of ``H`` with innovations (against the
+    linearisation point) and variances. Returns the largest test ratio; fuses nothing and
+    leaves ``dx``, ``P`` alone when any ratio exceeds 1 (rejected). ``innov`` is
+    overwritten with the test ratios."""
+    m = innov.shape[0]
+    # gate on the a-priori innovations, as EKF2 (all axes of a sensor together)
+    worst = 0.0
+    ph = np.empty(15)
+    ratios = np.empty(m)
+    for k in range(m):
+        s = var[k]
+        for i in range(15):
+            acc = 0.0
+            for j in range(15):
+                acc += p_mat[i, j] * h_mat[k, j]
+            ph[i] = acc
+        for i in range(15):
+            s += h_mat[k, i] * ph[i]
+        ratios[k] = innov[k] * innov[k] / (gate * gate * s)
+        worst = max(worst, ratios[k])
+    if worst > 1.0:
+        for k in range(m):
+            innov[k] = ratios[k]
+        return worst
+    for k in range(m):
+        s = var[k]
+        for i in range(15):
+            acc = 0.0
+            for j in range(15):
+                acc += p_mat[i, j] * h_mat[k, j]
+            ph[i] = acc
+        for i in range(15):
+            s += h_mat[k, i] * ph[i]
+        nu = innov[k]
+        for i in range(15):
+            nu -= h_mat[k, i] * dx[i]
+        for i in range(15):
+            dx[i] += ph[i] / s * nu
+        for i in range(15):
+            for j in range(15):
+                p_mat[i, j] -= ph[i] * ph[j] / s
+        innov[k] = ratios[k]
+    return worst
+
+
+@njit
+def inject(nom, dx):
+    """Add the error estimate to the nominal state (``q ← exp(δθ) ⊗ q``) and zero it."""
+    _rotate_q(nom, dx[0], dx[1], dx[2], False)
+    for i in range(3):
+        nom[4 + i] += dx[3 + i]
+        nom[7 + i] += dx[6 + i]
+        nom[10 + i] += dx[9 + i]
+        nom[13 + i] += dx[12 + i]
+    for i in range(15):
+        dx[i] = 0.0
+
+
+def mag_jacobian(q, field_ned):
+    """``h = R̂ᵀ m`` and ``H_θ = R̂ᵀ [m]×`` (3x3) for the NED attitude error."""
+    r = np.empty((3, 3))
+    _dcm(np.asarray(q, float), r)
+    mx, my, mz = field_ned
+    skew = np.array([[0.0, -mz, my], [mz, 0.0, -mx], [-my, mx, 0.0]])
+    return r.T @ field_ned, r.T @ skew
+
+
+def initial_attitude(accel_frd, mag_frd, field_ned) -> np.ndarray:
+    """Attitude from one accelerometer sample (tilt: it reads −g up) and one magnetometer
+    sample (heading against the earth field's horizontal direction)."""
+    ax, ay, az = accel_frd
+    roll = math.atan2(-ay, -az)
+    pitch = math.atan2(ax, math.hypot(ay, az))
+    cr, sr, cp, sp = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    mx, my, mz = mag_frd
+    # the body reading rotated back by roll and pitch: the field in the heading frame
+    hx = cp * mx + sp * sr * my + sp * cr * mz
+    hy = cr * my - sr * mz
+    yaw = math.atan2(field_ned[1], field_ned[0]) - math.atan2(hy, hx)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    cpp, spp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    crr, srr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    return np.array([crr * cpp * cy + srr * spp * sy, srr * cpp * cy - crr * spp * sy,
+                     crr * spp * cy + srr * cpp * sy, crr * cpp * sy - srr * spp * cy])
+
+
+class Ekf:
+    """The filter: IMU in at the base rate, aiding measurements when they come.
+
+    Parameters
+    ----------
+    params : mapping
+        EKF2_* values (defaults :data:`EKF_DEFAULTS` for missing names).
+    field_ned_gauss : (3,)
+        Earth magnetic field at home (the World Magnetic Model, as EKF2's tables).
+    gravity_m_s2 : float
+    imu_dt_s : float
+        IMU sample period (the base tick).
+    """
+
+    HISTORY = 64  # covariance steps of nominal velocity/position kept for delayed GPS
+
+    def __init__(self, params=None, field_ned_gauss=(0.2, 0.0, 0.4), gravity_m_s2=9.80665,
+                 imu_dt_s=0.001):
+        self.p = dict(EKF_DEFAULTS)
+        if params is not None:
+            for name in EKF_DEFAULTS:
+                if name in params:
+                    self.p[name] = float(params[name])
+        self.field = np.asarray(field_ned_gauss, float)
+        self.g = float(gravity_m_s2)
+        self.imu_dt = float(imu_dt_s)
+        self.nom = np.zeros(N_SIZE)
+        self.nom[0] = 1.0
+        self.dx = np.zeros(E_SIZE)
+        self.P = np.zeros((E_SIZE, E_SIZE))
+        self.acc = np.zeros(_A_SIZE)
+        self.out = np.zeros(17)
+        self.noise = np.zeros(4)
+        self.set_params(self.p)
+        self.time_us = 0
+        self.aligned = False
+        self.gps_fused_since_us: int | None = None
+        self.last_gps_fuse_us: int | None = None
+        self.test_ratio = {"pos": 0.0, "vel": 0.0, "hgt": 0.0, "mag": 0.0}
+        self.rejected = {"pos": 0, "vel": 0, "hgt": 0, "mag": 0}
+        self.innov = {"pos": np.zeros(3), "vel": np.zeros(3), "hgt": np.zeros(1),
+                      "mag": np.zeros(3)}
+        self._hist_t = np.full(self.HISTORY, -1, dtype=np.int64)
+        self._hist = np.zeros((self.HISTORY, 6))
+        self._hist_i = 0
+        self._samples = 0
+
+    def set_params(self, values) -> None:
+        self.p.update({k: float(v) for k, v in values.items() if k in EKF_DEFAULTS})
+        self.noise[:] = [self.p["EKF2_GYR_NOISE"], self.p["EKF2_ACC_NOISE"],
+                         self.p["EKF2_GYR_B_NOISE"], self.p["EKF2_ACC_B_NOISE"]]
+        self.predict_every = max(1, int(round(self.p["EKF2_PREDICT_US"] * 1e-6 / self.imu_dt)))
+
+    # -- initialisation ----------------------------------------------------------------
+    def align(self, accel_frd, mag_frd, pos_ned_m=(0.0, 0.0, 0.0)) -> None:
+        """Start the filter at rest: attitude from the accel and mag, biases zero."""
+        self.nom[N_Q] = initial_attitude(accel_frd, mag_frd, self.field)
+        self.nom[N_V] = 0.0
+        self.nom[N_P] = pos_ned_m
+        self.nom[N_BG] = 0.0
+        self.nom[N_BA] = 0.0
+        sd = np.repeat(np.array(INIT_SD) ** 2, 3)
+        self.P[:] = np.diag(sd)
+        self.acc[:] = 0.0
+        self.aligned = True
+
+    def reset_horizontal(self, pos_ne_m, vel_ne_m_s, pos_sd_m, vel_sd_m_s) -> None:
+        """Reset horizontal position and velocity to a GPS fix (EKF2 does at its first fix)."""
+        self.nom[7:9] = pos_ne_m
+        self.nom[4:6] = vel_ne_m_s
+        for idx, sd in ((slice(6, 8), pos_sd_m), (slice(3, 5), vel_sd_m_s)):
+            self.P[idx, :] = 0.0
+            self.P[:, idx] = 0.0
+            for i in range(idx.start, idx.stop):
+                self.P[i, i] = sd * sd
+        self._hist_t[:] = -1
+
+    # -- prediction --------------------------------------------------------------------
+    def predict(self, gyro_frd, accel_frd, time_us: int) -> None:
+        """One IMU sample (period ``imu_dt_s``) ending at ``time_us``."""
+        strapdown(self.nom, gyro_frd, accel_frd, self.imu_dt, self.g, self.acc, self.out)
+        self.time_us = time_us
+        self._samples += 1
+        if self._samples >= self.predict_every:
+            self._samples = 0
+            predict_covariance(self.P, self.acc, self.noise)
+            i = self._hist_i
+            self._hist_t[i] = time_us
+            self._hist[i, 0:3] = self.nom[N_V]
+            self._hist[i, 3:6] = self.nom[N_P]
+            self._hist_i = (i + 1) % self.HISTORY
+
+    def _at(self, time_us: int) -> np.ndarray:
+        """Nominal [vel, pos] at (the latest step not after) ``time_us``; now if none kept."""
+        ok = (self._hist_t >= 0) & (self._hist_t <= time_us)
+        if time_us >= self.time_us or not ok.any():
+            return np.concatenate([self.nom[N_V], self.nom[N_P]])
+        i = int(np.argmax(np.where(ok, self._hist_t, -1)))
+        return self._hist[i]
+
+    # -- fusion --------------------------------------------------------------------------
+    def _fuse(self, kind: str, h_mat, innov, var, gate) -> bool:
+        innov = np.array(innov, float)
+        self.innov[kind] = innov.copy()
+        ratio = fuse(self.P, self.dx, np.ascontiguousarray(h_mat, float), innov,
+                     np.asarray(var, float), float(gate))
+        self.test_ratio[kind] = ratio
+        if ratio > 1.0:
+            self.rejected[kind] += 1
+            self.dx[:] = 0.0
+            return False
+        # the delayed-GPS history moves with the correction, so the next delayed
+        # innovation is taken against the corrected past (as if it had been fused then)
+        self._hist[:, 0:3] += self.dx[3:6]
+        self._hist[:, 3:6] += self.dx[6:9]
+        inject(self.nom, self.dx)
+        return True
+
+    def fuse_gps(self, pos_ned_m, vel_ned_m_s, measured_us: int,
+                 eph_m: float = 0.0, sacc_m_s: float = 0.0) -> bool:
+        """GPS velocity, then position, measured at ``measured_us``. The noise is the larger
+        of the parameter and the receiver's accuracy (``eph_m``, ``sacc_m_s``), as EKF2."""
+        p = self.p
+        var_v = max(p["EKF2_GPS_V_NOISE"], sacc_m_s) ** 2
+        h_v = np.zeros((3, E_SIZE))
+        h_v[:, 3:6] = np.eye(3)
+        # vertical 1.2x / 1.5x the horizontal noise (as the receiver model, sim/sensors.py)
+        ok_v = self._fuse("vel", h_v, np.asarray(vel_ned_m_s) - self._at(measured_us)[0:3],
+                          [var_v, var_v, var_v * 1.44], p["EKF2_GPS_V_GATE"])
+        var_p = max(p["EKF2_GPS_P_NOISE"], eph_m) ** 2
+        h_p = np.zeros((3, E_SIZE))
+        h_p[:, 6:9] = np.eye(3)
+        ok_p = self._fuse("pos", h_p, np.asarray(pos_ned_m) - self._at(measured_us)[3:6],
+                          [var_p, var_p, var_p * 2.25], p["EKF2_GPS_P_GATE"])
+        if ok_p and ok_v:
+            if self.gps_fused_since_us is None:
+                self.gps_fused_since_us = self.time_us
+            self.last_gps_fuse_us = self.time_us
+        return ok_p and ok_v
+
+    def fuse_baro(self, height_m: float) -> bool:
+        """Baro height above home [m] (up)."""
+        h = np.zeros((1, E_SIZE))
+        h[0, 8] = -1.0
+        return self._fuse("hgt", h, [height_m + self.nom[9]], [self.p["EKF2_BARO_NOISE"] ** 2],
+                          self.p["EKF2_BARO_GATE"])
+
+    def fuse_mag(self, mag_frd_gauss) -> bool:
+        """Body magnetic field [gauss] against the earth field at home."""
+        pred, h_th = mag_jacobian(self.nom[N_Q], self.field)
+        h = np.zeros((3, E_SIZE))
+        h[:, 0:3] = h_th
+        return self._fuse("mag", h, np.asarray(mag_frd_gauss) - pred,
+                          [self.p["EKF2_MAG_NOISE"] ** 2] * 3, self.p["EKF2_MAG_GATE"])
+
+    # -- status ---------------------------------------------------------------------------
+    def sd(self, block: slice) -> np.ndarray:
+        return np.sqrt(np.diag(self.P)[block])
+
+    @property
+    def state(self) -> np.ndarray:
+        return self.nom

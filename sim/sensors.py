@@ -1,0 +1,343 @@
+"""Sensor models: IMU, barometer, magnetometer and GPS as functions of the plant's true state.
+
+Each reading is the truth plus seeded noise: the same seed and the same flight give the
+same readings bit for bit (one ``numpy.random.PCG64`` stream per sensor, drawn in blocks).
+Nothing here knows about the flight controller; the runner hands the readings to it.
+
+Models (defaults in :data:`SENSOR_SPECS`, each with its source; an airframe file's
+``[sensors]`` table overrides them, and they are parameters ``SIM_*`` at run time):
+
+- IMU, every base tick (1 kHz): ``gyro = ω + b_g + n_g``, ``accel = f + b_a + n_a`` with
+  ``f = Rᵀ(a − g e3)`` the plant's specific force (ground reaction included). White noise
+  of density ``N`` [unit/√Hz] has standard deviation ``N/√dt`` per sample; each bias is a
+  first-order Gauss-Markov process with driving density ``K`` [unit/s/√Hz] and correlation
+  time ``τ`` (a random walk for ``τ = 0``), plus a turn-on bias drawn once at boot. This is
+  the model of PX4 SITL's Gazebo-classic IMU plugin (gazebo_imu_plugin, ADIS16448 numbers)
+  and of Kalibr's IMU noise model: the Allan deviation has slope −½ with
+  ``σ(τ=1 s) = N`` and slope +½ with ``σ(τ=3 s) = K`` (tests/sim/test_sensors.py).
+- Barometer at 20 Hz: pressure of the ISA troposphere at the true altitude AMSL
+  (``T = 288.15 K − 0.0065 K/m · h``, ``p = 101325 Pa (T/288.15 K)^5.2559``), plus white
+  noise and a linear drift; temperature of the same atmosphere.
+- Magnetometer at 50 Hz: the World Magnetic Model (pygeomag, WMM-2025) field at home,
+  rotated into the body, plus white noise [gauss].
+- GPS at 8 Hz (PX4 sensor_gps_sim: 125 ms), delivered ``SIM_GPS_DELAY`` after it was
+  measured: position and velocity plus first-order Gauss-Markov noise (PX4 sensor_gps_sim's
+  model and constants), 3D fix with ``SIM_GPS_NSAT`` satellites, PX4's eph/epv/hdop/vdop.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim._jit import njit
+from sim.quadrotor import _specific_force_kernel, pack_params
+
+# ISA troposphere (ICAO Doc 7488; the same constants as PX4's sensor_baro_sim and
+# ArduPilot's AP_Baro): sea-level temperature and pressure, lapse rate, g M / (R L)
+ISA_T0_K, ISA_P0_PA, ISA_LAPSE_K_M, ISA_EXPONENT = 288.15, 101325.0, 0.0065, 5.2558774
+
+#: mag field fallback when pygeomag is missing: WMM-2025 at PX4's Zurich home, 2026.9
+#: (declination 3.66 deg, inclination 63.54 deg, 0.484 gauss)
+FALLBACK_FIELD_NED_GAUSS = (0.21526, 0.01377, 0.43333)
+
+_ADIS = "PX4-SITL_gazebo-classic gazebo_imu_plugin.h (ADIS16448 defaults)"
+_GPSSIM = "PX4 src/modules/simulation/sensor_gps_sim/SensorGpsSim.hpp"
+
+# fmt: off
+#: (key, parameter, default, min, max, unit, description and source). The airframe file's
+#: [sensors] table uses the keys; the parameter table (fc/params.py) the parameter names.
+SENSOR_SPECS: tuple[tuple[str, str, float, float, float, str, str], ...] = (
+    ("gyro_noise", "SIM_GYRO_ND", 2.0 * 35.0 / 3600.0 / 180.0 * math.pi, 0.0, 0.1,
+     "rad/s/rtHz", f"Gyro white-noise density ({_ADIS})"),
+    ("gyro_bias_rw", "SIM_GYRO_RW", 2.0 * 4.0 / 3600.0 / 180.0 * math.pi, 0.0, 0.01,
+     "rad/s^2/rtHz", f"Gyro bias random-walk density ({_ADIS})"),
+    ("gyro_bias_tau", "SIM_GYRO_TAU", 1000.0, 0.0, 1e6, "s",
+     f"Gyro bias correlation time, 0 = random walk ({_ADIS})"),
+    ("gyro_bias_on", "SIM_GYRO_B0", 0.5 / 180.0 * math.pi, 0.0, 0.2, "rad/s",
+     f"Gyro turn-on bias sigma ({_ADIS})"),
+    ("accel_noise", "SIM_ACC_ND", 2.0 * 2.0e-3, 0.0, 1.0, "m/s^2/rtHz",
+     f"Accelerometer white-noise density ({_ADIS})"),
+    ("accel_bias_rw", "SIM_ACC_RW", 2.0 * 3.0e-3, 0.0, 0.1, "m/s^3/rtHz",
+     f"Accelerometer bias random-walk density ({_ADIS})"),
+    ("accel_bias_tau", "SIM_ACC_TAU", 300.0, 0.0, 1e6, "s",
+     f"Accelerometer bias correlation time, 0 = random walk ({_ADIS})"),
+    ("accel_bias_on", "SIM_ACC_B0", 20.0e-3 * 9.8, 0.0, 2.0, "m/s^2",
+     f"Accelerometer turn-on bias sigma ({_ADIS})"),
+    ("baro_noise", "SIM_BARO_NOISE", 1.0, 0.0, 100.0, "Pa",
+     "Barometer white noise (PX4 sensor_baro_sim: 1 Pa RMS)"),
+    ("baro_drift", "SIM_BARO_DRIFT", 0.0, -10.0, 10.0, "Pa/s",
+     "Barometer drift rate (PX4 sensor_baro_sim: _baro_drift_pa_per_sec, 0)"),
+    ("mag_noise", "SIM_MAG_NOISE", 0.02, 0.0, 1.0, "gauss",
+     "Magnetometer white noise per axis (PX4 sensor_mag_sim: 0.02, 0.02, 0.03 gauss)"),
+    ("gps_delay", "SIM_GPS_DELAY", 0.11, 0.0, 0.5, "s",
+     "GPS latency from measurement to delivery (PX4 EKF2_GPS_DELAY default 110 ms)"),
+    ("gps_pos_noise", "SIM_GPS_P_NOISE", 0.02 * 0.8, 0.0, 10.0, "m",
+     f"GPS horizontal position Gauss-Markov driving noise per 8 Hz sample ({_GPSSIM}: "
+     "random walk 0.02 x amplitude 0.8; vertical 1.5x)"),
+    ("gps_pos_corr", "SIM_GPS_P_CORR", 0.76, 0.0, 0.999, "",
+     f"GPS position Gauss-Markov coefficient per sample, 0 = white ({_GPSSIM})"),
+    ("gps_vel_noise", "SIM_GPS_V_NOISE", 0.4 * 0.05, 0.0, 5.0, "m/s",
+     f"GPS velocity Gauss-Markov driving noise per sample ({_GPSSIM}: density 0.4 x "
+     "amplitude 0.05; vertical 1.2x)"),
+    ("gps_vel_corr", "SIM_GPS_V_CORR", 0.54, 0.0, 0.999, "",
+     f"GPS velocity Gauss-Markov coefficient per sample, 0 = white ({_GPSSIM})"),
+    ("gps_nsat", "SIM_GPS_NSAT", 10, 0, 50, "",
+     "GPS satellites used; fewer than 4 = no fix (PX4 SIM_GPS_USED, default 10)"),
+)
+# fmt: on
+SENSOR_KEYS = {s[0]: s for s in SENSOR_SPECS}
+#: output rates [Hz] (PX4 sensor_baro_sim 20 Hz, sensor_mag_sim 50 Hz, sensor_gps_sim 8 Hz)
+BARO_RATE_HZ, MAG_RATE_HZ, GPS_RATE_HZ = 20, 50, 8
+#: PX4 sensor_gps_sim's reported accuracies with a fix [m, m, m/s] and dops
+GPS_EPH_M, GPS_EPV_M, GPS_SACC_M_S, GPS_HDOP, GPS_VDOP = 0.9, 1.78, 0.4, 0.7, 1.1
+
+
+def check_overrides(table: dict, where: str) -> dict:
+    """The ``[sensors]`` table of an airframe file, checked: known keys, finite, in range.
+    Raises ValueError naming the key."""
+    out = {}
+    for key, value in table.items():
+        if key not in SENSOR_KEYS:
+            raise ValueError(f"{where}: unknown key in [sensors]: {key!r} "
+                             f"(known: {', '.join(SENSOR_KEYS)})")
+        _, _, _, lo, hi, unit, _ = SENSOR_KEYS[key]
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{where}: [sensors] {key} = {value!r} is not a number") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise ValueError(f"{where}: [sensors] {key} = {value} outside [{lo}, {hi}] {unit}")
+        out[key] = v
+    return out
+
+
+def isa_pressure_pa(alt_amsl_m: float) -> float:
+    """Static pressure of the ISA troposphere at an altitude AMSL [Pa]."""
+    return ISA_P0_PA * ((ISA_T0_K - ISA_LAPSE_K_M * alt_amsl_m) / ISA_T0_K) ** ISA_EXPONENT
+
+
+def isa_altitude_m(pressure_pa: float) -> float:
+    """Altitude AMSL of a static pressure in the ISA troposphere [m] (inverse of the above)."""
+    return ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (pressure_pa / ISA_P0_PA) ** (1.0 / ISA_EXPONENT))
+
+
+def earth_field_ned_gauss(lat_deg: float, lon_deg: float, alt_amsl_m: float,
+                          year: float = 2026.0) -> np.ndarray:
+    """Geomagnetic field NED [gauss] from the World Magnetic Model (pygeomag)."""
+    try:
+        from pygeomag import GeoMag  # noqa: PLC0415 - optional at import time
+    except ImportError:  # pragma: no cover - pygeomag is a declared dependency
+        return np.array(FALLBACK_FIELD_NED_GAUSS)
+    r = GeoMag().calculate(glat=lat_deg, glon=lon_deg, alt=alt_amsl_m / 1000.0, time=year)
+    return np.array([r.x, r.y, r.z]) * 1e-5  # nT -> gauss
+
+
+# IMU configuration vector (one array argument for the kernel)
+_C_GN, _C_GRW, _C_GTAU, _C_AN, _C_ARW, _C_ATAU, _C_DT = range(7)
+_NOISE_BLOCK = 2048  # IMU samples per block of pre-drawn normal numbers
+
+
+@njit
+def _imu_kernel(x, p, cfg, noise, row, bias, out):
+    """One IMU sample of the true state ``x`` into ``out`` = [gyro(3), accel(3)].
+
+    ``noise[row]`` holds 12 standard normals: gyro white, gyro bias drive, accel white,
+    accel bias drive; ``bias`` = [b_g(3), b_a(3)] is advanced in place (exact discrete
+    Gauss-Markov step, a random walk when the correlation time is 0).
+    """
+    dt = cfg[_C_DT]
+    sf = np.empty(3)
+    _specific_force_kernel(x, x[13], x[14], x[15], x[16], p, sf)
+    sq = math.sqrt(dt)
+    for k in range(2):
+        n_white = cfg[_C_GN] if k == 0 else cfg[_C_AN]
+        k_rw = cfg[_C_GRW] if k == 0 else cfg[_C_ARW]
+        tau = cfg[_C_GTAU] if k == 0 else cfg[_C_ATAU]
+        if tau > 0.0:
+            phi = math.exp(-dt / tau)
+            # variance of the discrete drive for the continuous density k_rw
+            sd = k_rw * math.sqrt(0.5 * tau * (1.0 - phi * phi))
+        else:
+            phi = 1.0
+            sd = k_rw * sq
+        for i in range(3):
+            j = 3 * k + i
+            truth = x[10 + i] if k == 0 else sf[i]
+            out[j] = truth + bias[j] + n_white / sq * noise[row, 6 * k + i]
+            bias[j] = phi * bias[j] + sd * noise[row, 6 * k + 3 + i]
+
+
+@dataclass
+class GpsReading:
+    """One GPS solution as the receiver reports it (delivered ``delay`` after ``time_us``)."""
+
+    time_us: int  # when it was measured
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    pos_ned_m: np.ndarray  # the same point in the home NED frame
+    vel_ned_m_s: np.ndarray
+    fix_type: int  # 0 no fix, 3 3D fix
+    satellites: int
+    eph_m: float
+    epv_m: float
+    sacc_m_s: float
+    hdop: float
+    vdop: float
+
+
+class Sensors:
+    """The vehicle's sensors, sampled from the plant's true state.
+
+    Parameters
+    ----------
+    airframe : sim.airframe.Airframe
+    values : dict
+        ``{key: value}`` of :data:`SENSOR_SPECS` (defaults for missing keys).
+    seed : int
+        One seed for all noise; each sensor gets its own stream (``SeedSequence.spawn``),
+        so turning one sensor's failure on does not shift another's noise.
+    base_rate_hz : int
+        IMU rate (every base tick).
+    home : (lat_deg, lon_deg, alt_amsl_m)
+    to_geodetic : callable(pos_ned_m) -> (lat, lon, alt)
+        The home frame's geodesy (the GPS reports latitude/longitude).
+    """
+
+    def __init__(self, airframe, values: dict | None = None, seed: int = 0,
+                 base_rate_hz: int = 1000, home=(47.397742, 8.545594, 488.0),
+                 to_geodetic=None):
+        self.values = {s[0]: float(s[2]) for s in SENSOR_SPECS}
+        self.values.update(values or {})
+        self.base_rate_hz = int(base_rate_hz)
+        self.dt_s = 1.0 / self.base_rate_hz
+        self.home = tuple(float(v) for v in home)
+        self.to_geodetic = to_geodetic
+        self._p = pack_params(airframe)
+        self.seed = int(seed)
+        imu_ss, baro_ss, mag_ss, gps_ss, bias_ss = np.random.SeedSequence(self.seed).spawn(5)
+        self._rng_imu = np.random.Generator(np.random.PCG64(imu_ss))
+        self._rng_baro = np.random.Generator(np.random.PCG64(baro_ss))
+        self._rng_mag = np.random.Generator(np.random.PCG64(mag_ss))
+        self._rng_gps = np.random.Generator(np.random.PCG64(gps_ss))
+        rng_bias = np.random.Generator(np.random.PCG64(bias_ss))
+        self.imu_bias = np.concatenate([
+            rng_bias.normal(0.0, self.values["gyro_bias_on"], 3),
+            rng_bias.normal(0.0, self.values["accel_bias_on"], 3)])
+        self._cfg = np.zeros(7)
+        self._apply()
+        self._noise = self._rng_imu.standard_normal((_NOISE_BLOCK, 12))
+        self._row = 0
+        self.imu = np.zeros(6)  # the latest [gyro FRD rad/s, accel FRD m/s^2]
+        self.field_ned_gauss = earth_field_ned_gauss(*self.home)
+        self.mag_frd_gauss = np.zeros(3)
+        self.baro_pa = isa_pressure_pa(self.home[2])
+        self.baro_temp_c = ISA_T0_K - ISA_LAPSE_K_M * self.home[2] - 273.15
+        self._baro_drift_pa = 0.0
+        self._gps_pos_noise = np.zeros(3)
+        self._gps_vel_noise = np.zeros(3)
+        self._gps_queue: deque[tuple[int, GpsReading]] = deque()
+        self.gps: GpsReading | None = None  # the latest delivered
+        self.tick = 0
+        ticks = self.base_rate_hz
+        self._baro_every = max(1, ticks // BARO_RATE_HZ)
+        self._mag_every = max(1, ticks // MAG_RATE_HZ)
+        self._gps_every = max(1, ticks // GPS_RATE_HZ)
+        # counters of samples produced, per sensor (SCALED_IMU etc. send the latest)
+        self.new_baro = self.new_mag = self.new_gps = False
+
+    def set(self, key: str, value: float) -> None:
+        """Change one model constant (a SIM_* parameter changed)."""
+        self.values[key] = float(value)
+        self._apply()
+
+    def _apply(self) -> None:
+        v, c = self.values, self._cfg
+        c[_C_GN], c[_C_GRW], c[_C_GTAU] = v["gyro_noise"], v["gyro_bias_rw"], v["gyro_bias_tau"]
+        c[_C_AN], c[_C_ARW], c[_C_ATAU] = v["accel_noise"], v["accel_bias_rw"], v["accel_bias_tau"]
+        c[_C_DT] = self.dt_s
+
+    # -- sampling ------------------------------------------------------------------------
+    def sample(self, state: np.ndarray) -> None:
+        """One base tick at the true ``state``: the IMU every tick, the others at their
+        rates (``new_baro`` / ``new_mag`` / ``new_gps`` say which produced a reading)."""
+        tick = self.tick
+        time_us = tick * 1_000_000 // self.base_rate_hz
+        if self._row == _NOISE_BLOCK:
+            self._noise = self._rng_imu.standard_normal((_NOISE_BLOCK, 12))
+            self._row = 0
+        _imu_kernel(state, self._p, self._cfg, self._noise, self._row, self.imu_bias, self.imu)
+        self._row += 1
+        self.new_baro = tick % self._baro_every == 0
+        if self.new_baro:
+            self._sample_baro(state)
+        self.new_mag = tick % self._mag_every == 0
+        if self.new_mag:
+            self._sample_mag(state)
+        if tick % self._gps_every == 0:
+            self._measure_gps(time_us, state)
+        q = self._gps_queue
+        self.new_gps = bool(q) and q[0][0] <= time_us
+        if self.new_gps:
+            while q and q[0][0] <= time_us:
+                self.gps = q.popleft()[1]
+        self.tick = tick + 1
+
+    def _sample_baro(self, state) -> None:
+        alt = self.home[2] - float(state[2])
+        self._baro_drift_pa += self.values["baro_drift"] * self._baro_every * self.dt_s
+        noise = self.values["baro_noise"] * self._rng_baro.standard_normal()
+        self.baro_pa = isa_pressure_pa(alt) + noise + self._baro_drift_pa
+        self.baro_temp_c = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
+
+    def _sample_mag(self, state) -> None:
+        w, x, y, z = state[6:10]
+        # R(q)^T m: body reading of the earth field
+        r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        sigma = self.values["mag_noise"]
+        # PX4 sensor_mag_sim: z axis 1.5x noisier (0.03 vs 0.02 gauss)
+        self.mag_frd_gauss = r.T @ self.field_ned_gauss + \
+            self._rng_mag.standard_normal(3) * np.array([sigma, sigma, 1.5 * sigma])
+
+    def _measure_gps(self, time_us: int, state) -> None:
+        v = self.values
+        g = self._rng_gps.standard_normal(6)
+        self._gps_pos_noise = v["gps_pos_corr"] * self._gps_pos_noise + \
+            v["gps_pos_noise"] * g[:3] * np.array([1.0, 1.0, 1.5])
+        self._gps_vel_noise = v["gps_vel_corr"] * self._gps_vel_noise + \
+            v["gps_vel_noise"] * g[3:] * np.array([1.0, 1.0, 1.2])
+        pos = np.array(state[0:3], dtype=float) + self._gps_pos_noise
+        vel = np.array(state[3:6], dtype=float) + self._gps_vel_noise
+        nsat = int(v["gps_nsat"])
+        fix = nsat >= 4
+        if self.to_geodetic is not None:
+            lat, lon, alt = self.to_geodetic(pos)
+        else:
+            lat, lon, alt = self.home[0], self.home[1], self.home[2] - pos[2]
+        reading = GpsReading(
+            time_us=time_us, lat_deg=lat, lon_deg=lon, alt_amsl_m=alt, pos_ned_m=pos,
+            vel_ned_m_s=vel, fix_type=3 if fix else 0, satellites=nsat,
+            eph_m=GPS_EPH_M if fix else 100.0, epv_m=GPS_EPV_M if fix else 100.0,
+            sacc_m_s=GPS_SACC_M_S if fix else 100.0, hdop=GPS_HDOP if fix else 100.0,
+            vdop=GPS_VDOP if fix else 100.0)
+        deliver_us = time_us + int(round(v["gps_delay"] * 1e6))
+        self._gps_queue.append((deliver_us, reading))
+
+    # -- views -----------------------------------------------------------------------------
+    @property
+    def gyro_frd_rad_s(self) -> np.ndarray:
+        return self.imu[0:3]
+
+    @property
+    def accel_frd_m_s2(self) -> np.ndarray:
+        return self.imu[3:6]
+
+    @property
+    def baro_alt_amsl_m(self) -> float:
+        return isa_altitude_m(self.baro_pa)
