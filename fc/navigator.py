@@ -26,6 +26,8 @@ from fc.control.setpoint import Setpoint
 from fc.modes import Severity
 from fc.trajectories import WaypointPath
 from sim import quat
+from sim.layout import STATE
+from sim.quadrotor import POS, QUAT, VEL
 
 NAN3 = (math.nan, math.nan, math.nan)
 
@@ -199,7 +201,7 @@ class Navigator:
 
     # -- building blocks -------------------------------------------------------------------
     def _current_yaw(self) -> float:
-        return float(quat.to_euler(self.fc.est[6:10])[2])
+        return float(quat.heading_of(self.fc.est[QUAT]))
 
     def _hold_setpoint(self, pos, yaw) -> Setpoint:
         return Setpoint(pos_ned_m=np.array(pos, float), vel_ned_m_s=np.zeros(3),
@@ -207,8 +209,8 @@ class Navigator:
 
     def _stopping_point(self) -> np.ndarray:
         """Where the vehicle can stop from its current velocity at the acceleration limit."""
-        pos = self.fc.est[0:3].copy()
-        vel = self.fc.est[3:6]
+        pos = self.fc.est[POS].copy()
+        vel = self.fc.est[VEL]
         acc = self.fc.params["MPC_ACC_HOR"]
         speed = float(np.linalg.norm(vel))
         if speed > 0.05:
@@ -257,7 +259,7 @@ class Navigator:
             t = self.now_s - t0
             sp = path.sample(min(t, path.duration_s))
             sp.yaw_rad = yaw
-            pos = self.fc.est[0:3].tolist()
+            pos = self.fc.est[POS].tolist()
             while pending:
                 target, target_f, radius, passed_t = pending[0]
                 dist = math.dist(pos, target_f)
@@ -274,14 +276,14 @@ class Navigator:
 
     def _goto_then_hold(self, target, yaw, speed_m_s) -> Iterator[Setpoint]:
         speed = speed_m_s if speed_m_s and not math.isnan(speed_m_s) else self.cruise_m_s()
-        start = self.fc.est[0:3].copy()
+        start = self.fc.est[POS].copy()
         path = self._path([start, target], speed, self.fc.params["NAV_ACC_RAD"])
         yield from self._follow(path, yaw)
         while True:
             yield self._hold_setpoint(target, yaw)
 
     def _fly_to(self, target, yaw, speed_m_s=None, radius_m=None) -> Iterator[Setpoint]:
-        start = self.fc.est[0:3].copy()
+        start = self.fc.est[POS].copy()
         if np.linalg.norm(target - start) < 1e-3:
             return
         path = self._path([start, target], speed_m_s or self.cruise_m_s(),
@@ -291,7 +293,7 @@ class Navigator:
     def _takeoff(self, alt_rel_m: float) -> Iterator[Setpoint]:
         fc = self.fc
         yaw = self._current_yaw()
-        start = fc.est[0:3].copy()
+        start = fc.est[POS].copy()
         start[2] = min(start[2], 0.0)
         target = np.array([start[0], start[1], -alt_rel_m])
         if abs(target[2] - start[2]) > 1e-3:
@@ -302,11 +304,11 @@ class Navigator:
         """Descend at the current horizontal position until the land detector fires."""
         fc = self.fc
         self.landing = True
-        x, y = float(fc.est[0]), float(fc.est[1])
+        x, y = float(fc.est[STATE.pos_ned_m]), float(fc.est[STATE.pos_ned_m + 1])
         yaw = self._current_yaw() if yaw is None else yaw
         p = fc.params
         while not fc.landed:
-            alt = -float(fc.est[2])
+            alt = -float(fc.est[STATE.pos_ned_m + 2])
             vz = p["MPC_Z_VEL_MAX_DN"] if alt > p["MPC_LAND_ALT2"] else p["MPC_LAND_SPEED"]
             yield Setpoint(pos_ned_m=np.array([x, y, math.nan]),
                            vel_ned_m_s=np.array([0.0, 0.0, vz]), acc_ned_m_s2=np.zeros(3),
@@ -317,7 +319,7 @@ class Navigator:
         fc = self.fc
         p = fc.params
         yaw = self._current_yaw()
-        pos = fc.est[0:3].copy()
+        pos = fc.est[POS].copy()
         return_alt = max(-pos[2], p["RTL_RETURN_ALT"])
         if -pos[2] < return_alt - 0.5:
             yield from self._fly_to(np.array([pos[0], pos[1], -return_alt]), yaw)
@@ -334,7 +336,7 @@ class Navigator:
     def item_position(self, item: ms.MissionItem) -> np.ndarray | None:
         """NED position of a mission item, or None when it has none (NaN parts = keep)."""
         fc = self.fc
-        cur = fc.est[0:3]
+        cur = fc.est[POS]
         if item.frame in GLOBAL_FRAMES:
             if item.x == 0 and item.y == 0:
                 lat, lon = math.nan, math.nan
@@ -401,7 +403,7 @@ class Navigator:
                     chain.append(chain[-1] + 1)
                 targets = [self.item_position(items[s]) for s in chain]
                 radii = [self._radius(items[s]) for s in chain]
-                start = fc.est[0:3].copy()
+                start = fc.est[POS].copy()
                 path = self._path([start] + targets, self.cruise_m_s(), min(radii))
                 passed = list(getattr(path, "pass_times_s", [path.duration_s] * len(chain)))
                 queue = list(chain)
@@ -425,7 +427,7 @@ class Navigator:
             if cmd == NAV_TAKEOFF:
                 target = self.item_position(item)
                 alt = -target[2] if target is not None else fc.params["MIS_TAKEOFF_ALT"]
-                pos = fc.est[0:3].copy()
+                pos = fc.est[POS].copy()
                 yield from self._fly_to(np.array([pos[0], pos[1], -alt]), yaw,
                                         radius_m=TAKEOFF_RADIUS_M)
                 self._reached(seq)
@@ -434,7 +436,7 @@ class Navigator:
                 if target is not None:
                     yield from self._fly_to(target, yaw, radius_m=self._radius(item))
                 else:
-                    target = fc.est[0:3].copy()
+                    target = fc.est[POS].copy()
                 self._reached(seq)
                 t0 = self.now_s
                 hold = item.param1 if cmd == NAV_LOITER_TIME and math.isfinite(item.param1) \
@@ -444,7 +446,7 @@ class Navigator:
             elif cmd == NAV_LAND:
                 target = self.item_position(item)
                 if target is not None and (item.frame == FRAME_LOCAL_NED or item.x or item.y):
-                    pos = fc.est[0:3]
+                    pos = fc.est[POS]
                     yield from self._fly_to(np.array([target[0], target[1], pos[2]]), yaw)
                 yield from self._land(yaw)
                 self._reached(seq)
@@ -471,7 +473,7 @@ class Navigator:
                 fc.statustext(Severity.WARNING, f"Mission item {seq}: command {cmd} ignored")
             seq += 1
         self._finish_mission()
-        hold = fc.est[0:3].copy()
+        hold = fc.est[POS].copy()
         while True:
             yield self._hold_setpoint(hold, yaw)
 

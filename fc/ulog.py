@@ -19,6 +19,11 @@ import time
 from pathlib import Path
 
 from sim import quat
+from sim.layout import STATE
+from sim.quadrotor import QUAT, RATE, ROTOR
+
+#: position then velocity (vehicle_local_position's x, y, z, vx, vy, vz)
+POS_VEL = slice(STATE.pos_ned_m, STATE.vel_ned_m_s + 3)
 
 HEADER_MAGIC = b"ULog\x01\x12\x35"
 ULOG_VERSION = 1
@@ -201,22 +206,22 @@ class ULogRecorder:
         t = fc.time_us
         s = sim.state.tolist()  # plain floats: unpacking them is cheaper than numpy scalars
         sp, out = fc.setpoint, fc.output
-        w0, x, y, z = s[6:10]
-        yaw = float(quat.to_euler(sim.state[6:10])[2])  # the kernel telemetry warmed up
+        w0, x, y, z = s[QUAT]
+        yaw = float(quat.heading_of(sim.state[QUAT]))  # the kernel telemetry warmed up
         thrust_n = out.thrust_n
         h = self._row_headers
         # one pack for the row (ROW_TOPICS, in order): header, timestamp, fields
         w.write_bytes(self._row.pack(
             *h[0], t, w0, x, y, z,                                         # vehicle_attitude
-            *h[1], t, *s[0:6], yaw,                                  # vehicle_local_position
+            *h[1], t, *s[POS_VEL], yaw,                               # vehicle_local_position
             *h[2], t, *sp.pos_ned_m.tolist(), *sp.vel_ned_m_s.tolist(),  # ..._setpoint
             *sp.acc_ned_m_s2.tolist(), sp.yaw_rad,
-            *h[3], t, *s[10:13],                                   # vehicle_angular_velocity
+            *h[3], t, *s[RATE],                                      # vehicle_angular_velocity
             *h[4], t, *out.q_target.tolist(), 0.0, 0.0,           # vehicle_attitude_setpoint
             -thrust_n / max(fc.max_thrust_n, 1e-9),
             *h[5], t, 0.0, 0.0, -thrust_n,                          # vehicle_thrust_setpoint
             *h[6], t, *out.torque_frd_nm.tolist(),                  # vehicle_torque_setpoint
-            *h[7], t, *fc.rotor_cmd_rad_s.tolist(), *s[13:17],                 # rotor_speeds
+            *h[7], t, *fc.rotor_cmd_rad_s.tolist(), *s[ROTOR],                   # rotor_speeds
             *h[8], t, int(fc.params["CTRL_TYPE"]), bool(out.singular),      # controller_status
             bool(fc.saturated), fc.armed, *fc.px4_mode[0:2], int(fc.landed_state)))
         self._n += 1

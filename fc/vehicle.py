@@ -27,6 +27,7 @@ from fc.modes import Landed, Result, Severity
 from fc.navigator import Navigator
 from fc.params import GAIN_PREFIX, ParamError, ParamStore, build_specs, gain_param
 from sim import quat
+from sim.layout import STATE
 from sim.quadrotor import POS, QUAT, RATE, ROTOR, VEL, make_state
 
 #: PX4 SITL's default home (Zurich, the PX4 team's field), as lat, lon, alt AMSL
@@ -339,7 +340,7 @@ class FlightController:
 
     # -- land detector, auto-disarm ------------------------------------------------------
     def _detect_landing(self) -> None:
-        z, vx, vy, vz = self.est[2:6].tolist()
+        z, vx, vy, vz = self.est[STATE.pos_ned_m + 2 : STATE.vel_ned_m_s + 3].tolist()
         alt_m = -z
         speed = max(abs(vx), abs(vy), abs(vz))
         on_ground = alt_m < LANDED_ALT_M and speed < LANDED_SPEED_M_S
@@ -412,7 +413,7 @@ class FlightController:
                 self.statustext(Severity.WARNING, "Battery low")
         # geofence
         hor, ver = p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"]
-        x, y, z = self.est[0:3].tolist()
+        x, y, z = self.est[POS].tolist()
         breach = (hor > 0 and math.hypot(x, y) > hor) or (ver > 0 and -z > ver)
         if breach and self.failsafe != "geofence" and mode not in (modes.RTL, modes.LAND):
             action = {2: modes.RTL, 3: modes.LAND}.get(int(p["GF_ACTION"]))
@@ -575,7 +576,8 @@ class FlightController:
             target[2] = -(alt_amsl_m - self.home[2])
         if -target[2] < 0.5:
             return Result.DENIED, "Reposition denied: target below 0.5 m above home"
-        if math.hypot(target[0] - self.est[0], target[1] - self.est[1]) > 100_000:
+        here = self.est[POS]
+        if math.hypot(target[0] - here[0], target[1] - here[1]) > 100_000:
             return Result.DENIED, "Reposition denied: target more than 100 km away"
         speed = ground_speed_m_s if ground_speed_m_s > 0 else math.nan
         self._set_mode(modes.HOLD)

@@ -1,12 +1,12 @@
 """The quadrotor plant: state layout, rigid-body dynamics, fixed-step RK4, ground contact.
 
-State (flat ``float64`` array of length :data:`STATE_SIZE`)::
+State: a flat ``float64`` array in the layout :data:`sim.layout.STATE` (defined there once)::
 
-    POS   0:3    position NED [m], origin at home (z = 0 is the ground)
-    VEL   3:6    velocity NED [m/s]
-    QUAT  6:10   attitude [w, x, y, z], rotates body FRD vectors into NED
-    RATE  10:13  body rates FRD [rad/s]
-    ROTOR 13:17  rotor speeds [rad/s], motor order of the airframe's frame
+    pos_ned_m       0:3    position NED [m], origin at home (z = 0 is the ground)
+    vel_ned_m_s     3:6    velocity NED [m/s]
+    q_frd_to_ned    6:10   attitude [w, x, y, z], rotates body FRD vectors into NED
+    rate_frd_rad_s  10:13  body rates FRD [rad/s]
+    rotor_rad_s     13:17  rotor speeds [rad/s], motor order of the airframe's frame
 
 Equations (docs: DESIGN.md "Plant")::
 
@@ -54,28 +54,31 @@ import numpy as np
 
 from sim._jit import njit
 from sim.airframe import Airframe
+from sim.layout import STATE, STATE_SLICES, layout, span
 
-STATE_SIZE = 17
+S = STATE  # offsets of the state's fields (numba folds them to constants)
+STATE_SIZE = STATE.size
+#: the rigid-body states (pos, vel, quat, rate) come first; RK4 integrates those
+N_RIGID = STATE.rotor_rad_s
 _STATE_SHAPE, _CMD_SHAPE = (STATE_SIZE,), (4,)
 _NDARRAY, _F64 = np.ndarray, np.dtype(np.float64)  # Quadrotor.step's fast-path checks
-POS = slice(0, 3)
-VEL = slice(3, 6)
-QUAT = slice(6, 10)
-RATE = slice(10, 13)
-ROTOR = slice(13, 17)
+# the state's fields as slices, for Python code (the names importers use)
+POS, VEL, QUAT, RATE, ROTOR = STATE_SLICES
 
 # ------------------------------------------------------------------- packed parameters
 # Airframe constants as one float64 vector, so the kernel takes a single array argument.
-_P_MASS = 0  # mass [kg]
-_P_G = 1  # gravity [m/s^2]
-_P_WMIN = 2  # rotor speed limits [rad/s]
-_P_WMAX = 3
-_P_TAU = 4  # motor time constant [s]
-_P_DRAG = 5  # 3 linear drag coefficients, body x y z [N s/m]
-_P_I = 8  # inertia, 9 values row-major [kg m^2]
-_P_IINV = 17  # inverse inertia, 9 values row-major
-_P_A = 26  # allocation matrix, 16 values row-major: [T, tau] = A @ Omega^2
-_P_SIZE = 42
+_P = layout(
+    "PlantParams",
+    mass_kg=1,
+    gravity_m_s2=1,
+    rotor_min_rad_s=1,  # rotor speed limits
+    rotor_max_rad_s=1,
+    motor_tau_s=1,  # motor time constant
+    drag_n_s_m=3,  # linear drag coefficients, body x y z
+    inertia_kg_m2=9,  # row-major
+    inertia_inv=9,  # inverse inertia, row-major
+    allocation=16,  # allocation matrix, row-major: [T, tau] = A @ Omega^2
+)
 
 # Kernel status codes and what Quadrotor.step says about them.
 _OK = 0
@@ -94,17 +97,17 @@ _MESSAGES = {
 
 
 def pack_params(airframe: Airframe) -> np.ndarray:
-    """The airframe's constants as the kernel's parameter vector (layout ``_P_*``)."""
-    p = np.zeros(_P_SIZE)
-    p[_P_MASS] = airframe.mass_kg
-    p[_P_G] = airframe.gravity_m_s2
-    p[_P_WMIN] = airframe.rotor_speed_min_rad_s
-    p[_P_WMAX] = airframe.rotor_speed_max_rad_s
-    p[_P_TAU] = airframe.motor_time_constant_s
-    p[_P_DRAG : _P_DRAG + 3] = airframe.drag_n_s_m
-    p[_P_I : _P_I + 9] = airframe.inertia_kg_m2.ravel()
-    p[_P_IINV : _P_IINV + 9] = np.linalg.inv(airframe.inertia_kg_m2).ravel()
-    p[_P_A : _P_A + 16] = airframe.allocation_matrix.ravel()
+    """The airframe's constants as the kernel's parameter vector (layout ``_P``)."""
+    p = np.zeros(_P.size)
+    p[_P.mass_kg] = airframe.mass_kg
+    p[_P.gravity_m_s2] = airframe.gravity_m_s2
+    p[_P.rotor_min_rad_s] = airframe.rotor_speed_min_rad_s
+    p[_P.rotor_max_rad_s] = airframe.rotor_speed_max_rad_s
+    p[_P.motor_tau_s] = airframe.motor_time_constant_s
+    p[span(_P, "drag_n_s_m")] = airframe.drag_n_s_m
+    p[span(_P, "inertia_kg_m2")] = airframe.inertia_kg_m2.ravel()
+    p[span(_P, "inertia_inv")] = np.linalg.inv(airframe.inertia_kg_m2).ravel()
+    p[span(_P, "allocation")] = airframe.allocation_matrix.ravel()
     return p
 
 
@@ -116,21 +119,22 @@ def _wrench(w1, w2, w3, w4, p, out, k):
     """``out[k, :] = A @ Ω²``: total thrust [N] and body torque FRD [N m]."""
     s1, s2, s3, s4 = w1 * w1, w2 * w2, w3 * w3, w4 * w4
     for r in range(4):
-        a = _P_A + 4 * r
+        a = _P.allocation + 4 * r
         out[k, r] = p[a] * s1 + p[a + 1] * s2 + p[a + 2] * s3 + p[a + 3] * s4
 
 
 @njit
 def _derivative(x, wrench, k, p, dx):
-    """Rigid-body derivative of ``x[0:13]`` (pos, vel, quat, rate) into ``dx``.
+    """Rigid-body derivative of ``x[0:N_RIGID]`` (pos, vel, quat, rate) into ``dx``.
 
     ``wrench[k] = (T, τ_x, τ_y, τ_z)`` is the rotor wrench at this stage's time.
     """
-    vx, vy, vz = x[3], x[4], x[5]
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    wx, wy, wz = x[10], x[11], x[12]
+    vx, vy, vz = x[S.vel_ned_m_s], x[S.vel_ned_m_s + 1], x[S.vel_ned_m_s + 2]
+    qw, qx = x[S.q_frd_to_ned], x[S.q_frd_to_ned + 1]
+    qy, qz = x[S.q_frd_to_ned + 2], x[S.q_frd_to_ned + 3]
+    wx, wy, wz = x[S.rate_frd_rad_s], x[S.rate_frd_rad_s + 1], x[S.rate_frd_rad_s + 2]
     thrust, tx, ty, tz = wrench[k, 0], wrench[k, 1], wrench[k, 2], wrench[k, 3]
-    m = p[_P_MASS]
+    m = p[_P.mass_kg]
 
     # R(q), v_ned = R v_body
     r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
@@ -147,40 +151,41 @@ def _derivative(x, wrench, k, p, dx):
     ubx = r00 * vx + r10 * vy + r20 * vz
     uby = r01 * vx + r11 * vy + r21 * vz
     ubz = r02 * vx + r12 * vy + r22 * vz
-    fbx = -p[_P_DRAG] * ubx
-    fby = -p[_P_DRAG + 1] * uby
-    fbz = -p[_P_DRAG + 2] * ubz - thrust
+    fbx = -p[_P.drag_n_s_m] * ubx
+    fby = -p[_P.drag_n_s_m + 1] * uby
+    fbz = -p[_P.drag_n_s_m + 2] * ubz - thrust
 
-    dx[0] = vx
-    dx[1] = vy
-    dx[2] = vz
-    dx[3] = (r00 * fbx + r01 * fby + r02 * fbz) / m
-    dx[4] = (r10 * fbx + r11 * fby + r12 * fbz) / m
-    dx[5] = (r20 * fbx + r21 * fby + r22 * fbz) / m + p[_P_G]
+    dp, dv, dq, dw = S.pos_ned_m, S.vel_ned_m_s, S.q_frd_to_ned, S.rate_frd_rad_s
+    dx[dp] = vx
+    dx[dp + 1] = vy
+    dx[dp + 2] = vz
+    dx[dv] = (r00 * fbx + r01 * fby + r02 * fbz) / m
+    dx[dv + 1] = (r10 * fbx + r11 * fby + r12 * fbz) / m
+    dx[dv + 2] = (r20 * fbx + r21 * fby + r22 * fbz) / m + p[_P.gravity_m_s2]
 
     # q' = ½ q ⊗ [0, ω]
-    dx[6] = -0.5 * (qx * wx + qy * wy + qz * wz)
-    dx[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
-    dx[8] = 0.5 * (qw * wy - qx * wz + qz * wx)
-    dx[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    dx[dq] = -0.5 * (qx * wx + qy * wy + qz * wz)
+    dx[dq + 1] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    dx[dq + 2] = 0.5 * (qw * wy - qx * wz + qz * wx)
+    dx[dq + 3] = 0.5 * (qw * wz + qx * wy - qy * wx)
 
     # ω' = I⁻¹ (τ − ω × I ω)  (Euler's equations, gyroscopic term of the airframe)
-    i = _P_I
+    i = _P.inertia_kg_m2
     hx = p[i] * wx + p[i + 1] * wy + p[i + 2] * wz
     hy = p[i + 3] * wx + p[i + 4] * wy + p[i + 5] * wz
     hz = p[i + 6] * wx + p[i + 7] * wy + p[i + 8] * wz
     mx = tx - (wy * hz - wz * hy)
     my = ty - (wz * hx - wx * hz)
     mz = tz - (wx * hy - wy * hx)
-    j = _P_IINV
-    dx[10] = p[j] * mx + p[j + 1] * my + p[j + 2] * mz
-    dx[11] = p[j + 3] * mx + p[j + 4] * my + p[j + 5] * mz
-    dx[12] = p[j + 6] * mx + p[j + 7] * my + p[j + 8] * mz
+    j = _P.inertia_inv
+    dx[dw] = p[j] * mx + p[j + 1] * my + p[j + 2] * mz
+    dx[dw + 1] = p[j + 3] * mx + p[j + 4] * my + p[j + 5] * mz
+    dx[dw + 2] = p[j + 6] * mx + p[j + 7] * my + p[j + 8] * mz
 
 
 @njit
 def _check_inputs(x, cmd, dt):
-    for i in range(17):
+    for i in range(S.size):
         if not math.isfinite(x[i]):
             return _BAD_STATE
     for i in range(4):
@@ -188,25 +193,27 @@ def _check_inputs(x, cmd, dt):
             return _BAD_CMD
     if not (math.isfinite(dt) and dt > 0.0):
         return _BAD_DT
-    if x[6] == 0.0 and x[7] == 0.0 and x[8] == 0.0 and x[9] == 0.0:
+    q = S.q_frd_to_ned
+    if x[q] == 0.0 and x[q + 1] == 0.0 and x[q + 2] == 0.0 and x[q + 3] == 0.0:
         return _BAD_QUAT
     return _OK
 
 
 @njit
 def _rk4(x, cmd, dt, p, out, work):
-    """One step from ``x`` into ``out`` (must not alias ``x``); ``work`` is scratch (8, 13).
+    """One step from ``x`` into ``out`` (must not alias ``x``); ``work`` is scratch
+    (8, N_RIGID).
 
     Returns a status code (``_OK`` or ``_DIVERGED``).
     """
     # Rotor speeds: exact solution of the first-order lag under a held, saturated command.
-    wmin, wmax, tau = p[_P_WMIN], p[_P_WMAX], p[_P_TAU]
+    wmin, wmax, tau = p[_P.rotor_min_rad_s], p[_P.rotor_max_rad_s], p[_P.motor_tau_s]
     wrench = work[4:7, :4]
     for r in range(4):
         c = min(max(cmd[r], wmin), wmax)
         if tau > 0.0:
             decay_half = math.exp(-0.5 * dt / tau)
-            w0 = x[13 + r]
+            w0 = x[S.rotor_rad_s + r]
             w_half = c + (w0 - c) * decay_half
             w_end = c + (w0 - c) * decay_half * decay_half
         else:  # ideal motors: speed = command over the whole step
@@ -216,59 +223,60 @@ def _rk4(x, cmd, dt, p, out, work):
         work[7, r] = w0
         work[7, 4 + r] = w_half
         work[7, 8 + r] = w_end
-        out[13 + r] = w_end
+        out[S.rotor_rad_s + r] = w_end
     for k in range(3):
         _wrench(work[7, 4 * k], work[7, 4 * k + 1], work[7, 4 * k + 2], work[7, 4 * k + 3],
                 p, wrench, k)  # fmt: skip
 
-    # Classic RK4 on the 13 rigid-body states. work rows 0-3: k1..k4, rows 4-6: the wrench
+    # Classic RK4 on the N_RIGID rigid-body states. work rows 0-3: k1..k4, rows 4-6: the wrench
     # at t, t + dt/2, t + dt, row 7: the rotor speeds at those times.
     k1, k2, k3, k4 = work[0], work[1], work[2], work[3]
-    stage = out  # out[0:13] is free scratch until the final combination
+    stage = out  # out[0:N_RIGID] is free scratch until the final combination
     _derivative(x, wrench, 0, p, k1)
-    for i in range(13):
+    for i in range(N_RIGID):
         stage[i] = x[i] + 0.5 * dt * k1[i]
     _derivative(stage, wrench, 1, p, k2)
-    for i in range(13):
+    for i in range(N_RIGID):
         stage[i] = x[i] + 0.5 * dt * k2[i]
     _derivative(stage, wrench, 1, p, k3)
-    for i in range(13):
+    for i in range(N_RIGID):
         stage[i] = x[i] + dt * k3[i]
     _derivative(stage, wrench, 2, p, k4)
     h6 = dt / 6.0
-    for i in range(13):
+    for i in range(N_RIGID):
         out[i] = x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
 
-    n = math.sqrt(out[6] * out[6] + out[7] * out[7] + out[8] * out[8] + out[9] * out[9])
-    for i in range(6, 10):
+    q, z, vz = S.q_frd_to_ned, S.pos_ned_m + 2, S.vel_ned_m_s + 2
+    n = math.sqrt(out[q] * out[q] + out[q + 1] * out[q + 1] + out[q + 2] * out[q + 2]
+                  + out[q + 3] * out[q + 3])
+    for i in range(q, q + 4):
         out[i] /= n
 
     # Ground contact (module docstring).
-    if out[2] >= 0.0:
-        if out[5] >= 0.0:
-            out[2] = 0.0
-            if x[2] >= 0.0:  # was resting already: static friction, no creep sideways
-                out[0] = x[0]
-                out[1] = x[1]
-            for i in range(3, 6):
-                out[i] = 0.0
-            for i in range(10, 13):
-                out[i] = 0.0
+    if out[z] >= 0.0:
+        if out[vz] >= 0.0:
+            out[z] = 0.0
+            if x[z] >= 0.0:  # was resting already: static friction, no creep sideways
+                out[S.pos_ned_m] = x[S.pos_ned_m]
+                out[S.pos_ned_m + 1] = x[S.pos_ned_m + 1]
+            for i in range(3):
+                out[S.vel_ned_m_s + i] = 0.0
+                out[S.rate_frd_rad_s + i] = 0.0
             # heading of the start of the step; an already level attitude is kept exactly
-            qw, qz = x[6], x[9]
-            if x[7] != 0.0 or x[8] != 0.0:
+            qw, qz = x[q], x[q + 3]
+            if x[q + 1] != 0.0 or x[q + 2] != 0.0:
                 nq = math.sqrt(qw * qw + qz * qz)
                 if nq == 0.0:  # upside down: the heading is undefined, pick north
                     qw, qz, nq = 1.0, 0.0, 1.0
                 qw, qz = qw / nq, qz / nq
-            out[6] = qw
-            out[7] = 0.0
-            out[8] = 0.0
-            out[9] = qz
+            out[q] = qw
+            out[q + 1] = 0.0
+            out[q + 2] = 0.0
+            out[q + 3] = qz
         else:
-            out[2] = 0.0
+            out[z] = 0.0
 
-    for i in range(17):
+    for i in range(S.size):
         if not math.isfinite(out[i]):
             return _DIVERGED
     return _OK
@@ -279,7 +287,7 @@ def _step_kernel(x, cmd, dt, p, out):
     status = _check_inputs(x, cmd, dt)
     if status != _OK:
         return status
-    work = np.empty((8, 13))
+    work = np.empty((8, N_RIGID))
     return _rk4(x, cmd, dt, p, out, work)
 
 
@@ -289,15 +297,15 @@ def _step_n_kernel(x, cmd, dt, n, p, out):
     status = _check_inputs(x, cmd, dt)
     if status != _OK:
         return status
-    work = np.empty((8, 13))
+    work = np.empty((8, N_RIGID))
     a = x.copy()
     for _ in range(n):
         status = _rk4(a, cmd, dt, p, out, work)
         if status != _OK:
             return status
-        for i in range(17):
+        for i in range(S.size):
             a[i] = out[i]
-    for i in range(17):
+    for i in range(S.size):
         out[i] = a[i]
     return _OK
 
@@ -307,14 +315,15 @@ def _specific_force_kernel(x, w1, w2, w3, w4, p, out):
     """Accelerometer reading (non-gravitational acceleration) in FRD [m/s²] into ``out``."""
     wrench = np.empty((1, 4))
     _wrench(w1, w2, w3, w4, p, wrench, 0)
-    dx = np.empty(13)
+    dx = np.empty(N_RIGID)
     _derivative(x, wrench, 0, p, dx)
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    q, v = S.q_frd_to_ned, S.vel_ned_m_s
+    qw, qx, qy, qz = x[q], x[q + 1], x[q + 2], x[q + 3]
     # a − g e3 in NED; on the ground and not lifting off, the ground holds it: a = 0
-    ax, ay, az = dx[3], dx[4], dx[5]
-    if x[2] >= 0.0 and az >= 0.0 and x[5] >= 0.0:
+    ax, ay, az = dx[v], dx[v + 1], dx[v + 2]
+    if x[S.pos_ned_m + 2] >= 0.0 and az >= 0.0 and x[v + 2] >= 0.0:
         ax, ay, az = 0.0, 0.0, 0.0
-    fx, fy, fz = ax, ay, az - p[_P_G]
+    fx, fy, fz = ax, ay, az - p[_P.gravity_m_s2]
     # rotate into the body: R(q)ᵀ f
     out[0] = (1.0 - 2.0 * (qy * qy + qz * qz)) * fx + 2.0 * (qx * qy + qw * qz) * fy \
         + 2.0 * (qx * qz - qw * qy) * fz  # fmt: skip
@@ -456,7 +465,7 @@ class Quadrotor:
         After a step that ends in contact the plant puts ``z`` at exactly 0; the first step
         of a lift-off ends above it. This is the plant's truth, not a land detector.
         """
-        return bool(state[2] >= 0.0)
+        return bool(state[S.pos_ned_m + 2] >= 0.0)
 
     def forces_torques(self, state) -> tuple[float, np.ndarray]:
         """Rotor wrench realised by the state's rotor speeds.

@@ -114,8 +114,21 @@ def to_euler(q):
     s = 2.0 * (w * y - z * x)
     s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
     out[1] = math.asin(s)
-    out[2] = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    out[2] = heading_of(q)
     return out
+
+
+@njit
+def heading_of(q):
+    """Heading (ZYX yaw) [rad] of the attitude ``q``: :func:`to_euler`'s third angle."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+@njit
+def wrap_pi(a):
+    """Angle [rad] wrapped to [-π, π)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @njit

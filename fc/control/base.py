@@ -14,9 +14,10 @@ from typing import ClassVar
 import numpy as np
 
 from fc.control.setpoint import ControlOutput, Setpoint
+from sim.layout import STATE_SLICES
 
 GainSpec = tuple[str, float, float, float, str, str]
-"""``(key, default, min, max, unit, description)``; the lead turns each into a parameter."""
+"""``(key, default, min, max, unit, description)``; ``fc.params`` turns each into a parameter."""
 
 
 class ControllerBase:
@@ -104,5 +105,5 @@ class ControllerBase:
 
 def rotor_thrust_n(airframe, state) -> float:
     """Collective thrust the state's rotor speeds produce [N] (for a bumpless reset)."""
-    w = np.asarray(state, dtype=np.float64)[13:17]
+    w = np.asarray(state, dtype=np.float64)[STATE_SLICES.rotor_rad_s]
     return float(airframe.k_thrust * np.dot(w, w))

@@ -69,41 +69,34 @@ import numpy as np
 from fc.control.base import ControllerBase, rotor_thrust_n
 from fc.control.setpoint import (
     MODE_ATTITUDE,
-    REF_ACC,
-    REF_MASK_P,
-    REF_MASK_V,
-    REF_POS,
-    REF_Q,
-    REF_RATE,
-    REF_SIZE,
-    REF_THRUST,
-    REF_VEL,
-    REF_YAW,
-    REF_YAW_HOLD,
-    REF_YAW_RATE,
+    REF,
     ControlOutput,
     Setpoint,
     refusal,
     resolve_setpoint,
-    wrap_pi,
 )
 from sim._jit import njit
-from sim.quat import from_euler, to_euler
+from sim.layout import STATE, STATE_SLICES, layout, span
+from sim.quat import from_euler, to_euler, wrap_pi
 
-N_STATE = 12
-N_INPUT = 4
+#: the design model's state x and input u (module docstring)
+X = layout("LqrModelState", pos=3, vel=3, eta=3, eta_rate=3)
+U = layout("LqrModelInput", thrust=1, torque=3)
+N_STATE = X.size
+N_INPUT = U.size
 
 
 def hover_model(mass_kg: float, inertia_kg_m2, gravity_m_s2: float):
     """``(A, B)`` of the 12-state hover linearisation (module docstring), NED, ψ = 0."""
     a = np.zeros((N_STATE, N_STATE))
     b = np.zeros((N_STATE, N_INPUT))
-    a[0:3, 3:6] = np.eye(3)
-    a[3, 7] = -gravity_m_s2  # δa_x = −g θ
-    a[4, 6] = gravity_m_s2  # δa_y = g φ
-    a[6:9, 9:12] = np.eye(3)
-    b[5, 0] = -1.0 / mass_kg  # δa_z = −δT / m
-    b[9:12, 1:4] = np.linalg.inv(np.asarray(inertia_kg_m2, dtype=np.float64))
+    a[span(X, "pos"), span(X, "vel")] = np.eye(3)
+    a[X.vel, X.eta + 1] = -gravity_m_s2  # δa_x = −g θ
+    a[X.vel + 1, X.eta] = gravity_m_s2  # δa_y = g φ
+    a[span(X, "eta"), span(X, "eta_rate")] = np.eye(3)
+    b[X.vel + 2, U.thrust] = -1.0 / mass_kg  # δa_z = −δT / m
+    b[span(X, "eta_rate"), span(U, "torque")] = np.linalg.inv(
+        np.asarray(inertia_kg_m2, dtype=np.float64))
     return a, b
 
 
@@ -125,25 +118,29 @@ def lqr_gain(a, b, q, r) -> np.ndarray:
 
 
 # Packed constants (one float64 vector for the kernels).
-P_MASS = 0
-P_GRAV = 1
-P_I = 2  # 9: inertia row-major [kg m^2]
-P_IINV = 11  # 9: inverse inertia
-P_TAU_MAX = 20  # 3: torque clip per axis [N m]
-P_TMAX = 23  # thrust limit [N]
-P_COS_MIN = 24  # sing_cos
-P_KEE_INV = 25  # 9: inverse of K[1:4, 6:9] (equivalent attitude target)
-P_KEE = 34  # 9: K[1:4, 6:9]
-P_TILT_MAX = 43  # tilt limit of the equivalent attitude target [rad]
-P_SIZE = 44
+PARAMS = layout(
+    "LqrParams",
+    mass_kg=1,
+    gravity_m_s2=1,
+    inertia_kg_m2=9,  # row-major
+    inertia_inv=9,  # inverse inertia, row-major
+    torque_max_nm=3,  # torque clip per axis
+    thrust_max_n=1,  # thrust limit
+    sing_cos=1,  # |cos θ| below which the singularity is declared and W clamped
+    k_ee_inv=9,  # inverse of K[1:4, 6:9] (equivalent attitude target), row-major
+    k_ee=9,  # K[1:4, 6:9], row-major
+    tilt_max_rad=1,  # tilt limit of the equivalent attitude target
+)
 
-# Held target.
-T_U = 0  # 4: u_pos = [δT, u_φ, u_θ, u_ψ] (attitude mode: [T, 0, 0, 0])
-T_ETA = 4  # 3: η_ref
-T_ETAD = 7  # 3: η'_ref
-T_MODE = 10  # 0 translation, 1 attitude
-T_QTGT = 11  # 4: attitude target for logs
-T_SIZE = 15
+# Held target (written by the position loop, read by the attitude loop).
+TARGET = layout(
+    "LqrTarget",
+    u=4,  # u_pos = [δT, u_φ, u_θ, u_ψ] (attitude mode: [T, 0, 0, 0])
+    eta_rad=3,  # η_ref
+    eta_rate_rad_s=3,  # η'_ref
+    mode=1,  # 0 translation, 1 attitude
+    q_target=4,  # attitude target for logs
+)
 
 
 @njit
@@ -258,8 +255,9 @@ def euler_lagrange_terms(eta, eta_d, inertia, c_min):
 
 @njit
 def _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min, work, tau):
-    """:func:`euler_lagrange_torque` into ``tau`` (3,), ``work`` as in
-    :func:`_euler_lagrange_into`."""
+    """Body torque realising ``η''`` at ``(η, η')``, ``W⁻ᵀ (𝕀 η'' + C η')`` (eqs. 2.5, 2.9),
+    into ``tau`` (3,); ``work`` as in :func:`_euler_lagrange_into` (``|cos θ|`` clamped to
+    ``c_min``, the documented degradation near θ = ±90°)."""
     _, wi, j, c = _euler_lagrange_into(eta, eta_d, inertia, c_min, work)
     te0 = (j[0, 0] * eta_dd[0] + j[0, 1] * eta_dd[1] + j[0, 2] * eta_dd[2]) + \
         (c[0, 0] * eta_d[0] + c[0, 1] * eta_d[1] + c[0, 2] * eta_d[2])  # eq. 2.9
@@ -272,91 +270,80 @@ def _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min, work, tau):
 
 
 @njit
-def euler_lagrange_torque(eta, eta_d, eta_dd, inertia, c_min):
-    """Body torque realising ``η''`` at ``(η, η')``: ``W⁻ᵀ (𝕀 η'' + C η')`` (eqs. 2.5, 2.9).
-
-    ``|cos θ|`` is clamped to ``c_min`` (the documented degradation near θ = ±90°).
-    """
-    tau = np.empty(3)
-    _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min,
-                                np.empty((EL_WORK, 3, 3)), tau)
-    return tau
-
-
-@njit
 def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, k, p, hold, tgt):
     """Position loop: u_pos = u_ff − K[:, 0:6] e_pv (heading frame), η_ref, η'_ref."""
-    eta = to_euler(state[6:10])
+    eta = to_euler(state[STATE.q_frd_to_ned : STATE.q_frd_to_ned + 4])
     psi = eta[2]
-    ref = np.empty(REF_SIZE)
+    ref = np.empty(REF.size)
     code = resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, psi, hold[0], ref)
     if code < 0:
         return code
-    hold[0] = ref[REF_YAW_HOLD]
-    c_min = p[P_COS_MIN]
+    hold[0] = ref[REF.yaw_hold_rad]
+    c_min = p[PARAMS.sing_cos]
     if code == MODE_ATTITUDE:
-        eta_r = to_euler(ref[REF_Q : REF_Q + 4])
+        eta_r = to_euler(ref[REF.q_att : REF.q_att + 4])
         c_r = _clamped_cos(math.cos(eta_r[1]), c_min)
         _, wi = _w_matrices(eta_r[0], math.sin(eta_r[1]), c_r)
-        etad_r = _mv(wi, ref[REF_RATE : REF_RATE + 3])
-        tgt[T_U] = ref[REF_THRUST]
+        etad_r = _mv(wi, ref[REF.rate_frd_rad_s : REF.rate_frd_rad_s + 3])
+        tgt[TARGET.u] = ref[REF.thrust_n]
         for i in range(3):
-            tgt[T_U + 1 + i] = 0.0
-            tgt[T_ETA + i] = eta_r[i]
-            tgt[T_ETAD + i] = etad_r[i]
+            tgt[TARGET.u + 1 + i] = 0.0
+            tgt[TARGET.eta_rad + i] = eta_r[i]
+            tgt[TARGET.eta_rate_rad_s + i] = etad_r[i]
         for i in range(4):
-            tgt[T_QTGT + i] = ref[REF_Q + i]
-        tgt[T_MODE] = 1.0
+            tgt[TARGET.q_target + i] = ref[REF.q_att + i]
+        tgt[TARGET.mode] = 1.0
         return code
 
-    m, g = p[P_MASS], p[P_GRAV]
+    m, g = p[PARAMS.mass_kg], p[PARAMS.gravity_m_s2]
     cy, sy = math.cos(psi), math.sin(psi)
     e = np.empty(6)
-    ex = ref[REF_MASK_P] * (state[0] - ref[REF_POS])
-    ey = ref[REF_MASK_P + 1] * (state[1] - ref[REF_POS + 1])
+    sp, sv = STATE.pos_ned_m, STATE.vel_ned_m_s
+    ex = ref[REF.mask_pos] * (state[sp] - ref[REF.pos_ned_m])
+    ey = ref[REF.mask_pos + 1] * (state[sp + 1] - ref[REF.pos_ned_m + 1])
     e[0], e[1] = cy * ex + sy * ey, -sy * ex + cy * ey
-    e[2] = ref[REF_MASK_P + 2] * (state[2] - ref[REF_POS + 2])
-    evx = ref[REF_MASK_V] * (state[3] - ref[REF_VEL])
-    evy = ref[REF_MASK_V + 1] * (state[4] - ref[REF_VEL + 1])
+    e[2] = ref[REF.mask_pos + 2] * (state[sp + 2] - ref[REF.pos_ned_m + 2])
+    evx = ref[REF.mask_vel] * (state[sv] - ref[REF.vel_ned_m_s])
+    evy = ref[REF.mask_vel + 1] * (state[sv + 1] - ref[REF.vel_ned_m_s + 1])
     e[3], e[4] = cy * evx + sy * evy, -sy * evx + cy * evy
-    e[5] = ref[REF_MASK_V + 2] * (state[5] - ref[REF_VEL + 2])
-    ax = cy * ref[REF_ACC] + sy * ref[REF_ACC + 1]
-    ay = -sy * ref[REF_ACC] + cy * ref[REF_ACC + 1]
-    fz = g - ref[REF_ACC + 2]
-    tgt[T_ETA] = math.atan2(ay, math.sqrt(ax * ax + fz * fz))
-    tgt[T_ETA + 1] = math.atan2(-ax, fz)
-    tgt[T_ETA + 2] = ref[REF_YAW]
-    tgt[T_ETAD] = 0.0
-    tgt[T_ETAD + 1] = 0.0
-    tgt[T_ETAD + 2] = ref[REF_YAW_RATE]
+    e[5] = ref[REF.mask_vel + 2] * (state[sv + 2] - ref[REF.vel_ned_m_s + 2])
+    ax = cy * ref[REF.acc_ned_m_s2] + sy * ref[REF.acc_ned_m_s2 + 1]
+    ay = -sy * ref[REF.acc_ned_m_s2] + cy * ref[REF.acc_ned_m_s2 + 1]
+    fz = g - ref[REF.acc_ned_m_s2 + 2]
+    tgt[TARGET.eta_rad] = math.atan2(ay, math.sqrt(ax * ax + fz * fz))
+    tgt[TARGET.eta_rad + 1] = math.atan2(-ax, fz)
+    tgt[TARGET.eta_rad + 2] = ref[REF.yaw_rad]
+    tgt[TARGET.eta_rate_rad_s] = 0.0
+    tgt[TARGET.eta_rate_rad_s + 1] = 0.0
+    tgt[TARGET.eta_rate_rad_s + 2] = ref[REF.yaw_rate_rad_s]
     for r in range(4):
-        u = -m * ref[REF_ACC + 2] if r == 0 else 0.0
+        u = -m * ref[REF.acc_ned_m_s2 + 2] if r == 0 else 0.0
         for j in range(6):
-            u -= k[r, j] * e[j]
-        tgt[T_U + r] = u
+            u -= k[r, X.pos + j] * e[j]  # e = [e_p, e_v]: K[:, 0:6]
+        tgt[TARGET.u + r] = u
     # attitude the law steers to (zero attitude-rate error): η_ref + K_ηη⁻¹ u_pos,η
     eff = np.empty(3)
     for i in range(3):
         s = 0.0
         for j in range(3):
-            s += p[P_KEE_INV + 3 * i + j] * tgt[T_U + 1 + j]
-        eff[i] = tgt[T_ETA + i] + s
+            s += p[PARAMS.k_ee_inv + 3 * i + j] * tgt[TARGET.u + 1 + j]
+        eff[i] = tgt[TARGET.eta_rad + i] + s
     # tilt limit (as the quaternion law's tilt_max, PX4 style): scale roll/pitch of that
     # attitude and give the position part the torque that steers to the limited one
     tilt = math.sqrt(eff[0] * eff[0] + eff[1] * eff[1])
-    if tilt > p[P_TILT_MAX]:
-        k = p[P_TILT_MAX] / tilt
+    if tilt > p[PARAMS.tilt_max_rad]:
+        k = p[PARAMS.tilt_max_rad] / tilt
         eff[0] *= k
         eff[1] *= k
         for i in range(3):
             s = 0.0
             for j in range(3):
-                s += p[P_KEE + 3 * i + j] * (eff[j] - tgt[T_ETA + j])
-            tgt[T_U + 1 + i] = s
+                s += p[PARAMS.k_ee + 3 * i + j] * (eff[j] - tgt[TARGET.eta_rad + j])
+            tgt[TARGET.u + 1 + i] = s
     qt = from_euler(eff[0], eff[1], eff[2])
     for i in range(4):
-        tgt[T_QTGT + i] = qt[i]
-    tgt[T_MODE] = 0.0
+        tgt[TARGET.q_target + i] = qt[i]
+    tgt[TARGET.mode] = 0.0
     return code
 
 
@@ -366,11 +353,11 @@ def _attitude_kernel(state, k, p, tgt, out):
 
     ``out`` = [T, τ_x, τ_y, τ_z, q_target (4), singular (0/1)].
     """
-    eta = to_euler(state[6:10])
-    c_min = p[P_COS_MIN]
+    eta = to_euler(state[STATE.q_frd_to_ned : STATE.q_frd_to_ned + 4])
+    c_min = p[PARAMS.sing_cos]
     c_th = math.cos(eta[1])
     singular = abs(c_th) < c_min
-    if tgt[T_MODE] > 0.5 and abs(math.cos(tgt[T_ETA + 1])) < c_min:
+    if tgt[TARGET.mode] > 0.5 and abs(math.cos(tgt[TARGET.eta_rad + 1])) < c_min:
         singular = True
     # one scratch block for the whole loop: rows 0..EL_WORK-1 the Euler-Lagrange terms,
     # then W and W⁻¹ here, I and I⁻¹, and three 3-vectors (no other heap allocation)
@@ -379,34 +366,35 @@ def _attitude_kernel(state, k, p, tgt, out):
     inertia, iinv, vecs = work[EL_WORK + 2], work[EL_WORK + 3], work[EL_WORK + 4]
     eta_d, eta_dd, tau = vecs[0], vecs[1], vecs[2]
     _w_matrices_into(eta[0], math.sin(eta[1]), _clamped_cos(c_th, c_min), w, wi)
-    _mv_into(wi, state[10:13], eta_d)  # Euler rates from body rates (singular at cos θ = 0)
+    # Euler rates from body rates (singular at cos θ = 0)
+    _mv_into(wi, state[STATE.rate_frd_rad_s : STATE.rate_frd_rad_s + 3], eta_d)
     e = np.empty(6)
     for i in range(3):
-        e[i] = wrap_pi(eta[i] - tgt[T_ETA + i])
-        e[3 + i] = eta_d[i] - tgt[T_ETAD + i]
+        e[i] = wrap_pi(eta[i] - tgt[TARGET.eta_rad + i])
+        e[3 + i] = eta_d[i] - tgt[TARGET.eta_rate_rad_s + i]
     u = np.empty(4)
     for r in range(4):
-        s = tgt[T_U + r]
+        s = tgt[TARGET.u + r]
         for j in range(6):
-            s -= k[r, 6 + j] * e[j]
+            s -= k[r, X.eta + j] * e[j]  # e = [e_η, e_η']: K[:, 6:12]
         u[r] = s
     for r in range(3):
         for q in range(3):
-            inertia[r, q] = p[P_I + 3 * r + q]
-            iinv[r, q] = p[P_IINV + 3 * r + q]
+            inertia[r, q] = p[PARAMS.inertia_kg_m2 + 3 * r + q]
+            iinv[r, q] = p[PARAMS.inertia_inv + 3 * r + q]
     _mv_into(iinv, u[1:4], eta_dd)
     _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min, work, tau)
     for i in range(3):
-        lim = p[P_TAU_MAX + i]
+        lim = p[PARAMS.torque_max_nm + i]
         out[1 + i] = min(max(tau[i], -lim), lim)
-    if tgt[T_MODE] > 0.5:
+    if tgt[TARGET.mode] > 0.5:
         t = u[0]
     else:
         tilt = max(math.cos(eta[0]) * c_th, 0.5)
-        t = (p[P_MASS] * p[P_GRAV] + u[0]) / tilt
-    out[0] = min(max(t, 0.0), p[P_TMAX])
+        t = (p[PARAMS.mass_kg] * p[PARAMS.gravity_m_s2] + u[0]) / tilt
+    out[0] = min(max(t, 0.0), p[PARAMS.thrust_max_n])
     for i in range(4):
-        out[4 + i] = tgt[T_QTGT + i]
+        out[4 + i] = tgt[TARGET.q_target + i]
     out[8] = 1.0 if singular else 0.0
 
 
@@ -457,20 +445,20 @@ class LqrController(ControllerBase):
         self.A, self.B = hover_model(
             airframe.mass_kg, airframe.inertia_kg_m2, airframe.gravity_m_s2
         )
-        self._p = np.zeros(P_SIZE)
+        self._p = np.zeros(PARAMS.size)
         inertia = np.asarray(airframe.inertia_kg_m2, dtype=np.float64)
-        self._p[P_MASS] = airframe.mass_kg
-        self._p[P_GRAV] = airframe.gravity_m_s2
-        self._p[P_I : P_I + 9] = inertia.ravel()
-        self._p[P_IINV : P_IINV + 9] = np.linalg.inv(inertia).ravel()
-        self._p[P_TAU_MAX : P_TAU_MAX + 3] = torque_limits_nm(airframe)
-        self._p[P_TMAX] = airframe.max_thrust_n
+        self._p[PARAMS.mass_kg] = airframe.mass_kg
+        self._p[PARAMS.gravity_m_s2] = airframe.gravity_m_s2
+        self._p[span(PARAMS, "inertia_kg_m2")] = inertia.ravel()
+        self._p[span(PARAMS, "inertia_inv")] = np.linalg.inv(inertia).ravel()
+        self._p[span(PARAMS, "torque_max_nm")] = torque_limits_nm(airframe)
+        self._p[PARAMS.thrust_max_n] = airframe.max_thrust_n
         self._k = np.zeros((N_INPUT, N_STATE))
-        self._tgt = np.zeros(T_SIZE)
+        self._tgt = np.zeros(TARGET.size)
         self._singular = False
         super().__init__(airframe, gains)
-        self._tgt[T_QTGT] = 1.0
-        self._tgt[T_MODE] = 1.0
+        self._tgt[TARGET.q_target] = 1.0
+        self._tgt[TARGET.mode] = 1.0
 
     @property
     def Q(self) -> np.ndarray:  # noqa: N802 - the control-theory name
@@ -506,22 +494,22 @@ class LqrController(ControllerBase):
 
     def _apply_gains(self) -> None:
         k = lqr_gain(self.A, self.B, self.Q, self.R)
-        kee = k[1:4, 6:9]
+        kee = k[span(U, "torque"), span(X, "eta")]
         self._k[:] = k
-        self._p[P_KEE_INV : P_KEE_INV + 9] = np.linalg.inv(kee).ravel()
-        self._p[P_KEE : P_KEE + 9] = kee.ravel()
-        self._p[P_TILT_MAX] = math.radians(self._gains["tilt_max"])
-        self._p[P_COS_MIN] = self._gains["sing_cos"]
+        self._p[span(PARAMS, "k_ee_inv")] = np.linalg.inv(kee).ravel()
+        self._p[span(PARAMS, "k_ee")] = kee.ravel()
+        self._p[PARAMS.tilt_max_rad] = math.radians(self._gains["tilt_max"])
+        self._p[PARAMS.sing_cos] = self._gains["sing_cos"]
 
     def reset(self, state) -> None:
         """Bumpless (re)start: hold the current attitude, the rotors' thrust and heading."""
         x = np.asarray(state, dtype=np.float64)
-        eta = to_euler(x[6:10])
+        eta = to_euler(x[STATE_SLICES.q_frd_to_ned])
         self._tgt[:] = 0.0
-        self._tgt[T_U] = min(rotor_thrust_n(self.airframe, x), self._p[P_TMAX])
-        self._tgt[T_ETA : T_ETA + 3] = eta
-        self._tgt[T_QTGT : T_QTGT + 4] = x[6:10]
-        self._tgt[T_MODE] = 1.0
+        self._tgt[TARGET.u] = min(rotor_thrust_n(self.airframe, x), self._p[PARAMS.thrust_max_n])
+        self._tgt[span(TARGET, "eta_rad")] = eta
+        self._tgt[span(TARGET, "q_target")] = x[STATE_SLICES.q_frd_to_ned]
+        self._tgt[TARGET.mode] = 1.0
         self._yaw_hold[0] = float(eta[2])
         self._singular = False
         self.status_text = None
@@ -546,9 +534,7 @@ class LqrController(ControllerBase):
         singular = out.item(8) > 0.5
         if singular != self._singular:
             self._singular = singular
-            pitch = math.degrees(
-                math.asin(max(-1.0, min(1.0, 2.0 * (state[6] * state[8] - state[9] * state[7]))))
-            )
+            pitch = math.degrees(to_euler(state[STATE_SLICES.q_frd_to_ned])[1])
             c_min = self._gains["sing_cos"]
             self.status_text = (
                 f"LQR: Euler singularity, pitch {pitch:.1f} deg (|cos| < {c_min:g}): "

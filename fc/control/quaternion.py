@@ -40,50 +40,43 @@ import numpy as np
 from fc.control.base import ControllerBase, rotor_thrust_n
 from fc.control.setpoint import (
     MODE_ATTITUDE,
-    REF_ACC,
-    REF_MASK_P,
-    REF_MASK_V,
-    REF_POS,
-    REF_Q,
-    REF_RATE,
-    REF_SIZE,
-    REF_THRUST,
-    REF_VEL,
-    REF_YAW,
-    REF_YAW_HOLD,
-    REF_YAW_RATE,
+    REF,
     ControlOutput,
     Setpoint,
-    heading_of,
     refusal,
     resolve_setpoint,
 )
 from sim._jit import njit
-from sim.quat import conjugate, log_vector, multiply, rotate, rotate_inverse
+from sim.layout import STATE, STATE_SLICES, layout, span
+from sim.quat import conjugate, heading_of, log_vector, multiply, rotate, rotate_inverse
 
 # Packed constants and gains (one float64 vector for the kernels).
-G_MASS = 0  # [kg]
-G_GRAV = 1  # [m/s^2]
-G_KP_XY = 2  # K_p,trs horizontal [N/m]
-G_KP_Z = 3  # K_p,trs vertical [N/m]
-G_KD_XY = 4  # K_d,trs horizontal [N s/m]
-G_KD_Z = 5  # K_d,trs vertical [N s/m]
-G_KPR_XY = 6  # K_p,rot roll/pitch [N m/rad]
-G_KPR_Z = 7  # K_p,rot yaw [N m/rad]
-G_KDR_XY = 8  # K_d,rot roll/pitch [N m s/rad]
-G_KDR_Z = 9  # K_d,rot yaw [N m s/rad]
-G_COS_TILT = 10  # cos(tilt_max)
-G_TMAX = 11  # thrust limit [N]
-G_I = 12  # inertia, 9 values row-major [kg m^2]
-G_SIZE = 21
+GAINS = layout(
+    "QuatGains",
+    mass_kg=1,
+    gravity_m_s2=1,
+    kp_xy=1,  # K_p,trs horizontal [N/m]
+    kp_z=1,  # K_p,trs vertical [N/m]
+    kd_xy=1,  # K_d,trs horizontal [N s/m]
+    kd_z=1,  # K_d,trs vertical [N s/m]
+    kpr_xy=1,  # K_p,rot roll/pitch [N m/rad]
+    kpr_z=1,  # K_p,rot yaw [N m/rad]
+    kdr_xy=1,  # K_d,rot roll/pitch [N m s/rad]
+    kdr_z=1,  # K_d,rot yaw [N m s/rad]
+    cos_tilt_max=1,  # cos(tilt_max)
+    thrust_max_n=1,  # thrust limit
+    inertia_kg_m2=9,  # row-major
+)
 
 # Held target (written by the position loop, read by the attitude loop).
-T_FORCE = 0  # 3: F_d NED [N]
-T_Q = 3  # 4: q_d
-T_RATE = 7  # 3: ω_d, desired body frame [rad/s]
-T_THRUST = 10  # thrust in attitude mode [N]
-T_MODE = 11  # 0 translation (thrust = F_d on the axis), 1 attitude (thrust as given)
-T_SIZE = 12
+TARGET = layout(
+    "QuatTarget",
+    force_ned_n=3,  # F_d
+    q_d=4,  # desired attitude
+    rate_d_rad_s=3,  # ω_d, desired body frame
+    thrust_n=1,  # thrust in attitude mode
+    mode=1,  # 0 translation (thrust = F_d on the axis), 1 attitude (thrust as given)
+)
 
 F_MIN_FRAC = 0.1  # upward force floor for the thrust-axis computation, fraction of m g
 
@@ -91,42 +84,41 @@ F_MIN_FRAC = 0.1  # upward force floor for the thrust-axis computation, fraction
 @njit
 def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, g, hold, tgt):
     """Position loop: resolve the setpoint, compute F_d, q_d, ω_d into ``tgt``."""
-    ref = np.empty(REF_SIZE)
-    code = resolve_setpoint(
-        pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, heading_of(state[6:10]), hold[0], ref
-    )
+    ref = np.empty(REF.size)
+    psi = heading_of(state[STATE.q_frd_to_ned : STATE.q_frd_to_ned + 4])
+    code = resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, psi, hold[0], ref)
     if code < 0:
         return code
-    hold[0] = ref[REF_YAW_HOLD]
+    hold[0] = ref[REF.yaw_hold_rad]
     if code == MODE_ATTITUDE:
         for i in range(4):
-            tgt[T_Q + i] = ref[REF_Q + i]
+            tgt[TARGET.q_d + i] = ref[REF.q_att + i]
         for i in range(3):
-            tgt[T_RATE + i] = ref[REF_RATE + i]
-            tgt[T_FORCE + i] = 0.0
-        tgt[T_THRUST] = ref[REF_THRUST]
-        tgt[T_MODE] = 1.0
+            tgt[TARGET.rate_d_rad_s + i] = ref[REF.rate_frd_rad_s + i]
+            tgt[TARGET.force_ned_n + i] = 0.0
+        tgt[TARGET.thrust_n] = ref[REF.thrust_n]
+        tgt[TARGET.mode] = 1.0
         return code
 
-    m = g[G_MASS]
+    m = g[GAINS.mass_kg]
     for i in range(3):
-        kp = g[G_KP_XY] if i < 2 else g[G_KP_Z]
-        kd = g[G_KD_XY] if i < 2 else g[G_KD_Z]
-        e_p = ref[REF_MASK_P + i] * (state[i] - ref[REF_POS + i])
-        e_v = ref[REF_MASK_V + i] * (state[3 + i] - ref[REF_VEL + i])
-        tgt[T_FORCE + i] = m * ref[REF_ACC + i] - kp * e_p - kd * e_v
-    tgt[T_FORCE + 2] -= m * g[G_GRAV]
+        kp = g[GAINS.kp_xy] if i < 2 else g[GAINS.kp_z]
+        kd = g[GAINS.kd_xy] if i < 2 else g[GAINS.kd_z]
+        e_p = ref[REF.mask_pos + i] * (state[STATE.pos_ned_m + i] - ref[REF.pos_ned_m + i])
+        e_v = ref[REF.mask_vel + i] * (state[STATE.vel_ned_m_s + i] - ref[REF.vel_ned_m_s + i])
+        tgt[TARGET.force_ned_n + i] = m * ref[REF.acc_ned_m_s2 + i] - kp * e_p - kd * e_v
+    tgt[TARGET.force_ned_n + 2] -= m * g[GAINS.gravity_m_s2]
 
-    fx, fy, fz = tgt[T_FORCE], tgt[T_FORCE + 1], tgt[T_FORCE + 2]
+    fx, fy, fz = tgt[TARGET.force_ned_n], tgt[TARGET.force_ned_n + 1], tgt[TARGET.force_ned_n + 2]
     # the axis is computed with at least F_MIN_FRAC m g upward (PX4's minimum thrust):
     # a demand to accelerate down faster than gravity must not turn the vehicle over
-    fz = min(fz, -F_MIN_FRAC * m * g[G_GRAV])
+    fz = min(fz, -F_MIN_FRAC * m * g[GAINS.gravity_m_s2])
     fn = math.sqrt(fx * fx + fy * fy + fz * fz)
     if fn < 1e-9:
         bx, by, bz = 0.0, 0.0, 1.0
     else:
         bx, by, bz = -fx / fn, -fy / fn, -fz / fn
-    cmax = g[G_COS_TILT]
+    cmax = g[GAINS.cos_tilt_max]
     if bz < cmax:  # limit the tilt, keeping the horizontal direction (PX4 limitTilt)
         h = math.sqrt(bx * bx + by * by)
         smax = math.sqrt(max(0.0, 1.0 - cmax * cmax))
@@ -140,17 +132,17 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, g
     tn = math.sqrt(tw * tw + tx * tx + ty * ty)
     q_tilt = np.empty(4)
     q_tilt[0], q_tilt[1], q_tilt[2], q_tilt[3] = tw / tn, tx / tn, ty / tn, 0.0
-    half = 0.5 * ref[REF_YAW]
+    half = 0.5 * ref[REF.yaw_rad]
     q_yaw = np.empty(4)
     q_yaw[0], q_yaw[1], q_yaw[2], q_yaw[3] = math.cos(half), 0.0, 0.0, math.sin(half)
     qd = multiply(q_tilt, q_yaw)  # eq. 3.17: tilt ⊗ yaw
     for i in range(4):
-        tgt[T_Q + i] = qd[i]
-    tgt[T_RATE] = 0.0
-    tgt[T_RATE + 1] = 0.0
-    tgt[T_RATE + 2] = ref[REF_YAW_RATE]
-    tgt[T_THRUST] = 0.0
-    tgt[T_MODE] = 0.0
+        tgt[TARGET.q_d + i] = qd[i]
+    tgt[TARGET.rate_d_rad_s] = 0.0
+    tgt[TARGET.rate_d_rad_s + 1] = 0.0
+    tgt[TARGET.rate_d_rad_s + 2] = ref[REF.yaw_rate_rad_s]
+    tgt[TARGET.thrust_n] = 0.0
+    tgt[TARGET.mode] = 0.0
     return code
 
 
@@ -160,31 +152,34 @@ def _attitude_kernel(state, g, tgt, out):
 
     ``out`` = [T, τ_x, τ_y, τ_z, q_target (4)].
     """
-    q = state[6:10]
-    qe = multiply(conjugate(tgt[T_Q : T_Q + 4]), q)
+    q = state[STATE.q_frd_to_ned : STATE.q_frd_to_ned + 4]
+    qe = multiply(conjugate(tgt[TARGET.q_d : TARGET.q_d + 4]), q)
     if qe[0] < 0.0:  # q and −q are the same attitude: take the short way round
         for i in range(4):
             qe[i] = -qe[i]
     lam = log_vector(qe)
-    wd = rotate_inverse(qe, tgt[T_RATE : T_RATE + 3])  # ω_d in the current body frame
-    wx, wy, wz = state[10], state[11], state[12]
-    i = G_I
+    # ω_d in the current body frame
+    wd = rotate_inverse(qe, tgt[TARGET.rate_d_rad_s : TARGET.rate_d_rad_s + 3])
+    w = STATE.rate_frd_rad_s
+    wx, wy, wz = state[w], state[w + 1], state[w + 2]
+    i = GAINS.inertia_kg_m2
     hx = g[i] * wx + g[i + 1] * wy + g[i + 2] * wz
     hy = g[i + 3] * wx + g[i + 4] * wy + g[i + 5] * wz
     hz = g[i + 6] * wx + g[i + 7] * wy + g[i + 8] * wz
-    out[1] = -g[G_KPR_XY] * lam[0] - g[G_KDR_XY] * (wx - wd[0]) + (wy * hz - wz * hy)
-    out[2] = -g[G_KPR_XY] * lam[1] - g[G_KDR_XY] * (wy - wd[1]) + (wz * hx - wx * hz)
-    out[3] = -g[G_KPR_Z] * lam[2] - g[G_KDR_Z] * (wz - wd[2]) + (wx * hy - wy * hx)
-    if tgt[T_MODE] > 0.5:
-        t = tgt[T_THRUST]
+    out[1] = -g[GAINS.kpr_xy] * lam[0] - g[GAINS.kdr_xy] * (wx - wd[0]) + (wy * hz - wz * hy)
+    out[2] = -g[GAINS.kpr_xy] * lam[1] - g[GAINS.kdr_xy] * (wy - wd[1]) + (wz * hx - wx * hz)
+    out[3] = -g[GAINS.kpr_z] * lam[2] - g[GAINS.kdr_z] * (wz - wd[2]) + (wx * hy - wy * hx)
+    if tgt[TARGET.mode] > 0.5:
+        t = tgt[TARGET.thrust_n]
     else:
         e3 = np.zeros(3)
         e3[2] = 1.0
         b3 = rotate(q, e3)
-        t = -(tgt[T_FORCE] * b3[0] + tgt[T_FORCE + 1] * b3[1] + tgt[T_FORCE + 2] * b3[2])
-    out[0] = min(max(t, 0.0), g[G_TMAX])
+        f = TARGET.force_ned_n
+        t = -(tgt[f] * b3[0] + tgt[f + 1] * b3[1] + tgt[f + 2] * b3[2])
+    out[0] = min(max(t, 0.0), g[GAINS.thrust_max_n])
     for k in range(4):
-        out[4 + k] = tgt[T_Q + k]
+        out[4 + k] = tgt[TARGET.q_d + k]
 
 
 class QuaternionController(ControllerBase):
@@ -219,33 +214,35 @@ class QuaternionController(ControllerBase):
     )
 
     def __init__(self, airframe, gains: dict | None = None):
-        self._g = np.zeros(G_SIZE)
-        self._g[G_MASS] = airframe.mass_kg
-        self._g[G_GRAV] = airframe.gravity_m_s2
-        self._g[G_TMAX] = airframe.max_thrust_n
-        self._g[G_I : G_I + 9] = np.asarray(airframe.inertia_kg_m2, dtype=np.float64).ravel()
-        self._tgt = np.zeros(T_SIZE)
+        self._g = np.zeros(GAINS.size)
+        self._g[GAINS.mass_kg] = airframe.mass_kg
+        self._g[GAINS.gravity_m_s2] = airframe.gravity_m_s2
+        self._g[GAINS.thrust_max_n] = airframe.max_thrust_n
+        inertia = np.asarray(airframe.inertia_kg_m2, dtype=np.float64)
+        self._g[span(GAINS, "inertia_kg_m2")] = inertia.ravel()
+        self._tgt = np.zeros(TARGET.size)
         super().__init__(airframe, gains)
-        self._tgt[T_Q] = 1.0
-        self._tgt[T_MODE] = 1.0  # until reset/update: level, zero thrust
+        self._tgt[TARGET.q_d] = 1.0
+        self._tgt[TARGET.mode] = 1.0  # until reset/update: level, zero thrust
 
     def _apply_gains(self) -> None:
         k = self._gains
         g = self._g
-        g[G_KP_XY], g[G_KP_Z] = k["kp_trs"], k["kp_trs_z"]
-        g[G_KD_XY], g[G_KD_Z] = k["kd_trs"], k["kd_trs_z"]
-        g[G_KPR_XY], g[G_KPR_Z] = k["kp_rot"], k["kp_rot_z"]
-        g[G_KDR_XY], g[G_KDR_Z] = k["kd_rot"], k["kd_rot_z"]
-        g[G_COS_TILT] = math.cos(math.radians(k["tilt_max"]))
+        g[GAINS.kp_xy], g[GAINS.kp_z] = k["kp_trs"], k["kp_trs_z"]
+        g[GAINS.kd_xy], g[GAINS.kd_z] = k["kd_trs"], k["kd_trs_z"]
+        g[GAINS.kpr_xy], g[GAINS.kpr_z] = k["kp_rot"], k["kp_rot_z"]
+        g[GAINS.kdr_xy], g[GAINS.kdr_z] = k["kd_rot"], k["kd_rot_z"]
+        g[GAINS.cos_tilt_max] = math.cos(math.radians(k["tilt_max"]))
 
     def reset(self, state) -> None:
         """Bumpless (re)start: hold the current attitude, the rotors' thrust and heading."""
         x = np.asarray(state, dtype=np.float64)
         self._tgt[:] = 0.0
-        self._tgt[T_Q : T_Q + 4] = x[6:10]
-        self._tgt[T_THRUST] = min(rotor_thrust_n(self.airframe, x), self._g[G_TMAX])
-        self._tgt[T_MODE] = 1.0
-        self._yaw_hold[0] = float(heading_of(x[6:10]))
+        self._tgt[span(TARGET, "q_d")] = x[STATE_SLICES.q_frd_to_ned]
+        thrust_n = rotor_thrust_n(self.airframe, x)
+        self._tgt[TARGET.thrust_n] = min(thrust_n, self._g[GAINS.thrust_max_n])
+        self._tgt[TARGET.mode] = 1.0
+        self._yaw_hold[0] = float(heading_of(x[STATE_SLICES.q_frd_to_ned]))
         self.status_text = None
 
     def update_position(self, state, sp: Setpoint) -> None:
@@ -269,4 +266,4 @@ class QuaternionController(ControllerBase):
     @property
     def force_target_ned_n(self) -> np.ndarray:
         """The held F_d [N] (NED; zeros in attitude mode)."""
-        return self._tgt[T_FORCE : T_FORCE + 3].copy()
+        return self._tgt[span(TARGET, "force_ned_n")].copy()

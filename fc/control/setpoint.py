@@ -52,23 +52,27 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim._jit import njit
+from sim.layout import layout
+from sim.quat import heading_of
 
 NAN = math.nan
 
 # ------------------------------------------------------------------ resolved reference
-# Layout of the array resolve_setpoint() fills (indices shared by the controllers' kernels).
-REF_POS = 0  # 3: position reference [m] (0 where unused)
-REF_VEL = 3  # 3: velocity reference [m/s] (0 where unused)
-REF_ACC = 6  # 3: acceleration feed-forward [m/s^2] (0 where unused)
-REF_MASK_P = 9  # 3: 1 where the position error is fed back, else 0
-REF_MASK_V = 12  # 3: 1 where the velocity error is fed back, else 0
-REF_YAW = 15  # heading reference [rad]
-REF_YAW_RATE = 16  # heading rate feed-forward [rad/s]
-REF_YAW_HOLD = 17  # heading held while yaw is unset [rad], NaN when not holding
-REF_Q = 18  # 4: attitude target (attitude mode), normalised
-REF_THRUST = 22  # collective thrust (attitude mode) [N]
-REF_RATE = 23  # 3: body-rate feed-forward (attitude mode) [rad/s]
-REF_SIZE = 26
+# Layout of the array resolve_setpoint() fills (read by both controllers' kernels).
+REF = layout(
+    "Reference",
+    pos_ned_m=3,  # position reference [m] (0 where unused)
+    vel_ned_m_s=3,  # velocity reference [m/s] (0 where unused)
+    acc_ned_m_s2=3,  # acceleration feed-forward [m/s^2] (0 where unused)
+    mask_pos=3,  # 1 where the position error is fed back, else 0
+    mask_vel=3,  # 1 where the velocity error is fed back, else 0
+    yaw_rad=1,  # heading reference
+    yaw_rate_rad_s=1,  # heading rate feed-forward
+    yaw_hold_rad=1,  # heading held while yaw is unset, NaN when not holding
+    q_att=4,  # attitude target (attitude mode), normalised
+    thrust_n=1,  # collective thrust (attitude mode)
+    rate_frd_rad_s=3,  # body-rate feed-forward (attitude mode)
+)
 
 MODE_TRANSLATION = 0
 MODE_ATTITUDE = 1
@@ -110,19 +114,6 @@ MESSAGES = {
 
 
 @njit
-def wrap_pi(a):
-    """Angle wrapped to [-π, π)."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@njit
-def heading_of(q):
-    """Heading (ZYX yaw) [rad] of the attitude ``q``."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-@njit
 def _count_set(v, n):
     c = 0
     for i in range(n):
@@ -141,10 +132,10 @@ def _any_inf(v, n):
 
 @njit
 def resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, cur_yaw, yaw_hold, ref):
-    """Classify a setpoint and fill the reference array ``ref`` (layout ``REF_*``).
+    """Classify a setpoint and fill the reference array ``ref`` (layout :data:`REF`).
 
     ``cur_yaw`` is the vehicle's heading now and ``yaw_hold`` the heading held so far (NaN
-    if none); ``ref[REF_YAW_HOLD]`` returns the hold to keep. Returns ``MODE_TRANSLATION``,
+    if none); ``ref[REF.yaw_hold_rad]`` returns the hold to keep. Returns ``MODE_TRANSLATION``,
     ``MODE_ATTITUDE`` or a negative refusal code (``E_*``, module docstring).
     """
     if (
@@ -158,9 +149,9 @@ def resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, cur_yaw,
         or _any_inf(rate, 3)
     ):
         return E_NONFINITE
-    for i in range(REF_SIZE):
+    for i in range(REF.size):
         ref[i] = 0.0
-    ref[REF_YAW_HOLD] = NAN
+    ref[REF.yaw_hold_rad] = NAN
     n_q = _count_set(q_att, 4)
     n_rate = _count_set(rate, 3)
     has_thrust = not math.isnan(thrust)
@@ -185,12 +176,12 @@ def resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, cur_yaw,
         if abs(nq - 1.0) > 1e-3:
             return E_ATT_NORM
         for i in range(4):
-            ref[REF_Q + i] = q_att[i] / nq
-        ref[REF_THRUST] = thrust
+            ref[REF.q_att + i] = q_att[i] / nq
+        ref[REF.thrust_n] = thrust
         if n_rate == 3:
             for i in range(3):
-                ref[REF_RATE + i] = rate[i]
-        ref[REF_YAW] = heading_of(ref[REF_Q : REF_Q + 4])
+                ref[REF.rate_frd_rad_s + i] = rate[i]
+        ref[REF.yaw_rad] = heading_of(ref[REF.q_att : REF.q_att + 4])
         return MODE_ATTITUDE
 
     # ------------------------------------------------------------------- translation
@@ -199,29 +190,29 @@ def resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, cur_yaw,
             return code
     for axis in range(3):
         if not math.isnan(pos[axis]):
-            ref[REF_POS + axis] = pos[axis]
-            ref[REF_MASK_P + axis] = 1.0
-            ref[REF_MASK_V + axis] = 1.0
+            ref[REF.pos_ned_m + axis] = pos[axis]
+            ref[REF.mask_pos + axis] = 1.0
+            ref[REF.mask_vel + axis] = 1.0
             if not math.isnan(vel[axis]):
-                ref[REF_VEL + axis] = vel[axis]
+                ref[REF.vel_ned_m_s + axis] = vel[axis]
         elif not math.isnan(vel[axis]):
-            ref[REF_VEL + axis] = vel[axis]
-            ref[REF_MASK_V + axis] = 1.0
+            ref[REF.vel_ned_m_s + axis] = vel[axis]
+            ref[REF.mask_vel + axis] = 1.0
         elif math.isnan(acc[axis]):
             return E_NO_XY if axis < 2 else E_NO_Z
         if not math.isnan(acc[axis]):
-            ref[REF_ACC + axis] = acc[axis]
+            ref[REF.acc_ned_m_s2 + axis] = acc[axis]
 
     if not math.isnan(yaw):
-        ref[REF_YAW] = yaw
-        ref[REF_YAW_RATE] = 0.0 if math.isnan(yaw_rate) else yaw_rate
+        ref[REF.yaw_rad] = yaw
+        ref[REF.yaw_rate_rad_s] = 0.0 if math.isnan(yaw_rate) else yaw_rate
     elif not math.isnan(yaw_rate):
-        ref[REF_YAW] = cur_yaw  # rate control: no heading error, the rate is tracked
-        ref[REF_YAW_RATE] = yaw_rate
+        ref[REF.yaw_rad] = cur_yaw  # rate control: no heading error, the rate is tracked
+        ref[REF.yaw_rate_rad_s] = yaw_rate
     else:
         hold = cur_yaw if math.isnan(yaw_hold) else yaw_hold
-        ref[REF_YAW] = hold
-        ref[REF_YAW_HOLD] = hold
+        ref[REF.yaw_rad] = hold
+        ref[REF.yaw_hold_rad] = hold
     return MODE_TRANSLATION
 
 
@@ -365,7 +356,7 @@ class Setpoint:
                 self.rate_frd_rad_s,
                 0.0,
                 NAN,
-                np.empty(REF_SIZE),
+                np.empty(REF.size),
             )
         )
 
