@@ -121,7 +121,9 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     # simulator
     ParamSpec("SIM_BAT_DRAIN", R, 0.0, 0.0, 100000.0, "s",
               "Simulated battery: seconds from full to empty when flying (0 = use capacity)"),
-    ParamSpec("SIM_BAT_MIN_PCT", R, 0.0, 0.0, 100.0, "%",
+    # PX4 v1.15 src/modules/simulation/battery_simulator: SIM_BAT_MIN_PCT 50, so a vehicle
+    # left hovering never reaches BAT_LOW_THR and returns on its own (set 0 to test that)
+    ParamSpec("SIM_BAT_MIN_PCT", R, 50.0, 0.0, 100.0, "%",
               "Simulated battery never drains below this percentage"),
 )
 # fmt: on

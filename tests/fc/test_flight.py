@@ -221,6 +221,7 @@ def test_offboard_setpoint_with_nan_used_field_or_bad_combination_is_refused():
 def test_battery_low_returns_and_critical_lands():
     sim = make_sim()
     fc = sim.fc
+    fc.params.set("SIM_BAT_MIN_PCT", 0.0)  # the default 50 % floor keeps it above BAT_LOW_THR
     fc.params.set("RTL_RETURN_ALT", 6.0)
     take_off(sim, 5.0)
     fc.cmd_reposition(*fc.geo.to_geodetic([40.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
@@ -235,6 +236,35 @@ def test_battery_low_returns_and_critical_lands():
     assert fc.cmd_set_mode(*modes.HOLD)[0] == Result.DENIED
     sim.run(30.0)
     assert fc.landed
+
+
+def test_battery_floor_keeps_a_hovering_vehicle_from_returning():
+    """SIM_BAT_MIN_PCT (default 50, as PX4 SITL): with PX4's SIM_BAT_DRAIN of 60 s the
+    linear drain reaches the floor at 30 s and stays there for the rest of a 90 s hover;
+    no battery failsafe. Then the physical model: 30 simulated minutes at hover power
+    (to 15 % after ~17 min without a floor) end exactly at the floor."""
+    sim = make_sim()
+    fc = sim.fc
+    assert fc.params["SIM_BAT_MIN_PCT"] == 50.0
+    fc.params.set("SIM_BAT_DRAIN", 60.0)
+    t_armed = sim.time_s  # take_off arms at once
+    take_off(sim, 3.0)
+    sim.run(28.0 - (sim.time_s - t_armed))
+    assert fc.battery[2] == pytest.approx(1.0 - 28.0 / 60.0, abs=0.002)  # 2 s before the floor
+    sim.run(62.0)
+    assert fc.battery[2] == 0.5
+    assert fc.px4_mode == modes.HOLD and fc.failsafe is None and fc.armed
+    from sim.battery import Battery  # noqa: PLC0415
+
+    battery = Battery.from_airframe(sim.airframe)
+    hover_w = 4 * sim.airframe.k_drag * sim.airframe.hover_rotor_speed_rad_s ** 3
+    free = Battery.from_airframe(sim.airframe)
+    battery.min_remaining = 0.5
+    for _ in range(30 * 60 * 10):  # 100 ms steps
+        battery.update(hover_w, True, 0.1)
+        free.update(hover_w, True, 0.1)
+    assert free.remaining < fc.params["BAT_LOW_THR"]  # the failsafe the floor prevents
+    assert battery.remaining == 0.5
 
 
 def test_geofence_breach_returns():
