@@ -20,8 +20,9 @@ import time
 from pathlib import Path
 
 from fc.clock import tune_pacing_thread
+from fc.control import controller_index
 from fc.params import ParamStore, build_specs
-from fc.runner import Simulation, controller_index
+from fc.runner import Simulation
 from fc.storage import Storage
 from fc.vehicle import DEFAULT_HOME
 from sim.airframe import load_airframe

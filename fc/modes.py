@@ -69,6 +69,25 @@ def mode_name(mode: Mode) -> str:
     return NAMES.get((int(mode[0]), int(mode[1])), f"MODE({mode[0]},{mode[1]})")
 
 
+#: MAV_CMD_COMPONENT_ARM_DISARM param2 values that force an arm/disarm past the checks:
+#: 21196 is PX4's (commander; what MAVSDK's kill/force-arm send), 2989 ArduPilot's
+#: (AP_Arming, what MAVProxy's "arm throttle force" sends)
+FORCE_ARM_MAGIC = (21196.0, 2989.0)
+
+
+class Failsafe(enum.StrEnum):
+    """The failsafe in force (``FlightController.failsafe``, None when none is).
+
+    A ``StrEnum``: the value is what run metadata and logs record.
+    """
+
+    OFFBOARD_LOSS = "offboard_loss"  # offboard setpoints stopped (COM_OF_LOSS_T, COM_OBL_ACT)
+    LINK_LOSS = "link_loss"  # ground-station heartbeats stopped (COM_DL_LOSS_T, NAV_DLL_ACT)
+    BATTERY_LOW = "battery_low"  # BAT_LOW_THR (COM_LOW_BAT_ACT)
+    BATTERY_CRITICAL = "battery_critical"  # BAT_CRIT_THR: land, no other mode
+    GEOFENCE = "geofence"  # GF_MAX_HOR_DIST / GF_MAX_VER_DIST (GF_ACTION)
+
+
 # MAV_RESULT
 class Result(enum.IntEnum):
     ACCEPTED = 0

@@ -20,7 +20,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fc.control import CONTROLLERS
+from fc.control import CONTROLLERS, controller_index
 from fc.params import ParamError, ParamStore, build_specs, gain_param
 from fc.scheduler import RateError, Scheduler, ticks_per_run
 from fc.tasks import TASKS
@@ -210,22 +210,6 @@ class Simulation:
             tick(lateness, period)
             if until is not None and until():
                 break
-
-
-def controller_index(controller: str | int) -> int:
-    """CTRL_TYPE index of a controller name ("quat", "lqr") or index."""
-    from fc.control import CONTROLLERS  # noqa: PLC0415
-
-    if isinstance(controller, int) or str(controller).isdigit():
-        index = int(controller)
-        if index not in CONTROLLERS:
-            raise ValueError(f"no controller with index {index}")
-        return index
-    for index, entry in CONTROLLERS.items():
-        if entry.name == controller:
-            return index
-    names = ", ".join(e.name for e in CONTROLLERS.values())
-    raise ValueError(f"unknown controller {controller!r} (known: {names})")
 
 
 #: parameters ``fly_trajectory(rates=...)`` may set (the loop rates of fc/tasks.py)

@@ -23,7 +23,7 @@ from fc.control.setpoint import ControlOutput, Setpoint, SetpointError
 from fc.geo import LocalFrame
 from fc.mission import MissionStore
 from fc.mixer import Mixer
-from fc.modes import Landed, Result, Severity
+from fc.modes import Failsafe, Landed, Result, Severity
 from fc.navigator import Navigator
 from fc.params import GAIN_PREFIX, ParamError, ParamStore, build_specs, gain_param
 from sim import quat
@@ -32,9 +32,6 @@ from sim.quadrotor import POS, QUAT, RATE, ROTOR, VEL, make_state
 
 #: PX4 SITL's default home (Zurich, the PX4 team's field), as lat, lon, alt AMSL
 DEFAULT_HOME = (47.397742, 8.545594, 488.0)
-
-#: magic param2 values that force arm/disarm (MAVSDK 21196, MAVProxy "arm throttle force" 2989)
-FORCE_MAGIC = (21196.0, 2989.0)
 
 #: a setpoint younger than this is "fresh" when entering offboard [s wall] (PX4: 0.5 s)
 OFFBOARD_FRESH_S = 0.5
@@ -103,7 +100,7 @@ class FlightController:
         self.controller_active = False  # the control laws fly the vehicle (else idle/off)
         self.arm_time_us = 0
         self.land_time_us: int | None = None
-        self.failsafe: str | None = None
+        self.failsafe: Failsafe | None = None
 
         self._controllers: dict[int, object] = {}
         self.controller = self._get_controller(int(self.params["CTRL_TYPE"]))
@@ -112,7 +109,9 @@ class FlightController:
         self.output = _zero_output()
         self.rotor_cmd_rad_s = np.zeros(4)
         self.saturated = False
-        self.saturated_since_us: int | None = None  # for the saturation report
+        #: since when the mixer has saturated without a break [µs]; None: not saturated
+        self.saturated_since_us: int | None = None
+        self.saturation_reported = False  # the STATUSTEXT of this saturation went out
         self._last_ctrl_text: str | None = None
         self.idle_rad_s = max(airframe.rotor_speed_min_rad_s,
                               IDLE_FRACTION_OF_HOVER * airframe.hover_rotor_speed_rad_s)
@@ -329,14 +328,15 @@ class FlightController:
         if self.saturated:
             if self.saturated_since_us is None:
                 self.saturated_since_us = self.time_us
-            elif self.saturated_since_us >= 0 and \
+            elif not self.saturation_reported and \
                     self.time_us - self.saturated_since_us >= self.SATURATION_REPORT_US:
                 self.statustext(Severity.WARNING, "Motors saturated: thrust/torque limited")
-                self.saturated_since_us = -1  # reported; wait for it to clear
+                self.saturation_reported = True  # wait for it to clear
         elif self.saturated_since_us is not None:
-            if self.saturated_since_us < 0:
+            if self.saturation_reported:
                 self.statustext(Severity.INFO, "Motor saturation cleared")
             self.saturated_since_us = None
+            self.saturation_reported = False
 
     # -- land detector, auto-disarm ------------------------------------------------------
     def _detect_landing(self) -> None:
@@ -391,46 +391,48 @@ class FlightController:
         # offboard stream lost -> hold, then land (COM_OBL_ACT)
         if mode == modes.OFFBOARD and now - self.offboard_wall_s > p["COM_OF_LOSS_T"]:
             action = {0: modes.HOLD, 1: modes.LAND, 2: modes.RTL}[int(p["COM_OBL_ACT"])]
-            self._enter_failsafe("offboard setpoints lost", action)
+            self._enter_failsafe("offboard setpoints lost", action, Failsafe.OFFBOARD_LOSS)
             if action == modes.HOLD:
                 self.navigator.land_after_s = OFFBOARD_LOSS_HOLD_S
         # ground-station link lost (only once a ground station was seen)
         if self.gcs_seen_wall_s is not None and now - self.gcs_seen_wall_s > p["COM_DL_LOSS_T"]:
             action = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND}.get(int(p["NAV_DLL_ACT"]))
-            if action is not None and self.failsafe != "link":
-                self._enter_failsafe("ground-station link lost", action, kind="link")
+            if action is not None and self.failsafe is not Failsafe.LINK_LOSS:
+                self._enter_failsafe("ground-station link lost", action, Failsafe.LINK_LOSS)
         # battery
         _, _, remaining = self.battery
         act = int(p["COM_LOW_BAT_ACT"])
-        if remaining <= p["BAT_CRIT_THR"] and self.failsafe != "battery_critical" and act >= 2:
-            self._enter_failsafe("battery critical", modes.LAND, kind="battery_critical")
-        elif remaining <= p["BAT_LOW_THR"] and self.failsafe not in ("battery_low",
-                                                                      "battery_critical"):
+        if remaining <= p["BAT_CRIT_THR"] and self.failsafe is not Failsafe.BATTERY_CRITICAL \
+                and act >= 2:
+            self._enter_failsafe("battery critical", modes.LAND, Failsafe.BATTERY_CRITICAL)
+        elif remaining <= p["BAT_LOW_THR"] and self.failsafe not in (Failsafe.BATTERY_LOW,
+                                                                      Failsafe.BATTERY_CRITICAL):
             if act in (1, 3):
-                self._enter_failsafe("battery low", modes.RTL, kind="battery_low")
+                self._enter_failsafe("battery low", modes.RTL, Failsafe.BATTERY_LOW)
             else:
-                self.failsafe = "battery_low"
+                self.failsafe = Failsafe.BATTERY_LOW
                 self.statustext(Severity.WARNING, "Battery low")
         # geofence
         hor, ver = p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"]
         x, y, z = self.est[POS].tolist()
         breach = (hor > 0 and math.hypot(x, y) > hor) or (ver > 0 and -z > ver)
-        if breach and self.failsafe != "geofence" and mode not in (modes.RTL, modes.LAND):
+        if breach and self.failsafe is not Failsafe.GEOFENCE \
+                and mode not in (modes.RTL, modes.LAND):
             action = {2: modes.RTL, 3: modes.LAND}.get(int(p["GF_ACTION"]))
             if action is not None:
-                self._enter_failsafe("geofence breached", action, kind="geofence")
+                self._enter_failsafe("geofence breached", action, Failsafe.GEOFENCE)
             elif int(p["GF_ACTION"]) == 1:
-                self.failsafe = "geofence"
+                self.failsafe = Failsafe.GEOFENCE
                 self.statustext(Severity.WARNING, "Geofence breached")
 
-    def _enter_failsafe(self, why: str, mode: modes.Mode, kind: str | None = None) -> None:
-        self.failsafe = kind or why
+    def _enter_failsafe(self, why: str, mode: modes.Mode, kind: Failsafe) -> None:
+        self.failsafe = kind
         self.statustext(Severity.CRITICAL, f"Failsafe: {why}, {modes.mode_name(mode)}")
         self._set_mode(mode)
 
     def on_gcs_heartbeat(self, sysid: int, compid: int) -> None:
         self.gcs_seen_wall_s = self.wall_clock()
-        if self.failsafe == "link":
+        if self.failsafe is Failsafe.LINK_LOSS:
             self.failsafe = None
             self.statustext(Severity.INFO, "Ground-station link regained")
 
@@ -505,9 +507,10 @@ class FlightController:
             return Result.DENIED, "Offboard denied: no recent setpoint"
         if mode == self.px4_mode:
             return Result.ACCEPTED, ""
-        if self.failsafe in ("battery_critical",) and mode not in (modes.LAND,):
+        if self.failsafe is Failsafe.BATTERY_CRITICAL and mode != modes.LAND:
             return Result.DENIED, "Mode change denied: battery critical, landing"
-        self.failsafe = None if self.failsafe in ("geofence", "link") else self.failsafe
+        if self.failsafe in (Failsafe.GEOFENCE, Failsafe.LINK_LOSS):
+            self.failsafe = None  # the pilot took over
         self._set_mode(mode)
         return Result.ACCEPTED, ""
 
@@ -522,7 +525,7 @@ class FlightController:
             alt_rel = alt_amsl_m - home_alt
         if not 0.5 <= alt_rel <= 1000.0:
             return Result.DENIED, f"Takeoff denied: altitude {alt_rel:.1f} m above home"
-        if self.failsafe == "battery_critical":
+        if self.failsafe is Failsafe.BATTERY_CRITICAL:
             return Result.DENIED, "Takeoff denied: battery critical"
         self.navigator.takeoff_alt_m = alt_rel
         self._set_mode(modes.TAKEOFF)
@@ -624,4 +627,4 @@ class FlightController:
         return self.params.set(name, value)
 
 
-__all__ = ["FlightController", "DEFAULT_HOME", "FORCE_MAGIC", "ParamError"]
+__all__ = ["FlightController", "DEFAULT_HOME", "ParamError"]

@@ -47,17 +47,25 @@ CONTROLLERS: dict[int, ControllerEntry] = {
 """Index (the CTRL_TYPE parameter value) -> entry."""
 
 
-def controller_entry(name_or_index: str | int) -> ControllerEntry:
-    """The table row for ``"quat"``/``"lqr"`` or ``0``/``1``; ``ValueError`` otherwise."""
+def controller_index(name_or_index: str | int) -> int:
+    """The CTRL_TYPE index of ``"quat"``/``"lqr"``, ``0``/``1`` or ``"0"``/``"1"`` (as a
+    command line gives it); ``ValueError`` naming the known ones otherwise."""
+    if isinstance(name_or_index, str) and name_or_index.isdigit():
+        name_or_index = int(name_or_index)
     if isinstance(name_or_index, int) and not isinstance(name_or_index, bool):
         if name_or_index in CONTROLLERS:
-            return CONTROLLERS[name_or_index]
+            return name_or_index
     else:
-        for entry in CONTROLLERS.values():
+        for index, entry in CONTROLLERS.items():
             if entry.name == name_or_index:
-                return entry
+                return index
     known = ", ".join(f"{i}={e.name}" for i, e in CONTROLLERS.items())
     raise ValueError(f"unknown controller {name_or_index!r}; known: {known}")
+
+
+def controller_entry(name_or_index: str | int) -> ControllerEntry:
+    """The table row of a controller (any form :func:`controller_index` takes)."""
+    return CONTROLLERS[controller_index(name_or_index)]
 
 
 def make_controller(name_or_index: str | int, airframe, gains: dict | None = None):
@@ -89,6 +97,7 @@ __all__ = [
     "Setpoint",
     "SetpointError",
     "controller_entry",
+    "controller_index",
     "make_controller",
     "switch_controller",
 ]

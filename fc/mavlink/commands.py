@@ -33,6 +33,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fc.mavlink.streams import ON_REQUEST, STREAMS_BY_ID, StreamScheduler, Telemetry
 from fc.mavlink.transport import Source
+from fc.modes import FORCE_ARM_MAGIC
 
 ACCEPTED = mavlink.MAV_RESULT_ACCEPTED
 DENIED = mavlink.MAV_RESULT_DENIED
@@ -40,8 +41,6 @@ UNSUPPORTED = mavlink.MAV_RESULT_UNSUPPORTED
 FAILED = mavlink.MAV_RESULT_FAILED
 TEMPORARILY_REJECTED = mavlink.MAV_RESULT_TEMPORARILY_REJECTED
 
-#: force-arm magic numbers in param2: MAVSDK 21196, MAVProxy "arm throttle force" 2989
-FORCE_ARM_MAGIC = (21196.0, 2989.0)
 #: an identical command this soon after an accepted one is a retry [s wall] (MAVSDK
 #: retries 3 x 0.5 s, QGC more slowly)
 RETRY_WINDOW_S = 3.0

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink
 
 from fc.mavlink.codec import Packer
+from fc.modes import Failsafe
 
 # -- identity (MAVLINK.md section 1) ------------------------------------------------------
 MAV_TYPE = mavlink.MAV_TYPE_QUADROTOR
@@ -140,7 +141,7 @@ class Telemetry:
         health = SENSORS_PRESENT & ~PREARM_BIT
         if fc.prearm_ok()[0]:
             health |= PREARM_BIT
-        if getattr(fc, "failsafe", None) == "geofence":
+        if getattr(fc, "failsafe", None) is Failsafe.GEOFENCE:
             health &= ~GEOFENCE_BIT
         return P["SYS_STATUS"].payload(
             SENSORS_PRESENT, SENSORS_PRESENT, health,

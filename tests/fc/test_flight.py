@@ -12,7 +12,7 @@ import pytest
 from fc import modes
 from fc.control.setpoint import Setpoint
 from fc.mission import MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE, MissionItem
-from fc.modes import Landed, Result
+from fc.modes import Failsafe, Landed, Result
 from fc.runner import Simulation
 
 CONTROLLERS = ["quat", "lqr"]
@@ -228,7 +228,7 @@ def test_battery_low_returns_and_critical_lands():
     sim.run(12.0)
     sim.battery.remaining = fc.params["BAT_LOW_THR"] - 0.01
     sim.run(0.1)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "battery_low"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.BATTERY_LOW
     sim.run(5.0)
     sim.battery.remaining = fc.params["BAT_CRIT_THR"] - 0.01
     sim.run(0.1)
@@ -274,7 +274,7 @@ def test_geofence_breach_returns():
     take_off(sim, 5.0)
     fc.cmd_reposition(*fc.geo.to_geodetic([30.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
     sim.run(20.0, until=lambda: fc.px4_mode == modes.RTL)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "geofence"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.GEOFENCE
     assert 15.0 < fc.pos_ned_m[0] < 19.0
 
 
@@ -284,7 +284,7 @@ def test_ground_station_link_loss_returns_and_recovery_is_reported():
     take_off(sim, 5.0)
     fc.on_gcs_heartbeat(255, 190)
     sim.run(fc.params["COM_DL_LOSS_T"] + 0.1)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "link"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.LINK_LOSS
     fc.on_gcs_heartbeat(255, 190)
     assert fc.failsafe is None
     assert any("regained" in e[2] for e in fc.events if e[0] == "statustext")

@@ -8,7 +8,7 @@ import random
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from fc.mavlink.commands import FORCE_ARM_MAGIC
+from fc.modes import FORCE_ARM_MAGIC
 
 from .gcs import Gcs
 
