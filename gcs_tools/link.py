@@ -38,6 +38,7 @@ from collections import defaultdict, deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
+from gcs_tools import dialect as dialects
 from gcs_tools import px4
 from gcs_tools.errors import (
     CommandRejected,
@@ -59,12 +60,17 @@ DEFAULT_URL = "udpin:127.0.0.1:14550"
 GCS_SYSID, GCS_COMPID = 255, 190  # QGroundControl's identity
 
 # MAV_PARAM_TYPE -> struct code of the bytewise encoding (PX4: the value's bytes in the float)
-PARAM_TYPES = {1: "B", 2: "b", 3: "H", 4: "h", 5: "I", 6: "i", 9: "f"}
-PARAM_TYPE_NAMES = {1: "UINT8", 2: "INT8", 3: "UINT16", 4: "INT16", 5: "UINT32", 6: "INT32",
-                    9: "REAL32"}
-REAL32, INT32 = 9, 6
+PARAM_TYPES = {mavlink.MAV_PARAM_TYPE_UINT8: "B", mavlink.MAV_PARAM_TYPE_INT8: "b",
+               mavlink.MAV_PARAM_TYPE_UINT16: "H", mavlink.MAV_PARAM_TYPE_INT16: "h",
+               mavlink.MAV_PARAM_TYPE_UINT32: "I", mavlink.MAV_PARAM_TYPE_INT32: "i",
+               mavlink.MAV_PARAM_TYPE_REAL32: "f"}
+PARAM_TYPE_NAMES = {t: mavlink.enums["MAV_PARAM_TYPE"][t].name.removeprefix("MAV_PARAM_TYPE_")
+                    for t in PARAM_TYPES}
+REAL32, INT32 = mavlink.MAV_PARAM_TYPE_REAL32, mavlink.MAV_PARAM_TYPE_INT32
+BYTEWISE, C_CAST = dialects.BYTEWISE, dialects.C_CAST
 
-MAV_RESULT_ACCEPTED, MAV_RESULT_IN_PROGRESS = 0, 5
+MAV_RESULT_ACCEPTED, MAV_RESULT_IN_PROGRESS = mavlink.MAV_RESULT_ACCEPTED, \
+    mavlink.MAV_RESULT_IN_PROGRESS
 
 
 def raw_payload(msg) -> bytes:
@@ -81,14 +87,49 @@ def raw_payload(msg) -> bytes:
     return payload + bytes(max(0, size - len(payload)))
 
 
-def decode_param_value(msg) -> float | int:
-    """PARAM_VALUE's value: REAL32 as float, integer types decoded bytewise (PX4)."""
+def decode_param_value(msg, encoding: str = BYTEWISE) -> float | int:
+    """PARAM_VALUE's value: REAL32 as float; integer types decoded bytewise (PX4: the
+    integer's bytes in the float field) or, with ``encoding`` C_CAST (ArduPilot), as the
+    float's value (the integer cast to float, exact up to 2**24)."""
     ptype = int(msg.param_type)
-    raw = raw_payload(msg)[:4]
     code = PARAM_TYPES.get(ptype)
     if code is None or code == "f":
         return float(msg.param_value)
+    if encoding == C_CAST:
+        value = float(msg.param_value)
+        return int(round(value)) if math.isfinite(value) else value
+    raw = raw_payload(msg)[:4]
     return struct.unpack("<" + code, raw[:struct.calcsize(code)])[0]
+
+
+def encode_param_value(name: str, value: float | int, ptype: int, encoding: str) -> bytes:
+    """The 4 bytes of PARAM_SET.param_value that carry ``value`` exactly, or ParamError.
+
+    Bytewise: the integer's bytes (exact for every value of the type). C cast: the value
+    as a float32, which carries every integer up to 2**24 exactly; a larger one that would
+    arrive as another number is refused rather than written.
+    """
+    code = PARAM_TYPES.get(ptype)
+    if code is None:
+        raise ParamError(f"{name}: parameter type {ptype} not supported")
+    if code == "f":
+        return struct.pack("<f", float(value))
+    if float(value) != int(value):
+        raise ParamError(f"{name}: {value} is not an integer ({PARAM_TYPE_NAMES[ptype]})")
+    value = int(value)
+    size = struct.calcsize(code)
+    lo, hi = (0, 2 ** (8 * size) - 1) if code.isupper() else \
+        (-(2 ** (8 * size - 1)), 2 ** (8 * size - 1) - 1)
+    if not lo <= value <= hi:
+        raise ParamError(f"{name}: {value} outside the range of {PARAM_TYPE_NAMES[ptype]} "
+                         f"[{lo}, {hi}]")
+    if encoding == C_CAST:
+        if float32(value) != value:
+            raise ParamError(f"{name}: {value} cannot be sent exactly: the vehicle takes "
+                             "integers cast to float (C cast), exact only up to 2**24 = "
+                             f"16777216; the nearest it would get is {int(float32(value))}")
+        return struct.pack("<f", float(value))
+    return struct.pack("<" + code, value).ljust(4, b"\x00")
 
 
 def param_name(raw) -> str:
@@ -125,7 +166,9 @@ class VehicleState:
     autopilot: int | None = None
     mav_type: int | None = None
     armed: bool = False
-    mode: tuple[int, int] = (0, 0)
+    #: the mode in the vehicle's dialect: (main, sub) on PX4, the mode number on ArduPilot
+    mode: tuple[int, int] | int = (0, 0)
+    custom_mode: int = 0  # HEARTBEAT.custom_mode as sent
     system_status: int | None = None
     landed_state: int | None = None
     battery_v: float | None = None
@@ -143,10 +186,12 @@ class VehicleState:
     named: dict[str, float] = field(default_factory=dict)  # NAMED_VALUE_FLOAT
     time_boot_ms: int | None = None
     last_heartbeat_s: float | None = None  # monotonic
+    #: how this autopilot speaks (from HEARTBEAT.autopilot)
+    dialect: dialects.Dialect = field(default_factory=dialects.Dialect, repr=False)
 
     @property
     def mode_name(self) -> str:
-        return px4.mode_name(*self.mode)
+        return self.dialect.mode_name(self.mode)
 
     @property
     def altitude_m(self) -> float | None:
@@ -294,6 +339,8 @@ class Vehicle:
         self.heartbeat_period_s = 1.0 / heartbeat_hz if heartbeat_hz > 0 else math.inf
         self._next_heartbeat_s = 0.0
         self._params: dict[str, Param] = {}
+        self._param_encoding: str | None = None
+        self.capabilities: int | None = None  # AUTOPILOT_VERSION.capabilities, once asked
         self._chunks: dict[int, dict[int, str]] = {}  # STATUSTEXT id -> chunk_seq -> text
         self._clock: deque[tuple[float, int]] = deque()  # (wall s, time_boot_ms), last 3 s
         #: oddities of the vehicle seen on this link (e.g. an ACK without the effect)
@@ -387,9 +434,12 @@ class Vehicle:
         if name == "HEARTBEAT":
             if msg.get_srcComponent() != st.compid:
                 return True
+            if (msg.autopilot, msg.type) != (st.autopilot, st.mav_type):
+                st.dialect = dialects.for_heartbeat(msg.autopilot, msg.type)
             st.autopilot, st.mav_type = msg.autopilot, msg.type
             st.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            st.mode = px4.decode_custom_mode(msg.custom_mode)
+            st.custom_mode = int(msg.custom_mode)
+            st.mode = st.dialect.mode_key(msg.custom_mode)
             st.system_status = msg.system_status
             st.last_heartbeat_s = now
         elif name == "SYS_STATUS":
@@ -418,6 +468,10 @@ class Vehicle:
             st.mission_state = getattr(msg, "mission_state", None)
         elif name == "MISSION_ITEM_REACHED":
             st.reached.add(int(msg.seq))
+        elif name == "AUTOPILOT_VERSION":
+            self.capabilities = int(msg.capabilities)
+            self._param_encoding = dialects.encoding_from_capabilities(self.capabilities,
+                                                                       st.dialect)
         elif name == "NAMED_VALUE_FLOAT":
             st.named[param_name(msg.name)] = float(msg.value)
         elif name == "STATUSTEXT":
@@ -707,9 +761,46 @@ class Vehicle:
         return int(msg.interval_us)
 
     # -- parameters ----------------------------------------------------------------------
+    def param_encoding(self, *, timeout_s: float = 1.0) -> str:
+        """How the vehicle packs integer parameters: BYTEWISE or C_CAST.
+
+        From AUTOPILOT_VERSION's capability bits (asked once), else the autopilot's
+        (:func:`gcs_tools.dialect.encoding_from_capabilities`), as MAVSDK and
+        QGroundControl decide it.
+        """
+        if self._param_encoding is None:
+            self.request_capabilities(timeout_s=timeout_s)
+            self._param_encoding = dialects.encoding_from_capabilities(self.capabilities,
+                                                                       self.dialect)
+        return self._param_encoding
+
+    def request_capabilities(self, *, timeout_s: float = 1.0) -> int | None:
+        """AUTOPILOT_VERSION.capabilities (None if the vehicle does not say), asked with
+        REQUEST_MESSAGE, then the older REQUEST_AUTOPILOT_CAPABILITIES."""
+        if self.capabilities is not None:
+            return self.capabilities
+        for command, p1 in ((mavlink.MAV_CMD_REQUEST_MESSAGE,
+                             mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
+                            (mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1)):
+            try:
+                result = self.command(command, param1=p1, timeout_s=timeout_s / 2, retries=1,
+                                      check=False, name="request AUTOPILOT_VERSION")
+            except Timeout:
+                continue
+            if result == MAV_RESULT_ACCEPTED and self.capabilities is None:
+                self.recv("AUTOPILOT_VERSION", timeout_s)
+            if self.capabilities is not None:
+                break
+        return self.capabilities
+
+    @property
+    def dialect(self) -> dialects.Dialect:
+        return self.state.dialect
+
     def _param_from(self, msg) -> Param:
-        p = Param(param_name(msg.param_id), decode_param_value(msg), int(msg.param_type),
-                  int(msg.param_index))
+        p = Param(param_name(msg.param_id),
+                  decode_param_value(msg, self._param_encoding or self.dialect.param_encoding),
+                  int(msg.param_type), int(msg.param_index))
         self._params[p.name] = p
         return p
 
@@ -717,6 +808,7 @@ class Vehicle:
         """Read one parameter by name; raises ParamError if the vehicle has no such name."""
         if len(name) > 16:
             raise ParamError(f"parameter name {name!r} longer than 16 characters")
+        self.param_encoding()
         t0 = time.monotonic()
         for _ in range(retries + 1):
             self.mav.param_request_read_send(self.target_system, self.target_component,
@@ -736,27 +828,21 @@ class Vehicle:
                   timeout_s: float = 1.0, retries: int = 2) -> Param:
         """Set a parameter and return it as the vehicle echoes it.
 
-        The type is the vehicle's (read first when not cached). INT32 goes bytewise (PX4):
-        the integer's bytes in the float field, exact for any value. Raises ParamError when
-        the vehicle keeps another value (out of range, refused) or does not know the name.
+        The type is the vehicle's (read first when not cached); the value goes in the
+        vehicle's encoding (:meth:`param_encoding`: bytewise on PX4, C cast on ArduPilot),
+        and a value that encoding cannot carry exactly is refused before anything is sent.
+        Raises ParamError when the vehicle keeps another value (out of range, refused) or
+        does not know the name.
         """
         if isinstance(value, float) and not math.isfinite(value):
             raise ParamError(f"{name}: value {value} is not finite")
+        encoding = self.param_encoding()
         if ptype is None:
             known = self._params.get(name) or self.param_get(name, timeout_s=timeout_s,
                                                              retries=retries)
             ptype = known.type
-        code = PARAM_TYPES.get(ptype)
-        if code is None:
-            raise ParamError(f"{name}: parameter type {ptype} not supported")
-        if code != "f":
-            if float(value) != int(value):
-                raise ParamError(f"{name}: {value} is not an integer ({PARAM_TYPE_NAMES[ptype]})")
-            value = int(value)
-            raw = struct.pack("<" + code, value).ljust(4, b"\x00")
-        else:
-            value = float(value)
-            raw = struct.pack("<f", value)
+        raw = encode_param_value(name, value, ptype, encoding)
+        value = float(value) if ptype == REAL32 else int(value)
         payload = raw + struct.pack("<BB16sB", self.target_system, self.target_component,
                                     name.encode(), ptype)
         t0 = time.monotonic()
@@ -772,7 +858,7 @@ class Vehicle:
                 raise ParamError(f"{name}: set to {value} refused "
                                  f"({self._reason_since(t0) or f'PARAM_ERROR {msg.error}'})")
             p = self._param_from(msg)
-            same = p.value == value if code != "f" else float32(p.value) == float32(value)
+            same = p.value == value if ptype != REAL32 else float32(p.value) == float32(value)
             if not same:
                 self.pump(0.05)
                 reason = self._reason_since(t0)
@@ -793,6 +879,7 @@ class Vehicle:
     def param_list(self, *, timeout_s: float = 20.0, quiet_s: float = 0.5,
                    progress: Callable[[int, int], None] | None = None) -> dict[str, Param]:
         """Every parameter (PARAM_REQUEST_LIST, then the missing ones by index)."""
+        self.param_encoding()
         by_index: dict[int, Param] = {}
         count = None
         deadline = time.monotonic() + timeout_s

@@ -1,30 +1,59 @@
 """PX4 flight modes as a ground station sees them (HEARTBEAT.custom_mode = main<<16 | sub<<24).
 
-The ground side keeps its own copy of this small table (it talks to the vehicle over
-MAVLink only, as QGroundControl does with px4_custom_mode.h); names are QGC's.
+The numbers are pymavlink's copy of PX4's px4_custom_mode.h (``PX4_CUSTOM_MAIN_MODE_*``,
+``PX4_CUSTOM_SUB_MODE_AUTO_*``); the names are QGroundControl's. The state tables
+(landed, system, mission state) are the MAVLink enums' names without their prefix.
 """
 
 from __future__ import annotations
 
-# (main, sub) -> name; sub is 0 outside AUTO (main 4)
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+MANUAL = mavutil.PX4_CUSTOM_MAIN_MODE_MANUAL
+ALTCTL = mavutil.PX4_CUSTOM_MAIN_MODE_ALTCTL
+POSCTL = mavutil.PX4_CUSTOM_MAIN_MODE_POSCTL
+AUTO = mavutil.PX4_CUSTOM_MAIN_MODE_AUTO
+ACRO = mavutil.PX4_CUSTOM_MAIN_MODE_ACRO
+OFFBOARD = mavutil.PX4_CUSTOM_MAIN_MODE_OFFBOARD
+STABILIZED = mavutil.PX4_CUSTOM_MAIN_MODE_STABILIZED
+AUTO_READY = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_READY
+AUTO_TAKEOFF = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_TAKEOFF
+AUTO_LOITER = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LOITER
+AUTO_MISSION = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_MISSION
+AUTO_RTL = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_RTL
+AUTO_LAND = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LAND
+AUTO_FOLLOW_TARGET = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_FOLLOW_TARGET
+
+# (main, sub) -> name; sub is 0 outside AUTO
 MODES: dict[tuple[int, int], str] = {
-    (1, 0): "MANUAL", (2, 0): "ALTCTL", (3, 0): "POSCTL", (4, 1): "READY",
-    (4, 2): "TAKEOFF", (4, 3): "HOLD", (4, 4): "MISSION", (4, 5): "RTL", (4, 6): "LAND",
-    (4, 8): "FOLLOW", (5, 0): "ACRO", (6, 0): "OFFBOARD", (7, 0): "STABILIZED",
+    (MANUAL, 0): "MANUAL", (ALTCTL, 0): "ALTCTL", (POSCTL, 0): "POSCTL",
+    (AUTO, AUTO_READY): "READY", (AUTO, AUTO_TAKEOFF): "TAKEOFF", (AUTO, AUTO_LOITER): "HOLD",
+    (AUTO, AUTO_MISSION): "MISSION", (AUTO, AUTO_RTL): "RTL", (AUTO, AUTO_LAND): "LAND",
+    (AUTO, AUTO_FOLLOW_TARGET): "FOLLOW", (ACRO, 0): "ACRO", (OFFBOARD, 0): "OFFBOARD",
+    (STABILIZED, 0): "STABILIZED",
 }
 BY_NAME: dict[str, tuple[int, int]] = {name: mode for mode, name in MODES.items()}
-BY_NAME.update({"LOITER": (4, 3), "POSITION": (3, 0), "ALTITUDE": (2, 0),
-                "RETURN": (4, 5), "AUTO": (4, 4)})
+BY_NAME.update({"LOITER": (AUTO, AUTO_LOITER), "POSITION": (POSCTL, 0),
+                "ALTITUDE": (ALTCTL, 0), "RETURN": (AUTO, AUTO_RTL),
+                "AUTO": (AUTO, AUTO_MISSION)})
 
-MAV_AUTOPILOT_PX4 = 12
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
-MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_AUTOPILOT_PX4 = mavlink.MAV_AUTOPILOT_PX4
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+MAV_MODE_FLAG_SAFETY_ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
-LANDED_STATES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
-SYSTEM_STATES = {0: "UNINIT", 1: "BOOT", 2: "CALIBRATING", 3: "STANDBY", 4: "ACTIVE",
-                 5: "CRITICAL", 6: "EMERGENCY", 7: "POWEROFF", 8: "FLIGHT_TERMINATION"}
-MISSION_STATES = {0: "UNKNOWN", 1: "NO_MISSION", 2: "NOT_STARTED", 3: "ACTIVE", 4: "PAUSED",
-                  5: "COMPLETE"}
+
+def _names(enum: str, prefix: str) -> dict[int, str]:
+    return {k: v.name.removeprefix(prefix) for k, v in mavlink.enums[enum].items()
+            if not v.name.endswith("_ENUM_END")}
+
+
+LANDED_STATES = _names("MAV_LANDED_STATE", "MAV_LANDED_STATE_")
+SYSTEM_STATES = _names("MAV_STATE", "MAV_STATE_")
+MISSION_STATES = _names("MISSION_STATE", "MISSION_STATE_")
 
 
 def decode_custom_mode(custom_mode: int) -> tuple[int, int]:
@@ -38,7 +67,7 @@ def encode_custom_mode(main: int, sub: int = 0) -> int:
 
 def mode_name(main: int, sub: int = 0) -> str:
     """``(4, 3)`` -> ``"HOLD"``; unknown pairs as ``MODE(main,sub)``."""
-    return MODES.get((int(main), int(sub) if int(main) == 4 else 0), f"MODE({main},{sub})")
+    return MODES.get((int(main), int(sub) if int(main) == AUTO else 0), f"MODE({main},{sub})")
 
 
 def parse_mode(text: str) -> tuple[int, int]:
