@@ -27,6 +27,8 @@ from fc.tasks import TASKS
 from fc.vehicle import DEFAULT_HOME, FlightController
 from sim.airframe import Airframe, load_airframe
 from sim.battery import Battery
+from sim.disturbances import PARAMS as DISTURBANCE_PARAMS
+from sim.disturbances import Disturbances, Schedule, parse_schedule
 from sim.quadrotor import STATE_SIZE, Quadrotor, make_state
 
 LINK_TASKS = ("receive", "telemetry", "heartbeat")
@@ -111,13 +113,20 @@ class Simulation:
         A parameter table to use (e.g. loaded from a file); default: declared defaults.
     record : bool
         Keep a :class:`FlightRecorder` at the flight_log task's rate.
+    disturbances : Schedule or dict, optional
+        Wind, impulses, payload and motor changes, model error (sim/disturbances.py). Its
+        ``params`` are set in the parameter table here (refused values raise
+        :class:`~sim.disturbances.ScheduleError` naming the field, before anything flies);
+        its ``model_error`` gives the flight controller a wrong airframe. The SIM_WIND_*,
+        SIM_SHOVE_*, SIM_TWIST_* and SIM_ENGINE_* parameters act with or without one.
     """
 
     def __init__(self, airframe: str | Airframe = "x500", controller: str | int | None = None,
                  base_rate_hz: int = 1000, home=DEFAULT_HOME, params: ParamStore | None = None,
                  record: bool = False, initial_state: np.ndarray | None = None,
                  wall_clock: Callable[[], float] = time.monotonic,
-                 timer_ns: Callable[[], int] = time.perf_counter_ns):
+                 timer_ns: Callable[[], int] = time.perf_counter_ns,
+                 disturbances: Schedule | dict | None = None):
         self.airframe = load_airframe(airframe) if isinstance(airframe, str) else airframe
         self.plant = Quadrotor(self.airframe)
         self.base_rate_hz = int(base_rate_hz)
@@ -125,7 +134,22 @@ class Simulation:
         self.state = make_state() if initial_state is None else np.array(initial_state, float)
         self.battery = Battery.from_airframe(self.airframe)
         params = params if params is not None else ParamStore(build_specs(self.airframe))
-        self.fc = FlightController(self.airframe, params, home=home, wall_clock=wall_clock)
+        schedule = parse_schedule(disturbances, check_param=params.check)
+        schedule.check_airframe(self.airframe)
+        for name, value in schedule.params.items():
+            params.set(name, value)  # checked by parse_schedule already
+        self.disturbances = Disturbances(self.airframe, self.base_rate_hz, schedule)
+        for name in DISTURBANCE_PARAMS:
+            self.disturbances.set_param(name, params[name])
+        self.disturbances.start()
+        self.disturbances.on_param_done = lambda name: params.set(name, 0)
+        params.subscribe(DISTURBANCE_PARAMS, self.disturbances.set_param)
+        if self.disturbances.plant_changed:
+            self.plant = self.disturbances.make_plant()
+        #: the plant's environment vector (wind, external force/torque), zeros = still air
+        self.env = self.disturbances.env
+        fc_airframe = schedule.model_error.apply(self.airframe)
+        self.fc = FlightController(fc_airframe, params, home=home, wall_clock=wall_clock)
         self.fc.base_rate_hz = self.base_rate_hz
         if controller is not None:
             params.set("CTRL_TYPE", controller_index(controller))
@@ -168,7 +192,12 @@ class Simulation:
         """One base tick: FC tasks at t_n, then the plant from t_n to t_n+1."""
         scheduler = self.scheduler
         scheduler.run_tick(lateness_ns, period_ns)
-        self.state = self.plant.step(self.state, self.fc.rotor_cmd_rad_s, self.dt_s)
+        dist = self.disturbances
+        if dist.active:
+            dist.update(scheduler.tick - 1, self.state)
+            if dist.plant_changed:
+                self.plant = dist.make_plant()
+        self.state = self.plant.step(self.state, self.fc.rotor_cmd_rad_s, self.dt_s, self.env)
         if not scheduler.tick % 10:  # battery at 100 Hz: its dynamics are minutes
             self._battery_update()
 
@@ -262,7 +291,8 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
                    base_rate_hz: int = 1000, rates: dict | None = None,
                    state0: np.ndarray | None = None, stop_on_crash: bool = True,
                    events: dict | None = None,
-                   progress: Callable[[float], None] | None = None):
+                   progress: Callable[[float], None] | None = None,
+                   disturbances: Schedule | dict | None = None):
     """Fly a reference trajectory in lockstep through the full flight controller.
 
     The one closed-loop flight of the project: ``python -m fc run/compare``,
@@ -304,6 +334,10 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
         in-flight controller switch). The tick at that time already sees the change.
     progress : callable(float), optional
         Called with each chunk of simulated seconds flown (e.g. ``tqdm.update``).
+    disturbances : Schedule or dict, optional
+        Wind, gusts, impulses, payload and motor changes, model error
+        (sim/disturbances.py); a schedule that does not parse raises
+        :class:`~sim.disturbances.ScheduleError` naming the field before anything flies.
 
     Returns
     -------
@@ -339,7 +373,7 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
         name = gain_param_name(params, flown, key)
         changed[name] = params.set(name, value)
     sim = Simulation(af, base_rate_hz=base_rate_hz, params=params, record=True,
-                     initial_state=state)
+                     initial_state=state, disturbances=disturbances)
     fc = sim.fc
     messages: list[tuple[float, int, str]] = []
     fc.text_listeners.append(

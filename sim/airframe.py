@@ -117,7 +117,11 @@ class Airframe:
     motor_time_constant_s : float
         First-order motor lag [s]; 0 means ideal motors (speed = command).
     drag_n_s_m : ndarray (3,)
-        Linear drag coefficients along body x, y, z [N s/m]; ``F = −diag(d) v_body``.
+        Linear drag coefficients along body x, y, z [N s/m].
+    drag_quad_n_s2_m2 : ndarray (3,)
+        Quadratic drag coefficients along body x, y, z [N s²/m²] (½ ρ C_d A of each axis);
+        with ``u`` the body-frame velocity relative to the air, axis ``i`` feels
+        ``F_i = −(d_i + c_i |u_i|) u_i``.
     frame : str
         ``"quad-x"`` or ``"quad-plus"``.
     arm_length_m : float
@@ -148,6 +152,7 @@ class Airframe:
     arm_length_m: float = 0.2
     controller: dict = field(default_factory=dict)
     battery: dict = field(default_factory=dict)
+    drag_quad_n_s2_m2: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rotor_pos_frd_m: np.ndarray = field(init=False, repr=False)
     rotor_spin: np.ndarray = field(init=False, repr=False)
 
@@ -178,17 +183,30 @@ class Airframe:
         inertia = np.array(self.inertia_kg_m2, dtype=np.float64)
         if inertia.shape == (3,):  # principal moments given
             inertia = np.diag(inertia)
-        drag = np.array(self.drag_n_s_m, dtype=np.float64)
-        if drag.shape == ():
-            drag = np.full(3, float(drag))
+        drag = self._three("drag_n_s_m")
+        drag_quad = self._three("drag_quad_n_s2_m2")
         self._check(inertia, drag)
+        self._check_drag("drag_quad_n_s2_m2", drag_quad)
         put("inertia_kg_m2", _readonly(inertia))
         put("drag_n_s_m", _readonly(drag))
+        put("drag_quad_n_s2_m2", _readonly(drag_quad))
         put("controller", {k: dict(v) for k, v in self.controller.items()})
         put("battery", dict(self.battery))
         positions, spin = _rotor_geometry(self.frame, self.arm_length_m)
         put("rotor_pos_frd_m", _readonly(positions))
         put("rotor_spin", _readonly(spin))
+
+    def _three(self, name: str) -> np.ndarray:
+        """A per-axis coefficient as 3 floats (one number means the same on every axis)."""
+        try:
+            a = np.array(getattr(self, name), dtype=np.float64)
+        except (TypeError, ValueError):
+            raise AirframeError(f"airframe {self.name!r}: {name} must be numbers") from None
+        return np.full(3, float(a)) if a.shape == () else a
+
+    def _check_drag(self, name: str, drag: np.ndarray) -> None:
+        if drag.shape != (3,) or not np.all(np.isfinite(drag)) or np.any(drag < 0.0):
+            raise AirframeError(f"airframe {self.name!r}: {name} must be 3 finite values >= 0")
 
     def _check(self, inertia: np.ndarray, drag: np.ndarray) -> None:
         """Reject unphysical constants with a message that names the field."""
@@ -212,8 +230,7 @@ class Airframe:
             raise AirframeError(f"{where}: inertia_kg_m2 must be symmetric")
         if np.linalg.eigvalsh(inertia).min() <= 0.0:
             raise AirframeError(f"{where}: inertia_kg_m2 must be positive definite")
-        if drag.shape != (3,) or not np.all(np.isfinite(drag)) or np.any(drag < 0.0):
-            raise AirframeError(f"{where}: drag_n_s_m must be 3 finite values >= 0")
+        self._check_drag("drag_n_s_m", drag)
         if not isinstance(self.controller, dict) or not all(
             isinstance(v, dict) for v in self.controller.values()
         ):
@@ -261,7 +278,7 @@ class Airframe:
 # Keys accepted in each table; anything else is a typo and is reported.
 _TOP_KEYS = {"name", "description", "source", "body", "rotor", "geometry", "controller",
              "battery"}  # fmt: skip
-_BODY_KEYS = {"mass_kg", "inertia_kg_m2", "gravity_m_s2", "drag_n_s_m"}
+_BODY_KEYS = {"mass_kg", "inertia_kg_m2", "gravity_m_s2", "drag_n_s_m", "drag_quad_n_s2_m2"}
 _ROTOR_KEYS = {
     "k_thrust",
     "k_drag",
@@ -344,6 +361,7 @@ def airframe_from_dict(data: dict, name: str = "", where: str = "<dict>") -> Air
             rotor_speed_max_rad_s=rotor["speed_max_rad_s"],
             motor_time_constant_s=rotor.get("time_constant_s", 0.0),
             drag_n_s_m=body.get("drag_n_s_m", [0.0, 0.0, 0.0]),
+            drag_quad_n_s2_m2=body.get("drag_quad_n_s2_m2", [0.0, 0.0, 0.0]),
             frame=geometry.get("frame", "quad-x"),
             arm_length_m=geometry.get("arm_length_m", 0.2),
             controller=data.get("controller", {}),

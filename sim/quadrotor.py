@@ -11,12 +11,19 @@ State (flat ``float64`` array of length :data:`STATE_SIZE`)::
 Equations (docs: DESIGN.md "Plant")::
 
     p' = v
-    v' = g e3 + (1/m) R(q) ([0, 0, −T] − D R(q)ᵀ v)       D = diag(drag_n_s_m)
+    v' = g e3 + (1/m) (R(q) ([0, 0, −T] + f_drag(u)) + F_ext)
+    u  = R(q)ᵀ (v − w)                                   air-relative velocity, body FRD
+    f_drag,i = −(d_i + c_i |u_i|) u_i                    d = drag_n_s_m, c = drag_quad_n_s2_m2
     q' = ½ q ⊗ [0, ω]
-    ω' = I⁻¹ (τ − ω × I ω)
+    ω' = I⁻¹ (τ + τ_ext − ω × I ω)
     Ω' = (sat(Ω_cmd) − Ω) / τ_motor
 
-with ``[T, τ] = A Ω²`` (the airframe's allocation matrix). The command is held over the step.
+with ``[T, τ] = A Ω²`` (the airframe's allocation matrix, each motor's column scaled by its
+efficiency, 1 unless a failure is injected). The command is held over the step, and so is
+the environment vector ``env`` (layout ``ENV_*``): the wind ``w`` (NED, the air's velocity
+over the ground), an external force ``F_ext`` (NED) and an external torque ``τ_ext``
+(FRD). sim/disturbances.py fills it; with ``env`` all zeros every operation above is the
+still-air one, so a flight without disturbances is bit for bit what it was without them.
 
 Numerics. The rotor equation does not depend on the rest of the state and its input is
 constant over a step, so it is solved exactly, ``Ω(t) = Ω_c + (Ω_0 − Ω_c) e^{−t/τ}``, and the
@@ -64,6 +71,16 @@ QUAT = slice(6, 10)
 RATE = slice(10, 13)
 ROTOR = slice(13, 17)
 
+# Environment vector (held over a step, like the rotor command): filled by
+# sim/disturbances.py, zeros = still air and no external load.
+ENV_SIZE = 9
+ENV_WIND = slice(0, 3)  # wind: velocity of the air over the ground, NED [m/s]
+ENV_FORCE = slice(3, 6)  # external force on the centre of mass, NED [N]
+ENV_TORQUE = slice(6, 9)  # external torque, body FRD [N m]
+_ENV_SHAPE = (ENV_SIZE,)
+_NO_ENV = np.zeros(ENV_SIZE)
+_NO_ENV.setflags(write=False)
+
 # ------------------------------------------------------------------- packed parameters
 # Airframe constants as one float64 vector, so the kernel takes a single array argument.
 _P_MASS = 0  # mass [kg]
@@ -75,7 +92,8 @@ _P_DRAG = 5  # 3 linear drag coefficients, body x y z [N s/m]
 _P_I = 8  # inertia, 9 values row-major [kg m^2]
 _P_IINV = 17  # inverse inertia, 9 values row-major
 _P_A = 26  # allocation matrix, 16 values row-major: [T, tau] = A @ Omega^2
-_P_SIZE = 42
+_P_DRAG2 = 42  # 3 quadratic drag coefficients, body x y z [N s^2/m^2]
+_P_SIZE = 45
 
 # Kernel status codes and what Quadrotor.step says about them.
 _OK = 0
@@ -84,16 +102,30 @@ _BAD_CMD = 2
 _BAD_DT = 3
 _BAD_QUAT = 4
 _DIVERGED = 5
+_BAD_ENV = 6
 _MESSAGES = {
     _BAD_STATE: "state contains NaN or inf",
     _BAD_CMD: "rotor command contains NaN or inf",
     _BAD_DT: "dt_s must be finite and > 0",
     _BAD_QUAT: "state quaternion has zero norm",
     _DIVERGED: "integration produced NaN or inf (rates or speeds out of range?)",
+    _BAD_ENV: "environment (wind, external force/torque) contains NaN or inf",
 }
 
 
-def pack_params(airframe: Airframe) -> np.ndarray:
+def allocation(airframe: Airframe, motor_efficiency=None) -> np.ndarray:
+    """The plant's ``A``: the airframe's allocation matrix with motor ``i``'s column (its
+    thrust and drag torque) scaled by ``motor_efficiency[i]`` (default all 1)."""
+    a = np.array(airframe.allocation_matrix)
+    if motor_efficiency is not None:
+        eff = np.asarray(motor_efficiency, dtype=np.float64)
+        if eff.shape != (4,) or not np.all(np.isfinite(eff)) or np.any(eff < 0.0):
+            raise ValueError(f"motor_efficiency must be 4 finite values >= 0, got {eff!r}")
+        a = a * eff
+    return a
+
+
+def pack_params(airframe: Airframe, motor_efficiency=None) -> np.ndarray:
     """The airframe's constants as the kernel's parameter vector (layout ``_P_*``)."""
     p = np.zeros(_P_SIZE)
     p[_P_MASS] = airframe.mass_kg
@@ -104,7 +136,8 @@ def pack_params(airframe: Airframe) -> np.ndarray:
     p[_P_DRAG : _P_DRAG + 3] = airframe.drag_n_s_m
     p[_P_I : _P_I + 9] = airframe.inertia_kg_m2.ravel()
     p[_P_IINV : _P_IINV + 9] = np.linalg.inv(airframe.inertia_kg_m2).ravel()
-    p[_P_A : _P_A + 16] = airframe.allocation_matrix.ravel()
+    p[_P_A : _P_A + 16] = allocation(airframe, motor_efficiency).ravel()
+    p[_P_DRAG2 : _P_DRAG2 + 3] = airframe.drag_quad_n_s2_m2
     return p
 
 
@@ -121,10 +154,11 @@ def _wrench(w1, w2, w3, w4, p, out, k):
 
 
 @njit
-def _derivative(x, wrench, k, p, dx):
+def _derivative(x, wrench, k, p, env, dx):
     """Rigid-body derivative of ``x[0:13]`` (pos, vel, quat, rate) into ``dx``.
 
-    ``wrench[k] = (T, τ_x, τ_y, τ_z)`` is the rotor wrench at this stage's time.
+    ``wrench[k] = (T, τ_x, τ_y, τ_z)`` is the rotor wrench at this stage's time; ``env``
+    the wind, external force and torque (layout ``ENV_*``).
     """
     vx, vy, vz = x[3], x[4], x[5]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -143,20 +177,23 @@ def _derivative(x, wrench, k, p, dx):
     r21 = 2.0 * (qy * qz + qw * qx)
     r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
 
-    # body force: thrust along −z, linear drag against the body-frame air-relative velocity
-    ubx = r00 * vx + r10 * vy + r20 * vz
-    uby = r01 * vx + r11 * vy + r21 * vz
-    ubz = r02 * vx + r12 * vy + r22 * vz
-    fbx = -p[_P_DRAG] * ubx
-    fby = -p[_P_DRAG + 1] * uby
-    fbz = -p[_P_DRAG + 2] * ubz - thrust
+    # body force: thrust along −z, linear + quadratic drag against the body-frame velocity
+    # relative to the air (v − w). With w = 0 and c = 0 these are the still-air operations
+    # exactly (x − 0.0 = x, d + 0.0 = d).
+    ax, ay, az = vx - env[0], vy - env[1], vz - env[2]
+    ubx = r00 * ax + r10 * ay + r20 * az
+    uby = r01 * ax + r11 * ay + r21 * az
+    ubz = r02 * ax + r12 * ay + r22 * az
+    fbx = -(p[_P_DRAG] + p[_P_DRAG2] * abs(ubx)) * ubx
+    fby = -(p[_P_DRAG + 1] + p[_P_DRAG2 + 1] * abs(uby)) * uby
+    fbz = -(p[_P_DRAG + 2] + p[_P_DRAG2 + 2] * abs(ubz)) * ubz - thrust
 
     dx[0] = vx
     dx[1] = vy
     dx[2] = vz
-    dx[3] = (r00 * fbx + r01 * fby + r02 * fbz) / m
-    dx[4] = (r10 * fbx + r11 * fby + r12 * fbz) / m
-    dx[5] = (r20 * fbx + r21 * fby + r22 * fbz) / m + p[_P_G]
+    dx[3] = (r00 * fbx + r01 * fby + r02 * fbz + env[3]) / m
+    dx[4] = (r10 * fbx + r11 * fby + r12 * fbz + env[4]) / m
+    dx[5] = (r20 * fbx + r21 * fby + r22 * fbz + env[5]) / m + p[_P_G]
 
     # q' = ½ q ⊗ [0, ω]
     dx[6] = -0.5 * (qx * wx + qy * wy + qz * wz)
@@ -169,9 +206,9 @@ def _derivative(x, wrench, k, p, dx):
     hx = p[i] * wx + p[i + 1] * wy + p[i + 2] * wz
     hy = p[i + 3] * wx + p[i + 4] * wy + p[i + 5] * wz
     hz = p[i + 6] * wx + p[i + 7] * wy + p[i + 8] * wz
-    mx = tx - (wy * hz - wz * hy)
-    my = ty - (wz * hx - wx * hz)
-    mz = tz - (wx * hy - wy * hx)
+    mx = tx + env[6] - (wy * hz - wz * hy)
+    my = ty + env[7] - (wz * hx - wx * hz)
+    mz = tz + env[8] - (wx * hy - wy * hx)
     j = _P_IINV
     dx[10] = p[j] * mx + p[j + 1] * my + p[j + 2] * mz
     dx[11] = p[j + 3] * mx + p[j + 4] * my + p[j + 5] * mz
@@ -179,13 +216,16 @@ def _derivative(x, wrench, k, p, dx):
 
 
 @njit
-def _check_inputs(x, cmd, dt):
+def _check_inputs(x, cmd, dt, env):
     for i in range(17):
         if not math.isfinite(x[i]):
             return _BAD_STATE
     for i in range(4):
         if not math.isfinite(cmd[i]):
             return _BAD_CMD
+    for i in range(9):
+        if not math.isfinite(env[i]):
+            return _BAD_ENV
     if not (math.isfinite(dt) and dt > 0.0):
         return _BAD_DT
     if x[6] == 0.0 and x[7] == 0.0 and x[8] == 0.0 and x[9] == 0.0:
@@ -194,7 +234,7 @@ def _check_inputs(x, cmd, dt):
 
 
 @njit
-def _rk4(x, cmd, dt, p, out, work):
+def _rk4(x, cmd, dt, p, env, out, work):
     """One step from ``x`` into ``out`` (must not alias ``x``); ``work`` is scratch (8, 13).
 
     Returns a status code (``_OK`` or ``_DIVERGED``).
@@ -225,16 +265,16 @@ def _rk4(x, cmd, dt, p, out, work):
     # at t, t + dt/2, t + dt, row 7: the rotor speeds at those times.
     k1, k2, k3, k4 = work[0], work[1], work[2], work[3]
     stage = out  # out[0:13] is free scratch until the final combination
-    _derivative(x, wrench, 0, p, k1)
+    _derivative(x, wrench, 0, p, env, k1)
     for i in range(13):
         stage[i] = x[i] + 0.5 * dt * k1[i]
-    _derivative(stage, wrench, 1, p, k2)
+    _derivative(stage, wrench, 1, p, env, k2)
     for i in range(13):
         stage[i] = x[i] + 0.5 * dt * k2[i]
-    _derivative(stage, wrench, 1, p, k3)
+    _derivative(stage, wrench, 1, p, env, k3)
     for i in range(13):
         stage[i] = x[i] + dt * k3[i]
-    _derivative(stage, wrench, 2, p, k4)
+    _derivative(stage, wrench, 2, p, env, k4)
     h6 = dt / 6.0
     for i in range(13):
         out[i] = x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
@@ -275,24 +315,24 @@ def _rk4(x, cmd, dt, p, out, work):
 
 
 @njit
-def _step_kernel(x, cmd, dt, p, out):
-    status = _check_inputs(x, cmd, dt)
+def _step_kernel(x, cmd, dt, p, env, out):
+    status = _check_inputs(x, cmd, dt, env)
     if status != _OK:
         return status
     work = np.empty((8, 13))
-    return _rk4(x, cmd, dt, p, out, work)
+    return _rk4(x, cmd, dt, p, env, out, work)
 
 
 @njit
-def _step_n_kernel(x, cmd, dt, n, p, out):
-    """``n`` steps with the command held; ``out`` gets the last state. Returns a status."""
-    status = _check_inputs(x, cmd, dt)
+def _step_n_kernel(x, cmd, dt, n, p, env, out):
+    """``n`` steps with the command (and environment) held; ``out`` gets the last state."""
+    status = _check_inputs(x, cmd, dt, env)
     if status != _OK:
         return status
     work = np.empty((8, 13))
     a = x.copy()
     for _ in range(n):
-        status = _rk4(a, cmd, dt, p, out, work)
+        status = _rk4(a, cmd, dt, p, env, out, work)
         if status != _OK:
             return status
         for i in range(17):
@@ -303,12 +343,12 @@ def _step_n_kernel(x, cmd, dt, n, p, out):
 
 
 @njit
-def _specific_force_kernel(x, w1, w2, w3, w4, p, out):
+def _specific_force_kernel(x, w1, w2, w3, w4, p, env, out):
     """Accelerometer reading (non-gravitational acceleration) in FRD [m/s²] into ``out``."""
     wrench = np.empty((1, 4))
     _wrench(w1, w2, w3, w4, p, wrench, 0)
     dx = np.empty(13)
-    _derivative(x, wrench, 0, p, dx)
+    _derivative(x, wrench, 0, p, env, dx)
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     # a − g e3 in NED; on the ground and not lifting off, the ground holds it: a = 0
     ax, ay, az = dx[3], dx[4], dx[5]
@@ -361,6 +401,8 @@ class Quadrotor:
     ----------
     airframe : Airframe
         Physical constants; packed once into the kernel's parameter vector.
+    motor_efficiency : array_like (4,), optional
+        Per-motor factor on thrust and drag torque (a failing motor: < 1); default 1.
 
     Examples
     --------
@@ -371,14 +413,17 @@ class Quadrotor:
     >>> x = quad.step(x, cmd, 0.001)
     """
 
-    def __init__(self, airframe: Airframe):
+    def __init__(self, airframe: Airframe, motor_efficiency=None):
         self.airframe = airframe
-        self._params = pack_params(airframe)
+        self.motor_efficiency = np.ones(4) if motor_efficiency is None else \
+            np.array(motor_efficiency, dtype=np.float64)
+        self._params = pack_params(airframe, self.motor_efficiency)
         self._params.setflags(write=False)
+        self._allocation = allocation(airframe, self.motor_efficiency)
         self._hover_rad_s = airframe.hover_rotor_speed_rad_s
 
     # -- the hot path -------------------------------------------------------------------
-    def step(self, state, rotor_cmd_rad_s, dt_s) -> np.ndarray:
+    def step(self, state, rotor_cmd_rad_s, dt_s, env=None) -> np.ndarray:
         """Advance the plant by ``dt_s`` with the rotor command held over the step.
 
         Parameters
@@ -389,6 +434,9 @@ class Quadrotor:
             Rotor speed commands [rad/s], saturated to the airframe's limits.
         dt_s : float
             Step [s], > 0.
+        env : array_like (ENV_SIZE,), optional
+            Wind, external force and torque held over the step (layout ``ENV_*``);
+            default: still air, no load.
 
         Returns
         -------
@@ -406,20 +454,25 @@ class Quadrotor:
         if not (type(x) is _NDARRAY and type(cmd) is _NDARRAY and x.dtype is _F64
                 and cmd.dtype is _F64 and x.shape == _STATE_SHAPE and cmd.shape == _CMD_SHAPE):
             x, cmd = self._coerce(state, rotor_cmd_rad_s)
+        if env is None:
+            env = _NO_ENV
+        elif not (type(env) is _NDARRAY and env.dtype is _F64 and env.shape == _ENV_SHAPE):
+            env = self._coerce_env(env)
         out = np.empty(STATE_SIZE)
-        status = _step_kernel(x, cmd, float(dt_s), self._params, out)
+        status = _step_kernel(x, cmd, float(dt_s), self._params, env, out)
         if status:
             raise ValueError(f"Quadrotor.step: {_MESSAGES[status]}")
         return out
 
-    def step_n(self, state, rotor_cmd_rad_s, dt_s, n: int) -> np.ndarray:
-        """``n`` calls of :meth:`step` with the same command, in one kernel call."""
+    def step_n(self, state, rotor_cmd_rad_s, dt_s, n: int, env=None) -> np.ndarray:
+        """``n`` calls of :meth:`step` with the same command and env, in one kernel call."""
         x, cmd = self._coerce(state, rotor_cmd_rad_s)
+        env = _NO_ENV if env is None else self._coerce_env(env)
         n = int(n)
         if n < 0:
             raise ValueError(f"Quadrotor.step_n: n must be >= 0, got {n}")
         out = np.empty(STATE_SIZE)
-        status = _step_n_kernel(x, cmd, float(dt_s), n, self._params, out)
+        status = _step_n_kernel(x, cmd, float(dt_s), n, self._params, env, out)
         if status:
             raise ValueError(f"Quadrotor.step_n: {_MESSAGES[status]}")
         return out
@@ -434,6 +487,13 @@ class Quadrotor:
                 f"got {x.shape} and {cmd.shape}"
             )
         return x, cmd
+
+    @staticmethod
+    def _coerce_env(env) -> np.ndarray:
+        e = np.asarray(env, dtype=np.float64)
+        if e.shape != _ENV_SHAPE:
+            raise ValueError(f"Quadrotor: env must have shape ({ENV_SIZE},), got {e.shape}")
+        return e
 
     # -- helpers ------------------------------------------------------------------------
     def hover_state(self, pos_ned_m=(0.0, 0.0, 0.0), yaw_rad: float = 0.0) -> np.ndarray:
@@ -467,17 +527,21 @@ class Quadrotor:
             Total thrust [N], along −z body.
         torque_frd_nm : ndarray (3,)
             Body torque [N m] (rotor thrust moments and drag torques; no gyroscopic term).
+
+        Motor efficiencies below 1 (an injected failure) are included: this is what the
+        rotors produce, not what the mixer asked for.
         """
         w = np.asarray(state, dtype=np.float64)[ROTOR]
-        wrench = self.airframe.allocation_matrix @ (w * w)
+        wrench = self._allocation @ (w * w)
         return float(wrench[0]), wrench[1:].copy()
 
-    def specific_force_frd(self, state, rotor_cmd_rad_s=None) -> np.ndarray:
+    def specific_force_frd(self, state, rotor_cmd_rad_s=None, env=None) -> np.ndarray:
         """Accelerometer reading in FRD [m/s²]: ``Rᵀ (a − g e3)``, ground reaction included.
 
         The rotor speeds are the state's, except with ideal motors
         (``motor_time_constant_s == 0``) and a command given, where the (saturated) command
-        is what acts. At rest on the ground it reads ``Rᵀ [0, 0, −g]``.
+        is what acts. At rest on the ground it reads ``Rᵀ [0, 0, −g]``. ``env`` (wind,
+        external force/torque, layout ``ENV_*``) as for :meth:`step`.
         """
         x = np.asarray(state, dtype=np.float64)
         if x.shape != (STATE_SIZE,):
@@ -491,5 +555,6 @@ class Quadrotor:
                 af.rotor_speed_max_rad_s,
             )
         out = np.empty(3)
-        _specific_force_kernel(x, w[0], w[1], w[2], w[3], self._params, out)
+        env = _NO_ENV if env is None else self._coerce_env(env)
+        _specific_force_kernel(x, w[0], w[1], w[2], w[3], self._params, env, out)
         return out
