@@ -12,7 +12,7 @@ import pytest
 from fc import modes
 from fc.control.setpoint import Setpoint
 from fc.mission import MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE, MissionItem
-from fc.modes import Landed, Result
+from fc.modes import Failsafe, Landed, Result
 from fc.runner import Simulation
 
 CONTROLLERS = ["quat", "lqr"]
@@ -221,13 +221,14 @@ def test_offboard_setpoint_with_nan_used_field_or_bad_combination_is_refused():
 def test_battery_low_returns_and_critical_lands():
     sim = make_sim()
     fc = sim.fc
+    fc.params.set("SIM_BAT_MIN_PCT", 0.0)  # the default 50 % floor keeps it above BAT_LOW_THR
     fc.params.set("RTL_RETURN_ALT", 6.0)
     take_off(sim, 5.0)
     fc.cmd_reposition(*fc.geo.to_geodetic([40.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
     sim.run(12.0)
     sim.battery.remaining = fc.params["BAT_LOW_THR"] - 0.01
     sim.run(0.1)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "battery_low"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.BATTERY_LOW
     sim.run(5.0)
     sim.battery.remaining = fc.params["BAT_CRIT_THR"] - 0.01
     sim.run(0.1)
@@ -237,6 +238,35 @@ def test_battery_low_returns_and_critical_lands():
     assert fc.landed
 
 
+def test_battery_floor_keeps_a_hovering_vehicle_from_returning():
+    """SIM_BAT_MIN_PCT (default 50, as PX4 SITL): with PX4's SIM_BAT_DRAIN of 60 s the
+    linear drain reaches the floor at 30 s and stays there for the rest of a 90 s hover;
+    no battery failsafe. Then the physical model: 30 simulated minutes at hover power
+    (to 15 % after ~17 min without a floor) end exactly at the floor."""
+    sim = make_sim()
+    fc = sim.fc
+    assert fc.params["SIM_BAT_MIN_PCT"] == 50.0
+    fc.params.set("SIM_BAT_DRAIN", 60.0)
+    t_armed = sim.time_s  # take_off arms at once
+    take_off(sim, 3.0)
+    sim.run(28.0 - (sim.time_s - t_armed))
+    assert fc.battery[2] == pytest.approx(1.0 - 28.0 / 60.0, abs=0.002)  # 2 s before the floor
+    sim.run(62.0)
+    assert fc.battery[2] == 0.5
+    assert fc.px4_mode == modes.HOLD and fc.failsafe is None and fc.armed
+    from sim.battery import Battery  # noqa: PLC0415
+
+    battery = Battery.from_airframe(sim.airframe)
+    hover_w = 4 * sim.airframe.k_drag * sim.airframe.hover_rotor_speed_rad_s ** 3
+    free = Battery.from_airframe(sim.airframe)
+    battery.min_remaining = 0.5
+    for _ in range(30 * 60 * 10):  # 100 ms steps
+        battery.update(hover_w, True, 0.1)
+        free.update(hover_w, True, 0.1)
+    assert free.remaining < fc.params["BAT_LOW_THR"]  # the failsafe the floor prevents
+    assert battery.remaining == 0.5
+
+
 def test_geofence_breach_returns():
     sim = make_sim()
     fc = sim.fc
@@ -244,7 +274,7 @@ def test_geofence_breach_returns():
     take_off(sim, 5.0)
     fc.cmd_reposition(*fc.geo.to_geodetic([30.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
     sim.run(20.0, until=lambda: fc.px4_mode == modes.RTL)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "geofence"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.GEOFENCE
     assert 15.0 < fc.pos_ned_m[0] < 19.0
 
 
@@ -254,7 +284,7 @@ def test_ground_station_link_loss_returns_and_recovery_is_reported():
     take_off(sim, 5.0)
     fc.on_gcs_heartbeat(255, 190)
     sim.run(fc.params["COM_DL_LOSS_T"] + 0.1)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "link"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.LINK_LOSS
     fc.on_gcs_heartbeat(255, 190)
     assert fc.failsafe is None
     assert any("regained" in e[2] for e in fc.events if e[0] == "statustext")
