@@ -10,13 +10,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-# MAV_MISSION_STATE (MISSION_CURRENT.mission_state)
-MISSION_STATE_NO_MISSION = 1
-MISSION_STATE_NOT_STARTED = 2
-MISSION_STATE_ACTIVE = 3
-MISSION_STATE_PAUSED = 4
-MISSION_STATE_COMPLETE = 5
-
 MAX_ITEMS = 2000  # ArduCopter SITL holds 650; clients expect >= 1000
 
 

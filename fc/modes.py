@@ -3,6 +3,12 @@
 The emulator identifies as PX4 (MAV_AUTOPILOT_PX4) so MAVSDK, MAVProxy and QGroundControl
 map modes, takeoff and missions natively. PX4 packs its mode into HEARTBEAT.custom_mode as
 ``main << 16 | sub << 24``.
+
+The MAVLink enums here are the members of MAVLink's common.xml the core uses, by their
+MAVLink names (``MavCmd.NAV_WAYPOINT`` is ``MAV_CMD_NAV_WAYPOINT``); the core does not
+import pymavlink (~70 ms of every start, for a simulation that never opens a socket), so
+``tests/fc/test_modes.py`` checks every member against pymavlink's dialect, and the PX4
+modes against pymavlink's PX4 mode table.
 """
 
 from __future__ import annotations
@@ -86,6 +92,41 @@ class Failsafe(enum.StrEnum):
     BATTERY_LOW = "battery_low"  # BAT_LOW_THR (COM_LOW_BAT_ACT)
     BATTERY_CRITICAL = "battery_critical"  # BAT_CRIT_THR: land, no other mode
     GEOFENCE = "geofence"  # GF_MAX_HOR_DIST / GF_MAX_VER_DIST (GF_ACTION)
+
+
+class MavCmd(enum.IntEnum):
+    """MAV_CMD: the mission items the navigator executes."""
+
+    NAV_WAYPOINT = 16
+    NAV_LOITER_UNLIM = 17
+    NAV_LOITER_TIME = 19
+    NAV_RETURN_TO_LAUNCH = 20
+    NAV_LAND = 21
+    NAV_TAKEOFF = 22
+    DO_JUMP = 177
+    DO_CHANGE_SPEED = 178
+
+
+class MavFrame(enum.IntEnum):
+    """MAV_FRAME of a mission item."""
+
+    GLOBAL = 0
+    LOCAL_NED = 1
+    MISSION = 2
+    GLOBAL_RELATIVE_ALT = 3
+    GLOBAL_INT = 5
+    GLOBAL_RELATIVE_ALT_INT = 6
+
+
+class MissionState(enum.IntEnum):
+    """MAV_MISSION_STATE (MISSION_CURRENT.mission_state)."""
+
+    UNKNOWN = 0
+    NO_MISSION = 1
+    NOT_STARTED = 2
+    ACTIVE = 3
+    PAUSED = 4
+    COMPLETE = 5
 
 
 # MAV_RESULT

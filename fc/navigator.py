@@ -23,7 +23,7 @@ import numpy as np
 from fc import mission as ms
 from fc import modes
 from fc.control.setpoint import Setpoint
-from fc.modes import Severity
+from fc.modes import MavCmd, MavFrame, MissionState, Severity
 from fc.trajectories import WaypointPath
 from sim import quat
 from sim.layout import STATE
@@ -31,20 +31,13 @@ from sim.quadrotor import POS, QUAT, VEL
 
 NAN3 = (math.nan, math.nan, math.nan)
 
-# MAV_CMD values the executor knows
-NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME = 16, 17, 19
-NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 20, 21, 22
-DO_JUMP, DO_CHANGE_SPEED = 177, 178
-SUPPORTED_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME,
-                                NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF, DO_JUMP,
-                                DO_CHANGE_SPEED})
-NAV_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_LAND,
-                          NAV_TAKEOFF, NAV_RETURN_TO_LAUNCH})
-
-# MAV_FRAME
-FRAME_GLOBAL, FRAME_LOCAL_NED, FRAME_MISSION, FRAME_GLOBAL_REL = 0, 1, 2, 3
-FRAME_GLOBAL_INT, FRAME_GLOBAL_REL_INT = 5, 6
-GLOBAL_FRAMES = frozenset({FRAME_GLOBAL, FRAME_GLOBAL_INT, FRAME_GLOBAL_REL, FRAME_GLOBAL_REL_INT})
+#: navigation commands: those that move the vehicle (a takeoff from the ground climbs to
+#: the first of them that has a position)
+NAV_COMMANDS = frozenset({MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_UNLIM, MavCmd.NAV_LOITER_TIME,
+                          MavCmd.NAV_LAND, MavCmd.NAV_TAKEOFF, MavCmd.NAV_RETURN_TO_LAUNCH})
+#: frames whose x, y are latitude, longitude (1e7 deg)
+GLOBAL_FRAMES = frozenset({MavFrame.GLOBAL, MavFrame.GLOBAL_INT, MavFrame.GLOBAL_RELATIVE_ALT,
+                           MavFrame.GLOBAL_RELATIVE_ALT_INT})
 
 #: a target is given up on this long after the reference reached its end [s], so a mission
 #: never stalls on a point the vehicle cannot get within its radius of
@@ -74,13 +67,13 @@ class Navigator:
     @property
     def mission_state(self) -> int:
         if len(self.fc.mission) == 0:
-            return ms.MISSION_STATE_NO_MISSION
+            return MissionState.NO_MISSION
         if self._mission_complete:
-            return ms.MISSION_STATE_COMPLETE
+            return MissionState.COMPLETE
         if not self._mission_started:
-            return ms.MISSION_STATE_NOT_STARTED
-        return ms.MISSION_STATE_ACTIVE if self.fc.px4_mode == modes.MISSION \
-            else ms.MISSION_STATE_PAUSED
+            return MissionState.NOT_STARTED
+        return MissionState.ACTIVE if self.fc.px4_mode == modes.MISSION \
+            else MissionState.PAUSED
 
     def wants_ground(self) -> bool:
         """True when touching the ground means 'landed' (landing, or idling on the ground)."""
@@ -342,7 +335,7 @@ class Navigator:
                 lat, lon = math.nan, math.nan
             else:
                 lat, lon = item.x * 1e-7, item.y * 1e-7
-            alt = item.z if item.frame in (FRAME_GLOBAL, FRAME_GLOBAL_INT) \
+            alt = item.z if item.frame in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT) \
                 else fc.home[2] + item.z
             if math.isnan(lat):
                 ned = np.array([cur[0], cur[1], -(alt - fc.home[2])]) if not math.isnan(alt) \
@@ -352,7 +345,7 @@ class Navigator:
             if math.isnan(alt):
                 ned[2] = cur[2]
             return ned
-        if item.frame == FRAME_LOCAL_NED:
+        if item.frame == MavFrame.LOCAL_NED:
             z = cur[2] if math.isnan(item.z) else item.z
             return np.array([item.x * 1e-4, item.y * 1e-4, z])
         return None
@@ -387,7 +380,7 @@ class Navigator:
                           if it.command in NAV_COMMANDS and self.item_position(it) is not None),
                          None)
             alt = fc.params["MIS_TAKEOFF_ALT"]
-            if items[seq].command == NAV_TAKEOFF and first is not None:
+            if items[seq].command == MavCmd.NAV_TAKEOFF and first is not None:
                 alt = max(alt, -first[2])
             yield from self._takeoff(alt)
         jumps: dict[int, int] = {}
@@ -395,17 +388,17 @@ class Navigator:
             item = items[seq]
             self._set_current(seq)
             cmd = item.command
-            if cmd == NAV_WAYPOINT:
+            if cmd == MavCmd.NAV_WAYPOINT:
                 chain = [seq]
                 while item.param1 <= 0 and chain[-1] + 1 < len(items) and \
-                        items[chain[-1] + 1].command == NAV_WAYPOINT and \
+                        items[chain[-1] + 1].command == MavCmd.NAV_WAYPOINT and \
                         items[chain[-1]].param1 <= 0:
                     chain.append(chain[-1] + 1)
                 targets = [self.item_position(items[s]) for s in chain]
                 radii = [self._radius(items[s]) for s in chain]
                 start = fc.est[POS].copy()
                 path = self._path([start] + targets, self.cruise_m_s(), min(radii))
-                passed = list(getattr(path, "pass_times_s", [path.duration_s] * len(chain)))
+                passed = path.pass_times_s[1:]  # the targets follow the start point
                 queue = list(chain)
 
                 def reached(_target, queue=queue):
@@ -424,14 +417,14 @@ class Navigator:
                     yield self._hold_setpoint(targets[-1], yaw)
                 seq = chain[-1] + 1
                 continue
-            if cmd == NAV_TAKEOFF:
+            if cmd == MavCmd.NAV_TAKEOFF:
                 target = self.item_position(item)
                 alt = -target[2] if target is not None else fc.params["MIS_TAKEOFF_ALT"]
                 pos = fc.est[POS].copy()
                 yield from self._fly_to(np.array([pos[0], pos[1], -alt]), yaw,
                                         radius_m=TAKEOFF_RADIUS_M)
                 self._reached(seq)
-            elif cmd in (NAV_LOITER_TIME, NAV_LOITER_UNLIM):
+            elif cmd in (MavCmd.NAV_LOITER_TIME, MavCmd.NAV_LOITER_UNLIM):
                 target = self.item_position(item)
                 if target is not None:
                     yield from self._fly_to(target, yaw, radius_m=self._radius(item))
@@ -439,29 +432,29 @@ class Navigator:
                     target = fc.est[POS].copy()
                 self._reached(seq)
                 t0 = self.now_s
-                hold = item.param1 if cmd == NAV_LOITER_TIME and math.isfinite(item.param1) \
-                    else math.inf
+                timed = cmd == MavCmd.NAV_LOITER_TIME and math.isfinite(item.param1)
+                hold = item.param1 if timed else math.inf
                 while self.now_s - t0 < hold:
                     yield self._hold_setpoint(target, yaw)
-            elif cmd == NAV_LAND:
+            elif cmd == MavCmd.NAV_LAND:
                 target = self.item_position(item)
-                if target is not None and (item.frame == FRAME_LOCAL_NED or item.x or item.y):
+                if target is not None and (item.frame == MavFrame.LOCAL_NED or item.x or item.y):
                     pos = fc.est[POS]
                     yield from self._fly_to(np.array([target[0], target[1], pos[2]]), yaw)
                 yield from self._land(yaw)
                 self._reached(seq)
                 self._finish_mission()
                 return
-            elif cmd == NAV_RETURN_TO_LAUNCH:
+            elif cmd == MavCmd.NAV_RETURN_TO_LAUNCH:
                 yield from self._rtl()
                 self._reached(seq)
                 self._finish_mission()
                 return
-            elif cmd == DO_CHANGE_SPEED:
+            elif cmd == MavCmd.DO_CHANGE_SPEED:
                 if math.isfinite(item.param2) and item.param2 > 0:
                     self.cruise_override_m_s = min(item.param2, fc.params["MPC_XY_VEL_MAX"])
                 self._reached(seq)
-            elif cmd == DO_JUMP:
+            elif cmd == MavCmd.DO_JUMP:
                 target, repeat = int(item.param1), int(item.param2)
                 done = jumps.get(seq, 0)
                 self._reached(seq)

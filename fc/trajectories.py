@@ -534,6 +534,8 @@ class WaypointPath(Trajectory):
             raise ValueError("cruise, acceleration and jerk must be > 0, acceptance >= 0")
         diff = np.diff(wp, axis=0)
         keep = np.linalg.norm(diff, axis=1) > 1e-9  # drop repeated points
+        # kept point each given point is (a repeat is the point it repeats)
+        self._kept_index = np.concatenate([[0], np.cumsum(keep)]).tolist()
         wp = np.vstack([wp[:1], wp[1:][keep]])
         if len(wp) < 2:
             raise ValueError("waypoints_ned_m: all points coincide")
@@ -664,6 +666,26 @@ class WaypointPath(Trajectory):
     def arrival_time_s(self) -> float:
         """When the reference stops on the last waypoint [s]."""
         return self.duration_s
+
+    @property
+    def pass_times_s(self) -> list[float]:
+        """When the reference passes each of the given waypoints [s], one per point given
+        (a repeated point has the time of the one it repeats).
+
+        The first point at 0, the last at :attr:`duration_s`; an inner corner at the middle
+        of its blend, where the incoming and outgoing speeds are equal and the reference is
+        closest to the corner (``0.375 d sin(Δ/2)`` inside it), or at the end of the
+        incoming leg when the corner has no blend. The navigator counts a waypoint the
+        smoothed path cut as reached once the reference has passed it
+        (fc/navigator.py ``_follow``).
+        """
+        times = [0.0]
+        for k in range(1, len(self._legs)):
+            blend = self.blend_m[k]
+            mid = blend / self.corner_speed[k] if blend > 0.0 else 0.0  # half of 2 d / v_c
+            times.append(self._leg_start[k] + mid)
+        times.append(self.duration_s)
+        return [times[i] for i in self._kept_index]
 
     def _leg_eval(self, i: int, t: float) -> tuple[float, float, float]:
         pieces = self._legs[i]

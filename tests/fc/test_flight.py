@@ -11,8 +11,8 @@ import pytest
 
 from fc import modes
 from fc.control.setpoint import Setpoint
-from fc.mission import MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE, MissionItem
-from fc.modes import Failsafe, Landed, Result
+from fc.mission import MissionItem
+from fc.modes import Failsafe, Landed, MissionState, Result
 from fc.runner import Simulation
 
 CONTROLLERS = ["quat", "lqr"]
@@ -126,7 +126,7 @@ def test_square_mission_quality(controller):
         if fc.mission_seq_reached == 3:
             reached_at = sim.time_s - t0
     sim.run(2.0)
-    assert fc.mission_state == MISSION_STATE_COMPLETE
+    assert fc.mission_state == MissionState.COMPLETE
     track = np.array(track)
     xte = np.array([cross_track_m(p) for p in track])
     overshoot = max(track[:, 0].max() - 20.0, track[:, 1].max() - 20.0,
@@ -152,9 +152,9 @@ def test_mission_from_the_ground_with_takeoff_loiter_jump_and_land():
     assert fc.cmd_set_mode(*modes.MISSION)[0] == Result.ACCEPTED
     assert fc.cmd_arm(True)[0] == Result.ACCEPTED
     sim.run(5.0)
-    assert fc.mission_state == MISSION_STATE_ACTIVE and not fc.landed
-    sim.run(80.0, until=lambda: fc.landed and fc.mission_state == MISSION_STATE_COMPLETE)
-    assert fc.mission_state == MISSION_STATE_COMPLETE and fc.landed
+    assert fc.mission_state == MissionState.ACTIVE and not fc.landed
+    sim.run(80.0, until=lambda: fc.landed and fc.mission_state == MissionState.COMPLETE)
+    assert fc.mission_state == MissionState.COMPLETE and fc.landed
     assert np.hypot(*fc.pos_ned_m[:2]) < 0.5
     reached = [e[1] for e in fc.events if e[0] == "mission_item_reached"]
     assert reached == [0, 1, 2, 3, 4, 2, 3, 4, 5]

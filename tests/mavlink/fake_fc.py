@@ -13,12 +13,8 @@ from collections import deque
 
 import numpy as np
 
-from fc.mission import (
-    MISSION_STATE_ACTIVE,
-    MISSION_STATE_NO_MISSION,
-    MISSION_STATE_NOT_STARTED,
-    MissionStore,
-)
+from fc.mission import MissionStore
+from fc.modes import MissionState
 from fc.params import BASE_PARAMS, ParamStore
 
 ACCEPTED, DENIED = 0, 2
@@ -92,8 +88,8 @@ class FakeFC:
     @property
     def mission_state(self) -> int:
         if not self.mission.items:
-            return MISSION_STATE_NO_MISSION
-        return MISSION_STATE_ACTIVE if self.px4_mode == MISSION else MISSION_STATE_NOT_STARTED
+            return MissionState.NO_MISSION
+        return MissionState.ACTIVE if self.px4_mode == MISSION else MissionState.NOT_STARTED
 
     def geodetic(self) -> tuple[float, float, float]:
         return self.geo.to_geodetic(self.pos_ned_m)
