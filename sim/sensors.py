@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim._jit import njit
+from sim.layout import ENV_SIZE
 from sim.quadrotor import _specific_force_kernel, pack_params
 
 # ISA troposphere (ICAO Doc 7488; the same constants as PX4's sensor_baro_sim and
@@ -142,7 +143,7 @@ _NOISE_BLOCK = 2048  # IMU samples per block of pre-drawn normal numbers
 
 
 @njit
-def _imu_kernel(x, p, cfg, noise, row, bias, out):
+def _imu_kernel(x, p, env, cfg, noise, row, bias, out):
     """One IMU sample of the true state ``x`` into ``out`` = [gyro(3), accel(3)].
 
     ``noise[row]`` holds 12 standard normals: gyro white, gyro bias drive, accel white,
@@ -151,7 +152,7 @@ def _imu_kernel(x, p, cfg, noise, row, bias, out):
     """
     dt = cfg[_C_DT]
     sf = np.empty(3)
-    _specific_force_kernel(x, x[13], x[14], x[15], x[16], p, sf)
+    _specific_force_kernel(x, x[13], x[14], x[15], x[16], p, env, sf)
     sq = math.sqrt(dt)
     for k in range(2):
         n_white = cfg[_C_GN] if k == 0 else cfg[_C_AN]
@@ -218,6 +219,7 @@ class Sensors:
         self.home = tuple(float(v) for v in home)
         self.to_geodetic = to_geodetic
         self._p = pack_params(airframe)
+        self._env = np.zeros(ENV_SIZE)  # still air, no external force
         self.seed = int(seed)
         imu_ss, baro_ss, mag_ss, gps_ss, bias_ss = np.random.SeedSequence(self.seed).spawn(5)
         self._rng_imu = np.random.Generator(np.random.PCG64(imu_ss))
@@ -262,15 +264,21 @@ class Sensors:
         c[_C_DT] = self.dt_s
 
     # -- sampling ------------------------------------------------------------------------
-    def sample(self, state: np.ndarray) -> None:
+    def sample(self, state: np.ndarray, env: np.ndarray | None = None,
+               plant_params: np.ndarray | None = None) -> None:
         """One base tick at the true ``state``: the IMU every tick, the others at their
-        rates (``new_baro`` / ``new_mag`` / ``new_gps`` say which produced a reading)."""
+        rates (``new_baro`` / ``new_mag`` / ``new_gps`` say which produced a reading).
+        ``env`` is the plant's environment vector (wind, external force: sim.layout.ENV)
+        and ``plant_params`` its packed parameters when they differ from the airframe's
+        (a motor failure), so the accelerometer reads the specific force the plant has."""
         tick = self.tick
         time_us = tick * 1_000_000 // self.base_rate_hz
         if self._row == _NOISE_BLOCK:
             self._noise = self._rng_imu.standard_normal((_NOISE_BLOCK, 12))
             self._row = 0
-        _imu_kernel(state, self._p, self._cfg, self._noise, self._row, self.imu_bias, self.imu)
+        _imu_kernel(state, self._p if plant_params is None else plant_params,
+                    self._env if env is None else env, self._cfg, self._noise, self._row,
+                    self.imu_bias, self.imu)
         self._row += 1
         self.new_baro = tick % self._baro_every == 0
         if self.new_baro:
