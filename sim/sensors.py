@@ -34,8 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim._jit import njit
-from sim.layout import ENV_SIZE
-from sim.quadrotor import _specific_force_kernel, pack_params
+from sim.quadrotor import ENV_SIZE, _specific_force_kernel, pack_params
 
 # ISA troposphere (ICAO Doc 7488; the same constants as PX4's sensor_baro_sim and
 # ArduPilot's AP_Baro): sea-level temperature and pressure, lapse rate, g M / (R L)
