@@ -15,14 +15,15 @@ import time
 
 from gcs_tools import px4
 from gcs_tools.errors import Exit, NotReached, NoVehicle, Timeout
-from gcs_tools.link import Vehicle, VehicleState
+from gcs_tools.link import Vehicle, VehicleState, mavlink
 
-_CAPABILITIES = {1: "MISSION_FLOAT", 4: "MISSION_INT", 8: "COMMAND_INT",
-                 16: "PARAM_ENCODE_BYTEWISE", 64: "FTP", 128: "SET_ATTITUDE_TARGET",
-                 256: "SET_POSITION_TARGET_LOCAL_NED", 8192: "MAVLINK2",
-                 16384: "MISSION_FENCE", 32768: "MISSION_RALLY"}
-_AUTOPILOTS = {3: "ArduPilot", 12: "PX4", 0: "generic"}
-_TYPES = {2: "quadrotor", 13: "hexarotor", 14: "octorotor", 1: "fixed wing"}
+_CAPABILITIES = {bit: e.name.removeprefix("MAV_PROTOCOL_CAPABILITY_")
+                 for bit, e in mavlink.enums["MAV_PROTOCOL_CAPABILITY"].items()
+                 if not e.name.endswith("ENUM_END")}
+_AUTOPILOTS = {mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot", mavlink.MAV_AUTOPILOT_PX4: "PX4",
+               mavlink.MAV_AUTOPILOT_GENERIC: "generic"}
+_TYPES = {mavlink.MAV_TYPE_QUADROTOR: "quadrotor", mavlink.MAV_TYPE_HEXAROTOR: "hexarotor",
+          mavlink.MAV_TYPE_OCTOROTOR: "octorotor", mavlink.MAV_TYPE_FIXED_WING: "fixed wing"}
 
 
 def add_parser(sub, common) -> None:
@@ -58,9 +59,10 @@ def status_dict(v: Vehicle, version=None) -> dict:
         "sysid": s.sysid, "compid": s.compid,
         "autopilot": _AUTOPILOTS.get(s.autopilot, str(s.autopilot)),
         "type": _TYPES.get(s.mav_type, str(s.mav_type)),
-        "mode": s.mode_name, "custom_mode": list(s.mode), "armed": s.armed,
+        "mode": s.mode_name, "custom_mode": list(s.mode) if isinstance(s.mode, tuple)
+        else s.mode, "armed": s.armed,
         "system_status": px4.SYSTEM_STATES.get(s.system_status, str(s.system_status)),
-        "landed_state": px4.LANDED_STATES.get(s.landed_state, None),
+        "landed_state": px4.LANDED_STATES.get(s.landed_state, None), "landed": s.landed,
         "battery_v": s.battery_v, "battery_pct": s.battery_pct, "load_pct": s.load_pct,
         "position_ned_m": list(s.pos_ned_m) if s.pos_ned_m else None,
         "velocity_ned_m_s": list(s.vel_ned_m_s) if s.vel_ned_m_s else None,
@@ -74,6 +76,7 @@ def status_dict(v: Vehicle, version=None) -> dict:
         "timing": dict(sorted(s.named.items())),
         "rates_hz": {k: round(r, 2) for k, r in v.rates.rates().items()},
         "vehicle_clock_speed": v.vehicle_clock_speed,
+        "streams_requested": dict(v.streams),
     }
     if version is not None:
         d["version"] = _version_text(version)
@@ -90,7 +93,10 @@ def format_status(v: Vehicle, version=None, lost_s: float | None = None) -> list
     lines.append(f"vehicle   {ident}")
     if lost_s is not None:
         lines.append(f"LINK LOST  no HEARTBEAT for {lost_s:.1f} s")
-    landed = px4.LANDED_STATES.get(s.landed_state, "?")
+    landed = px4.LANDED_STATES.get(s.landed_state) if v.expects("EXTENDED_SYS_STATE") else \
+        None
+    if landed is None:
+        landed = {True: "landed", False: "in the air", None: "?"}[s.landed]
     status = px4.SYSTEM_STATES.get(s.system_status, "?")
     lines.append(f"mode      {s.mode_name:<9} {'ARMED' if s.armed else 'disarmed':<9} "
                  f"{status:<9} {landed}")
@@ -136,8 +142,8 @@ def format_rates(v: Vehicle, columns: int = 3) -> list[str]:
 
 def _gather(v: Vehicle, timeout_s: float = 2.0) -> None:
     """Wait (softly) until the periodic messages a status needs have all been heard."""
-    need = ("SYS_STATUS", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "EXTENDED_SYS_STATE",
-            "ATTITUDE")
+    need = [n for n in ("SYS_STATUS", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT",
+                        "EXTENDED_SYS_STATE", "ATTITUDE") if v.expects(n)]
     try:
         v.wait_until(lambda s: all(n in v.last for n in need) and
                      v.vehicle_clock_speed is not None, timeout_s, "telemetry")

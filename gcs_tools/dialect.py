@@ -55,6 +55,10 @@ class Dialect:
     streams_by_default = True
     #: the takeoff ends in another mode (PX4: TAKEOFF -> HOLD)
     takeoff_mode_ends = True
+    #: the vehicle's default takeoff altitude: parameter name, scale to metres
+    takeoff_alt_param = ("MIS_TAKEOFF_ALT", 1.0)
+    #: message -> the REQUEST_DATA_STREAM group that carries it (none on PX4)
+    stream_groups: dict[str, int] = {}
 
     # -- modes -------------------------------------------------------------------------
     _ROLE_MODES = {"takeoff": (px4.AUTO, px4.AUTO_TAKEOFF), "hold": (px4.AUTO, px4.AUTO_LOITER),
@@ -101,6 +105,14 @@ class ArduCopter(Dialect):
     takeoff_relative = True
     streams_by_default = False
     takeoff_mode_ends = False
+    takeoff_alt_param = ("PILOT_TKOFF_ALT", 0.01)  # [cm]
+    # ArduCopter's stream groups (GCS_MAVLink_Copter.cpp STREAM_*_msgs); EXTENDED_SYS_STATE
+    # is in none: only SET_MESSAGE_INTERVAL brings it
+    stream_groups = {"SYS_STATUS": mavlink.MAV_DATA_STREAM_EXTENDED_STATUS,
+                     "MISSION_CURRENT": mavlink.MAV_DATA_STREAM_EXTENDED_STATUS,
+                     "GLOBAL_POSITION_INT": mavlink.MAV_DATA_STREAM_POSITION,
+                     "LOCAL_POSITION_NED": mavlink.MAV_DATA_STREAM_POSITION,
+                     "ATTITUDE": mavlink.MAV_DATA_STREAM_EXTRA1}
 
     # ArduCopter takes off in GUIDED and stays there; after offboard setpoints GUIDED holds
     # the last target (ArduCopter/mode_guided.cpp), so "hold" needs no switch.
@@ -156,3 +168,15 @@ def encoding_from_capabilities(capabilities: int | None, dialect: Dialect) -> st
         if bytewise != c_cast:
             return BYTEWISE if bytewise else C_CAST
     return dialect.param_encoding
+
+
+def parse_any_mode(text: str) -> None:
+    """Refuse a mode no dialect knows (for scripts checked before the autopilot is known)."""
+    errors = []
+    for d in (Dialect(), ArduCopter()):
+        try:
+            d.parse_mode(text)
+            return
+        except ValueError as exc:
+            errors.append(str(exc))
+    raise ValueError("; ".join(errors))

@@ -46,7 +46,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gcs_tools import px4
+from gcs_tools import dialect as dialects
 from gcs_tools.errors import CheckFailed, Exit, FileFormatError, GcsError, NotReached
 from gcs_tools.link import Vehicle
 from gcs_tools.missionfile import load_yaml_with_lines
@@ -156,8 +156,8 @@ def _check_args(kind, args, what, path, ln) -> None:
         if thrust != "hover":
             args["thrust"] = _num(thrust, f"{what}: thrust", path, ln, 0.0, 1.0)
     if kind == "mode":
-        try:
-            px4.parse_mode(str(args["mode"]))
+        try:  # the autopilot is not known before connecting: a name of any
+            dialects.parse_any_mode(str(args["mode"]))
         except ValueError as exc:
             raise FileFormatError(f"{what}: {exc}", path, ln) from None
     if kind == "param":
@@ -334,18 +334,16 @@ class Flight:
 
     def takeoff(self, alt_m: float | None = None, timeout_s: float | None = None,
                 tol_m: float | None = None) -> None:
-        """Take off to ``alt_m`` above home and wait until there and in HOLD."""
+        """Take off to ``alt_m`` above home and wait until there (PX4: and in HOLD)."""
         timeout = self._timeout("takeoff", timeout_s)
         t0 = time.monotonic()
         if alt_m is None:
-            alt_m = float(self.v.param_get("MIS_TAKEOFF_ALT").value)
+            alt_m = self.v.default_takeoff_alt_m()
         self.v.takeoff(alt_m)
         tol = tol_m if tol_m is not None else max(0.3, 0.05 * alt_m)
-        self.v.wait_altitude(alt_m, tol_m=tol, timeout_s=max(0.1, timeout - (time.monotonic()
-                                                                            - t0)),
-                             limit_s=timeout)
-        self.v.wait_until(lambda s: s.mode != (4, 2), max(0.1, timeout - (time.monotonic() - t0)),
-                          "takeoff finished (HOLD)", timeout)
+        self.v.wait_takeoff_done(alt_m, tol_m=tol,
+                                 timeout_s=max(0.1, timeout - (time.monotonic() - t0)),
+                                 limit_s=timeout)
 
     def goto(self, north: float, east: float, up: float, yaw: float = math.nan,
              radius: float = 0.5, speed: float = -1.0, timeout_s: float | None = None) -> None:
@@ -370,7 +368,7 @@ class Flight:
         self.v.periodic.append(stream)
         try:
             self.v.pump(0.3)  # a fresh setpoint before the switch (PX4 requires it)
-            self.v.set_mode((6, 0))
+            self.v.set_mode(self.v.mode_for("offboard"))
             for sp in setpoints:
                 self._load(stream, sp)
                 left = deadline - time.monotonic()
@@ -380,11 +378,17 @@ class Flight:
                                          timeout_s=max(0.1, left), limit_s=timeout)
                 if "for" in sp:
                     self.wait(sp["for"], timeout_s=max(0.1, deadline - time.monotonic()))
-                if self.v.state.mode != (6, 0):
-                    raise NotReached(f"vehicle left OFFBOARD ({self.v.state.mode_name})")
-            self.v.set_mode((4, 3))
+                if not self.v.in_mode("offboard"):
+                    offboard = self.v.dialect.mode_name(self.v.mode_for("offboard"))
+                    raise NotReached(f"vehicle left {offboard} ({self.v.state.mode_name})")
+            self._hold()
         finally:
             self.v.periodic.remove(stream)
+
+    def _hold(self) -> None:
+        """Hold where it is after setpoints (PX4: HOLD; ArduCopter: GUIDED holds already)."""
+        if not self.v.in_mode("hold"):
+            self.v.set_mode(self.v.mode_for("hold"))
 
     @staticmethod
     def _load(stream: SetpointStream, sp: dict) -> None:
@@ -426,9 +430,9 @@ class Flight:
         self.v.periodic.append(stream)
         try:
             self.v.pump(0.2)
-            self.v.set_mode((6, 0))
+            self.v.set_mode(self.v.mode_for("offboard"))
             self.wait(seconds, timeout_s=timeout)
-            self.v.set_mode((4, 3))
+            self._hold()
         finally:
             self.v.periodic.remove(stream)
 
@@ -457,11 +461,11 @@ class Flight:
                         problems.append(f"{name} {got:.2f} m, expected {want:g} ± {tol:g}")
         if armed is not None and s.armed != bool(armed):
             problems.append(f"armed is {s.armed}, expected {bool(armed)}")
-        if mode is not None and s.mode != px4.parse_mode(str(mode)):
+        if mode is not None and s.mode != self.v.dialect.parse_mode(str(mode)):
             problems.append(f"mode {s.mode_name}, expected {mode}")
-        if landed is not None and (s.landed_state == 1) != bool(landed):
-            problems.append(f"landed state {px4.LANDED_STATES.get(s.landed_state)}, "
-                            f"expected {'ON_GROUND' if landed else 'in the air'}")
+        if landed is not None and bool(s.landed) != bool(landed):
+            problems.append(f"{'landed' if s.landed else 'not landed'}, "
+                            f"expected {'landed' if landed else 'in the air'}")
         if problems:
             raise CheckFailed("check: " + "; ".join(problems))
 

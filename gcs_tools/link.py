@@ -27,6 +27,7 @@ Only MAVLink goes between this module and the vehicle; it never imports the vehi
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import math
 import os
@@ -39,7 +40,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 from gcs_tools import dialect as dialects
-from gcs_tools import px4
+from gcs_tools import missionfile as mf
 from gcs_tools.errors import (
     CommandRejected,
     LinkError,
@@ -57,6 +58,12 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 DEFAULT_URL = "udpin:127.0.0.1:14550"
+DEFAULT_TAKEOFF_ALT_M = 2.5  # PX4's MIS_TAKEOFF_ALT default, when the vehicle has none
+
+#: telemetry the tools read, and the rate [Hz, vehicle time] they ask for from a vehicle
+#: that streams nothing until asked (ArduPilot); QGroundControl's ArduPilot rates are alike
+TELEMETRY_HZ = {"SYS_STATUS": 2.0, "EXTENDED_SYS_STATE": 2.0, "MISSION_CURRENT": 2.0,
+                "GLOBAL_POSITION_INT": 10.0, "LOCAL_POSITION_NED": 10.0, "ATTITUDE": 10.0}
 GCS_SYSID, GCS_COMPID = 255, 190  # QGroundControl's identity
 
 # MAV_PARAM_TYPE -> struct code of the bytewise encoding (PX4: the value's bytes in the float)
@@ -171,6 +178,7 @@ class VehicleState:
     custom_mode: int = 0  # HEARTBEAT.custom_mode as sent
     system_status: int | None = None
     landed_state: int | None = None
+    landed_state_s: float | None = None  # monotonic time of the last EXTENDED_SYS_STATE
     battery_v: float | None = None
     battery_pct: int | None = None
     load_pct: float | None = None
@@ -195,8 +203,30 @@ class VehicleState:
 
     @property
     def altitude_m(self) -> float | None:
-        """Height above home [m] (from LOCAL_POSITION_NED)."""
-        return None if self.pos_ned_m is None else -self.pos_ned_m[2]
+        """Height above home [m] (LOCAL_POSITION_NED, else GLOBAL_POSITION_INT's relative)."""
+        if self.pos_ned_m is not None:
+            return -self.pos_ned_m[2]
+        return None if self.global_pos is None else self.global_pos[3]
+
+    @property
+    def landed(self) -> bool | None:
+        """On the ground? (None: nothing heard that says.)
+
+        EXTENDED_SYS_STATE's landed state while it streams (heard within 3 s). Without it
+        (ArduCopter sends it only when asked for by SET_MESSAGE_INTERVAL), the HEARTBEAT:
+        ArduCopter reports system_status STANDBY once landed (``land_complete``) and
+        disarms after an automatic landing; either counts when the height above home, if
+        known, is below 1 m (a vehicle disarmed in the air has not landed).
+        """
+        fresh = self.landed_state_s is not None and \
+            time.monotonic() - self.landed_state_s < 3.0
+        if fresh and self.landed_state != mavlink.MAV_LANDED_STATE_UNDEFINED:
+            return self.landed_state == mavlink.MAV_LANDED_STATE_ON_GROUND
+        if self.system_status is None:
+            return None
+        grounded = not self.armed or self.system_status == mavlink.MAV_STATE_STANDBY
+        alt = self.altitude_m
+        return grounded and (alt is None or alt < 1.0)
 
 
 class RateMeter:
@@ -345,11 +375,20 @@ class Vehicle:
         self._clock: deque[tuple[float, int]] = deque()  # (wall s, time_boot_ms), last 3 s
         #: oddities of the vehicle seen on this link (e.g. an ACK without the effect)
         self.warnings: list[str] = []
+        #: how each message of :meth:`request_streams` was obtained
+        self.streams: dict[str, str] = {}
+        #: home as ArduPilot's mission item 0 said it in the last download
+        self.mission_home: tuple[float, float, float] | None = None
 
     # -- lifetime ----------------------------------------------------------------------
     @classmethod
-    def connect(cls, url: str = DEFAULT_URL, timeout_s: float = 10.0, **kwargs) -> Vehicle:
-        """Open ``url`` and wait for the vehicle's heartbeat; raises NoVehicle."""
+    def connect(cls, url: str = DEFAULT_URL, timeout_s: float = 10.0, *,
+                request_streams: bool = True, **kwargs) -> Vehicle:
+        """Open ``url`` and wait for the vehicle's heartbeat; raises NoVehicle.
+
+        A vehicle that streams nothing until asked (ArduPilot) is asked for the telemetry
+        the tools read (:meth:`request_streams`) unless ``request_streams`` is False.
+        """
         vehicle = cls(url, **kwargs)
         try:
             vehicle.wait_heartbeat(timeout_s)
@@ -358,10 +397,13 @@ class Vehicle:
                         "(--signing-key-file) nothing we send will be obeyed")
                 vehicle.warnings.append(note)
                 print(f"warning: {note}", file=sys.stderr)
+            if request_streams and not vehicle.dialect.streams_by_default:
+                vehicle.request_streams()
             # the basics most calls look at (vehicle clock, landed state), softly
+            basics = [n for n in ("LOCAL_POSITION_NED", "EXTENDED_SYS_STATE")
+                      if vehicle.expects(n)]
             deadline = time.monotonic() + 1.0
-            while time.monotonic() < deadline and not (
-                    "LOCAL_POSITION_NED" in vehicle.last and "EXTENDED_SYS_STATE" in vehicle.last):
+            while time.monotonic() < deadline and not all(n in vehicle.last for n in basics):
                 vehicle.recv(None, 0.1)
         except BaseException:
             vehicle.close()
@@ -448,6 +490,7 @@ class Vehicle:
             st.load_pct = msg.load / 10.0
         elif name == "EXTENDED_SYS_STATE":
             st.landed_state = msg.landed_state
+            st.landed_state_s = now
         elif name == "LOCAL_POSITION_NED":
             st.pos_ned_m = (msg.x, msg.y, msg.z)
             st.vel_ned_m_s = (msg.vx, msg.vy, msg.vz)
@@ -641,22 +684,32 @@ class Vehicle:
         return result
 
     # -- vehicle actions -----------------------------------------------------------------
-    def set_mode(self, mode: str | tuple[int, int], *, timeout_s: float = 1.0,
-                 wait_heartbeat_s: float = 3.0) -> None:
-        """Switch PX4 mode (name or (main, sub)) with DO_SET_MODE; wait for the HEARTBEAT."""
-        main, sub = px4.parse_mode(mode) if isinstance(mode, str) else mode
-        base = px4.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | \
-            (px4.MAV_MODE_FLAG_SAFETY_ARMED if self.state.armed else 0)
-        self.command(mavlink.MAV_CMD_DO_SET_MODE, param1=base, param2=main, param3=sub,
-                     timeout_s=timeout_s, name=f"set mode {px4.mode_name(main, sub)}")
-        want = (main, sub if main == 4 else 0)
+    def set_mode(self, mode, *, timeout_s: float = 1.0, wait_heartbeat_s: float = 3.0) -> None:
+        """Switch mode with DO_SET_MODE and wait for the HEARTBEAT to show it.
+
+        ``mode``: a name in the vehicle's dialect (PX4 ``HOLD``, ArduCopter ``GUIDED``), a
+        number (PX4 ``main`` / ``main,sub``, ArduCopter's mode number), or a mode key
+        (:attr:`VehicleState.mode`).
+        """
+        d = self.dialect
+        key = d.parse_mode(mode) if isinstance(mode, str) else mode
+        p2, p3 = d.set_mode_params(key)
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | \
+            (mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.state.armed else 0)
+        self.command(mavlink.MAV_CMD_DO_SET_MODE, param1=base, param2=p2, param3=p3,
+                     timeout_s=timeout_s, name=f"set mode {d.mode_name(key)}")
         if wait_heartbeat_s <= 0:
             return
+        self.wait_until(lambda s: d.shows_mode(s.mode, key), wait_heartbeat_s,
+                        f"HEARTBEAT showing {d.mode_name(key)}")
 
-        def shown(s: VehicleState) -> bool:
-            return s.mode == want or (want[0] == 4 and want[1] in (0, 1) and s.mode[0] == 4)
+    def mode_for(self, role: str):
+        """The mode key this vehicle uses for ``role`` (dialect.ROLES: takeoff, hold,
+        mission, offboard, rtl, land)."""
+        return self.dialect.mode_for(role)
 
-        self.wait_until(shown, wait_heartbeat_s, f"HEARTBEAT showing {px4.mode_name(*want)}")
+    def in_mode(self, role: str) -> bool:
+        return self.state.mode == self.dialect.mode_for(role)
 
     def arm(self, force: bool = False, *, timeout_s: float = 1.0) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, param1=1.0,
@@ -668,15 +721,48 @@ class Vehicle:
                      param2=21196.0 if force else 0.0, timeout_s=timeout_s, name="disarm")
         self.wait_until(lambda s: not s.armed, 3.0, "HEARTBEAT showing disarmed")
 
+    def default_takeoff_alt_m(self) -> float:
+        """The vehicle's own takeoff altitude [m above home]: PX4 MIS_TAKEOFF_ALT [m],
+        ArduCopter PILOT_TKOFF_ALT [cm]; 2.5 m (PX4's default) if it has none or 0."""
+        name, scale = self.dialect.takeoff_alt_param
+        try:
+            alt = float(self.param_get(name).value) * scale
+        except (ParamError, Timeout):
+            alt = 0.0
+        return alt if alt > 0 else DEFAULT_TAKEOFF_ALT_M
+
     def takeoff(self, alt_m: float | None = None, *, timeout_s: float = 1.0) -> None:
-        """NAV_TAKEOFF to ``alt_m`` above home (None: the vehicle's MIS_TAKEOFF_ALT)."""
-        if alt_m is None:
+        """NAV_TAKEOFF to ``alt_m`` above home (None: the vehicle's default).
+
+        PX4: param7 AMSL (home's altitude + ``alt_m``, as QGC), in the current mode.
+        ArduCopter: NAV_TAKEOFF is obeyed only armed and in GUIDED (or AUTO), and param7 is
+        above home, so the vehicle is switched to GUIDED and armed first (MAVProxy's
+        ``mode guided; arm throttle; takeoff``).
+        """
+        d = self.dialect
+        if d.takeoff_relative:
+            p7 = float(alt_m) if alt_m is not None else self.default_takeoff_alt_m()
+            if not self.in_mode("takeoff"):
+                self.set_mode(self.mode_for("takeoff"), timeout_s=timeout_s)
+            if not self.state.armed:
+                self.arm(timeout_s=timeout_s)
+        elif alt_m is None:
             p7 = math.nan
         else:
             p7 = self.home(timeout_s=max(timeout_s, 3.0))[2] + float(alt_m)  # AMSL, as QGC
         self.command(mavlink.MAV_CMD_NAV_TAKEOFF, param1=-1.0, param4=math.nan,
                      param5=math.nan, param6=math.nan, param7=p7, timeout_s=timeout_s,
                      name="takeoff")
+
+    def wait_takeoff_done(self, alt_m: float, *, tol_m: float, timeout_s: float,
+                          limit_s: float | None = None) -> None:
+        """Wait until at ``alt_m`` ± ``tol_m`` above home and (PX4) out of TAKEOFF mode."""
+        t0 = time.monotonic()
+        self.wait_altitude(alt_m, tol_m=tol_m, timeout_s=timeout_s, limit_s=limit_s)
+        if self.dialect.takeoff_mode_ends:
+            left = max(0.1, timeout_s - (time.monotonic() - t0))
+            self.wait_until(lambda s: s.mode != self.mode_for("takeoff"), left,
+                            "takeoff finished (HOLD)", limit_s)
 
     def land(self, *, timeout_s: float = 1.0) -> None:
         self.command(mavlink.MAV_CMD_NAV_LAND, param4=math.nan, param5=math.nan,
@@ -715,7 +801,7 @@ class Vehicle:
     def wait_landed(self, *, disarmed: bool = True, timeout_s: float = 60.0,
                     limit_s: float | None = None) -> None:
         def done(s: VehicleState) -> bool:
-            return s.landed_state == 1 and (not disarmed or not s.armed)
+            return bool(s.landed) and (not disarmed or not s.armed)
 
         self.wait_until(done, timeout_s, "landed" + (" and disarmed" if disarmed else ""),
                         limit_s)
@@ -741,6 +827,48 @@ class Vehicle:
                 self.request_message(mavlink.MAVLINK_MSG_ID_HOME_POSITION, "HOME_POSITION",
                                      timeout_s=min(1.0, timeout_s))
         return self.state.home
+
+    def expects(self, name: str) -> bool:
+        """Will ``name`` arrive periodically? (streamed by default, or granted.)"""
+        if name in self.streams:
+            return self.streams[name] != "refused"
+        return self.dialect.streams_by_default
+
+    def request_streams(self, rates_hz: dict[str, float] | None = None, *,
+                        timeout_s: float = 0.5) -> dict[str, str]:
+        """Ask for telemetry (default :data:`TELEMETRY_HZ`): SET_MESSAGE_INTERVAL per
+        message; for what that does not get, on ArduPilot, REQUEST_DATA_STREAM for the
+        stream group it belongs to (the only way before SET_MESSAGE_INTERVAL, and
+        MAVProxy's). Returns (and keeps in :attr:`streams`) ``{message: "interval" |
+        "data stream" | "refused"}``.
+        """
+        rates = TELEMETRY_HZ if rates_hz is None else rates_hz
+        how: dict[str, str] = {}
+        unsupported = False
+        for name, hz in rates.items():
+            result = None
+            if not unsupported:
+                try:
+                    result = self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                          param1=getattr(mavlink, f"MAVLINK_MSG_ID_{name}"),
+                                          param2=1e6 / hz, timeout_s=timeout_s, retries=1,
+                                          check=False, name=f"stream {name}")
+                except Timeout:
+                    pass
+                # no answer or UNSUPPORTED: the command itself is unknown, skip the rest
+                unsupported = result in (None, mavlink.MAV_RESULT_UNSUPPORTED)
+            how[name] = "interval" if result == MAV_RESULT_ACCEPTED else "refused"
+        groups = self.dialect.stream_groups
+        group_hz: dict[int, float] = {}
+        for name, got in how.items():
+            if got == "refused" and name in groups:
+                group_hz[groups[name]] = max(group_hz.get(groups[name], 0.0), rates[name])
+                how[name] = "data stream"
+        for stream_id, hz in group_hz.items():
+            self.mav.request_data_stream_send(self.target_system, self.target_component,
+                                              stream_id, max(1, round(hz)), 1)
+        self.streams.update(how)
+        return how
 
     def autopilot_version(self, *, timeout_s: float = 1.0):
         return self.request_message(mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
@@ -917,20 +1045,55 @@ class Vehicle:
             getattr(msg, "mission_type", 0) == 0
 
     def _send_item(self, it: MissionItem, legacy: bool) -> None:
+        """Answer a request for ``it``: MISSION_ITEM_INT (exact integer coordinates), also
+        for a legacy MISSION_REQUEST when the vehicle claims MAV_PROTOCOL_CAPABILITY_
+        MISSION_INT (ArduPilot asks the legacy way and takes either); otherwise the float
+        MISSION_ITEM built from the same integers."""
         seq = it.seq
-        if not legacy:
+        caps = self.capabilities or 0
+        if not legacy or caps & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT:
             self.mav.mission_item_int_send(
                 self.target_system, self.target_component, seq, it.frame, it.command,
                 int(seq == 0), it.autocontinue, it.param1, it.param2, it.param3,
                 it.param4, it.x, it.y, it.z, 0)
-        else:  # legacy MISSION_REQUEST: float coordinates
-            from gcs_tools.missionfile import from_int_xy
-
+        else:
             self.mav.mission_item_send(
                 self.target_system, self.target_component, seq, it.frame, it.command,
                 int(seq == 0), it.autocontinue, it.param1, it.param2, it.param3,
-                it.param4, from_int_xy(it.x, it.frame), from_int_xy(it.y, it.frame),
+                it.param4, mf.from_int_xy(it.x, it.frame), mf.from_int_xy(it.y, it.frame),
                 it.z, 0)
+
+    def to_vehicle_items(self, items: list[MissionItem]) -> list[MissionItem]:
+        """The items as this vehicle numbers them: on ArduPilot home comes first as item
+        0 (the vehicle rewrites it with its home), every item one seq later and DO_JUMP
+        targets with it; on PX4 unchanged."""
+        if not self.dialect.mission_home_item:
+            return list(items)
+        lat, lon, alt = self.home()
+        home = MissionItem(seq=0, frame=mavlink.MAV_FRAME_GLOBAL,
+                           command=mavlink.MAV_CMD_NAV_WAYPOINT, x=int(round(lat * 1e7)),
+                           y=int(round(lon * 1e7)), z=float(alt))
+        return [home] + [dataclasses.replace(
+            it, seq=it.seq + 1,
+            param1=it.param1 + 1 if it.command == mavlink.MAV_CMD_DO_JUMP else it.param1)
+            for it in items]
+
+    def from_vehicle_items(self, items: list[MissionItem]) -> list[MissionItem]:
+        """Inverse of :meth:`to_vehicle_items`: ArduPilot's home item (0) is dropped (and
+        kept in :attr:`mission_home`)."""
+        if not self.dialect.mission_home_item or not items:
+            return list(items)
+        h = items[0]
+        self.mission_home = (h.x / 1e7, h.y / 1e7, h.z)
+        return [dataclasses.replace(
+            it, seq=it.seq - 1,
+            param1=it.param1 - 1 if it.command == mavlink.MAV_CMD_DO_JUMP else it.param1)
+            for it in items[1:]]
+
+    @property
+    def mission_seq_offset(self) -> int:
+        """Vehicle seq of the first item of a file (1 on ArduPilot, home being 0)."""
+        return 1 if self.dialect.mission_home_item else 0
 
     def mission_upload(self, items: list[MissionItem], *, timeout_s: float = 1.0,
                        retries: int = 5, progress: Callable[[int, int], None] | None = None,
@@ -945,10 +1108,12 @@ class Vehicle:
         Raises :class:`MissionRejected` with the vehicle's MAV_MISSION_RESULT when it
         refuses (the old mission stays in force), :class:`Timeout` when it falls silent.
         """
-        n = len(items)
         for i, it in enumerate(items):
             if it.seq != i:
                 raise ValueError(f"item {i} has seq {it.seq}")
+        self.request_capabilities()  # may legacy requests be answered with ITEM_INT?
+        items = self.to_vehicle_items(items)
+        n = len(items)
         t0 = time.monotonic()
         self.mav.mission_count_send(self.target_system, self.target_component, n, 0)
         requested: set[int] = set()
@@ -1045,9 +1210,7 @@ class Vehicle:
             if seq in got or not 0 <= seq < n:
                 continue  # a duplicate
             if item.get_type() == "MISSION_ITEM":
-                from gcs_tools.missionfile import to_int_xy
-
-                x, y = to_int_xy(item.x, item.frame), to_int_xy(item.y, item.frame)
+                x, y = mf.to_int_xy(item.x, item.frame), mf.to_int_xy(item.y, item.frame)
             else:
                 x, y = int(item.x), int(item.y)
             got[seq] = MissionItem(seq=seq, frame=int(item.frame), command=int(item.command),
@@ -1060,7 +1223,7 @@ class Vehicle:
             if progress is not None:
                 progress(len(got), n)
         self.mav.mission_ack_send(self.target_system, self.target_component, 0, 0)
-        return [got[i] for i in range(n)]
+        return self.from_vehicle_items([got[i] for i in range(n)])
 
     def mission_clear(self, *, timeout_s: float = 1.0, retries: int = 3) -> None:
         """MISSION_CLEAR_ALL and its MISSION_ACK."""
@@ -1076,7 +1239,8 @@ class Vehicle:
         raise Timeout("mission clear: no MISSION_ACK")
 
     def mission_start(self, first_seq: int = 0, *, timeout_s: float = 1.0) -> None:
-        """MAV_CMD_MISSION_START from item ``first_seq`` (MISSION mode)."""
+        """MAV_CMD_MISSION_START from item ``first_seq`` (the vehicle switches to PX4's
+        MISSION / ArduCopter's AUTO)."""
         self.command(mavlink.MAV_CMD_MISSION_START, param1=first_seq, param2=0,
                      timeout_s=timeout_s, name="mission start")
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from gcs_tools import missionfile as mf
 from gcs_tools.errors import CheckFailed, Exit, FileFormatError, Timeout
-from gcs_tools.link import Vehicle, _command_name
+from gcs_tools.link import Vehicle, _command_name, mavlink
 
 
 def add_parser(sub, common) -> None:
@@ -163,7 +163,7 @@ def cmd_download(args) -> int:
         try:
             home = v.home(timeout_s=2.0)
         except Timeout:
-            home = None
+            home = v.mission_home  # ArduPilot's item 0, if it sent one
     mission = mf.Mission(items, home)
     if args.file == "-":
         sys.stdout.write(mf.write_wpl(mission))
@@ -264,21 +264,21 @@ def run_mission(v: Vehicle, mission: mf.Mission, *, takeoff_alt_m: float | None 
     s = v.state
     wall0 = time.monotonic()
     boot0 = s.time_boot_ms
-    if not s.armed or s.landed_state in (1, None):
+    if not s.armed or s.landed in (True, None):
         if takeoff_alt_m is None:
-            default = v.param_get("MIS_TAKEOFF_ALT").value
-            takeoff_alt_m = _takeoff_alt(items, home, default)
+            takeoff_alt_m = _takeoff_alt(items, home, v.default_takeoff_alt_m())
         takeoff_alt_m = max(takeoff_alt_m, 1.0)
-        v.arm()
-        log("armed")
+        if not v.dialect.takeoff_relative:
+            v.arm()  # PX4 takes off from any mode once armed; ArduCopter: takeoff() arms
+            log("armed")
         v.takeoff(takeoff_alt_m)
         log(f"taking off to {takeoff_alt_m:.1f} m")
-        v.wait_altitude(takeoff_alt_m, tol_m=max(0.3, 0.05 * takeoff_alt_m),
-                        timeout_s=step_timeout_s)
-        v.wait_until(lambda st: st.mode != (4, 2), step_timeout_s, "takeoff finished (HOLD)")
+        v.wait_takeoff_done(takeoff_alt_m, tol_m=max(0.3, 0.05 * takeoff_alt_m),
+                            timeout_s=step_timeout_s)
     start = s.pos_ned_m
     path = planned_path(items, home, start)
     judge_end = judged_until(items)
+    offset = v.mission_seq_offset  # vehicle seq of the file's item 0 (ArduPilot: home is 0)
     s.reached.clear()
     s.mission_state = None
     mission_boot0 = s.time_boot_ms
@@ -289,42 +289,44 @@ def run_mission(v: Vehicle, mission: mf.Mission, *, takeoff_alt_m: float | None 
     max_alt = -math.inf
     n_samples = 0
     outcome = "timeout"
+    active, complete = mavlink.MISSION_STATE_ACTIVE, mavlink.MISSION_STATE_COMPLETE
     while time.monotonic() < deadline:
         msg = v.recv(("LOCAL_POSITION_NED", "MISSION_CURRENT", "HEARTBEAT"), 0.5)
         v.check_link()
         if msg is None:
             continue
-        if s.mission_state == 3:
+        if s.mission_state == active:
             seen_active = True
-        if msg.get_type() == "LOCAL_POSITION_NED" and seen_active and s.mode == (4, 4) and \
-                (s.mission_seq is None or s.mission_seq < judge_end):
+        in_mission = v.in_mode("mission")
+        if msg.get_type() == "LOCAL_POSITION_NED" and seen_active and in_mission and \
+                (s.mission_seq is None or s.mission_seq - offset < judge_end):
             p = (msg.x, msg.y, msg.z)
             max_xt = max(max_xt, cross_track_m(p, path))
             max_alt = max(max_alt, -msg.z)
             n_samples += 1
         if s.mission_seq != last_seq and s.mission_seq is not None and seen_active:
             last_seq = s.mission_seq
-            log(f"item {last_seq}, reached {sorted(s.reached)}")
-        if seen_active and s.mission_state == 5:
+            log(f"item {last_seq - offset}, reached {sorted(r - offset for r in s.reached)}")
+        if seen_active and s.mission_state == complete:
             outcome = "complete"
             break
-        if seen_active and s.mode != (4, 4) and not s.armed:
+        if seen_active and not in_mission and not s.armed:
             outcome = "disarmed"
             break
-        if seen_active and s.mode != (4, 4) and s.mission_state != 3:
-            outcome = f"left MISSION mode ({s.mode_name})"
+        if seen_active and not in_mission and s.mission_state != active:
+            outcome = f"left {v.dialect.mode_name(v.mode_for('mission'))} mode ({s.mode_name})"
             break
     mission_boot1 = s.time_boot_ms
     mission_wall = time.monotonic() - wall0
     if outcome == "timeout":
         log(f"mission not finished within {mission_timeout_s:g} s")
-    landed_by_mission = s.landed_state == 1
+    landed_by_mission = bool(s.landed)
     if not landed_by_mission and s.armed:
         log("landing")
         v.land()
     v.wait_landed(disarmed=True, timeout_s=step_timeout_s)
     log("landed and disarmed")
-    reached = sorted(s.reached)
+    reached = sorted(r - offset for r in s.reached if r >= offset)
     nav_seqs = [it.seq for it in items]
     summary = {
         "file_items": len(items),

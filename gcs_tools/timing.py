@@ -15,6 +15,10 @@ Over a window it measures
   reported as their increase during the window);
 * **command round trip**: COMMAND_LONG (GET_MESSAGE_INTERVAL) -> COMMAND_ACK.
 
+The stream's interval is the vehicle's answer to GET_MESSAGE_INTERVAL; a vehicle that only
+ACKs it (ArduPilot) gets the interval measured: the median gap in its own clock
+(``interval_source: measured`` in the JSON).
+
 It prints a table, writes JSON (``--json FILE``, ``-`` = stdout) and exits 1 when a given
 threshold is not met, e.g. ``--max-slips 0 --p99-jitter-us 500``.
 
@@ -104,6 +108,9 @@ class TimingReport:
     load_pct: dict
     vehicle: dict = field(default_factory=dict)  # last T_* values
     vehicle_window: dict = field(default_factory=dict)  # counter increases in the window
+    #: where interval_us came from: the vehicle's MESSAGE_INTERVAL, or "measured" (the
+    #: median gap in the vehicle's clock, when it only ACKs GET_MESSAGE_INTERVAL)
+    interval_source: str = "MESSAGE_INTERVAL"
     arrival_gaps_us: list[float] = field(default_factory=list, repr=False)
 
     def to_dict(self, with_gaps: bool = False) -> dict:
@@ -174,8 +181,11 @@ def measure(v: Vehicle, stream: str = "ATTITUDE", rate_hz: float | None = None,
             raise FileFormatError(f"rate {rate_hz} must be positive", "<command line>")
         v.set_message_interval(msg_id, 1e6 / rate_hz)
     try:
-        interval_us = float(v.get_message_interval(msg_id))
-        if interval_us <= 0:
+        try:
+            interval_us = float(v.get_message_interval(msg_id))
+        except Timeout:
+            interval_us = None  # ACK without MESSAGE_INTERVAL (ArduPilot): measured below
+        if interval_us is not None and interval_us <= 0:
             raise CheckFailed(f"{stream} is not streamed (interval {interval_us:g}); give --rate")
         v.pump(settle_s)
         arrivals, boots, loads = [], [], []
@@ -219,6 +229,13 @@ def measure(v: Vehicle, stream: str = "ATTITUDE", rate_hz: float | None = None,
             except Exception:  # noqa: BLE001 - best effort; the test result stands
                 pass
     gaps_boot = [b - a for a, b in zip(boots[:-1], boots[1:], strict=True)]
+    source = "MESSAGE_INTERVAL"
+    if interval_us is None:
+        # the vehicle did not say: its interval is the median gap in its own clock (robust
+        # to the few late or lost messages the jitter figures are about)
+        interval_us, source = percentile(gaps_boot, 50), "measured"
+        if not interval_us > 0:
+            raise CheckFailed(f"{stream}: no interval measurable from {len(boots)} messages")
     gaps_arr = [b - a for a, b in zip(arrivals[:-1], arrivals[1:], strict=True)]
     window_vehicle_us = boots[-1] - boots[0]
     window_wall_us = arrivals[-1] - arrivals[0]
@@ -240,7 +257,7 @@ def measure(v: Vehicle, stream: str = "ATTITUDE", rate_hz: float | None = None,
         arrival_jitter_us=stats([abs(g - expected_wall_gap) for g in gaps_arr]),
         phase_jitter_us=stats(residual),
         rtt_ms=stats(rtts), load_pct=stats(loads), vehicle=dict(sorted(last_t.items())),
-        vehicle_window=vehicle_window, arrival_gaps_us=gaps_arr)
+        vehicle_window=vehicle_window, arrival_gaps_us=gaps_arr, interval_source=source)
 
 
 def format_report(r: TimingReport, limits: Thresholds | None = None) -> list[str]:
@@ -259,7 +276,8 @@ def format_report(r: TimingReport, limits: Thresholds | None = None) -> list[str
                 + (verdict(key) if key else ""))
 
     lines = [
-        f"stream {r.stream}: interval {r.interval_us:.0f} us ({1e6 / r.interval_us:.1f} Hz), "
+        f"stream {r.stream}: interval {r.interval_us:.0f} us ({1e6 / r.interval_us:.1f} Hz"
+        + (", measured" if r.interval_source == "measured" else "") + "), "
         f"{r.received} received of {r.expected:.0f} expected, {r.lost} lost"
         + verdict("min_rate_ratio"),
         f"window {r.window_vehicle_s:.2f} s vehicle time = {r.window_wall_s:.2f} s wall "

@@ -13,8 +13,9 @@ tool's ``udpin`` port), and models what ArduCopter 4.x does, from its source:
 * AUTOPILOT_VERSION with MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST (GCS_Common.cpp
   ``capabilities``), on REQUEST_MESSAGE and on REQUEST_AUTOPILOT_CAPABILITIES;
 * nothing but HEARTBEAT until streams are asked for, by SET_MESSAGE_INTERVAL or by
-  REQUEST_DATA_STREAM (GCS_Param.cpp ``handle_request_data_stream``), in ArduPilot's stream
-  groups; GET_MESSAGE_INTERVAL is only ACKed;
+  REQUEST_DATA_STREAM (GCS_Param.cpp ``handle_request_data_stream``), in ArduCopter's stream
+  groups (GCS_MAVLink_Copter.cpp ``STREAM_*_msgs``: EXTENDED_SYS_STATE is in none, so only
+  SET_MESSAGE_INTERVAL brings it); GET_MESSAGE_INTERVAL is only ACKed;
 * missions with home as item 0; uploads are requested with the legacy MISSION_REQUEST
   (MissionItemProtocol.cpp ``queued_request_send``) and accept MISSION_ITEM_INT or
   MISSION_ITEM as the answer; item 0 reads back as home, whatever was uploaded there;
@@ -62,8 +63,9 @@ STREAM_GROUPS = {
     mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: ("SYS_STATUS", "MISSION_CURRENT"),
     mavlink.MAV_DATA_STREAM_POSITION: ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"),
     mavlink.MAV_DATA_STREAM_EXTRA1: ("ATTITUDE",),
-    mavlink.MAV_DATA_STREAM_EXTRA3: ("EXTENDED_SYS_STATE",),
 }
+#: sent only when asked for by SET_MESSAGE_INTERVAL (in no stream group of ArduCopter's)
+INTERVAL_ONLY = ("EXTENDED_SYS_STATE",)
 
 
 def float32(x: float) -> float:
@@ -84,12 +86,13 @@ def set_float(value: float, ptype: int):
 class ArduCopterPeer:
     """The peer; ``start()`` it, point the tool at ``url``, ``stop()`` it."""
 
-    def __init__(self, port: int, *, speedup: float = 5.0, extended_sys_state: bool = False,
+    def __init__(self, port: int, *, speedup: float = 5.0, message_interval: bool = True,
                  mission_int: bool = True):
         self.port = port
         self.url = f"udpin:127.0.0.1:{port}"
         self.speedup = speedup
-        self.extended_sys_state = extended_sys_state
+        #: SET_MESSAGE_INTERVAL supported (else UNSUPPORTED, as firmware before it)
+        self.message_interval = message_interval
         self.capabilities = (
             mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
             | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
@@ -256,8 +259,6 @@ class ArduCopterPeer:
                 {msg.req_stream_id: STREAM_GROUPS.get(msg.req_stream_id, ())}
             for names in groups.values():
                 for name in names:
-                    if name == "EXTENDED_SYS_STATE" and not self.extended_sys_state:
-                        continue
                     if msg.start_stop and msg.req_message_rate > 0:
                         self.intervals_s[name] = 1.0 / msg.req_message_rate
                     else:
@@ -290,11 +291,12 @@ class ArduCopterPeer:
             self._send("AUTOPILOT_VERSION")
             return mavlink.MAV_RESULT_ACCEPTED
         if c == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            if not self.message_interval:
+                return mavlink.MAV_RESULT_UNSUPPORTED
             entry = mavlink.mavlink_map.get(int(msg.param1))
             name = entry.msgname if entry is not None else None
-            known = {n for names in STREAM_GROUPS.values() for n in names}
-            if name not in known or (name == "EXTENDED_SYS_STATE" and
-                                     not self.extended_sys_state):
+            known = {n for names in STREAM_GROUPS.values() for n in names} | set(INTERVAL_ONLY)
+            if name not in known:
                 return mavlink.MAV_RESULT_FAILED
             if msg.param2 < 0 or msg.param2 == 0:  # 0: the default, and SRx_ are 0 here
                 self.intervals_s.pop(name, None)
@@ -384,7 +386,8 @@ class ArduCopterPeer:
             if nxt < up["n"]:
                 self.mav.mission_request_send(*src, nxt, 0)
             else:
-                self.mission = [up["items"][i] for i in range(up["n"])]
+                # item 0 is home: AP_Mission keeps its own there (write_home_to_storage)
+                self.mission = [self._home_item()] + [up["items"][i] for i in range(1, up["n"])]
                 self._upload = None
                 self.mission_state = mavlink.MISSION_STATE_NOT_STARTED
                 self.mav.mission_ack_send(*src, mavlink.MAV_MISSION_ACCEPTED, 0)
@@ -435,11 +438,14 @@ class ArduCopterPeer:
             self.pos[i] += self.vel[i] * dt
         if self.pos[2] >= 0.0:
             self.pos[2] = 0.0
-            if self.mode == MODES["LAND"] or err[2] > 0:
+            if self.mode in (MODES["LAND"], MODES["AUTO"]) or err[2] > 0:
                 self.land_complete = True
                 self.target = None
-                if self.mode == MODES["LAND"]:
+                if self.mode in (MODES["LAND"], MODES["AUTO"]):
                     self.armed = False  # ArduCopter disarms after an automatic landing
+                if self.mode == MODES["AUTO"] and \
+                        self.mission_state == mavlink.MISSION_STATE_ACTIVE:
+                    self._reached()
 
     def _auto(self) -> None:
         if self.mission_seq >= len(self.mission):
@@ -448,9 +454,9 @@ class ArduCopterPeer:
         _s, frame, cmd, _p1, _p2, _p3, _p4, x, y, z = self.mission[self.mission_seq]
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
             goal = [self.pos[0], self.pos[1], -z]
-        elif cmd == mavlink.MAV_CMD_NAV_LAND:
-            self.mode = MODES["LAND"]
-            self._reached()
+        elif cmd == mavlink.MAV_CMD_NAV_LAND:  # lands in AUTO, done on touchdown
+            goal = [self.pos[0], self.pos[1], 0.5]
+            self.target = goal
             return
         elif cmd == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             self._reached()

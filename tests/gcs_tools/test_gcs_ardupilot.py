@@ -100,3 +100,125 @@ def test_param_value_decoding_bytewise_and_c_cast():
     assert decode_param_value(decoded, C_CAST) == 1500
     # the same float read bytewise is the integer with the float's bit pattern
     assert decode_param_value(decoded) == 1153138688
+
+
+# -- identity, modes, streams ----------------------------------------------------------------
+def test_status_requests_the_streams_and_names_the_mode(gcs, copter):
+    r = gcs("status", "--json", "--url", copter.url)
+    assert r.code == 0, r.err
+    import json
+
+    s = json.loads(r.out)
+    assert (s["autopilot"], s["type"], s["mode"], s["armed"]) == \
+        ("ArduPilot", "quadrotor", "STABILIZE", False)
+    assert s["battery_v"] == pytest.approx(12.4) and s["battery_pct"] == 93
+    assert s["position_ned_m"] == pytest.approx([0, 0, 0])
+    assert s["global"]["lat_deg"] == pytest.approx(47.397742, abs=1e-7)
+    assert (s["landed_state"], s["landed"]) == ("ON_GROUND", True)
+    assert set(s["streams_requested"].values()) == {"interval"}
+    assert "PARAM_ENCODE_C_CAST" in s["version"]
+    # SET_MESSAGE_INTERVAL at the requested rates [s of vehicle time]
+    assert copter.intervals_s["ATTITUDE"] == pytest.approx(0.1)
+    assert copter.intervals_s["SYS_STATUS"] == pytest.approx(0.5)
+
+
+def test_without_set_message_interval_streams_come_by_request_data_stream(gcs):
+    with ArduCopterPeer(free_udp_port(), message_interval=False) as copter:
+        r = gcs("status", "--json", "--url", copter.url)
+        assert r.code == 0, r.err
+        import json
+
+        s = json.loads(r.out)
+        streams = s["streams_requested"]
+        assert streams.pop("EXTENDED_SYS_STATE") == "refused"  # in no ArduCopter group
+        assert set(streams.values()) == {"data stream"}
+        asked = {m.req_stream_id: m.req_message_rate for m in copter.received
+                 if m.get_type() == "REQUEST_DATA_STREAM"}
+        assert asked == {mavlink.MAV_DATA_STREAM_EXTENDED_STATUS: 2,
+                         mavlink.MAV_DATA_STREAM_POSITION: 10,
+                         mavlink.MAV_DATA_STREAM_EXTRA1: 10}
+        assert s["battery_v"] == pytest.approx(12.4)
+        assert s["position_ned_m"] == pytest.approx([0, 0, 0])
+        # landed from HEARTBEAT (STANDBY) when EXTENDED_SYS_STATE never comes
+        assert (s["landed_state"], s["landed"]) == (None, True)
+        assert "landed" in gcs("status", "--url", copter.url).out
+
+
+def test_modes_by_arducopter_name(copter):
+    with Vehicle.connect(copter.url, timeout_s=5) as v:
+        for name in ("GUIDED", "LOITER", "ALT_HOLD", "BRAKE", "STABILIZE"):
+            v.set_mode(name)
+            assert copter.mode == mavlink_mode(name) and v.state.mode_name == name
+        sent = copter.commands(mavlink.MAV_CMD_DO_SET_MODE)[-1]
+        assert (sent.param1, sent.param2) == (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0)
+        with pytest.raises(ValueError, match="unknown ArduPilot mode 'HOLD'.*GUIDED"):
+            v.set_mode("HOLD")
+
+
+#: ArduCopter/mode.h, enum class Number (written out: an independent check of the table used)
+MODE_NUMBERS = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
+                "LAND": 9, "BRAKE": 17}
+
+
+def mavlink_mode(name: str) -> int:
+    return MODE_NUMBERS[name]
+
+
+# -- missions --------------------------------------------------------------------------------
+WPL = """QGC WPL 110
+0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1
+1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t5.0\t1
+2\t0\t3\t16\t0\t0\t0\t0\t47.3978123\t8.5457321\t5.0\t1
+3\t0\t3\t16\t0\t0\t0\t0\t47.3979877\t8.5456789\t7.5\t1
+4\t0\t2\t177\t1\t2\t0\t0\t0\t0\t0\t1
+5\t0\t3\t21\t0\t0\t0\t0\t0\t0\t0\t1
+"""
+
+
+def _uploaded(peer) -> list:
+    return [m for m in list(peer.received) if m.get_type() in ("MISSION_ITEM_INT", "MISSION_ITEM")]
+
+
+@pytest.mark.parametrize("mission_int", [True, False])
+def test_mission_upload_puts_home_at_item_0_and_verifies(gcs, tmp_path, mission_int):
+    from gcs_tools import missionfile as mf
+
+    path = tmp_path / "m.waypoints"
+    path.write_text(WPL)
+    items = mf.load(path).items  # the file's items without its home line
+    with ArduCopterPeer(free_udp_port(), mission_int=mission_int) as copter:
+        # a vehicle without MISSION_INT keeps what float32 degrees carry (~0.3 m): a
+        # verify would rightly differ, so it is only asked where the integers go through
+        verify = ("--verify",) if mission_int else ()
+        r = gcs("mission", "upload", path, *verify, "--url", copter.url)
+        assert r.code == 0, r.err
+        if mission_int:
+            assert f"verified: {len(items)} items match" in r.out
+        stored = copter.mission
+        assert len(stored) == len(items) + 1
+        home = stored[0]
+        assert (home[1], home[2]) == (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT)
+        assert (home[7], home[8], home[9]) == (473977420, 85455940, 488.0)
+        for it, st in zip(items, stored[1:], strict=True):
+            assert st[2] == it.command
+            if mission_int:
+                assert (st[7], st[8]) == (it.x, it.y)  # exact integer coordinates
+        assert stored[4][3] == 2.0  # DO_JUMP to file item 1 is vehicle item 2
+        # the peer asked with the legacy MISSION_REQUEST; the answer is its capability's
+        sent = {m.get_type() for m in _uploaded(copter)}
+        assert sent == ({"MISSION_ITEM_INT"} if mission_int else {"MISSION_ITEM"})
+        if not mission_int:  # the float item is the exact integer / 1e7, as float32
+            from gcs_tools.link import float32
+
+            wp = next(m for m in _uploaded(copter) if m.seq == 2)
+            assert (wp.x, wp.y) == (float32(473978123 / 1e7), float32(85457321 / 1e7))
+        out = tmp_path / "back.waypoints"
+        r = gcs("mission", "download", out, "--url", copter.url)
+        assert r.code == 0, r.err
+        assert any(m.get_type() == "MISSION_REQUEST_INT" for m in copter.received)
+        back = mf.load(out)
+        assert back.home == pytest.approx((47.397742, 8.545594, 488.0))
+        assert [(it.command, it.param1) for it in back.items] == \
+            [(it.command, it.param1) for it in items]
+        if mission_int:
+            assert [(it.x, it.y) for it in back.items] == [(it.x, it.y) for it in items]
