@@ -3,6 +3,9 @@ docs/ARCHITECTURE.md)."""
 
 import os
 
+#: the airframe ``python -m fc`` (the emulator and the offline runs) flies unless told
+DEFAULT_AIRFRAME = "x500"
+
 #: the environment variables that size the BLAS thread pools numpy and scipy load
 #: (OpenBLAS reads the first three, MKL the last two)
 BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS",

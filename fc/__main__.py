@@ -3,6 +3,7 @@
     python -m fc                      start the emulator (real time, MAVLink on UDP)
     python -m fc run ...              fly a trajectory headless in lockstep, write a log
     python -m fc compare ...          fly it with both controllers, write a report
+                                      (the offline experiments: fc/lab/)
     python -m fc params-doc           print the parameter reference (docs/PARAMETERS.md)
     python -m fc airframes            list the airframe presets
 """
@@ -10,18 +11,16 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import signal
 import sys
 from pathlib import Path
 
-from fc import single_threaded_blas
+from fc import DEFAULT_AIRFRAME, single_threaded_blas
 from fc.clock import DEFAULT_TICKS_PER_WAKE  # stdlib only: --help stays quick
+from fc.lab.cli import LAB_COMMANDS, add_lab_commands  # stdlib at import, as this file
 
 single_threaded_blas()  # before anything loads numpy
-
-DEFAULT_AIRFRAME = "x500"
 
 
 def _home(text: str) -> tuple[float, float, float]:
@@ -104,133 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "signing setup` writes one; docs/SECURITY.md)")
     sub = parser.add_subparsers(dest="command")
 
-    run = sub.add_parser("run", help="fly a trajectory headless in lockstep")
-    _add_vehicle_args(run)
-    run.add_argument("--trajectory", default="step", help="trajectory name")
-    run.add_argument("--duration", type=_positive, default=None,
-                     help="simulated seconds (default: the trajectory's)")
-    run.add_argument("--out", type=Path, default=Path("runs/latest"), help="output directory")
-
-    cmp_ = sub.add_parser(
-        "compare", help="fly a trajectory with both controllers, write a report",
-        description="Fly one trajectory with the quaternion and the Euler-LQR controller "
-                    "through the same lockstep flight controller as `run` and write "
-                    "OUT/report.md (metrics table, thesis-style figures). Either "
-                    "--trajectory on --airframe, or --case: a case of the thesis "
-                    "comparison (fc.analysis.COMPARISON_CASES: spiral_thesis, "
-                    "spiral_thesis_noff, spiral_x500, pitch90_x500, flip_x500, "
-                    "yaw180_x500), which fixes airframe and trajectory; --case all flies "
-                    "every case into OUT/<case>/.")
-    cmp_.add_argument("--airframe", default=None,
-                      help=f"airframe preset name or TOML path (default {DEFAULT_AIRFRAME}, "
-                           "as for run; the thesis' own spiral comparison is on --airframe "
-                           "thesis, i.e. --case spiral_thesis)")
-    cmp_.add_argument("--rate", type=int, default=1000, help="base (physics) rate [Hz]")
-    cmp_.add_argument("--trajectory", default=None,
-                      help="trajectory name (default spiral: the thesis' eq. 3.1 in full, "
-                           "40 s climb + 400 s)")
-    cmp_.add_argument("--case", default=None,
-                      help="a thesis-comparison case name instead of --trajectory/--airframe, "
-                           "or 'all'")
-    cmp_.add_argument("--duration", type=_positive, default=None,
-                      help="simulated seconds (default: the trajectory's full duration)")
-    cmp_.add_argument("--out", type=Path, default=Path("runs/compare"), help="output directory")
-
+    add_lab_commands(sub, _add_vehicle_args, _positive)
     sub.add_parser("params-doc", help="print the parameter reference as Markdown")
     sub.add_parser("airframes", help="list airframe presets")
     return parser
-
-
-def cmd_run(args) -> int:
-    from fc.analysis import metrics
-    from fc.runner import fly_trajectory
-    from fc.trajectories import make_trajectory
-    from sim.airframe import load_airframe
-
-    af = load_airframe(args.airframe)
-    try:
-        traj = make_trajectory(args.trajectory, mass_kg=af.mass_kg, gravity_m_s2=af.gravity_m_s2)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    log = fly_trajectory(af, args.controller or "quat", traj, args.duration,
-                         base_rate_hz=args.rate)
-    controller = log.meta["controller"]
-    args.out.mkdir(parents=True, exist_ok=True)
-    log.save_npz(args.out / f"{controller}.npz")
-    summary = {"controller": controller, "trajectory": args.trajectory,
-               "airframe": args.airframe, **metrics(log)}
-    if log.meta.get("crashed"):
-        summary["crash"] = log.meta["crashed"]
-    (args.out / f"{controller}.json").write_text(json.dumps(summary, indent=1, default=float))
-    width = max(len(k) for k in summary)
-    for key, value in summary.items():
-        print(f"{key:<{width}}  {value:.4g}" if isinstance(value, float)
-              else f"{key:<{width}}  {value}")
-    print(f"log: {args.out / (controller + '.npz')}")
-    return 0
-
-
-def _print_comparison(title: str, rows: dict[str, dict]) -> None:
-    keys = ("rms_pos_err_m", "max_pos_err_m", "max_att_err_deg", "saturated_s", "singular_s",
-            "crashed")
-    print(title)
-    print("  " + " ".join(f"{k:>15}" for k in ("controller", *keys)))
-    for name, m in rows.items():
-        cells = [f"{m[k]:>15.4g}" if isinstance(m[k], float) else f"{m[k]!s:>15}" for k in keys]
-        print(f"  {name:>15} " + " ".join(cells))
-
-
-def cmd_compare(args) -> int:
-    from tqdm import tqdm
-
-    from fc.analysis import (
-        COMPARISON_CASES,
-        CONTROLLER_NAMES,
-        compare,
-        comparison_case,
-        metrics,
-        thesis_comparison,
-    )
-    from fc.trajectories import make_trajectory
-    from sim.airframe import load_airframe
-
-    if args.case is not None:
-        if args.trajectory or args.airframe or args.duration:
-            print("error: --case fixes airframe, trajectory and duration", file=sys.stderr)
-            return 2
-        cases = tuple(COMPARISON_CASES) if args.case == "all" else (args.case,)
-        try:
-            flights = [comparison_case(c) for c in cases]
-        except ValueError as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
-        total = len(CONTROLLER_NAMES) * sum(t.duration_s for _, t in flights)
-        with tqdm(total=total, desc="compare", unit="sim s", file=sys.stderr,
-                  disable=None) as bar:
-            results = thesis_comparison(args.out, cases, base_rate_hz=args.rate,
-                                        progress=bar.update)
-        for case, rows in results.items():
-            _print_comparison(f"{case} ({COMPARISON_CASES[case][3]})", rows)
-            print(f"report: {args.out / case / 'report.md'}")
-        return 0
-
-    af = load_airframe(args.airframe or DEFAULT_AIRFRAME)
-    name = args.trajectory or "spiral"
-    try:
-        traj = make_trajectory(name, mass_kg=af.mass_kg, gravity_m_s2=af.gravity_m_s2)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    duration = args.duration or traj.duration_s
-    with tqdm(total=len(CONTROLLER_NAMES) * duration, desc=f"compare {name}", unit="sim s",
-              file=sys.stderr, disable=None) as bar:
-        logs = compare(af, traj, args.out, title=f"{name} on {af.name}: quaternion vs Euler-LQR",
-                       duration_s=args.duration, base_rate_hz=args.rate, progress=bar.update)
-    _print_comparison(f"{name} on {af.name}, {duration:g} s",
-                      {c: metrics(lg) for c, lg in logs.items()})
-    print(f"report: {args.out / 'report.md'}")
-    return 0
 
 
 def cmd_emulate(args, on_exit=None) -> int:
@@ -273,10 +149,10 @@ def cmd_emulate(args, on_exit=None) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.command == "run":
-        return cmd_run(args)
-    if args.command == "compare":
-        return cmd_compare(args)
+    if args.command in LAB_COMMANDS:
+        from fc.lab import cli
+
+        return cli.main(args)
     if args.command == "params-doc":
         from fc.params import ParamStore, build_specs
         from sim.airframe import load_airframe

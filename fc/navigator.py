@@ -4,7 +4,7 @@ Each mode is a small script written as a Python generator that yields one
 :class:`~fc.control.setpoint.Setpoint` per navigation tick: takeoff is "follow a vertical
 path, then hold", RTL is "climb, fly home, descend, wait, land", a mission walks its items.
 A mode change replaces the script; nothing else keeps mode state. References come from
-:class:`fc.trajectories.WaypointPath` (speed- and acceleration-limited, smooth corners), so
+:class:`fc.waypoints.WaypointPath` (speed- and acceleration-limited, smooth corners), so
 the controllers get consistent position, velocity and acceleration feed-forward.
 
 Mission items are read, never modified (fc/mission.py keeps them verbatim). Supported:
@@ -24,7 +24,7 @@ from fc import mission as ms
 from fc import modes
 from fc.control.setpoint import Setpoint
 from fc.modes import Severity
-from fc.trajectories import WaypointPath
+from fc.waypoints import WaypointPath
 from sim import quat
 
 NAN3 = (math.nan, math.nan, math.nan)
@@ -82,8 +82,6 @@ class Navigator:
 
     def wants_ground(self) -> bool:
         """True when touching the ground means 'landed' (landing, or idling on the ground)."""
-        if self.fc.reference is not None:  # a scripted reference decides for itself
-            return False
         return self.landing or self._script is None
 
     @property
@@ -126,7 +124,7 @@ class Navigator:
         """Fly to a point and hold there (DO_REPOSITION, in HOLD mode)."""
         yaw = self._current_yaw() if math.isnan(yaw_rad) else yaw_rad
         self._script = self._goto_then_hold(np.asarray(target_ned_m, float), yaw, speed_m_s)
-        self.fc.controller_active = True
+        self.fc.engage()
 
     # -- the tick --------------------------------------------------------------------------
     def update(self) -> None:
@@ -134,12 +132,7 @@ class Navigator:
         if fc.mission.version != self._mission_version and fc.px4_mode != modes.MISSION:
             self._reset_mission_progress()
         if fc.px4_mode == modes.OFFBOARD and fc.armed:
-            if fc.reference is not None:
-                return
-            if fc.offboard_sp is not None:
-                fc.setpoint = fc.offboard_sp
-                if fc.landed and self._offboard_wants_up(fc.offboard_sp):
-                    fc.controller_active = True
+            self._engage_offboard()
             return
         if self._script is None:
             return
@@ -148,6 +141,15 @@ class Navigator:
         except StopIteration:
             self._script = None
             self._after_script()
+
+    def _engage_offboard(self) -> None:
+        """Offboard flies the latest setpoint (the position task takes it): the law starts
+        in the air at once, on the ground when the setpoint asks to go up."""
+        fc = self.fc
+        sp = fc.offboard_sp
+        if sp is not None and not fc.controller_active and \
+                (not fc.landed or self._offboard_wants_up(sp)):
+            fc.engage()
 
     def _offboard_wants_up(self, sp: Setpoint) -> bool:
         if not math.isnan(sp.thrust_n):
@@ -171,6 +173,7 @@ class Navigator:
             return
         if mode == modes.OFFBOARD:
             self._script = None
+            self._engage_offboard()
             return
         if mode == modes.TAKEOFF:
             alt = self.takeoff_alt_m or fc.params["MIS_TAKEOFF_ALT"]
@@ -184,7 +187,7 @@ class Navigator:
         else:  # HOLD, POSCTL, ALTCTL: hold where we are (idle on the ground)
             self._script = None if fc.landed else self._hold_here()
         if self._script is not None:
-            fc.controller_active = True
+            fc.engage()
             self.fc.setpoint = next(self._script)
 
     def _restart_current(self) -> None:

@@ -117,8 +117,6 @@ class FlightController:
                               IDLE_FRACTION_OF_HOVER * airframe.hover_rotor_speed_rad_s)
         self.max_thrust_n = airframe.max_thrust_n
 
-        self.reference = None  # a trajectory flown by the position task (headless runs)
-        self.reference_t0_us = 0
         self.offboard_sp: Setpoint | None = None
         self.offboard_wall_s = -math.inf
         self.gcs_seen_wall_s: float | None = None
@@ -154,7 +152,8 @@ class FlightController:
                 if name.startswith(prefix) and index in self._controllers:
                     self._controllers[index].set_gains({name[len(prefix):].lower(): value})
         elif self.scheduler is not None:
-            task = {"FC_ATT_RATE": ("attitude", "motors"), "FC_POS_RATE": ("position",),
+            task = {"FC_ATT_RATE": ("attitude", "motors"),
+                    "FC_POS_RATE": ("setpoint_source", "position"),
                     "FC_NAV_RATE": ("navigation",)}.get(name, ())
             for t in task:
                 self.scheduler.set_rate(t, float(value))
@@ -294,8 +293,10 @@ class FlightController:
                                                  self.rotor_cmd_rad_s)
 
     def task_position(self) -> None:
-        if self.reference is not None:
-            self.setpoint = self.reference.sample((self.time_us - self.reference_t0_us) * 1e-6)
+        if self.px4_mode == modes.OFFBOARD and self.offboard_sp is not None:
+            # the latest offboard setpoint, at the position rate (PX4's mc_pos_control
+            # takes trajectory_setpoint each step; the navigator only starts the law)
+            self.setpoint = self.offboard_sp
         if self.controller_active:
             try:
                 self.controller.update_position(self.est, self.setpoint)
@@ -305,8 +306,20 @@ class FlightController:
                 self.statustext(Severity.ERROR, f"Setpoint refused: {exc}"[:50])
                 self.setpoint = Setpoint(pos_ned_m=self.est[POS].copy(), vel_ned_m_s=np.zeros(3),
                                          yaw_rad=float(self.euler_rad[2]))
-                self.reference = None
                 self._set_mode(modes.HOLD)
+
+    def observe(self) -> None:
+        """Read the sensors and run the land detector once, outside the table: before the
+        first tick, so the vehicle knows whether it starts on the ground or in the air."""
+        self.task_sensors()
+        self._detect_landing()
+
+    def engage(self) -> None:
+        """Let the control laws fly the vehicle; bumpless: a law that was not flying starts
+        from the current state (attitude, rotor thrust, heading held until its setpoint)."""
+        if not self.controller_active:
+            self.controller.reset(self.est)
+            self.controller_active = True
 
     def task_navigation(self) -> None:
         self._detect_landing()
@@ -380,9 +393,7 @@ class FlightController:
 
     # -- failsafes -----------------------------------------------------------------------
     def _check_failsafes(self) -> None:
-        # an on-board reference (headless runs) has no link or stream to lose; the
-        # battery and fence still apply to flights a user flies, not to these experiments
-        if not self.armed or self.landed or self.reference is not None:
+        if not self.armed or self.landed:
             return
         now = self.wall_clock()
         mode = self.px4_mode
@@ -590,21 +601,6 @@ class FlightController:
             return Result.DENIED, f"Speed {speed_m_s} m/s outside (0, {vmax:g}]"
         self.navigator.set_cruise_speed(speed_m_s)
         return Result.ACCEPTED, ""
-
-    def follow_reference(self, trajectory, airborne: bool) -> None:
-        """Arm and fly ``trajectory`` (``sample(t_s) -> Setpoint``) from now on, sampled at
-        the position rate: the headless runs of ``python -m fc run/compare``."""
-        if self.sensor_source is not None:
-            self.est[:] = self.sensor_source()
-        self.armed = True
-        self.arm_time_us = self.time_us
-        self.px4_mode = modes.OFFBOARD
-        self.reference = trajectory
-        self.reference_t0_us = self.time_us
-        self.landed = not airborne
-        self.controller_active = True
-        self.setpoint = trajectory.sample(0.0)
-        self.controller.reset(self.est)
 
     # -- offboard --------------------------------------------------------------------------
     def set_position_target(self, sp: Setpoint) -> tuple[bool, str]:

@@ -93,6 +93,22 @@ _MESSAGES = {
 }
 
 
+class PlantDiverged(ValueError):
+    """The plant cannot take its step: its state or the rotor command is not finite, or
+    integrating produced NaN/inf (a diverged flight). ``reason`` says which; the flight
+    that hits it is over, as a crash is (fc/lab records it as one)."""
+
+    def __init__(self, where: str, status: int):
+        self.reason = _MESSAGES[status]
+        super().__init__(f"{where}: {self.reason}")
+
+
+def _raise(where: str, status: int):
+    if status == _BAD_DT:
+        raise ValueError(f"{where}: {_MESSAGES[status]}")
+    raise PlantDiverged(where, status)
+
+
 def pack_params(airframe: Airframe) -> np.ndarray:
     """The airframe's constants as the kernel's parameter vector (layout ``_P_*``)."""
     p = np.zeros(_P_SIZE)
@@ -397,8 +413,10 @@ class Quadrotor:
 
         Raises
         ------
+        PlantDiverged
+            On NaN/inf in the state or command, or a non-finite result (a ValueError).
         ValueError
-            On a wrong shape, NaN/inf in any input, ``dt_s <= 0``, or a non-finite result.
+            On a wrong shape or ``dt_s <= 0``.
         """
         x, cmd = state, rotor_cmd_rad_s
         # every tick passes the arrays the plant and the FC made: hand those to the kernel
@@ -409,7 +427,7 @@ class Quadrotor:
         out = np.empty(STATE_SIZE)
         status = _step_kernel(x, cmd, float(dt_s), self._params, out)
         if status:
-            raise ValueError(f"Quadrotor.step: {_MESSAGES[status]}")
+            _raise("Quadrotor.step", status)
         return out
 
     def step_n(self, state, rotor_cmd_rad_s, dt_s, n: int) -> np.ndarray:
@@ -421,7 +439,7 @@ class Quadrotor:
         out = np.empty(STATE_SIZE)
         status = _step_n_kernel(x, cmd, float(dt_s), n, self._params, out)
         if status:
-            raise ValueError(f"Quadrotor.step_n: {_MESSAGES[status]}")
+            _raise("Quadrotor.step_n", status)
         return out
 
     @staticmethod

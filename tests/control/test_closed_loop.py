@@ -1,4 +1,4 @@
-"""Closed loop through fc.runner.fly_trajectory (plant + the flight controller on its task
+"""Closed loop through fc.lab.flight.fly_trajectory (plant + the flight controller on its task
 table, reference sampled at FC_POS_RATE): take-off and hover, 1 m steps, flip, pitch through
 90°, yaw through ±180°, the square mission, bumpless switching in flight, and the
 pure-Python (QUADFC_NO_JIT=1) path."""
@@ -16,17 +16,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fc.analysis import (
-    FlightLog,
+from fc.control import LqrController, QuaternionController, Setpoint, switch_controller
+from fc.control.lqr import torque_limits_nm
+from fc.lab.analysis import (
     corner_overshoot_m,
     cross_track_m,
     metrics,
     write_report,
 )
-from fc.control import LqrController, QuaternionController, Setpoint, switch_controller
-from fc.control.lqr import torque_limits_nm
-from fc.runner import fly_trajectory as fly
-from fc.trajectories import Circle, Hover, Step, make_trajectory, square_mission
+from fc.lab.flight import fly_trajectory as fly
+from fc.lab.log import FlightLog
+from fc.lab.trajectories import Circle, Hover, Step, make_trajectory, square_mission
 from sim.quadrotor import Quadrotor
 
 BOTH = ["quat", "lqr"]
@@ -283,7 +283,7 @@ from sim.airframe import load_airframe
 from sim.quadrotor import Quadrotor
 from fc.control import make_controller, Setpoint
 from fc.mixer import Mixer
-from fc.runner import fly_trajectory
+from fc.lab.flight import fly_trajectory
 af = load_airframe("x500")
 x = Quadrotor(af).hover_state((0.2, -0.1, -5.0))
 x[10:13] = (0.3, -0.2, 0.1)

@@ -1,4 +1,4 @@
-"""fc.runner.fly_trajectory's options (gains and rates through the parameter table, initial
+"""fc.lab.flight.fly_trajectory's options (gains and rates through the parameter table, initial
 state, events, crash detection, log meta) and the `python -m fc compare` command."""
 
 from __future__ import annotations
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from fc.__main__ import main
-from fc.analysis import COMPARISON_CASES, comparison_case, metrics
+from fc.lab.analysis import COMPARISON_CASES, comparison_case, metrics
+from fc.lab.flight import fly_trajectory, initial_state
+from fc.lab.trajectories import Hover, Step, make_trajectory
 from fc.params import ParamError
-from fc.runner import fly_trajectory, initial_state
-from fc.trajectories import Hover, Step, make_trajectory
 from sim.quadrotor import Quadrotor
 
 
@@ -109,7 +109,7 @@ def test_compare_command_writes_the_report(tmp_path, capsys):
                  str(tmp_path)]) == 0
     text = (tmp_path / "report.md").read_text()
     assert "| rms_pos_err_m |" in text and "| quat | lqr |" in text
-    assert "fc.runner.fly_trajectory" in text and "position (reference sampled) 100 Hz" in text
+    assert "fc.lab.flight.fly_trajectory" in text and "position (reference sampled) 100 Hz" in text
     for png in ("force.png", "torque_error.png", "track3d.png", "views.png", "quaternion.png",
                 "position_error.png"):
         assert (tmp_path / png).stat().st_size > 1000

@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from fc.trajectories import TRAJECTORIES, WaypointPath, make_trajectory, square_mission
+from fc.lab.trajectories import TRAJECTORIES, make_trajectory, square_mission
+from fc.waypoints import WaypointPath
 
 TRANSLATION = ["hover", "circle", "figure8", "spiral", "yaw180", "square"]
 

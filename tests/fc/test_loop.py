@@ -5,10 +5,11 @@ import time
 import numpy as np
 import pytest
 
+from fc.lab.flight import fly_trajectory
+from fc.lab.trajectories import make_trajectory
 from fc.params import ParamError
-from fc.runner import Simulation, fly_trajectory
+from fc.runner import Simulation
 from fc.tasks import TASKS
-from fc.trajectories import make_trajectory
 
 
 def counting_sim(**kw):
@@ -30,8 +31,8 @@ def test_every_task_runs_rate_times_duration_at_the_right_instants():
     sim, seen = counting_sim()
     sim.run(2.0)
     expected_hz = {"sensors": 1000, "attitude": 500, "motors": 500, "position": 100,
-                   "navigation": 50, "receive": 1000, "telemetry": 1000, "heartbeat": 1,
-                   "flight_log": 100}
+                   "navigation": 50, "setpoint_source": 100, "receive": 1000,
+                   "telemetry": 1000, "heartbeat": 1, "flight_log": 100}
     for name, hz in expected_hz.items():
         assert len(seen[name]) == 2 * hz, name
         assert seen[name] == [k * 1_000_000 // hz for k in range(2 * hz)], name

@@ -1,8 +1,8 @@
-"""Flight logs, metrics and the comparison report.
+"""Metrics and the comparison report of flight logs.
 
-A :class:`FlightLog` is what a flight records; :func:`fc.runner.fly_trajectory` (the one
-closed-loop flight: plant + the real flight controller on its task table) returns one.
-:func:`metrics` turns a log into numbers; :func:`write_report` writes ``report.md`` with a
+A :class:`fc.lab.log.FlightLog` is what a flight records; :func:`fc.lab.flight.fly_trajectory`
+(the one closed-loop flight: plant + the real flight controller on its task table) returns
+one. :func:`metrics` turns a log into numbers; :func:`write_report` writes ``report.md`` with a
 metrics table and figures modelled on the thesis' Figures 10-18; :func:`compare` flies one
 trajectory with both controllers and writes the report; :func:`thesis_comparison` does
 that for the thesis' cases (:data:`COMPARISON_CASES`).
@@ -11,130 +11,13 @@ that for the thesis' cases (:data:`COMPARISON_CASES`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
-from fc.trajectories import make_trajectory
-
-POS, VEL, QUAT, RATE, ROTOR = slice(0, 3), slice(3, 6), slice(6, 10), slice(10, 13), slice(13, 17)
-
-
-@dataclass
-class FlightLog:
-    """One flight sampled at a fixed rate (numpy arrays, first axis = sample).
-
-    Attributes
-    ----------
-    t_s : (N,)
-        Time [s].
-    state : (N, 17)
-        Plant state (sim.quadrotor layout: pos, vel NED, quat, rate FRD, rotor speeds).
-    sp_pos_ned_m, sp_vel_ned_m_s, sp_acc_ned_m_s2 : (N, 3)
-        Setpoint (NaN where not set, e.g. during attitude setpoints).
-    sp_yaw_rad : (N,)
-        Heading setpoint (NaN = hold).
-    q_target : (N, 4)
-        Attitude target the controller used.
-    thrust_cmd_n : (N,), torque_cmd_frd_nm : (N, 3)
-        Controller output.
-    thrust_act_n : (N,), torque_act_frd_nm : (N, 3)
-        Wrench the rotors produce (actual rotor speeds: motor lag and saturation included).
-    rotor_cmd_rad_s : (N, 4)
-        Mixer output.
-    saturated, singular : (N,) bool
-        Mixer saturation; Euler-LQR singularity flag.
-    meta : dict
-        Description of the flight (fc.runner.fly_trajectory fills: airframe, controller,
-        trajectory, rates_hz, params set for the flight, statustext sent, and crashed /
-        failsafe when they happened).
-    """
-
-    t_s: np.ndarray
-    state: np.ndarray
-    sp_pos_ned_m: np.ndarray
-    sp_vel_ned_m_s: np.ndarray
-    sp_acc_ned_m_s2: np.ndarray
-    sp_yaw_rad: np.ndarray
-    q_target: np.ndarray
-    thrust_cmd_n: np.ndarray
-    torque_cmd_frd_nm: np.ndarray
-    thrust_act_n: np.ndarray
-    torque_act_frd_nm: np.ndarray
-    rotor_cmd_rad_s: np.ndarray
-    saturated: np.ndarray
-    singular: np.ndarray
-    meta: dict | None = None
-
-    _ARRAYS = (
-        "t_s",
-        "state",
-        "sp_pos_ned_m",
-        "sp_vel_ned_m_s",
-        "sp_acc_ned_m_s2",
-        "sp_yaw_rad",
-        "q_target",
-        "thrust_cmd_n",
-        "torque_cmd_frd_nm",
-        "thrust_act_n",
-        "torque_act_frd_nm",
-        "rotor_cmd_rad_s",
-        "saturated",
-        "singular",
-    )
-
-    @classmethod
-    def empty(cls, n: int, meta: dict | None = None) -> FlightLog:
-        """Preallocated log of ``n`` samples (NaN-filled floats, False flags)."""
-        shapes = {
-            "t_s": (),
-            "state": (17,),
-            "sp_pos_ned_m": (3,),
-            "sp_vel_ned_m_s": (3,),
-            "sp_acc_ned_m_s2": (3,),
-            "sp_yaw_rad": (),
-            "q_target": (4,),
-            "thrust_cmd_n": (),
-            "torque_cmd_frd_nm": (3,),
-            "thrust_act_n": (),
-            "torque_act_frd_nm": (3,),
-            "rotor_cmd_rad_s": (4,),
-        }
-        kw = {k: np.full((n, *s), np.nan) for k, s in shapes.items()}
-        kw["saturated"] = np.zeros(n, dtype=bool)
-        kw["singular"] = np.zeros(n, dtype=bool)
-        return cls(**kw, meta=dict(meta or {}))
-
-    def __len__(self) -> int:
-        return len(self.t_s)
-
-    def truncated(self, n: int) -> FlightLog:
-        """The first ``n`` samples."""
-        return FlightLog(**{k: getattr(self, k)[:n] for k in self._ARRAYS}, meta=self.meta)
-
-    def save_npz(self, path) -> Path:
-        """Write to a compressed ``.npz`` (meta as a string)."""
-        path = Path(path)
-        np.savez_compressed(
-            path,
-            **{k: getattr(self, k) for k in self._ARRAYS},
-            meta=np.array(repr(self.meta or {})),
-        )
-        return path
-
-    @classmethod
-    def load_npz(cls, path) -> FlightLog:
-        """Read a log written by :meth:`save_npz`."""
-        import ast
-
-        with np.load(Path(path), allow_pickle=False) as z:
-            kw = {k: z[k] for k in cls._ARRAYS}
-            meta = ast.literal_eval(str(z["meta"])) if "meta" in z else {}
-        return cls(**kw, meta=meta)
-
-
-assert {f.name for f in fields(FlightLog)} == {*FlightLog._ARRAYS, "meta"}
+from fc.lab.log import FlightLog
+from fc.lab.trajectories import make_trajectory
+from sim.quadrotor import POS, QUAT, ROTOR
 
 
 # ------------------------------------------------------------------------------- metrics
@@ -424,7 +307,7 @@ COMPARISON_CASES: dict[str, tuple[str, str, bool, str]] = {
 
 def comparison_case(case: str):
     """``(airframe, trajectory)`` of a :data:`COMPARISON_CASES` entry."""
-    from fc.trajectories import WithoutAcceleration
+    from fc.lab.trajectories import WithoutAcceleration
     from sim.airframe import load_airframe
 
     try:
@@ -440,7 +323,7 @@ def _rates_note(log: FlightLog) -> str:
     r = (log.meta or {}).get("rates_hz", {})
     if not r:
         return ""
-    return (f"Flown with `fc.runner.fly_trajectory` (plant and flight controller in lockstep): "
+    return (f"Flown with `fc.lab.flight.fly_trajectory` (plant and flight controller in lockstep): "
             f"base {r['base']:g} Hz, attitude + mixer {r['FC_ATT_RATE']:g} Hz, position "
             f"(reference sampled) {r['FC_POS_RATE']:g} Hz, navigation {r['FC_NAV_RATE']:g} Hz, "
             f"log {r['flight_log']:g} Hz.")
@@ -450,12 +333,12 @@ def compare(airframe, trajectory, out_dir, *, title: str | None = None,
             duration_s: float | None = None, base_rate_hz: int = 1000,
             controllers: tuple[str, ...] = CONTROLLER_NAMES,
             progress=None) -> dict[str, FlightLog]:
-    """Fly ``trajectory`` with each controller through :func:`fc.runner.fly_trajectory`
+    """Fly ``trajectory`` with each controller through :func:`fc.lab.flight.fly_trajectory`
     (same airframe, parameters as its defaults) and write ``out_dir/report.md``.
 
     ``progress(simulated_s)`` is called as the flights advance. Returns the logs.
     """
-    from fc.runner import fly_trajectory
+    from fc.lab.flight import fly_trajectory
     from sim.airframe import load_airframe
 
     af = load_airframe(airframe) if isinstance(airframe, str) else airframe
@@ -484,7 +367,7 @@ def thesis_comparison(out_dir, cases: tuple[str, ...] | None = None, *,
     the thesis airframe), ``spiral_thesis_noff`` (same, position + velocity references
     only, like the thesis' type-0 laws), ``spiral_x500``, ``pitch90_x500`` (through 90°,
     where Euler breaks), ``flip_x500`` (360° roll), ``yaw180_x500`` (heading through
-    ±180°). Every flight goes through :func:`fc.runner.fly_trajectory`, the loop a user
+    ±180°). Every flight goes through :func:`fc.lab.flight.fly_trajectory`, the loop a user
     runs. Returns ``{case: {controller: metrics}}`` and writes ``out_dir/<case>/report.md``.
     """
     results = {}

@@ -1,0 +1,316 @@
+"""The headless flight: a reference trajectory flown in lockstep through the real vehicle.
+
+:func:`fly_trajectory` builds the emulator's own :class:`fc.runner.Simulation` (plant,
+battery, the FlightController on the task table of fc/tasks.py) and attaches two things
+to rows of its table from outside: a :class:`ReferenceSource`, an in-process offboard
+program that sends the trajectory's setpoint at FC_POS_RATE through the flight controller's
+offboard entry point (as a MAVLink client's SET_POSITION_TARGET would), and a
+:class:`FlightRecorder` on the flight_log row. The flight controller has no path of its own
+for these flights: it is armed, switched to offboard and flown like any vehicle, with the
+link timeouts on the simulated clock (lockstep: wall time means nothing).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from fc import modes
+from fc.control import CONTROLLERS
+from fc.lab.log import ROW, ROW_WIDTH, FlightLog
+from fc.modes import Result
+from fc.params import ParamError, ParamStore, build_specs, gain_param
+from fc.runner import Simulation, controller_index
+from fc.scheduler import RateError, ticks_per_run
+from sim.airframe import Airframe, load_airframe
+from sim.quadrotor import PlantDiverged, Quadrotor, make_state
+
+#: parameters ``fly_trajectory(rates=...)`` may set (the loop rates of fc/tasks.py)
+RATE_PARAMS = ("FC_ATT_RATE", "FC_POS_RATE", "FC_NAV_RATE")
+
+#: parameters an offline flight starts with unless ``params`` says otherwise. The battery
+#: only feeds telemetry and the failsafes, not the plant, and a flight that compares laws
+#: should not end in a battery RTL (the thesis airframe reaches BAT_LOW_THR at 437 s of
+#: the 440 s spiral): it is kept full
+LAB_PARAMS = {"SIM_BAT_MIN_PCT": 100.0}
+
+#: above this height [m] a flight counts as airborne; touching the ground after is a crash
+AIRBORNE_M = 0.3
+
+
+class ReferenceRefused(ValueError):
+    """The flight controller refused a setpoint of the reference (a trajectory bug)."""
+
+
+class FlightRecorder:
+    """Keeps a row of the flight's signals (laid out by :data:`fc.lab.log.ROW`) per run of
+    the flight_log task, in preallocated blocks, and turns them into a FlightLog."""
+
+    BLOCK = 4096
+
+    def __init__(self, sim: Simulation):
+        self.sim = sim
+        self.n = 0
+        self._blocks: list[np.ndarray] = []
+
+    def task_flight_log(self) -> None:
+        i = self.n % self.BLOCK
+        if i == 0:
+            self._blocks.append(np.empty((self.BLOCK, ROW_WIDTH)))
+        row = self._blocks[-1][i]
+        sim, fc = self.sim, self.sim.fc
+        sp, out = fc.setpoint, fc.output
+        thrust_act, torque_act = sim.plant.forces_torques(sim.state)
+        row[ROW.t_s] = fc.time_us * 1e-6
+        row[ROW.state] = sim.state
+        row[ROW.sp_pos_ned_m] = sp.pos_ned_m
+        row[ROW.sp_vel_ned_m_s] = sp.vel_ned_m_s
+        row[ROW.sp_acc_ned_m_s2] = sp.acc_ned_m_s2
+        row[ROW.sp_yaw_rad] = sp.yaw_rad
+        row[ROW.q_target] = out.q_target
+        row[ROW.thrust_cmd_n] = out.thrust_n
+        row[ROW.torque_cmd_frd_nm] = out.torque_frd_nm
+        row[ROW.thrust_act_n] = thrust_act
+        row[ROW.torque_act_frd_nm] = torque_act
+        row[ROW.rotor_cmd_rad_s] = fc.rotor_cmd_rad_s
+        row[ROW.saturated] = fc.saturated
+        row[ROW.singular] = out.singular
+        self.n += 1
+
+    def array(self) -> np.ndarray:
+        if not self._blocks:
+            return np.empty((0, ROW_WIDTH))
+        return np.concatenate(self._blocks)[: self.n]
+
+    def flight_log(self, meta: dict | None = None) -> FlightLog:
+        """The rows so far as a :class:`fc.lab.log.FlightLog` (``meta`` attached)."""
+        return FlightLog.from_rows(self.array(), meta)
+
+
+class ReferenceSource:
+    """An in-process offboard program: on the setpoint_source row (FC_POS_RATE, just before
+    the position task) it sends ``trajectory.sample(t)`` at the flight controller's current
+    time through :meth:`FlightController.set_position_target`."""
+
+    def __init__(self, sim: Simulation, trajectory, t0_us: int = 0):
+        self.sim = sim
+        self.trajectory = trajectory
+        self.t0_us = t0_us
+
+    def setpoint(self, t_s: float):
+        return self.trajectory.sample(t_s)
+
+    def send(self, t_s: float) -> None:
+        ok, why = self.sim.fc.set_position_target(self.setpoint(t_s))
+        if not ok:
+            raise ReferenceRefused(f"t = {t_s:.3f} s: {why}")
+
+    def task_setpoint_source(self) -> None:
+        self.send((self.sim.fc.time_us - self.t0_us) * 1e-6)
+
+
+class SimulatedClock:
+    """The simulation's time [s] as the flight controller's link clock (set ``sim``)."""
+
+    sim: Simulation | None = None
+
+    def __call__(self) -> float:
+        return 0.0 if self.sim is None else self.sim.time_s
+
+
+def initial_state(plant: Quadrotor, trajectory) -> np.ndarray:
+    """Where a trajectory starts: landed with motors stopped (``start_on_ground``) or
+    hovering, at ``trajectory.start_pos_ned_m`` with heading ``start_yaw_rad``."""
+    pos = trajectory.start_pos_ned_m
+    yaw = trajectory.start_yaw_rad
+    if trajectory.start_on_ground:
+        h = 0.5 * yaw
+        return make_state(pos_ned_m=pos, quat=(math.cos(h), 0.0, 0.0, math.sin(h)))
+    return plant.hover_state(pos, yaw_rad=yaw)
+
+
+def gain_param_name(params: ParamStore, controller_name: str, key: str) -> str:
+    """The parameter holding a gain: ``key`` is a full name (``QC_KP_TRS``) or a gain key
+    of ``controller_name``'s ``GAIN_SPECS`` (``kp_trs`` -> ``QC_KP_TRS``)."""
+    if key in params:
+        return key
+    name = gain_param(controller_name, key)
+    if name not in params:
+        raise ParamError(f"{controller_name} has no gain {key!r} (no parameter {name})")
+    return name
+
+
+def start_offboard(sim: Simulation, source: ReferenceSource) -> None:
+    """Arm and switch to offboard as a ground station would (force-arming when the flight
+    starts in the air, as MAVLink's force flag allows), the source's first setpoint sent.
+
+    On the ground the vehicle would start its law only once the setpoint asks it up
+    (PX4's takeoff trigger, fc/navigator.py); a reference that starts on
+    the ground would then be tracked from that moment with a lag. The experiment is on the
+    laws from t = 0, so the law is engaged now (``FlightController.engage``, as the
+    trigger does), bumpless from the landed state."""
+    fc = sim.fc
+    source.send(0.0)
+    result, why = fc.cmd_arm(True, force=not fc.landed)
+    if result != Result.ACCEPTED:
+        raise RuntimeError(f"the vehicle did not arm: {why}")
+    result, why = fc.cmd_set_mode(modes.Main.OFFBOARD, 0)
+    if result != Result.ACCEPTED:
+        raise RuntimeError(f"the vehicle did not enter offboard: {why}")
+    fc.engage()
+
+
+def fly_trajectory(airframe: str | Airframe, controller: str | int | None, trajectory,
+                   duration_s: float | None = None, *, gains: dict | None = None,
+                   base_rate_hz: int = 1000, rates: dict | None = None,
+                   params: dict | None = None,
+                   state0: np.ndarray | None = None, stop_on_crash: bool = True,
+                   events: dict | None = None,
+                   progress: Callable[[float], None] | None = None,
+                   on_sim: Callable[[Simulation], None] | None = None) -> FlightLog:
+    """Fly a reference trajectory in lockstep through the full flight controller.
+
+    The one closed-loop flight of the offline experiments: ``python -m fc run/compare/
+    sweep``, :func:`fc.lab.analysis.thesis_comparison`, :class:`fc.lab.Flight` and the
+    closed-loop tests all fly through it (module docstring: how the reference reaches
+    the vehicle). Failsafes act as on any flight; with the default parameters none
+    triggers (the setpoint stream never stops, no fence, :data:`LAB_PARAMS` keeps the
+    battery full), and ``params`` can turn any on.
+
+    Parameters
+    ----------
+    airframe : str or Airframe
+        Preset name, TOML path, or a loaded airframe.
+    controller : str or int or None
+        ``"quat"`` / ``"lqr"`` or the CTRL_TYPE index; None: the parameter's default.
+    trajectory : Trajectory or str
+        A trajectory, or a registry name (made with the airframe's mass and gravity).
+    duration_s : float, optional
+        Simulated time [s]; default ``trajectory.duration_s``.
+    gains : dict, optional
+        Controller gains set through the parameter table (validated as any parameter):
+        gain keys of the flown controller (``{"kp_trs": 8}`` -> QC_KP_TRS) or full
+        parameter names (``{"LQR_Q_XY": 2}``, e.g. for a law switched to in flight).
+    base_rate_hz : int
+        Physics and scheduler base rate.
+    rates : dict, optional
+        ``{"FC_ATT_RATE": ..., "FC_POS_RATE": ..., "FC_NAV_RATE": ...}`` [Hz] (parameters;
+        each must divide the base rate).
+    params : dict, optional
+        Any other parameters (``{"GF_MAX_HOR_DIST": 50}``), set before the vehicle boots,
+        over :data:`LAB_PARAMS`.
+    state0 : ndarray (17,), optional
+        Initial plant state; default :func:`initial_state` of the trajectory.
+    stop_on_crash : bool
+        Stop when the vehicle, once above 0.3 m, touches the ground again. A plant that
+        diverges (:class:`sim.quadrotor.PlantDiverged`) always stops the flight. Either
+        way ``log.meta["crashed"]`` says why and when.
+    events : dict, optional
+        ``{time_s: callable(sim) -> None}``, each run once before the first tick at or
+        after ``time_s`` (e.g. ``lambda sim: sim.fc.params.set("CTRL_TYPE", 1)``, an
+        in-flight controller switch). The tick at that time already sees the change.
+    progress : callable(float), optional
+        Called with each chunk of simulated seconds flown (e.g. ``tqdm.update``).
+    on_sim : callable(Simulation), optional
+        Called with the built simulation before the first tick (to attach more, e.g. a
+        disturbance on a free row).
+
+    Returns
+    -------
+    fc.lab.log.FlightLog
+        With ``meta``: airframe, controller, trajectory, rates_hz, params (set here),
+        statustext (``(t_s, severity, text)`` the flight controller sent), and
+        ``crashed`` / ``failsafe`` when they happened.
+    """
+    af = load_airframe(airframe) if isinstance(airframe, str) else airframe
+    if isinstance(trajectory, str):
+        from fc.lab.trajectories import make_trajectory  # noqa: PLC0415
+
+        trajectory = make_trajectory(trajectory, mass_kg=af.mass_kg,
+                                     gravity_m_s2=af.gravity_m_s2)
+    plant = Quadrotor(af)
+    state = initial_state(plant, trajectory) if state0 is None else np.array(state0, float)
+    # Parameters are set before the flight controller and scheduler are built from them:
+    # the controller starts with its gains and every task keeps its phase (due at tick 0).
+    table = ParamStore(build_specs(af))
+    if controller is not None:
+        table.set("CTRL_TYPE", controller_index(controller))
+    flown = CONTROLLERS[int(table["CTRL_TYPE"])].name
+    changed: dict[str, float | int] = {}
+    for name, value in (rates or {}).items():
+        if name not in RATE_PARAMS:
+            raise ParamError(f"{name} is not a loop rate ({', '.join(RATE_PARAMS)})")
+        changed[name] = table.set(name, value)
+        try:  # the flight controller's check, before there is one: divides the base rate
+            ticks_per_run(base_rate_hz, changed[name])
+        except RateError as exc:
+            raise ParamError(f"{name}: {exc}") from None
+    for key, value in (gains or {}).items():
+        name = gain_param_name(table, flown, key)
+        changed[name] = table.set(name, value)
+    for name, value in {**LAB_PARAMS, **(params or {})}.items():
+        if name not in table:
+            raise ParamError(f"no parameter {name}")
+        changed[name] = table.set(name, value)
+    clock = SimulatedClock()
+    sim = Simulation(af, base_rate_hz=base_rate_hz, params=table, initial_state=state,
+                     wall_clock=clock)
+    clock.sim = sim
+    fc = sim.fc
+    recorder = FlightRecorder(sim)
+    source = ReferenceSource(sim, trajectory)
+    sim.attach(recorder)
+    sim.attach(source)
+    messages: list[tuple[float, int, str]] = []
+    fc.text_listeners.append(
+        lambda sev, text: messages.append((sim.scheduler.time_us * 1e-6, sev, text)))
+    if on_sim is not None:
+        on_sim(sim)
+    start_offboard(sim, source)
+    meta = {"airframe": af.name, "controller": fc.controller.name,
+            "trajectory": type(trajectory).__name__,
+            "rates_hz": {"base": sim.base_rate_hz,
+                         **{n: int(table[n]) for n in RATE_PARAMS},
+                         "flight_log": sim.scheduler.rate_hz("flight_log")},
+            "params": changed}
+
+    rate = sim.base_rate_hz
+    duration = trajectory.duration_s if duration_s is None else float(duration_s)
+    end_tick = int(round(duration * rate))
+    pending = sorted(((max(0, math.ceil(t * rate - 1e-6)), i, fn)
+                      for i, (t, fn) in enumerate((events or {}).items())),
+                     key=lambda e: (e[0], e[1]))
+    chunk = max(1, int(round(max(1.0, duration / 100.0) * rate))) if progress else end_tick
+    airborne = [False]
+
+    def touched_down() -> bool:
+        z = sim.state[2]
+        if z < -AIRBORNE_M:
+            airborne[0] = True
+        return airborne[0] and z >= 0.0
+
+    until = touched_down if stop_on_crash else None
+    while sim.scheduler.tick < end_tick:
+        tick = sim.scheduler.tick
+        while pending and pending[0][0] <= tick:
+            pending.pop(0)[2](sim)
+        stop = min(end_tick, (tick // chunk + 1) * chunk, *(e[0] for e in pending[:1]))
+        try:
+            sim.run((stop - tick) / rate, until=until)
+        except PlantDiverged as exc:
+            t = (sim.scheduler.tick - 1) / rate
+            meta["crashed"] = f"plant diverged at t = {t:.3f} s ({exc})"
+            break
+        finally:
+            if progress is not None:
+                progress((sim.scheduler.tick - tick) / rate)
+        if until is not None and touched_down():
+            t = (sim.scheduler.tick - 1) / rate
+            meta["crashed"] = f"hit the ground at t = {t:.3f} s"
+            break
+    meta["statustext"] = messages
+    if fc.failsafe is not None:
+        meta["failsafe"] = fc.failsafe
+    return recorder.flight_log(meta)

@@ -1,0 +1,73 @@
+"""The headless flight flies the vehicle as any client would: arm, offboard, setpoints from
+outside; failsafes are the vehicle's own; a diverged plant is a typed exception."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fc import modes
+from fc.lab.flight import fly_trajectory
+from fc.lab.log import COLUMNS, ROW, ROW_WIDTH, FlightLog
+from fc.lab.trajectories import Hover
+from sim.airframe import load_airframe
+from sim.quadrotor import PlantDiverged, Quadrotor
+
+
+def test_geofence_acts_on_a_lab_flight_when_enabled():
+    """No bypass: a fence set through the parameters fires and the vehicle lands."""
+    seen = {}
+    log = fly_trajectory("x500", "quat", Hover(altitude_m=3.0), 8.0,
+                         params={"GF_MAX_VER_DIST": 1.5, "GF_ACTION": 3},
+                         on_sim=lambda sim: seen.setdefault("sim", sim))
+    assert log.meta["failsafe"] == "geofence"
+    assert any("Failsafe: geofence breached" in m[2] for m in log.meta["statustext"])
+    assert seen["sim"].fc.px4_mode == modes.LAND
+    assert float(np.max(-log.state[:, 2])) < 3.0  # it never reached the reference's 3 m
+
+
+def test_default_lab_flight_is_offboard_without_failsafe():
+    seen = {}
+    log = fly_trajectory("x500", "quat", Hover(altitude_m=2.0), 4.0,
+                         on_sim=lambda sim: seen.setdefault("sim", sim))
+    assert "failsafe" not in log.meta and not log.meta.get("crashed")
+    fc = seen["sim"].fc
+    assert fc.px4_mode == modes.OFFBOARD and fc.armed and fc.controller_active
+    assert abs(log.state[-1, 2] + 2.0) < 0.05
+
+
+def test_plant_divergence_is_typed_and_recorded():
+    quad = Quadrotor(load_airframe("x500"))
+    x = quad.hover_state((0.0, 0.0, -5.0))
+    with pytest.raises(PlantDiverged) as err:
+        quad.step(x, np.array([np.nan, 0.0, 0.0, 0.0]), 1e-3)
+    assert "rotor command" in err.value.reason and isinstance(err.value, ValueError)
+    with pytest.raises(ValueError) as bad_dt:
+        quad.step(x, np.zeros(4), 0.0)
+    assert not isinstance(bad_dt.value, PlantDiverged)
+
+    def blow_up(sim):
+        sim.state = sim.state.copy()
+        sim.state[10] = math.inf
+
+    log = fly_trajectory("x500", "quat", "step", 1.0, events={0.5: blow_up})
+    assert log.meta["crashed"].startswith("plant diverged at t = 0.500 s")
+    # the row of the tick whose plant step failed is kept: it shows the bad state
+    assert abs(log.t_s[-1] - 0.5) < 1e-9 and log.state[-1, 10] == math.inf
+
+
+def test_recorder_columns_are_the_log_fields():
+    assert ROW_WIDTH == sum(c.width for c in COLUMNS)
+    log = fly_trajectory("x500", "lqr", "step", 0.3)
+    for c in COLUMNS:
+        a = getattr(log, c.name)
+        assert a.shape == ((len(log),) if c.width == 1 else (len(log), c.width)), c.name
+        assert a.dtype == (bool if c.flag else np.float64), c.name
+    # the row layout puts every column where the log reads it
+    rows = np.arange(2 * ROW_WIDTH, dtype=float).reshape(2, ROW_WIDTH)
+    back = FlightLog.from_rows(rows)
+    assert back.t_s[1] == ROW_WIDTH + ROW.t_s
+    assert back.state[0, 0] == ROW.state.start
+    assert back.rotor_cmd_rad_s[0, -1] == ROW.rotor_cmd_rad_s.stop - 1
