@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sim.quadrotor import STATE_SIZE
+from sim.layout import STATE, layout, span
 
 
 class Column(NamedTuple):
@@ -29,7 +29,7 @@ class Column(NamedTuple):
 #: what a flight records, in row order (one row per flight_log task run, 100 Hz)
 COLUMNS: tuple[Column, ...] = (
     Column("t_s", 1, "s", "simulated time"),
-    Column("state", STATE_SIZE, "SI",
+    Column("state", STATE.size, "SI",
            "plant state (sim.quadrotor layout: pos NED [m], vel NED [m/s], quat w x y z, "
            "body rate FRD [rad/s], rotor speeds [rad/s])"),
     Column("sp_pos_ned_m", 3, "m", "position setpoint (NaN where not set)"),
@@ -47,16 +47,13 @@ COLUMNS: tuple[Column, ...] = (
 )
 
 
-def _slices() -> tuple[NamedTuple, int]:
-    at, out = 0, []
-    for c in COLUMNS:
-        out.append(at if c.width == 1 else slice(at, at + c.width))
-        at += c.width
-    return namedtuple("RowLayout", [c.name for c in COLUMNS])(*out), at
-
-
+#: the recorder row's layout (sim/layout.py: offsets from the widths, never by hand)
+ROW_LAYOUT = layout("FlightLogRow", **{c.name: c.width for c in COLUMNS})
+ROW_WIDTH = ROW_LAYOUT.size
 #: where each column sits in a recorder row (an index for scalars, a slice for vectors)
-ROW, ROW_WIDTH = _slices()
+ROW = namedtuple("FlightLogRowAt", [c.name for c in COLUMNS])(
+    *(getattr(ROW_LAYOUT, c.name) if c.width == 1 else span(ROW_LAYOUT, c.name)
+      for c in COLUMNS))
 
 
 @dataclass

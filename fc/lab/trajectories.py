@@ -32,7 +32,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fc.control.setpoint import Setpoint, wrap_pi
+from fc.control.setpoint import Setpoint
 from fc.waypoints import Trajectory, WaypointPath
 from sim import quat
 
@@ -408,7 +408,7 @@ class YawThrough180(Trajectory):
             self.start,
             np.zeros(3),
             np.zeros(3),
-            yaw_rad=wrap_pi(self.y0 + self.dy * s),
+            yaw_rad=quat.wrap_pi(self.y0 + self.dy * s),
             yaw_rate_rad_s=self.dy * ds / self.T,
         )
 
