@@ -18,11 +18,11 @@ from collections.abc import Callable
 import numpy as np
 
 from fc import modes
-from fc.control import CONTROLLERS
+from fc.control import CONTROLLERS, controller_index
 from fc.lab.log import ROW, ROW_WIDTH, FlightLog
 from fc.modes import Result
 from fc.params import ParamError, ParamStore, build_specs, gain_param
-from fc.runner import Simulation, controller_index
+from fc.runner import Simulation
 from fc.scheduler import RateError, ticks_per_run
 from sim.airframe import Airframe, load_airframe
 from sim.quadrotor import PlantDiverged, Quadrotor, make_state
@@ -312,5 +312,5 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
             break
     meta["statustext"] = messages
     if fc.failsafe is not None:
-        meta["failsafe"] = fc.failsafe
+        meta["failsafe"] = str(fc.failsafe)  # the plain name: meta stays literal
     return recorder.flight_log(meta)
