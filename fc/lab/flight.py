@@ -25,6 +25,7 @@ from fc.params import ParamError, ParamStore, build_specs, gain_param
 from fc.runner import Simulation
 from fc.scheduler import RateError, ticks_per_run
 from sim.airframe import Airframe, load_airframe
+from sim.disturbances import Schedule
 from sim.quadrotor import PlantDiverged, Quadrotor, make_state
 
 #: parameters ``fly_trajectory(rates=...)`` may set (the loop rates of fc/tasks.py)
@@ -169,6 +170,7 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
                    state0: np.ndarray | None = None, stop_on_crash: bool = True,
                    events: dict | None = None,
                    progress: Callable[[float], None] | None = None,
+                   disturbances: Schedule | dict | None = None,
                    on_sim: Callable[[Simulation], None] | None = None) -> FlightLog:
     """Fly a reference trajectory in lockstep through the full flight controller.
 
@@ -213,9 +215,13 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
         in-flight controller switch). The tick at that time already sees the change.
     progress : callable(float), optional
         Called with each chunk of simulated seconds flown (e.g. ``tqdm.update``).
+    disturbances : Schedule or dict, optional
+        Wind, gusts, impulses, payload and motor changes, model error
+        (sim/disturbances.py); a schedule that does not parse raises
+        :class:`~sim.disturbances.ScheduleError` naming the field before anything flies.
     on_sim : callable(Simulation), optional
-        Called with the built simulation before the first tick (to attach more, e.g. a
-        disturbance on a free row).
+        Called with the built simulation before the first tick (to look at it, or attach
+        more on a free row).
 
     Returns
     -------
@@ -256,7 +262,7 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
         changed[name] = table.set(name, value)
     clock = SimulatedClock()
     sim = Simulation(af, base_rate_hz=base_rate_hz, params=table, initial_state=state,
-                     wall_clock=clock)
+                     wall_clock=clock, disturbances=disturbances)
     clock.sim = sim
     fc = sim.fc
     recorder = FlightRecorder(sim)
