@@ -11,8 +11,8 @@ import pytest
 
 from fc import modes
 from fc.control.setpoint import Setpoint
-from fc.mission import MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE, MissionItem
-from fc.modes import Landed, Result
+from fc.mission import MissionItem
+from fc.modes import Failsafe, Landed, MissionState, Result
 from fc.runner import Simulation
 
 CONTROLLERS = ["quat", "lqr"]
@@ -126,7 +126,7 @@ def test_square_mission_quality(controller):
         if fc.mission_seq_reached == 3:
             reached_at = sim.time_s - t0
     sim.run(2.0)
-    assert fc.mission_state == MISSION_STATE_COMPLETE
+    assert fc.mission_state == MissionState.COMPLETE
     track = np.array(track)
     xte = np.array([cross_track_m(p) for p in track])
     overshoot = max(track[:, 0].max() - 20.0, track[:, 1].max() - 20.0,
@@ -152,9 +152,9 @@ def test_mission_from_the_ground_with_takeoff_loiter_jump_and_land():
     assert fc.cmd_set_mode(*modes.MISSION)[0] == Result.ACCEPTED
     assert fc.cmd_arm(True)[0] == Result.ACCEPTED
     sim.run(5.0)
-    assert fc.mission_state == MISSION_STATE_ACTIVE and not fc.landed
-    sim.run(80.0, until=lambda: fc.landed and fc.mission_state == MISSION_STATE_COMPLETE)
-    assert fc.mission_state == MISSION_STATE_COMPLETE and fc.landed
+    assert fc.mission_state == MissionState.ACTIVE and not fc.landed
+    sim.run(80.0, until=lambda: fc.landed and fc.mission_state == MissionState.COMPLETE)
+    assert fc.mission_state == MissionState.COMPLETE and fc.landed
     assert np.hypot(*fc.pos_ned_m[:2]) < 0.5
     reached = [e[1] for e in fc.events if e[0] == "mission_item_reached"]
     assert reached == [0, 1, 2, 3, 4, 2, 3, 4, 5]
@@ -228,7 +228,7 @@ def test_battery_low_returns_and_critical_lands():
     sim.run(12.0)
     sim.battery.remaining = fc.params["BAT_LOW_THR"] - 0.01
     sim.run(0.1)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "battery_low"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.BATTERY_LOW
     sim.run(5.0)
     sim.battery.remaining = fc.params["BAT_CRIT_THR"] - 0.01
     sim.run(0.1)
@@ -274,7 +274,7 @@ def test_geofence_breach_returns():
     take_off(sim, 5.0)
     fc.cmd_reposition(*fc.geo.to_geodetic([30.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
     sim.run(20.0, until=lambda: fc.px4_mode == modes.RTL)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "geofence"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.GEOFENCE
     assert 15.0 < fc.pos_ned_m[0] < 19.0
 
 
@@ -284,7 +284,7 @@ def test_ground_station_link_loss_returns_and_recovery_is_reported():
     take_off(sim, 5.0)
     fc.on_gcs_heartbeat(255, 190)
     sim.run(fc.params["COM_DL_LOSS_T"] + 0.1)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "link"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.LINK_LOSS
     fc.on_gcs_heartbeat(255, 190)
     assert fc.failsafe is None
     assert any("regained" in e[2] for e in fc.events if e[0] == "statustext")
