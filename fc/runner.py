@@ -155,6 +155,7 @@ class Simulation:
             params.set("CTRL_TYPE", controller_index(controller))
         self.fc.sensor_source = self._sensor
         self.fc.battery_source = self.battery.reading
+        self.fc.wind_source = self._true_wind
         params.subscribe(("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT"), self._on_battery_param)
         self._on_battery_param("", 0)
         self.recorder = FlightRecorder(self) if record else None
@@ -173,6 +174,10 @@ class Simulation:
 
     def _sensor(self) -> np.ndarray:
         return self.state
+
+    def _true_wind(self) -> tuple[np.ndarray, float, float]:
+        """The wind at the vehicle (sim/disturbances.py), as a perfect estimate."""
+        return self.disturbances.wind_ned_m_s, 0.0, 0.0
 
     def _on_battery_param(self, _name, _value) -> None:
         self.battery.drain_s = float(self.fc.params["SIM_BAT_DRAIN"])
@@ -193,7 +198,7 @@ class Simulation:
         scheduler = self.scheduler
         scheduler.run_tick(lateness_ns, period_ns)
         dist = self.disturbances
-        if dist.active:
+        if dist.active and scheduler.tick > dist.next_tick:  # tick n ran: the step from t_n
             dist.update(scheduler.tick - 1, self.state)
             if dist.plant_changed:
                 self.plant = dist.make_plant()

@@ -88,6 +88,9 @@ class FlightController:
         self.text_listeners: list[Callable[[int, str], None]] = []  # e.g. the flight log
         self.sensor_source: Callable[[], np.ndarray] | None = None
         self.battery_source: Callable[[], tuple[float, float, float]] | None = None
+        #: the estimator's wind, NED [m/s] and its horizontal/vertical variance [m²/s²];
+        #: the runner gives the plant's true wind (variance 0), as the truth estimator
+        self.wind_source: Callable[[], tuple[np.ndarray, float, float]] | None = None
         self.scheduler = None
         self.base_rate_hz = 1000
         self.time_us = 0
@@ -214,6 +217,14 @@ class FlightController:
 
     def geodetic(self) -> tuple[float, float, float]:
         return self.geo.to_geodetic(self.est[POS])
+
+    @property
+    def wind_estimate(self) -> tuple[np.ndarray, float, float]:
+        """Wind NED [m/s] (the air's velocity), horizontal and vertical variance [m²/s²]
+        for WIND_COV; no source: zero wind of unknown (NaN) variance."""
+        if self.wind_source is None:
+            return np.zeros(3), math.nan, math.nan
+        return self.wind_source()
 
     @property
     def battery(self) -> tuple[float, float, float]:

@@ -314,8 +314,8 @@ class _Pulse:
     """A pulse in ticks ``[start, end)``: force NED, torque FRD, or (ArduPilot's shove) an
     acceleration in the body frame; ``param`` is the SIM_*_TIME that started it, if any."""
 
-    start: int
-    end: int
+    start: int | None  # None: starts at the next tick (a parameter set between ticks)
+    end: int  # while start is None: the length in ticks
     force_ned_n: np.ndarray
     torque_frd_nm: np.ndarray
     accel_frd_m_s2: np.ndarray | None = None
@@ -358,7 +358,9 @@ class Disturbances:
                                      "SIM_ENGINE_MUL": 1.0}
         self._steady = np.zeros(3)  # lagged steady wind before the height profile
         self._steady_started = False
-        self._tick = 0
+        self._next_wind_tick = 0
+        #: the owner calls :meth:`update` only from this tick on (nothing changes before)
+        self.next_tick = 0
         self._pulses = [_Pulse(_tick_at(p.t_s, self.rate_hz), _tick_at(p.t_s, self.rate_hz)
                                + max(1, round(p.duration_s * self.rate_hz)),
                                np.array(p.force_ned_n), np.array(p.torque_frd_nm))
@@ -386,8 +388,7 @@ class Disturbances:
         """ArduPilot's shove/twist: the acceleration for SIM_*_TIME ms from now, then the
         time parameter goes back to 0 (it is a trigger, not a state)."""
         p = self._p
-        start = self._tick
-        end = start + max(1, round(p[name] * 1e-3 * self.rate_hz))
+        start, end = None, max(1, round(p[name] * 1e-3 * self.rate_hz))
         if name == "SIM_SHOVE_TIME":
             accel = np.array([p.get("SIM_SHOVE_X", 0.0), p.get("SIM_SHOVE_Y", 0.0),
                               p.get("SIM_SHOVE_Z", 0.0)])
@@ -414,6 +415,7 @@ class Disturbances:
         self._wind_on = p.get("SIM_WIND_SPD", 0.0) > 0.0 or p.get("SIM_WIND_TURB", 0.0) > 0.0 \
             or bool(self.schedule.gusts) or bool(np.any(self._steady))
         self.active = self._wind_on or bool(self._pulses) or bool(self._plant_events)
+        self.next_tick = 0  # look again at the next tick
 
     def start(self) -> None:
         """The parameters in force now are the wind the flight starts in (no lag from
@@ -432,17 +434,25 @@ class Disturbances:
 
     # -- per tick -------------------------------------------------------------------------
     def update(self, tick: int, state: np.ndarray) -> None:
-        """Fill :attr:`env` for the step from ``tick`` to ``tick + 1`` (state at ``tick``)."""
-        self._tick = tick
+        """Fill :attr:`env` for the step from ``tick`` to ``tick + 1`` (state at ``tick``),
+        and set :attr:`next_tick`, the next tick at which anything changes (the owner need
+        not call before it: the env is held)."""
         events = self._plant_events
         while events and events[0][0] <= tick:
             self._apply_plant_event(events.pop(0)[2])
-        if self._wind_on and tick % self._wind_every == 0:
-            self._update_wind(tick * self.dt_s, state)
+        nxt = events[0][0] if events else math.inf
+        if self._wind_on:
+            if tick >= self._next_wind_tick:
+                self._update_wind(tick * self.dt_s, state)
+                self._next_wind_tick = (tick // self._wind_every + 1) * self._wind_every
+            if self._wind_on:
+                nxt = min(nxt, self._next_wind_tick)
         if self._pulses:
-            self._update_pulses(tick, state)
-        if not events and not self._pulses and not self._wind_on:
+            nxt = min(nxt, self._update_pulses(tick, state))
+        if nxt == math.inf:
             self.active = False
+        else:
+            self.next_tick = int(nxt)
 
     def _apply_plant_event(self, change) -> None:
         if isinstance(change, PayloadChange):
@@ -487,22 +497,31 @@ class Disturbances:
                 not np.any(self._steady) and not np.any(wind):
             self._wind_on = False
 
-    def _update_pulses(self, tick: int, state: np.ndarray) -> None:
+    def _update_pulses(self, tick: int, state: np.ndarray) -> float:
+        """The pulses' force and torque into env; returns the next tick one starts or ends
+        (the next tick while a body-frame shove turns with the vehicle)."""
         force = np.zeros(3)
         torque = np.zeros(3)
         done = []
+        nxt = math.inf
         for pulse in self._pulses:
+            if pulse.start is None:
+                pulse.start, pulse.end = tick, tick + pulse.end
             if tick >= pulse.end:
                 done.append(pulse)
-            elif tick >= pulse.start:
+                continue
+            nxt = min(nxt, pulse.start if tick < pulse.start else pulse.end)
+            if tick >= pulse.start:
                 force += pulse.force_ned_n
                 torque += pulse.torque_frd_nm
                 if pulse.accel_frd_m_s2 is not None:  # ArduPilot's shove: m a, body frame
                     force += quat.rotate(state[6:10],
                                          self._payload_af.mass_kg * pulse.accel_frd_m_s2)
+                    nxt = tick + 1
         for pulse in done:
             self._pulses.remove(pulse)
             if pulse.param is not None and self.on_param_done is not None:
                 self.on_param_done(pulse.param)
         self.env[ENV_FORCE] = force
         self.env[ENV_TORQUE] = torque
+        return nxt

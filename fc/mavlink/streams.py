@@ -65,7 +65,7 @@ P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name 
     "HEARTBEAT", "SYS_STATUS", "EXTENDED_SYS_STATE", "ATTITUDE", "ATTITUDE_QUATERNION",
     "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "GPS_RAW_INT", "HOME_POSITION",
     "BATTERY_STATUS", "VFR_HUD", "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS",
-    "MISSION_CURRENT", "MISSION_ITEM_REACHED", "HIGHRES_IMU", "AUTOPILOT_VERSION",
+    "MISSION_CURRENT", "MISSION_ITEM_REACHED", "HIGHRES_IMU", "WIND_COV", "AUTOPILOT_VERSION",
     "NAMED_VALUE_FLOAT", "STATUSTEXT", "COMMAND_ACK", "MESSAGE_INTERVAL", "PING", "TIMESYNC",
     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "PARAM_VALUE", "PARAM_ERROR",
@@ -257,6 +257,16 @@ class Telemetry:
         return P["HIGHRES_IMU"].payload(int(fc.time_us), ax, ay, az, gx, gy, gz, 0.0, 0.0,
                                         0.0, 0.0, 0.0, 0.0, 0.0, 0x3F, 0)
 
+    def wind_cov(self) -> bytes:
+        """The estimator's wind (PX4 mavlink streams/WIND_COV.hpp: north/east of the wind
+        estimate, variances summed, altitude AMSL; the accuracies 0 as PX4). With the truth
+        estimator wind_z is the plant's vertical wind (PX4's EKF2 estimates none: 0)."""
+        fc = self.fc
+        wind, var_h, var_v = fc.wind_estimate
+        wx, wy, wz = _list(wind)
+        return P["WIND_COV"].payload(int(fc.time_us), wx, wy, wz, float(var_h), float(var_v),
+                                     float(self._geodetic()[2]), 0.0, 0.0)
+
     def mission_current(self) -> bytes:
         fc = self.fc
         total = len(fc.mission.items)
@@ -324,6 +334,7 @@ STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("ACTUATOR_OUTPUT_STATUS", 10.0, Telemetry.actuator_output_status),
     StreamSpec("MISSION_CURRENT",         1.0, Telemetry.mission_current),  # + on change
     StreamSpec("HIGHRES_IMU",             0.0, Telemetry.highres_imu),  # MAVSDK telemetry.imu
+    StreamSpec("WIND_COV",                0.5, Telemetry.wind_cov),  # PX4 normal mode: 0.5 Hz
 )
 # fmt: on
 STREAMS_BY_ID: dict[int, StreamSpec] = {s.msg_id: s for s in STREAMS}

@@ -64,6 +64,7 @@ class FakeFC:
         self.mission_seq_reached = -1
         self.load_percent = 12.5
         self.battery = (16.2, 3.5, 0.87)  # V, A, fraction
+        self.wind_estimate = (np.array([1.5, -2.0, 0.25]), 0.04, 0.01)  # NED m/s, m^2/s^2
         self.prearm = (True, "")
         self.timing = {"load_pct": 12.5, "att_p99_us": 41.0, "slips": 0.0, "overruns": 2.0}
         self.calls: list[tuple] = []
