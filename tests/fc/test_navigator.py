@@ -13,7 +13,7 @@ import pytest
 from fc.mission import MissionItem
 from fc.modes import MavCmd
 from fc.runner import Simulation
-from fc.trajectories import WaypointPath
+from fc.waypoints import WaypointPath
 from sim.layout import STATE_SLICES
 
 
