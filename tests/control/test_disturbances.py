@@ -13,9 +13,9 @@ import pytest
 
 from fc.control import LqrController
 from fc.control.lqr import hover_model
+from fc.lab.flight import fly_trajectory as fly
+from fc.lab.trajectories import Hover
 from fc.params import ParamError
-from fc.runner import fly_trajectory as fly
-from fc.trajectories import Hover
 from sim.disturbances import ScheduleError
 
 HOVER = Hover(altitude_m=10.0, start_on_ground=False, duration_s=12.0)

@@ -11,6 +11,7 @@ import pytest
 
 from fc import modes
 from fc.modes import Result
+from fc.lab.flight import FlightRecorder
 from fc.params import ParamStore, build_specs
 from fc.runner import Simulation
 from sim.airframe import load_airframe
@@ -26,9 +27,10 @@ def ekf_sim(controller="quat", seed=1, **params):
     for name, value in params.items():
         p.set(name, value)
     holder = {}
-    sim = Simulation(AF, controller, params=p, record=True,
-                     wall_clock=lambda: holder["sim"].time_s)
+    sim = Simulation(AF, controller, params=p, wall_clock=lambda: holder["sim"].time_s)
     holder["sim"] = sim
+    sim.recorder = FlightRecorder(sim)
+    sim.attach(sim.recorder)
     return sim
 
 
