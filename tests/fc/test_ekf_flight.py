@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from fc import modes
-from fc.modes import Result
 from fc.lab.flight import FlightRecorder
+from fc.modes import Result
 from fc.params import ParamStore, build_specs
 from fc.runner import Simulation
 from sim.airframe import load_airframe
