@@ -22,7 +22,9 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink
 
 from fc.mavlink.codec import Packer
+from fc.mavlink.estimator_status import estimator_report, estimator_unhealthy_bits
 from fc.modes import Failsafe
+from sim.sensors import ISA_LAPSE_K_M, ISA_T0_K, isa_pressure_pa
 
 # -- identity (MAVLINK.md section 1) ------------------------------------------------------
 MAV_TYPE = mavlink.MAV_TYPE_QUADROTOR
@@ -69,9 +71,14 @@ P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name 
     "NAMED_VALUE_FLOAT", "STATUSTEXT", "COMMAND_ACK", "MESSAGE_INTERVAL", "PING", "TIMESYNC",
     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "PARAM_VALUE", "PARAM_ERROR",
-    "FILE_TRANSFER_PROTOCOL")}
+    "FILE_TRANSFER_PROTOCOL", "SCALED_IMU", "SCALED_PRESSURE", "ESTIMATOR_STATUS")}
 #: PARAM_VALUE with the int32 bit pattern written straight into the float field
 P_PARAM_VALUE_INT32 = Packer(mavlink.MAVLink_param_value_message, fmt="<iHH16sB")
+
+
+def _sensors(fc):
+    """The simulated sensors the EKF reads, or None (truth estimator: ideal mode)."""
+    return getattr(getattr(fc, "estimator", None), "sensors", None)
 
 
 def _i(x: float, lo: int, hi: int, default: int = 0) -> int:
@@ -139,6 +146,9 @@ class Telemetry:
         fc = self.fc
         volt, amp, remaining = fc.battery
         health = SENSORS_PRESENT & ~PREARM_BIT
+        est = getattr(fc, "estimator", None)
+        if est is not None:  # the EKF's health drives the bits MAVSDK's health reads
+            health &= ~estimator_unhealthy_bits(est)
         if fc.prearm_ok()[0]:
             health |= PREARM_BIT
         if getattr(fc, "failsafe", None) is Failsafe.GEOFENCE:
@@ -188,6 +198,20 @@ class Telemetry:
 
     def gps_raw_int(self) -> bytes:
         fc = self.fc
+        g = getattr(getattr(fc, "estimator", None), "gps", None)
+        if g is not None:  # the simulated receiver's latest solution (sim/sensors.py)
+            vn, ve, _ = _list(g.vel_ned_m_s)
+            speed = math.hypot(vn, ve)
+            cog = _cdeg(math.atan2(ve, vn)) if speed > 0.2 else UINT16_MAX
+            alt_mm = _i(g.alt_amsl_m * 1000.0, -(2**31), 2**31 - 1)
+            return P["GPS_RAW_INT"].payload(
+                int(g.time_us), int(g.fix_type), _i(g.lat_deg * 1e7, -900000000, 900000000),
+                _i(g.lon_deg * 1e7, -1800000000, 1800000000), alt_mm,
+                _i(g.hdop * 100.0, 0, UINT16_MAX - 1, UINT16_MAX),
+                _i(g.vdop * 100.0, 0, UINT16_MAX - 1, UINT16_MAX),
+                _i(speed * 100.0, 0, UINT16_MAX - 1), cog, int(g.satellites), alt_mm,
+                _i(g.eph_m * 1000.0, 0, 2**32 - 1), _i(g.epv_m * 1000.0, 0, 2**32 - 1),
+                _i(g.sacc_m_s * 1000.0, 0, 2**32 - 1), 0, 0)
         lat, lon, alt = self._geodetic()
         vn, ve, _ = _list(fc.vel_ned_m_s)
         speed = math.hypot(vn, ve)
@@ -251,6 +275,13 @@ class Telemetry:
 
     def highres_imu(self) -> bytes:
         fc = self.fc
+        s = _sensors(fc)
+        if s is not None:  # the simulated sensors' latest readings (sim/sensors.py)
+            gx, gy, gz, ax, ay, az = _list(s.imu)
+            mx, my, mz = _list(s.mag_frd_gauss)
+            return P["HIGHRES_IMU"].payload(
+                int(fc.time_us), ax, ay, az, gx, gy, gz, mx, my, mz, s.baro_pa / 100.0, 0.0,
+                s.baro_alt_amsl_m, s.baro_temp_c, 0x1BFF, 0)  # all but diff pressure
         ax, ay, az = _list(fc.accel_frd_m_s2)
         gx, gy, gz = _list(fc.rate_frd_rad_s)
         # accel + gyro only (fields_updated bits 0..5); no magnetometer/baro model
@@ -266,6 +297,38 @@ class Telemetry:
         wx, wy, wz = _list(wind)
         return P["WIND_COV"].payload(int(fc.time_us), wx, wy, wz, float(var_h), float(var_v),
                                      float(self._geodetic()[2]), 0.0, 0.0)
+
+    def scaled_imu(self) -> bytes:
+        fc = self.fc
+        s = _sensors(fc)
+        if s is None:
+            gx, gy, gz = _list(fc.rate_frd_rad_s)
+            ax, ay, az = _list(fc.accel_frd_m_s2)
+            mag, temp = (0.0, 0.0, 0.0), 0.0
+        else:
+            gx, gy, gz, ax, ay, az = _list(s.imu)
+            mag, temp = _list(s.mag_frd_gauss), s.baro_temp_c
+        mg = [_i(a / 9.80665 * 1000.0, -32768, 32767) for a in (ax, ay, az)]  # [mG]
+        mrad = [_i(g * 1000.0, -32768, 32767) for g in (gx, gy, gz)]  # [mrad/s]
+        mgauss = [_i(m * 1000.0, -32768, 32767) for m in mag]  # [mgauss]
+        return P["SCALED_IMU"].payload(self._ms(), *mg, *mrad, *mgauss,
+                                       _i(temp * 100.0, -32768, 32767))
+
+    def scaled_pressure(self) -> bytes:
+        fc = self.fc
+        s = _sensors(fc)
+        if s is None:  # ideal mode: the ISA at the true altitude, no noise
+            alt = fc.home[2] - float(fc.pos_ned_m[2])
+            press_pa, temp_c = isa_pressure_pa(alt), ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
+        else:
+            press_pa, temp_c = s.baro_pa, s.baro_temp_c
+        return P["SCALED_PRESSURE"].payload(self._ms(), press_pa / 100.0, 0.0,
+                                            _i(temp_c * 100.0, -32768, 32767), 0)
+
+    def estimator_status(self) -> bytes:
+        fc = self.fc
+        flags, ratios, acc = estimator_report(getattr(fc, "estimator", None))
+        return P["ESTIMATOR_STATUS"].payload(int(fc.time_us), flags, *ratios, *acc)
 
     def mission_current(self) -> bytes:
         fc = self.fc
@@ -334,6 +397,9 @@ STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("ACTUATOR_OUTPUT_STATUS", 10.0, Telemetry.actuator_output_status),
     StreamSpec("MISSION_CURRENT",         1.0, Telemetry.mission_current),  # + on change
     StreamSpec("HIGHRES_IMU",             0.0, Telemetry.highres_imu),  # MAVSDK telemetry.imu
+    StreamSpec("SCALED_IMU",              0.0, Telemetry.scaled_imu),
+    StreamSpec("SCALED_PRESSURE",         0.0, Telemetry.scaled_pressure),
+    StreamSpec("ESTIMATOR_STATUS",        1.0, Telemetry.estimator_status),
     StreamSpec("WIND_COV",                0.5, Telemetry.wind_cov),  # PX4 normal mode: 0.5 Hz
 )
 # fmt: on

@@ -1,0 +1,96 @@
+"""Telemetry from the sensor models and the EKF: HIGHRES_IMU, SCALED_IMU, SCALED_PRESSURE,
+GPS_RAW_INT, ESTIMATOR_STATUS and the SYS_STATUS bits MAVSDK's health plugin reads."""
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as M
+
+from fc.mavlink.codec import Decoder, frame
+from fc.mavlink.streams import STREAMS, Telemetry
+from fc.params import ParamStore, build_specs
+from fc.runner import Simulation
+from sim.airframe import load_airframe
+
+AF = load_airframe("x500")
+SPEC = {s.name: s for s in STREAMS}
+
+
+def decode(name, tel):
+    spec = SPEC[name]
+    data = frame(spec.msg_id, spec.crc_extra, spec.build(tel), 0, 1, 1)
+    (msg, _), = list(Decoder().split_datagram(data))
+    return msg
+
+
+def ekf_sim(**params):
+    p = ParamStore(build_specs(AF))
+    p.set("FC_EST_TYPE", 1)
+    for k, v in params.items():
+        p.set(k, v)
+    return Simulation(AF, params=p)
+
+
+def test_imu_and_pressure_messages_carry_the_sensor_readings():
+    sim = ekf_sim()
+    sim.run(0.5)
+    tel, s = Telemetry(sim.fc), sim.sensors
+    hi = decode("HIGHRES_IMU", tel)
+    assert (hi.xgyro, hi.ygyro, hi.zgyro) == pytest.approx(tuple(s.imu[0:3]), rel=1e-6)
+    assert (hi.xacc, hi.yacc, hi.zacc) == pytest.approx(tuple(s.imu[3:6]), rel=1e-6)
+    assert (hi.xmag, hi.ymag, hi.zmag) == pytest.approx(tuple(s.mag_frd_gauss), rel=1e-6)
+    assert hi.abs_pressure == pytest.approx(s.baro_pa / 100.0, rel=1e-6)
+    assert hi.zacc == pytest.approx(-9.8, abs=0.6) and hi.abs_pressure == pytest.approx(
+        956.1, abs=0.5)  # ISA at 488 m: 956.1 hPa
+    sc = decode("SCALED_IMU", tel)
+    assert sc.zacc == round(s.imu[5] / 9.80665 * 1000) and sc.xgyro == round(s.imu[0] * 1000)
+    sp = decode("SCALED_PRESSURE", tel)
+    assert sp.press_abs == pytest.approx(s.baro_pa / 100.0, rel=1e-6)
+    assert sp.temperature == round(s.baro_temp_c * 100)
+
+
+def test_estimator_status_and_health_bits_follow_the_ekf():
+    sim = ekf_sim()
+    tel = Telemetry(sim.fc)
+    sim.run(0.1)  # not aligned yet
+    ss = decode("SYS_STATUS", tel)
+    assert not ss.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS
+    assert not ss.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+    assert decode("ESTIMATOR_STATUS", tel).flags == 0
+    sim.run(2.0)
+    ss = decode("SYS_STATUS", tel)
+    for bit in (M.MAV_SYS_STATUS_SENSOR_GPS, M.MAV_SYS_STATUS_AHRS,
+                M.MAV_SYS_STATUS_PREARM_CHECK):  # MAVSDK: global position ok, armable
+        assert ss.onboard_control_sensors_health & bit
+        assert ss.onboard_control_sensors_present & bit
+    es = decode("ESTIMATOR_STATUS", tel)
+    want = (M.ESTIMATOR_ATTITUDE | M.ESTIMATOR_VELOCITY_HORIZ | M.ESTIMATOR_POS_HORIZ_ABS
+            | M.ESTIMATOR_POS_VERT_ABS)
+    assert es.flags & want == want
+    ekf = sim.fc.estimator.ekf
+    assert es.pos_horiz_ratio == pytest.approx(math.sqrt(ekf.test_ratio["pos"]), rel=1e-5)
+    assert 0 < es.pos_horiz_accuracy == pytest.approx(np.hypot(*ekf.sd(slice(6, 8))),
+                                                      rel=1e-5)
+    # GPS gone (no satellites): after the timeout the GPS bit drops, the estimate is
+    # flagged dead reckoning, and position telemetry keeps coming from the estimate
+    sim.fc.params.set("SIM_GPS_NSAT", 0)
+    sim.run(1.5)
+    ss = decode("SYS_STATUS", tel)
+    assert not ss.onboard_control_sensors_health & M.MAV_SYS_STATUS_SENSOR_GPS
+    es = decode("ESTIMATOR_STATUS", tel)
+    assert es.flags & M.ESTIMATOR_PRED_POS_HORIZ_ABS
+    assert not es.flags & M.ESTIMATOR_POS_HORIZ_ABS
+    lp = decode("LOCAL_POSITION_NED", tel)
+    assert lp.x == pytest.approx(sim.fc.est[0], abs=1e-5)
+
+
+def test_gps_raw_int_is_the_receiver_solution():
+    sim = ekf_sim()
+    sim.run(1.0)
+    g = sim.fc.estimator.gps
+    m = decode("GPS_RAW_INT", Telemetry(sim.fc))
+    assert m.fix_type == M.GPS_FIX_TYPE_3D_FIX and m.satellites_visible == 10
+    assert (m.lat, m.lon) == (round(g.lat_deg * 1e7), round(g.lon_deg * 1e7))
+    assert m.time_usec == g.time_us  # measured, not delivered (110 ms earlier)
+    assert (m.eph, m.epv, m.h_acc, m.v_acc) == (70, 110, 900, 1780)  # PX4 sensor_gps_sim
