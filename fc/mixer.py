@@ -4,7 +4,8 @@ The airframe's allocation matrix maps squared rotor speeds to the wrench,
 ``[T, τ_x, τ_y, τ_z] = A Ω²``; the mixer inverts it (``M = pinv(A)``, exact for the
 quad frames) in ``Ω²`` space, where the limits are ``[Ω_min², Ω_max²]`` per rotor.
 
-Saturation priority (DESIGN.md: collective thrust and roll/pitch before yaw)::
+Saturation priority (docs/CONVENTIONS.md: collective thrust and roll/pitch before yaw, as PX4
+and ArduPilot)::
 
     w = (M[:,0] T − shift)  +  α (M[:,1] τ_x + M[:,2] τ_y)  +  β M[:,3] τ_z
 

@@ -321,7 +321,7 @@ class FlightController:
     def _report_control_health(self) -> None:
         """STATUSTEXT when the controller reports a condition (Euler singularity) or the
         motors stay saturated: once at onset, once when it clears."""
-        text = getattr(self.controller, "status_text", None)
+        text = self.controller.status_text
         if text and text != self._last_ctrl_text:
             self.statustext(Severity.WARNING, text)
         self._last_ctrl_text = text

@@ -8,7 +8,7 @@ State: a flat ``float64`` array in the layout :data:`sim.layout.STATE` (defined 
     rate_frd_rad_s  10:13  body rates FRD [rad/s]
     rotor_rad_s     13:17  rotor speeds [rad/s], motor order of the airframe's frame
 
-Equations (docs: DESIGN.md "Plant")::
+Equations (docs/CONVENTIONS.md, "The plant")::
 
     p' = v
     v' = g e3 + (1/m) R(q) ([0, 0, −T] − D R(q)ᵀ v)       D = diag(drag_n_s_m)

@@ -1,6 +1,6 @@
 """The command protocol: COMMAND_LONG / COMMAND_INT -> one COMMAND_ACK each (and SET_MODE).
 
-Rules (MAVLINK.md section 3):
+Rules (docs/MAVLINK.md section 4):
 
 * Exactly one COMMAND_ACK per command, from our compid, ``command`` echoed, addressed to
   the *sender's* ids (MAVSDK drops ACKs addressed to someone else) and unicast to it.

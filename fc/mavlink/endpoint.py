@@ -30,6 +30,7 @@ from collections.abc import Callable, Sequence
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from fc.mavlink.api import VehicleApi
 from fc.mavlink.codec import Decoder
 from fc.mavlink.commands import CommandHandler
 from fc.mavlink.mission import MissionProtocol
@@ -69,8 +70,9 @@ class MavlinkEndpoint:
 
     Parameters
     ----------
-    fc : FlightController
-        The vehicle (see the interface in fc/vehicle.py).
+    fc : fc.mavlink.api.VehicleApi
+        The vehicle (``fc.vehicle.FlightController``): the endpoint uses only the members
+        of that Protocol.
     outputs : sequence of (host, port)
         Ground ports sent to from the first tick: QGC/MAVProxy 14550, MAVSDK 14540.
     bind_ports : list of int, optional
@@ -94,7 +96,7 @@ class MavlinkEndpoint:
         Counters: rx datagrams/bytes/messages, bad frames, unknown ids, tx messages/errors.
     """
 
-    def __init__(self, fc, outputs: Sequence[Address] = DEFAULT_OUTPUTS,
+    def __init__(self, fc: VehicleApi, outputs: Sequence[Address] = DEFAULT_OUTPUTS,
                  bind_ports: list[int] | None = None,
                  wall_clock: Callable[[], float] = time.monotonic,
                  bind_host: str = "127.0.0.1", signing_key: bytes | None = None,
@@ -118,7 +120,8 @@ class MavlinkEndpoint:
         self.mission = MissionProtocol(self)
         self.params = ParamProtocol(self)
         self.offboard = OffboardHandler(self)
-        self._timing_next_us = -1  # -1: not scheduled yet (the first tick does)
+        self._timing_next_us = 0  # due at the first tick, which schedules the first report
+        self._timing_scheduled = False
         self._mission_key: tuple | None = None
         self._mission_force = False
         self._mission_send = False  # a MISSION_CURRENT is due (_check_mission)
@@ -231,10 +234,7 @@ class MavlinkEndpoint:
 
     def min_stream_interval_us(self) -> int:
         """Fastest stream interval: one attitude tick (1/FC_ATT_RATE), at least 1 ms."""
-        try:
-            rate_hz = float(self.fc.params.get("FC_ATT_RATE"))
-        except (KeyError, TypeError, ValueError, AttributeError):
-            rate_hz = 1000.0
+        rate_hz = float(self.fc.params.get("FC_ATT_RATE"))
         if not (math.isfinite(rate_hz) and rate_hz > 0):
             rate_hz = 1000.0
         return max(1000, int(round(1e6 / rate_hz)))
@@ -414,14 +414,13 @@ class MavlinkEndpoint:
 
     def _timing_report(self, now_us: int) -> None:
         """NAMED_VALUE_FLOAT T_* every FC_TIMING_RPT s of simulated time (0 = off)."""
-        try:
-            period_s = float(self.fc.params.get("FC_TIMING_RPT"))
-        except (KeyError, TypeError, ValueError):
-            return
+        period_s = float(self.fc.params.get("FC_TIMING_RPT"))
         if not (math.isfinite(period_s) and period_s > 0):
             self._timing_next_us = now_us + 1_000_000  # off: look at the parameter again in 1 s
+            self._timing_scheduled = True  # turned on later: the first report when next due
             return
-        if self._timing_next_us < 0:
+        if not self._timing_scheduled:  # the first report one period after the first tick
+            self._timing_scheduled = True
             self._timing_next_us = now_us + int(period_s * 1e6)
             return
         if now_us < self._timing_next_us:

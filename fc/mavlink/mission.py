@@ -1,6 +1,7 @@
 """The mission protocol: upload, download, clear, set current (mission_type 0 only).
 
-Upload (GCS -> vehicle), as PX4's mavlink_mission.cpp with the fixes MAVLINK.md asks for::
+Upload (GCS -> vehicle), as PX4's mavlink_mission.cpp with what the clients need
+(docs/MAVLINK.md section 5)::
 
     GCS  MISSION_COUNT(n)          vehicle  MISSION_REQUEST_INT(0)   to the sender's ids
     GCS  MISSION_ITEM_INT(0)       vehicle  MISSION_REQUEST_INT(1)   at once (pipelined)
@@ -202,7 +203,7 @@ class MissionProtocol:
 
     @property
     def capacity(self) -> int:
-        return int(getattr(self.fc.mission, "capacity", fc_mission.MAX_ITEMS))
+        return fc_mission.MAX_ITEMS
 
     def _for_us(self, msg) -> bool:
         # PX4 also accepts MAV_COMP_ID_MISSIONPLANNER (190) as the target component

@@ -73,8 +73,7 @@ class ParamProtocol:
         self._lists: dict[Destination, int] = {}  # requester -> next index to send
         self._changed: dict[str, None] = {}  # names changed by others, to broadcast
         self._setting: str | None = None  # the name our own PARAM_SET is changing
-        if hasattr(self.store, "subscribe"):
-            self.store.subscribe(None, self._on_change)
+        self.store.subscribe(None, self._on_change)
 
     # -- helpers -------------------------------------------------------------------------
     def _on_change(self, name: str, _value) -> None:

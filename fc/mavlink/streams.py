@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from fc.mavlink.codec import Packer
 from fc.modes import Failsafe
 
-# -- identity (MAVLINK.md section 1) ------------------------------------------------------
+# -- identity (docs/MAVLINK.md section 1) -------------------------------------------------
 MAV_TYPE = mavlink.MAV_TYPE_QUADROTOR
 MAV_AUTOPILOT = mavlink.MAV_AUTOPILOT_PX4
 #: PX4 v1.15.0 official (maj<<24 | min<<16 | patch<<8 | type); QGC nags below 1.4.1
@@ -141,7 +141,7 @@ class Telemetry:
         health = SENSORS_PRESENT & ~PREARM_BIT
         if fc.prearm_ok()[0]:
             health |= PREARM_BIT
-        if getattr(fc, "failsafe", None) is Failsafe.GEOFENCE:
+        if fc.failsafe is Failsafe.GEOFENCE:
             health &= ~GEOFENCE_BIT
         return P["SYS_STATUS"].payload(
             SENSORS_PRESENT, SENSORS_PRESENT, health,
@@ -215,9 +215,9 @@ class Telemetry:
         params = fc.params
         state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
         if math.isfinite(remaining):
-            if "BAT_CRIT_THR" in params and remaining <= params.get("BAT_CRIT_THR"):
+            if remaining <= params.get("BAT_CRIT_THR"):
                 state = mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL
-            elif "BAT_LOW_THR" in params and remaining <= params.get("BAT_LOW_THR"):
+            elif remaining <= params.get("BAT_LOW_THR"):
                 state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
         # no per-cell voltages: voltages[0] carries the pack voltage, the rest "unknown"
         voltages = (_i(volt * 1000.0, 0, UINT16_MAX - 1, UINT16_MAX),) + (UINT16_MAX,) * 9
@@ -308,7 +308,7 @@ class StreamSpec:
 
 
 # fmt: off
-#   message                  default [Hz]  builder           MAVLINK.md section 2 / issue
+#   message                  default [Hz]  builder           (docs/MAVLINK.md section 3)
 STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("ATTITUDE",               50.0, Telemetry.attitude),
     StreamSpec("ATTITUDE_QUATERNION",    50.0, Telemetry.attitude_quaternion),

@@ -1,6 +1,6 @@
 """Bad input for the vehicle: junk datagrams, and a bounded UDP flooder (a child process).
 
-:func:`junk_pool` builds a deterministic mix of what the hardening issue lists: random
+:func:`junk_pool` builds a deterministic mix of bad input of every kind: random
 bytes, start-byte floods, truncated frames, bad CRCs, unknown message ids, unknown
 incompatibility flags, MAVLink 1 junk, oversized datagrams, and frames that are valid but
 addressed elsewhere. None of them is a valid frame that the vehicle would act on (valid

@@ -1,5 +1,6 @@
-"""Hostile values, one of each kind the issue lists, each refused with the protocol's own
-answer — and the very next valid command answered in the same tick.
+"""Hostile values, one of each kind (commands, parameters, setpoints, mission items), each
+refused with the protocol's own answer — and the very next valid command answered in the
+same tick.
 
 (The fuzz in test_fuzz.py throws millions of combinations at the same path; these are the
 cases a person reads: what exactly comes back.)

@@ -41,7 +41,8 @@ class FlatFrame:
 
 
 class FakeFC:
-    """The flight-controller interface of the brief, with toy dynamics."""
+    """The flight controller as the endpoint sees it (fc.mavlink.api.VehicleApi), with toy
+    dynamics."""
 
     def __init__(self, sysid: int = 1, compid: int = 1,
                  home: tuple[float, float, float] = (47.397742, 8.545594, 488.0)):
@@ -52,6 +53,7 @@ class FakeFC:
         self.armed = False
         self.px4_mode: tuple[int, int] = HOLD
         self.landed_state = 1  # ON_GROUND
+        self.failsafe = None
         self.pos_ned_m = np.zeros(3)
         self.vel_ned_m_s = np.zeros(3)
         self.quat = np.array([1.0, 0.0, 0.0, 0.0])
@@ -193,7 +195,8 @@ class FakeFC:
         self._mode(MISSION)
         return ACCEPTED, ""
 
-    def cmd_reposition(self, lat_deg, lon_deg, alt_amsl_m, yaw_rad, ground_speed_m_s):
+    def cmd_reposition(self, lat_deg: float, lon_deg: float, alt_amsl_m: float,
+                       yaw_rad: float, ground_speed_m_s: float) -> tuple[int, str]:
         self.calls.append(("reposition", lat_deg, lon_deg, alt_amsl_m, yaw_rad,
                            ground_speed_m_s))
         if not self.armed:

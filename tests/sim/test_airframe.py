@@ -47,7 +47,7 @@ def test_thesis_is_table_1(thesis):
     r, rho, c_t = 2.2e-2, 1.225, 6.6e-2
     assert thesis.k_thrust == pytest.approx(c_t * rho * math.pi * r**4, rel=1e-14)
     assert thesis.k_drag == pytest.approx(c_t / 11.36 * rho * math.pi * r**5, rel=1e-14)
-    # DESIGN.md: hover about 1022 rev/s = 6420 rad/s
+    # docs/CONVENTIONS.md (the thesis preset): hover about 1022 rev/s = 6420 rad/s
     assert thesis.hover_rotor_speed_rad_s == pytest.approx(6420.0, abs=1.0)
     assert thesis.hover_rotor_speed_rad_s / (2 * math.pi) == pytest.approx(1022.0, abs=0.5)
     assert thesis.frame == "quad-x"

@@ -1,0 +1,116 @@
+"""What the MAVLink endpoint needs from the flight controller: one typed interface.
+
+:class:`fc.vehicle.FlightController` implements it, and so does the MAVLink tests' stand-in
+(``tests/mavlink/fake_fc.py``); ``tests/mavlink/test_api.py`` checks both against this
+Protocol, member by member and signature by signature, and runs the endpoint on an object
+that has nothing else. The endpoint and its protocol modules (``fc/mavlink/*.py``) use
+the flight controller only through these members, so the endpoint can be driven by any
+vehicle that provides them.
+
+Commands return ``(MAV_RESULT, reason)``: the reason is empty when accepted, otherwise the
+text the endpoint sends as STATUSTEXT.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from fc.mission import MissionStore
+from fc.modes import Failsafe
+from fc.params import ParamStore
+
+CommandResult = tuple[int, str]
+"""``(MAV_RESULT, reason)``."""
+
+
+@runtime_checkable
+class VehicleApi(Protocol):
+    """The flight controller as the MAVLink endpoint sees it (SI units, NED/FRD)."""
+
+    # -- identity, clock, stores -----------------------------------------------------------
+    sysid: int
+    compid: int
+    time_us: int
+    """Simulated time [µs]; telemetry intervals and timestamps are in it."""
+    params: ParamStore
+    """The parameter table (PARAM_* protocol; FC_ATT_RATE, FC_TIMING_RPT, BAT_* read)."""
+    mission: MissionStore
+    """The mission in force (MISSION_* protocol replaces it whole)."""
+    events: deque
+    """``("statustext", severity, text)``, ``("mission_item_reached", seq)``,
+    ``("mission_current",)``: drained by the endpoint's telemetry task."""
+    home: tuple[float, float, float]
+    """Home (lat [deg], lon [deg], alt AMSL [m]): the local frame's origin."""
+
+    # -- state -----------------------------------------------------------------------------
+    armed: bool
+    px4_mode: tuple[int, int]
+    """(main, sub), PX4's numbering (fc.modes)."""
+    landed_state: int
+    """MAV_LANDED_STATE."""
+    failsafe: Failsafe | None
+
+    @property
+    def pos_ned_m(self) -> np.ndarray: ...
+    @property
+    def vel_ned_m_s(self) -> np.ndarray: ...
+    @property
+    def quat(self) -> np.ndarray:
+        """Attitude ``[w, x, y, z]``, body FRD -> NED."""
+    @property
+    def rate_frd_rad_s(self) -> np.ndarray: ...
+    @property
+    def euler_rad(self) -> np.ndarray:
+        """ZYX ``[roll, pitch, yaw]``."""
+    @property
+    def accel_frd_m_s2(self) -> np.ndarray:
+        """Specific force in the body frame (an accelerometer's reading)."""
+    @property
+    def battery(self) -> tuple[float, float, float]:
+        """Voltage [V], current [A], remaining fraction (NaN: unknown)."""
+    @property
+    def load_percent(self) -> float: ...
+    @property
+    def system_status(self) -> int:
+        """MAV_STATE."""
+    @property
+    def mission_state(self) -> int:
+        """MAV_MISSION_STATE."""
+
+    def geodetic(self) -> tuple[float, float, float]:
+        """The position as (lat [deg], lon [deg], alt AMSL [m])."""
+    def actuator_outputs(self) -> np.ndarray:
+        """Motor outputs 0..1, motor order."""
+    def prearm_ok(self) -> tuple[bool, str]: ...
+    def timing_report(self) -> dict[str, float]:
+        """The loop-timing figures for NAMED_VALUE_FLOAT T_* (fc.mavlink.streams)."""
+    def thrust_from_normalized(self, thrust01: float) -> float:
+        """SET_ATTITUDE_TARGET's thrust 0..1 -> collective thrust [N]."""
+
+    # -- inputs ----------------------------------------------------------------------------
+    def on_gcs_heartbeat(self, sysid: int, compid: int) -> None:
+        """A ground station's HEARTBEAT (the link-loss failsafe watches them)."""
+    def set_position_target(self, sp) -> tuple[bool, str]:
+        """An offboard :class:`fc.control.setpoint.Setpoint`; ``(accepted, reason)``."""
+    def cmd_arm(self, arm: bool, force: bool) -> CommandResult: ...
+    def cmd_set_mode(self, main: int, sub: int) -> CommandResult: ...
+    def cmd_takeoff(self, alt_amsl_m: float) -> CommandResult:
+        """NaN: MIS_TAKEOFF_ALT above home."""
+    def cmd_land(self) -> CommandResult: ...
+    def cmd_rtl(self) -> CommandResult: ...
+    def cmd_mission_start(self, first_seq: int | None) -> CommandResult: ...
+    def cmd_set_mission_current(self, seq: int) -> CommandResult: ...
+    def cmd_reposition(self, lat_deg: float, lon_deg: float, alt_amsl_m: float,
+                       yaw_rad: float, ground_speed_m_s: float) -> CommandResult:
+        """NaN fields: keep the current one (QGC's pause sends all NaN)."""
+    def cmd_change_speed(self, speed_m_s: float) -> CommandResult: ...
+
+
+#: the members of :class:`VehicleApi` (what the endpoint may touch)
+MEMBERS: frozenset[str] = frozenset(
+    name for name in dir(VehicleApi)
+    if not name.startswith("_") and name not in dir(Protocol)
+) | frozenset(VehicleApi.__annotations__)
