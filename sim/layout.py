@@ -87,3 +87,17 @@ rate_frd_rad_s=10, rotor_rad_s=13, size=17)``. The rigid body is the first
 
 STATE_SLICES = slices(STATE)
 """:data:`STATE`'s fields as slices."""
+
+# ------------------------------------------------------------------ the plant environment
+ENV = layout(
+    "Env",
+    wind_ned_m_s=3,  # wind: velocity of the air over the ground, NED [m/s]
+    force_ned_n=3,  # external force on the centre of mass, NED [N]
+    torque_frd_nm=3,  # external torque, body FRD [N m]
+)
+"""What the world does to the plant besides its rotors, held over a step like the rotor
+command: filled by ``sim.disturbances``, read by ``sim.quadrotor``'s kernel; zeros are
+still air and no external load."""
+
+ENV_SLICES = slices(ENV)
+""":data:`ENV`'s fields as slices."""
