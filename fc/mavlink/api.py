@@ -69,6 +69,10 @@ class VehicleApi(Protocol):
     def accel_frd_m_s2(self) -> np.ndarray:
         """Specific force in the body frame (an accelerometer's reading)."""
     @property
+    def wind_estimate(self) -> tuple[np.ndarray, float, float]:
+        """Wind NED [m/s], horizontal and vertical variance [m²/s²] (WIND_COV; NaN:
+        unknown)."""
+    @property
     def battery(self) -> tuple[float, float, float]:
         """Voltage [V], current [A], remaining fraction (NaN: unknown)."""
     @property
