@@ -92,6 +92,8 @@ class Failsafe(enum.StrEnum):
     BATTERY_LOW = "battery_low"  # BAT_LOW_THR (COM_LOW_BAT_ACT)
     BATTERY_CRITICAL = "battery_critical"  # BAT_CRIT_THR: land, no other mode
     GEOFENCE = "geofence"  # GF_MAX_HOR_DIST / GF_MAX_VER_DIST (GF_ACTION)
+    GPS_LOSS = "gps_loss"  # the EKF has not fused GPS for GPS_TIMEOUT_S: land
+    ESTIMATOR = "estimator"  # the EKF diverged: land (disarm when not finite)
 
 
 class MavCmd(enum.IntEnum):

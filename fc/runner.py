@@ -105,10 +105,13 @@ class Simulation:
             params.set("CTRL_TYPE", controller_index(controller))
         self.fc.sensor_source = self._sensor
         self.sensors = self._make_sensors(params, home)
+        self._prev_state: np.ndarray | None = None
         self.fc.estimator = make_estimator(int(params["FC_EST_TYPE"]), self._sensor,
                                            self.sensors, params, self.fc.geo, self.airframe,
                                            self.base_rate_hz)
         self.fc.battery_source = self.battery.reading
+        self.fc.failure_sink = self._inject_failure
+        self.motor_failure = np.ones(4)  # injected thrust factors (fc/failures.py)
         self.fc.wind_source = self._true_wind
         params.subscribe(("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT"), self._on_battery_param)
         self._on_battery_param("", 0)
@@ -134,6 +137,27 @@ class Simulation:
                           home=home, to_geodetic=self.fc.geo.to_geodetic)
         params.subscribe(tuple(keys), lambda name, value: sensors.set(keys[name], value))
         return sensors
+
+    def _inject_failure(self, unit: int, ftype: int, instance: int) -> None:
+        """The world's side of MAV_CMD_INJECT_FAILURE (validated by fc/failures.py)."""
+        from fc import failures  # noqa: PLC0415
+
+        M = failures.M
+        name = failures.UNITS[unit][0]
+        if unit in failures.SENSOR_UNITS:
+            self.sensors.fail(name, ftype)
+        elif unit == M.FAILURE_UNIT_SYSTEM_MOTOR:
+            factor = {M.FAILURE_TYPE_OK: 1.0, M.FAILURE_TYPE_OFF: 0.0,
+                      M.FAILURE_TYPE_SLOW: failures.MOTOR_SLOW_FACTOR}[ftype]
+            motors = range(4) if instance == 0 else (instance - 1,)
+            for i in motors:
+                self.motor_failure[i] = factor
+            self.disturbances.injected_motor_factor = self.motor_failure.copy()
+            self.plant = self.disturbances.make_plant()
+        elif unit == M.FAILURE_UNIT_SYSTEM_BATTERY:
+            reading = self.battery.reading
+            self.fc.battery_source = reading if ftype == M.FAILURE_TYPE_OK else \
+                (lambda: (reading()[0], reading()[1], 0.0))
 
     def _true_wind(self) -> tuple[np.ndarray, float, float]:
         """The wind at the vehicle (sim/disturbances.py), as a perfect estimate."""
@@ -170,13 +194,14 @@ class Simulation:
         """One base tick: FC tasks at t_n, then the plant from t_n to t_n+1."""
         scheduler = self.scheduler
         if self.sensors is not None:  # the world's sensors read the state at t_n
-            self.sensors.sample(self.state, self.env, self.plant._params)
+            self.sensors.sample(self.state, self.env, self.plant._params, self._prev_state)
         scheduler.run_tick(lateness_ns, period_ns)
         dist = self.disturbances
         if dist.active and scheduler.tick > dist.next_tick:  # tick n ran: the step from t_n
             dist.update(scheduler.tick - 1, self.state)
             if dist.plant_changed:
                 self.plant = dist.make_plant()
+        self._prev_state = self.state  # the IMU's delta velocity over the step (pure step)
         self.state = self.plant.step(self.state, self.fc.rotor_cmd_rad_s, self.dt_s, self.env)
         if not scheduler.tick % 10:  # battery at 100 Hz: its dynamics are minutes
             self._battery_update()

@@ -17,7 +17,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from fc import modes
+from fc import failures, modes
 from fc.control import CONTROLLERS, make_controller, switch_controller
 from fc.control.setpoint import ControlOutput, Setpoint, SetpointError
 from fc.geo import LocalFrame
@@ -88,6 +88,9 @@ class FlightController:
         self.text_listeners: list[Callable[[int, str], None]] = []  # e.g. the flight log
         self.sensor_source: Callable[[], np.ndarray] | None = None
         self.estimator = None  # fc.estimator: the state the laws fly on (runner sets it)
+        #: the world's side of failure injection (runner): (unit, type, instance) -> None
+        self.failure_sink: Callable[[int, int, int], None] | None = None
+        self.link_blocked = False  # MAVLink signal failure injected (fc/failures.py)
         self.battery_source: Callable[[], tuple[float, float, float]] | None = None
         #: the estimator's wind, NED [m/s] and its horizontal/vertical variance [m²/s²];
         #: the runner gives the plant's true wind (variance 0), as the truth estimator
@@ -369,8 +372,16 @@ class FlightController:
     def _detect_landing(self) -> None:
         z, vx, vy, vz = self.est[STATE.pos_ned_m + 2 : STATE.vel_ned_m_s + 3].tolist()
         alt_m = -z
-        speed = max(abs(vx), abs(vy), abs(vz))
-        on_ground = alt_m < LANDED_ALT_M and speed < LANDED_SPEED_M_S
+        xy_valid = getattr(self.estimator, "gps_ok", None)
+        if xy_valid is not None and not xy_valid(self.time_us):
+            # no horizontal velocity reference (GPS lost): judge by the vertical speed
+            # only, as PX4's land detector when v_xy is not valid
+            speed = abs(vz)
+        else:
+            speed = max(abs(vx), abs(vy), abs(vz))
+        # an estimated height is only known to its uncertainty (3 sigma; 0 on truth)
+        alt_tol_m = LANDED_ALT_M + 3.0 * getattr(self.estimator, "height_sd_m", 0.0)
+        on_ground = alt_m < alt_tol_m and speed < LANDED_SPEED_M_S
         if self.controller_active and on_ground:
             # touching the ground counts as landed only when the law is not trying to climb
             on_ground = self.output.thrust_n < LANDED_THRUST_FRACTION * self.airframe.mass_kg * \
@@ -449,6 +460,44 @@ class FlightController:
             elif int(p["GF_ACTION"]) == 1:
                 self.failsafe = Failsafe.GEOFENCE
                 self.statustext(Severity.WARNING, "Geofence breached")
+
+        self._check_estimator_failsafes()
+
+    def _check_estimator_failsafes(self) -> None:
+        """GPS lost -> Land on dead reckoning; the EKF diverged (uncertainty beyond use) ->
+        Land; the estimate lost (GPS and baro both far from it, or not finite) -> flight
+        termination, since flying on it is a fly-away (PX4: navigation failure; there is
+        no pilot to take over in an altitude mode)."""
+        est = self.estimator
+        if est is None or not hasattr(est, "gps_ok"):
+            return
+        if est.diverged:
+            if est.lost or not np.isfinite(self.est).all():  # flying on it would fly away
+                self.statustext(Severity.EMERGENCY, "Failsafe: estimate lost, terminating")
+                self._disarm("flight termination: estimate lost")
+            elif self.failsafe is not Failsafe.ESTIMATOR:
+                self._enter_failsafe("estimator diverged", modes.LAND, Failsafe.ESTIMATOR)
+        elif not est.gps_ok(self.time_us) and self.failsafe not in (Failsafe.GPS_LOSS,
+                                                                    Failsafe.ESTIMATOR):
+            self._enter_failsafe("GPS lost", modes.LAND, Failsafe.GPS_LOSS)
+
+    def cmd_inject_failure(self, unit: float, ftype: float, instance: float
+                           ) -> tuple[int, str]:
+        """MAV_CMD_INJECT_FAILURE (fc/failures.py): validated, then applied to the world."""
+        have_sensors = getattr(self.estimator, "sensors", None) is not None
+        result, reason, what = failures.check(unit, ftype, instance,
+                                              bool(self.params["SYS_FAILURE_EN"]), have_sensors)
+        if what is None:
+            return result, reason
+        u, t, i = what
+        if u == failures.M.FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL:
+            self.link_blocked = t != failures.M.FAILURE_TYPE_OK
+        elif self.failure_sink is None:
+            return Result.UNSUPPORTED, "INJECT_FAILURE: no simulated world to break"
+        else:
+            self.failure_sink(u, t, i)
+        self.statustext(Severity.WARNING if t else Severity.INFO, failures.describe(u, t, i))
+        return Result.ACCEPTED, ""
 
     def _enter_failsafe(self, why: str, mode: modes.Mode, kind: Failsafe) -> None:
         self.failsafe = kind

@@ -370,6 +370,8 @@ class Disturbances:
              enumerate(self.schedule.payload + self.schedule.motors)], key=lambda e: e[:2])
         self._payload_af = airframe
         self._efficiency = np.ones(4)
+        #: motor factors of failure injection (MAV_CMD_INJECT_FAILURE), on top of the rest
+        self.injected_motor_factor = np.ones(4)
         self.on_param_done: Callable[[str], None] | None = None  # SIM_*_TIME back to 0
         self.plant_changed = False  # the owner rebuilds the plant when this is set
         self._refresh()
@@ -402,7 +404,7 @@ class Disturbances:
     @property
     def motor_efficiency(self) -> np.ndarray:
         """Each motor's factor: schedule events times SIM_ENGINE_MUL on SIM_ENGINE_FAIL's."""
-        eff = self._efficiency.copy()
+        eff = self._efficiency * self.injected_motor_factor
         mask = int(self._p.get("SIM_ENGINE_FAIL", 0))
         for i in range(4):
             if mask >> i & 1:

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim._jit import njit
-from sim.quadrotor import ENV_SIZE, _specific_force_kernel, pack_params
+from sim.quadrotor import _P, ENV_SIZE, _specific_force_kernel, pack_params
 
 # ISA troposphere (ICAO Doc 7488; the same constants as PX4's sensor_baro_sim and
 # ArduPilot's AP_Baro): sea-level temperature and pressure, lapse rate, g M / (R L)
@@ -96,6 +96,14 @@ BARO_RATE_HZ, MAG_RATE_HZ, GPS_RATE_HZ = 20, 50, 8
 GPS_EPH_M, GPS_EPV_M, GPS_SACC_M_S, GPS_HDOP, GPS_VDOP = 0.9, 1.78, 0.4, 0.7, 1.1
 
 
+#: failure types (MAVLink FAILURE_TYPE numbers) the models implement (Sensors.fail)
+FAIL_OK, FAIL_OFF, FAIL_STUCK, FAIL_GARBAGE, FAIL_WRONG = 0, 1, 2, 3, 4
+#: garbage: the IMU's white noise times this; baro and mag noise [Pa, gauss]; GPS position
+#: noise and the wrong fix's offset north [m]
+GARBAGE_IMU_FACTOR, GARBAGE_BARO_PA, GARBAGE_MAG_GAUSS, GARBAGE_GPS_M, WRONG_GPS_M = \
+    100.0, 1000.0, 1.0, 50.0, 50.0
+
+
 def check_overrides(table: dict, where: str) -> dict:
     """The ``[sensors]`` table of an airframe file, checked: known keys, finite, in range.
     Raises ValueError naming the key."""
@@ -136,13 +144,50 @@ def earth_field_ned_gauss(lat_deg: float, lon_deg: float, alt_amsl_m: float,
     return np.array([r.x, r.y, r.z]) * 1e-5  # nT -> gauss
 
 
+_G = _P.gravity_m_s2  # offset of gravity in the plant's packed parameters
+# No full-scale clipping: the plant's ground contact stops the vehicle within one tick,
+# and the IMU has to see that whole velocity change, as a real one sees a landing.
 # IMU configuration vector (one array argument for the kernel)
 _C_GN, _C_GRW, _C_GTAU, _C_AN, _C_ARW, _C_ATAU, _C_DT = range(7)
 _NOISE_BLOCK = 2048  # IMU samples per block of pre-drawn normal numbers
 
 
 @njit
-def _imu_kernel(x, p, env, cfg, noise, row, bias, out):
+def _delta_v_specific_force(x0, x1, dt, g, out):
+    """Mean specific force over the step x0 -> x1 in the body frame at x1:
+    ``R(q1)ᵀ((v1 − v0)/dt − g e3)``: what an IMU integrating delta velocities reads, the
+    ground's impulse at touchdown included."""
+    fx = (x1[3] - x0[3]) / dt
+    fy = (x1[4] - x0[4]) / dt
+    fz = (x1[5] - x0[5]) / dt - g
+    qw, qx, qy, qz = x1[6], x1[7], x1[8], x1[9]
+    out[0] = (1.0 - 2.0 * (qy * qy + qz * qz)) * fx + 2.0 * (qx * qy + qw * qz) * fy \
+        + 2.0 * (qx * qz - qw * qy) * fz
+    out[1] = 2.0 * (qx * qy - qw * qz) * fx + (1.0 - 2.0 * (qx * qx + qz * qz)) * fy \
+        + 2.0 * (qy * qz + qw * qx) * fz
+    out[2] = 2.0 * (qx * qz + qw * qy) * fx + 2.0 * (qy * qz - qw * qx) * fy \
+        + (1.0 - 2.0 * (qx * qx + qy * qy)) * fz
+
+
+@njit
+def _delta_angle_rate(x0, x1, dt, out):
+    """Mean body rate over the step: the rotation vector of ``q0* ⊗ q1`` over dt (what a
+    delta-angle IMU reads; the ground levelling a vehicle at touchdown included)."""
+    aw, ax, ay, az = x0[6], -x0[7], -x0[8], -x0[9]
+    bw, bx, by, bz = x1[6], x1[7], x1[8], x1[9]
+    w = aw * bw - ax * bx - ay * by - az * bz
+    vx = aw * bx + ax * bw + ay * bz - az * by
+    vy = aw * by - ax * bz + ay * bw + az * bx
+    vz = aw * bz + ax * by - ay * bx + az * bw
+    if w < 0.0:
+        w, vx, vy, vz = -w, -vx, -vy, -vz
+    n = math.sqrt(vx * vx + vy * vy + vz * vz)
+    k = 2.0 / w if n < 1e-12 else 2.0 * math.atan2(n, w) / n
+    out[0], out[1], out[2] = k * vx / dt, k * vy / dt, k * vz / dt
+
+
+@njit
+def _imu_kernel(x, x_prev, p, env, cfg, noise, row, bias, out):
     """One IMU sample of the true state ``x`` into ``out`` = [gyro(3), accel(3)].
 
     ``noise[row]`` holds 12 standard normals: gyro white, gyro bias drive, accel white,
@@ -151,7 +196,14 @@ def _imu_kernel(x, p, env, cfg, noise, row, bias, out):
     """
     dt = cfg[_C_DT]
     sf = np.empty(3)
-    _specific_force_kernel(x, x[13], x[14], x[15], x[16], p, env, sf)
+    rate = np.empty(3)
+    if x_prev.shape[0] == x.shape[0]:
+        _delta_v_specific_force(x_prev, x, dt, p[_G], sf)
+        _delta_angle_rate(x_prev, x, dt, rate)
+    else:
+        _specific_force_kernel(x, x[13], x[14], x[15], x[16], p, env, sf)
+        rate[0], rate[1], rate[2] = x[10], x[11], x[12]
+
     sq = math.sqrt(dt)
     for k in range(2):
         n_white = cfg[_C_GN] if k == 0 else cfg[_C_AN]
@@ -166,7 +218,7 @@ def _imu_kernel(x, p, env, cfg, noise, row, bias, out):
             sd = k_rw * sq
         for i in range(3):
             j = 3 * k + i
-            truth = x[10 + i] if k == 0 else sf[i]
+            truth = rate[i] if k == 0 else sf[i]
             out[j] = truth + bias[j] + n_white / sq * noise[row, 6 * k + i]
             bias[j] = phi * bias[j] + sd * noise[row, 6 * k + 3 + i]
 
@@ -219,6 +271,7 @@ class Sensors:
         self.to_geodetic = to_geodetic
         self._p = pack_params(airframe)
         self._env = np.zeros(ENV_SIZE)  # still air, no external force
+        self._no_prev = np.zeros(0)  # "no previous state": the kernel's specific force
         self.seed = int(seed)
         imu_ss, baro_ss, mag_ss, gps_ss, bias_ss = np.random.SeedSequence(self.seed).spawn(5)
         self._rng_imu = np.random.Generator(np.random.PCG64(imu_ss))
@@ -248,8 +301,24 @@ class Sensors:
         self._baro_every = max(1, ticks // BARO_RATE_HZ)
         self._mag_every = max(1, ticks // MAG_RATE_HZ)
         self._gps_every = max(1, ticks // GPS_RATE_HZ)
-        # counters of samples produced, per sensor (SCALED_IMU etc. send the latest)
+        # which sensor produced a sample this tick (SCALED_IMU etc. send the latest)
         self.new_baro = self.new_mag = self.new_gps = False
+        #: injected failures: sensor name ("gyro", "accel", "mag", "baro", "gps") -> type
+        self.failures: dict[str, int] = {}
+        self._stuck: dict[str, object] = {}
+        self._rng_fail = np.random.Generator(np.random.PCG64(self.seed + 0x5EED))
+
+    def fail(self, name: str, ftype: int) -> None:
+        """Inject (or with FAIL_OK clear) a failure of one sensor: off (no samples; the
+        IMU reads zeros), stuck (the last sample repeated), garbage (large noise), wrong
+        (GPS only: a fix 50 m north of the truth)."""
+        if ftype == FAIL_OK:
+            self.failures.pop(name, None)
+            return
+        self.failures[name] = ftype
+        self._stuck[name] = {"gyro": self.imu[0:3].copy(), "accel": self.imu[3:6].copy(),
+                             "mag": self.mag_frd_gauss.copy(), "baro": self.baro_pa,
+                             "gps": self.gps}[name]
 
     def set(self, key: str, value: float) -> None:
         """Change one model constant (a SIM_* parameter changed)."""
@@ -264,18 +333,22 @@ class Sensors:
 
     # -- sampling ------------------------------------------------------------------------
     def sample(self, state: np.ndarray, env: np.ndarray | None = None,
-               plant_params: np.ndarray | None = None) -> None:
+               plant_params: np.ndarray | None = None,
+               prev_state: np.ndarray | None = None) -> None:
         """One base tick at the true ``state``: the IMU every tick, the others at their
         rates (``new_baro`` / ``new_mag`` / ``new_gps`` say which produced a reading).
         ``env`` is the plant's environment vector (wind, external force: sim.layout.ENV)
         and ``plant_params`` its packed parameters when they differ from the airframe's
-        (a motor failure), so the accelerometer reads the specific force the plant has."""
+        (a motor failure), so the accelerometer reads the specific force the plant has.
+        With ``prev_state`` (the state one base tick earlier) the accelerometer reads the
+        step's mean specific force from the velocity change instead (impacts included)."""
         tick = self.tick
         time_us = tick * 1_000_000 // self.base_rate_hz
         if self._row == _NOISE_BLOCK:
             self._noise = self._rng_imu.standard_normal((_NOISE_BLOCK, 12))
             self._row = 0
-        _imu_kernel(state, self._p if plant_params is None else plant_params,
+        _imu_kernel(state, self._no_prev if prev_state is None else prev_state,
+                    self._p if plant_params is None else plant_params,
                     self._env if env is None else env, self._cfg, self._noise, self._row,
                     self.imu_bias, self.imu)
         self._row += 1
@@ -292,7 +365,56 @@ class Sensors:
         if self.new_gps:
             while q and q[0][0] <= time_us:
                 self.gps = q.popleft()[1]
+        if self.failures:
+            self._apply_failures()
         self.tick = tick + 1
+
+    def _apply_failures(self) -> None:
+        f, rng = self.failures, self._rng_fail
+        for name, sl, density in (("gyro", slice(0, 3), self.values["gyro_noise"]),
+                                  ("accel", slice(3, 6), self.values["accel_noise"])):
+            kind = f.get(name)
+            if kind == FAIL_OFF:
+                self.imu[sl] = 0.0
+            elif kind == FAIL_STUCK:
+                self.imu[sl] = self._stuck[name]
+            elif kind == FAIL_GARBAGE:
+                sd = GARBAGE_IMU_FACTOR * density / math.sqrt(self.dt_s)
+                self.imu[sl] += sd * rng.standard_normal(3)
+        kind = f.get("baro")
+        if kind is not None and self.new_baro:
+            if kind == FAIL_OFF:
+                self.new_baro = False
+            elif kind == FAIL_STUCK:
+                self.baro_pa = self._stuck["baro"]
+            elif kind == FAIL_GARBAGE:
+                self.baro_pa += GARBAGE_BARO_PA * rng.standard_normal()
+        kind = f.get("mag")
+        if kind is not None and self.new_mag:
+            if kind == FAIL_OFF:
+                self.new_mag = False
+            elif kind == FAIL_STUCK:
+                self.mag_frd_gauss = self._stuck["mag"].copy()
+            elif kind == FAIL_GARBAGE:
+                self.mag_frd_gauss = self.mag_frd_gauss + \
+                    GARBAGE_MAG_GAUSS * rng.standard_normal(3)
+        kind = f.get("gps")
+        if kind is not None and self.new_gps:
+            g = self.gps
+            if kind == FAIL_OFF:
+                self.new_gps = False
+                self.gps = self._stuck["gps"]
+            elif kind == FAIL_STUCK and self._stuck["gps"] is not None:
+                old = self._stuck["gps"]
+                self.gps = GpsReading(**{**old.__dict__, "time_us": g.time_us})
+            elif kind in (FAIL_GARBAGE, FAIL_WRONG):
+                shift = GARBAGE_GPS_M * rng.standard_normal(3) if kind == FAIL_GARBAGE \
+                    else np.array([WRONG_GPS_M, 0.0, 0.0])
+                pos = g.pos_ned_m + shift
+                lat, lon, alt = self.to_geodetic(pos) if self.to_geodetic is not None else \
+                    (g.lat_deg, g.lon_deg, g.alt_amsl_m - shift[2])
+                self.gps = GpsReading(**{**g.__dict__, "pos_ned_m": pos, "lat_deg": lat,
+                                         "lon_deg": lon, "alt_amsl_m": alt})
 
     def _sample_baro(self, state) -> None:
         alt = self.home[2] - float(state[2])

@@ -29,6 +29,11 @@ NAMES = {TRUTH: "truth", EKF: "ekf"}
 #: below REQ_EPH (PX4 EKF2_REQ_NSATS 6, EKF2_REQ_EPH 3 m)
 REQ_GPS_FUSED_S, REQ_POS_SD_M, REQ_VEL_SD_M_S, REQ_TILT_SD_RAD = 1.0, 1.0, 0.5, 0.05
 REQ_NSATS, REQ_EPH_M = 6, 3.0
+#: beyond these standard deviations the estimate counts as diverged [m, m/s]
+DIVERGED_POS_SD_M, DIVERGED_VEL_SD_M_S = 50.0, 10.0
+#: GPS (position or velocity) and baro innovations both beyond these: the estimate is
+#: lost [m, m/s]
+LOST_INNOV_M, LOST_VEL_INNOV_M_S = 10.0, 5.0
 #: accelerometer/magnetometer averaging time for the initial alignment at rest [s]
 ALIGN_S = 0.3
 #: GPS not fused for this long counts as lost (PX4: EKF2 gps timeout 0.5 s .. a few s) [s]
@@ -50,9 +55,7 @@ class TruthEstimator:
     def preflight(self) -> str | None:
         return None
 
-    @property
-    def healthy(self) -> bool:
-        return True
+    healthy, diverged, lost = True, False, False
 
 
 class EkfEstimator:
@@ -144,6 +147,32 @@ class EkfEstimator:
     @property
     def healthy(self) -> bool:
         return self.ekf.aligned and all(math.isfinite(v) for v in self.ekf.nom)
+
+    @property
+    def height_sd_m(self) -> float:
+        return float(self.ekf.sd(E_P)[2]) if self.ekf.aligned else 0.0
+
+    @property
+    def diverged(self) -> bool:
+        """Not finite, or the position/velocity uncertainty beyond any use (EKF2 resets
+        or declares the estimate invalid there; this vehicle lands)."""
+        ekf = self.ekf
+        if not ekf.aligned:
+            return False
+        if not np.isfinite(ekf.nom).all() or not np.isfinite(ekf.P).all():
+            return True
+        return self.lost or bool(ekf.sd(E_P).max() > DIVERGED_POS_SD_M or
+                                 ekf.sd(E_V).max() > DIVERGED_VEL_SD_M_S)
+
+    @property
+    def lost(self) -> bool:
+        """Both independent references (GPS position or velocity, baro height) disagree
+        with the estimate beyond LOST_*: the estimate, not a sensor, is wrong (a failed
+        IMU)."""
+        ekf = self.ekf
+        gps_off = np.abs(ekf.innov["pos"]).max() > LOST_INNOV_M or \
+            np.abs(ekf.innov["vel"]).max() > LOST_VEL_INNOV_M_S
+        return bool(gps_off and abs(ekf.innov["hgt"][0]) > LOST_INNOV_M)
 
 
 def make_estimator(kind: int, sim_state_source, sensors, params, geo, airframe, base_rate_hz):

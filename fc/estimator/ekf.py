@@ -24,8 +24,9 @@ Formulation (as PX4's EKF2, reduced to the states a quadrotor in still air needs
   ``ν² / (gate² S)`` above 1 rejects the whole measurement (as EKF2 does per sensor).
   GPS position/velocity (delayed by ``EKF2_GPS_DELAY``: compared with the nominal state
   of that time, kept in a short history, and the correction applied now), baro height
-  (ISA altitude minus home altitude), magnetometer as a 3D vector against the World
-  Magnetic Model field at home (``h = R̂ᵀ m``, ``H_θ = R̂ᵀ [m]×``).
+  (ISA altitude minus home altitude), magnetic heading against the World Magnetic Model
+  field at home (heading only, as EKF2's heading fusion; its Jacobian keeps the first-order
+  coupling of tilt errors into the measured heading).
 
 Tested against filterpy's ExtendedKalmanFilter running the same model on recorded sensor
 data, and for consistency (NEES/NIS) over a Monte-Carlo set (tests/fc/test_ekf.py).
@@ -241,13 +242,20 @@ def inject(nom, dx):
         dx[i] = 0.0
 
 
-def mag_jacobian(q, field_ned):
-    """``h = R̂ᵀ m`` and ``H_θ = R̂ᵀ [m]×`` (3x3) for the NED attitude error."""
+def mag_heading_innovation(q, mag_frd, field_ned, noise_gauss):
+    """(heading innovation [rad], its variance, H on δθ): with ``q = exp(δθ) ⊗ q̂`` the body
+    field rotated by R̂ is ``m − δθ × m``; its heading is short of the earth field's by
+    ``δθ_z − (m_x m_z δθ_x + m_y m_z δθ_y) / m_h²`` to first order."""
     r = np.empty((3, 3))
     _dcm(np.asarray(q, float), r)
+    m = r @ np.asarray(mag_frd, float)
+    nu = math.atan2(field_ned[1], field_ned[0]) - math.atan2(m[1], m[0])
+    nu = (nu + math.pi) % (2.0 * math.pi) - math.pi
     mx, my, mz = field_ned
-    skew = np.array([[0.0, -mz, my], [mz, 0.0, -mx], [-my, mx, 0.0]])
-    return r.T @ field_ned, r.T @ skew
+    h2 = mx * mx + my * my
+    # tilting the estimate about x/y moves the vertical field into the horizontal plane
+    h_th = np.array([-mx * mz / h2, -my * mz / h2, 1.0])
+    return nu, noise_gauss * noise_gauss / h2, h_th
 
 
 def initial_attitude(accel_frd, mag_frd, field_ned) -> np.ndarray:
@@ -417,12 +425,16 @@ class Ekf:
                           self.p["EKF2_BARO_GATE"])
 
     def fuse_mag(self, mag_frd_gauss) -> bool:
-        """Body magnetic field [gauss] against the earth field at home."""
-        pred, h_th = mag_jacobian(self.nom[N_Q], self.field)
-        h = np.zeros((3, E_SIZE))
-        h[:, 0:3] = h_th
-        return self._fuse("mag", h, np.asarray(mag_frd_gauss) - pred,
-                          [self.p["EKF2_MAG_NOISE"] ** 2] * 3, self.p["EKF2_MAG_GATE"])
+        """Magnetic heading (EKF2's EKF2_MAG_TYPE heading fusion): the body field rotated
+        into NED by the estimated attitude, its horizontal direction against the earth
+        field's. Heading only, so the magnetometer never corrects tilt (and, through the
+        tilt-velocity correlation, velocity and position) but through the first-order
+        coupling of a tilt error into the measured heading."""
+        innov, var, h_th = mag_heading_innovation(self.nom[N_Q], mag_frd_gauss, self.field,
+                                                  self.p["EKF2_MAG_NOISE"])
+        h = np.zeros((1, E_SIZE))
+        h[0, 0:3] = h_th
+        return self._fuse("mag", h, [innov], [var], self.p["EKF2_MAG_GATE"])
 
     # -- status ---------------------------------------------------------------------------
     def sd(self, block: slice) -> np.ndarray:

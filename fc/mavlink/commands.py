@@ -110,6 +110,7 @@ class CommandHandler:
             C.MAV_CMD_DO_REPOSITION: self._reposition,
             C.MAV_CMD_DO_CHANGE_SPEED: self._change_speed,
             C.MAV_CMD_DO_SET_MISSION_CURRENT: self._set_mission_current,
+            C.MAV_CMD_INJECT_FAILURE: self._inject_failure,
             C.MAV_CMD_REQUEST_MESSAGE: self._request_message,
             C.MAV_CMD_SET_MESSAGE_INTERVAL: self._set_message_interval,
             C.MAV_CMD_GET_MESSAGE_INTERVAL: self._get_message_interval,
@@ -181,7 +182,7 @@ class CommandHandler:
                 self._recent.pop(sender, None)
         ep.send("COMMAND_ACK", cmd.command, result, 0, 0, cmd.src.sysid, cmd.src.compid,
                 dest=cmd.src.dest)
-        if reason and result in (DENIED, FAILED, TEMPORARILY_REJECTED):
+        if reason and result in (DENIED, FAILED, TEMPORARILY_REJECTED, UNSUPPORTED):
             ep.statustext(mavlink.MAV_SEVERITY_WARNING, reason)  # after the ACK: it explains
         if after is not None and result == ACCEPTED:
             after()
@@ -193,6 +194,12 @@ class CommandHandler:
         return int(result), str(reason or ""), None
 
     # -- vehicle commands ----------------------------------------------------------------
+    def _inject_failure(self, c: Command) -> Reply:
+        inject = getattr(self.fc, "cmd_inject_failure", None)  # a vehicle without a world
+        if inject is None:
+            return UNSUPPORTED, "INJECT_FAILURE: not supported by this vehicle", None
+        return self._fc(inject(c.p1, c.p2, c.p3))
+
     def _arm_disarm(self, c: Command) -> Reply:
         if c.p1 not in (0.0, 1.0):  # NaN is in neither
             return DENIED, f"ARM_DISARM: param1 must be 0 or 1, got {c.p1}", None

@@ -135,10 +135,14 @@ class FilterpyReference:
         self.update([height + self.pos[2]], h, [self.p["EKF2_BARO_NOISE"] ** 2])
 
     def fuse_mag(self, mag):
-        r = self.rot.as_matrix()
-        h = np.zeros((3, E_SIZE))
-        h[:, 0:3] = r.T @ skew(self.field)
-        self.update(mag - r.T @ self.field, h, [self.p["EKF2_MAG_NOISE"] ** 2] * 3)
+        m = self.rot.apply(mag)  # body field into NED with the estimated attitude
+        nu = np.angle(np.exp(1j * (np.arctan2(self.field[1], self.field[0])
+                                   - np.arctan2(m[1], m[0]))))
+        mx, my, mz = self.field
+        h = np.zeros((1, E_SIZE))
+        h[0, 0:3] = [-mx * mz / (mx**2 + my**2), -my * mz / (mx**2 + my**2), 1.0]
+        var = (self.p["EKF2_MAG_NOISE"] / np.hypot(mx, my)) ** 2
+        self.update([nu], h, [var])
 
     def fuse_gps(self, pos, vel):
         hv = np.zeros((3, E_SIZE))

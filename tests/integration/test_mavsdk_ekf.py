@@ -18,9 +18,12 @@ from tests.integration.test_mavsdk import first
 
 
 @pytest.fixture
-def ekf_emulator(tmp_path):
+def ekf_emulator(tmp_path, request):
+    """The emulator on the EKF; ``indirect`` parameters: more {name: value} to boot with."""
     params = ParamStore(build_specs(load_airframe("x500")))
     params.set("FC_EST_TYPE", 1)
+    for name, value in getattr(request, "param", {}).items():
+        params.set(name, value)
     (tmp_path / "data").mkdir()
     params.save(tmp_path / "data" / "params.json")
     emu = EmulatorProcess(tmp_path, [free_udp_port()])
@@ -45,5 +48,46 @@ def test_mavsdk_health_and_flight_on_the_ekf(ekf_emulator):
         await drone.action.takeoff()
         await first(drone.telemetry.position(), lambda p: p.relative_altitude_m > 2.7)
         await drone.action.land()
+        await first(drone.telemetry.armed(), lambda armed: not armed)
+    asyncio.run(run())
+
+
+def test_mavsdk_failure_plugin_sees_failure_injection_disabled(ekf_emulator):
+    """SYS_FAILURE_EN = 0 (PX4's default): MAVSDK reads it and refuses (DISABLED), or the
+    vehicle does (DENIED, with its STATUSTEXT)."""
+    from mavsdk.failure import FailureError, FailureResult, FailureType, FailureUnit
+
+    async def run():
+        drone = System(port=free_udp_port())
+        await drone.connect(system_address=f"udpin://127.0.0.1:{ekf_emulator.ports[0]}")
+        await first(drone.telemetry.health(), lambda h: h.is_armable)
+        with pytest.raises(FailureError) as exc:
+            await drone.failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
+        assert exc.value._result.result in (FailureResult.Result.DENIED,
+                                            FailureResult.Result.DISABLED)
+    asyncio.run(run())
+
+
+@pytest.mark.parametrize("ekf_emulator", [{"SYS_FAILURE_EN": 1}], indirect=True)
+def test_mavsdk_failure_plugin_drives_failure_injection(ekf_emulator):
+    """Unsupported units refused; GPS off in flight -> the health plugin loses global
+    position, the vehicle lands (GPS-loss failsafe) and disarms."""
+    from mavsdk.failure import FailureError, FailureResult, FailureType, FailureUnit
+
+    async def run():
+        drone = System(port=free_udp_port())
+        await drone.connect(system_address=f"udpin://127.0.0.1:{ekf_emulator.ports[0]}")
+        await first(drone.telemetry.health(), lambda h: h.is_global_position_ok and
+                    h.is_armable)
+        with pytest.raises(FailureError) as exc:
+            await drone.failure.inject(FailureUnit.SENSOR_OPTICAL_FLOW, FailureType.OFF, 0)
+        assert exc.value._result.result == FailureResult.Result.UNSUPPORTED
+        await drone.action.set_takeoff_altitude(3.0)
+        await drone.action.arm()
+        await drone.action.takeoff()
+        await first(drone.telemetry.position(), lambda p: p.relative_altitude_m > 2.7)
+        await drone.failure.inject(FailureUnit.SENSOR_GPS, FailureType.OFF, 0)
+        await first(drone.telemetry.health(), lambda h: not h.is_global_position_ok)
+        await first(drone.telemetry.flight_mode(), lambda m: m.name == "LAND")
         await first(drone.telemetry.armed(), lambda armed: not armed)
     asyncio.run(run())
