@@ -53,6 +53,7 @@ DEFAULTS = {
     "windows": [{"name": "hover", "scenario": "hover", "sim_s": 10.0}],
     "wait_go": False,           # print READY and wait for a line on stdin before windows
     "profile": None,            # path: cProfile the windows into this file
+    "params": None,             # {name: value} booted with (e.g. {"FC_EST_TYPE": 1})
 }
 
 
@@ -287,6 +288,14 @@ def run_one(cfg: dict) -> dict:
     from fc.emulator import Emulator  # noqa: PLC0415
     t0 = time.perf_counter()
     data_dir = Path(tempfile.mkdtemp(prefix="quadfc-bench-vehicle-"))
+    if cfg.get("params"):  # booted with them, as a saved parameter file
+        from fc.params import ParamStore, build_specs  # noqa: PLC0415
+        from sim.airframe import load_airframe  # noqa: PLC0415
+
+        saved = ParamStore(build_specs(load_airframe(cfg["airframe"])))
+        for name, value in cfg["params"].items():
+            saved.set(name, value)
+        saved.save(data_dir / "params.json")
     emu = Emulator(airframe=cfg["airframe"], controller=cfg["controller"],
                    instance=int(cfg["instance"]), outputs=[("127.0.0.1", int(cfg["port"]))],
                    data_dir=data_dir)
@@ -306,6 +315,10 @@ def run_one(cfg: dict) -> dict:
         emu.run(setup, 0.001)  # boot: the first (unpaced) tick compiles/loads the kernels
         result["first_tick_s"] = time.perf_counter() - t_built
         emu.run(setup, 0.099)
+        for _ in range(100):  # the EKF converges first (truth: armable at once)
+            if fc.prearm_ok()[0]:
+                break
+            emu.run(setup, 0.1)
         res, why = fc.cmd_arm(True)
         res2, why2 = fc.cmd_takeoff(math.nan)
         result["arm"] = [int(res), why, int(res2), why2]  # MAV_RESULT: 0 = accepted

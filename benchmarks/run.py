@@ -66,7 +66,7 @@ PLANS = {
         "vehicles_rt": [1, 2, 4], "vehicles_rt_s": 10.0, "vehicles_repeat": 2,
     },
 }
-SECTIONS = ("micro", "lockstep", "streams", "vehicles", "realtime")
+SECTIONS = ("micro", "lockstep", "ekf", "streams", "vehicles", "realtime")
 CONTROLLERS = ("quat", "lqr")
 #: stream configurations of the telemetry scaling: name -> interval of every stream [µs]
 #: (0 = the defaults; SET_MESSAGE_INTERVAL clamps to one attitude tick, 2000 µs)
@@ -306,6 +306,45 @@ def section_lockstep(plan, R, figs, out):
             if per_cpu:
                 figs[f"lockstep_{c}_{scen}"].note = \
                     f"{per_cpu:.1f}× per CPU-s; machine busy {fmt(busy, '{:.1f}')} cores"
+
+
+def section_ekf(plan, R, figs, out):
+    """The lockstep rows again with the simulated sensors and the EKF (FC_EST_TYPE = 1),
+    and the real-time CPU of one such vehicle process (bench_vehicle's real-time clock)."""
+    ekf = {"FC_EST_TYPE": 1}
+    runs = {c: [] for c in CONTROLLERS}
+    for r in range(R):
+        order = CONTROLLERS if r % 2 == 0 else CONTROLLERS[::-1]
+        cfgs = [{"controller": c, "params": ekf, "windows": [
+            {"name": "hover", "scenario": "hover", "sim_s": plan["lockstep_s"]},
+            {"name": "mission", "scenario": "mission", "sim_s": plan["lockstep_s"]}]}
+            for c in order]
+        results = run_vehicles([{"clock": "lockstep", "takeoff_s": plan["takeoff_s"],
+                                 "runs": cfgs}])[0]
+        for c, res in zip(order, results, strict=False):
+            runs[c].append(res)
+            for scen in ("hover", "mission"):
+                key = f"ekf_lockstep_{c}_{scen}"
+                w = _window(res, scen) if "error" not in res else None
+                if w and w["state"]["armed"] and not w["state"]["landed"]:
+                    figs[key].samples.append(w["speed"])
+                else:
+                    figs[key].reason = short(res.get("error") or f"vehicle not flying: "
+                                             f"{w and w['state']}")
+            log(f"    ekf lockstep {c} #{r + 1}: " + ", ".join(
+                f"{w['speed']:.1f}×" for w in res.get("windows", []) if w.get("speed")))
+    for _ in range(max(1, R // 2)):
+        res = run_vehicles([{"controller": "quat", "clock": "realtime", "params": ekf,
+                             "takeoff_s": plan["takeoff_s"], "windows": [
+                                 {"name": "hover", "scenario": "hover",
+                                  "sim_s": plan["rt_window_s"]}]}])[0][0]
+        w = _window(res, "hover") if "error" not in res else None
+        if w and w["wall_s"] > 0:
+            figs["ekf_cpu_rt_hover"].samples.append(100 * w["cpu_s"] / w["wall_s"])
+            log(f"    ekf real time: CPU {100 * w['cpu_s'] / w['wall_s']:.2f} % of a core")
+        else:
+            figs["ekf_cpu_rt_hover"].reason = short(res.get("error", "no window"))
+    out["ekf"] = runs
 
 
 SPLIT_ROWS = [
@@ -792,7 +831,8 @@ def main(argv: list[str] | None = None) -> int:
     figs = figure_table()
     out: dict = {"plan": plan, "mode": "quick" if args.quick else "full"}
     errors = []
-    funcs = {"micro": section_micro, "lockstep": section_lockstep, "streams": section_streams,
+    funcs = {"micro": section_micro, "lockstep": section_lockstep, "ekf": section_ekf,
+             "streams": section_streams,
              "vehicles": section_vehicles, "realtime": section_realtime}
     skipped = []
     try:
@@ -827,6 +867,7 @@ def main(argv: list[str] | None = None) -> int:
         procs.cleanup()
     sect_of = {"micro": ("plant_step", "quat_update", "lqr_update"),
                "lockstep": tuple(k for k in figs if k.startswith("lockstep_")),
+               "ekf": tuple(k for k in figs if k.startswith("ekf_")),
                "realtime": ("cpu_rt_hover", "cpu_rt_mission", "rt_slips_60s", "rt_late_p99",
                             "cmd_rtt_p50", "cmd_rtt_p99", "param_read_p50",
                             "mission_upload_500", "param_list_rate", "boot_to_armable",

@@ -111,6 +111,7 @@ class Simulation:
                                            self.base_rate_hz)
         self.fc.battery_source = self.battery.reading
         self.fc.failure_sink = self._inject_failure
+        self.fc.truth = self._truth
         self.motor_failure = np.ones(4)  # injected thrust factors (fc/failures.py)
         self.fc.wind_source = self._true_wind
         params.subscribe(("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT"), self._on_battery_param)
@@ -137,6 +138,10 @@ class Simulation:
                           home=home, to_geodetic=self.fc.geo.to_geodetic)
         params.subscribe(tuple(keys), lambda name, value: sensors.set(keys[name], value))
         return sensors
+
+    def _truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """The plant's true state and specific force (SIM_STATE: evaluation, not flight)."""
+        return self.state, self.plant.specific_force_frd(self.state)
 
     def _inject_failure(self, unit: int, ftype: int, instance: int) -> None:
         """The world's side of MAV_CMD_INJECT_FAILURE (validated by fc/failures.py)."""

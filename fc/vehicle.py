@@ -91,6 +91,8 @@ class FlightController:
         #: the world's side of failure injection (runner): (unit, type, instance) -> None
         self.failure_sink: Callable[[int, int, int], None] | None = None
         self.link_blocked = False  # MAVLink signal failure injected (fc/failures.py)
+        #: the plant's truth for SIM_STATE (runner): () -> (state, specific force FRD)
+        self.truth: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None
         self.battery_source: Callable[[], tuple[float, float, float]] | None = None
         #: the estimator's wind, NED [m/s] and its horizontal/vertical variance [m²/s²];
         #: the runner gives the plant's true wind (variance 0), as the truth estimator

@@ -19,11 +19,13 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from fc.mavlink.codec import Packer
 from fc.mavlink.estimator_status import estimator_report, estimator_unhealthy_bits
 from fc.modes import Failsafe
+from sim import quat
 from sim.sensors import ISA_LAPSE_K_M, ISA_T0_K, isa_pressure_pa
 
 # -- identity (docs/MAVLINK.md section 1) -------------------------------------------------
@@ -71,7 +73,7 @@ P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name 
     "NAMED_VALUE_FLOAT", "STATUSTEXT", "COMMAND_ACK", "MESSAGE_INTERVAL", "PING", "TIMESYNC",
     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "PARAM_VALUE", "PARAM_ERROR",
-    "FILE_TRANSFER_PROTOCOL", "SCALED_IMU", "SCALED_PRESSURE", "ESTIMATOR_STATUS")}
+    "FILE_TRANSFER_PROTOCOL", "SCALED_IMU", "SCALED_PRESSURE", "ESTIMATOR_STATUS", "SIM_STATE")}
 #: PARAM_VALUE with the int32 bit pattern written straight into the float field
 P_PARAM_VALUE_INT32 = Packer(mavlink.MAVLink_param_value_message, fmt="<iHH16sB")
 
@@ -325,6 +327,27 @@ class Telemetry:
         return P["SCALED_PRESSURE"].payload(self._ms(), press_pa / 100.0, 0.0,
                                             _i(temp_c * 100.0, -32768, 32767), 0)
 
+    def sim_state(self) -> bytes:
+        """The plant's true state (ArduPilot's SIMSTATE role in common's SIM_STATE), for
+        evaluating the estimate; off unless requested."""
+        fc = self.fc
+        truth = getattr(fc, "truth", None)
+        if truth is not None:
+            x, accel = truth()
+        else:  # a vehicle without a simulated world: its own state is all there is
+            x = np.concatenate([fc.pos_ned_m, fc.vel_ned_m_s, fc.quat, fc.rate_frd_rad_s])
+            accel = fc.accel_frd_m_s2
+        w, qx, qy, qz = _list(x[6:10])
+        roll, pitch, yaw = _list(quat.to_euler(x[6:10]))
+        lat, lon, alt = fc.geo.to_geodetic(x[0:3])
+        ax, ay, az = _list(accel)
+        gx, gy, gz = _list(x[10:13])
+        vn, ve, vd = _list(x[3:6])
+        return P["SIM_STATE"].payload(
+            w, qx, qy, qz, roll, pitch, yaw, ax, ay, az, gx, gy, gz, lat, lon, alt, 0.0, 0.0,
+            vn, ve, vd, _i(lat * 1e7, -900000000, 900000000),
+            _i(lon * 1e7, -1800000000, 1800000000))
+
     def estimator_status(self) -> bytes:
         fc = self.fc
         flags, ratios, acc = estimator_report(getattr(fc, "estimator", None))
@@ -400,6 +423,7 @@ STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("SCALED_IMU",              0.0, Telemetry.scaled_imu),
     StreamSpec("SCALED_PRESSURE",         0.0, Telemetry.scaled_pressure),
     StreamSpec("ESTIMATOR_STATUS",        1.0, Telemetry.estimator_status),
+    StreamSpec("SIM_STATE",               0.0, Telemetry.sim_state),  # truth, on request
     StreamSpec("WIND_COV",                0.5, Telemetry.wind_cov),  # PX4 normal mode: 0.5 Hz
 )
 # fmt: on

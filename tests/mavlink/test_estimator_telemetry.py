@@ -94,3 +94,48 @@ def test_gps_raw_int_is_the_receiver_solution():
     assert (m.lat, m.lon) == (round(g.lat_deg * 1e7), round(g.lon_deg * 1e7))
     assert m.time_usec == g.time_us  # measured, not delivered (110 ms earlier)
     assert (m.eph, m.epv, m.h_acc, m.v_acc) == (70, 110, 900, 1780)  # PX4 sensor_gps_sim
+
+
+def test_sim_state_is_the_truth_off_by_default_and_on_request():
+    """SIM_STATE (108) carries the plant's state; the estimate's LOCAL_POSITION_NED differs
+    from it by the estimation error. Off by default (rate 0), on REQUEST_MESSAGE."""
+    assert SPEC["SIM_STATE"].rate_hz == 0
+    sim = ekf_sim()
+    sim.run(1.0)
+    tel = Telemetry(sim.fc)
+    ss = decode("SIM_STATE", tel)
+    x = sim.state
+    lat, lon, alt = sim.fc.geo.to_geodetic(x[0:3])
+    assert (ss.q1, ss.q2, ss.q3, ss.q4) == pytest.approx(tuple(x[6:10]), abs=1e-7)
+    assert (ss.vn, ss.ve, ss.vd) == pytest.approx(tuple(x[3:6]), abs=1e-6)
+    assert (ss.lat_int, ss.lon_int) == (round(lat * 1e7), round(lon * 1e7))
+    assert ss.zacc == pytest.approx(-9.80665, abs=1e-4)  # resting: the ground holds it
+    lp = decode("LOCAL_POSITION_NED", tel)
+    assert lp.x == pytest.approx(sim.fc.est[0], abs=1e-5) and lp.x != pytest.approx(x[0],
+                                                                                   abs=1e-9)
+
+
+def test_sim_state_on_request_over_mavlink():
+    from fc.mavlink import MavlinkEndpoint
+    from tests.mavlink.gcs import Gcs
+
+    sim = ekf_sim()
+    gcs = Gcs(255, 190)
+    ep = MavlinkEndpoint(sim.fc, outputs=[("127.0.0.1", gcs.port)], bind_ports=[0])
+    sim.attach_link(ep)
+    gcs.vehicle = ep.local_addresses[0]
+    try:
+        sim.run(0.5)
+        assert not [m for m in gcs.collect(0.1) if m.get_type() == "SIM_STATE"]
+        gcs.command_long(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_SIM_STATE, 0, 0, 0, 0,
+                         0, 0)
+        import time
+
+        for _ in range(20):
+            time.sleep(0.001)
+            sim.run(0.002)
+        msg = gcs.recv_match("SIM_STATE", timeout=1.0)
+        assert msg is not None and msg.vd == pytest.approx(sim.state[5], abs=0.01)
+    finally:
+        ep.close()
+        gcs.close()
