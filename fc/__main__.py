@@ -98,6 +98,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=_positive, default=None,
                         help="stop after this many simulated seconds")
     parser.add_argument("--quiet", action="store_true", help="no timing summary on exit")
+    parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                        help="what the vehicle says it is to the ground (default %(default)s): "
+                             "ardupilot is ArduCopter's HEARTBEAT, modes, parameter names, "
+                             "C-cast parameter encoding, home as mission item 0, and streams "
+                             "off until requested (README, 'ArduCopter identity')")
     parser.add_argument("--signing-key-file", type=Path, default=None, metavar="PATH",
                         help="MAVLink 2 signing: accept only frames signed with this key "
                              "and sign what is sent (file mode 0600; `python -m gcs_tools "
@@ -243,7 +248,8 @@ def cmd_emulate(args, on_exit=None) -> int:
         emu = Emulator(airframe=args.airframe, controller=args.controller,
                        base_rate_hz=args.rate, home=args.home, instance=args.instance,
                        outputs=args.out, data_dir=args.data_dir, log_dir=args.log_dir,
-                       log=not args.no_log, signing_key_file=args.signing_key_file)
+                       log=not args.no_log, signing_key_file=args.signing_key_file,
+                       autopilot=args.autopilot)
     except (OSError, ValueError) as exc:
         # a configuration the vehicle cannot start with (unknown airframe, a rate that does
         # not divide the base rate, a busy port, a bad key file): say it, no traceback

@@ -45,7 +45,7 @@ class Emulator:
                  outputs: list[tuple[str, int]] | None = None,
                  data_dir: Path | None = None, log_dir: Path | None = None, log: bool = True,
                  bind_ports: list[int] | None = None, wall_clock=time.monotonic,
-                 signing_key_file: Path | None = None):
+                 signing_key_file: Path | None = None, autopilot: str = "px4"):
         from fc.mavlink import MavlinkEndpoint  # noqa: PLC0415 - pymavlink import is slow
 
         if not 0 <= instance <= MAX_INSTANCE:
@@ -84,7 +84,8 @@ class Emulator:
                 if outputs is None else [0] * len(outputs)
         outputs = outputs or default_outputs(instance)
         self.link = MavlinkEndpoint(fc, outputs=outputs, bind_ports=bind_ports,
-                                    wall_clock=wall_clock, signing_key=self.signing_key)
+                                    wall_clock=wall_clock, signing_key=self.signing_key,
+                                    autopilot=autopilot)
         self.sim.attach_link(self.link)
         self.outputs = outputs
         self.ulog = None
@@ -105,7 +106,9 @@ class Emulator:
         pace = "lockstep, free-running" if not clock.paced else (
             "real time" if clock.speedup == 1 else f"lockstep at {clock.speedup:g}x")
         outs = ", ".join(f"{h}:{p}" for h, p in self.outputs)
-        return (f"quadfc: {self.sim.airframe.name}, controller {fc.controller.name}, "
+        who = "ArduCopter" if self.link.dialect.name == "ardupilot" else "PX4"
+        return (f"quadfc: {self.sim.airframe.name}, {who} identity, "
+                f"controller {fc.controller.name}, "
                 f"sysid {fc.sysid}, {self.sim.base_rate_hz} Hz, {pace}; MAVLink to {outs}; "
                 f"home {fc.home[0]:.6f},{fc.home[1]:.6f},{fc.home[2]:.1f}"
                 + (f"; MAVLink signing on (key {fingerprint(self.signing_key)})"

@@ -57,6 +57,8 @@ class Navigator:
     def __init__(self, fc):
         self.fc = fc
         self.takeoff_alt_m: float | None = None
+        #: (mode, label) entered when a takeoff reached its altitude (fc.cmd_takeoff)
+        self.after_takeoff: tuple[modes.Mode, int | None] = (modes.HOLD, None)
         self.cruise_override_m_s: float | None = None
         self.landing = False
         self.land_after_s: float | None = None
@@ -159,7 +161,7 @@ class Navigator:
     def _after_script(self) -> None:
         fc = self.fc
         if fc.px4_mode == modes.TAKEOFF:
-            fc._set_mode(modes.HOLD)  # PX4: takeoff ends in Hold
+            fc._set_mode(*self.after_takeoff)  # PX4: takeoff ends in Hold
         elif not fc.landed:
             self._script = self._hold_here()
 

@@ -129,6 +129,56 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
 # fmt: on
 
 
+@dataclass(frozen=True)
+class ForeignName:
+    """Another autopilot's name for a table parameter, and how its value converts.
+
+    ``value_there = value_here * scale`` (``scale`` a number, or the name of a vehicle
+    quantity such as ``"capacity_mah"`` that the identity supplies); ``values`` maps enum
+    values here -> there instead, for enums whose numbering differs. ``type`` is the
+    MAV_PARAM_TYPE it has there (ArduPilot's RTL_ALT is an int32 in cm, ours a float in m).
+    """
+
+    name: str
+    table_name: str
+    scale: float | str = 1.0
+    type: int = 9  # MAV_PARAM_TYPE_REAL32
+    values: dict[int, int] | None = None
+
+
+_I8, _I16, _I32 = 2, 4, 6  # MAV_PARAM_TYPE
+
+# fmt: off
+#: ArduCopter's names for the parameters the emulator has (ArduCopter 4.x var_info:
+#: ArduCopter/Parameters.cpp, libraries/AC_WPNav/AC_WPNav.cpp, AC_Fence, AP_BattMonitor,
+#: GCS_MAVLink): the identity ``--autopilot ardupilot`` shows these names, in ArduPilot's
+#: units, for the same values. The one name map; the table above stays the only table.
+ARDUPILOT_NAMES: tuple[ForeignName, ...] = (
+    ForeignName("SYSID_THISMAV", "MAV_SYS_ID", 1, _I16),
+    ForeignName("WPNAV_SPEED", "MPC_XY_CRUISE", 100.0),          # cm/s
+    ForeignName("WPNAV_SPEED_UP", "MPC_Z_VEL_MAX_UP", 100.0),    # cm/s
+    ForeignName("WPNAV_SPEED_DN", "MPC_Z_VEL_MAX_DN", 100.0),    # cm/s
+    ForeignName("WPNAV_ACCEL", "MPC_ACC_HOR", 100.0),            # cm/s/s
+    ForeignName("WPNAV_ACCEL_Z", "MPC_ACC_VERT", 100.0),         # cm/s/s
+    ForeignName("WPNAV_RADIUS", "NAV_ACC_RAD", 100.0),           # cm
+    ForeignName("PILOT_TKOFF_ALT", "MIS_TAKEOFF_ALT", 100.0),    # cm
+    ForeignName("RTL_ALT", "RTL_RETURN_ALT", 100.0, _I32),       # cm
+    ForeignName("RTL_LOIT_TIME", "RTL_LAND_DELAY", 1000.0, _I32),  # ms
+    ForeignName("LAND_SPEED", "MPC_LAND_SPEED", 100.0, _I16),    # cm/s
+    ForeignName("LAND_ALT_LOW", "MPC_LAND_ALT2", 100.0, _I16),   # cm
+    ForeignName("FS_GCS_TIMEOUT", "COM_DL_LOSS_T", 1.0),         # s
+    # FS_GCS_ENABLE: 0 disabled, 1 RTL, 5 land, 7 brake or land (our hold)
+    ForeignName("FS_GCS_ENABLE", "NAV_DLL_ACT", 1, _I8, {0: 0, 1: 7, 2: 1, 3: 5}),
+    ForeignName("FENCE_RADIUS", "GF_MAX_HOR_DIST", 1.0),         # m
+    ForeignName("FENCE_ALT_MAX", "GF_MAX_VER_DIST", 1.0),        # m
+    # FENCE_ACTION: 0 report only, 1 RTL or land, 2 always land (our 0 "none" reads as 0)
+    ForeignName("FENCE_ACTION", "GF_ACTION", 1, _I8, {1: 0, 0: 0, 2: 1, 3: 2}),
+    ForeignName("BATT_LOW_MAH", "BAT_LOW_THR", "capacity_mah"),  # mAh left
+    ForeignName("BATT_CRT_MAH", "BAT_CRIT_THR", "capacity_mah"),  # mAh left
+)
+# fmt: on
+
+
 #: parameter-name prefix of each controller's gains: QC_KP_TRS is the quaternion law's kp_trs
 GAIN_PREFIX = {"quat": "QC_", "lqr": "LQR_"}
 

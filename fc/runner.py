@@ -130,6 +130,7 @@ class Simulation:
         if controller is not None:
             params.set("CTRL_TYPE", controller_index(controller))
         self.fc.sensor_source = self._sensor
+        self.fc.truth_source = self._sensor  # the plant's state, whatever the sensors report
         self.fc.battery_source = self.battery.reading
         params.subscribe(("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT"), self._on_battery_param)
         self._on_battery_param("", 0)

@@ -89,6 +89,8 @@ class FlightController:
         self.events: deque = deque(maxlen=512)
         self.text_listeners: list[Callable[[int, str], None]] = []  # e.g. the flight log
         self.sensor_source: Callable[[], np.ndarray] | None = None
+        #: the plant's true state (SIMSTATE, simulators' "truth"); None: the estimate
+        self.truth_source: Callable[[], np.ndarray] | None = None
         self.battery_source: Callable[[], tuple[float, float, float]] | None = None
         self.scheduler = None
         self.base_rate_hz = 1000
@@ -97,6 +99,11 @@ class FlightController:
         self.est = make_state()
         self.armed = False
         self.px4_mode: modes.Mode = modes.HOLD
+        #: the ground identity's own number for the current mode (ArduCopter's GUIDED and
+        #: BRAKE both fly HOLD), set with the mode by whoever asked for it and cleared when
+        #: the flight controller changes mode by itself; None: the identity's default name
+        #: for ``px4_mode`` (fc/mavlink/dialect.py)
+        self.mode_label: int | None = None
         self.landed = True
         self.landed_state = Landed.ON_GROUND
         self.controller_active = False  # the control laws fly the vehicle (else idle/off)
@@ -480,14 +487,16 @@ class FlightController:
         self.navigator.on_disarmed()
 
     # -- modes -----------------------------------------------------------------------------
-    def _set_mode(self, mode: modes.Mode) -> None:
+    def _set_mode(self, mode: modes.Mode, label: int | None = None) -> None:
         old = self.px4_mode
         self.px4_mode = (int(mode[0]), int(mode[1]))
+        self.mode_label = label
         if old != self.px4_mode:
             self.statustext(Severity.INFO, f"Mode {modes.mode_name(self.px4_mode)}")
         self.navigator.on_mode(self.px4_mode)
 
-    def cmd_set_mode(self, main: int, sub: int) -> tuple[int, str]:
+    def cmd_set_mode(self, main: int, sub: int, label: int | None = None) -> tuple[int, str]:
+        """Enter PX4 mode (main, sub); ``label``: the ground identity's name for it."""
         main, sub = int(main), int(sub)
         if main != modes.Main.AUTO:
             sub = 0
@@ -502,16 +511,20 @@ class FlightController:
             return Result.DENIED, "Mission mode denied: no mission"
         if mode == modes.OFFBOARD and self.wall_clock() - self.offboard_wall_s > OFFBOARD_FRESH_S:
             return Result.DENIED, "Offboard denied: no recent setpoint"
-        if mode == self.px4_mode:
+        if mode == self.px4_mode and label == self.mode_label:
             return Result.ACCEPTED, ""
         if self.failsafe in ("battery_critical",) and mode not in (modes.LAND,):
             return Result.DENIED, "Mode change denied: battery critical, landing"
         self.failsafe = None if self.failsafe in ("geofence", "link") else self.failsafe
-        self._set_mode(mode)
+        self._set_mode(mode, label)
         return Result.ACCEPTED, ""
 
     # -- commands --------------------------------------------------------------------------
-    def cmd_takeoff(self, alt_amsl_m: float = math.nan) -> tuple[int, str]:
+    def cmd_takeoff(self, alt_amsl_m: float = math.nan,
+                    then: tuple[modes.Mode, int | None] = (modes.HOLD, None)
+                    ) -> tuple[int, str]:
+        """Climb to ``alt_amsl_m`` (NaN: MIS_TAKEOFF_ALT above home), then enter mode
+        ``then`` = (mode, label): PX4 holds, ArduCopter stays in the mode it took off in."""
         home_alt = self.home[2]
         if math.isnan(alt_amsl_m):
             alt_rel = float(self.params["MIS_TAKEOFF_ALT"])
@@ -524,7 +537,8 @@ class FlightController:
         if self.failsafe == "battery_critical":
             return Result.DENIED, "Takeoff denied: battery critical"
         self.navigator.takeoff_alt_m = alt_rel
-        self._set_mode(modes.TAKEOFF)
+        self.navigator.after_takeoff = then
+        self._set_mode(modes.TAKEOFF, then[1])
         return Result.ACCEPTED, ""
 
     def cmd_land(self) -> tuple[int, str]:

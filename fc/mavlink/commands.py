@@ -103,7 +103,7 @@ class CommandHandler:
         C = mavlink
         self._table: dict[int, Callable[[Command], Reply]] = {
             C.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
-            C.MAV_CMD_NAV_TAKEOFF: self._takeoff,
+            C.MAV_CMD_NAV_TAKEOFF: lambda c: self._fc(self.ep.dialect.takeoff(c)),
             C.MAV_CMD_NAV_LAND: lambda c: self._fc(self.fc.cmd_land()),
             C.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c: self._fc(self.fc.cmd_rtl()),
             C.MAV_CMD_DO_SET_MODE: self._set_mode,
@@ -135,8 +135,8 @@ class CommandHandler:
         self._handle(cmd, msg, ("I", src.raw), may_be_retry=True)
 
     def handle_set_mode(self, msg, src: Source) -> None:
-        """SET_MODE (QGC): full 32-bit PX4 custom_mode; no ACK expected (QGC watches the
-        HEARTBEAT), so a refusal is reported by STATUSTEXT only."""
+        """SET_MODE (QGC, pymavlink's set_mode): the identity's 32-bit custom_mode; no ACK
+        expected (clients watch the HEARTBEAT), so a refusal is reported by STATUSTEXT only."""
         if msg.target_system not in (0, self.ep.sysid):
             self.ep.stats.rx_ignored += 1
             return
@@ -144,8 +144,7 @@ class CommandHandler:
             self.ep.statustext(mavlink.MAV_SEVERITY_WARNING,
                                "SET_MODE refused: base_mode lacks CUSTOM_MODE_ENABLED")
             return
-        custom = int(msg.custom_mode)
-        result, reason = self.fc.cmd_set_mode((custom >> 16) & 0xFF, (custom >> 24) & 0xFF)
+        result, reason = self.ep.dialect.set_mode_custom(int(msg.custom_mode))
         if int(result) != ACCEPTED:
             self.ep.statustext(mavlink.MAV_SEVERITY_WARNING,
                                reason or f"mode change refused ({int(result)})")
@@ -197,29 +196,14 @@ class CommandHandler:
     def _arm_disarm(self, c: Command) -> Reply:
         if c.p1 not in (0.0, 1.0):  # NaN is in neither
             return DENIED, f"ARM_DISARM: param1 must be 0 or 1, got {c.p1}", None
-        return self._fc(self.fc.cmd_arm(c.p1 == 1.0, c.p2 in FORCE_ARM_MAGIC))
-
-    def _takeoff(self, c: Command) -> Reply:
-        alt = c.p7  # COMMAND_LONG: AMSL (QGC), or NaN = MIS_TAKEOFF_ALT (MAVSDK)
-        if c.frame is not None and math.isfinite(alt):
-            if c.frame not in GLOBAL_FRAMES:
-                return DENIED, f"NAV_TAKEOFF: frame {c.frame} not supported", None
-            if GLOBAL_FRAMES[c.frame]:
-                alt += self.fc.home[2]
-        if math.isinf(alt) or (math.isfinite(alt) and not -1000.0 <= alt <= 100_000.0):
-            return DENIED, f"NAV_TAKEOFF: altitude {alt} m AMSL out of range", None
-        return self._fc(self.fc.cmd_takeoff(alt))
+        return self._fc(self.ep.dialect.arm(c.p1 == 1.0, c.p2 in FORCE_ARM_MAGIC))
 
     def _set_mode(self, c: Command) -> Reply:
         base = _int_in(c.p1, 0, 255)
         if base is None or not base & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return DENIED, f"DO_SET_MODE: param1 {c.p1} lacks MAV_MODE_FLAG_CUSTOM_MODE_ENABLED", \
                 None
-        main = _int_in(c.p2, 0, 255)
-        sub = 0 if math.isnan(c.p3) else _int_in(c.p3, 0, 255)
-        if main is None or sub is None:
-            return DENIED, f"DO_SET_MODE: bad PX4 mode main={c.p2} sub={c.p3}", None
-        return self._fc(self.fc.cmd_set_mode(main, sub))
+        return self._fc(self.ep.dialect.set_mode(c.p2, c.p3))
 
     def _mission_start(self, c: Command) -> Reply:
         first = None
@@ -227,6 +211,7 @@ class CommandHandler:
             first = _int_in(c.p1, 0, 65535)
             if first is None:
                 return DENIED, f"MISSION_START: first item {c.p1} is not an item index", None
+            first = max(0, first - self.ep.dialect.mission_offset)  # ArduPilot: 0 is home
         elif math.isinf(c.p1):
             return DENIED, "MISSION_START: first item is infinite", None
         return self._fc(self.fc.cmd_mission_start(first))
@@ -279,6 +264,7 @@ class CommandHandler:
             seq = _int_in(c.p1, 0, 65535)
             if seq is None:
                 return DENIED, f"DO_SET_MISSION_CURRENT: item {c.p1} is not an index", None
+            seq = max(0, seq - self.ep.dialect.mission_offset)
         return self._fc(self.fc.cmd_set_mission_current(seq))
 
     # -- message requests ----------------------------------------------------------------
@@ -316,6 +302,8 @@ class CommandHandler:
         value = ep.streams.set_interval(msg_id, int(round(interval)), int(self.fc.time_us),
                                         ep.min_stream_interval_us())
         dest = c.src.dest
+        if not ep.dialect.interval_replies_after_ack:
+            return ACCEPTED, "", None  # ArduPilot: the ACK only
         return ACCEPTED, "", lambda: ep.send("MESSAGE_INTERVAL", msg_id, value or -1, dest=dest)
 
     def _get_message_interval(self, c: Command) -> Reply:
@@ -330,5 +318,10 @@ class CommandHandler:
             # MESSAGE_INTERVAL.interval_us: -1 = off, 0 = not available
             value = 0 if interval is None else interval if interval > 0 else -1
         dest = c.src.dest
+        if not ep.dialect.interval_replies_after_ack:
+            # GCS_MAVLINK::handle_command_get_message_interval sends MESSAGE_INTERVAL before
+            # its ACK, FAILED for a message it does not know
+            ep.send("MESSAGE_INTERVAL", msg_id, value, dest=dest)
+            return (ACCEPTED if value else FAILED), "", None
         return ACCEPTED, "", lambda: ep.send("MESSAGE_INTERVAL", msg_id, value, dest=dest)
 

@@ -32,6 +32,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fc.mavlink.codec import Decoder
 from fc.mavlink.commands import CommandHandler
+from fc.mavlink.dialect import make_dialect
 from fc.mavlink.mission import MissionProtocol
 from fc.mavlink.offboard import OffboardHandler
 from fc.mavlink.params import ParamProtocol
@@ -65,7 +66,7 @@ STATUSTEXT_LEN = 50
 
 
 class MavlinkEndpoint:
-    """MAVLink 2 over UDP for one vehicle (PX4 identity, sysid/compid from ``fc``).
+    """MAVLink 2 over UDP for one vehicle (PX4 or ArduCopter identity, ids from ``fc``).
 
     Parameters
     ----------
@@ -87,6 +88,9 @@ class MavlinkEndpoint:
         silently except RADIO_STATUS; all counted in ``stats``). None: no signing.
     signing_clock : callable() -> float
         Unix time [s] for the signing timestamps (``time.time``).
+    autopilot : str
+        The identity, "px4" (default) or "ardupilot" (ArduCopter): fc/mavlink/dialect.py,
+        the one place where the two differ.
 
     Attributes
     ----------
@@ -98,7 +102,7 @@ class MavlinkEndpoint:
                  bind_ports: list[int] | None = None,
                  wall_clock: Callable[[], float] = time.monotonic,
                  bind_host: str = "127.0.0.1", signing_key: bytes | None = None,
-                 signing_clock: Callable[[], float] = time.time):
+                 signing_clock: Callable[[], float] = time.time, autopilot: str = "px4"):
         self.signing = Signing(signing_key, signing_clock) if signing_key is not None \
             else None
         self.fc = fc
@@ -112,12 +116,15 @@ class MavlinkEndpoint:
         self.decoder = Decoder(self.signing)
         self._setup_signing_text_s = -math.inf
         self._carry = None  # the rest of a datagram whose handling ran out of budget
-        self.telemetry = Telemetry(fc)
-        self.streams = StreamScheduler(self.min_stream_interval_us())
+        self.dialect = make_dialect(autopilot, fc)
+        self.telemetry = Telemetry(fc, self.dialect)
+        self.streams = StreamScheduler(self.min_stream_interval_us(),
+                                       on_at_boot=self.dialect.streams_at_boot)
         self.commands = CommandHandler(self)
         self.mission = MissionProtocol(self)
         self.params = ParamProtocol(self)
         self.offboard = OffboardHandler(self)
+        self.dialect.attach(self)
         self._timing_next_us = -1  # -1: not scheduled yet (the first tick does)
         self._mission_key: tuple | None = None
         self._mission_force = False
@@ -151,7 +158,8 @@ class MavlinkEndpoint:
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
-            # REQUEST_DATA_STREAM (MAVProxy, 4 Hz) is ArduPilot's: ignored, as PX4 does
+            # ArduPilot's stream groups (MAVProxy asks for all at 4 Hz); PX4 ignores them
+            M.MAVLINK_MSG_ID_REQUEST_DATA_STREAM: self._on_request_data_stream,
         }
 
     # -- sockets ---------------------------------------------------------------------------
@@ -408,12 +416,13 @@ class MavlinkEndpoint:
             if kind == "statustext":
                 self.statustext(int(event[1]), str(event[2]), _from_fc=True)
             elif kind == "mission_item_reached":
-                self.send("MISSION_ITEM_REACHED", int(event[1]))
+                self.send("MISSION_ITEM_REACHED", int(event[1]) + self.dialect.mission_offset)
             elif kind == "mission_current":
                 self._mission_force = True
 
     def _timing_report(self, now_us: int) -> None:
-        """NAMED_VALUE_FLOAT T_* every FC_TIMING_RPT s of simulated time (0 = off)."""
+        """NAMED_VALUE_FLOAT T_* every FC_TIMING_RPT s of simulated time (0 = off; with
+        the ArduCopter identity only once some telemetry was asked for)."""
         try:
             period_s = float(self.fc.params.get("FC_TIMING_RPT"))
         except (KeyError, TypeError, ValueError):
@@ -427,6 +436,8 @@ class MavlinkEndpoint:
         if now_us < self._timing_next_us:
             return
         self._timing_next_us = now_us + int(period_s * 1e6)
+        if not (self.dialect.streams_at_boot or any(self.streams.interval_us)):
+            return  # ArduPilot: nothing but HEARTBEAT until the ground asks for telemetry
         for payload in self.telemetry.timing():
             self.send_payload("NAMED_VALUE_FLOAT", payload)
 
@@ -448,6 +459,11 @@ class MavlinkEndpoint:
         # a request has target 0/0; a ping addressed to us would be an answer to ours
         if msg.target_system == 0 and msg.target_component == 0:
             self.send("PING", msg.time_usec, msg.seq, src.sysid, src.compid, dest=src.dest)
+
+    def _on_request_data_stream(self, msg, src: Source) -> None:
+        if msg.target_system in (0, self.sysid) and msg.target_component in (0, self.compid):
+            self.dialect.request_data_stream(self, int(msg.req_stream_id),
+                                             int(msg.req_message_rate), int(msg.start_stop))
 
     def _on_setup_signing(self, msg, src: Source) -> None:
         """SETUP_SIGNING over the link is refused, signed or not: the key is the vehicle's

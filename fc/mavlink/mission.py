@@ -35,6 +35,11 @@ MISSION_REQUEST for any seq, in any order, any number of times, is answered with
 verbatim (MAVProxy pipelines requests and never sends the final ACK). ``current`` is 1 on
 the item ``fc.mission.current_seq``.
 
+ArduCopter identity (fc/mavlink/dialect.py ``mission_offset`` 1): item 0 is home, as in
+ArduPilot's AP_Mission. An upload's item 0 is taken and dropped (ArduPilot overwrites it
+with home), a download's item 0 is the current home, and every other sequence number,
+MISSION_CURRENT, MISSION_ITEM_REACHED and DO_JUMP target is the stored item's + 1.
+
 Fence and rally (mission_type 1, 2) are not implemented (AUTOPILOT_VERSION does not claim
 them): a download gets COUNT 0, an upload MISSION_ACK UNSUPPORTED, a clear is accepted.
 """
@@ -253,7 +258,7 @@ class MissionProtocol:
         self.upload = None  # a new COUNT from the same client restarts
         self._completed = None
         self._failed = None
-        if count > self.capacity:
+        if count - self.ep.dialect.mission_offset > self.capacity:
             self._ack(ids, src.dest, M.MAV_MISSION_NO_SPACE)
             self.ep.statustext(M.MAV_SEVERITY_WARNING,
                                f"Mission refused: {count} items, at most {self.capacity} fit")
@@ -314,7 +319,9 @@ class MissionProtocol:
                            param1=float(msg.param1), param2=float(msg.param2),
                            param3=float(msg.param3), param4=float(msg.param4),
                            x=x, y=y, z=float(msg.z), mission_type=TYPE_MISSION)
-        result = validate_item(item, up.count)
+        # ArduPilot's item 0 (home) is replaced by home whatever it holds
+        result = validate_item(item, up.count) if seq >= self.ep.dialect.mission_offset \
+            else M.MAV_MISSION_ACCEPTED
         if result != M.MAV_MISSION_ACCEPTED:
             name = M.enums["MAV_MISSION_RESULT"][result].name.replace("MAV_MISSION_", "")
             self._abort(result, f"Mission item {seq} (command {item.command}, frame "
@@ -331,7 +338,7 @@ class MissionProtocol:
             return
         self.upload = None
         try:
-            self.fc.mission.replace(up.items)
+            self.fc.mission.replace(self.ep.dialect.items_from_ground(up.items))
         except ValueError as exc:
             self._ack(ids, up.dest, M.MAV_MISSION_NO_SPACE)
             self.ep.statustext(M.MAV_SEVERITY_WARNING, f"Mission refused: {exc}")
@@ -375,7 +382,8 @@ class MissionProtocol:
         if not self._for_us(msg):
             return
         mission_type = int(msg.mission_type)
-        count = len(self.fc.mission.items) if mission_type == TYPE_MISSION else 0
+        count = len(self.fc.mission.items) + self.ep.dialect.mission_offset \
+            if mission_type == TYPE_MISSION else 0
         self.ep.send("MISSION_COUNT", src.sysid, src.compid, count, mission_type, dest=src.dest)
 
     def handle_request_int(self, msg, src: Source) -> None:
@@ -387,14 +395,15 @@ class MissionProtocol:
     def _send_item(self, msg, src: Source, legacy: bool) -> None:
         if not self._for_us(msg):
             return
-        items = self.fc.mission.items
+        offset = self.ep.dialect.mission_offset
         seq = int(msg.seq)
-        if int(msg.mission_type) != TYPE_MISSION or not 0 <= seq < len(items):
+        if int(msg.mission_type) != TYPE_MISSION or \
+                not 0 <= seq < len(self.fc.mission.items) + offset:
             self._ack((src.sysid, src.compid), src.dest, M.MAV_MISSION_INVALID_SEQUENCE,
                       int(msg.mission_type))
             return
-        it = items[seq]
-        current = 1 if seq == self.fc.mission.current_seq else 0
+        it = self.ep.dialect.item_to_ground(seq)
+        current = 1 if seq == self.fc.mission.current_seq + offset else 0
         if legacy:
             self.ep.send("MISSION_ITEM", src.sysid, src.compid, seq, it.frame, it.command,
                          current, it.autocontinue, it.param1, it.param2, it.param3, it.param4,
@@ -422,7 +431,8 @@ class MissionProtocol:
         MISSION_CURRENT change detection reports the new item at once."""
         if not self._for_us(msg):
             return
-        result, reason = self.fc.cmd_set_mission_current(int(msg.seq))
+        seq = max(0, int(msg.seq) - self.ep.dialect.mission_offset)
+        result, reason = self.fc.cmd_set_mission_current(seq)
         if int(result) != M.MAV_RESULT_ACCEPTED:
             self.ep.statustext(M.MAV_SEVERITY_WARNING, reason or f"no mission item {msg.seq}")
             self.ep.force_mission_current()  # MAVSDK waits for MISSION_CURRENT either way

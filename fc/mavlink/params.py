@@ -11,10 +11,16 @@
 * Unknown name (read or set): STATUSTEXT + PARAM_ERROR(DOES_NOT_EXIST), no PARAM_VALUE —
   PX4's behaviour (it logs "unknown param" and stays silent); the clients then time out on
   their side, which is what they do with PX4.
-* Encoding: REAL32 as the float; INT32 **bytewise** (the int32's bytes in the float field,
-  ``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE``), which MAVSDK, MAVProxy and QGC all
-  expect from a PX4 autopilot. PARAM_SET is decoded by the type the client declares, from
-  the raw payload bytes (no float round trip that could alter an integer's bit pattern).
+* Encoding: REAL32 as the float; integers **bytewise** for PX4 (the int32's bytes in the
+  float field, ``MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE``), which MAVSDK, MAVProxy
+  and QGC expect from a PX4 autopilot, and **cast to float** for ArduPilot
+  (``..._C_CAST``: AP_Param sends ``(float)value``). PARAM_SET is decoded by the type the
+  client declares, from the raw payload bytes (no float round trip that could alter an
+  integer's bit pattern).
+* Names, units and list: the identity's (fc/mavlink/dialect.py ``params``): PX4 shows the
+  table as it is; ArduCopter shows ArduPilot's names in ArduPilot's units for the same
+  table entries (fc/params.py ``ARDUPILOT_NAMES``: RTL_ALT in cm is RTL_RETURN_ALT in m)
+  and its own SR0_* stream rates.
 * A change made by anyone else (the flight controller itself, a file load) is broadcast
   as PARAM_VALUE too, so every ground station's copy stays true.
 
@@ -25,13 +31,15 @@ makes MAVProxy fall back to PARAM_REQUEST_LIST at once (12 s later if ignored).
 
 from __future__ import annotations
 
+import math
 import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fc.mavlink.codec import bytewise_decode
+from fc.mavlink.dialect import INT_TYPES
 from fc.mavlink.streams import P_PARAM_VALUE_INT32, P
 from fc.mavlink.transport import Destination, Source
+from fc.params import ParamError
 
 M = mavlink
 INT32 = M.MAV_PARAM_TYPE_INT32
@@ -70,16 +78,22 @@ class ParamProtocol:
     def __init__(self, ep):
         self.ep = ep
         self.store = ep.fc.params
+        self.dialect = ep.dialect
+        self.wire = ep.dialect.params  # the list as the ground sees it (names, types)
+        self._wire_index = {w.name: i for i, w in enumerate(self.wire)}
+        self._table_index = {w.table: i for i, w in enumerate(self.wire) if w.table}
         self._lists: dict[Destination, int] = {}  # requester -> next index to send
-        self._changed: dict[str, None] = {}  # names changed by others, to broadcast
-        self._setting: str | None = None  # the name our own PARAM_SET is changing
+        self._changed: dict[int, None] = {}  # indices changed by others, to broadcast
+        self._setting: str | None = None  # the table name our own PARAM_SET is changing
         if hasattr(self.store, "subscribe"):
             self.store.subscribe(None, self._on_change)
 
     # -- helpers -------------------------------------------------------------------------
     def _on_change(self, name: str, _value) -> None:
-        if name != self._setting:
-            self._changed[name] = None  # sent from task_telemetry, not from inside set()
+        if name != self._setting and name in self._table_index:
+            # sent from task_telemetry, not from inside set()
+            self._changed[self._table_index[name]] = None
+
 
     def _for_us(self, msg) -> bool:
         ok = msg.target_system in (0, self.ep.sysid) and \
@@ -88,16 +102,23 @@ class ParamProtocol:
             self.ep.stats.rx_ignored += 1
         return ok
 
+    def _value(self, index: int) -> float | int:
+        """Parameter ``index`` in the ground's units."""
+        w = self.wire[index]
+        if w.table is None:
+            return self.dialect.own_param(w.name)
+        return w.to_wire(self.store.get(w.table))
+
     def _send_value(self, index: int, dest: Destination | None) -> None:
-        store = self.store
-        spec = store.by_index(index)
-        value = store.get(spec.name)
-        if int(spec.type) == INT32:
-            payload = P_PARAM_VALUE_INT32.payload(_name_bytes(spec.name), int(value), INT32,
-                                                  len(store), index)
-        else:
-            payload = P["PARAM_VALUE"].payload(_name_bytes(spec.name), float(value), REAL32,
-                                               len(store), index)
+        w = self.wire[index]
+        value = self._value(index)
+        n = len(self.wire)
+        if w.type in INT_TYPES and not self.dialect.c_cast_params:
+            payload = P_PARAM_VALUE_INT32.payload(_name_bytes(w.name), int(value), w.type, n,
+                                                  index)
+        else:  # REAL32, or an integer cast to float (ArduPilot)
+            payload = P["PARAM_VALUE"].payload(_name_bytes(w.name), float(value), w.type, n,
+                                               index)
         self.ep.send_payload("PARAM_VALUE", payload, dest=dest)
 
     def _error(self, src: Source, name: str, index: int, error: int) -> None:
@@ -111,10 +132,7 @@ class ParamProtocol:
         return raw_id.split("\x00", 1)[0]
 
     def _index_of(self, name: str) -> int | None:
-        try:
-            return self.store.index(name)
-        except KeyError:
-            return None
+        return self._wire_index.get(name)
 
     # -- messages ------------------------------------------------------------------------
     def handle_request_list(self, msg, src: Source) -> None:
@@ -126,7 +144,7 @@ class ParamProtocol:
             return
         index = int(msg.param_index)
         if index >= 0:
-            if index >= len(self.store):
+            if index >= len(self.wire):
                 self._error(src, "", index, PARAM_ERROR_DOES_NOT_EXIST)
                 return
         else:
@@ -150,20 +168,28 @@ class ParamProtocol:
             return
         # PARAM_SET wire layout: param_value float at offset 0 (exact bytes from the raw
         # payload), then target_system, target_component, param_id[16], param_type
-        value = bytewise_decode(src.raw[0:4], int(msg.param_type))
+        value = self.dialect.decode_param(src.raw[0:4], int(msg.param_type))
         refusal: tuple[int, str] | None = None
+        w = self.wire[index]
         if value is None:
             refusal = (PARAM_ERROR_TYPE_UNSUPPORTED,
                        f"PARAM_SET {name}: parameter type {msg.param_type} unsupported")
         else:
-            self._setting = name
+            self._setting = w.table
             try:
-                self.store.set(name, value)
+                if not math.isfinite(value):
+                    raise ParamError(f"{name}: value {value} is not finite")
+                if w.type in INT_TYPES and value != int(value):
+                    raise ParamError(f"{name}: integer parameter, got {value}")
+                if w.table is None:
+                    self.dialect.set_own_param(w.name, value)
+                else:
+                    self.store.set(w.table, w.from_wire(value))
             except ValueError as exc:  # fc.params.ParamError: refused, old value in force
                 refusal = (PARAM_ERROR_VALUE_OUT_OF_RANGE, f"PARAM_SET refused: {exc}")
             finally:
                 self._setting = None
-        self._changed.pop(name, None)
+        self._changed.pop(index, None)
         # first the value in force, to every ground station (the answer clients wait for),
         # then why it is not the requested one
         self._send_value(index, None)
@@ -179,14 +205,12 @@ class ParamProtocol:
     def update(self) -> None:
         """Stream list batches and broadcast changes made by others (every tick)."""
         if self._changed:
-            for name in list(self._changed)[:LIST_BATCH]:
-                del self._changed[name]
-                index = self._index_of(name)
-                if index is not None:
-                    self._send_value(index, None)
+            for index in list(self._changed)[:LIST_BATCH]:
+                del self._changed[index]
+                self._send_value(index, None)
         if not self._lists:
             return
-        n = len(self.store)
+        n = len(self.wire)
         for dest in list(self._lists):
             start = self._lists[dest]
             stop = min(start + LIST_BATCH, n)

@@ -19,22 +19,14 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
 from fc.mavlink.codec import Packer
+from sim import quat
 
-# -- identity (MAVLINK.md section 1) ------------------------------------------------------
+# -- identity: autopilot, version, capabilities and modes are the dialect's (dialect.py) ---
 MAV_TYPE = mavlink.MAV_TYPE_QUADROTOR
-MAV_AUTOPILOT = mavlink.MAV_AUTOPILOT_PX4
-#: PX4 v1.15.0 official (maj<<24 | min<<16 | patch<<8 | type); QGC nags below 1.4.1
-FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
-CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # MAVSDK refuses missions without
-                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 #: "quadfc\0\0" where PX4 puts its git hash
 FLIGHT_CUSTOM_VERSION = tuple(b"quadfc\x00\x00")
 
@@ -68,7 +60,9 @@ P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name 
     "NAMED_VALUE_FLOAT", "STATUSTEXT", "COMMAND_ACK", "MESSAGE_INTERVAL", "PING", "TIMESYNC",
     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "PARAM_VALUE", "PARAM_ERROR",
-    "FILE_TRANSFER_PROTOCOL")}
+    "FILE_TRANSFER_PROTOCOL", "REQUEST_DATA_STREAM")}
+#: ArduPilot's simulator truth (ardupilotmega.xml), sent by ArduCopter SITL in SR0_EXTRA1
+P["SIMSTATE"] = Packer(ardupilotmega.MAVLink_simstate_message)
 #: PARAM_VALUE with the int32 bit pattern written straight into the float field
 P_PARAM_VALUE_INT32 = Packer(mavlink.MAVLink_param_value_message, fmt="<iHH16sB")
 
@@ -101,8 +95,9 @@ class Telemetry:
     conversion (PROJ), is computed once per simulated tick however many streams use it.
     """
 
-    def __init__(self, fc):
+    def __init__(self, fc, dialect):
         self.fc = fc
+        self.dialect = dialect  # fc/mavlink/dialect.py: PX4 or ArduCopter
         self._geo_t: int | None = None
         self._geo = (math.nan, math.nan, math.nan)
 
@@ -118,19 +113,15 @@ class Telemetry:
 
     # -- identity ------------------------------------------------------------------------
     def heartbeat(self) -> bytes:
-        fc = self.fc
-        main, sub = fc.px4_mode
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if fc.armed:
-            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        custom = ((int(main) & 0xFF) << 16) | ((int(sub) & 0xFF) << 24)  # PX4 encoding
-        return P["HEARTBEAT"].payload(MAV_TYPE, MAV_AUTOPILOT, base, custom,
-                                      int(fc.system_status), 3)
+        d = self.dialect
+        return P["HEARTBEAT"].payload(MAV_TYPE, d.autopilot, d.base_mode(), d.custom_mode(),
+                                      d.system_status(), 3)
 
     def autopilot_version(self) -> bytes:
         uid = (0x5155414446430000 | int(self.fc.sysid)) & 0xFFFFFFFFFFFFFFFF  # "QUADFC" + id
+        d = self.dialect
         return P["AUTOPILOT_VERSION"].payload(
-            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, FLIGHT_CUSTOM_VERSION, (0,) * 8,
+            d.capabilities, d.flight_sw_version, 0, 0, 0, FLIGHT_CUSTOM_VERSION, (0,) * 8,
             (0,) * 8, 0, 0, uid, (0,) * 18)
 
     # -- state ---------------------------------------------------------------------------
@@ -258,17 +249,35 @@ class Telemetry:
 
     def mission_current(self) -> bytes:
         fc = self.fc
+        # total excludes a home item 0 (ArduPilot), so on the last item seq == total
         total = len(fc.mission.items)
-        mode = 1 if tuple(fc.px4_mode) == (4, 4) else 2  # MISSION_MODE: in mission / suspended
+        mode = 1 if self.dialect.mission_mode() else 2  # MISSION_MODE: in mission / suspended
+        seq = fc.mission.current_seq + self.dialect.mission_offset
         return P["MISSION_CURRENT"].payload(
-            _i(fc.mission.current_seq, 0, UINT16_MAX), total if total else UINT16_MAX,
-            int(fc.mission_state), mode)
+            _i(seq, 0, UINT16_MAX), total if total else UINT16_MAX, int(fc.mission_state), mode)
 
     def mission_state_key(self) -> tuple:
         """What MISSION_CURRENT reports; a change triggers an immediate send."""
         fc = self.fc
         return (fc.mission.current_seq, len(fc.mission.items), fc.mission_state,
-                tuple(fc.px4_mode) == (4, 4))
+                self.dialect.mission_mode())
+
+    def simstate(self) -> bytes:
+        """SIMSTATE (ardupilotmega): the plant's true attitude, rates and position, which
+        a ground tool compares with what the estimator reports."""
+        fc = self.fc
+        truth = fc.truth_source() if getattr(fc, "truth_source", None) is not None else None
+        if truth is None:
+            q, rate, pos = fc.quat, fc.rate_frd_rad_s, fc.pos_ned_m
+        else:
+            q, rate, pos = truth[6:10], truth[10:13], truth[0:3]
+        r, p, y = _list(quat.to_euler(q))
+        ax, ay, az = _list(fc.accel_frd_m_s2)
+        wx, wy, wz = _list(rate)
+        lat, lon, _ = fc.geo.to_geodetic(pos)
+        return P["SIMSTATE"].payload(r, p, y, ax, ay, az, wx, wy, wz,
+                                     _i(lat * 1e7, -900000000, 900000000),
+                                     _i(lon * 1e7, -1800000000, 1800000000))
 
     def timing(self) -> list[bytes]:
         """The loop-timing report, one NAMED_VALUE_FLOAT per figure (names: timing_name)."""
@@ -323,6 +332,7 @@ STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("ACTUATOR_OUTPUT_STATUS", 10.0, Telemetry.actuator_output_status),
     StreamSpec("MISSION_CURRENT",         1.0, Telemetry.mission_current),  # + on change
     StreamSpec("HIGHRES_IMU",             0.0, Telemetry.highres_imu),  # MAVSDK telemetry.imu
+    StreamSpec("SIMSTATE",                0.0, Telemetry.simstate),  # ArduPilot's SR0_EXTRA1
 )
 # fmt: on
 STREAMS_BY_ID: dict[int, StreamSpec] = {s.msg_id: s for s in STREAMS}
@@ -345,10 +355,12 @@ class StreamScheduler:
     #: slowest interval SET_MESSAGE_INTERVAL accepts [µs]; longer is refused as absurd
     MAX_INTERVAL_US = 60_000_000
 
-    def __init__(self, min_interval_us: int = 1000):
+    def __init__(self, min_interval_us: int = 1000, on_at_boot: bool = True):
         self.min_interval_us = max(1, int(min_interval_us))
         self.specs = STREAMS
-        self.interval_us: list[int] = [self.default_interval_us(s) for s in STREAMS]
+        # ArduPilot sends nothing but HEARTBEAT until a stream is asked for
+        self.interval_us: list[int] = [self.default_interval_us(s) if on_at_boot else 0
+                                       for s in STREAMS]
         self._next_us: list[int | None] = [None] * len(STREAMS)
         #: no stream is due before this [µs]: most ticks stop here (-1: look again)
         self.next_due_us = -1

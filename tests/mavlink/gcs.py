@@ -11,7 +11,7 @@ import socket
 import time
 from collections.abc import Callable
 
-from pymavlink.dialects.v20 import common as mavlink
+from pymavlink.dialects.v20 import ardupilotmega as mavlink  # common + ArduPilot (SIMSTATE)
 
 
 class Gcs:

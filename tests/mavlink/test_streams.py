@@ -9,13 +9,8 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from fc.mavlink.streams import (
-    CAPABILITIES,
-    FLIGHT_SW_VERSION,
-    STREAMS,
-    StreamScheduler,
-    timing_name,
-)
+from fc.mavlink.dialect import Px4
+from fc.mavlink.streams import STREAMS, StreamScheduler, timing_name
 
 from .conftest import close_vehicle, make_vehicle
 
@@ -56,12 +51,12 @@ def test_autopilot_version(vehicle, how):
         command = M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
     assert g.ack(command).result == M.MAV_RESULT_ACCEPTED
     av = g.recv_match("AUTOPILOT_VERSION")
-    assert av is not None and av.capabilities == CAPABILITIES
+    assert av is not None and av.capabilities == Px4.capabilities
     for cap in ("MISSION_INT", "MAVLINK2", "COMMAND_INT", "PARAM_ENCODE_BYTEWISE",
                 "SET_POSITION_TARGET_LOCAL_NED", "SET_ATTITUDE_TARGET"):
         assert av.capabilities & getattr(M, "MAV_PROTOCOL_CAPABILITY_" + cap), cap
     assert not av.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE  # not implemented
-    assert av.flight_sw_version == FLIGHT_SW_VERSION
+    assert av.flight_sw_version == Px4.flight_sw_version
     major, minor, patch = av.flight_sw_version >> 24, (av.flight_sw_version >> 16) & 0xFF, \
         (av.flight_sw_version >> 8) & 0xFF
     assert (major, minor, patch) >= (1, 4, 1)  # QGC nags below

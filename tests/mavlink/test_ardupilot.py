@@ -1,0 +1,269 @@
+"""The ArduCopter identity (``python -m fc --autopilot ardupilot``) against pymavlink.
+
+One real emulator for the module (simulated time at 5x), spoken to as ArduCopter SITL is:
+ardupilotmega dialect, C-cast parameters, home as mission item 0, stream groups,
+ArduCopter's mode numbers. Expected values are ArduCopter's (ArduCopter/mode.h,
+GCS_Mavlink.cpp, libraries/GCS_MAVLink/GCS_Common.cpp, GCS_Param.cpp, AP_Mission).
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as apm
+
+from fc.vehicle import DEFAULT_HOME
+from tests.emulator_process import EmulatorProcess
+
+M = apm
+SPEEDUP = 5.0
+GUIDED, LOITER, STABILIZE, LAND = 4, 5, 0, 9
+
+
+class Link:
+    """A pymavlink ground station (sysid 255) on the emulator's output port."""
+
+    def __init__(self, url: str):
+        self.mav = mavutil.mavlink_connection(url, source_system=255, source_component=190,
+                                              dialect="ardupilotmega")
+        self.hb = self.mav.wait_heartbeat(timeout=30)
+        assert self.hb is not None
+
+    def recv(self, kind, cond=lambda m: True, timeout: float = 5.0):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            m = self.mav.recv_match(type=kind, blocking=True, timeout=0.2)
+            if m is not None and cond(m):
+                return m
+        return None
+
+    def heartbeat(self) -> None:
+        self.mav.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def command(self, cmd: int, *params: float, timeout: float = 5.0):
+        p = list(params) + [0.0] * (7 - len(params))
+        self.mav.mav.command_long_send(1, 1, cmd, 0, *p)
+        return self.recv("COMMAND_ACK", lambda m: m.command == cmd, timeout)
+
+    def set_mode(self, number: int):
+        return self.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
+
+    def mode(self) -> int:
+        return self.recv("HEARTBEAT", lambda m: m.get_srcSystem() == 1).custom_mode
+
+    def param(self, name: str):
+        self.mav.mav.param_request_read_send(1, 1, name.encode(), -1)
+        return self.recv("PARAM_VALUE", lambda m: m.param_id == name, 3.0)
+
+    def param_set(self, name: str, value: float, ptype: int):
+        self.mav.mav.param_set_send(1, 1, name.encode(), value, ptype)
+        return self.recv("PARAM_VALUE", lambda m: m.param_id == name, 3.0)
+
+
+@pytest.fixture(scope="module")
+def link(tmp_path_factory):
+    emu = EmulatorProcess(tmp_path_factory.mktemp("apm"), speedup=SPEEDUP,
+                          extra=["--autopilot", "ardupilot", "--duration", "900"])
+    g = Link(emu.url)
+    try:
+        yield g
+    finally:
+        g.mav.close()
+        emu.stop()
+
+
+def test_identity_heartbeat_and_autopilot_version(link):
+    hb = link.hb
+    assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA)
+    assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert mavutil.mode_string_acm(hb.custom_mode) == "STABILIZE"  # ArduCopter's boot mode
+    ack = link.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    assert ack.result == M.MAV_RESULT_ACCEPTED
+    av = link.recv("AUTOPILOT_VERSION")
+    assert av.capabilities & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    assert not av.capabilities & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    assert av.flight_sw_version >> 24 == 4
+
+
+def test_streams_off_until_requested_then_by_group_and_interval(link):
+    """Only HEARTBEAT until asked; REQUEST_DATA_STREAM(POSITION, 2 Hz) gives
+    GLOBAL_POSITION_INT and LOCAL_POSITION_NED every 500 ms of simulated time and nothing
+    else; SET_MESSAGE_INTERVAL is ACKed only; GET_MESSAGE_INTERVAL's answer comes first."""
+    seen = set()
+    end = time.monotonic() + 2.0  # 10 simulated seconds
+    while time.monotonic() < end:
+        m = link.mav.recv_match(blocking=True, timeout=0.2)
+        if m is not None and m.get_srcSystem() == 1:
+            seen.add(m.get_type())
+    assert seen <= {"HEARTBEAT", "STATUSTEXT"}, seen
+    link.mav.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_POSITION, 2, 1)
+    stamps = []
+    other = set()
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end and len(stamps) < 6:
+        m = link.mav.recv_match(blocking=True, timeout=0.2)
+        if m is None:
+            continue
+        if m.get_type() == "GLOBAL_POSITION_INT":
+            stamps.append(m.time_boot_ms)
+        elif m.get_type() not in ("HEARTBEAT", "STATUSTEXT", "LOCAL_POSITION_NED",
+                                  "NAMED_VALUE_FLOAT"):  # quadfc's loop-timing report
+            other.add(m.get_type())
+    assert len(stamps) == 6 and not other, (stamps, other)
+    gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+    # the first sample goes at the tick after the request, then every 500 ms exactly
+    assert 499 <= gaps[0] <= 500 and set(gaps[1:]) == {500}, gaps
+    sr = link.param("SR0_POSITION")
+    assert sr.param_value == 2.0 and sr.param_type == M.MAV_PARAM_TYPE_INT16
+
+    link.mav.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                   M.MAVLINK_MSG_ID_ATTITUDE, 100_000, 0, 0, 0, 0, 0)
+    order = []
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end and len([o for o in order if o == "ATTITUDE"]) < 3:
+        m = link.mav.recv_match(type=["COMMAND_ACK", "MESSAGE_INTERVAL", "ATTITUDE"],
+                                blocking=True, timeout=0.2)
+        if m is not None:
+            order.append(m.get_type())
+    assert "COMMAND_ACK" in order and "MESSAGE_INTERVAL" not in order
+    link.mav.mav.command_long_send(1, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0,
+                                   M.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0)
+    first = link.recv(["COMMAND_ACK", "MESSAGE_INTERVAL"],
+                      lambda m: getattr(m, "command", M.MAV_CMD_GET_MESSAGE_INTERVAL)
+                      == M.MAV_CMD_GET_MESSAGE_INTERVAL)
+    assert first.get_type() == "MESSAGE_INTERVAL" and first.interval_us == 100_000
+    assert link.recv("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_GET_MESSAGE_INTERVAL
+                     ).result == M.MAV_RESULT_ACCEPTED
+    # SIMSTATE (EXTRA1) carries the truth: at rest on the ground at home
+    link.mav.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_EXTRA1, 4, 1)
+    sim = link.recv("SIMSTATE")
+    assert abs(sim.lat - round(DEFAULT_HOME[0] * 1e7)) <= 1
+    assert abs(sim.lng - round(DEFAULT_HOME[1] * 1e7)) <= 1
+    assert abs(sim.roll) < 1e-3 and abs(sim.pitch) < 1e-3
+    assert link.param("SR0_EXTRA1").param_value == 4.0
+
+
+def test_parameters_c_cast_names_and_units(link):
+    """ArduPilot's names and units over the same table: RTL_ALT is RTL_RETURN_ALT in cm,
+    an INT32 sent as a float (C cast), not as its bytes; a set round-trips."""
+    rtl = link.param("RTL_ALT")
+    assert rtl.param_type == M.MAV_PARAM_TYPE_INT32 and rtl.param_value == 3000.0
+    assert link.param("RTL_RETURN_ALT") is None  # the PX4 name is not there
+    assert link.param("SYSID_THISMAV").param_value == 1.0
+    echo = link.param_set("RTL_ALT", 2000.0, M.MAV_PARAM_TYPE_INT32)
+    assert echo.param_value == 2000.0
+    raw = echo.get_msgbuf()[10:14]  # PARAM_VALUE's float field, first in the payload
+    assert raw == struct.pack("<f", 2000.0)  # cast, not the int32's bytes
+    refused = link.param_set("RTL_ALT", 2000.5, M.MAV_PARAM_TYPE_INT32)
+    assert refused.param_value == 2000.0  # not an integer: refused, old value echoed
+    speed = link.param_set("WPNAV_SPEED", 750.0, M.MAV_PARAM_TYPE_REAL32)
+    assert speed.param_value == 750.0 and speed.param_type == M.MAV_PARAM_TYPE_REAL32
+    fence = link.param_set("FENCE_ACTION", 2.0, M.MAV_PARAM_TYPE_INT8)  # always land
+    assert fence.param_value == 2.0
+    assert link.param_set("FENCE_ACTION", 7.0, M.MAV_PARAM_TYPE_INT8).param_value == 2.0
+    link.mav.mav.param_request_list_send(1, 1)
+    names = {}
+    while (m := link.recv("PARAM_VALUE", timeout=2.0)) is not None:
+        names[m.param_id] = m
+        if len(names) == m.param_count:
+            break
+    assert len(names) == m.param_count
+    assert {"WPNAV_SPEED", "RTL_ALT", "FENCE_RADIUS", "BATT_LOW_MAH", "SR0_EXT_STAT"} <= set(names)
+    assert not {"MPC_XY_CRUISE", "GF_ACTION", "BAT_LOW_THR"} & set(names)
+    assert names["BATT_LOW_MAH"].param_value == pytest.approx(0.15 * 5000, abs=0.1)
+    link.param_set("RTL_ALT", 3000.0, M.MAV_PARAM_TYPE_INT32)
+    link.param_set("WPNAV_SPEED", 500.0, M.MAV_PARAM_TYPE_REAL32)
+
+
+def _upload(link, items) -> int:
+    link.mav.mav.mission_count_send(1, 1, len(items), 0)
+    while True:
+        m = link.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"])
+        assert m is not None
+        if m.get_type() == "MISSION_ACK":
+            return m.type
+        link.mav.mav.send(items[m.seq])
+
+
+def _download(link):
+    link.mav.mav.mission_request_list_send(1, 1, 0)
+    count = link.recv("MISSION_COUNT").count
+    out = []
+    for seq in range(count):
+        link.mav.mav.mission_request_int_send(1, 1, seq, 0)
+        out.append(link.recv("MISSION_ITEM_INT", lambda m, s=seq: m.seq == s))
+    return out
+
+
+def _item(seq, cmd, lat=0.0, lon=0.0, alt=0.0, frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+    return M.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, 0, 0, 0, 0,
+                                              int(round(lat * 1e7)), int(round(lon * 1e7)),
+                                              alt, 0)
+
+
+def test_mission_item_0_is_home(link):
+    """AP_Mission: the uploaded item 0 is replaced by home; the others come back exactly,
+    and MISSION_CURRENT counts from 1."""
+    lat, lon, alt = DEFAULT_HOME
+    items = [_item(0, M.MAV_CMD_NAV_WAYPOINT, 10.0, 20.0, 5.0, M.MAV_FRAME_GLOBAL_INT),
+             _item(1, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 10.0),
+             _item(2, M.MAV_CMD_NAV_WAYPOINT, lat + 2e-4, lon + 1.2345e-5, 10.0)]
+    assert _upload(link, items) == M.MAV_MISSION_ACCEPTED
+    got = _download(link)
+    assert len(got) == 3
+    assert (got[0].x, got[0].y, got[0].z) == (round(lat * 1e7), round(lon * 1e7), alt)
+    for sent, back in zip(items[1:], got[1:], strict=True):
+        assert (back.seq, back.command, back.frame, back.x, back.y, back.z) == \
+            (sent.seq, sent.command, sent.frame, sent.x, sent.y, sent.z)
+    link.mav.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
+                                   M.MAVLINK_MSG_ID_MISSION_CURRENT, 0, 0, 0, 0, 0, 0)
+    cur = link.recv("MISSION_CURRENT")
+    assert (cur.seq, cur.total) == (1, 2)
+
+
+def test_modes_refusals_and_relative_takeoff(link):
+    """ArduCopter's set_mode refusals (FAILED + its STATUSTEXT), takeoff only armed in
+    GUIDED, param7 above home (10 m, not 10 m AMSL), still GUIDED after it, AUTO refused
+    on the ground without a takeoff item first, then LAND."""
+    link.heartbeat()
+    assert link.set_mode(1).result == M.MAV_RESULT_FAILED  # ACRO
+    assert link.recv("STATUSTEXT", lambda m: m.text.startswith("Mode change to ACRO failed"))
+    assert link.set_mode(99).result == M.MAV_RESULT_FAILED
+    assert link.recv("STATUSTEXT", lambda m: m.text == "No such mode 99")
+    assert link.set_mode(GUIDED).result == M.MAV_RESULT_ACCEPTED
+    assert link.mode() == GUIDED
+    assert link.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10).result == \
+        M.MAV_RESULT_FAILED  # disarmed
+    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    # a mission that does not start with a takeoff is refused on the ground (ModeAuto::init)
+    lat, lon, _ = DEFAULT_HOME
+    assert _upload(link, [_item(0, M.MAV_CMD_NAV_WAYPOINT),
+                          _item(1, M.MAV_CMD_NAV_WAYPOINT, lat + 1e-4, lon, 5.0)]) == \
+        M.MAV_MISSION_ACCEPTED
+    assert link.set_mode(3).result == M.MAV_RESULT_FAILED
+    assert link.recv("STATUSTEXT", lambda m: m.text == "Auto: Missing Takeoff Cmd")
+    assert link.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10).result == \
+        M.MAV_RESULT_ACCEPTED
+    link.mav.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_POSITION, 5, 1)
+    top = 0.0
+    end = time.monotonic() + 30.0
+    while time.monotonic() < end:
+        link.heartbeat()
+        pos = link.recv("GLOBAL_POSITION_INT")
+        top = max(top, pos.relative_alt / 1000.0)
+        if abs(pos.relative_alt / 1000.0 - 10.0) < 0.1 and abs(pos.vz) < 10:
+            break
+    assert abs(pos.relative_alt / 1000.0 - 10.0) < 0.1 and top < 10.5, top
+    time.sleep(1.0)
+    assert link.mode() == GUIDED  # ArduCopter stays in the mode it took off in
+    assert link.set_mode(LAND).result == M.MAV_RESULT_ACCEPTED
+    end = time.monotonic() + 30.0
+    while time.monotonic() < end:
+        link.heartbeat()
+        hb = link.recv("HEARTBEAT", lambda m: m.get_srcSystem() == 1)
+        if not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED:
+            break
+    assert hb.custom_mode == LAND and not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
