@@ -23,6 +23,7 @@ from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
 from fc.mavlink.codec import Packer
+from fc.modes import Failsafe
 from sim import quat
 
 # -- identity: autopilot, version, capabilities and modes are the dialect's (dialect.py) ---
@@ -131,7 +132,7 @@ class Telemetry:
         health = SENSORS_PRESENT & ~PREARM_BIT
         if fc.prearm_ok()[0]:
             health |= PREARM_BIT
-        if getattr(fc, "failsafe", None) == "geofence":
+        if getattr(fc, "failsafe", None) is Failsafe.GEOFENCE:
             health &= ~GEOFENCE_BIT
         return P["SYS_STATUS"].payload(
             SENSORS_PRESENT, SENSORS_PRESENT, health,
