@@ -102,6 +102,9 @@ class FlightController:
         #: the flight controller changes mode by itself; None: the identity's default name
         #: for ``px4_mode`` (fc/mavlink/dialect.py)
         self.mode_label: int | None = None
+        #: say "Mode HOLD" on each change (PX4 does; ArduCopter's ground shows the mode
+        #: from HEARTBEAT, and PX4's names would be wrong there)
+        self.announce_modes = True
         self.landed = True
         self.landed_state = Landed.ON_GROUND
         self.controller_active = False  # the control laws fly the vehicle (else idle/off)
@@ -495,7 +498,8 @@ class FlightController:
         self.px4_mode = (int(mode[0]), int(mode[1]))
         self.mode_label = label
         if old != self.px4_mode:
-            self.statustext(Severity.INFO, f"Mode {modes.mode_name(self.px4_mode)}")
+            if self.announce_modes:
+                self.statustext(Severity.INFO, f"Mode {modes.mode_name(self.px4_mode)}")
         self.navigator.on_mode(self.px4_mode)
 
     def cmd_set_mode(self, main: int, sub: int, label: int | None = None) -> tuple[int, str]:

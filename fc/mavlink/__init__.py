@@ -1,8 +1,9 @@
-"""The vehicle's MAVLink endpoint (MAVLink 2 over UDP, PX4 identity).
+"""The vehicle's MAVLink endpoint (MAVLink 2 over UDP, PX4 or ArduCopter identity).
 
 Layout:
 
 - ``endpoint.py``  :class:`MavlinkEndpoint`: the three scheduler tasks and the dispatch table
+- ``dialect.py``   the identity, PX4 or ArduCopter: every difference the ground sees
 - ``transport.py`` UDP sockets, outputs and learned clients, per-destination sequence numbers
 - ``codec.py``     cheap encoding (:class:`~fc.mavlink.codec.Packer`), per-datagram decoding
 - ``signing.py``   MAVLink 2 message signing: signatures, replay protection, key files

@@ -280,6 +280,7 @@ class ArduCopter(Px4):
         self.stream_rates_hz = dict.fromkeys(STREAM_RATE_PARAMS, 0)
         self._ep = None
         fc.mode_label = STABILIZE  # ArduCopter boots in STABILIZE (on the ground: idle)
+        fc.announce_modes = False  # Copter::set_mode sends no text
 
     # -- HEARTBEAT -----------------------------------------------------------------------
     def custom_mode(self) -> int:

@@ -75,6 +75,63 @@ def test_mavproxy(tmp_path):
         emu.stop()
 
 
+def test_mavproxy_flies_the_arducopter_identity(tmp_path):
+    """MAVProxy's own ArduPilot commands, no workaround: parameters by ArduPilot name in
+    cm (C cast), `wp load` with home as item 0, `mode GUIDED`, `arm throttle`,
+    `takeoff 10`, `mode AUTO` (the mission goes on from the takeoff), `mode RTL`,
+    `mode LAND` to the auto-disarm."""
+    port = free_udp_port()
+    emu = EmulatorProcess(tmp_path / "data", [port], speedup=4.0,
+                          extra=["--autopilot", "ardupilot", "--duration", "600"])
+    wpl = tmp_path / "mission.txt"
+    wpl.write_text("QGC WPL 110\n"
+                   "0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1\n"
+                   "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t10.0\t1\n"
+                   "2\t0\t3\t16\t0\t2\t0\t0\t47.39790\t8.5456\t10.0\t1\n"
+                   "3\t0\t3\t16\t0\t2\t0\t0\t47.39790\t8.5458\t10.0\t1\n")
+    mp = ChildProcess([os.path.join(os.path.dirname(sys.executable), "mavproxy.py"),
+                       f"--master=udpin:127.0.0.1:{port}", f"--state-basedir={tmp_path}"],
+                      cwd=tmp_path, stdin=True)
+    try:
+        mp.expect(r"online system 1", timeout=15)
+        mp.expect(r"Mode STABILIZE", timeout=5)  # ArduCopter's boot mode, from HEARTBEAT
+        mp.expect(r"Received \d+ parameters", timeout=15)
+        mp.send("param show RTL_ALT")
+        mp.expect(r"RTL_ALT\s+3000\b")  # RTL_RETURN_ALT 30 m, in cm, an INT32 cast to float
+        mp.send("param set RTL_ALT 2000")
+        for _ in range(10):
+            mp.send("param show RTL_ALT")
+            if mp.expect(r"RTL_ALT\s+(\S+)").group(1) in ("2000", "2000.0"):
+                break
+            time.sleep(0.2)
+        else:
+            raise AssertionError("PARAM_SET RTL_ALT not echoed as 2000")
+        mp.send(f"wp load {wpl}")
+        mp.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", timeout=10)
+        mp.send("wp list")
+        mp.expect(r"Requesting 4 waypoints")
+        mp.expect(r"Saved 4 waypoints", timeout=5)
+        mp.send("mode GUIDED")
+        mp.expect(r"DO_SET_MODE: ACCEPTED")
+        mp.expect(r"Mode GUIDED", timeout=5)
+        mp.send("arm throttle")
+        mp.expect(r"COMPONENT_ARM_DISARM: ACCEPTED")
+        mp.send("takeoff 10")
+        mp.expect(r"NAV_TAKEOFF: ACCEPTED")
+        time.sleep(10.0 / 1.5 / 4.0 + 1.0)  # 10 m at MPC_TKO_SPEED 1.5 m/s, 4x
+        mp.send("mode AUTO")
+        mp.expect(r"Mode AUTO", timeout=5)
+        mp.expect(r"waypoint 3", timeout=30)  # MISSION_CURRENT reached the last item
+        mp.send("mode RTL")
+        mp.expect(r"Mode RTL", timeout=5)
+        mp.send("mode LAND")
+        mp.expect(r"Mode LAND", timeout=5)
+        mp.expect(r"DISARMED", timeout=40)  # landed, then COM_DISARM_LAND
+    finally:
+        mp.stop(quit_command="exit", grace_s=1.0, kill=True)
+        emu.stop()
+
+
 @pytest.mark.filterwarnings("ignore::FutureWarning")
 def test_mavsdk(tmp_path):
     """Connect and health, params, a mission round trip, arm, takeoff, mission to the end,
