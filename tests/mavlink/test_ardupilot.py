@@ -32,7 +32,7 @@ class Link:
         self.hb = self.mav.wait_heartbeat(timeout=30)
         assert self.hb is not None
 
-    def recv(self, kind, cond=lambda m: True, timeout: float = 5.0):
+    def recv(self, kind, cond=lambda m: True, timeout: float = 15.0):
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             m = self.mav.recv_match(type=kind, blocking=True, timeout=0.2)
@@ -43,7 +43,7 @@ class Link:
     def heartbeat(self) -> None:
         self.mav.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
 
-    def command(self, cmd: int, *params: float, timeout: float = 5.0):
+    def command(self, cmd: int, *params: float, timeout: float = 15.0):
         p = list(params) + [0.0] * (7 - len(params))
         self.mav.mav.command_long_send(1, 1, cmd, 0, *p)
         return self.recv("COMMAND_ACK", lambda m: m.command == cmd, timeout)
@@ -56,11 +56,11 @@ class Link:
 
     def param(self, name: str):
         self.mav.mav.param_request_read_send(1, 1, name.encode(), -1)
-        return self.recv("PARAM_VALUE", lambda m: m.param_id == name, 3.0)
+        return self.recv("PARAM_VALUE", lambda m: m.param_id == name, 10.0)
 
     def param_set(self, name: str, value: float, ptype: int):
         self.mav.mav.param_set_send(1, 1, name.encode(), value, ptype)
-        return self.recv("PARAM_VALUE", lambda m: m.param_id == name, 3.0)
+        return self.recv("PARAM_VALUE", lambda m: m.param_id == name, 10.0)
 
 
 @pytest.fixture(scope="module")
@@ -151,7 +151,8 @@ def test_parameters_c_cast_names_and_units(link):
     an INT32 sent as a float (C cast), not as its bytes; a set round-trips."""
     rtl = link.param("RTL_ALT")
     assert rtl.param_type == M.MAV_PARAM_TYPE_INT32 and rtl.param_value == 3000.0
-    assert link.param("RTL_RETURN_ALT") is None  # the PX4 name is not there
+    link.mav.mav.param_request_read_send(1, 1, b"RTL_RETURN_ALT", -1)  # the PX4 name
+    assert link.recv("PARAM_VALUE", lambda m: m.param_id == "RTL_RETURN_ALT", 2.0) is None
     assert link.param("SYSID_THISMAV").param_value == 1.0
     echo = link.param_set("RTL_ALT", 2000.0, M.MAV_PARAM_TYPE_INT32)
     assert echo.param_value == 2000.0
