@@ -112,6 +112,22 @@ _MESSAGES = {
 }
 
 
+class PlantDiverged(ValueError):
+    """The plant cannot take its step: its state, the rotor command or the environment is
+    not finite, or integrating produced NaN/inf (a diverged flight). ``reason`` says which;
+    the flight that hits it is over, as a crash is (fc/lab records it as one)."""
+
+    def __init__(self, where: str, status: int):
+        self.reason = _MESSAGES[status]
+        super().__init__(f"{where}: {self.reason}")
+
+
+def _raise(where: str, status: int):
+    if status == _BAD_DT:
+        raise ValueError(f"{where}: {_MESSAGES[status]}")
+    raise PlantDiverged(where, status)
+
+
 def allocation(airframe: Airframe, motor_efficiency=None) -> np.ndarray:
     """The plant's ``A``: the airframe's allocation matrix with motor ``i``'s column (its
     thrust and drag torque) scaled by ``motor_efficiency[i]`` (default all 1)."""
@@ -454,8 +470,10 @@ class Quadrotor:
 
         Raises
         ------
+        PlantDiverged
+            On NaN/inf in the state, command or env, or a non-finite result (a ValueError).
         ValueError
-            On a wrong shape, NaN/inf in any input, ``dt_s <= 0``, or a non-finite result.
+            On a wrong shape or ``dt_s <= 0``.
         """
         x, cmd = state, rotor_cmd_rad_s
         # every tick passes the arrays the plant and the FC made: hand those to the kernel
@@ -470,7 +488,7 @@ class Quadrotor:
         out = np.empty(STATE_SIZE)
         status = _step_kernel(x, cmd, float(dt_s), self._params, env, out)
         if status:
-            raise ValueError(f"Quadrotor.step: {_MESSAGES[status]}")
+            _raise("Quadrotor.step", status)
         return out
 
     def step_n(self, state, rotor_cmd_rad_s, dt_s, n: int, env=None) -> np.ndarray:
@@ -483,7 +501,7 @@ class Quadrotor:
         out = np.empty(STATE_SIZE)
         status = _step_n_kernel(x, cmd, float(dt_s), n, self._params, env, out)
         if status:
-            raise ValueError(f"Quadrotor.step_n: {_MESSAGES[status]}")
+            _raise("Quadrotor.step_n", status)
         return out
 
     @staticmethod
