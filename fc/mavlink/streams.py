@@ -96,9 +96,13 @@ class Telemetry:
     conversion (PROJ), is computed once per simulated tick however many streams use it.
     """
 
-    def __init__(self, fc, dialect):
+    def __init__(self, fc, dialect=None):
+        if dialect is None:
+            from fc.mavlink.dialect import Px4  # noqa: PLC0415 - dialect.py imports this module
+
+            dialect = Px4(fc)
         self.fc = fc
-        self.dialect = dialect  # fc/mavlink/dialect.py: PX4 or ArduCopter
+        self.dialect = dialect  # fc/mavlink/dialect.py: PX4 (default) or ArduCopter
         self._geo_t: int | None = None
         self._geo = (math.nan, math.nan, math.nan)
 
