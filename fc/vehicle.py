@@ -225,6 +225,15 @@ class FlightController:
                                        np.array([0.0, 0.0, -self.airframe.gravity_m_s2]))
         return np.array([0.0, 0.0, -self.output.thrust_n / self.airframe.mass_kg])
 
+    @property
+    def battery_capacity_mah(self) -> float:
+        return float((self.airframe.battery or {}).get("capacity_mah", 5000.0))
+
+    def truth(self) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
+        """The plant's attitude, body rates and geodetic position (SIMSTATE's truth)."""
+        state = self.truth_source() if self.truth_source is not None else self.est
+        return state[QUAT], state[RATE], self.geo.to_geodetic(state[POS])
+
     def geodetic(self) -> tuple[float, float, float]:
         return self.geo.to_geodetic(self.est[POS])
 
@@ -358,7 +367,7 @@ class FlightController:
     def _report_control_health(self) -> None:
         """STATUSTEXT when the controller reports a condition (Euler singularity) or the
         motors stay saturated: once at onset, once when it clears."""
-        text = getattr(self.controller, "status_text", None)
+        text = self.controller.status_text
         if text and text != self._last_ctrl_text:
             self.statustext(Severity.WARNING, text)
         self._last_ctrl_text = text

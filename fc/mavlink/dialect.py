@@ -262,8 +262,7 @@ class ArduCopter(Px4):
 
     def __init__(self, fc):
         super().__init__(fc)
-        battery = getattr(getattr(fc, "airframe", None), "battery", None) or {}
-        quantities = {"capacity_mah": float(battery.get("capacity_mah", 5000.0))}
+        quantities = {"capacity_mah": float(fc.battery_capacity_mah)}
         names = {n.table_name: n for n in ARDUPILOT_NAMES}
         wire = []
         for spec in fc.params.specs:
@@ -302,7 +301,8 @@ class ArduCopter(Px4):
         fc = self.fc
         if fc.failsafe is not None and fc.armed:
             return M.MAV_STATE_CRITICAL
-        return M.MAV_STATE_STANDBY if getattr(fc, "landed", True) else M.MAV_STATE_ACTIVE
+        landed = fc.landed_state == M.MAV_LANDED_STATE_ON_GROUND
+        return M.MAV_STATE_STANDBY if landed else M.MAV_STATE_ACTIVE
 
     # -- modes ---------------------------------------------------------------------------
     def mode_name(self, number: int) -> str:
@@ -321,9 +321,10 @@ class ArduCopter(Px4):
         name, behaviour, why = COPTER_MODES[custom]
         if behaviour is None:
             return M.MAV_RESULT_FAILED, f"Mode change to {name} failed: {why}"
-        if custom == STABILIZE and not fc.landed:
+        landed = fc.landed_state == M.MAV_LANDED_STATE_ON_GROUND
+        if custom == STABILIZE and not landed:
             return M.MAV_RESULT_FAILED, f"Mode change to {name} failed: {RC}"
-        if custom == AUTO and fc.armed and fc.landed:
+        if custom == AUTO and fc.armed and landed:
             items = fc.mission.items
             if items and items[0].command != M.MAV_CMD_NAV_TAKEOFF:
                 # ModeAuto::init: no flips from a mission that does not start with a takeoff
@@ -355,7 +356,8 @@ class ArduCopter(Px4):
         mode = self.custom_mode()
         must_navigate = c.p3 == 0.0 or math.isnan(c.p3)
         allowed = mode in COPTER_TAKEOFF or (mode == ALT_HOLD and not must_navigate)
-        if not (fc.armed and fc.landed and allowed and math.isfinite(alt_rel)
+        landed = fc.landed_state == M.MAV_LANDED_STATE_ON_GROUND
+        if not (fc.armed and landed and allowed and math.isfinite(alt_rel)
                 and alt_rel > -float(fc.pos_ned_m[2])):
             return M.MAV_RESULT_FAILED, ""
         result, reason = fc.cmd_takeoff(fc.home[2] + alt_rel, then=(fc.px4_mode, mode))
