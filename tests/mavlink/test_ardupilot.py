@@ -20,6 +20,9 @@ from tests.emulator_process import EmulatorProcess
 
 M = apm
 SPEEDUP = 5.0
+#: instance 3: sysid 4, so nothing another test's vehicle (sysid 1) sends can be taken for it
+INSTANCE = 3
+SYSID = 1 + INSTANCE
 GUIDED, LOITER, STABILIZE, LAND = 4, 5, 0, 9
 
 
@@ -29,14 +32,15 @@ class Link:
     def __init__(self, url: str):
         self.mav = mavutil.mavlink_connection(url, source_system=255, source_component=190,
                                               dialect="ardupilotmega")
-        self.hb = self.mav.wait_heartbeat(timeout=30)
+        self.hb = self.recv("HEARTBEAT", timeout=30)
         assert self.hb is not None
 
     def recv(self, kind, cond=lambda m: True, timeout: float = 15.0):
+        """The next message of ``kind`` (a name or a list) from our vehicle meeting ``cond``."""
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             m = self.mav.recv_match(type=kind, blocking=True, timeout=0.2)
-            if m is not None and cond(m):
+            if m is not None and m.get_srcSystem() == SYSID and cond(m):
                 return m
         return None
 
@@ -45,28 +49,29 @@ class Link:
 
     def command(self, cmd: int, *params: float, timeout: float = 15.0):
         p = list(params) + [0.0] * (7 - len(params))
-        self.mav.mav.command_long_send(1, 1, cmd, 0, *p)
+        self.mav.mav.command_long_send(SYSID, 1, cmd, 0, *p)
         return self.recv("COMMAND_ACK", lambda m: m.command == cmd, timeout)
 
     def set_mode(self, number: int):
         return self.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
 
     def mode(self) -> int:
-        return self.recv("HEARTBEAT", lambda m: m.get_srcSystem() == 1).custom_mode
+        return self.recv("HEARTBEAT").custom_mode
 
     def param(self, name: str):
-        self.mav.mav.param_request_read_send(1, 1, name.encode(), -1)
+        self.mav.mav.param_request_read_send(SYSID, 1, name.encode(), -1)
         return self.recv("PARAM_VALUE", lambda m: m.param_id == name, 10.0)
 
     def param_set(self, name: str, value: float, ptype: int):
-        self.mav.mav.param_set_send(1, 1, name.encode(), value, ptype)
+        self.mav.mav.param_set_send(SYSID, 1, name.encode(), value, ptype)
         return self.recv("PARAM_VALUE", lambda m: m.param_id == name, 10.0)
 
 
 @pytest.fixture(scope="module")
 def link(tmp_path_factory):
     emu = EmulatorProcess(tmp_path_factory.mktemp("apm"), speedup=SPEEDUP,
-                          extra=["--autopilot", "ardupilot", "--duration", "900"])
+                          extra=["--autopilot", "ardupilot", "--duration", "900",
+                                 "--instance", str(INSTANCE)])
     g = Link(emu.url)
     try:
         yield g
@@ -99,13 +104,13 @@ def test_streams_off_until_requested_then_by_group_and_interval(link):
         if m is not None and m.get_srcSystem() == 1:
             seen.add(m.get_type())
     assert seen <= {"HEARTBEAT", "STATUSTEXT"}, seen
-    link.mav.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_POSITION, 2, 1)
+    link.mav.mav.request_data_stream_send(SYSID, 1, M.MAV_DATA_STREAM_POSITION, 2, 1)
     stamps = []
     other = set()
-    end = time.monotonic() + 3.0
+    end = time.monotonic() + 15.0  # 3 simulated seconds; wall time for a loaded machine
     while time.monotonic() < end and len(stamps) < 6:
         m = link.mav.recv_match(blocking=True, timeout=0.2)
-        if m is None:
+        if m is None or m.get_srcSystem() != SYSID:
             continue
         if m.get_type() == "GLOBAL_POSITION_INT":
             stamps.append(m.time_boot_ms)
@@ -119,17 +124,17 @@ def test_streams_off_until_requested_then_by_group_and_interval(link):
     sr = link.param("SR0_POSITION")
     assert sr.param_value == 2.0 and sr.param_type == M.MAV_PARAM_TYPE_INT16
 
-    link.mav.mav.command_long_send(1, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+    link.mav.mav.command_long_send(SYSID, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                                    M.MAVLINK_MSG_ID_ATTITUDE, 100_000, 0, 0, 0, 0, 0)
     order = []
-    end = time.monotonic() + 2.0
+    end = time.monotonic() + 10.0
     while time.monotonic() < end and len([o for o in order if o == "ATTITUDE"]) < 3:
         m = link.mav.recv_match(type=["COMMAND_ACK", "MESSAGE_INTERVAL", "ATTITUDE"],
                                 blocking=True, timeout=0.2)
-        if m is not None:
+        if m is not None and m.get_srcSystem() == SYSID:
             order.append(m.get_type())
     assert "COMMAND_ACK" in order and "MESSAGE_INTERVAL" not in order
-    link.mav.mav.command_long_send(1, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0,
+    link.mav.mav.command_long_send(SYSID, 1, M.MAV_CMD_GET_MESSAGE_INTERVAL, 0,
                                    M.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0)
     first = link.recv(["COMMAND_ACK", "MESSAGE_INTERVAL"],
                       lambda m: getattr(m, "command", M.MAV_CMD_GET_MESSAGE_INTERVAL)
@@ -138,7 +143,7 @@ def test_streams_off_until_requested_then_by_group_and_interval(link):
     assert link.recv("COMMAND_ACK", lambda m: m.command == M.MAV_CMD_GET_MESSAGE_INTERVAL
                      ).result == M.MAV_RESULT_ACCEPTED
     # SIMSTATE (EXTRA1) carries the truth: at rest on the ground at home
-    link.mav.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_EXTRA1, 4, 1)
+    link.mav.mav.request_data_stream_send(SYSID, 1, M.MAV_DATA_STREAM_EXTRA1, 4, 1)
     sim = link.recv("SIMSTATE")
     assert abs(sim.lat - round(DEFAULT_HOME[0] * 1e7)) <= 1
     assert abs(sim.lng - round(DEFAULT_HOME[1] * 1e7)) <= 1
@@ -151,9 +156,9 @@ def test_parameters_c_cast_names_and_units(link):
     an INT32 sent as a float (C cast), not as its bytes; a set round-trips."""
     rtl = link.param("RTL_ALT")
     assert rtl.param_type == M.MAV_PARAM_TYPE_INT32 and rtl.param_value == 3000.0
-    link.mav.mav.param_request_read_send(1, 1, b"RTL_RETURN_ALT", -1)  # the PX4 name
+    link.mav.mav.param_request_read_send(SYSID, 1, b"RTL_RETURN_ALT", -1)  # the PX4 name
     assert link.recv("PARAM_VALUE", lambda m: m.param_id == "RTL_RETURN_ALT", 2.0) is None
-    assert link.param("SYSID_THISMAV").param_value == 1.0
+    assert link.param("SYSID_THISMAV").param_value == SYSID  # MAV_SYS_ID
     echo = link.param_set("RTL_ALT", 2000.0, M.MAV_PARAM_TYPE_INT32)
     assert echo.param_value == 2000.0
     raw = echo.get_msgbuf()[10:14]  # PARAM_VALUE's float field, first in the payload
@@ -165,7 +170,7 @@ def test_parameters_c_cast_names_and_units(link):
     fence = link.param_set("FENCE_ACTION", 2.0, M.MAV_PARAM_TYPE_INT8)  # always land
     assert fence.param_value == 2.0
     assert link.param_set("FENCE_ACTION", 7.0, M.MAV_PARAM_TYPE_INT8).param_value == 2.0
-    link.mav.mav.param_request_list_send(1, 1)
+    link.mav.mav.param_request_list_send(SYSID, 1)
     names = {}
     while (m := link.recv("PARAM_VALUE", timeout=2.0)) is not None:
         names[m.param_id] = m
@@ -180,7 +185,7 @@ def test_parameters_c_cast_names_and_units(link):
 
 
 def _upload(link, items) -> int:
-    link.mav.mav.mission_count_send(1, 1, len(items), 0)
+    link.mav.mav.mission_count_send(SYSID, 1, len(items), 0)
     while True:
         m = link.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"])
         assert m is not None
@@ -190,17 +195,17 @@ def _upload(link, items) -> int:
 
 
 def _download(link):
-    link.mav.mav.mission_request_list_send(1, 1, 0)
+    link.mav.mav.mission_request_list_send(SYSID, 1, 0)
     count = link.recv("MISSION_COUNT").count
     out = []
     for seq in range(count):
-        link.mav.mav.mission_request_int_send(1, 1, seq, 0)
+        link.mav.mav.mission_request_int_send(SYSID, 1, seq, 0)
         out.append(link.recv("MISSION_ITEM_INT", lambda m, s=seq: m.seq == s))
     return out
 
 
 def _item(seq, cmd, lat=0.0, lon=0.0, alt=0.0, frame=M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
-    return M.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, 0, 0, 0, 0,
+    return M.MAVLink_mission_item_int_message(SYSID, 1, seq, frame, cmd, 0, 1, 0, 0, 0, 0,
                                               int(round(lat * 1e7)), int(round(lon * 1e7)),
                                               alt, 0)
 
@@ -219,7 +224,7 @@ def test_mission_item_0_is_home(link):
     for sent, back in zip(items[1:], got[1:], strict=True):
         assert (back.seq, back.command, back.frame, back.x, back.y, back.z) == \
             (sent.seq, sent.command, sent.frame, sent.x, sent.y, sent.z)
-    link.mav.mav.command_long_send(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
+    link.mav.mav.command_long_send(SYSID, 1, M.MAV_CMD_REQUEST_MESSAGE, 0,
                                    M.MAVLINK_MSG_ID_MISSION_CURRENT, 0, 0, 0, 0, 0, 0)
     cur = link.recv("MISSION_CURRENT")
     assert (cur.seq, cur.total) == (1, 2)
@@ -248,7 +253,7 @@ def test_modes_refusals_and_relative_takeoff(link):
     assert link.recv("STATUSTEXT", lambda m: m.text == "Auto: Missing Takeoff Cmd")
     assert link.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10).result == \
         M.MAV_RESULT_ACCEPTED
-    link.mav.mav.request_data_stream_send(1, 1, M.MAV_DATA_STREAM_POSITION, 5, 1)
+    link.mav.mav.request_data_stream_send(SYSID, 1, M.MAV_DATA_STREAM_POSITION, 5, 1)
     top = 0.0
     end = time.monotonic() + 30.0
     while time.monotonic() < end:
@@ -264,7 +269,7 @@ def test_modes_refusals_and_relative_takeoff(link):
     end = time.monotonic() + 30.0
     while time.monotonic() < end:
         link.heartbeat()
-        hb = link.recv("HEARTBEAT", lambda m: m.get_srcSystem() == 1)
+        hb = link.recv("HEARTBEAT")
         if not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED:
             break
     assert hb.custom_mode == LAND and not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
