@@ -379,6 +379,7 @@ class Vehicle:
         self.streams: dict[str, str] = {}
         #: home as ArduPilot's mission item 0 said it in the last download
         self.mission_home: tuple[float, float, float] | None = None
+        self.uploaded_items: list[MissionItem] = []
 
     # -- lifetime ----------------------------------------------------------------------
     @classmethod
@@ -1064,23 +1065,42 @@ class Vehicle:
                 it.z, 0)
 
     def to_vehicle_items(self, items: list[MissionItem]) -> list[MissionItem]:
-        """The items as this vehicle numbers them: on ArduPilot home comes first as item
-        0 (the vehicle rewrites it with its home), every item one seq later and DO_JUMP
-        targets with it; on PX4 unchanged."""
+        """The items as this vehicle takes them; on PX4 unchanged.
+
+        ArduPilot: home comes first as item 0 (the vehicle rewrites it with its home),
+        every item one seq later and DO_JUMP targets with it; and since its missions have
+        no local frames (AP_Mission refuses MAV_FRAME_LOCAL_NED), a navigation item in
+        LOCAL_NED becomes GLOBAL_RELATIVE_ALT_INT about the vehicle's home, through the
+        same topocentric frame (:mod:`gcs_tools.geo`), so one file flies alike on both.
+        """
         if not self.dialect.mission_home_item:
             return list(items)
         lat, lon, alt = self.home()
         home = MissionItem(seq=0, frame=mavlink.MAV_FRAME_GLOBAL,
                            command=mavlink.MAV_CMD_NAV_WAYPOINT, x=int(round(lat * 1e7)),
                            y=int(round(lon * 1e7)), z=float(alt))
-        return [home] + [dataclasses.replace(
-            it, seq=it.seq + 1,
-            param1=it.param1 + 1 if it.command == mavlink.MAV_CMD_DO_JUMP else it.param1)
-            for it in items]
+        out = [home]
+        for it in items:
+            it = dataclasses.replace(
+                it, seq=it.seq + 1,
+                param1=it.param1 + 1 if it.command == mavlink.MAV_CMD_DO_JUMP else it.param1)
+            if it.frame == mavlink.MAV_FRAME_LOCAL_NED and \
+                    it.command in mf.NAV_POSITION_COMMANDS:
+                up = -it.z if math.isfinite(it.z) else 0.0
+                if it.command == mavlink.MAV_CMD_NAV_TAKEOFF and it.x == 0 and it.y == 0:
+                    # a takeoff "here" (the YAML's): climb where it is, no position
+                    x = y = 0
+                else:
+                    ilat, ilon, _ = ned_to_geodetic((lat, lon, alt), it.x / 1e4, it.y / 1e4, -up)
+                    x, y = int(round(ilat * 1e7)), int(round(ilon * 1e7))
+                it = dataclasses.replace(it, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                         x=x, y=y, z=up)
+            out.append(it)
+        return out
 
     def from_vehicle_items(self, items: list[MissionItem]) -> list[MissionItem]:
-        """Inverse of :meth:`to_vehicle_items`: ArduPilot's home item (0) is dropped (and
-        kept in :attr:`mission_home`)."""
+        """The vehicle's items in a file's numbering: ArduPilot's home item (0) is dropped
+        (and kept in :attr:`mission_home`), seqs and DO_JUMP targets one less."""
         if not self.dialect.mission_home_item or not items:
             return list(items)
         h = items[0]
@@ -1113,6 +1133,8 @@ class Vehicle:
                 raise ValueError(f"item {i} has seq {it.seq}")
         self.request_capabilities()  # may legacy requests be answered with ITEM_INT?
         items = self.to_vehicle_items(items)
+        #: what was uploaded, as a download reads it back (file numbering, vehicle frames)
+        self.uploaded_items = self.from_vehicle_items(items)
         n = len(items)
         t0 = time.monotonic()
         self.mav.mission_count_send(self.target_system, self.target_component, n, 0)

@@ -148,7 +148,8 @@ def cmd_upload(args) -> int:
               f"{time.monotonic() - t0:.2f} s")
         if args.verify:
             back = v.mission_download()
-            bad = [i for i, (a, b) in enumerate(zip(mission.items, back, strict=False))
+            sent = v.uploaded_items  # the file's items as this vehicle takes them
+            bad = [i for i, (a, b) in enumerate(zip(sent, back, strict=False))
                    if not a.same_as(b)]
             if len(back) != len(mission) or bad:
                 raise CheckFailed(f"verify: downloaded {len(back)} items, differing at "

@@ -376,6 +376,13 @@ class ArduCopterPeer:
             self.mav.mission_request_send(*src, 0, 0)
         elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and self._upload is not None:
             up = self._upload
+            if msg.frame not in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT,
+                                 mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                 mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                 mavlink.MAV_FRAME_MISSION):
+                self._upload = None  # AP_Mission::mavlink_int_to_mission_cmd
+                self.mav.mission_ack_send(*src, mavlink.MAV_MISSION_UNSUPPORTED_FRAME, 0)
+                return
             if kind == "MISSION_ITEM":
                 x, y = int(round(msg.x * 1e7)), int(round(msg.y * 1e7))
             else:
@@ -452,8 +459,10 @@ class ArduCopterPeer:
             self.mission_state = mavlink.MISSION_STATE_COMPLETE
             return
         _s, frame, cmd, _p1, _p2, _p3, _p4, x, y, z = self.mission[self.mission_seq]
+        relative = frame in (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                             mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
-            goal = [self.pos[0], self.pos[1], -z]
+            goal = [self.pos[0], self.pos[1], -z if relative else HOME[2] - z]
         elif cmd == mavlink.MAV_CMD_NAV_LAND:  # lands in AUTO, done on touchdown
             goal = [self.pos[0], self.pos[1], 0.5]
             self.target = goal
@@ -463,14 +472,8 @@ class ArduCopterPeer:
             self._set_mode(MODES["RTL"])
             return
         elif cmd == mavlink.MAV_CMD_NAV_WAYPOINT:
-            if frame == mavlink.MAV_FRAME_LOCAL_NED:
-                n, e, down = x / 1e4, y / 1e4, z
-            else:
-                n, e = self._ned(x / 1e7, y / 1e7) if (x or y) else self.pos[:2]
-                down = -z if frame in (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                                       mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) \
-                    else HOME[2] - z
-            goal = [n, e, down]
+            n, e = self._ned(x / 1e7, y / 1e7) if (x or y) else self.pos[:2]
+            goal = [n, e, -z if relative else HOME[2] - z]
         else:  # DO_ commands: done at once
             self._reached(report=False)
             return

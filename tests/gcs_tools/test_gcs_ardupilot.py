@@ -222,3 +222,100 @@ def test_mission_upload_puts_home_at_item_0_and_verifies(gcs, tmp_path, mission_
             [(it.command, it.param1) for it in items]
         if mission_int:
             assert [(it.x, it.y) for it in back.items] == [(it.x, it.y) for it in items]
+
+
+# -- flying ----------------------------------------------------------------------------------
+FLY = """steps:
+  - takeoff: 10
+  - goto: {north: 15, east: 5, up: 10, radius: 0.5, timeout: 30}
+  - check: {north: 15, east: 5, up: 10, tol: 0.5, armed: true, mode: GUIDED, landed: false}
+  - mode: BRAKE
+  - land
+"""
+
+
+@pytest.mark.parametrize("message_interval", [True, False])
+def test_fly_takes_off_in_guided_relative_and_sees_the_landing(gcs, tmp_path, message_interval):
+    script = tmp_path / "f.yaml"
+    script.write_text(FLY)
+    with ArduCopterPeer(free_udp_port(), message_interval=message_interval) as copter:
+        r = gcs("fly", script, "--url", copter.url)
+        assert r.code == 0, r.out + r.err
+        (takeoff,) = copter.commands(mavlink.MAV_CMD_NAV_TAKEOFF)
+        assert takeoff.param7 == 10.0  # metres above home, not AMSL (488 + 10)
+        # GUIDED and armed before NAV_TAKEOFF, in that order
+        order = [(m.command, m.param1, m.param2) for m in copter.received
+                 if m.get_type() == "COMMAND_LONG" and m.command in (
+                     mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+                     mavlink.MAV_CMD_NAV_TAKEOFF)][:3]
+        assert [c for c, _p1, _p2 in order] == [mavlink.MAV_CMD_DO_SET_MODE,
+                                                 mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+                                                 mavlink.MAV_CMD_NAV_TAKEOFF]
+        assert order[0][2] == MODE_NUMBERS["GUIDED"] and order[1][1] == 1
+        # landed, disarmed, where it was: the land step waited for that
+        assert copter.land_complete and not copter.armed
+        assert copter.pos == pytest.approx([15, 5, 0], abs=0.3)
+        # without SET_MESSAGE_INTERVAL no EXTENDED_SYS_STATE ever came: landing was seen
+        # from HEARTBEAT (STANDBY, disarmed) alone
+        assert ("EXTENDED_SYS_STATE" in copter.intervals_s) == message_interval
+
+
+SQUARE = """takeoff: 5
+waypoints:
+  - [20, 0, 5]
+  - [20, 20, 5]
+  - [0, 20, 5]
+  - [0, 0, 5]
+end: land
+"""
+
+
+def test_mission_run_flies_the_square_in_auto(gcs, copter, tmp_path):
+    import json
+
+    path = tmp_path / "sq.yaml"
+    path.write_text(SQUARE)
+    out = tmp_path / "sum.json"
+    r = gcs("mission", "run", path, "--json", out, "--max-xtrack", "0.5", "--mission-timeout",
+            "60", "--step-timeout", "30", "--url", copter.url)
+    assert r.code == 0, r.out + r.err
+    sm = json.loads(out.read_text())
+    assert sm["completed"] and sm["outcome"] == "complete"
+    n = sm["file_items"]
+    assert sm["reached"] == list(range(n))  # the file's numbering, not the vehicle's
+    assert sm["takeoff_alt_m"] == 5.0 and sm["max_alt_m"] == pytest.approx(5.0, abs=0.3)
+    assert sm["final_position_ned_m"] == pytest.approx([0, 0, 0], abs=0.3)
+    assert copter.commands(mavlink.MAV_CMD_NAV_TAKEOFF)[0].param7 == 5.0
+    assert not copter.armed
+
+
+def test_timing_measures_the_interval_without_message_interval(gcs, copter, tmp_path):
+    import json
+
+    out = tmp_path / "t.json"
+    r = gcs("timing", "--rate", "20", "--duration", "2", "--rtt-count", "3", "--json", out,
+            "--url", copter.url)
+    assert r.code == 0, r.out + r.err
+    rep = json.loads(out.read_text())
+    assert rep["interval_source"] == "measured"
+    # the peer sends every 50 ms of its clock to the nearest 10 ms loop step (at x5 speed)
+    assert 40e3 <= rep["interval_us"] <= 60e3
+    assert rep["received"] > 20 and rep["vehicle_speed"] == pytest.approx(5.0, rel=0.2)
+    assert rep["rtt_ms"]["n"] == 3
+    assert "measured" in r.out
+
+
+def test_a_local_mission_goes_to_ardupilot_in_the_relative_frame(gcs, copter, tmp_path):
+    from gcs_tools.geo import ned_to_geodetic
+
+    path = tmp_path / "sq.yaml"
+    path.write_text(SQUARE)
+    r = gcs("mission", "upload", path, "--verify", "--url", copter.url)
+    assert r.code == 0, r.err  # the verify compares with what ArduPilot was sent
+    stored = copter.mission[1:]
+    assert {st[1] for st in stored} == {mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+    takeoff, wp1 = stored[0], stored[1]
+    assert (takeoff[2], takeoff[7], takeoff[8], takeoff[9]) == \
+        (mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 5.0)
+    lat, lon, _ = ned_to_geodetic((47.397742, 8.545594, 488.0), 20.0, 0.0, -5.0)
+    assert (wp1[7], wp1[8], wp1[9]) == (round(lat * 1e7), round(lon * 1e7), 5.0)
