@@ -122,6 +122,11 @@ class LockstepClock:
     def paced(self) -> bool:
         return self.speedup is not None
 
+    @property
+    def free_running(self) -> bool:
+        """Ticks back to back, as fast as the CPU allows (no speed-up given)."""
+        return self.speedup is None
+
     def restart(self) -> None:
         """Forget the time origin (e.g. after a pause); the next tick starts now."""
         self._t0_ns = None

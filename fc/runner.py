@@ -30,12 +30,10 @@ from sim.airframe import Airframe, load_airframe
 from sim.battery import Battery
 from sim.disturbances import PARAMS as DISTURBANCE_PARAMS
 from sim.disturbances import Disturbances, Schedule, parse_schedule
-from sim.quadrotor import Quadrotor, make_state
+from sim.quadrotor import ROTOR, Quadrotor, make_state
 from sim.sensors import SENSOR_SPECS, Sensors
 
 LINK_TASKS = ("receive", "telemetry", "heartbeat")
-#: free-running lockstep runs the receive task once every this many ticks (Simulation.run)
-FREE_RUNNING_RECEIVE_TICKS = 5
 
 
 def _idle() -> None:
@@ -182,7 +180,7 @@ class Simulation:
             self._battery_update()
 
     def _battery_update(self) -> None:
-        w0, w1, w2, w3 = self.state[13:17].tolist()
+        w0, w1, w2, w3 = self.state[ROTOR].tolist()
         power_w = self._k_drag * (w0 ** 3 + w1 ** 3 + w2 ** 3 + w3 ** 3)
         self.battery.update(power_w, self.fc.armed, 10 * self.dt_s)
 
@@ -190,7 +188,9 @@ class Simulation:
             until: Callable[[], bool] | None = None) -> None:
         """Tick until ``duration_s`` of simulated time passed, ``until()`` or a stop request.
 
-        ``clock`` paces the ticks (fc/clock.py); None runs them back to back (lockstep).
+        ``clock`` paces the ticks (fc/clock.py); None (or a free-running clock) runs them
+        back to back: the scheduler is then in its free-running mode (the receive task at
+        the lower rate the task table declares) and telemetry fills datagrams across ticks.
         """
         end_tick = math.inf if duration_s is None else \
             self.scheduler.tick + int(round(duration_s * self.base_rate_hz))
@@ -198,20 +198,15 @@ class Simulation:
         scheduler, tick = self.scheduler, self.tick
         if period is None and until is None:  # lockstep, free-running: the tight loop
             link = self.link
+            scheduler.free_running = True
             if link is not None:
-                # ticks ~10 µs apart: telemetry fills datagrams across ticks, and the
-                # sockets are looked at every FREE_RUNNING_RECEIVE_TICKS ticks (~50 µs of
-                # wall time) instead of a poll syscall per tick; when a datagram comes in
-                # wall time is arbitrary in this mode, so nothing is lost by the grid
                 link.free_running(True)
-                receive_hz = scheduler.rate_hz("receive")
-                scheduler.set_rate("receive", receive_hz / FREE_RUNNING_RECEIVE_TICKS)
             try:
                 while scheduler.tick < end_tick and not self.stop_requested:
                     tick()
             finally:
+                scheduler.free_running = False
                 if link is not None:
-                    scheduler.set_rate("receive", receive_hz)
                     link.free_running(False)
             return
         while scheduler.tick < end_tick and not self.stop_requested:

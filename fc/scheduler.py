@@ -38,12 +38,16 @@ class TaskSpec:
 
     ``rate`` is a rate in Hz, the string ``"base"`` (every tick) or the name of a parameter
     holding the rate (so rates are tunable and validated like any other parameter).
+    ``free_running_every`` > 1: in free-running lockstep (:attr:`Scheduler.free_running`:
+    ticks back to back, ~10 µs of wall time apart) the task runs only once every this many
+    of its periods.
     """
 
     name: str
     rate: float | str
     budget_us: float
     description: str = ""
+    free_running_every: int = 1
 
 
 class RateError(ValueError):
@@ -192,12 +196,15 @@ class Task:
     run and overrun counts come from the histogram (``hist.over`` counts runs over the
     budget when the samples are binned)."""
 
-    __slots__ = ("spec", "fn", "interval_ticks", "next_tick", "hist", "samples", "errors",
-                 "_runs_before")
+    __slots__ = ("spec", "fn", "rate_interval_ticks", "interval_ticks", "next_tick", "hist",
+                 "samples", "errors", "_runs_before")
 
     def __init__(self, spec: TaskSpec, fn: Callable[[], None], interval_ticks: int):
         self.spec = spec
         self.fn = fn
+        #: interval of the task's rate [ticks]; ``interval_ticks`` is the one in force
+        #: (longer in free-running lockstep for a task that declares it)
+        self.rate_interval_ticks = interval_ticks
         self.interval_ticks = interval_ticks
         self.next_tick = 0  # due at tick 0
         self.errors = 0
@@ -250,6 +257,7 @@ class Scheduler:
                       for spec, fn in tasks]
         self._by_name = {t.spec.name: t for t in self.tasks}
         self.tick = 0
+        self._free_running = False
         #: wall time a tick is allowed [ns]: the base period, shorter with a speed-up
         self._allowed_ns = self.period_ns
         self._reset_loop_stats()
@@ -291,13 +299,36 @@ class Scheduler:
         """Change a task's rate; it takes effect at the next tick (due again ``interval``
         ticks after its last run)."""
         task = self._by_name[name]
-        interval = ticks_per_run(self.base_rate_hz, rate_hz)
+        task.rate_interval_ticks = ticks_per_run(self.base_rate_hz, rate_hz)
+        self._apply_interval(task)
+
+    def _apply_interval(self, task: Task) -> None:
+        interval = task.rate_interval_ticks
+        if self._free_running:
+            interval *= task.spec.free_running_every
         if task.runs:
             task.next_tick += interval - task.interval_ticks
         task.interval_ticks = interval  # not started yet: stays due at tick 0
 
     def rate_hz(self, name: str) -> float:
-        return self.base_rate_hz / self._by_name[name].interval_ticks
+        """The task's rate [Hz] (its table rate or parameter; free-running aside)."""
+        return self.base_rate_hz / self._by_name[name].rate_interval_ticks
+
+    @property
+    def free_running(self) -> bool:
+        """Free-running lockstep: ticks run back to back, so a task with
+        ``TaskSpec.free_running_every`` > 1 runs that many times less often (the receive
+        task: a socket poll every tick would cost more than the tick's own work)."""
+        return self._free_running
+
+    @free_running.setter
+    def free_running(self, on: bool) -> None:
+        if bool(on) == self._free_running:
+            return
+        self._free_running = bool(on)
+        for task in self.tasks:
+            if task.spec.free_running_every != 1:
+                self._apply_interval(task)
 
     def run_tick(self, lateness_ns: int = 0, period_ns: int | None = None) -> None:
         """Run every task due at the current tick, then advance to the next tick.

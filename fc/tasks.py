@@ -7,9 +7,18 @@ Each row: name, rate (Hz, "base" = every tick, or the parameter holding it), tim
 [µs], what it does. A task named ``x`` is the method ``task_x`` of the first object that
 has it (the flight controller; the MAVLink endpoint, a flight log or an in-process setpoint
 source bind theirs when attached, fc/runner.py; a row nothing owns does nothing).
+
+Free-running lockstep (no clock: ticks back to back, ~10 µs of wall time apart) runs the
+receive task once every ``FREE_RUNNING_RECEIVE_EVERY`` ticks (~50 µs of wall time) instead
+of a socket poll per tick: when a datagram arrives in wall time is arbitrary in that mode,
+so nothing is lost by the coarser grid (``TaskSpec.free_running_every``,
+``Scheduler.free_running``).
 """
 
 from fc.scheduler import TaskSpec
+
+#: free-running lockstep: the receive task runs once every this many ticks
+FREE_RUNNING_RECEIVE_EVERY = 5
 
 # fmt: off
 TASKS: tuple[TaskSpec, ...] = (
@@ -21,7 +30,8 @@ TASKS: tuple[TaskSpec, ...] = (
              "setpoint for this position step"),
     TaskSpec("position",   "FC_POS_RATE",  80,  "position law -> thrust vector/attitude target"),
     TaskSpec("navigation", "FC_NAV_RATE", 300,  "modes, mission, land detector, failsafes"),
-    TaskSpec("receive",    "base",        300,  "receive and handle MAVLink datagrams"),
+    TaskSpec("receive",    "base",        300,  "receive and handle MAVLink datagrams",
+             free_running_every=FREE_RUNNING_RECEIVE_EVERY),
     TaskSpec("telemetry",  "base",        300,  "send the telemetry streams that are due"),
     TaskSpec("heartbeat",  1,             100,  "HEARTBEAT to every link"),
     TaskSpec("flight_log", 100,           100,  "append a row to the flight log (if recording)"),

@@ -183,7 +183,8 @@ class MavlinkEndpoint:
     def free_running(self, on: bool) -> None:
         """The loop runs ticks back to back (free-running lockstep): telemetry fills
         datagrams across ticks (Transport.flush). Turning it off sends what is held at
-        once. (The loop also runs the receive task less often then: Simulation.run.)"""
+        once. (The scheduler also runs the receive task less often then, as the task table
+        declares: fc/tasks.py.)"""
         self.transport.hold = bool(on)
         if not on:
             self.transport.flush_held()

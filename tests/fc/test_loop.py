@@ -5,11 +5,12 @@ import time
 import numpy as np
 import pytest
 
+from fc.clock import LockstepClock
 from fc.lab.flight import fly_trajectory
 from fc.lab.trajectories import make_trajectory
 from fc.params import ParamError
 from fc.runner import Simulation
-from fc.tasks import TASKS
+from fc.tasks import FREE_RUNNING_RECEIVE_EVERY, TASKS
 
 
 def counting_sim(**kw):
@@ -27,11 +28,18 @@ def counting_sim(**kw):
     return sim, seen
 
 
-def test_every_task_runs_rate_times_duration_at_the_right_instants():
+@pytest.mark.parametrize("free_running", [False, True])
+def test_every_task_runs_rate_times_duration_at_the_right_instants(free_running):
+    """Paced (the table's rates) and free-running lockstep (the receive task at the lower
+    rate its row declares, fc/tasks.py)."""
     sim, seen = counting_sim()
-    sim.run(2.0)
+    if free_running:
+        sim.run(2.0)
+    else:
+        sim.run(2.0, clock=LockstepClock(1000, speedup=1e6))  # paced, never waits long
+    receive_hz = 1000 // FREE_RUNNING_RECEIVE_EVERY if free_running else 1000
     expected_hz = {"sensors": 1000, "attitude": 500, "motors": 500, "position": 100,
-                   "navigation": 50, "setpoint_source": 100, "receive": 1000,
+                   "navigation": 50, "setpoint_source": 100, "receive": receive_hz,
                    "telemetry": 1000, "heartbeat": 1, "flight_log": 100}
     for name, hz in expected_hz.items():
         assert len(seen[name]) == 2 * hz, name

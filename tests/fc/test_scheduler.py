@@ -160,6 +160,35 @@ def test_free_running_lockstep_never_waits():
     assert ft.sleeps == []
 
 
+def test_free_running_mode_runs_a_declared_task_at_its_lower_rate_and_restores_it():
+    calls = {"rx": [], "tx": []}
+    sched = None
+    table = [(TaskSpec("rx", "base", 100, free_running_every=5),
+              lambda: calls["rx"].append(sched.tick)),
+             (TaskSpec("tx", 500, 100, free_running_every=1),
+              lambda: calls["tx"].append(sched.tick))]
+    sched = Scheduler(1000, table)
+    assert LockstepClock(1000).free_running and not LockstepClock(1000, 2.0).free_running
+    for _ in range(10):
+        sched.run_tick()
+    sched.free_running = True
+    for _ in range(100):
+        sched.run_tick()
+    assert sched.rate_hz("rx") == 1000  # the table's rate; the mode is separate
+    sched.set_rate("rx", 500)  # a rate change while free-running keeps the factor
+    for _ in range(100):
+        sched.run_tick()
+    sched.free_running = False
+    for _ in range(10):
+        sched.run_tick()
+    rx = calls["rx"]
+    assert rx[:10] == list(range(10))
+    assert rx[10:30] == list(range(14, 110, 5))  # due 5 ticks after the run at tick 9
+    assert rx[30:40] == list(range(119, 210, 10))  # 500 Hz x 1/5: every 10 ticks
+    assert rx[40:] == [211, 213, 215, 217, 219]  # back at 500 Hz
+    assert calls["tx"] == list(range(0, 220, 2))  # undeclared: untouched by the mode
+
+
 def test_window_reports_only_what_happened_since_the_previous_window():
     now = [0]
     cost = [1_000]

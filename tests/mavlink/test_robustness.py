@@ -297,13 +297,13 @@ def test_held_frames_go_out_on_an_idle_tick_once_the_hold_time_passed():
 
 
 def test_free_running_lockstep_reads_the_sockets_every_fifth_tick_and_still_answers(tmp_path):
-    """Free-running, the receive task runs once every FREE_RUNNING_RECEIVE_TICKS ticks
+    """Free-running, the receive task runs once every FREE_RUNNING_RECEIVE_EVERY ticks
     (ticks come every ~10 µs of wall time: no poll syscall per tick): exactly 200 runs in
     1000 ticks, a command waiting in the socket is answered, and the task is back at the
     base rate once the loop returns."""
     from fc.clock import LockstepClock  # noqa: PLC0415
     from fc.emulator import Emulator  # noqa: PLC0415
-    from fc.runner import FREE_RUNNING_RECEIVE_TICKS  # noqa: PLC0415
+    from fc.tasks import FREE_RUNNING_RECEIVE_EVERY  # noqa: PLC0415
 
     g = Gcs()
     emu = Emulator(data_dir=tmp_path, outputs=[("127.0.0.1", g.port)], bind_ports=[0],
@@ -318,8 +318,9 @@ def test_free_running_lockstep_reads_the_sockets_every_fifth_tick_and_still_answ
         time.sleep(0.01)  # the datagram is in the socket before the first tick
         runs = task.runs
         emu.run(clock, 1.0)
-        assert task.runs - runs == 1000 // FREE_RUNNING_RECEIVE_TICKS == 200
-        assert sched.rate_hz("receive") == 1000
+        assert task.runs - runs == 1000 // FREE_RUNNING_RECEIVE_EVERY == 200
+        assert sched.rate_hz("receive") == 1000 and not sched.free_running
+        assert task.interval_ticks == 1
         assert emu.link.stats.rx_msgs == 1
         assert g.ack(M.MAV_CMD_REQUEST_MESSAGE).result == M.MAV_RESULT_ACCEPTED
     finally:
