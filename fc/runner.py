@@ -21,6 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from fc.control import controller_index
+from fc.estimator import EKF, make_estimator
 from fc.params import ParamStore, build_specs
 from fc.scheduler import Scheduler
 from fc.tasks import TASKS
@@ -29,11 +30,10 @@ from sim.airframe import Airframe, load_airframe
 from sim.battery import Battery
 from sim.disturbances import PARAMS as DISTURBANCE_PARAMS
 from sim.disturbances import Disturbances, Schedule, parse_schedule
-from sim.quadrotor import Quadrotor, make_state
+from sim.quadrotor import ROTOR, Quadrotor, make_state
+from sim.sensors import SENSOR_SPECS, Sensors
 
 LINK_TASKS = ("receive", "telemetry", "heartbeat")
-#: free-running lockstep runs the receive task once every this many ticks (Simulation.run)
-FREE_RUNNING_RECEIVE_TICKS = 5
 
 
 def _idle() -> None:
@@ -102,6 +102,10 @@ class Simulation:
         if controller is not None:
             params.set("CTRL_TYPE", controller_index(controller))
         self.fc.sensor_source = self._sensor
+        self.sensors = self._make_sensors(params, home)
+        self.fc.estimator = make_estimator(int(params["FC_EST_TYPE"]), self._sensor,
+                                           self.sensors, params, self.fc.geo, self.airframe,
+                                           self.base_rate_hz)
         self.fc.battery_source = self.battery.reading
         self.fc.wind_source = self._true_wind
         params.subscribe(("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT"), self._on_battery_param)
@@ -117,6 +121,17 @@ class Simulation:
 
     def _sensor(self) -> np.ndarray:
         return self.state
+
+    def _make_sensors(self, params: ParamStore, home) -> Sensors | None:
+        """The simulated sensors when the EKF flies (the truth estimator needs none)."""
+        if int(params["FC_EST_TYPE"]) != EKF:
+            return None
+        keys = {name: key for key, name, *_ in SENSOR_SPECS}
+        sensors = Sensors(self.airframe, {k: params[n] for n, k in keys.items()},
+                          seed=int(params["SIM_SEED"]), base_rate_hz=self.base_rate_hz,
+                          home=home, to_geodetic=self.fc.geo.to_geodetic)
+        params.subscribe(tuple(keys), lambda name, value: sensors.set(keys[name], value))
+        return sensors
 
     def _true_wind(self) -> tuple[np.ndarray, float, float]:
         """The wind at the vehicle (sim/disturbances.py), as a perfect estimate."""
@@ -152,6 +167,8 @@ class Simulation:
     def tick(self, lateness_ns: int = 0, period_ns: int | None = None) -> None:
         """One base tick: FC tasks at t_n, then the plant from t_n to t_n+1."""
         scheduler = self.scheduler
+        if self.sensors is not None:  # the world's sensors read the state at t_n
+            self.sensors.sample(self.state, self.env, self.plant._params)
         scheduler.run_tick(lateness_ns, period_ns)
         dist = self.disturbances
         if dist.active and scheduler.tick > dist.next_tick:  # tick n ran: the step from t_n
@@ -163,7 +180,7 @@ class Simulation:
             self._battery_update()
 
     def _battery_update(self) -> None:
-        w0, w1, w2, w3 = self.state[13:17].tolist()
+        w0, w1, w2, w3 = self.state[ROTOR].tolist()
         power_w = self._k_drag * (w0 ** 3 + w1 ** 3 + w2 ** 3 + w3 ** 3)
         self.battery.update(power_w, self.fc.armed, 10 * self.dt_s)
 
@@ -171,7 +188,9 @@ class Simulation:
             until: Callable[[], bool] | None = None) -> None:
         """Tick until ``duration_s`` of simulated time passed, ``until()`` or a stop request.
 
-        ``clock`` paces the ticks (fc/clock.py); None runs them back to back (lockstep).
+        ``clock`` paces the ticks (fc/clock.py); None (or a free-running clock) runs them
+        back to back: the scheduler is then in its free-running mode (the receive task at
+        the lower rate the task table declares) and telemetry fills datagrams across ticks.
         """
         end_tick = math.inf if duration_s is None else \
             self.scheduler.tick + int(round(duration_s * self.base_rate_hz))
@@ -179,20 +198,15 @@ class Simulation:
         scheduler, tick = self.scheduler, self.tick
         if period is None and until is None:  # lockstep, free-running: the tight loop
             link = self.link
+            scheduler.free_running = True
             if link is not None:
-                # ticks ~10 µs apart: telemetry fills datagrams across ticks, and the
-                # sockets are looked at every FREE_RUNNING_RECEIVE_TICKS ticks (~50 µs of
-                # wall time) instead of a poll syscall per tick; when a datagram comes in
-                # wall time is arbitrary in this mode, so nothing is lost by the grid
                 link.free_running(True)
-                receive_hz = scheduler.rate_hz("receive")
-                scheduler.set_rate("receive", receive_hz / FREE_RUNNING_RECEIVE_TICKS)
             try:
                 while scheduler.tick < end_tick and not self.stop_requested:
                     tick()
             finally:
+                scheduler.free_running = False
                 if link is not None:
-                    scheduler.set_rate("receive", receive_hz)
                     link.free_running(False)
             return
         while scheduler.tick < end_tick and not self.stop_requested:

@@ -225,7 +225,7 @@ class FigureEight(Trajectory):
 
 
 class Spiral(Trajectory):
-    """The thesis' spiral, eq. 3.1 as read in DESIGN.md, after a climb from the ground.
+    """The thesis' spiral, eq. 3.1 as read in docs/CONTROL.md, after a climb from the ground.
 
     With ``s = (t − climb_s) / t_f`` in [0, 1]::
 
