@@ -87,6 +87,7 @@ class Emulator:
         self.link = MavlinkEndpoint(fc, outputs=outputs, bind_ports=bind_ports,
                                     wall_clock=wall_clock, signing_key=self.signing_key)
         self.sim.attach_link(self.link)
+        self.link.params.persistence = self.storage  # PARAM_SET echoed once on disk
         self.outputs = outputs
         self.ulog = None
         #: what :meth:`run` changed in its thread's scheduling when paced (fc/clock.py)

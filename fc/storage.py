@@ -7,6 +7,11 @@ or the new file. Files (JSON) in the vehicle's data directory:
 
 - ``params.json``: parameters that differ from their defaults,
 - ``mission.json``: the mission items verbatim (NaN kept as JSON NaN).
+
+Every write gets a ticket (1, 2, ...) when queued; :attr:`Storage.saved` is the ticket of
+the last write finished, in queue order. The parameter protocol holds a PARAM_SET's echo
+until the write that holds the new value is on disk (fc/mavlink/params.py), so a client
+that saw the echo can kill the vehicle at once and find the value after a restart.
 """
 
 from __future__ import annotations
@@ -43,6 +48,10 @@ class Storage:
         for stale in self.dir.glob(".*.tmp"):  # left by a save that was killed mid-write
             stale.unlink(missing_ok=True)
         self._queue: queue.Queue = queue.Queue()
+        #: ticket of the last write queued (loop thread) and of the last one finished,
+        #: written or failed (writer thread; an int, read without a lock)
+        self.queued = 0
+        self.saved = 0
         self._thread = threading.Thread(target=self._writer, name="quadfc-storage", daemon=True)
         self._thread.start()
         self.errors: list[str] = []
@@ -72,27 +81,34 @@ class Storage:
         except (ValueError, TypeError, KeyError, OSError) as exc:
             return [], f"{self.mission_path}: {exc}"
 
-    def queue_params(self, store: ParamStore) -> None:
-        """Snapshot the parameters now and write them in the background."""
+    def queue_params(self, store: ParamStore) -> int:
+        """Snapshot the parameters now and write them in the background; the ticket."""
         snapshot = ParamStore(store.specs)
         for name, value in store.items():
             snapshot._values[name] = value  # a copy, already validated
-        self._queue.put((self.params_path, snapshot.save))
+        return self._put(self.params_path, snapshot.save)
 
-    def queue_mission(self, items) -> None:
+    def queue_mission(self, items) -> int:
+        """Write the mission in the background; the ticket."""
         text = mission_to_json(items)
-        self._queue.put((self.mission_path, lambda path: atomic_write_text(path, text)))
+        return self._put(self.mission_path, lambda path: atomic_write_text(path, text))
+
+    def _put(self, path: Path, write) -> int:
+        self.queued += 1
+        self._queue.put((path, write, self.queued))
+        return self.queued
 
     def _writer(self) -> None:
         while True:
             job = self._queue.get()
             if job is None:
                 return
-            path, write = job
+            path, write, ticket = job
             try:
                 write(path)
             except OSError as exc:  # disk full, permissions: report, keep flying
                 self.errors.append(f"{path}: {exc}")
+            self.saved = ticket
 
     def close(self) -> None:
         """Finish pending writes."""

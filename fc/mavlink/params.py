@@ -26,6 +26,7 @@ makes MAVProxy fall back to PARAM_REQUEST_LIST at once (12 s later if ignored).
 from __future__ import annotations
 
 import struct
+from collections import deque
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -70,6 +71,11 @@ class ParamProtocol:
     def __init__(self, ep):
         self.ep = ep
         self.store = ep.fc.params
+        #: where parameter changes are written (``fc.storage.Storage``: ``queued`` and
+        #: ``saved`` tickets), or None (no persistence: echoes go out at once)
+        self.persistence = None
+        #: PARAM_SET echoes waiting for their value to be on disk: (ticket, index, value)
+        self._held: deque[tuple[int, int, float]] = deque()
         self._lists: dict[Destination, int] = {}  # requester -> next index to send
         self._changed: dict[str, None] = {}  # names changed by others, to broadcast
         self._setting: str | None = None  # the name our own PARAM_SET is changing
@@ -87,10 +93,11 @@ class ParamProtocol:
             self.ep.stats.rx_ignored += 1
         return ok
 
-    def _send_value(self, index: int, dest: Destination | None) -> None:
+    def _send_value(self, index: int, dest: Destination | None, value=None) -> None:
         store = self.store
         spec = store.by_index(index)
-        value = store.get(spec.name)
+        if value is None:
+            value = store.get(spec.name)
         if int(spec.type) == INT32:
             payload = P_PARAM_VALUE_INT32.payload(_name_bytes(spec.name), int(value), INT32,
                                                   len(store), index)
@@ -164,19 +171,32 @@ class ParamProtocol:
                 self._setting = None
         self._changed.pop(name, None)
         # first the value in force, to every ground station (the answer clients wait for),
-        # then why it is not the requested one
-        self._send_value(index, None)
+        # then why it is not the requested one. An accepted value is echoed once the write
+        # holding it is on disk (a client may stop the vehicle as soon as it has the echo)
+        persist = self.persistence
+        if refusal is None and persist is not None and persist.saved < persist.queued:
+            self._held.append((persist.queued, index, self.store.get(name)))
+        else:
+            self._send_value(index, None)
         if refusal is not None:
             self._error(src, name, index, refusal[0])
             self.ep.statustext(M.MAV_SEVERITY_WARNING, refusal[1])
 
     @property
     def idle(self) -> bool:
-        """Nothing to send: no list download running, no change to broadcast."""
-        return not self._changed and not self._lists
+        """Nothing to send: no list download running, no change to broadcast, no echo
+        waiting for the disk."""
+        return not self._changed and not self._lists and not self._held
 
     def update(self) -> None:
-        """Stream list batches and broadcast changes made by others (every tick)."""
+        """Stream list batches, echo sets now on disk and broadcast changes made by others
+        (every tick)."""
+        held = self._held
+        if held:
+            saved = self.persistence.saved
+            while held and held[0][0] <= saved:
+                _, index, value = held.popleft()
+                self._send_value(index, None, value)
         if self._changed:
             for name in list(self._changed)[:LIST_BATCH]:
                 del self._changed[name]

@@ -83,3 +83,49 @@ def test_kill_9_during_saves_leaves_the_old_or_the_new_file(tmp_path, seed):
         assert value in ("A" * 400_000, "B" * 400_000)
     leftovers = [p for p in tmp_path.iterdir() if p.name != "params.json"]
     assert all(p.name.startswith(".params.json.") for p in leftovers)  # only temp files
+
+
+def test_a_parameter_set_is_on_disk_when_its_echo_arrives(tmp_path):
+    """PARAM_SET over UDP, wait for the PARAM_VALUE echo with the new value, kill -9 the
+    vehicle 0-2 ms later, 20 times: the value is in params.json every time (the echo waits
+    for the write, fc/mavlink/params.py), and the vehicle boots with the last one."""
+    from pymavlink import mavutil  # noqa: PLC0415
+
+    from tests.emulator_process import EmulatorProcess  # noqa: PLC0415
+
+    rng = random.Random(20)
+    data = tmp_path / "data" / "params.json"
+    value = 5.0
+    for _ in range(20):
+        value += 0.25
+        emu = EmulatorProcess(tmp_path, extra=["--no-log"])
+        gcs = mavutil.mavlink_connection(emu.url, source_system=255, source_component=190)
+        try:
+            assert gcs.wait_heartbeat(timeout=10) is not None
+            echo = None
+            deadline = time.monotonic() + 10.0
+            while echo is None and time.monotonic() < deadline:
+                gcs.mav.param_set_send(1, 1, b"MPC_XY_CRUISE", value,
+                                       mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+                end = time.monotonic() + 0.5  # MAVSDK's retry interval
+                while echo is None and time.monotonic() < end:
+                    m = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.1)
+                    if m is not None and m.param_id == "MPC_XY_CRUISE" and \
+                            abs(m.param_value - value) < 1e-6:
+                        echo = m
+            assert echo is not None, "no echo of the new value"
+            time.sleep(rng.uniform(0.0, 0.002))
+            emu.proc.kill()
+            emu.proc.wait(10)
+        finally:
+            gcs.close()
+            if emu.proc.poll() is None:
+                emu.proc.kill()
+                emu.proc.wait(10)
+        saved = json.loads(data.read_text())["params"]
+        assert saved.get("MPC_XY_CRUISE") == pytest.approx(value, abs=1e-6)
+    again = Emulator(data_dir=tmp_path / "data", outputs=free_outputs())
+    try:
+        assert again.sim.fc.params["MPC_XY_CRUISE"] == pytest.approx(value, abs=1e-6)
+    finally:
+        again.close()
