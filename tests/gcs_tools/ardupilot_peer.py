@@ -120,6 +120,10 @@ class ArduCopterPeer:
         self._stop = threading.Event()
         self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
                                                source_component=1)
+        # The v2 common dialect whatever pymavlink's process-wide default became: a test
+        # that imported mavutil before MAVLINK20 was set leaves it at MAVLink 1.
+        self.conn.mav = mavlink.MAVLink(self.conn, srcSystem=1, srcComponent=1)
+        self.conn.mav.robust_parsing = True
         self.mav = self.conn.mav
         self._thread = threading.Thread(target=self._run, daemon=True)
 
