@@ -9,3 +9,18 @@ trajectories (fc/lab/trajectories.py), metrics and reports (fc/lab/analysis.py) 
 package imports it (tests/lab/test_layering.py checks that); only ``python -m fc``'s
 command line dispatches to it.
 """
+
+__all__ = ["Flight", "FlightResult", "fly_trajectory"]
+
+
+def __getattr__(name: str):
+    # lazy, so ``python -m fc --help`` (which imports fc.lab.cli) loads no numpy
+    if name in ("Flight", "FlightResult"):
+        from fc.lab import experiment  # noqa: PLC0415
+
+        return getattr(experiment, name)
+    if name == "fly_trajectory":
+        from fc.lab.flight import fly_trajectory  # noqa: PLC0415
+
+        return fly_trajectory
+    raise AttributeError(f"module 'fc.lab' has no attribute {name!r}")

@@ -1,4 +1,4 @@
-"""The offline experiments' commands of ``python -m fc``: ``run`` and ``compare``.
+"""The offline experiments' commands of ``python -m fc``: ``run``, ``compare``, ``sweep``.
 
 Imports only the standard library at module level (``python -m fc --help`` stays quick);
 each command imports what it flies with.
@@ -6,13 +6,31 @@ each command imports what it flies with.
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 from fc import DEFAULT_AIRFRAME
 
-LAB_COMMANDS = ("run", "compare")
+LAB_COMMANDS = ("run", "compare", "sweep")
+
+SWEEP_HELP = """\
+Fly every run of a sweep spec (YAML: base flight, grid, random draws, seeds; docs/LAB.md)
+as Ray tasks and write OUT/results.parquet (one row per run: inputs, seed, metrics,
+status, wall time, error) and OUT/report.md. The spec and every run are checked before
+the first run starts. Rerunning resumes: runs already in the table with status ok are not
+flown again.
+
+Ray: started locally with all cores (--workers N: N), unless --address or RAY_ADDRESS
+names a cluster: `ray start --head` on one machine (it prints the address, HOST:6379),
+`ray start --address HOST:6379` on the others, then `python -m fc sweep ... --address
+HOST:6379` anywhere on the cluster.
+
+exit codes: 0 every run ok; 1 some runs failed (recorded in the table); 2 the spec or an
+option is wrong (nothing ran); 3 Ray could not be started or reached (nothing ran).
+"""
 
 
 def add_lab_commands(sub, _add_vehicle_args, _positive) -> None:
@@ -24,6 +42,20 @@ def add_lab_commands(sub, _add_vehicle_args, _positive) -> None:
     run.add_argument("--duration", type=_positive, default=None,
                      help="simulated seconds (default: the trajectory's)")
     run.add_argument("--out", type=Path, default=Path("runs/latest"), help="output directory")
+
+    sweep = sub.add_parser("sweep", help="fly a sweep / Monte Carlo spec on Ray",
+                           description=SWEEP_HELP,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
+    sweep.add_argument("spec", type=Path, help="the sweep spec (YAML)")
+    sweep.add_argument("--out", type=Path, required=True, help="output directory")
+    sweep.add_argument("--address", default=None,
+                       help="a Ray cluster to join, HOST:PORT (default: $RAY_ADDRESS, else "
+                            "Ray starts locally)")
+    sweep.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="local Ray: CPUs to use (default: all cores)")
+    sweep.add_argument("--serial", action="store_true",
+                       help="fly the runs one after another in this process, without Ray")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     cmp_ = sub.add_parser(
         "compare", help="fly a trajectory with both controllers, write a report",
@@ -68,7 +100,7 @@ def cmd_run(args) -> int:
                          base_rate_hz=args.rate)
     controller = log.meta["controller"]
     args.out.mkdir(parents=True, exist_ok=True)
-    log.save_npz(args.out / f"{controller}.npz")
+    log.save_parquet(args.out / f"{controller}.parquet")
     summary = {"controller": controller, "trajectory": args.trajectory,
                "airframe": args.airframe, **metrics(log)}
     if log.meta.get("crashed"):
@@ -78,7 +110,7 @@ def cmd_run(args) -> int:
     for key, value in summary.items():
         print(f"{key:<{width}}  {value:.4g}" if isinstance(value, float)
               else f"{key:<{width}}  {value}")
-    print(f"log: {args.out / (controller + '.npz')}")
+    print(f"log: {args.out / (controller + '.parquet')} (columns: docs/LAB.md)")
     return 0
 
 
@@ -144,6 +176,36 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from fc.lab import sweep as sw
+
+    if args.workers is not None and args.workers < 1:
+        print("python -m fc sweep: error: --workers must be >= 1", file=sys.stderr)
+        return sw.EXIT_SPEC
+    address = args.address or os.environ.get("RAY_ADDRESS") or None
+    if address and args.workers is not None:
+        print("python -m fc sweep: error: --workers sizes a local Ray; a cluster at "
+              f"{address} has its own", file=sys.stderr)
+        return sw.EXIT_SPEC
+    try:
+        spec = sw.load_spec(args.spec)
+    except sw.SpecError as exc:
+        print(f"python -m fc sweep: error: {exc}", file=sys.stderr)
+        return sw.EXIT_SPEC
+    try:
+        results = sw.run_sweep(spec, args.out, serial=args.serial, address=address,
+                               workers=args.workers,
+                               progress=False if args.no_progress else None)
+    except sw.RayUnreachable as exc:
+        print(f"python -m fc sweep: error: {exc}", file=sys.stderr)
+        return sw.EXIT_RAY
+    rows = [results.rows[r.run_id] for r in spec.runs if r.run_id in results.rows]
+    failed = [r for r in rows if r["status"] != "ok"]
+    print(f"{spec.name}: {len(rows) - len(failed)} of {len(spec.runs)} runs ok, "
+          f"{len(failed)} failed; results: {results.path}; report: {args.out / 'report.md'}")
+    return sw.EXIT_RUNS_FAILED if failed else sw.EXIT_OK
+
+
 def main(args) -> int:
     """Run the lab command ``args.command`` (parsed by ``python -m fc``)."""
-    return {"run": cmd_run, "compare": cmd_compare}[args.command](args)
+    return {"run": cmd_run, "compare": cmd_compare, "sweep": cmd_sweep}[args.command](args)

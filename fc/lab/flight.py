@@ -99,6 +99,9 @@ class ReferenceSource:
         self.sim = sim
         self.trajectory = trajectory
         self.t0_us = t0_us
+        #: what the reference raised: the scheduler keeps a vehicle flying through a
+        #: faulting task, but an experiment whose reference failed is over (re-raised)
+        self.error: BaseException | None = None
 
     def setpoint(self, t_s: float):
         return self.trajectory.sample(t_s)
@@ -109,7 +112,11 @@ class ReferenceSource:
             raise ReferenceRefused(f"t = {t_s:.3f} s: {why}")
 
     def task_setpoint_source(self) -> None:
-        self.send((self.sim.fc.time_us - self.t0_us) * 1e-6)
+        try:
+            self.send((self.sim.fc.time_us - self.t0_us) * 1e-6)
+        except Exception as exc:  # noqa: BLE001 - handed to fly_trajectory, which re-raises
+            self.error = exc
+            self.sim.stop_requested = True
 
 
 class SimulatedClock:
@@ -228,7 +235,13 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
     fc.lab.log.FlightLog
         With ``meta``: airframe, controller, trajectory, rates_hz, params (set here),
         statustext (``(t_s, severity, text)`` the flight controller sent), and
-        ``crashed`` / ``failsafe`` when they happened.
+        ``crashed`` / ``failsafe`` / ``task_errors`` (runs of a vehicle task that raised)
+        when they happened.
+
+    Raises
+    ------
+    Exception
+        What the reference trajectory raised, if it did (the flight stops there).
     """
     af = load_airframe(airframe) if isinstance(airframe, str) else airframe
     if isinstance(trajectory, str):
@@ -312,11 +325,18 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
         finally:
             if progress is not None:
                 progress((sim.scheduler.tick - tick) / rate)
+        if source.error is not None:
+            raise source.error
+        if sim.stop_requested:
+            break
         if until is not None and touched_down():
             t = (sim.scheduler.tick - 1) / rate
             meta["crashed"] = f"hit the ground at t = {t:.3f} s"
             break
     meta["statustext"] = messages
+    faults = {t.spec.name: t.errors for t in sim.scheduler.tasks if t.errors}
+    if faults:  # the vehicle flew on through a task that raised (logged): say which
+        meta["task_errors"] = faults
     if fc.failsafe is not None:
         meta["failsafe"] = str(fc.failsafe)  # the plain name: meta stays literal
     return recorder.flight_log(meta)
