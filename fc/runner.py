@@ -21,6 +21,7 @@ from collections.abc import Callable
 import numpy as np
 
 from fc.control import controller_index
+from fc.estimator import EKF, make_estimator
 from fc.params import ParamStore, build_specs
 from fc.scheduler import Scheduler
 from fc.tasks import TASKS
@@ -30,6 +31,7 @@ from sim.battery import Battery
 from sim.disturbances import PARAMS as DISTURBANCE_PARAMS
 from sim.disturbances import Disturbances, Schedule, parse_schedule
 from sim.quadrotor import Quadrotor, make_state
+from sim.sensors import SENSOR_SPECS, Sensors
 
 LINK_TASKS = ("receive", "telemetry", "heartbeat")
 #: free-running lockstep runs the receive task once every this many ticks (Simulation.run)
@@ -102,7 +104,12 @@ class Simulation:
         if controller is not None:
             params.set("CTRL_TYPE", controller_index(controller))
         self.fc.sensor_source = self._sensor
+        self.sensors = self._make_sensors(params, home)
+        self.fc.estimator = make_estimator(int(params["FC_EST_TYPE"]), self._sensor,
+                                           self.sensors, params, self.fc.geo, self.airframe,
+                                           self.base_rate_hz)
         self.fc.battery_source = self.battery.reading
+        self.fc.wind_source = self._true_wind
         params.subscribe(("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT"), self._on_battery_param)
         self._on_battery_param("", 0)
         self.link = None
@@ -116,6 +123,21 @@ class Simulation:
 
     def _sensor(self) -> np.ndarray:
         return self.state
+
+    def _make_sensors(self, params: ParamStore, home) -> Sensors | None:
+        """The simulated sensors when the EKF flies (the truth estimator needs none)."""
+        if int(params["FC_EST_TYPE"]) != EKF:
+            return None
+        keys = {name: key for key, name, *_ in SENSOR_SPECS}
+        sensors = Sensors(self.airframe, {k: params[n] for n, k in keys.items()},
+                          seed=int(params["SIM_SEED"]), base_rate_hz=self.base_rate_hz,
+                          home=home, to_geodetic=self.fc.geo.to_geodetic)
+        params.subscribe(tuple(keys), lambda name, value: sensors.set(keys[name], value))
+        return sensors
+
+    def _true_wind(self) -> tuple[np.ndarray, float, float]:
+        """The wind at the vehicle (sim/disturbances.py), as a perfect estimate."""
+        return self.disturbances.wind_ned_m_s, 0.0, 0.0
 
     def _on_battery_param(self, _name, _value) -> None:
         self.battery.drain_s = float(self.fc.params["SIM_BAT_DRAIN"])
@@ -147,9 +169,11 @@ class Simulation:
     def tick(self, lateness_ns: int = 0, period_ns: int | None = None) -> None:
         """One base tick: FC tasks at t_n, then the plant from t_n to t_n+1."""
         scheduler = self.scheduler
+        if self.sensors is not None:  # the world's sensors read the state at t_n
+            self.sensors.sample(self.state, self.env, self.plant._params)
         scheduler.run_tick(lateness_ns, period_ns)
         dist = self.disturbances
-        if dist.active:
+        if dist.active and scheduler.tick > dist.next_tick:  # tick n ran: the step from t_n
             dist.update(scheduler.tick - 1, self.state)
             if dist.plant_changed:
                 self.plant = dist.make_plant()

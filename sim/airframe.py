@@ -130,6 +130,8 @@ class Airframe:
         Default controller gains, ``{"quat": {...}, "lqr": {...}}``, carried through.
     battery : dict
         Battery description (``cells``, ``capacity_mah``, ...), carried through.
+    sensors : dict
+        Sensor-model overrides (keys of ``sim.sensors.SENSOR_SPECS``), checked on load.
     rotor_pos_frd_m : ndarray (4, 3)
         Rotor positions [m], motor order of the frame (generated).
     rotor_spin : ndarray (4,)
@@ -153,6 +155,7 @@ class Airframe:
     controller: dict = field(default_factory=dict)
     battery: dict = field(default_factory=dict)
     drag_quad_n_s2_m2: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    sensors: dict = field(default_factory=dict)
     rotor_pos_frd_m: np.ndarray = field(init=False, repr=False)
     rotor_spin: np.ndarray = field(init=False, repr=False)
 
@@ -192,6 +195,12 @@ class Airframe:
         put("drag_quad_n_s2_m2", _readonly(drag_quad))
         put("controller", {k: dict(v) for k, v in self.controller.items()})
         put("battery", dict(self.battery))
+        from sim.sensors import check_overrides  # noqa: PLC0415 - sensors imports this module
+
+        try:
+            put("sensors", check_overrides(dict(self.sensors), f"airframe {self.name!r}"))
+        except ValueError as e:
+            raise AirframeError(str(e)) from None
         positions, spin = _rotor_geometry(self.frame, self.arm_length_m)
         put("rotor_pos_frd_m", _readonly(positions))
         put("rotor_spin", _readonly(spin))
@@ -277,7 +286,7 @@ class Airframe:
 
 # Keys accepted in each table; anything else is a typo and is reported.
 _TOP_KEYS = {"name", "description", "source", "body", "rotor", "geometry", "controller",
-             "battery"}  # fmt: skip
+             "battery", "sensors"}  # fmt: skip
 _BODY_KEYS = {"mass_kg", "inertia_kg_m2", "gravity_m_s2", "drag_n_s_m", "drag_quad_n_s2_m2"}
 _ROTOR_KEYS = {
     "k_thrust",
@@ -366,6 +375,7 @@ def airframe_from_dict(data: dict, name: str = "", where: str = "<dict>") -> Air
             arm_length_m=geometry.get("arm_length_m", 0.2),
             controller=data.get("controller", {}),
             battery=data.get("battery", {}),
+            sensors=table("sensors", set(), required=False),
         )
     except KeyError as e:
         raise AirframeError(f"{where}: missing key {e}") from None
