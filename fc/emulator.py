@@ -88,6 +88,7 @@ class Emulator:
                                     wall_clock=wall_clock, signing_key=self.signing_key,
                                     autopilot=autopilot)
         self.sim.attach_link(self.link)
+        self.link.params.persistence = self.storage  # PARAM_SET echoed once on disk
         self.outputs = outputs
         self.ulog = None
         #: what :meth:`run` changed in its thread's scheduling when paced (fc/clock.py)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections import deque
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -82,6 +83,11 @@ class ParamProtocol:
         self.wire = ep.dialect.params  # the list as the ground sees it (names, types)
         self._wire_index = {w.name: i for i, w in enumerate(self.wire)}
         self._table_index = {w.table: i for i, w in enumerate(self.wire) if w.table}
+        #: where parameter changes are written (``fc.storage.Storage``: ``queued`` and
+        #: ``saved`` tickets), or None (no persistence: echoes go out at once)
+        self.persistence = None
+        #: PARAM_SET echoes waiting for their value to be on disk: (ticket, index, value)
+        self._held: deque[tuple[int, int, float]] = deque()
         self._lists: dict[Destination, int] = {}  # requester -> next index to send
         self._changed: dict[int, None] = {}  # indices changed by others, to broadcast
         self._setting: str | None = None  # the table name our own PARAM_SET is changing
@@ -101,16 +107,17 @@ class ParamProtocol:
             self.ep.stats.rx_ignored += 1
         return ok
 
-    def _value(self, index: int) -> float | int:
-        """Parameter ``index`` in the ground's units."""
+    def _value(self, index: int, table_value=None) -> float | int:
+        """Parameter ``index`` in the ground's units (of ``table_value``, else the current)."""
         w = self.wire[index]
         if w.table is None:
             return self.dialect.own_param(w.name)
-        return w.to_wire(self.store.get(w.table))
+        return w.to_wire(self.store.get(w.table) if table_value is None else table_value)
 
-    def _send_value(self, index: int, dest: Destination | None) -> None:
+    def _send_value(self, index: int, dest: Destination | None, value=None) -> None:
+        """PARAM_VALUE of ``index``: its current value, or ``value`` (table units)."""
         w = self.wire[index]
-        value = self._value(index)
+        value = self._value(index, value)
         n = len(self.wire)
         if w.type in INT_TYPES and not self.dialect.c_cast_params:
             payload = P_PARAM_VALUE_INT32.payload(_name_bytes(w.name), int(value), w.type, n,
@@ -190,19 +197,33 @@ class ParamProtocol:
                 self._setting = None
         self._changed.pop(index, None)
         # first the value in force, to every ground station (the answer clients wait for),
-        # then why it is not the requested one
-        self._send_value(index, None)
+        # then why it is not the requested one. An accepted value is echoed once the write
+        # holding it is on disk (a client may stop the vehicle as soon as it has the echo)
+        persist = self.persistence
+        if refusal is None and persist is not None and persist.saved < persist.queued and \
+                w.table is not None:
+            self._held.append((persist.queued, index, self.store.get(w.table)))
+        else:
+            self._send_value(index, None)
         if refusal is not None:
             self._error(src, name, index, refusal[0])
             self.ep.statustext(M.MAV_SEVERITY_WARNING, refusal[1])
 
     @property
     def idle(self) -> bool:
-        """Nothing to send: no list download running, no change to broadcast."""
-        return not self._changed and not self._lists
+        """Nothing to send: no list download running, no change to broadcast, no echo
+        waiting for the disk."""
+        return not self._changed and not self._lists and not self._held
 
     def update(self) -> None:
-        """Stream list batches and broadcast changes made by others (every tick)."""
+        """Stream list batches, echo sets now on disk and broadcast changes made by others
+        (every tick)."""
+        held = self._held
+        if held:
+            saved = self.persistence.saved
+            while held and held[0][0] <= saved:
+                _, index, value = held.popleft()
+                self._send_value(index, None, value)
         if self._changed:
             for index in list(self._changed)[:LIST_BATCH]:
                 del self._changed[index]
