@@ -137,15 +137,15 @@ def exit_code(exc: BaseException) -> Exit:
     raise exc
 
 
-_MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
-               4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED", 7: "COMMAND_LONG_ONLY",
-               8: "COMMAND_INT_ONLY", 9: "COMMAND_UNSUPPORTED_MAV_FRAME"}
+def _names(enum: str, prefix: str) -> dict[int, str]:
+    from pymavlink.dialects.v20 import common as mavlink  # noqa: PLC0415
 
-_MAV_MISSION_RESULT = {
-    0: "ACCEPTED", 1: "ERROR", 2: "UNSUPPORTED_FRAME", 3: "UNSUPPORTED", 4: "NO_SPACE",
-    5: "INVALID", 6: "INVALID_PARAM1", 7: "INVALID_PARAM2", 8: "INVALID_PARAM3",
-    9: "INVALID_PARAM4", 10: "INVALID_PARAM5_X", 11: "INVALID_PARAM6_Y", 12: "INVALID_PARAM7",
-    13: "INVALID_SEQUENCE", 14: "DENIED", 15: "OPERATION_CANCELLED"}
+    return {k: v.name.removeprefix(prefix) for k, v in mavlink.enums[enum].items()
+            if not v.name.endswith("_ENUM_END")}
+
+
+_MAV_RESULT = _names("MAV_RESULT", "MAV_RESULT_")
+_MAV_MISSION_RESULT = _names("MAV_MISSION_RESULT", "MAV_MISSION_")
 
 
 def result_name(result: int) -> str:

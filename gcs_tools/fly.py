@@ -48,7 +48,7 @@ from pathlib import Path
 
 from gcs_tools import dialect as dialects
 from gcs_tools.errors import CheckFailed, Exit, FileFormatError, GcsError, NotReached
-from gcs_tools.link import Vehicle
+from gcs_tools.link import Vehicle, mavlink
 from gcs_tools.missionfile import load_yaml_with_lines
 
 # default step timeouts [s wall]
@@ -244,9 +244,21 @@ def euler_to_quat(roll_rad: float, pitch_rad: float, yaw_rad: float) -> list[flo
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy]
 
 
-MASK_POSITION_YAW = 0x9F8  # use x, y, z, yaw (MAVSDK's position mask)
-MASK_VELOCITY_YAW = 0x9C7  # use vx, vy, vz, yaw
-MASK_ATTITUDE = 0x07  # SET_ATTITUDE_TARGET: q + thrust, body rates ignored
+_M = mavlink
+_IGNORE_VEL = (_M.POSITION_TARGET_TYPEMASK_VX_IGNORE | _M.POSITION_TARGET_TYPEMASK_VY_IGNORE
+               | _M.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
+_IGNORE_POS = (_M.POSITION_TARGET_TYPEMASK_X_IGNORE | _M.POSITION_TARGET_TYPEMASK_Y_IGNORE
+               | _M.POSITION_TARGET_TYPEMASK_Z_IGNORE)
+_IGNORE_ACC = (_M.POSITION_TARGET_TYPEMASK_AX_IGNORE | _M.POSITION_TARGET_TYPEMASK_AY_IGNORE
+               | _M.POSITION_TARGET_TYPEMASK_AZ_IGNORE)
+IGNORE_YAW = _M.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+# use x, y, z, yaw (MAVSDK's position mask, 0x9F8) / vx, vy, vz, yaw (0x9C7)
+MASK_POSITION_YAW = _IGNORE_VEL | _IGNORE_ACC | _M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+MASK_VELOCITY_YAW = _IGNORE_POS | _IGNORE_ACC | _M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+# SET_ATTITUDE_TARGET: q + thrust, body rates ignored (0x07)
+MASK_ATTITUDE = (_M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                 | _M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                 | _M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
 
 
 class SetpointStream:
@@ -266,19 +278,21 @@ class SetpointStream:
 
     def position(self, north: float, east: float, down: float, yaw_rad: float) -> None:
         v = self.v
-        mask = MASK_POSITION_YAW if math.isfinite(yaw_rad) else MASK_POSITION_YAW | 0x400
+        mask = MASK_POSITION_YAW if math.isfinite(yaw_rad) else MASK_POSITION_YAW | IGNORE_YAW
         yaw = yaw_rad if math.isfinite(yaw_rad) else 0.0
         self.send = lambda: v.mav.set_position_target_local_ned_send(
-            0, v.target_system, v.target_component, 1, mask, north, east, down, 0, 0, 0,
+            0, v.target_system, v.target_component, mavlink.MAV_FRAME_LOCAL_NED, mask, north,
+            east, down, 0, 0, 0,
             0, 0, 0, yaw, 0)
         self._next = 0.0
 
     def velocity(self, vn: float, ve: float, vd: float, yaw_rad: float) -> None:
         v = self.v
-        mask = MASK_VELOCITY_YAW if math.isfinite(yaw_rad) else MASK_VELOCITY_YAW | 0x400
+        mask = MASK_VELOCITY_YAW if math.isfinite(yaw_rad) else MASK_VELOCITY_YAW | IGNORE_YAW
         yaw = yaw_rad if math.isfinite(yaw_rad) else 0.0
         self.send = lambda: v.mav.set_position_target_local_ned_send(
-            0, v.target_system, v.target_component, 1, mask, 0, 0, 0, vn, ve, vd, 0, 0, 0,
+            0, v.target_system, v.target_component, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0,
+            vn, ve, vd, 0, 0, 0,
             yaw, 0)
         self._next = 0.0
 

@@ -58,6 +58,9 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 DEFAULT_URL = "udpin:127.0.0.1:14550"
+#: COMPONENT_ARM_DISARM param2 that skips the checks (MAVLink's MAV_CMD description; PX4
+#: commander and ArduPilot AP_Arming both test for it); pymavlink has no name for it
+FORCE_ARM = 21196.0
 DEFAULT_TAKEOFF_ALT_M = 2.5  # PX4's MIS_TAKEOFF_ALT default, when the vehicle has none
 
 #: telemetry the tools read, and the rate [Hz, vehicle time] they ask for from a vehicle
@@ -629,7 +632,8 @@ class Vehicle:
 
     # -- sending -------------------------------------------------------------------------
     def _reason_since(self, t0: float) -> str:
-        texts = [text for t, sev, text in self.statustexts if t >= t0 and sev <= 4]
+        texts = [text for t, sev, text in self.statustexts
+                 if t >= t0 and sev <= mavlink.MAV_SEVERITY_WARNING]
         return texts[-1] if texts else ""
 
     def _await_ack(self, command: int, timeout_s: float):
@@ -714,12 +718,12 @@ class Vehicle:
 
     def arm(self, force: bool = False, *, timeout_s: float = 1.0) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, param1=1.0,
-                     param2=21196.0 if force else 0.0, timeout_s=timeout_s, name="arm")
+                     param2=FORCE_ARM if force else 0.0, timeout_s=timeout_s, name="arm")
         self.wait_until(lambda s: s.armed, 3.0, "HEARTBEAT showing armed")
 
     def disarm(self, force: bool = False, *, timeout_s: float = 1.0) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, param1=0.0,
-                     param2=21196.0 if force else 0.0, timeout_s=timeout_s, name="disarm")
+                     param2=FORCE_ARM if force else 0.0, timeout_s=timeout_s, name="disarm")
         self.wait_until(lambda s: not s.armed, 3.0, "HEARTBEAT showing disarmed")
 
     def default_takeoff_alt_m(self) -> float:
@@ -1043,7 +1047,7 @@ class Vehicle:
     def _for_us(self, msg) -> bool:
         return msg.target_system in (0, self.source_system) and \
             msg.target_component in (0, self.source_component) and \
-            getattr(msg, "mission_type", 0) == 0
+            getattr(msg, "mission_type", 0) == mavlink.MAV_MISSION_TYPE_MISSION
 
     def _send_item(self, it: MissionItem, legacy: bool) -> None:
         """Answer a request for ``it``: MISSION_ITEM_INT (exact integer coordinates), also
@@ -1160,10 +1164,10 @@ class Vehicle:
                 continue
             last_answer = now
             if msg.get_type() == "MISSION_ACK":
-                if msg.type == 0 and last is not None and last[0] == n - 1 or \
-                        msg.type == 0 and n == 0:
+                ok = msg.type == mavlink.MAV_MISSION_ACCEPTED
+                if ok and (last is not None and last[0] == n - 1 or n == 0):
                     return
-                if msg.type == 0:
+                if ok:
                     # an ACK ACCEPTED before the last item: a stale ACK of an earlier transfer
                     continue
                 self.pump(0.05)
@@ -1171,7 +1175,8 @@ class Vehicle:
                                       self._reason_since(t0))
             seq = int(msg.seq)
             if not 0 <= seq < n:
-                raise MissionRejected(13, seq, f"vehicle requested item {seq} of {n}")
+                raise MissionRejected(mavlink.MAV_MISSION_INVALID_SEQUENCE, seq,
+                                      f"vehicle requested item {seq} of {n}")
             if last is not None and seq < last[0] and seq in requested:
                 continue  # a late duplicate of a request already answered
             requested.add(seq)
@@ -1224,7 +1229,7 @@ class Vehicle:
             if item is None:
                 continue
             if item.get_type() == "MISSION_ACK":
-                if item.type == 0:
+                if item.type == mavlink.MAV_MISSION_ACCEPTED:
                     continue  # stale (e.g. the end of an upload): not for this download
                 raise MissionRejected(item.type, min(asked) if asked else None,
                                       "download refused")
@@ -1255,7 +1260,7 @@ class Vehicle:
             ack = self.recv("MISSION_ACK", timeout_s, self._for_us)
             if ack is None:
                 continue
-            if ack.type != 0:
+            if ack.type != mavlink.MAV_MISSION_ACCEPTED:
                 raise MissionRejected(ack.type, None, self._reason_since(t0))
             return
         raise Timeout("mission clear: no MISSION_ACK")

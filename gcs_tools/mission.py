@@ -242,7 +242,7 @@ def _takeoff_alt(items, home, default) -> float:
             if pos is not None and math.isfinite(pos[2]):
                 return -pos[2]
             if it.frame in mf.GLOBAL_FRAMES and math.isfinite(it.z):
-                return it.z if it.frame in (3, 6) else it.z - home[2]
+                return it.z if it.frame in mf.RELATIVE_FRAMES else it.z - home[2]
         if pos is not None and math.isfinite(pos[2]) and it.command == mf.NAV_WAYPOINT:
             return -pos[2]
     return default
