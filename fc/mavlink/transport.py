@@ -141,6 +141,8 @@ class UdpTransport:
         #: fill datagrams across ticks (see flush); off by default, set by the loop
         self.hold = False
         self._flushed_ns = 0  # monotonic time of the last flush that sent
+        #: the clock of the hold (wall time, ns); tests freeze it to make holding exact
+        self.monotonic_ns = time.monotonic_ns
         try:
             for (host, port), local_port in zip(outputs, ports, strict=True):
                 sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -326,7 +328,7 @@ class UdpTransport:
         """
         self._batching = False
         if self.pending and not (
-                self.hold and time.monotonic_ns() - self._flushed_ns < self.HOLD_NS):
+                self.hold and self.monotonic_ns() - self._flushed_ns < self.HOLD_NS):
             self.flush_held()
 
     def flush_held(self) -> None:
@@ -334,7 +336,7 @@ class UdpTransport:
         if not self.pending:
             return
         pending, self.pending = self.pending, {}
-        self._flushed_ns = time.monotonic_ns()
+        self._flushed_ns = self.monotonic_ns()
         for dest, chunk in pending.items():  # never empty: a chunk starts with a frame
             self._sendto(dest, bytes(chunk))
 

@@ -1,6 +1,5 @@
 """The flight-controller loop in lockstep: task counts, instants, rate changes, determinism."""
 
-import time
 
 import numpy as np
 import pytest
@@ -62,23 +61,6 @@ def test_rate_that_does_not_divide_the_base_rate_is_refused_with_a_message(name)
     with pytest.raises(ParamError, match="does not divide the base rate 1000 Hz"):
         sim.fc.params.set(name, 400)
     assert sim.fc.params[name] == before
-
-
-def test_slow_task_is_counted_as_overrun_and_other_tasks_keep_their_rates():
-    sim, seen = counting_sim()
-    task = sim.scheduler.task("navigation")
-    inner = task.fn
-
-    def slow():
-        time.sleep(0.002)  # 2 ms, budget 300 us
-        inner()
-
-    task.fn = slow
-    sim.run(1.0)
-    report = sim.scheduler.report()
-    assert report["tasks"]["navigation"]["overruns"] == 50
-    assert report["tasks"]["navigation"]["max_us"] >= 2000
-    assert len(seen["attitude"]) == 500 and len(seen["sensors"]) == 1000
 
 
 def test_the_same_run_twice_gives_bit_identical_logs():

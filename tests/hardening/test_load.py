@@ -53,7 +53,7 @@ class MavsdkClient(threading.Thread):
     def __init__(self, port: int):
         super().__init__(daemon=True, name="mavsdk")
         self.port = port
-        self.attitude_wall: list[float] = []
+        self.attitude_us: list[int] = []  # vehicle time of each attitude update
         self.calls_ok = 0
         self.calls_failed: list[str] = []
         self.connected = threading.Event()
@@ -77,8 +77,8 @@ class MavsdkClient(threading.Thread):
         self.connected.set()
 
         async def attitude():
-            async for _ in drone.telemetry.attitude_euler():
-                self.attitude_wall.append(time.monotonic())
+            async for angle in drone.telemetry.attitude_euler():
+                self.attitude_us.append(angle.timestamp_us)  # ATTITUDE's vehicle time
                 if self.stop_event.is_set():
                     return
 
@@ -146,7 +146,6 @@ def test_three_clients_mission_and_command_flood(tmp_path):
             g.pump(0.4)
         t_start = time.monotonic()
         w0 = (script.last_ms, proxy.last_ms)
-        sdk_att0 = len(sdk.attitude_wall)
         sent_script: dict[int, float] = {}
         sent_proxy: list[int] = []
         key = 1
@@ -174,7 +173,10 @@ def test_three_clients_mission_and_command_flood(tmp_path):
                 if g.sock in readable:
                     g.recv(0)
         w1 = (script.last_ms, proxy.last_ms)
-        sdk_att = len(sdk.attitude_wall) - sdk_att0
+        # MAVSDK's updates stamped inside the window of vehicle time (wall time would say
+        # how fast this loaded machine ran the vehicle, not what the vehicle sent)
+        sdk_att = len({t for t in sdk.attitude_us if w0[0] * 1000 <= t <= w1[0] * 1000})
+        window_s = (w1[0] - w0[0]) / 1000
         t_window = time.monotonic() - t_start
         for g in (script, proxy):
             g.pump(0.5)
@@ -194,13 +196,14 @@ def test_three_clients_mission_and_command_flood(tmp_path):
               f"{len(missing)} unanswered, vehicle-time latency p50 "
               f"{latencies[len(latencies) // 2]:.0f} ms, p95 {p95:.0f} ms, max "
               f"{latencies[-1]:.0f} ms; proxy: {len(homes)}/{len(sent_proxy)} home ACKs; "
-              f"MAVSDK: {sdk_att} attitude updates in {t_window:.1f} s, {sdk.calls_ok} calls "
+              f"MAVSDK: {sdk_att} attitude updates in {window_s:.1f} s of vehicle time "
+              f"({t_window:.1f} s wall), {sdk.calls_ok} calls "
               f"ok, {len(sdk.calls_failed)} failed")
         assert not missing, missing
         assert p95 <= 50.0
         assert len(homes) == len(sent_proxy)
         assert sdk.error is None and not sdk.calls_failed and sdk.calls_ok >= 8
-        assert sdk_att >= 0.5 * t_window * 4 * 50  # MAVSDK: >= half of 50 Hz x speed-up
+        assert sdk_att >= 0.5 * window_s * 50  # MAVSDK: >= half of the 50 Hz stream
         # ATTITUDE at 50 Hz and HEARTBEAT at 1 Hz of vehicle time, for both clients
         for g, a, b in ((script, w0[0], w1[0]), (proxy, w0[1], w1[1])):
             ms = sorted(t for t in set(g.attitude_ms) if a <= t <= b)

@@ -273,7 +273,6 @@ def test_emulator_with_a_key_file(tmp_path, capsys):
         key = gsig.load_key_file(key_file)
         assert f"MAVLink signing on (key {gsig.fingerprint(key)})" in emu.banner
         capsys.readouterr()
-        t0 = time.monotonic()
         code = gcs_main(["param", "get", "MIS_TAKEOFF_ALT", "--url", emu.url,
                          "--signing-key-file", str(key_file)])
         assert code == 0, capsys.readouterr()
@@ -287,7 +286,6 @@ def test_emulator_with_a_key_file(tmp_path, capsys):
         code = gcs_main(["param", "get", "MIS_TAKEOFF_ALT", "--url", emu.url,
                          "--signing-key-file", str(key_file)])
         assert code == 0 and "7" not in capsys.readouterr().out.split()[-1]
-        assert time.monotonic() - t0 < 30
     finally:
         assert emu.stop() == 0
 

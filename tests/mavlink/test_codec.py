@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import math
 import struct
-import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
@@ -132,31 +130,24 @@ def test_raw_payload_is_zero_extended():
 
 
 def test_datagram_of_magic_bytes_is_cheap():
-    """A flood datagram full of 0xFD costs a bounded number of decode attempts."""
+    """A flood datagram full of 0xFD costs a bounded number of decode attempts (not one
+    per byte): the decoder gives up on a datagram after MAX_FAILURES_PER_DATAGRAM."""
     dec = Decoder()
-    t0 = time.perf_counter()
     assert list(dec.split_datagram(b"\xfd" * 4000)) == []
-    assert time.perf_counter() - t0 < 0.05
+    assert 0 < dec.bad_frames + dec.unknown <= Decoder.MAX_FAILURES_PER_DATAGRAM + 1
 
 
-def test_encode_cost(capsys):
-    """Encoding a stream message: packer + frame vs pymavlink's encode + pack."""
-    n = 5000
+def test_encode_matches_pymavlink_byte_for_byte():
+    """A stream message framed by the packer is pymavlink's encode + pack, byte for byte
+    (what it costs against pymavlink is a benchmark figure: bench_micro.py tx_*)."""
     att = P["ATTITUDE"]
-    t0 = time.perf_counter()
-    for i in range(n):
-        frame(att.msg_id, att.crc_extra, att.payload(i, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6),
-              i & 255, 1, 1)
-    ours_us = (time.perf_counter() - t0) / n * 1e6
     mav = mavlink.MAVLink(None, 1, 1)
-    t0 = time.perf_counter()
-    for i in range(n):
-        mav.attitude_encode(i, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6).pack(mav)
-    theirs_us = (time.perf_counter() - t0) / n * 1e6
-    with capsys.disabled():
-        print(f"\n  ATTITUDE encode: packer+frame {ours_us:.2f} us, pymavlink {theirs_us:.2f} us")
-    assert ours_us < theirs_us
-    assert math.isfinite(ours_us)
+    for i in range(300):
+        ours = frame(att.msg_id, att.crc_extra, att.payload(i, 0.1, -0.2, 0.3, 0.4, 0.5, -0.6),
+                     i & 255, 1, 1)
+        mav.seq = i & 255
+        theirs = mav.attitude_encode(i, 0.1, -0.2, 0.3, 0.4, 0.5, -0.6).pack(mav)
+        assert bytes(ours) == bytes(theirs), i
 
 
 def test_packer_rejects_a_format_of_another_size():

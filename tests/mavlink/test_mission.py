@@ -114,19 +114,19 @@ def test_1000_items_round_trip_field_by_field():
         msgs = download(v.gcs, pipeline=5)
         download_s = time.perf_counter() - t0
         assert_items_equal(msgs, items)
+        # speed is a benchmark figure (docs/BENCHMARKS.md, 500-item upload), not asserted
         print(f"\n  1000 items: upload {upload_s:.3f} s, download {download_s:.3f} s")
-        assert upload_s < 0.5
     finally:
         close_vehicle(v)
 
 
 def test_upload_at_real_time_pace(vehicle):
-    """At 1x (one receive per 1 ms tick) an item costs about one tick."""
+    """At 1x (one receive per 1 ms tick) every item is requested once: each request is
+    answered before the vehicle would ask again (its upload time is a benchmark figure)."""
     items = waypoints(200)
-    t0 = time.perf_counter()
-    ack, _ = upload(vehicle.gcs, items)
-    assert ack.type == M.MAV_MISSION_ACCEPTED
-    assert time.perf_counter() - t0 < 1.0
+    ack, requests = upload(vehicle.gcs, items)
+    assert ack.type == M.MAV_MISSION_ACCEPTED and requests == 200
+    assert stored(vehicle.fc) == plain(items)
 
 
 def test_legacy_mission_item_and_mission_request(vehicle):
@@ -339,11 +339,13 @@ def test_set_current_reports_mission_current_at_once(vehicle):
     assert upload(g, waypoints(6))[0].type == M.MAV_MISSION_ACCEPTED
     mc = g.recv_match("MISSION_CURRENT", lambda m: m.total == 6, timeout=1.5)
     assert (mc.seq, mc.mission_state) == (0, 2)  # not started
+    # the 1 Hz stream off: a MISSION_CURRENT that comes now is the one sent on the change
+    g.command_long(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_MISSION_CURRENT, -1)
+    assert g.ack(M.MAV_CMD_SET_MESSAGE_INTERVAL).result == M.MAV_RESULT_ACCEPTED
     g.drain()
-    t0 = time.monotonic()
     g.send(g.mav.mission_set_current_encode(1, 1, 4))
-    mc = g.recv_match("MISSION_CURRENT", lambda m: m.seq == 4, timeout=1.0)
-    assert mc is not None and time.monotonic() - t0 < 0.2  # not the 1 Hz one
+    mc = g.recv_match("MISSION_CURRENT", lambda m: m.seq == 4, timeout=2.0)
+    assert mc is not None
     assert vehicle.fc.calls[-1] == ("set_mission_current", 4)
     g.send(g.mav.mission_set_current_encode(1, 1, 40))  # no such item
     assert "40" in g.recv_match("STATUSTEXT").text

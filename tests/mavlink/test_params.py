@@ -90,9 +90,14 @@ def test_list_with_target_component_0_and_restart(vehicle):
     g = vehicle.gcs
     g.send(g.mav.param_request_list_encode(1, 0))
     g.send(g.mav.param_request_list_encode(1, 0))
-    msgs = g.collect(0.3, "PARAM_VALUE")
-    assert {m.param_index for m in msgs} == set(range(len(vehicle.fc.params)))
-    assert len(msgs) <= 2 * len(vehicle.fc.params)
+    n = len(vehicle.fc.params)
+    msgs = []
+    while {m.param_index for m in msgs} != set(range(n)):  # however slow the machine
+        m = g.recv_match("PARAM_VALUE", timeout=2.0)
+        assert m is not None, f"list stalled at {len(msgs)}"
+        msgs.append(m)
+    msgs += g.collect(0.3, "PARAM_VALUE")  # the rest of the restarted list, if any
+    assert len(msgs) <= 2 * n
 
 
 def test_read_by_name_and_index(vehicle):
