@@ -27,6 +27,7 @@ import platform
 import selectors
 import subprocess
 import sys
+import tempfile
 import time
 import traceback
 from pathlib import Path
@@ -66,7 +67,7 @@ PLANS = {
         "vehicles_rt": [1, 2, 4], "vehicles_rt_s": 10.0, "vehicles_repeat": 2,
     },
 }
-SECTIONS = ("micro", "lockstep", "streams", "vehicles", "realtime")
+SECTIONS = ("micro", "lockstep", "lab", "streams", "vehicles", "realtime")
 CONTROLLERS = ("quat", "lqr")
 #: stream configurations of the telemetry scaling: name -> interval of every stream [µs]
 #: (0 = the defaults; SET_MESSAGE_INTERVAL clamps to one attitude tick, 2000 µs)
@@ -258,6 +259,21 @@ def section_micro(plan, R, figs, out):
     for k in ("plant_step", "quat_update", "lqr_update"):
         figs[k].note = ("" if res.get("jit") else "numba JIT off; ") + \
             (f"machine busy {busy:.1f} cores" if busy is not None else "")
+
+
+def section_lab(plan, R, figs, out):
+    """Headless speed and sweep throughput (benchmarks/bench_lab.py, in a child process:
+    it starts and stops Ray)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "lab.json"
+        cmd = [sys.executable, str(Path(__file__).with_name("bench_lab.py")), "--json",
+               str(path)] + (["--quick"] if plan["repeat"] < 5 else [])
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1800)
+        if proc.returncode != 0:
+            raise RuntimeError(f"bench_lab.py: {proc.stderr.strip()[-500:]}")
+        out["lab"] = json.loads(path.read_text())
+        out["lab_text"] = proc.stdout.strip()
+    log("    " + out["lab_text"].replace("\n", "\n    "))
 
 
 def section_lockstep(plan, R, figs, out):
@@ -792,7 +808,8 @@ def main(argv: list[str] | None = None) -> int:
     figs = figure_table()
     out: dict = {"plan": plan, "mode": "quick" if args.quick else "full"}
     errors = []
-    funcs = {"micro": section_micro, "lockstep": section_lockstep, "streams": section_streams,
+    funcs = {"micro": section_micro, "lockstep": section_lockstep, "lab": section_lab,
+             "streams": section_streams,
              "vehicles": section_vehicles, "realtime": section_realtime}
     skipped = []
     try:
@@ -860,6 +877,9 @@ def main(argv: list[str] | None = None) -> int:
     print("\ncost of one simulated second, by part (median over repeats; lockstep split "
           "window flies the mission)")
     print(split)
+    if out.get("lab_text"):
+        print("\nthe lab: headless flights and sweeps (benchmarks/bench_lab.py)")
+        print(out["lab_text"])
     print("\ntelemetry streams")
     print(streams)
     print("\nvehicles side by side (--instance N, each with its own client)")

@@ -37,7 +37,8 @@ NESTED = {"airframe": "a value of the airframe (sim/airframe.py Airframe field)"
           "rates": "a loop-rate parameter (FC_ATT_RATE, FC_POS_RATE, FC_NAV_RATE)",
           "params": "a parameter name (docs/PARAMETERS.md)"}
 #: Flight fields that take a whole value
-SCALAR = ("airframe", "controller", "trajectory", "seed", "duration_s", "base_rate_hz")
+SCALAR = ("airframe", "controller", "trajectory", "mission", "seed", "duration_s",
+          "base_rate_hz")
 #: Flight fields that are tables, also settable whole (a grid over disturbance cases)
 WHOLE = ("airframe_values", "gains", "trajectory_args", "disturbances", "rates", "params")
 
@@ -84,6 +85,10 @@ class Flight:
         A name of fc.lab.trajectories.TRAJECTORIES.
     trajectory_args : dict
         Keywords of that trajectory (``{"radius_m": 3}``).
+    mission : list of (north, east, down), optional
+        Instead of a trajectory: waypoints [m] flown by the vehicle's own navigator in
+        MISSION mode from the ground (fc.lab.flight.fly_mission); ends a second after the
+        mission completes, or at ``duration_s`` (default 120 s).
     disturbances : dict
         A disturbance schedule (sim/disturbances.py: params, gusts, impulses, payload,
         motors, model_error); its seed is :attr:`seed`.
@@ -103,6 +108,7 @@ class Flight:
     gains: dict = field(default_factory=dict)
     trajectory: str = "hover"
     trajectory_args: dict = field(default_factory=dict)
+    mission: list | None = None
     disturbances: dict = field(default_factory=dict)
     seed: int = 0
     duration_s: float | None = None
@@ -211,7 +217,18 @@ class Flight:
                 and self.duration_s > 0):
             raise FlightInputError("duration_s", f"must be > 0, got {self.duration_s!r}")
         af = self.build_airframe()
-        self.build_trajectory(af)
+        if self.mission is None:
+            self.build_trajectory(af)
+        else:
+            try:
+                pts = [[float(c) for c in p] for p in self.mission]
+                ok = len(pts) >= 1 and all(len(p) == 3 and all(map(math.isfinite, p))
+                                           for p in pts)
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise FlightInputError("mission", "a list of finite [north, east, down] "
+                                                  "points [m]")
         table = ParamStore(build_specs(af))
         try:
             index = controller_index(self.controller)
@@ -244,15 +261,19 @@ class Flight:
     def run(self, progress=None) -> FlightResult:
         """Fly it (lockstep, headless) and return the log and its metrics."""
         from fc.lab.analysis import metrics  # noqa: PLC0415
-        from fc.lab.flight import fly_trajectory  # noqa: PLC0415
+        from fc.lab.flight import fly_mission, fly_trajectory  # noqa: PLC0415
 
         self.check()
         t0 = time.perf_counter()
         af = self.build_airframe()
-        log = fly_trajectory(af, self.controller, self.build_trajectory(af), self.duration_s,
-                             gains=self.gains, base_rate_hz=self.base_rate_hz,
-                             rates=self.rates, params=self.params,
-                             disturbances=self.schedule(), progress=progress)
+        kw = {"gains": self.gains, "base_rate_hz": self.base_rate_hz, "rates": self.rates,
+              "params": self.params, "disturbances": self.schedule(), "progress": progress}
+        if self.mission is not None:
+            log = fly_mission(af, self.controller, self.mission, self.duration_s or 120.0,
+                              **kw)
+        else:
+            log = fly_trajectory(af, self.controller, self.build_trajectory(af),
+                                 self.duration_s, **kw)
         log.meta["flight"] = self.to_dict()
         wall = time.perf_counter() - t0
         return FlightResult(self, log, metrics(log), wall)

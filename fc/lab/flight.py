@@ -150,6 +150,44 @@ def gain_param_name(params: ParamStore, controller_name: str, key: str) -> str:
     return name
 
 
+def build_simulation(airframe: Airframe, controller: str | int | None, state: np.ndarray, *,
+                     gains: dict | None = None, rates: dict | None = None,
+                     params: dict | None = None, base_rate_hz: int = 1000,
+                     disturbances: Schedule | dict | None = None
+                     ) -> tuple[Simulation, dict[str, float | int]]:
+    """The emulator's Simulation for an offline flight, its link clock simulated, and the
+    parameters set for it (``{name: value}``: ``LAB_PARAMS``, rates, gains, ``params``).
+
+    Parameters are set before the flight controller and scheduler are built from them:
+    the controller starts with its gains and every task keeps its phase (due at tick 0).
+    """
+    table = ParamStore(build_specs(airframe))
+    if controller is not None:
+        table.set("CTRL_TYPE", controller_index(controller))
+    flown = CONTROLLERS[int(table["CTRL_TYPE"])].name
+    changed: dict[str, float | int] = {}
+    for name, value in (rates or {}).items():
+        if name not in RATE_PARAMS:
+            raise ParamError(f"{name} is not a loop rate ({', '.join(RATE_PARAMS)})")
+        changed[name] = table.set(name, value)
+        try:  # the flight controller's check, before there is one: divides the base rate
+            ticks_per_run(base_rate_hz, changed[name])
+        except RateError as exc:
+            raise ParamError(f"{name}: {exc}") from None
+    for key, value in (gains or {}).items():
+        name = gain_param_name(table, flown, key)
+        changed[name] = table.set(name, value)
+    for name, value in {**LAB_PARAMS, **(params or {})}.items():
+        if name not in table:
+            raise ParamError(f"no parameter {name}")
+        changed[name] = table.set(name, value)
+    clock = SimulatedClock()
+    sim = Simulation(airframe, base_rate_hz=base_rate_hz, params=table, initial_state=state,
+                     wall_clock=clock, disturbances=disturbances)
+    clock.sim = sim
+    return sim, changed
+
+
 def start_offboard(sim: Simulation, source: ReferenceSource) -> None:
     """Arm and switch to offboard as a ground station would (force-arming when the flight
     starts in the air, as MAVLink's force flag allows), the source's first setpoint sent.
@@ -249,34 +287,12 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
 
         trajectory = make_trajectory(trajectory, mass_kg=af.mass_kg,
                                      gravity_m_s2=af.gravity_m_s2)
-    plant = Quadrotor(af)
-    state = initial_state(plant, trajectory) if state0 is None else np.array(state0, float)
-    # Parameters are set before the flight controller and scheduler are built from them:
-    # the controller starts with its gains and every task keeps its phase (due at tick 0).
-    table = ParamStore(build_specs(af))
-    if controller is not None:
-        table.set("CTRL_TYPE", controller_index(controller))
-    flown = CONTROLLERS[int(table["CTRL_TYPE"])].name
-    changed: dict[str, float | int] = {}
-    for name, value in (rates or {}).items():
-        if name not in RATE_PARAMS:
-            raise ParamError(f"{name} is not a loop rate ({', '.join(RATE_PARAMS)})")
-        changed[name] = table.set(name, value)
-        try:  # the flight controller's check, before there is one: divides the base rate
-            ticks_per_run(base_rate_hz, changed[name])
-        except RateError as exc:
-            raise ParamError(f"{name}: {exc}") from None
-    for key, value in (gains or {}).items():
-        name = gain_param_name(table, flown, key)
-        changed[name] = table.set(name, value)
-    for name, value in {**LAB_PARAMS, **(params or {})}.items():
-        if name not in table:
-            raise ParamError(f"no parameter {name}")
-        changed[name] = table.set(name, value)
-    clock = SimulatedClock()
-    sim = Simulation(af, base_rate_hz=base_rate_hz, params=table, initial_state=state,
-                     wall_clock=clock, disturbances=disturbances)
-    clock.sim = sim
+    state = initial_state(Quadrotor(af), trajectory) if state0 is None else \
+        np.array(state0, float)
+    sim, changed = build_simulation(af, controller, state, gains=gains, rates=rates,
+                                    params=params, base_rate_hz=base_rate_hz,
+                                    disturbances=disturbances)
+    table = sim.fc.params
     fc = sim.fc
     recorder = FlightRecorder(sim)
     source = ReferenceSource(sim, trajectory)
@@ -295,13 +311,26 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
                          "flight_log": sim.scheduler.rate_hz("flight_log")},
             "params": changed}
 
-    rate = sim.base_rate_hz
     duration = trajectory.duration_s if duration_s is None else float(duration_s)
-    end_tick = int(round(duration * rate))
+    _fly(sim, meta, duration, events=events, progress=progress, stop_on_crash=stop_on_crash,
+         source=source)
+    meta["statustext"] = messages
+    return recorder.flight_log(meta)
+
+
+def _fly(sim: Simulation, meta: dict, duration_s: float, *, events: dict | None,
+         progress: Callable[[float], None] | None, stop_on_crash: bool,
+         source: ReferenceSource | None = None,
+         done: Callable[[], bool] | None = None) -> None:
+    """Tick ``sim`` for ``duration_s`` (events run on time, progress reported), stopping
+    at a crash (``meta["crashed"]``) or when ``done()``; the vehicle's failsafe and task
+    faults go into ``meta``. Re-raises what ``source`` raised."""
+    rate = sim.base_rate_hz
+    end_tick = int(round(duration_s * rate))
     pending = sorted(((max(0, math.ceil(t * rate - 1e-6)), i, fn)
                       for i, (t, fn) in enumerate((events or {}).items())),
                      key=lambda e: (e[0], e[1]))
-    chunk = max(1, int(round(max(1.0, duration / 100.0) * rate))) if progress else end_tick
+    chunk = max(1, int(round(max(1.0, duration_s / 100.0) * rate))) if progress else end_tick
     airborne = [False]
 
     def touched_down() -> bool:
@@ -310,7 +339,9 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
             airborne[0] = True
         return airborne[0] and z >= 0.0
 
-    until = touched_down if stop_on_crash else None
+    checks = [c for c in (touched_down if stop_on_crash else None, done) if c is not None]
+    until = None if not checks else checks[0] if len(checks) == 1 else \
+        (lambda: touched_down() or done())
     while sim.scheduler.tick < end_tick:
         tick = sim.scheduler.tick
         while pending and pending[0][0] <= tick:
@@ -325,18 +356,74 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
         finally:
             if progress is not None:
                 progress((sim.scheduler.tick - tick) / rate)
-        if source.error is not None:
+        if source is not None and source.error is not None:
             raise source.error
         if sim.stop_requested:
             break
-        if until is not None and touched_down():
+        if stop_on_crash and touched_down():
             t = (sim.scheduler.tick - 1) / rate
             meta["crashed"] = f"hit the ground at t = {t:.3f} s"
             break
-    meta["statustext"] = messages
+        if done is not None and done():
+            break
     faults = {t.spec.name: t.errors for t in sim.scheduler.tasks if t.errors}
     if faults:  # the vehicle flew on through a task that raised (logged): say which
         meta["task_errors"] = faults
-    if fc.failsafe is not None:
-        meta["failsafe"] = str(fc.failsafe)  # the plain name: meta stays literal
+    if sim.fc.failsafe is not None:
+        meta["failsafe"] = str(sim.fc.failsafe)  # the plain name: meta stays literal
+
+
+def fly_mission(airframe: str | Airframe, controller: str | int | None, waypoints_ned_m,
+                duration_s: float = 120.0, *, hold_s: float = 1.0, **kw) -> FlightLog:
+    """Fly a mission through the vehicle's own navigator: ``waypoints_ned_m`` (NED [m],
+    z < 0 up) as MAV_FRAME_LOCAL_NED NAV_WAYPOINT items, from the ground at the origin;
+    armed, then MISSION mode, as a ground station starts one (the navigator takes off to
+    MIS_TAKEOFF_ALT or the first waypoint's height). The flight ends ``hold_s`` after the
+    navigator reports the mission complete, or at ``duration_s``. ``kw``: gains, rates,
+    params, base_rate_hz, disturbances, stop_on_crash, events, progress, on_sim as
+    :func:`fly_trajectory`. ``log.meta["mission_complete_s"]`` is when it completed."""
+    from fc.mission import MissionItem  # noqa: PLC0415
+    from fc.modes import MavCmd, MavFrame, MissionState  # noqa: PLC0415
+
+    af = load_airframe(airframe) if isinstance(airframe, str) else airframe
+    points = np.asarray(waypoints_ned_m, dtype=float)
+    if points.ndim != 2 or points.shape[1] != 3 or len(points) < 1 or \
+            not np.all(np.isfinite(points)):
+        raise ValueError("waypoints_ned_m: one or more finite (north, east, down) points")
+    on_sim, events = kw.pop("on_sim", None), kw.pop("events", None)
+    progress, stop_on_crash = kw.pop("progress", None), kw.pop("stop_on_crash", True)
+    sim, changed = build_simulation(af, controller, make_state(), **kw)
+    fc = sim.fc
+    recorder = FlightRecorder(sim)
+    sim.attach(recorder)
+    messages: list[tuple[float, int, str]] = []
+    fc.text_listeners.append(
+        lambda sev, text: messages.append((sim.scheduler.time_us * 1e-6, sev, text)))
+    fc.mission.replace([MissionItem(seq=i, frame=MavFrame.LOCAL_NED,
+                                    command=MavCmd.NAV_WAYPOINT, x=round(n * 1e4),
+                                    y=round(e * 1e4), z=float(d))
+                        for i, (n, e, d) in enumerate(points)])
+    if on_sim is not None:
+        on_sim(sim)
+    for result, why in (fc.cmd_arm(True), fc.cmd_mission_start()):
+        if result != Result.ACCEPTED:
+            raise RuntimeError(f"the vehicle refused the mission: {why}")
+    meta = {"airframe": af.name, "controller": fc.controller.name, "trajectory": "mission",
+            "waypoints_ned_m": points.tolist(),
+            "rates_hz": {"base": sim.base_rate_hz,
+                         **{n: int(fc.params[n]) for n in RATE_PARAMS},
+                         "flight_log": sim.scheduler.rate_hz("flight_log")},
+            "params": changed}
+    complete: list[float] = []
+
+    def done() -> bool:
+        if not complete and fc.navigator.mission_state == MissionState.COMPLETE:
+            complete.append(sim.time_s)
+        return bool(complete) and sim.time_s >= complete[0] + hold_s
+
+    _fly(sim, meta, duration_s, events=events, progress=progress,
+         stop_on_crash=stop_on_crash, done=done)
+    if complete:
+        meta["mission_complete_s"] = complete[0]
+    meta["statustext"] = messages
     return recorder.flight_log(meta)

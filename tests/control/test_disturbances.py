@@ -1,4 +1,4 @@
-"""Both laws under disturbances, through fc.runner.fly_trajectory: a hover in steady wind
+"""Both laws under disturbances, through fc.lab.flight.fly_trajectory: a hover in steady wind
 settles with the bounded error the law's structure predicts (neither law has an integrator:
 the error is the disturbance force over the position stiffness), a payload and a mass
 mismatch give the closed-form height errors, a torque impulse is rejected, and still air

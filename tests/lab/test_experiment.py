@@ -110,3 +110,19 @@ def test_docs_list_the_log_columns():
 
     doc = (Path(__file__).parents[2] / "docs" / "LAB.md").read_text()
     assert columns_markdown() in doc
+
+
+def test_a_mission_is_flown_by_the_navigator():
+    square = [[0.0, 0.0, -4.0], [8.0, 0.0, -4.0], [8.0, 8.0, -4.0]]
+    result = Flight(controller="quat", mission=square, duration_s=60.0).run()
+    meta = result.log.meta
+    assert meta["trajectory"] == "mission" and "Mission finished" in \
+        [m[2] for m in meta["statustext"]]
+    assert 0.0 < meta["mission_complete_s"] < 60.0
+    # a second after completion, near the last waypoint (acceptance radius NAV_ACC_RAD)
+    assert result.log.t_s[-1] == pytest.approx(meta["mission_complete_s"] + 1.0, abs=0.02)
+    assert np.linalg.norm(result.log.state[-1, :3] - square[-1]) < 2.0
+    assert not result.crashed
+    with pytest.raises(FlightInputError) as err:
+        Flight(mission=[[0.0, 0.0]]).check()
+    assert err.value.field == "mission"
