@@ -148,7 +148,8 @@ def cmd_upload(args) -> int:
               f"{time.monotonic() - t0:.2f} s")
         if args.verify:
             back = v.mission_download()
-            bad = [i for i, (a, b) in enumerate(zip(mission.items, back, strict=False))
+            sent = v.uploaded_items  # the file's items as this vehicle takes them
+            bad = [i for i, (a, b) in enumerate(zip(sent, back, strict=False))
                    if not a.same_as(b)]
             if len(back) != len(mission) or bad:
                 raise CheckFailed(f"verify: downloaded {len(back)} items, differing at "
@@ -241,7 +242,7 @@ def _takeoff_alt(items, home, default) -> float:
             if pos is not None and math.isfinite(pos[2]):
                 return -pos[2]
             if it.frame in mf.GLOBAL_FRAMES and math.isfinite(it.z):
-                return it.z if it.frame in (3, 6) else it.z - home[2]
+                return it.z if it.frame in mf.RELATIVE_FRAMES else it.z - home[2]
         if pos is not None and math.isfinite(pos[2]) and it.command == mf.NAV_WAYPOINT:
             return -pos[2]
     return default
