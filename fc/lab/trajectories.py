@@ -54,6 +54,27 @@ def _quintic(x: float) -> tuple[float, float, float]:
     )
 
 
+def hermite5(p0, v0, a0, p1, v1, a1, duration_s: float) -> np.ndarray:
+    """Coefficients ``c`` (axes, 6) of the quintic ``p(t) = Σ c_k t^k`` on ``[0, T]`` that
+    leaves ``p0, v0, a0`` and arrives at ``p1, v1, a1``: the junction of two pieces is then
+    continuous in position, velocity and acceleration."""
+    t = float(duration_s)
+    m = np.array([[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 2, 0, 0, 0],
+                  [1, t, t**2, t**3, t**4, t**5], [0, 1, 2 * t, 3 * t**2, 4 * t**3, 5 * t**4],
+                  [0, 0, 2, 6 * t, 12 * t**2, 20 * t**3]], dtype=float)
+    rhs = np.array([p0, v0, a0, p1, v1, a1], dtype=float)  # (6, axes)
+    return np.linalg.solve(m, rhs).T
+
+
+def poly5(c: np.ndarray, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration of :func:`hermite5`'s polynomial at ``t_s``."""
+    t = float(t_s)
+    p = ((((c[:, 5] * t + c[:, 4]) * t + c[:, 3]) * t + c[:, 2]) * t + c[:, 1]) * t + c[:, 0]
+    v = (((5 * c[:, 5] * t + 4 * c[:, 4]) * t + 3 * c[:, 3]) * t + 2 * c[:, 2]) * t + c[:, 1]
+    a = ((20 * c[:, 5] * t + 12 * c[:, 4]) * t + 6 * c[:, 3]) * t + 2 * c[:, 2]
+    return p, v, a
+
+
 # ------------------------------------------------------------------------------ simple ones
 class Hover(Trajectory):
     """Take off from the ground at ``pos_xy_m`` and hold ``altitude_m`` (quintic climb).
@@ -233,8 +254,12 @@ class Spiral(Trajectory):
         h = (z0 + ½ g s²) · h_scale / (1 + g/2)          z_NED = −h
 
     t_f = 400 s, ν = 8 m, ω̄ = 5 turns, x0 = y0 = 0.1 m, z0 = 2, h_scale = 15, g = 9.81
-    (h goes 5.08 m -> 17.5 m). Before it, a quintic climb of ``climb_s`` (40 s, the
-    thesis' "elevation" phase) from the ground at (x0, y0) to h(0).
+    (h goes 5.08 m -> 17.5 m). Before it, a climb of ``climb_s`` (40 s, the thesis'
+    "elevation" phase) from rest on the ground at (x0, y0) to the spiral's start: a quintic
+    (:func:`hermite5`) that arrives with the spiral's own velocity (ν/t_f = 0.02 m/s north)
+    and acceleration, so the junction is continuous. (A climb that ends at rest, as the
+    thesis' two phases read literally, steps the reference velocity by 0.02 m/s at 40 s,
+    which sets off the weakly damped mode of Table 1's gains: docs/CONTROL.md.)
     """
 
     start_on_ground = True
@@ -257,6 +282,11 @@ class Spiral(Trajectory):
         self.climb_s = float(climb_s)
         self.duration_s = self.climb_s + self.t_f
         self.yaw_rad = float(yaw_rad)
+        if self.climb_s > 0.0:
+            start = self._spiral(0.0)
+            self._climb = hermite5((self.x0, self.y0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                                   start.pos_ned_m, start.vel_ned_m_s, start.acc_ned_m_s2,
+                                   self.climb_s)
 
     def height(self, s: float) -> tuple[float, float, float]:
         """h(s), dh/ds, d²h/ds² [m]."""
@@ -265,18 +295,15 @@ class Spiral(Trajectory):
 
     def sample(self, t_s: float) -> Setpoint:
         if t_s < self.climb_s:
-            h0 = self.height(0.0)[0]
-            q, dq, ddq = _quintic(t_s / self.climb_s)
-            c = self.climb_s
-            return Setpoint(
-                pos_ned_m=(self.x0, self.y0, -h0 * q),
-                vel_ned_m_s=(0.0, 0.0, -h0 * dq / c),
-                acc_ned_m_s2=(0.0, 0.0, -h0 * ddq / c**2),
-                yaw_rad=self.yaw_rad,
-                yaw_rate_rad_s=0.0,
-            )
-        s = min((t_s - self.climb_s) / self.t_f, 1.0)
-        moving = t_s - self.climb_s < self.t_f
+            p, v, a = poly5(self._climb, max(t_s, 0.0))
+            return Setpoint(pos_ned_m=p, vel_ned_m_s=v, acc_ned_m_s2=a, yaw_rad=self.yaw_rad,
+                            yaw_rate_rad_s=0.0)
+        return self._spiral(t_s - self.climb_s)
+
+    def _spiral(self, t_s: float) -> Setpoint:
+        """The spiral ``t_s`` after its start (held at its end after t_f)."""
+        s = min(t_s / self.t_f, 1.0)
+        moving = t_s < self.t_f
         w = 2.0 * math.pi * self.turns
         c, sn = math.cos(w * s), math.sin(w * s)
         nu = self.nu
