@@ -92,13 +92,36 @@ def corner_overshoot_m(pos_ned_m, waypoints_ned_m, radius_m: float) -> np.ndarra
     return np.array(out)
 
 
+def _thrust_axis_ned(q) -> np.ndarray:
+    """−z body in NED (the thrust direction) of each quaternion [w, x, y, z] (n, 4)."""
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    return -np.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x),
+                      1.0 - 2.0 * (x * x + y * y)], axis=1)
+
+
+def force_vectors(log: FlightLog) -> tuple[np.ndarray, np.ndarray]:
+    """The force the law asks for and the force the rotors produce, NED [N] (n, 3).
+
+    Desired: the law's collective thrust along its own target attitude's thrust axis (the
+    quaternion law's F_d of eq. 3.22 on its axis; the LQR's thrust on its η_ref). Produced:
+    the thrust of the rotor speeds the plant has (after motor lag and mixer saturation)
+    along the attitude the vehicle has. Their difference is the thesis' T_e: it holds the
+    attitude loop's lag as well as the motors', unlike a difference of scalar commands
+    (~1e-7 N on ideal motors)."""
+    desired = log.thrust_cmd_n[:, None] * _thrust_axis_ned(log.q_target)
+    produced = log.thrust_act_n[:, None] * _thrust_axis_ned(log.state[:, QUAT])
+    return desired, produced
+
+
 def metrics(log: FlightLog) -> dict:
     """Tracking and effort figures of one flight.
 
     Keys: ``duration_s``; ``rms_pos_err_m``, ``max_pos_err_m`` (3-D, where a position
     setpoint is set), ``rms_pos_err_xy_m``, ``rms_pos_err_z_m``; ``rms_att_err_deg``,
-    ``max_att_err_deg`` (vs the controller's own target); ``rms_thrust_err_n``,
-    ``rms_torque_err_nm`` (commanded minus produced, the thesis' T_e / τ_e);
+    ``max_att_err_deg`` (vs the controller's own target); ``rms_force_err_n`` (the force
+    vector asked for minus the one produced, :func:`force_vectors`: the thesis' T_e);
+    ``rms_thrust_err_n``, ``rms_torque_err_nm`` (commanded minus produced by the rotors,
+    after motor lag and saturation: the thesis' τ_e);
     ``overshoot_m``, ``settling_s`` (for a single position step, else NaN; 5 % band, at
     least 2 cm); ``rms_torque_nm``, ``mean_thrust_n``, ``effort_rotor`` (mean Σ Ω² over
     4 Ω_hover², 1 = hover); ``saturated_s``, ``singular_s``; ``max_tilt_deg``;
@@ -122,6 +145,7 @@ def metrics(log: FlightLog) -> dict:
         "rms_pos_err_z_m": _rms(err[:, 2]),
         "rms_att_err_deg": _rms(att),
         "max_att_err_deg": _max(att),
+        "rms_force_err_n": _rms(np.linalg.norm(np.subtract(*force_vectors(log)), axis=1)),
         "rms_thrust_err_n": _rms(log.thrust_cmd_n - log.thrust_act_n),
         "rms_torque_err_nm": _rms(
             np.linalg.norm(log.torque_cmd_frd_nm - log.torque_act_frd_nm, axis=1)
@@ -172,9 +196,10 @@ def write_report(
 ) -> Path:
     """Write ``out_dir/report.md`` with a metrics table and PNG figures; return its path.
 
-    Figures (one column per log, like the thesis' Figures 10-18): ``force.png`` (thrust
-    commanded vs produced and their difference, Fig. 10-11), ``torque_error.png``
-    (commanded minus produced torque, Fig. 12-13), ``track3d.png`` (3-D track and
+    Figures (one column per log, like the thesis' Figures 10-18): ``force.png`` (vertical
+    force asked for vs produced and the norm of the vector error, :func:`force_vectors`,
+    Fig. 10-11), ``torque_error.png`` (commanded minus produced by the rotors, Fig. 12-13),
+    ``track3d.png`` (3-D track and
     reference, Fig. 14/16), ``views.png`` (top and side views, Fig. 15/17),
     ``quaternion.png`` (q and its target, Fig. 18), ``position_error.png``.
     """
@@ -198,15 +223,18 @@ def write_report(
     fig, axes = plt.subplots(2, ncol, figsize=(5 * ncol, 6), squeeze=False, sharex="col")
     for c, n in enumerate(names):
         lg = logs[n]
-        axes[0, c].plot(lg.t_s, lg.thrust_cmd_n, label="T commanded")
-        axes[0, c].plot(lg.t_s, lg.thrust_act_n, label="T produced", lw=0.8)
+        desired, produced = force_vectors(lg)
+        axes[0, c].plot(lg.t_s, -desired[:, 2], label="T_d (up), asked for")
+        axes[0, c].plot(lg.t_s, -produced[:, 2], label="T (up), produced", lw=0.8)
         axes[0, c].set_title(n)
-        axes[0, c].set_ylabel("thrust [N]")
+        axes[0, c].set_ylabel("vertical force [N]")
         axes[0, c].legend(fontsize=7)
-        axes[1, c].plot(lg.t_s, lg.thrust_cmd_n - lg.thrust_act_n, color="C2")
-        axes[1, c].set_ylabel("T_e [N]")
+        axes[1, c].plot(lg.t_s, np.linalg.norm(desired - produced, axis=1), color="C2")
+        axes[1, c].set_ylabel("|T_d − T| [N]")
         axes[1, c].set_xlabel("t [s]")
-    save(fig, "force.png", "Thrust commanded and produced, and the error (thesis Fig. 10-11)")
+    save(fig, "force.png", "Force the law asks for (its thrust on its target attitude) and the "
+                           "force the rotors produce on the attitude flown, and the norm of "
+                           "the difference (thesis Fig. 10-11)")
 
     fig, axes = plt.subplots(1, ncol, figsize=(5 * ncol, 3.2), squeeze=False)
     for c, n in enumerate(names):
