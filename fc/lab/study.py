@@ -1,0 +1,399 @@
+"""The disturbance study: both laws over cases × trajectories × seeds, with statistics.
+
+``python -m fc.lab.study examples/study_disturbances.yaml --out docs/study`` flies the spec
+and writes ``report.md`` (per case and trajectory: mean and 95 % confidence interval of
+each metric per law, the paired difference and a verdict), ``runs.csv`` (one row of
+metrics per flight: the numbers behind the report, not the logs) and the figures.
+
+Spec (YAML)::
+
+    airframe: x500
+    controllers: [quat, lqr]
+    seeds: 20                       # flights per random case, law and trajectory
+    trajectories:
+      spiral: {name: spiral, kw: {climb_s: 10}, duration_s: 70, window_s: [20, 60]}
+    cases:
+      wind_5:
+        disturbances: {params: {SIM_WIND_SPD: 5, SIM_WIND_T: 1}}
+        random: {params.SIM_WIND_DIR: [0, 360]}
+
+``disturbances`` is a schedule of sim/disturbances.py; ``random`` draws fields per seed:
+``[lo, hi]`` uniform, ``window`` uniform in the trajectory's ``window_s`` (event times),
+``{direction_xy: m}`` a horizontal vector of length m in a uniform direction. A path is
+dotted (``gusts.0.t_s``). A case without ``random`` and without turbulence is
+deterministic and flown once (its 20 seeds would be the same flight). The draw of a seed
+is the same for every law (numpy ``default_rng([seed, case index])``), so the laws are
+compared on paired flights: the verdict is a paired t-test (two-sided, 5 %) on the
+per-seed difference.
+
+Metrics per flight (``fc.lab.analysis.metrics`` plus two): RMS and max 3-D position
+error [m]; RMS attitude error [deg] against a reference common to both laws
+(:func:`reference_attitude`: the attitude the reference trajectory itself asks for) and
+against each law's own target; RMS force error [N] (``fc.lab.analysis.force_vectors``:
+asked for minus produced); time saturated [s]; rotor shaft energy
+``∫ Σ k_Q Ω_i³ dt`` [J] (the aerodynamic power the motors deliver, what sim/battery.py
+drains); crashed (0/1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+METRICS = (  # key, label, unit, format
+    ("rms_pos_err_m", "RMS position error", "m", "{:.4f}"),
+    ("max_pos_err_m", "max position error", "m", "{:.4f}"),
+    ("rms_att_ref_err_deg", "RMS attitude error, common reference", "deg", "{:.3f}"),
+    ("rms_att_err_deg", "RMS attitude error, own target", "deg", "{:.3f}"),
+    ("rms_force_err_n", "RMS force error |T_d − T|", "N", "{:.3f}"),
+    ("saturated_s", "time saturated", "s", "{:.2f}"),
+    ("energy_j", "rotor shaft energy", "J", "{:.1f}"),
+    ("crashed", "crashed", "", "{:.2f}"),
+)
+#: the metrics with a verdict (table 1); the rest are reported in table 2
+VERDICT_METRICS = ("rms_pos_err_m", "rms_att_ref_err_deg", "energy_j")
+
+
+class StudyError(ValueError):
+    """A study spec that cannot be flown; the message names the field."""
+
+
+# ---------------------------------------------------------------------------- the spec
+
+
+def load_spec(path) -> dict:
+    import yaml  # noqa: PLC0415
+
+    try:
+        spec = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise StudyError(f"{path}: {exc}") from None
+    return check_spec(spec, str(path))
+
+
+def check_spec(spec, where: str = "spec") -> dict:
+    """Check the spec's fields (and every case's schedule, with a seed drawn) up front."""
+    from sim.disturbances import ScheduleError, parse_schedule  # noqa: PLC0415
+
+    if not isinstance(spec, dict):
+        raise StudyError(f"{where}: must be a mapping")
+    unknown = set(spec) - {"airframe", "controllers", "seeds", "trajectories", "cases"}
+    if unknown:
+        raise StudyError(f"{where}: unknown field(s) {sorted(unknown)}")
+    seeds = spec.get("seeds", 20)
+    if not isinstance(seeds, int) or seeds < 2:
+        raise StudyError(f"{where}.seeds: must be an integer >= 2, got {seeds!r}")
+    for key in ("trajectories", "cases"):
+        if not isinstance(spec.get(key), dict) or not spec[key]:
+            raise StudyError(f"{where}.{key}: must be a non-empty mapping")
+    for name, traj in spec["trajectories"].items():
+        w = f"{where}.trajectories.{name}"
+        if not isinstance(traj, dict) or "name" not in traj or "window_s" not in traj:
+            raise StudyError(f"{w}: needs name and window_s")
+    for i, (name, case) in enumerate(spec["cases"].items()):
+        w = f"{where}.cases.{name}"
+        if not isinstance(case, dict) or set(case) - {"disturbances", "random"}:
+            raise StudyError(f"{w}: only disturbances and random belong here")
+        for traj in spec["trajectories"].values():
+            try:
+                parse_schedule(draw(case, traj, 0, i), where=f"{w}.disturbances")
+            except ScheduleError as exc:
+                raise StudyError(str(exc)) from None
+    return spec
+
+
+def _set_path(d, path: str, value) -> None:
+    """Set ``path`` (dotted; list indices as numbers) in ``d``: every field on the way must
+    exist; the last one may be new in a table (a parameter not in the case yet)."""
+    keys = path.split(".")
+    for k in keys[:-1]:
+        d = d[int(k)] if isinstance(d, list) else d[k]
+    last = keys[-1]
+    if isinstance(d, list):
+        d[int(last)] = value
+    elif isinstance(d, dict):
+        d[last] = value
+    else:
+        raise TypeError(path)
+
+
+def draw(case: dict, traj: dict, seed: int, case_index: int) -> dict:
+    """The schedule of one flight: the case's disturbances with its random fields drawn."""
+    sched = copy.deepcopy(case.get("disturbances") or {})
+    rng = np.random.default_rng([seed, case_index])
+    lo_w, hi_w = traj["window_s"]
+    for path, how in (case.get("random") or {}).items():
+        if how == "window":
+            value = float(rng.uniform(lo_w, hi_w))
+        elif isinstance(how, list) and len(how) == 2:
+            value = float(rng.uniform(*how))
+        elif isinstance(how, dict) and "direction_xy" in how:
+            a = rng.uniform(0.0, 2.0 * math.pi)
+            m = float(how["direction_xy"])
+            value = [m * math.cos(a), m * math.sin(a), 0.0]
+        else:
+            raise StudyError(f"cases: random {path}: {how!r} is not [lo, hi], window or "
+                             "{direction_xy: m}")
+        try:
+            _set_path(sched, path, value)
+        except (KeyError, IndexError, ValueError, TypeError):
+            raise StudyError(f"cases: random {path}: no such field in the schedule") from None
+    sched["seed"] = int(seed)
+    return sched
+
+
+def is_random(case: dict) -> bool:
+    params = (case.get("disturbances") or {}).get("params", {})
+    return bool(case.get("random")) or params.get("SIM_WIND_TURB", 0) > 0
+
+
+# ------------------------------------------------------------------------------- flying
+
+
+def reference_attitude(acc_ned_m_s2, yaw_rad, gravity_m_s2: float) -> np.ndarray:
+    """The attitude (rotation matrices, (n, 3, 3), body -> NED) that flies the reference
+    with no error, the same for every law: thrust (−z body) along ``a_ref − g e3`` (the
+    thesis' eq. 2.8 inverted), heading ``ψ_ref`` (x body in the vertical plane of
+    ``(cos ψ, sin ψ, 0)``). NaN feed-forward is taken as 0, NaN heading as north."""
+    a = np.nan_to_num(np.asarray(acc_ned_m_s2, float))
+    psi = np.nan_to_num(np.asarray(yaw_rad, float))
+    f = a - np.array([0.0, 0.0, gravity_m_s2])
+    zb = -f / np.linalg.norm(f, axis=1, keepdims=True)
+    xc = np.stack([np.cos(psi), np.sin(psi), np.zeros_like(psi)], axis=1)
+    yb = np.cross(zb, xc)
+    yb /= np.linalg.norm(yb, axis=1, keepdims=True)
+    xb = np.cross(yb, zb)
+    return np.stack([xb, yb, zb], axis=2)
+
+
+def attitude_error_to_reference_deg(quat_wxyz, rot_ref) -> np.ndarray:
+    """Angle of ``R_refᵀ R(q)`` per sample [deg]."""
+    from sim.quat import to_dcm  # noqa: PLC0415
+
+    r = np.array([to_dcm(q) for q in quat_wxyz])
+    c = (np.einsum("nij,nij->n", rot_ref, r) - 1.0) / 2.0  # trace(R_refᵀ R) = 1 + 2 cos
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def fly_one(job: tuple) -> dict:
+    """One flight: ``(airframe, controller, case, traj_name, traj, seed, schedule)``."""
+    from fc.lab.analysis import metrics  # noqa: PLC0415
+    from fc.lab.flight import fly_trajectory  # noqa: PLC0415
+    from fc.lab.trajectories import make_trajectory  # noqa: PLC0415
+    from sim.airframe import load_airframe  # noqa: PLC0415
+
+    airframe, controller, case, traj_name, traj, seed, sched = job
+    af = load_airframe(airframe)
+    trajectory = make_trajectory(traj["name"], mass_kg=af.mass_kg,
+                                 gravity_m_s2=af.gravity_m_s2, **traj.get("kw", {}))
+    log = fly_trajectory(af, controller, trajectory, traj.get("duration_s"),
+                         disturbances=sched)
+    m = metrics(log)
+    w = log.state[:, 13:17]
+    dt = float(np.median(np.diff(log.t_s)))
+    m["energy_j"] = float(np.sum(af.k_drag * np.sum(w**3, axis=1)) * dt)
+    ref = reference_attitude(log.sp_acc_ned_m_s2, log.sp_yaw_rad, af.gravity_m_s2)
+    err = attitude_error_to_reference_deg(log.state[:, 6:10], ref)
+    m["rms_att_ref_err_deg"] = float(np.sqrt(np.mean(err**2)))
+    row = {"case": case, "trajectory": traj_name, "controller": controller, "seed": seed}
+    row.update({k: float(m[k]) for k, *_ in METRICS})
+    return row
+
+
+def run(spec: dict, workers: int = 1, progress=print) -> list[dict]:
+    jobs = []
+    for i, (case, cdef) in enumerate(spec["cases"].items()):
+        n = spec.get("seeds", 20) if is_random(cdef) else 1
+        for traj_name, traj in spec["trajectories"].items():
+            for seed in range(n):
+                sched = draw(cdef, traj, seed, i)
+                for ctrl in spec.get("controllers", ["quat", "lqr"]):
+                    jobs.append((spec.get("airframe", "x500"), ctrl, case, traj_name, traj,
+                                 seed, sched))
+    rows, t0 = [], time.perf_counter()
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            for k, row in enumerate(pool.map(fly_one, jobs, chunksize=4)):
+                rows.append(row)
+                if progress and (k + 1) % 50 == 0:
+                    progress(f"{k + 1}/{len(jobs)} flights, {time.perf_counter() - t0:.0f} s")
+    else:
+        for k, job in enumerate(jobs):
+            rows.append(fly_one(job))
+            if progress and (k + 1) % 50 == 0:
+                progress(f"{k + 1}/{len(jobs)} flights, {time.perf_counter() - t0:.0f} s")
+    return rows
+
+
+# ----------------------------------------------------------------------------- statistics
+
+
+def mean_ci(x) -> tuple[float, float]:
+    """Mean and half-width of its 95 % confidence interval (Student t; 0 for one value)."""
+    from scipy import stats  # noqa: PLC0415
+
+    x = np.asarray(x, dtype=float)
+    if len(x) < 2:
+        return float(x.mean()), 0.0
+    half = stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
+    return float(x.mean()), float(half)
+
+
+def paired(a, b) -> tuple[float, float, float]:
+    """Mean of ``a − b``, its 95 % CI half-width, and the paired t-test's p (1 if equal)."""
+    from scipy import stats  # noqa: PLC0415
+
+    d = np.asarray(a, float) - np.asarray(b, float)
+    mean, half = mean_ci(d)
+    if len(d) < 2:
+        return mean, 0.0, math.nan
+    if np.all(d == d[0]):
+        return mean, 0.0, 0.0 if d[0] != 0 else 1.0
+    return mean, half, float(stats.ttest_rel(a, b).pvalue)
+
+
+#: differences smaller than this fraction of the mean are called equal whatever their p
+#: (a 0.01 % energy difference can be "significant" on 20 paired flights and mean nothing)
+EQUIVALENCE = 0.01
+
+
+def verdict(rows_a, rows_b, key: str, name_a: str, name_b: str) -> str:
+    """Which law has the lower mean of ``key``: the paired t-test at 5 %, the relative
+    difference Δ = (a − b)/b, and "equal" inside ±:data:`EQUIVALENCE`."""
+    a = [r[key] for r in rows_a]
+    b = [r[key] for r in rows_b]
+    d, half, p = paired(a, b)
+    scale = abs(float(np.mean(b))) or abs(float(np.mean(a))) or 1.0
+    rel = f"Δ {100 * d / scale:+.1f} %"
+    if abs(d) <= EQUIVALENCE * scale:
+        return f"equal within {100 * EQUIVALENCE:g} % ({rel})"
+    if len(a) < 2:  # deterministic case: one flight each, the difference is exact
+        return f"{name_a if d < 0 else name_b} better ({rel}, deterministic)"
+    if p < 0.05:
+        return f"{name_a if d < 0 else name_b} better ({rel}, p = {p:.1g})"
+    return f"no significant difference ({rel}, p = {p:.2f})"
+
+
+# --------------------------------------------------------------------------------- report
+_FMT = {k: f for k, _, _, f in METRICS}
+
+
+def _cell(rows: list[dict], key: str) -> str:
+    """``mean ± CI half-width`` of ``key`` over ``rows`` (the mean alone for one flight)."""
+    m, h = mean_ci([r[key] for r in rows])
+    f = _FMT[key]
+    return f.format(m) + (" ± " + f.format(h) if len(rows) > 1 else "")
+
+
+
+def write_report(spec: dict, rows: list[dict], out_dir, command: str) -> Path:
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / "runs.csv").open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    ctrls = spec.get("controllers", ["quat", "lqr"])
+    a, b = ctrls[0], ctrls[1]
+    cases = list(spec["cases"])
+    lines = [f"# Disturbance study: {a} vs {b} on {spec.get('airframe', 'x500')}", "",
+             f"Regenerate: `{command}` (spec: the YAML named there).", "",
+             "Each cell: mean ± half-width of the 95 % confidence interval over the seeds "
+             "(n flights per law; deterministic cases are one flight). Δ = "
+             f"{a} − {b} on the same seeds (paired, relative to {b}); verdict from the paired "
+             f"t-test at 5 % on that metric, and 'equal' when |Δ| < {100 * EQUIVALENCE:g} %.",
+             ""]
+    for traj in spec["trajectories"]:
+        tdef = spec["trajectories"][traj]
+        lines += [f"## {traj} ({tdef['name']}, {tdef.get('duration_s', 'full')} s)", ""]
+        cols = [k for k, *_ in METRICS]
+        vcols = [c for c in cols if c in VERDICT_METRICS]
+        ocols = [c for c in cols if c not in VERDICT_METRICS]
+        label = {k: f"{lab} [{u}]" if u else lab for k, lab, u, _ in METRICS}
+        head1 = "| case | n | " + " | ".join(
+            f"{label[k]}: {a} / {b} / verdict" for k in vcols) + " |"
+        head2 = "| case | n | " + " | ".join(f"{label[k]}: {a} / {b}" for k in ocols) + " |"
+        t1, t2 = [head1, "|---" * (2 + len(vcols)) + "|"], [head2, "|---" * (2 + len(ocols)) + "|"]
+
+        for case in cases:
+            ra = [r for r in rows if r["case"] == case and r["trajectory"] == traj
+                  and r["controller"] == a]
+            rb = [r for r in rows if r["case"] == case and r["trajectory"] == traj
+                  and r["controller"] == b]
+            t1.append(f"| {case} | {len(ra)} | " + " | ".join(
+                f"{_cell(ra, k)} / {_cell(rb, k)} / {verdict(ra, rb, k, a, b)}" for k in vcols)
+                + " |")
+            t2.append(f"| {case} | {len(ra)} | " + " | ".join(
+                f"{_cell(ra, k)} / {_cell(rb, k)}" for k in ocols) + " |")
+        lines += t1 + [""] + t2
+        lines.append("")
+        # figure: per case, RMS position and attitude error with CI, both laws
+        fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+        x = np.arange(len(cases))
+        for ax, key, ylabel in ((axes[0], "rms_pos_err_m", "RMS position error [m]"),
+                                (axes[1], "rms_att_ref_err_deg",
+                                 "RMS attitude error vs the common reference [deg]")):
+            for j, c in enumerate((a, b)):
+                stats_ = [mean_ci([r[key] for r in rows if r["case"] == case
+                                   and r["trajectory"] == traj and r["controller"] == c])
+                          for case in cases]
+                ax.bar(x + (j - 0.5) * 0.38, [s[0] for s in stats_], 0.38,
+                       yerr=[s[1] for s in stats_], capsize=3, label=c)
+            ax.set_xticks(x, cases, rotation=35, ha="right")
+            ax.set_ylabel(ylabel)
+            ax.set_yscale("log")
+            ax.legend()
+            ax.grid(True, axis="y", alpha=0.3)
+        fig.suptitle(f"{traj}: mean and 95 % CI over seeds")
+        fig.tight_layout()
+        name = f"{traj}_errors.png"
+        fig.savefig(out / name, dpi=90)
+        plt.close(fig)
+        lines += [f"![{traj}]({name})", ""]
+    lines += ["## Cases", ""]
+    for case, cdef in spec["cases"].items():
+        lines.append(f"- **{case}**: `{cdef.get('disturbances') or {}}`"
+                     + (f", drawn per seed: `{cdef['random']}`" if cdef.get("random") else ""))
+    path = out / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m fc.lab.study", description=__doc__.split(
+        "\n\n")[0])
+    parser.add_argument("spec", type=Path, help="study spec (YAML)")
+    parser.add_argument("--out", type=Path, default=Path("runs/study"), help="output directory")
+    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
+                        help="processes flying in parallel")
+    parser.add_argument("--seeds", type=int, default=None, help="override the spec's seeds")
+    args = parser.parse_args(argv)
+    try:
+        spec = load_spec(args.spec)
+    except StudyError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.seeds is not None:
+        spec["seeds"] = args.seeds
+    rows = run(spec, workers=max(1, args.workers))
+    command = f"python -m fc.lab.study {args.spec} --out {args.out}"
+    print(write_report(spec, rows, args.out, command))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
