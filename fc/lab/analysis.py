@@ -113,19 +113,50 @@ def force_vectors(log: FlightLog) -> tuple[np.ndarray, np.ndarray]:
     return desired, produced
 
 
+def reference_attitude(acc_ned_m_s2, yaw_rad, gravity_m_s2: float) -> np.ndarray:
+    """The attitude (rotation matrices (n, 3, 3), body -> NED) that flies the reference
+    with no error, the same for every law: thrust (−z body) along ``a_ref − g e3`` (eq. 2.8
+    inverted), heading ``ψ_ref`` (x body in the vertical plane of ``(cos ψ, sin ψ, 0)``).
+    NaN feed-forward counts as 0, a NaN heading as north."""
+    a = np.nan_to_num(np.asarray(acc_ned_m_s2, float))
+    psi = np.nan_to_num(np.asarray(yaw_rad, float))
+    f = a - np.array([0.0, 0.0, gravity_m_s2])
+    zb = -f / np.linalg.norm(f, axis=1, keepdims=True)
+    xc = np.stack([np.cos(psi), np.sin(psi), np.zeros_like(psi)], axis=1)
+    yb = np.cross(zb, xc)
+    yb /= np.linalg.norm(yb, axis=1, keepdims=True)
+    xb = np.cross(yb, zb)
+    return np.stack([xb, yb, zb], axis=2)
+
+
+def attitude_error_to_reference_deg(quat_wxyz, rot_ref) -> np.ndarray:
+    """Angle of ``R_refᵀ R(q)`` per sample [deg]."""
+    q = np.asarray(quat_wxyz, float)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    r = np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], 1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], 1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], 1),
+    ], axis=1)
+    c = (np.einsum("nij,nij->n", rot_ref, r) - 1.0) / 2.0  # trace(R_refᵀ R) = 1 + 2 cos
+    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
 def metrics(log: FlightLog) -> dict:
     """Tracking and effort figures of one flight.
 
     Keys: ``duration_s``; ``rms_pos_err_m``, ``max_pos_err_m`` (3-D, where a position
     setpoint is set), ``rms_pos_err_xy_m``, ``rms_pos_err_z_m``; ``rms_att_err_deg``,
-    ``max_att_err_deg`` (vs the controller's own target); ``rms_force_err_n`` (the force
+    ``max_att_err_deg`` (vs the controller's own target); ``rms_att_ref_err_deg`` (vs
+    :func:`reference_attitude`, the same for every law); ``rms_force_err_n`` (the force
     vector asked for minus the one produced, :func:`force_vectors`: the thesis' T_e);
     ``rms_thrust_err_n``, ``rms_torque_err_nm`` (commanded minus produced by the rotors,
     after motor lag and saturation: the thesis' τ_e);
     ``overshoot_m``, ``settling_s`` (for a single position step, else NaN; 5 % band, at
     least 2 cm); ``rms_torque_nm``, ``mean_thrust_n``, ``effort_rotor`` (mean Σ Ω² over
     4 Ω_hover², 1 = hover); ``saturated_s``, ``singular_s``; ``max_tilt_deg``;
-    ``crashed`` (bool).
+    ``energy_j`` (rotor shaft energy ``∫ Σ k_Q Ω_i³ dt``, what sim/battery.py drains; NaN
+    without ``meta["rotor_k_drag"]``); ``crashed`` (bool).
     """
     t = log.t_s
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
@@ -158,6 +189,14 @@ def metrics(log: FlightLog) -> dict:
         "max_tilt_deg": _max(tilt),
         "crashed": bool((log.meta or {}).get("crashed")),
     }
+    meta = log.meta or {}
+    k_q = meta.get("rotor_k_drag", math.nan)
+    m["energy_j"] = float(np.sum(k_q * np.sum(log.state[:, ROTOR] ** 3, axis=1)) * dt) \
+        if len(t) else math.nan
+    g = meta.get("gravity_m_s2", math.nan)
+    m["rms_att_ref_err_deg"] = _rms(attitude_error_to_reference_deg(
+        q, reference_attitude(log.sp_acc_ned_m_s2, log.sp_yaw_rad, g))) \
+        if len(t) and math.isfinite(g) else math.nan
     m["overshoot_m"], m["settling_s"] = math.nan, math.nan
     sp = log.sp_pos_ned_m
     if len(t) > 2 and np.all(np.isfinite(sp)):

@@ -293,7 +293,9 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
             "rates_hz": {"base": sim.base_rate_hz,
                          **{n: int(table[n]) for n in RATE_PARAMS},
                          "flight_log": sim.scheduler.rate_hz("flight_log")},
-            "params": changed}
+            "params": changed,
+            # what metrics need of the plant: rotor shaft power k_Q Ω³ and gravity
+            "rotor_k_drag": af.k_drag, "gravity_m_s2": af.gravity_m_s2}
 
     rate = sim.base_rate_hz
     duration = trajectory.duration_s if duration_s is None else float(duration_s)

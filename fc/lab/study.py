@@ -1,7 +1,8 @@
 """The disturbance study: both laws over cases × trajectories × seeds, with statistics.
 
 ``python -m fc.lab.study examples/study_disturbances.yaml --out docs/study`` flies the spec
-and writes ``report.md`` (per case and trajectory: mean and 95 % confidence interval of
+on the lab's sweep engine (fc/lab/sweep.py: Ray tasks, resumable ``results.parquet`` in
+``--cache``) and writes ``report.md`` (per case and trajectory: mean and 95 % confidence interval of
 each metric per law, the paired difference and a verdict), ``runs.csv`` (one row of
 metrics per flight: the numbers behind the report, not the logs) and the figures.
 
@@ -28,11 +29,11 @@ per-seed difference.
 
 Metrics per flight (``fc.lab.analysis.metrics`` plus two): RMS and max 3-D position
 error [m]; RMS attitude error [deg] against a reference common to both laws
-(:func:`reference_attitude`: the attitude the reference trajectory itself asks for) and
-against each law's own target; RMS force error [N] (``fc.lab.analysis.force_vectors``:
+(``fc.lab.analysis.reference_attitude``: the attitude the reference trajectory itself asks
+for) and against each law's own target; RMS force error [N] (``fc.lab.analysis.force_vectors``:
 asked for minus produced); time saturated [s]; rotor shaft energy
 ``∫ Σ k_Q Ω_i³ dt`` [J] (the aerodynamic power the motors deliver, what sim/battery.py
-drains); crashed (0/1).
+drains); crashed (0/1). All are ``fc.lab.analysis.metrics``' keys.
 """
 
 from __future__ import annotations
@@ -41,10 +42,7 @@ import argparse
 import copy
 import csv
 import math
-import os
 import sys
-import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -159,79 +157,61 @@ def is_random(case: dict) -> bool:
 # ------------------------------------------------------------------------------- flying
 
 
-def reference_attitude(acc_ned_m_s2, yaw_rad, gravity_m_s2: float) -> np.ndarray:
-    """The attitude (rotation matrices, (n, 3, 3), body -> NED) that flies the reference
-    with no error, the same for every law: thrust (−z body) along ``a_ref − g e3`` (the
-    thesis' eq. 2.8 inverted), heading ``ψ_ref`` (x body in the vertical plane of
-    ``(cos ψ, sin ψ, 0)``). NaN feed-forward is taken as 0, NaN heading as north."""
-    a = np.nan_to_num(np.asarray(acc_ned_m_s2, float))
-    psi = np.nan_to_num(np.asarray(yaw_rad, float))
-    f = a - np.array([0.0, 0.0, gravity_m_s2])
-    zb = -f / np.linalg.norm(f, axis=1, keepdims=True)
-    xc = np.stack([np.cos(psi), np.sin(psi), np.zeros_like(psi)], axis=1)
-    yb = np.cross(zb, xc)
-    yb /= np.linalg.norm(yb, axis=1, keepdims=True)
-    xb = np.cross(yb, zb)
-    return np.stack([xb, yb, zb], axis=2)
+def flights(spec: dict) -> list:
+    """The study's runs for the lab's sweep engine (fc/lab/sweep.py): one
+    :class:`fc.lab.experiment.Flight` per case, trajectory, seed and law, its inputs
+    ``case`` and ``traj`` naming where it belongs."""
+    from fc.lab.experiment import Flight  # noqa: PLC0415
+    from fc.lab.sweep import Run  # noqa: PLC0415
 
-
-def attitude_error_to_reference_deg(quat_wxyz, rot_ref) -> np.ndarray:
-    """Angle of ``R_refᵀ R(q)`` per sample [deg]."""
-    from sim.quat import to_dcm  # noqa: PLC0415
-
-    r = np.array([to_dcm(q) for q in quat_wxyz])
-    c = (np.einsum("nij,nij->n", rot_ref, r) - 1.0) / 2.0  # trace(R_refᵀ R) = 1 + 2 cos
-    return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
-
-
-def fly_one(job: tuple) -> dict:
-    """One flight: ``(airframe, controller, case, traj_name, traj, seed, schedule)``."""
-    from fc.lab.analysis import metrics  # noqa: PLC0415
-    from fc.lab.flight import fly_trajectory  # noqa: PLC0415
-    from fc.lab.trajectories import make_trajectory  # noqa: PLC0415
-    from sim.airframe import load_airframe  # noqa: PLC0415
-
-    airframe, controller, case, traj_name, traj, seed, sched = job
-    af = load_airframe(airframe)
-    trajectory = make_trajectory(traj["name"], mass_kg=af.mass_kg,
-                                 gravity_m_s2=af.gravity_m_s2, **traj.get("kw", {}))
-    log = fly_trajectory(af, controller, trajectory, traj.get("duration_s"),
-                         disturbances=sched)
-    m = metrics(log)
-    w = log.state[:, 13:17]
-    dt = float(np.median(np.diff(log.t_s)))
-    m["energy_j"] = float(np.sum(af.k_drag * np.sum(w**3, axis=1)) * dt)
-    ref = reference_attitude(log.sp_acc_ned_m_s2, log.sp_yaw_rad, af.gravity_m_s2)
-    err = attitude_error_to_reference_deg(log.state[:, 6:10], ref)
-    m["rms_att_ref_err_deg"] = float(np.sqrt(np.mean(err**2)))
-    row = {"case": case, "trajectory": traj_name, "controller": controller, "seed": seed}
-    row.update({k: float(m[k]) for k, *_ in METRICS})
-    return row
-
-
-def run(spec: dict, workers: int = 1, progress=print) -> list[dict]:
-    jobs = []
+    runs = []
     for i, (case, cdef) in enumerate(spec["cases"].items()):
         n = spec.get("seeds", 20) if is_random(cdef) else 1
         for traj_name, traj in spec["trajectories"].items():
             for seed in range(n):
                 sched = draw(cdef, traj, seed, i)
+                del sched["seed"]  # the flight's seed is Flight.seed
                 for ctrl in spec.get("controllers", ["quat", "lqr"]):
-                    jobs.append((spec.get("airframe", "x500"), ctrl, case, traj_name, traj,
-                                 seed, sched))
-    rows, t0 = [], time.perf_counter()
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
-            for k, row in enumerate(pool.map(fly_one, jobs, chunksize=4)):
-                rows.append(row)
-                if progress and (k + 1) % 50 == 0:
-                    progress(f"{k + 1}/{len(jobs)} flights, {time.perf_counter() - t0:.0f} s")
-    else:
-        for k, job in enumerate(jobs):
-            rows.append(fly_one(job))
-            if progress and (k + 1) % 50 == 0:
-                progress(f"{k + 1}/{len(jobs)} flights, {time.perf_counter() - t0:.0f} s")
-    return rows
+                    flight = Flight(airframe=spec.get("airframe", "x500"), controller=ctrl,
+                                    trajectory=traj["name"],
+                                    trajectory_args=dict(traj.get("kw", {})),
+                                    duration_s=traj.get("duration_s"), disturbances=sched,
+                                    seed=seed)
+                    runs.append(Run(len(runs), {"case": case, "traj": traj_name}, flight))
+    return runs
+
+
+def run(spec: dict, cache_dir, *, workers: int | None = None, serial: bool = False,
+        address: str | None = None) -> list[dict]:
+    """Fly the study on the lab's sweep engine (Ray tasks, or serially) into
+    ``cache_dir/results.parquet`` (a flight already there is not flown again) and return
+    one row of metrics per flight."""
+    from fc.lab.experiment import FlightInputError  # noqa: PLC0415
+    from fc.lab.sweep import Spec, run_sweep  # noqa: PLC0415
+
+    runs = flights(spec)
+    for r in runs:
+        try:
+            r.flight.check()
+        except FlightInputError as exc:
+            raise StudyError(f"cases.{r.inputs['case']}: {exc}") from None
+    sweep = Spec("study", "study", runs, ["case", "traj"])
+    results = run_sweep(sweep, cache_dir, serial=serial, address=address, workers=workers,
+                        report=False)
+    by_id = {r.run_id: r for r in runs}
+    rows = []
+    for row in results.rows.values():
+        r = by_id.get(row["run_id"])
+        if r is None:
+            continue  # a flight of an earlier version of the spec
+        if row["status"] != "ok":
+            raise StudyError(f"flight {r.index} ({r.inputs}) failed: {row['error']}")
+        out = {"case": r.inputs["case"], "trajectory": r.inputs["traj"],
+               "controller": r.flight.controller, "seed": r.flight.seed}
+        out.update({k: float(row[k]) for k, *_ in METRICS})
+        rows.append(out)
+    return sorted(rows, key=lambda x: (list(spec["cases"]).index(x["case"]), x["trajectory"],
+                                       x["seed"], x["controller"]))
 
 
 # ----------------------------------------------------------------------------- statistics
@@ -377,19 +357,25 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m fc.lab.study", description=__doc__.split(
         "\n\n")[0])
     parser.add_argument("spec", type=Path, help="study spec (YAML)")
-    parser.add_argument("--out", type=Path, default=Path("runs/study"), help="output directory")
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1),
-                        help="processes flying in parallel")
+    parser.add_argument("--out", type=Path, default=Path("runs/study"),
+                        help="where report.md, runs.csv and the figures go")
+    parser.add_argument("--cache", type=Path, default=None,
+                        help="where the sweep keeps results.parquet (default runs/<OUT "
+                             "name>-runs; a flight already there is not flown again)")
+    parser.add_argument("--workers", type=int, default=None, help="Ray workers (default: cores)")
+    parser.add_argument("--serial", action="store_true", help="fly in this process, no Ray")
+    parser.add_argument("--address", default=None, help="a Ray cluster to join")
     parser.add_argument("--seeds", type=int, default=None, help="override the spec's seeds")
     args = parser.parse_args(argv)
     try:
         spec = load_spec(args.spec)
+        if args.seeds is not None:
+            spec["seeds"] = args.seeds
+        cache = args.cache or Path("runs") / f"{args.out.name}-runs"
+        rows = run(spec, cache, workers=args.workers, serial=args.serial, address=args.address)
     except StudyError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    if args.seeds is not None:
-        spec["seeds"] = args.seeds
-    rows = run(spec, workers=max(1, args.workers))
     command = f"python -m fc.lab.study {args.spec} --out {args.out}"
     print(write_report(spec, rows, args.out, command))
     return 0

@@ -65,15 +65,17 @@ def test_draw_is_paired_and_seeded():
 
 
 def test_reference_attitude_of_a_level_hover_and_a_tilted_acceleration():
-    rot = study.reference_attitude([[0, 0, 0], [2.0, 0, 0]], [0.5, 0.0], 9.81)
+    from fc.lab.analysis import attitude_error_to_reference_deg, reference_attitude
+
+    rot = reference_attitude([[0, 0, 0], [2.0, 0, 0]], [0.5, 0.0], 9.81)
     q = quat.from_euler(0.0, 0.0, 0.5)
-    assert study.attitude_error_to_reference_deg([q], rot[:1])[0] == pytest.approx(0, abs=1e-6)
+    assert attitude_error_to_reference_deg([q], rot[:1])[0] == pytest.approx(0, abs=1e-6)
     # accelerating north at 2 m/s^2 asks for a nose-down pitch of atan(2 / 9.81)
     q = quat.from_euler(0.0, -math.atan2(2.0, 9.81), 0.0)
-    assert study.attitude_error_to_reference_deg([q], rot[1:])[0] == pytest.approx(0, abs=1e-6)
-    q = quat.from_euler(0.0, 0.0, 0.0)
-    assert study.attitude_error_to_reference_deg([q], rot[1:])[0] == \
-        pytest.approx(math.degrees(math.atan2(2.0, 9.81)), rel=1e-9)
+    assert attitude_error_to_reference_deg([q], rot[1:])[0] == pytest.approx(0, abs=1e-6)
+    q = quat.from_euler(0.3, 0.0, 0.0)  # and a roll of 0.3 rad off a level hover is 0.3 rad
+    assert attitude_error_to_reference_deg([q], rot[:1] @ np.eye(3))[0] == pytest.approx(
+        math.degrees(math.acos(0.5 * (np.trace(rot[0].T @ quat.to_dcm(q)) - 1))), rel=1e-9)
 
 
 @pytest.mark.parametrize("spec, msg", [
@@ -111,9 +113,11 @@ def test_a_small_study_end_to_end(tmp_path):
                                    "duration_s": 8.0, "window_s": [1, 2]}},
         "cases": {"wind": {"disturbances": {"params": {"SIM_WIND_SPD": 5, "SIM_WIND_T": 1}},
                            "random": {"params.SIM_WIND_DIR": [0, 360]}}}})
-    rows = study.run(spec, workers=1, progress=None)
+    rows = study.run(spec, tmp_path / "cache", serial=True)
     assert len(rows) == 4 and {r["controller"] for r in rows} == {"quat", "lqr"}
     report = study.write_report(spec, rows, tmp_path, "python -m fc.lab.study x.yaml")
     text = report.read_text()
     assert "quat better" in text and (tmp_path / "hover_errors.png").stat().st_size > 0
     assert (tmp_path / "runs.csv").read_text().count("\n") == 5
+    # a second run flies nothing (the sweep's results table has every flight)
+    assert study.run(spec, tmp_path / "cache", serial=True) == rows
