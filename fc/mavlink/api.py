@@ -52,6 +52,15 @@ class VehicleApi(Protocol):
     landed_state: int
     """MAV_LANDED_STATE."""
     failsafe: Failsafe | None
+    mode_label: int | None
+    """The ground identity's own number for the current mode (ArduCopter's GUIDED and
+    BRAKE both fly HOLD; fc/mavlink/dialect.py), None: the identity's name for px4_mode.
+    Set with the mode by ``cmd_set_mode``/``cmd_takeoff``, cleared when the flight
+    controller changes mode by itself."""
+    announce_modes: bool
+    """STATUSTEXT "Mode X" on each change (PX4's names; the ArduCopter identity turns it off)."""
+    battery_capacity_mah: float
+    """The battery's capacity [mAh] (ArduPilot's BATT_*_MAH thresholds)."""
 
     @property
     def pos_ned_m(self) -> np.ndarray: ...
@@ -86,6 +95,9 @@ class VehicleApi(Protocol):
 
     def geodetic(self) -> tuple[float, float, float]:
         """The position as (lat [deg], lon [deg], alt AMSL [m])."""
+    def truth(self) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
+        """The plant's true attitude quaternion, body rates [rad/s] and (lat, lon, alt AMSL)
+        (SIMSTATE); the estimate's where there is no plant."""
     def actuator_outputs(self) -> np.ndarray:
         """Motor outputs 0..1, motor order."""
     def prearm_ok(self) -> tuple[bool, str]: ...
@@ -100,9 +112,13 @@ class VehicleApi(Protocol):
     def set_position_target(self, sp) -> tuple[bool, str]:
         """An offboard :class:`fc.control.setpoint.Setpoint`; ``(accepted, reason)``."""
     def cmd_arm(self, arm: bool, force: bool) -> CommandResult: ...
-    def cmd_set_mode(self, main: int, sub: int) -> CommandResult: ...
-    def cmd_takeoff(self, alt_amsl_m: float) -> CommandResult:
-        """NaN: MIS_TAKEOFF_ALT above home."""
+    def cmd_set_mode(self, main: int, sub: int, label: int | None = None) -> CommandResult:
+        """PX4 mode (main, sub); ``label``: the identity's name for it (``mode_label``)."""
+    def cmd_takeoff(self, alt_amsl_m: float,
+                    then: tuple[tuple[int, int], int | None] = ((4, 3), None)
+                    ) -> CommandResult:
+        """NaN: MIS_TAKEOFF_ALT above home; ``then``: (mode, label) entered at the top
+        (PX4: Hold; ArduCopter stays in the mode it took off in)."""
     def cmd_land(self) -> CommandResult: ...
     def cmd_rtl(self) -> CommandResult: ...
     def cmd_mission_start(self, first_seq: int | None) -> CommandResult: ...

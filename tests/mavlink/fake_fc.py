@@ -54,6 +54,9 @@ class FakeFC:
         self.px4_mode: tuple[int, int] = HOLD
         self.landed_state = 1  # ON_GROUND
         self.failsafe = None
+        self.mode_label = None
+        self.announce_modes = True
+        self.battery_capacity_mah = 5000.0
         self.pos_ned_m = np.zeros(3)
         self.vel_ned_m_s = np.zeros(3)
         self.quat = np.array([1.0, 0.0, 0.0, 0.0])
@@ -148,8 +151,12 @@ class FakeFC:
         self.armed = arm
         return ACCEPTED, ""
 
-    def cmd_set_mode(self, main: int, sub: int) -> tuple[int, str]:
+    def truth(self):
+        return self.quat, self.rate_frd_rad_s, self.geodetic()
+
+    def cmd_set_mode(self, main: int, sub: int, label: int | None = None) -> tuple[int, str]:
         self.calls.append(("set_mode", main, sub))
+        self.mode_label = label
         if main in (1, 5, 7):
             return DENIED, "mode needs manual control input"
         mode = (main, sub if main == 4 else 0)
@@ -158,7 +165,7 @@ class FakeFC:
         self._mode(mode)
         return ACCEPTED, ""
 
-    def cmd_takeoff(self, alt_amsl_m: float) -> tuple[int, str]:
+    def cmd_takeoff(self, alt_amsl_m: float, then=(HOLD, None)) -> tuple[int, str]:
         self.calls.append(("takeoff", alt_amsl_m))
         rel = self.params.get("MIS_TAKEOFF_ALT") if math.isnan(alt_amsl_m) \
             else alt_amsl_m - self.home[2]
