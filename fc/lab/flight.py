@@ -415,7 +415,8 @@ def fly_mission(airframe: str | Airframe, controller: str | int | None, waypoint
             "rates_hz": {"base": sim.base_rate_hz,
                          **{n: int(fc.params[n]) for n in RATE_PARAMS},
                          "flight_log": sim.scheduler.rate_hz("flight_log")},
-            "params": changed}
+            "params": changed,
+            "rotor_k_drag": af.k_drag, "gravity_m_s2": af.gravity_m_s2}
     complete: list[float] = []
 
     def done() -> bool:
