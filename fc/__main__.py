@@ -6,6 +6,10 @@
                                       (the offline experiments: fc/lab/)
     python -m fc params-doc           print the parameter reference (docs/PARAMETERS.md)
     python -m fc airframes            list the airframe presets
+
+Docs: README.md, docs/MAVLINK.md (what the vehicle does on the link), docs/CONVENTIONS.md.
+Speed, CPU and timing figures (lockstep speed-up, CPU at real time, latencies): measured by
+./dev bench, written in docs/BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -74,9 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--ticks-per-wake", type=_positive_int, default=DEFAULT_TICKS_PER_WAKE,
                         metavar="N",
                         help="paced runs: wake every N ticks and run them back to back "
-                             "(default %(default)s: 100 wake-ups/s at 1 kHz, ~3.5 %% of a core "
-                             "instead of ~8 %% with 1; ticks up to N-1 periods early, telemetry "
-                             "in bursts; datagrams are still answered between wake-ups)")
+                             "(default %(default)s: 100 wake-ups/s at 1 kHz, a fraction of the "
+                             "CPU of N = 1, docs/BENCHMARKS.md; ticks up to N-1 periods early, "
+                             "telemetry in bursts; datagrams are still answered between wake-ups)")
     parser.add_argument("--lockstep", action="store_true",
                         help="run ticks back to back, as fast as the CPU allows")
     parser.add_argument("--home", type=_home, default=None,
