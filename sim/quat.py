@@ -109,12 +109,15 @@ def from_euler(roll_rad, pitch_rad, yaw_rad):
 def to_euler(q):
     """ZYX Euler angles ``[roll, pitch, yaw]`` [rad]; pitch clipped to ±π/2 at the poles."""
     w, x, y, z = q[0], q[1], q[2], q[3]
+    # the yaw before ``out`` is written: the compiler cannot tell ``out`` from ``q``, so
+    # afterwards it would load q again (measurably slower in the LQR's attitude loop)
+    yaw = heading_of(q)
     out = np.empty(3)
     out[0] = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     s = 2.0 * (w * y - z * x)
     s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
     out[1] = math.asin(s)
-    out[2] = heading_of(q)
+    out[2] = yaw
     return out
 
 
