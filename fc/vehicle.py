@@ -87,6 +87,8 @@ class FlightController:
         self.events: deque = deque(maxlen=512)
         self.text_listeners: list[Callable[[int, str], None]] = []  # e.g. the flight log
         self.sensor_source: Callable[[], np.ndarray] | None = None
+        #: the plant's true state (SIMSTATE, simulators' "truth"); None: the estimate
+        self.truth_source: Callable[[], np.ndarray] | None = None
         self.estimator = None  # fc.estimator: the state the laws fly on (runner sets it)
         self.battery_source: Callable[[], tuple[float, float, float]] | None = None
         #: the estimator's wind, NED [m/s] and its horizontal/vertical variance [m²/s²];
@@ -99,6 +101,14 @@ class FlightController:
         self.est = make_state()
         self.armed = False
         self.px4_mode: modes.Mode = modes.HOLD
+        #: the ground identity's own number for the current mode (ArduCopter's GUIDED and
+        #: BRAKE both fly HOLD), set with the mode by whoever asked for it and cleared when
+        #: the flight controller changes mode by itself; None: the identity's default name
+        #: for ``px4_mode`` (fc/mavlink/dialect.py)
+        self.mode_label: int | None = None
+        #: say "Mode HOLD" on each change (PX4 does; ArduCopter's ground shows the mode
+        #: from HEARTBEAT, and PX4's names would be wrong there)
+        self.announce_modes = True
         self.landed = True
         self.landed_state = Landed.ON_GROUND
         self.controller_active = False  # the control laws fly the vehicle (else idle/off)
@@ -214,6 +224,15 @@ class FlightController:
             return quat.rotate_inverse(self.est[QUAT],
                                        np.array([0.0, 0.0, -self.airframe.gravity_m_s2]))
         return np.array([0.0, 0.0, -self.output.thrust_n / self.airframe.mass_kg])
+
+    @property
+    def battery_capacity_mah(self) -> float:
+        return float((self.airframe.battery or {}).get("capacity_mah", 5000.0))
+
+    def truth(self) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
+        """The plant's attitude, body rates and geodetic position (SIMSTATE's truth)."""
+        state = self.truth_source() if self.truth_source is not None else self.est
+        return state[QUAT], state[RATE], self.geo.to_geodetic(state[POS])
 
     def geodetic(self) -> tuple[float, float, float]:
         return self.geo.to_geodetic(self.est[POS])
@@ -513,14 +532,17 @@ class FlightController:
         self.navigator.on_disarmed()
 
     # -- modes -----------------------------------------------------------------------------
-    def _set_mode(self, mode: modes.Mode) -> None:
+    def _set_mode(self, mode: modes.Mode, label: int | None = None) -> None:
         old = self.px4_mode
         self.px4_mode = (int(mode[0]), int(mode[1]))
+        self.mode_label = label
         if old != self.px4_mode:
-            self.statustext(Severity.INFO, f"Mode {modes.mode_name(self.px4_mode)}")
+            if self.announce_modes:
+                self.statustext(Severity.INFO, f"Mode {modes.mode_name(self.px4_mode)}")
         self.navigator.on_mode(self.px4_mode)
 
-    def cmd_set_mode(self, main: int, sub: int) -> tuple[int, str]:
+    def cmd_set_mode(self, main: int, sub: int, label: int | None = None) -> tuple[int, str]:
+        """Enter PX4 mode (main, sub); ``label``: the ground identity's name for it."""
         main, sub = int(main), int(sub)
         if main != modes.Main.AUTO:
             sub = 0
@@ -535,17 +557,21 @@ class FlightController:
             return Result.DENIED, "Mission mode denied: no mission"
         if mode == modes.OFFBOARD and self.wall_clock() - self.offboard_wall_s > OFFBOARD_FRESH_S:
             return Result.DENIED, "Offboard denied: no recent setpoint"
-        if mode == self.px4_mode:
+        if mode == self.px4_mode and label == self.mode_label:
             return Result.ACCEPTED, ""
         if self.failsafe is Failsafe.BATTERY_CRITICAL and mode != modes.LAND:
             return Result.DENIED, "Mode change denied: battery critical, landing"
         if self.failsafe in (Failsafe.GEOFENCE, Failsafe.LINK_LOSS):
             self.failsafe = None  # the pilot took over
-        self._set_mode(mode)
+        self._set_mode(mode, label)
         return Result.ACCEPTED, ""
 
     # -- commands --------------------------------------------------------------------------
-    def cmd_takeoff(self, alt_amsl_m: float = math.nan) -> tuple[int, str]:
+    def cmd_takeoff(self, alt_amsl_m: float = math.nan,
+                    then: tuple[modes.Mode, int | None] = (modes.HOLD, None)
+                    ) -> tuple[int, str]:
+        """Climb to ``alt_amsl_m`` (NaN: MIS_TAKEOFF_ALT above home), then enter mode
+        ``then`` = (mode, label): PX4 holds, ArduCopter stays in the mode it took off in."""
         home_alt = self.home[2]
         if math.isnan(alt_amsl_m):
             alt_rel = float(self.params["MIS_TAKEOFF_ALT"])
@@ -558,7 +584,8 @@ class FlightController:
         if self.failsafe is Failsafe.BATTERY_CRITICAL:
             return Result.DENIED, "Takeoff denied: battery critical"
         self.navigator.takeoff_alt_m = alt_rel
-        self._set_mode(modes.TAKEOFF)
+        self.navigator.after_takeoff = then
+        self._set_mode(modes.TAKEOFF, then[1])
         return Result.ACCEPTED, ""
 
     def cmd_land(self) -> tuple[int, str]:
