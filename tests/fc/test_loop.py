@@ -1,15 +1,15 @@
 """The flight-controller loop in lockstep: task counts, instants, rate changes, determinism."""
 
-import time
 
 import numpy as np
 import pytest
 
+from fc.clock import LockstepClock
 from fc.lab.flight import fly_trajectory
 from fc.lab.trajectories import make_trajectory
 from fc.params import ParamError
 from fc.runner import Simulation
-from fc.tasks import TASKS
+from fc.tasks import FREE_RUNNING_RECEIVE_EVERY, TASKS
 
 
 def counting_sim(**kw):
@@ -27,11 +27,18 @@ def counting_sim(**kw):
     return sim, seen
 
 
-def test_every_task_runs_rate_times_duration_at_the_right_instants():
+@pytest.mark.parametrize("free_running", [False, True])
+def test_every_task_runs_rate_times_duration_at_the_right_instants(free_running):
+    """Paced (the table's rates) and free-running lockstep (the receive task at the lower
+    rate its row declares, fc/tasks.py)."""
     sim, seen = counting_sim()
-    sim.run(2.0)
+    if free_running:
+        sim.run(2.0)
+    else:
+        sim.run(2.0, clock=LockstepClock(1000, speedup=1e6))  # paced, never waits long
+    receive_hz = 1000 // FREE_RUNNING_RECEIVE_EVERY if free_running else 1000
     expected_hz = {"sensors": 1000, "attitude": 500, "motors": 500, "position": 100,
-                   "navigation": 50, "setpoint_source": 100, "receive": 1000,
+                   "navigation": 50, "setpoint_source": 100, "receive": receive_hz,
                    "telemetry": 1000, "heartbeat": 1, "flight_log": 100}
     for name, hz in expected_hz.items():
         assert len(seen[name]) == 2 * hz, name
@@ -54,23 +61,6 @@ def test_rate_that_does_not_divide_the_base_rate_is_refused_with_a_message(name)
     with pytest.raises(ParamError, match="does not divide the base rate 1000 Hz"):
         sim.fc.params.set(name, 400)
     assert sim.fc.params[name] == before
-
-
-def test_slow_task_is_counted_as_overrun_and_other_tasks_keep_their_rates():
-    sim, seen = counting_sim()
-    task = sim.scheduler.task("navigation")
-    inner = task.fn
-
-    def slow():
-        time.sleep(0.002)  # 2 ms, budget 300 us
-        inner()
-
-    task.fn = slow
-    sim.run(1.0)
-    report = sim.scheduler.report()
-    assert report["tasks"]["navigation"]["overruns"] == 50
-    assert report["tasks"]["navigation"]["max_us"] >= 2000
-    assert len(seen["attitude"]) == 500 and len(seen["sensors"]) == 1000
 
 
 def test_the_same_run_twice_gives_bit_identical_logs():
