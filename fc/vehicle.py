@@ -239,6 +239,12 @@ class FlightController:
         state = self.truth_source() if self.truth_source is not None else self.est
         return state[QUAT], state[RATE], self.geo.to_geodetic(state[POS])
 
+    def sim_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """The plant's state and true specific force (SIM_STATE; evaluation, not flight)."""
+        if self.truth_source is None or self.truth_accel_source is None:
+            return self.est, self.accel_frd_m_s2
+        return self.truth_source(), self.truth_accel_source()
+
     def geodetic(self) -> tuple[float, float, float]:
         return self.geo.to_geodetic(self.est[POS])
 

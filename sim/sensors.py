@@ -35,6 +35,7 @@ import numpy as np
 
 from sim._jit import njit
 from sim.quadrotor import _P, ENV_SIZE, _specific_force_kernel, pack_params
+from sim.quat import to_dcm
 
 # ISA troposphere (ICAO Doc 7488; the same constants as PX4's sensor_baro_sim and
 # ArduPilot's AP_Baro): sea-level temperature and pressure, lapse rate, g M / (R L)
@@ -424,11 +425,7 @@ class Sensors:
         self.baro_temp_c = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
 
     def _sample_mag(self, state) -> None:
-        w, x, y, z = state[6:10]
-        # R(q)^T m: body reading of the earth field
-        r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        r = to_dcm(np.ascontiguousarray(state[6:10], dtype=np.float64))  # R^T m: body
         sigma = self.values["mag_noise"]
         # PX4 sensor_mag_sim: z axis 1.5x noisier (0.03 vs 0.02 gauss)
         self.mag_frd_gauss = r.T @ self.field_ned_gauss + \

@@ -39,6 +39,7 @@ import math
 import numpy as np
 
 from sim._jit import njit
+from sim.quat import to_dcm
 
 # nominal state layout
 N_Q, N_V, N_P, N_BG, N_BA, N_SIZE = slice(0, 4), slice(4, 7), slice(7, 10), slice(10, 13), \
@@ -80,20 +81,6 @@ _A_R, _A_F, _A_DT, _A_SIZE = 0, 9, 12, 13
 
 
 @njit
-def _dcm(q, r):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    r[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    r[0, 1] = 2.0 * (x * y - w * z)
-    r[0, 2] = 2.0 * (x * z + w * y)
-    r[1, 0] = 2.0 * (x * y + w * z)
-    r[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    r[1, 2] = 2.0 * (y * z - w * x)
-    r[2, 0] = 2.0 * (x * z - w * y)
-    r[2, 1] = 2.0 * (y * z + w * x)
-    r[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-
-
-@njit
 def _rotate_q(q, vx, vy, vz, right):
     """``q ← q ⊗ exp(v)`` (right, body increment) or ``exp(v) ⊗ q`` (left, NED error)."""
     a = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -119,8 +106,7 @@ def strapdown(nom, gyro, accel, dt, g, acc, out):
     """One IMU sample: integrate the nominal state, accumulate ``R dt`` and ``R f dt`` for
     the covariance step, and write the controllers' estimate ``out`` (plant layout:
     pos, vel, quat, rate; the rotor slots are left alone)."""
-    r = np.empty((3, 3))
-    _dcm(nom, r)  # attitude at the start of the sample
+    r = to_dcm(nom[0:4])  # attitude at the start of the sample
     fx, fy, fz = accel[0] - nom[13], accel[1] - nom[14], accel[2] - nom[15]
     an = np.empty(3)
     for i in range(3):
@@ -194,14 +180,7 @@ def fuse(p_mat, dx, h_mat, innov, var, gate):
     ph = np.empty(15)
     ratios = np.empty(m)
     for k in range(m):
-        s = var[k]
-        for i in range(15):
-            acc = 0.0
-            for j in range(15):
-                acc += p_mat[i, j] * h_mat[k, j]
-            ph[i] = acc
-        for i in range(15):
-            s += h_mat[k, i] * ph[i]
+        s = _innovation_variance(p_mat, h_mat, k, var[k], ph)
         ratios[k] = innov[k] * innov[k] / (gate * gate * s)
         worst = max(worst, ratios[k])
     if worst > 1.0:
@@ -209,14 +188,7 @@ def fuse(p_mat, dx, h_mat, innov, var, gate):
             innov[k] = ratios[k]
         return worst
     for k in range(m):
-        s = var[k]
-        for i in range(15):
-            acc = 0.0
-            for j in range(15):
-                acc += p_mat[i, j] * h_mat[k, j]
-            ph[i] = acc
-        for i in range(15):
-            s += h_mat[k, i] * ph[i]
+        s = _innovation_variance(p_mat, h_mat, k, var[k], ph)
         nu = innov[k]
         for i in range(15):
             nu -= h_mat[k, i] * dx[i]
@@ -227,6 +199,20 @@ def fuse(p_mat, dx, h_mat, innov, var, gate):
                 p_mat[i, j] -= ph[i] * ph[j] / s
         innov[k] = ratios[k]
     return worst
+
+
+@njit
+def _innovation_variance(p_mat, h_mat, k, var, ph):
+    """``S = h P hᵀ + R`` of row ``k`` of ``H``; ``ph`` gets ``P hᵀ``."""
+    s = var
+    for i in range(15):
+        acc = 0.0
+        for j in range(15):
+            acc += p_mat[i, j] * h_mat[k, j]
+        ph[i] = acc
+    for i in range(15):
+        s += h_mat[k, i] * ph[i]
+    return s
 
 
 @njit
@@ -246,9 +232,7 @@ def mag_heading_innovation(q, mag_frd, field_ned, noise_gauss):
     """(heading innovation [rad], its variance, H on δθ): with ``q = exp(δθ) ⊗ q̂`` the body
     field rotated by R̂ is ``m − δθ × m``; its heading is short of the earth field's by
     ``δθ_z − (m_x m_z δθ_x + m_y m_z δθ_y) / m_h²`` to first order."""
-    r = np.empty((3, 3))
-    _dcm(np.asarray(q, float), r)
-    m = r @ np.asarray(mag_frd, float)
+    m = to_dcm(np.asarray(q, float)) @ np.asarray(mag_frd, float)
     nu = math.atan2(field_ned[1], field_ned[0]) - math.atan2(m[1], m[0])
     nu = (nu + math.pi) % (2.0 * math.pi) - math.pi
     mx, my, mz = field_ned

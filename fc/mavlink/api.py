@@ -61,6 +61,13 @@ class VehicleApi(Protocol):
     """STATUSTEXT "Mode X" on each change (PX4's names; the ArduCopter identity turns it off)."""
     battery_capacity_mah: float
     """The battery's capacity [mAh] (ArduPilot's BATT_*_MAH thresholds)."""
+    estimator: object | None
+    """The state estimator (fc/estimator): its ``sensors`` (HIGHRES_IMU, SCALED_*), ``gps``
+    (GPS_RAW_INT), health and EKF (ESTIMATOR_STATUS, SYS_STATUS bits); None or the truth
+    estimator: ideal mode, readings from the state."""
+    link_blocked: bool
+    """A MAVLink-signal failure is injected: no streams or heartbeats go out, ground
+    heartbeats are ignored (fc/failures.py)."""
 
     @property
     def pos_ned_m(self) -> np.ndarray: ...
@@ -98,6 +105,9 @@ class VehicleApi(Protocol):
     def truth(self) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
         """The plant's true attitude quaternion, body rates [rad/s] and (lat, lon, alt AMSL)
         (SIMSTATE); the estimate's where there is no plant."""
+    def sim_truth(self) -> tuple[np.ndarray, np.ndarray]:
+        """The plant's state (sim/quadrotor.py layout) and true specific force FRD [m/s²]
+        (SIM_STATE); the estimate's where there is no plant."""
     def actuator_outputs(self) -> np.ndarray:
         """Motor outputs 0..1, motor order."""
     def prearm_ok(self) -> tuple[bool, str]: ...
@@ -127,6 +137,9 @@ class VehicleApi(Protocol):
                        yaw_rad: float, ground_speed_m_s: float) -> CommandResult:
         """NaN fields: keep the current one (QGC's pause sends all NaN)."""
     def cmd_change_speed(self, speed_m_s: float) -> CommandResult: ...
+    def cmd_inject_failure(self, unit: float, ftype: float, instance: float
+                           ) -> CommandResult:
+        """MAV_CMD_INJECT_FAILURE's param1-3 (fc/failures.py)."""
 
 
 #: the members of :class:`VehicleApi` (what the endpoint may touch)

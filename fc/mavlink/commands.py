@@ -194,10 +194,7 @@ class CommandHandler:
 
     # -- vehicle commands ----------------------------------------------------------------
     def _inject_failure(self, c: Command) -> Reply:
-        inject = getattr(self.fc, "cmd_inject_failure", None)  # a vehicle without a world
-        if inject is None:
-            return UNSUPPORTED, "INJECT_FAILURE: not supported by this vehicle", None
-        return self._fc(inject(c.p1, c.p2, c.p3))
+        return self._fc(self.fc.cmd_inject_failure(c.p1, c.p2, c.p3))
 
     def _arm_disarm(self, c: Command) -> Reply:
         if c.p1 not in (0.0, 1.0):  # NaN is in neither

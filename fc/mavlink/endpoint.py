@@ -352,7 +352,7 @@ class MavlinkEndpoint:
     def task_telemetry(self) -> None:
         """Streams due, events, parameter batches, timing report (every base tick), sent
         as one datagram per destination (Transport.begin_batch)."""
-        if getattr(self.fc, "link_blocked", False):  # MAVLink signal failure: nothing goes out
+        if self.fc.link_blocked:  # MAVLink signal failure: nothing goes out
             return
         now_us = self.fc.time_us
         # most ticks have nothing to send: find that out before building a batch (the
@@ -445,7 +445,7 @@ class MavlinkEndpoint:
 
     def task_heartbeat(self) -> None:
         """HEARTBEAT to every destination (1 Hz); forget clients gone silent."""
-        if getattr(self.fc, "link_blocked", False):
+        if self.fc.link_blocked:
             return
         try:
             self.send_payload("HEARTBEAT", self.telemetry.heartbeat())
@@ -456,7 +456,7 @@ class MavlinkEndpoint:
     # -- small messages --------------------------------------------------------------------
     def _on_heartbeat(self, msg, src: Source) -> None:
         # a ground station or other non-autopilot keeps the link-loss failsafe quiet
-        if getattr(self.fc, "link_blocked", False):  # as if it never arrived (failure injected)
+        if self.fc.link_blocked:  # as if it never arrived (failure injected)
             return
         if msg.autopilot == M.MAV_AUTOPILOT_INVALID or msg.type == M.MAV_TYPE_GCS:
             self.fc.on_gcs_heartbeat(src.sysid, src.compid)

@@ -19,7 +19,6 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -74,7 +73,7 @@ P_PARAM_VALUE_INT32 = Packer(mavlink.MAVLink_param_value_message, fmt="<iHH16sB"
 
 def _sensors(fc):
     """The simulated sensors the EKF reads, or None (truth estimator: ideal mode)."""
-    return getattr(getattr(fc, "estimator", None), "sensors", None)
+    return getattr(fc.estimator, "sensors", None)
 
 
 def _i(x: float, lo: int, hi: int, default: int = 0) -> int:
@@ -143,7 +142,7 @@ class Telemetry:
         fc = self.fc
         volt, amp, remaining = fc.battery
         health = SENSORS_PRESENT & ~PREARM_BIT
-        est = getattr(fc, "estimator", None)
+        est = fc.estimator
         if est is not None:  # the EKF's health drives the bits MAVSDK's health reads
             health &= ~estimator_unhealthy_bits(est)
         if fc.prearm_ok()[0]:
@@ -195,7 +194,7 @@ class Telemetry:
 
     def gps_raw_int(self) -> bytes:
         fc = self.fc
-        g = getattr(getattr(fc, "estimator", None), "gps", None)
+        g = getattr(fc.estimator, "gps", None)
         if g is not None:  # the simulated receiver's latest solution (sim/sensors.py)
             vn, ve, _ = _list(g.vel_ned_m_s)
             speed = math.hypot(vn, ve)
@@ -326,16 +325,10 @@ class Telemetry:
         """The plant's true state (ArduPilot's SIMSTATE role in common's SIM_STATE), for
         evaluating the estimate; off unless requested."""
         fc = self.fc
-        source = getattr(fc, "truth_source", None)
-        accel_source = getattr(fc, "truth_accel_source", None)
-        if source is not None:
-            x = source()
-        else:  # a vehicle without a simulated world: its own state is all there is
-            x = np.concatenate([fc.pos_ned_m, fc.vel_ned_m_s, fc.quat, fc.rate_frd_rad_s])
-        accel = accel_source() if accel_source is not None else fc.accel_frd_m_s2
+        x, accel = fc.sim_truth()
         w, qx, qy, qz = _list(x[6:10])
         roll, pitch, yaw = _list(quat.to_euler(x[6:10]))
-        lat, lon, alt = fc.geo.to_geodetic(x[0:3])
+        lat, lon, alt = fc.truth()[2]
         ax, ay, az = _list(accel)
         gx, gy, gz = _list(x[10:13])
         vn, ve, vd = _list(x[3:6])
@@ -346,7 +339,7 @@ class Telemetry:
 
     def estimator_status(self) -> bytes:
         fc = self.fc
-        flags, ratios, acc = estimator_report(getattr(fc, "estimator", None))
+        flags, ratios, acc = estimator_report(fc.estimator)
         return P["ESTIMATOR_STATUS"].payload(int(fc.time_us), flags, *ratios, *acc)
 
     def mission_current(self) -> bytes:

@@ -57,6 +57,8 @@ class FakeFC:
         self.mode_label = None
         self.announce_modes = True
         self.battery_capacity_mah = 5000.0
+        self.estimator = None  # ideal mode: readings from the state
+        self.link_blocked = False
         self.pos_ned_m = np.zeros(3)
         self.vel_ned_m_s = np.zeros(3)
         self.quat = np.array([1.0, 0.0, 0.0, 0.0])
@@ -150,6 +152,15 @@ class FakeFC:
                 return DENIED, f"Arming denied: {why}"
         self.armed = arm
         return ACCEPTED, ""
+
+    def sim_truth(self):
+        state = np.concatenate([self.pos_ned_m, self.vel_ned_m_s, self.quat,
+                                self.rate_frd_rad_s, np.zeros(4)])
+        return state, self.accel_frd_m_s2
+
+    def cmd_inject_failure(self, unit: float, ftype: float, instance: float
+                           ) -> tuple[int, str]:
+        return 3, "INJECT_FAILURE: this vehicle has no simulated world"  # UNSUPPORTED
 
     def truth(self):
         return self.quat, self.rate_frd_rad_s, self.geodetic()
