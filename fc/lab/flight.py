@@ -26,6 +26,7 @@ from fc.runner import Simulation
 from fc.scheduler import RateError, ticks_per_run
 from sim.airframe import Airframe, load_airframe
 from sim.disturbances import Schedule
+from sim.layout import STATE
 from sim.quadrotor import PlantDiverged, Quadrotor, make_state
 
 #: parameters ``fly_trajectory(rates=...)`` may set (the loop rates of fc/tasks.py)
@@ -36,6 +37,8 @@ RATE_PARAMS = ("FC_ATT_RATE", "FC_POS_RATE", "FC_NAV_RATE")
 #: should not end in a battery RTL (the thesis airframe reaches BAT_LOW_THR at 437 s of
 #: the 440 s spiral): it is kept full
 LAB_PARAMS = {"SIM_BAT_MIN_PCT": 100.0}
+
+DOWN = STATE.pos_ned_m + 2  # the state's height axis (NED down)
 
 #: above this height [m] a flight counts as airborne; touching the ground after is a crash
 AIRBORNE_M = 0.3
@@ -336,7 +339,7 @@ def _fly(sim: Simulation, meta: dict, duration_s: float, *, events: dict | None,
     airborne = [False]
 
     def touched_down() -> bool:
-        z = sim.state[2]
+        z = sim.state[DOWN]
         if z < -AIRBORNE_M:
             airborne[0] = True
         return airborne[0] and z >= 0.0

@@ -40,13 +40,15 @@ import numpy as np
 from gymnasium import spaces
 
 from fc.control.setpoint import Setpoint
-from fc.lab.flight import ReferenceSource, build_simulation, start_offboard
+from fc.lab.flight import DOWN, ReferenceSource, build_simulation, start_offboard
 from fc.lab.trajectories import make_trajectory
 from fc.waypoints import Trajectory
 from sim import quat
 from sim.airframe import load_airframe
-from sim.quadrotor import PlantDiverged, Quadrotor
+from sim.quadrotor import POS, QUAT, RATE, VEL, PlantDiverged, Quadrotor
 
+#: observation layout: position error, velocity error, attitude, body rates
+OBS_POS, OBS_VEL, OBS_RATE = slice(0, 3), slice(3, 6), slice(10, 13)
 #: reward of the step that ends an episode by a crash or a lost vehicle
 CRASH_PENALTY = 100.0
 ACTIONS = ("attitude", "position")
@@ -108,8 +110,8 @@ class QuadrotorEnv(gym.Env):
     def _observation(self) -> np.ndarray:
         est = self.sim.fc.est
         pos_t, vel_t = self._target(self.sim.time_s)
-        return np.concatenate([est[0:3] - pos_t, est[3:6] - vel_t, est[6:10],
-                               est[10:13]]).astype(np.float32)
+        return np.concatenate([est[POS] - pos_t, est[VEL] - vel_t, est[QUAT],
+                               est[RATE]]).astype(np.float32)
 
     def _setpoint(self, action) -> Setpoint:
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
@@ -153,16 +155,18 @@ class QuadrotorEnv(gym.Env):
             raise self._source.error
         obs = self._observation()
         if not terminated:
-            if self.sim.state[2] >= 0.0:
+            if self.sim.state[DOWN] >= 0.0:
                 terminated, why = True, "touched the ground"
-            elif not np.all(np.isfinite(obs)) or np.linalg.norm(obs[0:3]) > self.max_error_m:
+            elif not np.all(np.isfinite(obs)) or \
+                    np.linalg.norm(obs[OBS_POS]) > self.max_error_m:
                 terminated, why = True, "lost: position error too large"
         if terminated:
             reward = -CRASH_PENALTY
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         else:
-            reward = -(float(np.linalg.norm(obs[0:3])) + 0.1 * float(np.linalg.norm(obs[3:6]))
-                       + 0.05 * float(np.linalg.norm(obs[10:13]))) * dt
+            reward = -(float(np.linalg.norm(obs[OBS_POS]))
+                       + 0.1 * float(np.linalg.norm(obs[OBS_VEL]))
+                       + 0.05 * float(np.linalg.norm(obs[OBS_RATE]))) * dt
         truncated = not terminated and self.sim.time_s >= self.episode_s - 1e-9
         info = {"time_s": self.sim.time_s}
         if why:

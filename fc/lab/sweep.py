@@ -270,7 +270,7 @@ def load_spec(path: str | os.PathLike) -> Spec:
                 probe = json.dumps(flight.with_input("seed", 0).to_dict(), sort_keys=True,
                                    default=str)
                 if probe not in checked:
-                    _check_run(err, lines, base, run)
+                    _check_run(err, lines, run)
                     checked[probe] = None
                 runs.append(run)
     return Spec(path, name, runs, swept)
@@ -284,7 +284,7 @@ def _check_name(err, where, base: Flight, name: str, value) -> None:
         err(where, str(exc).split(": ", 1)[1])
 
 
-def _check_run(err, lines, base: Flight, run: Run) -> None:
+def _check_run(err, lines, run: Run) -> None:
     """Check a run's flight; blame the spec key that set the failing input."""
     try:
         run.flight.check()
@@ -373,8 +373,13 @@ class Results:
         if not self._dirty:
             return
         df = self.frame()
-        for col in df.columns:  # a swept input may be strings in one run, numbers in another
-            if df[col].dtype == object and df[col].map(type).nunique() > 1:
+        for col in df.columns:
+            if df[col].dtype != object:
+                continue
+            values = df[col].dropna()
+            if len(values) and values.map(lambda v: isinstance(v, bool | np.bool_)).all():
+                df[col] = df[col].astype("boolean")  # a flag, missing for failed runs
+            elif values.map(type).nunique() > 1:  # strings in one run, numbers in another
                 df[col] = df[col].map(lambda v: v if isinstance(v, str) else json.dumps(v))
         tmp = self.path.with_suffix(".parquet.tmp")
         df.to_parquet(tmp, index=False)

@@ -134,6 +134,8 @@ def test_failed_run_is_recorded_not_a_lost_sweep(tmp_path, ray_local):
     assert list(df["status"]) == ["ok", "failed"]
     assert df.loc[1, "error"].startswith("IndexError") and np.isnan(df.loc[1, "rms_pos_err_m"])
     assert df.loc[1, "wall_s"] > 0
+    assert df["crashed"].dtype == "boolean" and not df.loc[0, "crashed"]
+    assert pd.isna(df.loc[1, "crashed"])  # a flag, not the text "NaN", for a failed run
     assert "IndexError" in (tmp_path / "out" / "report.md").read_text()
 
 
