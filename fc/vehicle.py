@@ -234,6 +234,9 @@ class FlightController:
         state = self.truth_source() if self.truth_source is not None else self.est
         return state[QUAT], state[RATE], self.geo.to_geodetic(state[POS])
 
+    def geodetic_of(self, pos_ned_m) -> tuple[float, float, float]:
+        return self.geo.to_geodetic(np.asarray(pos_ned_m, float))
+
     def geodetic(self) -> tuple[float, float, float]:
         return self.geo.to_geodetic(self.est[POS])
 

@@ -95,6 +95,8 @@ class VehicleApi(Protocol):
 
     def geodetic(self) -> tuple[float, float, float]:
         """The position as (lat [deg], lon [deg], alt AMSL [m])."""
+    def geodetic_of(self, pos_ned_m) -> tuple[float, float, float]:
+        """A local NED point [m] as (lat [deg], lon [deg], alt AMSL [m])."""
     def truth(self) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
         """The plant's true attitude quaternion, body rates [rad/s] and (lat, lon, alt AMSL)
         (SIMSTATE); the estimate's where there is no plant."""

@@ -148,6 +148,10 @@ class Px4:
             return M.MAV_RESULT_DENIED, f"NAV_TAKEOFF: altitude {alt} m AMSL out of range"
         return self.fc.cmd_takeoff(alt)
 
+    def on_setpoint(self, sp) -> None:
+        """An accepted offboard setpoint: PX4 flies it only in OFFBOARD, entered by the
+        ground (the flight controller holds it until then)."""
+
     # -- parameters ----------------------------------------------------------------------
     def decode_param(self, raw4: bytes, param_type: int) -> float | int | None:
         """PARAM_SET's value field by its declared type (None: a type we cannot take)."""
@@ -278,6 +282,7 @@ class ArduCopter(Px4):
         self.params = wire
         self.stream_rates_hz = dict.fromkeys(STREAM_RATE_PARAMS, 0)
         self._ep = None
+        self._guided_target: list[float] | None = None  # the Guided_WP being flown
         fc.mode_label = STABILIZE  # ArduCopter boots in STABILIZE (on the ground: idle)
         fc.announce_modes = False  # Copter::set_mode sends no text
 
@@ -363,6 +368,27 @@ class ArduCopter(Px4):
         result, reason = fc.cmd_takeoff(fc.home[2] + alt_rel, then=(fc.px4_mode, mode))
         return (M.MAV_RESULT_FAILED if int(result) != M.MAV_RESULT_ACCEPTED else result), \
             reason
+
+    def on_setpoint(self, sp) -> None:
+        """ModeGuided: SET_POSITION_TARGET_LOCAL_NED flies in GUIDED, armed and flying. A
+        position alone is a waypoint (Guided_WP: fly there and hold; the same target sent
+        again changes nothing); velocities or accelerations fly as PX4 offboard, shown as
+        GUIDED (then PX4's stream-loss failsafe applies, not ArduCopter's GUID_TIMEOUT)."""
+        fc = self.fc
+        if self.custom_mode() != GUIDED or not fc.armed or \
+                fc.landed_state == M.MAV_LANDED_STATE_ON_GROUND:
+            return
+        pos = [float(v) for v in sp.pos_ned_m]
+        position_only = all(math.isfinite(v) for v in pos) and \
+            all(math.isnan(float(v)) for v in (*sp.vel_ned_m_s, *sp.acc_ned_m_s2))
+        if position_only:
+            if tuple(fc.px4_mode) != modes.HOLD or pos != self._guided_target:
+                self._guided_target = pos
+                lat, lon, alt = fc.geodetic_of(pos)
+                fc.cmd_reposition(lat, lon, alt, float(sp.yaw_rad), math.nan)
+        elif tuple(fc.px4_mode) != modes.OFFBOARD:
+            self._guided_target = None
+            fc.cmd_set_mode(modes.OFFBOARD[0], modes.OFFBOARD[1], label=GUIDED)
 
     # -- parameters ----------------------------------------------------------------------
     def own_param(self, name: str) -> float:

@@ -149,6 +149,7 @@ class OffboardHandler:
         ok, reason = self.fc.set_position_target(sp)
         if ok:
             self.accepted += 1
+            self.ep.dialect.on_setpoint(sp)
         else:
             self._refuse(reason or "Offboard setpoint refused")
 

@@ -97,6 +97,9 @@ class FakeFC:
             return MissionState.NO_MISSION
         return MissionState.ACTIVE if self.px4_mode == MISSION else MissionState.NOT_STARTED
 
+    def geodetic_of(self, pos_ned_m) -> tuple[float, float, float]:
+        return self.geo.to_geodetic(pos_ned_m)
+
     def geodetic(self) -> tuple[float, float, float]:
         return self.geo.to_geodetic(self.pos_ned_m)
 

@@ -8,6 +8,7 @@ GCS_Mavlink.cpp, libraries/GCS_MAVLink/GCS_Common.cpp, GCS_Param.cpp, AP_Mission
 
 from __future__ import annotations
 
+import math
 import struct
 import time
 
@@ -265,6 +266,21 @@ def test_modes_refusals_and_relative_takeoff(link):
     assert abs(pos.relative_alt / 1000.0 - 10.0) < 0.1 and top < 10.5, top
     time.sleep(1.0)
     assert link.mode() == GUIDED  # ArduCopter stays in the mode it took off in
+    # GUIDED flies a position target as a waypoint (Guided_WP) and stays GUIDED
+    link.mav.mav.request_data_stream_send(SYSID, 1, M.MAV_DATA_STREAM_POSITION, 10, 1)
+    mask = 0xDF8  # position only (velocity, acceleration, yaw, yaw rate ignored)
+    end = time.monotonic() + 30.0
+    while time.monotonic() < end:
+        link.heartbeat()
+        link.mav.mav.set_position_target_local_ned_send(0, SYSID, 1, M.MAV_FRAME_LOCAL_NED,
+                                                        mask, 8.0, -4.0, -10.0,
+                                                        0, 0, 0, 0, 0, 0, 0, 0)
+        lp = link.recv("LOCAL_POSITION_NED")
+        if math.dist((lp.x, lp.y, lp.z), (8.0, -4.0, -10.0)) < 0.2 and \
+                math.hypot(lp.vx, lp.vy) < 0.1:
+            break
+    assert math.dist((lp.x, lp.y, lp.z), (8.0, -4.0, -10.0)) < 0.2, lp
+    assert link.mode() == GUIDED
     assert link.set_mode(LAND).result == M.MAV_RESULT_ACCEPTED
     end = time.monotonic() + 30.0
     while time.monotonic() < end:
@@ -273,3 +289,40 @@ def test_modes_refusals_and_relative_takeoff(link):
         if not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED:
             break
     assert hb.custom_mode == LAND and not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+# -- the name map, without a vehicle ----------------------------------------------------
+
+def test_ardupilot_name_map_covers_the_table_once_and_converts_both_ways():
+    """ARDUPILOT_NAMES: each entry names a table parameter, no name collides, and every
+    default survives table -> ArduPilot -> table (integers in ArduPilot's units)."""
+    from fc.mavlink.dialect import INT_TYPES, STREAM_RATE_PARAMS, ArduCopter  # noqa: PLC0415
+    from fc.params import ARDUPILOT_NAMES, ParamError, ParamStore, build_specs  # noqa: PLC0415
+    from sim.airframe import load_airframe  # noqa: PLC0415
+
+    from .fake_fc import FakeFC  # noqa: PLC0415
+
+    store = ParamStore(build_specs(load_airframe("x500")))
+    assert {n.table_name for n in ARDUPILOT_NAMES} <= {s.name for s in store.specs}
+    assert len({n.table_name for n in ARDUPILOT_NAMES}) == len(ARDUPILOT_NAMES)
+    fc = FakeFC()
+    fc.params = store
+    wire = ArduCopter(fc).params
+    assert sorted(w.table for w in wire if w.table) == sorted(s.name for s in store.specs)
+    assert [w.name for w in wire if w.table is None] == list(STREAM_RATE_PARAMS)
+    assert all(len(w.name) <= 16 for w in wire) and len({w.name for w in wire}) == len(wire)
+    for w in wire:
+        if w.table is None:
+            continue
+        default = store.spec(w.table).default
+        there = w.to_wire(default)
+        if w.type in INT_TYPES:
+            assert isinstance(there, int)
+        assert w.from_wire(float(there)) == pytest.approx(default, rel=1e-6, abs=1e-9), w.name
+    by_name = {w.name: w for w in wire}
+    assert by_name["RTL_ALT"].to_wire(30.0) == 3000 and by_name["RTL_ALT"].from_wire(2000) == 20
+    assert by_name["BATT_LOW_MAH"].to_wire(0.15) == pytest.approx(750.0)  # 5000 mAh pack
+    fence = by_name["FENCE_ACTION"]  # 0 report only, 1 RTL, 2 land <-> warning, return, land
+    assert [fence.from_wire(v) for v in (0, 1, 2)] == [1, 2, 3]
+    with pytest.raises(ParamError):
+        fence.from_wire(4)  # SmartRTL-or-land: no such action here
