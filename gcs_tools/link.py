@@ -739,22 +739,24 @@ class Vehicle:
     def takeoff(self, alt_m: float | None = None, *, timeout_s: float = 1.0) -> None:
         """NAV_TAKEOFF to ``alt_m`` above home (None: the vehicle's default).
 
-        PX4: param7 AMSL (home's altitude + ``alt_m``, as QGC), in the current mode.
-        ArduCopter: NAV_TAKEOFF is obeyed only armed and in GUIDED (or AUTO), and param7 is
-        above home, so the vehicle is switched to GUIDED and armed first (MAVProxy's
-        ``mode guided; arm throttle; takeoff``).
+        A disarmed vehicle is armed first (as QGroundControl's takeoff does), so a takeoff
+        step means the same on both autopilots. PX4: param7 AMSL (home's altitude +
+        ``alt_m``, as QGC), in the current mode. ArduCopter: NAV_TAKEOFF is obeyed only
+        armed and in GUIDED (or LOITER, POSHOLD), and param7 is above home, so the vehicle
+        is switched to GUIDED before arming (MAVProxy's ``mode guided; arm throttle;
+        takeoff``).
         """
         d = self.dialect
         if d.takeoff_relative:
             p7 = float(alt_m) if alt_m is not None else self.default_takeoff_alt_m()
             if not self.in_mode("takeoff"):
                 self.set_mode(self.mode_for("takeoff"), timeout_s=timeout_s)
-            if not self.state.armed:
-                self.arm(timeout_s=timeout_s)
         elif alt_m is None:
             p7 = math.nan
         else:
             p7 = self.home(timeout_s=max(timeout_s, 3.0))[2] + float(alt_m)  # AMSL, as QGC
+        if not self.state.armed:
+            self.arm(timeout_s=timeout_s)
         self.command(mavlink.MAV_CMD_NAV_TAKEOFF, param1=-1.0, param4=math.nan,
                      param5=math.nan, param6=math.nan, param7=p7, timeout_s=timeout_s,
                      name="takeoff")
@@ -886,12 +888,26 @@ class Vehicle:
                      timeout_s=timeout_s, name="set message interval")
 
     def get_message_interval(self, msg_id: int, *, timeout_s: float = 1.0) -> int:
-        """The vehicle's interval for a message [µs] (-1 off, 0 unknown)."""
-        self.command(mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, param1=msg_id, timeout_s=timeout_s,
-                     name="get message interval")
-        msg = self.wait("MESSAGE_INTERVAL", timeout_s, lambda m: m.message_id == msg_id,
-                        "MESSAGE_INTERVAL")
-        return int(msg.interval_us)
+        """The vehicle's interval for a message [µs] (-1 off, 0 unknown); Timeout when it
+        sends no MESSAGE_INTERVAL (ArduPilot may only ACK). The answer may come before the
+        ACK (ArduPilot sends it first) or after it (PX4)."""
+        answers = []
+
+        def catch(m) -> None:
+            if m.get_type() == "MESSAGE_INTERVAL" and m.message_id == msg_id:
+                answers.append(m)
+
+        self.listeners.append(catch)
+        try:
+            self.command(mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, param1=msg_id,
+                         timeout_s=timeout_s, name="get message interval")
+            if not answers:
+                self.recv("MESSAGE_INTERVAL", timeout_s, lambda m: m.message_id == msg_id)
+        finally:
+            self.listeners.remove(catch)
+        if not answers:
+            raise Timeout(f"no MESSAGE_INTERVAL from the vehicle within {timeout_s:g} s")
+        return int(answers[-1].interval_us)
 
     # -- parameters ----------------------------------------------------------------------
     def param_encoding(self, *, timeout_s: float = 1.0) -> str:

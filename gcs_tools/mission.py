@@ -269,10 +269,7 @@ def run_mission(v: Vehicle, mission: mf.Mission, *, takeoff_alt_m: float | None 
         if takeoff_alt_m is None:
             takeoff_alt_m = _takeoff_alt(items, home, v.default_takeoff_alt_m())
         takeoff_alt_m = max(takeoff_alt_m, 1.0)
-        if not v.dialect.takeoff_relative:
-            v.arm()  # PX4 takes off from any mode once armed; ArduCopter: takeoff() arms
-            log("armed")
-        v.takeoff(takeoff_alt_m)
+        v.takeoff(takeoff_alt_m)  # arms first (ArduCopter: in GUIDED)
         log(f"taking off to {takeoff_alt_m:.1f} m")
         v.wait_takeoff_done(takeoff_alt_m, tol_m=max(0.3, 0.05 * takeoff_alt_m),
                             timeout_s=step_timeout_s)
