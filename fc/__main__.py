@@ -6,6 +6,10 @@
                                       (the offline experiments: fc/lab/)
     python -m fc params-doc           print the parameter reference (docs/PARAMETERS.md)
     python -m fc airframes            list the airframe presets
+
+Docs: README.md, docs/MAVLINK.md (what the vehicle does on the link), docs/CONVENTIONS.md.
+Speed, CPU and timing figures (lockstep speed-up, CPU at real time, latencies): measured by
+./dev bench, written in docs/BENCHMARKS.md.
 """
 
 from __future__ import annotations
@@ -74,9 +78,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--ticks-per-wake", type=_positive_int, default=DEFAULT_TICKS_PER_WAKE,
                         metavar="N",
                         help="paced runs: wake every N ticks and run them back to back "
-                             "(default %(default)s: 100 wake-ups/s at 1 kHz, ~3.5 %% of a core "
-                             "instead of ~8 %% with 1; ticks up to N-1 periods early, telemetry "
-                             "in bursts; datagrams are still answered between wake-ups)")
+                             "(default %(default)s: 100 wake-ups/s at 1 kHz, a fraction of the "
+                             "CPU of N = 1, docs/BENCHMARKS.md; ticks up to N-1 periods early, "
+                             "telemetry in bursts; datagrams are still answered between wake-ups)")
     parser.add_argument("--lockstep", action="store_true",
                         help="run ticks back to back, as fast as the CPU allows")
     parser.add_argument("--home", type=_home, default=None,
@@ -97,6 +101,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--duration", type=_positive, default=None,
                         help="stop after this many simulated seconds")
     parser.add_argument("--quiet", action="store_true", help="no timing summary on exit")
+    parser.add_argument("--autopilot", choices=("px4", "ardupilot"), default="px4",
+                        help="what the vehicle says it is to the ground (default %(default)s): "
+                             "ardupilot is ArduCopter's HEARTBEAT, modes, parameter names, "
+                             "C-cast parameter encoding, home as mission item 0, and streams "
+                             "off until requested (README, 'ArduCopter identity')")
     parser.add_argument("--signing-key-file", type=Path, default=None, metavar="PATH",
                         help="MAVLink 2 signing: accept only frames signed with this key "
                              "and sign what is sent (file mode 0600; `python -m gcs_tools "
@@ -119,7 +128,8 @@ def cmd_emulate(args, on_exit=None) -> int:
         emu = Emulator(airframe=args.airframe, controller=args.controller,
                        base_rate_hz=args.rate, home=args.home, instance=args.instance,
                        outputs=args.out, data_dir=args.data_dir, log_dir=args.log_dir,
-                       log=not args.no_log, signing_key_file=args.signing_key_file)
+                       log=not args.no_log, signing_key_file=args.signing_key_file,
+                       autopilot=args.autopilot)
     except (OSError, ValueError) as exc:
         # a configuration the vehicle cannot start with (unknown airframe, a rate that does
         # not divide the base rate, a busy port, a bad key file): say it, no traceback

@@ -102,6 +102,7 @@ class Simulation:
         if controller is not None:
             params.set("CTRL_TYPE", controller_index(controller))
         self.fc.sensor_source = self._sensor
+        self.fc.truth_source = self._sensor  # the plant's state, whatever the sensors report
         self.sensors = self._make_sensors(params, home)
         self.fc.estimator = make_estimator(int(params["FC_EST_TYPE"]), self._sensor,
                                            self.sensors, params, self.fc.geo, self.airframe,
