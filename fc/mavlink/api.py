@@ -52,6 +52,9 @@ class VehicleApi(Protocol):
     landed_state: int
     """MAV_LANDED_STATE."""
     failsafe: Failsafe | None
+    estimator: object | None
+    """The state estimator (``fc.estimator``: the EKF with its simulated sensors, or the
+    truth estimator), or None: telemetry then reports a perfect estimate."""
     mode_label: int | None
     """The ground identity's own number for the current mode (ArduCopter's GUIDED and
     BRAKE both fly HOLD; fc/mavlink/dialect.py), None: the identity's name for px4_mode.

@@ -73,7 +73,7 @@ P_PARAM_VALUE_INT32 = Packer(mavlink.MAVLink_param_value_message, fmt="<iHH16sB"
 
 def _sensors(fc):
     """The simulated sensors the EKF reads, or None (truth estimator: ideal mode)."""
-    return getattr(getattr(fc, "estimator", None), "sensors", None)
+    return getattr(fc.estimator, "sensors", None)
 
 
 def _i(x: float, lo: int, hi: int, default: int = 0) -> int:
@@ -142,7 +142,7 @@ class Telemetry:
         fc = self.fc
         volt, amp, remaining = fc.battery
         health = SENSORS_PRESENT & ~PREARM_BIT
-        est = getattr(fc, "estimator", None)
+        est = fc.estimator
         if est is not None:  # the EKF's health drives the bits MAVSDK's health reads
             health &= ~estimator_unhealthy_bits(est)
         if fc.prearm_ok()[0]:
@@ -194,7 +194,7 @@ class Telemetry:
 
     def gps_raw_int(self) -> bytes:
         fc = self.fc
-        g = getattr(getattr(fc, "estimator", None), "gps", None)
+        g = getattr(fc.estimator, "gps", None)
         if g is not None:  # the simulated receiver's latest solution (sim/sensors.py)
             vn, ve, _ = _list(g.vel_ned_m_s)
             speed = math.hypot(vn, ve)
@@ -323,7 +323,7 @@ class Telemetry:
 
     def estimator_status(self) -> bytes:
         fc = self.fc
-        flags, ratios, acc = estimator_report(getattr(fc, "estimator", None))
+        flags, ratios, acc = estimator_report(fc.estimator)
         return P["ESTIMATOR_STATUS"].payload(int(fc.time_us), flags, *ratios, *acc)
 
     def mission_current(self) -> bytes:

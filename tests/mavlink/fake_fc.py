@@ -54,6 +54,7 @@ class FakeFC:
         self.px4_mode: tuple[int, int] = HOLD
         self.landed_state = 1  # ON_GROUND
         self.failsafe = None
+        self.estimator = None  # a perfect estimate
         self.mode_label = None
         self.announce_modes = True
         self.battery_capacity_mah = 5000.0
