@@ -245,6 +245,9 @@ class FlightController:
             return self.est, self.accel_frd_m_s2
         return self.truth_source(), self.truth_accel_source()
 
+    def geodetic_of(self, pos_ned_m) -> tuple[float, float, float]:
+        return self.geo.to_geodetic(np.asarray(pos_ned_m, float))
+
     def geodetic(self) -> tuple[float, float, float]:
         return self.geo.to_geodetic(self.est[POS])
 
