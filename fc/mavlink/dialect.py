@@ -96,7 +96,8 @@ class Px4:
     mission_offset = 0
     #: telemetry at the table's rates from boot (PX4) or nothing until asked (ArduPilot)
     streams_at_boot = True
-    #: SET_MESSAGE_INTERVAL is answered with MESSAGE_INTERVAL after the ACK (PX4)
+    #: SET_ and GET_MESSAGE_INTERVAL answered with MESSAGE_INTERVAL after the ACK (PX4);
+    #: ArduPilot sends none for SET and the one for GET before the ACK
     interval_replies_after_ack = True
 
     def __init__(self, fc):
@@ -175,9 +176,6 @@ class Px4:
         """PX4 ignores REQUEST_DATA_STREAM (MAVProxy sends it at 4 Hz)."""
 
     # -- missions ------------------------------------------------------------------------
-    def home_item(self) -> MissionItem | None:
-        return None
-
     def items_from_ground(self, items: list[MissionItem]) -> list[MissionItem]:
         return items
 
@@ -310,9 +308,6 @@ class ArduCopter(Px4):
         return M.MAV_STATE_STANDBY if landed else M.MAV_STATE_ACTIVE
 
     # -- modes ---------------------------------------------------------------------------
-    def mode_name(self, number: int) -> str:
-        return COPTER_MODES[number][0] if number in COPTER_MODES else f"Mode({number})"
-
     def set_mode(self, p2: float, p3: float) -> tuple[int, str]:
         """MAV_CMD_DO_SET_MODE: param2 is ArduCopter's mode number."""
         number = _int_in(p2, 0, 255)
