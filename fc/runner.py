@@ -108,7 +108,9 @@ class Simulation:
                                            self.sensors, params, self.fc.geo, self.airframe,
                                            self.base_rate_hz)
         self.fc.battery_source = self.battery.reading
-        self.fc.wind_source = self._true_wind
+        # WIND_COV: the truth estimator knows the plant's wind; the EKF estimates none (as
+        # PX4's EKF2 without airspeed or drag fusion), so it reports no wind source
+        self.fc.wind_source = self._true_wind if int(params["FC_EST_TYPE"]) != EKF else None
         params.subscribe(("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT"), self._on_battery_param)
         self._on_battery_param("", 0)
         self.link = None

@@ -18,7 +18,9 @@ Spec (YAML)::
         disturbances: {params: {SIM_WIND_SPD: 5, SIM_WIND_T: 1}}
         random: {params.SIM_WIND_DIR: [0, 360]}
 
-``disturbances`` is a schedule of sim/disturbances.py; ``random`` draws fields per seed:
+``disturbances`` is a schedule of sim/disturbances.py, ``params`` any other parameters of
+the flight (``FC_EST_TYPE: 1`` flies the EKF on the simulated sensors, whose noise,
+``SIM_SEED``, is then the flight's seed); ``random`` draws fields per seed:
 ``[lo, hi]`` uniform, ``window`` uniform in the trajectory's ``window_s`` (event times),
 ``{direction_xy: m}`` a horizontal vector of length m in a uniform direction. A path is
 dotted (``gusts.0.t_s``). A case without ``random`` and without turbulence is
@@ -41,6 +43,7 @@ from __future__ import annotations
 import argparse
 import copy
 import csv
+import json
 import math
 import sys
 from pathlib import Path
@@ -99,8 +102,10 @@ def check_spec(spec, where: str = "spec") -> dict:
             raise StudyError(f"{w}: needs name and window_s")
     for i, (name, case) in enumerate(spec["cases"].items()):
         w = f"{where}.cases.{name}"
-        if not isinstance(case, dict) or set(case) - {"disturbances", "random"}:
-            raise StudyError(f"{w}: only disturbances and random belong here")
+        if not isinstance(case, dict) or set(case) - {"disturbances", "random", "params"}:
+            raise StudyError(f"{w}: only disturbances, params and random belong here")
+        if not isinstance(case.get("params", {}), dict):
+            raise StudyError(f"{w}.params: must be a mapping of parameter: value")
         for traj in spec["trajectories"].values():
             try:
                 parse_schedule(draw(case, traj, 0, i), where=f"{w}.disturbances")
@@ -150,8 +155,10 @@ def draw(case: dict, traj: dict, seed: int, case_index: int) -> dict:
 
 
 def is_random(case: dict) -> bool:
+    """Whether the seed changes the flight: random draws, turbulence, or sensor noise."""
     params = (case.get("disturbances") or {}).get("params", {})
-    return bool(case.get("random")) or params.get("SIM_WIND_TURB", 0) > 0
+    return bool(case.get("random")) or params.get("SIM_WIND_TURB", 0) > 0 or \
+        int((case.get("params") or {}).get("FC_EST_TYPE", 0)) != 0
 
 
 # ------------------------------------------------------------------------------- flying
@@ -176,9 +183,26 @@ def flights(spec: dict) -> list:
                                     trajectory=traj["name"],
                                     trajectory_args=dict(traj.get("kw", {})),
                                     duration_s=traj.get("duration_s"), disturbances=sched,
-                                    seed=seed)
+                                    seed=seed, params=_flight_params(cdef, seed))
                     runs.append(Run(len(runs), {"case": case, "traj": traj_name}, flight))
     return runs
+
+
+def _flight_params(case: dict, seed: int) -> dict:
+    """The case's parameters; the sensor noise seeded by the flight's seed when the EKF
+    flies on the simulated sensors (the truth estimator has no sensors to seed)."""
+    params = dict(case.get("params") or {})
+    if int(params.get("FC_EST_TYPE", 0)) != 0:
+        params["SIM_SEED"] = seed
+    return params
+
+
+def _number(value) -> float:
+    """A metric as a float: the results table stores a column of mixed types (a failed
+    run's empty cell beside booleans) as JSON text ("false")."""
+    if isinstance(value, str):
+        value = json.loads(value)
+    return float(value)
 
 
 def run(spec: dict, cache_dir, *, workers: int | None = None, serial: bool = False,
@@ -208,7 +232,7 @@ def run(spec: dict, cache_dir, *, workers: int | None = None, serial: bool = Fal
             raise StudyError(f"flight {r.index} ({r.inputs}) failed: {row['error']}")
         out = {"case": r.inputs["case"], "trajectory": r.inputs["traj"],
                "controller": r.flight.controller, "seed": r.flight.seed}
-        out.update({k: float(row[k]) for k, *_ in METRICS})
+        out.update({k: _number(row[k]) for k, *_ in METRICS})
         rows.append(out)
     return sorted(rows, key=lambda x: (list(spec["cases"]).index(x["case"]), x["trajectory"],
                                        x["seed"], x["controller"]))
@@ -326,7 +350,7 @@ def write_report(spec: dict, rows: list[dict], out_dir, command: str) -> Path:
         x = np.arange(len(cases))
         for ax, key, ylabel in ((axes[0], "rms_pos_err_m", "RMS position error [m]"),
                                 (axes[1], "rms_att_ref_err_deg",
-                                 "RMS attitude error vs the common reference [deg]")):
+                                 "RMS attitude error vs common ref. [deg]")):
             for j, c in enumerate((a, b)):
                 stats_ = [mean_ci([r[key] for r in rows if r["case"] == case
                                    and r["trajectory"] == traj and r["controller"] == c])

@@ -81,7 +81,7 @@ def test_reference_attitude_of_a_level_hover_and_a_tilted_acceleration():
 @pytest.mark.parametrize("spec, msg", [
     ({"cases": {"a": {}}}, "spec.trajectories: must be a non-empty mapping"),
     ({"trajectories": {"t": {"name": "hover", "window_s": [1, 2]}}, "cases": {"a": {"x": 1}}},
-     "spec.cases.a: only disturbances and random"),
+     "spec.cases.a: only disturbances, params and random"),
     ({"trajectories": {"t": {"name": "hover", "window_s": [1, 2]}},
       "cases": {"a": {"disturbances": {"gusts": [{"t_s": 1}]}}}},
      "spec.cases.a.disturbances.gusts[0]: missing field(s)"),

@@ -320,3 +320,25 @@ def test_wind_cov_reports_the_true_wind_of_the_simulation():
     assert (msg.var_horiz, msg.var_vert) == (0.0, 0.0)
     assert msg.wind_alt == pytest.approx(488.0 + 20.0, abs=0.05)  # falls 12 mm in 0.05 s
     assert msg.time_usec == sim.fc.time_us
+
+
+def test_wind_cov_with_the_ekf_reports_no_estimate():
+    """The EKF estimates no wind (as PX4's EKF2 without airspeed or drag fusion): WIND_COV
+    says zero wind of unknown (NaN) variance, not the plant's true wind."""
+    from fc.mavlink.codec import frame
+    from fc.mavlink.streams import P, Telemetry
+    from fc.params import ParamStore, build_specs
+    from fc.runner import Simulation
+    from sim.airframe import load_airframe
+
+    af = load_airframe("x500")
+    params = ParamStore(build_specs(af))
+    params.set("FC_EST_TYPE", 1)
+    sim = Simulation(af, params=params, disturbances={
+        "params": {"SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 270.0, "SIM_WIND_T": 1}})
+    sim.run(0.05)
+    spec = P["WIND_COV"]
+    msg = mavlink.MAVLink(None).parse_char(
+        frame(spec.msg_id, spec.crc_extra, Telemetry(sim.fc).wind_cov(), 0, 1, 1))
+    assert (msg.wind_x, msg.wind_y, msg.wind_z) == (0.0, 0.0, 0.0)
+    assert math.isnan(msg.var_horiz) and math.isnan(msg.var_vert)
