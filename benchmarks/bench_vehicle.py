@@ -160,9 +160,9 @@ class PlantTimer:
         self._step = plant.step
         timer = time.perf_counter_ns
 
-        def step(state, cmd, dt):
+        def step(state, cmd, dt, env=None):
             t0 = timer()
-            out = self._step(state, cmd, dt)
+            out = self._step(state, cmd, dt, env)
             self.ns += timer() - t0
             self.n += 1
             return out

@@ -61,7 +61,13 @@ import numpy as np
 from sim import quat
 from sim.airframe import Airframe, AirframeError
 from sim.quadrotor import ENV_FORCE, ENV_SIZE, ENV_TORQUE, ENV_WIND, Quadrotor
-from sim.wind import DrydenTurbulence, Gust, dryden_low_altitude, profile_factor, steady_wind_ned
+from sim.wind import (
+    DrydenTurbulence,
+    Gust,
+    dryden_low_altitude_floats,
+    profile_factor,
+    steady_wind_ned,
+)
 
 #: wind sample interval [s] (held between samples)
 WIND_INTERVAL_S = 0.01
@@ -353,6 +359,8 @@ class Disturbances:
         self.wind_ned_m_s = np.zeros(3)
         self.turbulence = DrydenTurbulence(WIND_INTERVAL_S, seed=self.schedule.seed)
         self._wind_every = max(1, round(WIND_INTERVAL_S * self.rate_hz))
+        # the parameters in force; the owner sets every one from the parameter table, these
+        # are its (ArduPilot's) defaults for a Disturbances used on its own
         self._p: dict[str, float] = {"SIM_WIND_DIR": 180.0, "SIM_WIND_TC": 5.0,
                                      "SIM_WIND_T_ALT": 60.0, "SIM_WIND_T_COEF": 0.01,
                                      "SIM_ENGINE_MUL": 1.0}
@@ -416,6 +424,8 @@ class Disturbances:
             or bool(self.schedule.gusts) or bool(np.any(self._steady))
         self.active = self._wind_on or bool(self._pulses) or bool(self._plant_events)
         self.next_tick = 0  # look again at the next tick
+        self._target = tuple(steady_wind_ned(p.get("SIM_WIND_SPD", 0.0), p["SIM_WIND_DIR"],
+                                             p.get("SIM_WIND_DIR_Z", 0.0)).tolist())
 
     def start(self) -> None:
         """The parameters in force now are the wind the flight starts in (no lag from
@@ -462,39 +472,46 @@ class Disturbances:
         self.plant_changed = True
 
     def _update_wind(self, t_s: float, state: np.ndarray) -> None:
+        # plain floats: this runs at 100 Hz in the flight loop (numpy's small-array calls
+        # would cost more than the arithmetic)
         p = self._p
-        target = steady_wind_ned(p.get("SIM_WIND_SPD", 0.0), p["SIM_WIND_DIR"],
-                                 p.get("SIM_WIND_DIR_Z", 0.0))
+        tx, ty, tz = self._target
+        sx, sy, sz = self._steady.tolist()
         tc = p["SIM_WIND_TC"]
         if not self._steady_started or tc <= 0.0:
-            self._steady[:] = target
+            sx, sy, sz = tx, ty, tz
             self._steady_started = True
         else:
-            self._steady += (target - self._steady) * (1.0 - math.exp(-WIND_INTERVAL_S / tc))
-            if not np.any(target) and np.abs(self._steady).max() < 1e-6:
-                self._steady[:] = 0.0  # the lag has died out: still air again
+            k = 1.0 - math.exp(-WIND_INTERVAL_S / tc)
+            sx, sy, sz = sx + (tx - sx) * k, sy + (ty - sy) * k, sz + (tz - sz) * k
+            if tx == ty == tz == 0.0 and max(abs(sx), abs(sy), abs(sz)) < 1e-6:
+                sx = sy = sz = 0.0  # the lag has died out: still air again
+        self._steady[0], self._steady[1], self._steady[2] = sx, sy, sz
         height_m = -float(state[2])
-        speed = float(np.linalg.norm(self._steady))
-        wind = self._steady * profile_factor(int(p.get("SIM_WIND_T", 0)), height_m,
-                                             p["SIM_WIND_T_ALT"], p["SIM_WIND_T_COEF"], speed)
+        f = profile_factor(int(p.get("SIM_WIND_T", 0)), height_m, p["SIM_WIND_T_ALT"],
+                           p["SIM_WIND_T_COEF"], math.sqrt(sx * sx + sy * sy + sz * sz))
+        wx, wy, wz = sx * f, sy * f, sz * f
         w20 = p.get("SIM_WIND_TURB", 0.0)
         if w20 > 0.0:
-            sigma, scale = dryden_low_altitude(height_m, w20)
-            airspeed = math.hypot(state[3] - wind[0], state[4] - wind[1], state[5] - wind[2])
+            sigma, scale = dryden_low_altitude_floats(height_m, w20)
+            airspeed = math.hypot(state[3] - wx, state[4] - wy, state[5] - wz)
             tu, tv, tw = self.turbulence.step(sigma, scale, airspeed)
-            h = math.hypot(wind[0], wind[1])
-            cx, cy = (wind[0] / h, wind[1] / h) if h > 1e-9 else (1.0, 0.0)
-            wind = wind + np.array([cx * tu - cy * tv, cy * tu + cx * tv, tw])
+            h = math.hypot(wx, wy)
+            cx, cy = (wx / h, wy / h) if h > 1e-9 else (1.0, 0.0)
+            wx, wy, wz = wx + (cx * tu - cy * tv), wy + (cy * tu + cx * tv), wz + tw
+        gusts_left = False
         for g in self.schedule.gusts:
-            f = g.factor(t_s)
-            if f:
-                wind = wind + f * np.asarray(g.amplitude_ned_m_s)
-        self.wind_ned_m_s = wind
-        self.env[ENV_WIND] = wind
+            gf = g.factor(t_s)
+            if gf:
+                ax, ay, az = g.amplitude_ned_m_s
+                wx, wy, wz = wx + gf * ax, wy + gf * ay, wz + gf * az
+            gusts_left = gusts_left or g.ends_s() > t_s
+        self.wind_ned_m_s = np.array((wx, wy, wz))
+        env = self.env
+        env[ENV_WIND.start], env[ENV_WIND.start + 1], env[ENV_WIND.start + 2] = wx, wy, wz
         # the wind stays on while a parameter or a gust still asks for it
-        gusts_left = any(g.ends_s() > t_s for g in self.schedule.gusts)
         if not (p.get("SIM_WIND_SPD", 0.0) > 0.0 or w20 > 0.0 or gusts_left) and \
-                not np.any(self._steady) and not np.any(wind):
+                sx == sy == sz == 0.0 and wx == wy == wz == 0.0:
             self._wind_on = False
 
     def _update_pulses(self, tick: int, state: np.ndarray) -> float:

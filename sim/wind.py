@@ -101,15 +101,21 @@ def profile_factor(profile: int, height_m: float, alt_m: float, coef: float,
     return 1.0
 
 
-def dryden_low_altitude(height_m: float, w20_m_s: float) -> tuple[np.ndarray, np.ndarray]:
+def dryden_low_altitude_floats(height_m: float, w20_m_s: float) -> tuple[tuple, tuple]:
     """MIL-F-8785C low-altitude ``(σ_u, σ_v, σ_w)`` [m/s] and ``(L_u, L_v, L_w)`` [m] at
-    ``height_m`` (clamped to the model's 10..1000 ft)."""
+    ``height_m`` (clamped to the model's 10..1000 ft), as tuples of floats."""
     h_ft = min(max(height_m, LOW_ALT_MIN_M), LOW_ALT_MAX_M) / FT
     k = 0.177 + 0.000823 * h_ft
     sigma_w = 0.1 * w20_m_s
     sigma_uv = sigma_w / k**0.4
     l_uv = h_ft / k**1.2 * FT
-    return (np.array([sigma_uv, sigma_uv, sigma_w]), np.array([l_uv, l_uv, h_ft * FT]))
+    return (sigma_uv, sigma_uv, sigma_w), (l_uv, l_uv, h_ft * FT)
+
+
+def dryden_low_altitude(height_m: float, w20_m_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`dryden_low_altitude_floats` as arrays."""
+    sigma, scale = dryden_low_altitude_floats(height_m, w20_m_s)
+    return np.array(sigma), np.array(scale)
 
 
 def dryden_psd(omega_rad_s, sigma_m_s: float, scale_m: float, airspeed_m_s: float,

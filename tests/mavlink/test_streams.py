@@ -300,22 +300,29 @@ def test_next_due_is_the_earliest_deadline_even_beyond_a_second():
     assert s.due(3_000_000) == [] and s.next_due_us == 4_000_000
 
 
+def _wind_cov(sim):
+    """The WIND_COV a simulated vehicle sends now, decoded by pymavlink's own parser."""
+    from fc.mavlink.codec import frame
+    from fc.mavlink.streams import P, Telemetry
+
+    spec = P["WIND_COV"]
+    msg = mavlink.MAVLink(None).parse_char(
+        frame(spec.msg_id, spec.crc_extra, Telemetry(sim.fc).wind_cov(), 0, 1, 1))
+    assert msg.get_type() == "WIND_COV"
+    return msg
+
+
 def test_wind_cov_reports_the_true_wind_of_the_simulation():
     """WIND_COV from a simulated vehicle in a 6 m/s wind from the west (SIM_WIND_DIR 270,
     no profile): north 0, east +6 (the air moves east), variance 0 (the truth estimator);
     decoded by pymavlink's own parser."""
-    from fc.mavlink.codec import frame
-    from fc.mavlink.streams import P, Telemetry
     from fc.runner import Simulation
 
     sim = Simulation("x500", initial_state=None, disturbances={
         "params": {"SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 270.0, "SIM_WIND_T": 1}})
     sim.state[2] = -20.0
     sim.run(0.05)
-    payload = Telemetry(sim.fc).wind_cov()
-    spec = P["WIND_COV"]
-    msg = mavlink.MAVLink(None).parse_char(frame(spec.msg_id, spec.crc_extra, payload, 0, 1, 1))
-    assert msg.get_type() == "WIND_COV"
+    msg = _wind_cov(sim)
     assert (msg.wind_x, msg.wind_y, msg.wind_z) == pytest.approx((0.0, 6.0, 0.0), abs=1e-5)
     assert (msg.var_horiz, msg.var_vert) == (0.0, 0.0)
     assert msg.wind_alt == pytest.approx(488.0 + 20.0, abs=0.05)  # falls 12 mm in 0.05 s
@@ -325,8 +332,6 @@ def test_wind_cov_reports_the_true_wind_of_the_simulation():
 def test_wind_cov_with_the_ekf_reports_no_estimate():
     """The EKF estimates no wind (as PX4's EKF2 without airspeed or drag fusion): WIND_COV
     says zero wind of unknown (NaN) variance, not the plant's true wind."""
-    from fc.mavlink.codec import frame
-    from fc.mavlink.streams import P, Telemetry
     from fc.params import ParamStore, build_specs
     from fc.runner import Simulation
     from sim.airframe import load_airframe
@@ -337,8 +342,6 @@ def test_wind_cov_with_the_ekf_reports_no_estimate():
     sim = Simulation(af, params=params, disturbances={
         "params": {"SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 270.0, "SIM_WIND_T": 1}})
     sim.run(0.05)
-    spec = P["WIND_COV"]
-    msg = mavlink.MAVLink(None).parse_char(
-        frame(spec.msg_id, spec.crc_extra, Telemetry(sim.fc).wind_cov(), 0, 1, 1))
+    msg = _wind_cov(sim)
     assert (msg.wind_x, msg.wind_y, msg.wind_z) == (0.0, 0.0, 0.0)
     assert math.isnan(msg.var_horiz) and math.isnan(msg.var_vert)
