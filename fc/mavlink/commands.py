@@ -103,8 +103,8 @@ class CommandHandler:
         self._table: dict[int, Callable[[Command], Reply]] = {
             C.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
             C.MAV_CMD_NAV_TAKEOFF: lambda c: self._fc(self.ep.dialect.takeoff(c)),
-            C.MAV_CMD_NAV_LAND: lambda c: self._fc(self.fc.cmd_land()),
-            C.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c: self._fc(self.fc.cmd_rtl()),
+            C.MAV_CMD_NAV_LAND: lambda c: self._fc(self.ep.dialect.land()),
+            C.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c: self._fc(self.ep.dialect.rtl()),
             C.MAV_CMD_DO_SET_MODE: self._set_mode,
             C.MAV_CMD_MISSION_START: self._mission_start,
             C.MAV_CMD_DO_REPOSITION: self._reposition,
@@ -213,7 +213,7 @@ class CommandHandler:
             first = max(0, first - self.ep.dialect.mission_offset)  # ArduPilot: 0 is home
         elif math.isinf(c.p1):
             return DENIED, "MISSION_START: first item is infinite", None
-        return self._fc(self.fc.cmd_mission_start(first))
+        return self._fc(self.ep.dialect.mission_start(first))
 
     def _reposition(self, c: Command) -> Reply:
         speed = c.p1 if math.isfinite(c.p1) and c.p1 > 0 else math.nan  # -1: default

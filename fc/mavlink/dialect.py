@@ -149,6 +149,16 @@ class Px4:
             return M.MAV_RESULT_DENIED, f"NAV_TAKEOFF: altitude {alt} m AMSL out of range"
         return self.fc.cmd_takeoff(alt)
 
+    def land(self) -> tuple[int, str]:
+        return self.fc.cmd_land()
+
+    def rtl(self) -> tuple[int, str]:
+        return self.fc.cmd_rtl()
+
+    def mission_start(self, first: int | None) -> tuple[int, str]:
+        """MISSION_START from stored item ``first`` (None: where it was)."""
+        return self.fc.cmd_mission_start(first)
+
     def on_setpoint(self, sp) -> None:
         """An accepted offboard setpoint: PX4 flies it only in OFFBOARD, entered by the
         ground (the flight controller holds it until then)."""
@@ -361,6 +371,26 @@ class ArduCopter(Px4):
                 and alt_rel > -float(fc.pos_ned_m[2])):
             return M.MAV_RESULT_FAILED, ""
         result, reason = fc.cmd_takeoff(fc.home[2] + alt_rel, then=(fc.px4_mode, mode))
+        return (M.MAV_RESULT_FAILED if int(result) != M.MAV_RESULT_ACCEPTED else result), \
+            reason
+
+    def land(self) -> tuple[int, str]:
+        """GCS_MAVLINK_Copter NAV_LAND: set_mode(LAND), FAILED if refused."""
+        return self.set_mode_custom(LAND)
+
+    def rtl(self) -> tuple[int, str]:
+        """NAV_RETURN_TO_LAUNCH: set_mode(RTL) (allowed disarmed, as any mode)."""
+        return self.set_mode_custom(RTL)
+
+    def mission_start(self, first: int | None) -> tuple[int, str]:
+        """MAV_CMD_MISSION_START: armed, and AUTO accepted (it starts the mission), else
+        FAILED."""
+        if not self.fc.armed:
+            return M.MAV_RESULT_FAILED, ""
+        result, reason = self.set_mode_custom(AUTO)
+        if int(result) != M.MAV_RESULT_ACCEPTED or first is None:
+            return result, reason
+        result, reason = self.fc.cmd_mission_start(first)
         return (M.MAV_RESULT_FAILED if int(result) != M.MAV_RESULT_ACCEPTED else result), \
             reason
 

@@ -244,6 +244,7 @@ def test_modes_refusals_and_relative_takeoff(link):
     assert link.mode() == GUIDED
     assert link.command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 10).result == \
         M.MAV_RESULT_FAILED  # disarmed
+    assert link.command(M.MAV_CMD_MISSION_START).result == M.MAV_RESULT_FAILED  # disarmed
     assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
     # a mission that does not start with a takeoff is refused on the ground (ModeAuto::init)
     lat, lon, _ = DEFAULT_HOME
@@ -281,7 +282,8 @@ def test_modes_refusals_and_relative_takeoff(link):
             break
     assert math.dist((lp.x, lp.y, lp.z), (8.0, -4.0, -10.0)) < 0.2, lp
     assert link.mode() == GUIDED
-    assert link.set_mode(LAND).result == M.MAV_RESULT_ACCEPTED
+    assert link.command(M.MAV_CMD_NAV_LAND).result == M.MAV_RESULT_ACCEPTED  # set_mode(LAND)
+    assert link.mode() == LAND
     end = time.monotonic() + 30.0
     while time.monotonic() < end:
         link.heartbeat()
