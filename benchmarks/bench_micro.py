@@ -79,20 +79,20 @@ def main() -> int:
     from fc.vehicle import FlightController  # noqa: PLC0415
     from sim._jit import JIT_ENABLED  # noqa: PLC0415
     from sim.airframe import load_airframe  # noqa: PLC0415
-    from sim.quadrotor import Quadrotor  # noqa: PLC0415
+    from sim.quadrotor import QUAT, RATE, ROTOR, Quadrotor  # noqa: PLC0415
 
     af = load_airframe(cfg["airframe"])
     out: dict[str, list[float]] = {}
     quad = Quadrotor(af)
     x = quad.hover_state((0.0, 0.0, -5.0))
-    x[10:13] = (0.05, -0.03, 0.01)
-    cmd = x[13:17] * np.array([1.01, 0.99, 1.0, 1.0])
+    x[RATE] = (0.05, -0.03, 0.01)
+    cmd = x[ROTOR] * np.array([1.01, 0.99, 1.0, 1.0])
     out["plant_step"] = measure(lambda: quad.step(x, cmd, 0.001), number, repeat)
 
     sp = Setpoint.position((1.0, 0.0, -5.0), yaw_rad=0.0)
     xs = x.copy()
     half = 0.05
-    xs[6:10] = (math.cos(half), math.sin(half), 0.0, 0.0)
+    xs[QUAT] = (math.cos(half), math.sin(half), 0.0, 0.0)
     for entry in CONTROLLERS.values():
         ctrl = make_controller(entry.name, af)
         ctrl.reset(xs)

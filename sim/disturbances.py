@@ -60,6 +60,7 @@ import numpy as np
 
 from sim import quat
 from sim.airframe import Airframe, AirframeError
+from sim.layout import STATE, STATE_SLICES
 from sim.quadrotor import ENV_FORCE, ENV_SIZE, ENV_TORQUE, ENV_WIND, Quadrotor
 from sim.wind import DrydenTurbulence, Gust, dryden_low_altitude, profile_factor, steady_wind_ned
 
@@ -473,14 +474,16 @@ class Disturbances:
             self._steady += (target - self._steady) * (1.0 - math.exp(-WIND_INTERVAL_S / tc))
             if not np.any(target) and np.abs(self._steady).max() < 1e-6:
                 self._steady[:] = 0.0  # the lag has died out: still air again
-        height_m = -float(state[2])
+        height_m = -float(state[STATE.pos_ned_m + 2])
         speed = float(np.linalg.norm(self._steady))
         wind = self._steady * profile_factor(int(p.get("SIM_WIND_T", 0)), height_m,
                                              p["SIM_WIND_T_ALT"], p["SIM_WIND_T_COEF"], speed)
         w20 = p.get("SIM_WIND_TURB", 0.0)
         if w20 > 0.0:
             sigma, scale = dryden_low_altitude(height_m, w20)
-            airspeed = math.hypot(state[3] - wind[0], state[4] - wind[1], state[5] - wind[2])
+            v = STATE.vel_ned_m_s
+            airspeed = math.hypot(state[v] - wind[0], state[v + 1] - wind[1],
+                                  state[v + 2] - wind[2])
             tu, tv, tw = self.turbulence.step(sigma, scale, airspeed)
             h = math.hypot(wind[0], wind[1])
             cx, cy = (wind[0] / h, wind[1] / h) if h > 1e-9 else (1.0, 0.0)
@@ -515,7 +518,7 @@ class Disturbances:
                 force += pulse.force_ned_n
                 torque += pulse.torque_frd_nm
                 if pulse.accel_frd_m_s2 is not None:  # ArduPilot's shove: m a, body frame
-                    force += quat.rotate(state[6:10],
+                    force += quat.rotate(state[STATE_SLICES.q_frd_to_ned],
                                          self._payload_af.mass_kg * pulse.accel_frd_m_s2)
                     nxt = tick + 1
         for pulse in done:

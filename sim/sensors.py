@@ -33,7 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim import quat
 from sim._jit import njit
+from sim.layout import STATE
+from sim.layout import STATE_SLICES as S
 from sim.quadrotor import ENV_SIZE, _specific_force_kernel, pack_params
 
 # ISA troposphere (ICAO Doc 7488; the same constants as PX4's sensor_baro_sim and
@@ -295,18 +298,15 @@ class Sensors:
         self.tick = tick + 1
 
     def _sample_baro(self, state) -> None:
-        alt = self.home[2] - float(state[2])
+        alt = self.home[2] - float(state[STATE.pos_ned_m + 2])
         self._baro_drift_pa += self.values["baro_drift"] * self._baro_every * self.dt_s
         noise = self.values["baro_noise"] * self._rng_baro.standard_normal()
         self.baro_pa = isa_pressure_pa(alt) + noise + self._baro_drift_pa
         self.baro_temp_c = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
 
     def _sample_mag(self, state) -> None:
-        w, x, y, z = state[6:10]
         # R(q)^T m: body reading of the earth field
-        r = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                      [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+        r = quat.to_dcm(np.asarray(state[S.q_frd_to_ned], dtype=np.float64))
         sigma = self.values["mag_noise"]
         # PX4 sensor_mag_sim: z axis 1.5x noisier (0.03 vs 0.02 gauss)
         self.mag_frd_gauss = r.T @ self.field_ned_gauss + \
@@ -319,8 +319,8 @@ class Sensors:
             v["gps_pos_noise"] * g[:3] * np.array([1.0, 1.0, 1.5])
         self._gps_vel_noise = v["gps_vel_corr"] * self._gps_vel_noise + \
             v["gps_vel_noise"] * g[3:] * np.array([1.0, 1.0, 1.2])
-        pos = np.array(state[0:3], dtype=float) + self._gps_pos_noise
-        vel = np.array(state[3:6], dtype=float) + self._gps_vel_noise
+        pos = np.array(state[S.pos_ned_m], dtype=float) + self._gps_pos_noise
+        vel = np.array(state[S.vel_ned_m_s], dtype=float) + self._gps_vel_noise
         nsat = int(v["gps_nsat"])
         fix = nsat >= 4
         if self.to_geodetic is not None:
