@@ -148,7 +148,14 @@ class FlightController:
             gains = {key: float(self.params[gain_param(entry.name, key)])
                      for key, *_ in entry.factory.GAIN_SPECS}
             self._controllers[index] = make_controller(index, self.airframe, gains)
+            self._set_position_period(self._controllers[index])
         return self._controllers[index]
+
+    def _set_position_period(self, controller) -> None:
+        """A law that differences its position targets (the quaternion law's q_d rate
+        feed-forward) is told the position loop's period."""
+        if hasattr(controller, "position_period_s"):
+            controller.position_period_s = 1.0 / float(self.params["FC_POS_RATE"])
 
     def _validate_param(self, name: str, value) -> str | None:
         if name in ("FC_ATT_RATE", "FC_POS_RATE", "FC_NAV_RATE"):
@@ -166,6 +173,9 @@ class FlightController:
                 if name.startswith(prefix) and index in self._controllers:
                     self._controllers[index].set_gains({name[len(prefix):].lower(): value})
         elif self.scheduler is not None:
+            if name == "FC_POS_RATE":
+                for controller in self._controllers.values():
+                    self._set_position_period(controller)
             task = {"FC_ATT_RATE": ("attitude", "motors"),
                     "FC_POS_RATE": ("setpoint_source", "position"),
                     "FC_NAV_RATE": ("navigation",)}.get(name, ())

@@ -66,6 +66,8 @@ GAINS = layout(
     cos_tilt_max=1,  # cos(tilt_max)
     thrust_max_n=1,  # thrust limit
     inertia_kg_m2=9,  # row-major
+    qd_rate_ff=1,  # fraction of q_d's own rate fed forward (eq. 3.25 in full: 1)
+    pos_dt_s=1,  # the position loop's period [s] (q_d's rate is a difference over it)
 )
 
 # Held target (written by the position loop, read by the attitude loop).
@@ -76,6 +78,7 @@ TARGET = layout(
     rate_d_rad_s=3,  # ω_d, desired body frame
     thrust_n=1,  # thrust in attitude mode
     mode=1,  # 0 translation (thrust = F_d on the axis), 1 attitude (thrust as given)
+    qd_prev_valid=1,  # 1: q_d holds the previous position run's target (for its rate)
 )
 
 F_MIN_FRAC = 0.1  # upward force floor for the thrust-axis computation, fraction of m g
@@ -98,6 +101,7 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, g
             tgt[TARGET.force_ned_n + i] = 0.0
         tgt[TARGET.thrust_n] = ref[REF.thrust_n]
         tgt[TARGET.mode] = 1.0
+        tgt[TARGET.qd_prev_valid] = 0.0
         return code
 
     m = g[GAINS.mass_kg]
@@ -136,11 +140,25 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, g
     q_yaw = np.empty(4)
     q_yaw[0], q_yaw[1], q_yaw[2], q_yaw[3] = math.cos(half), 0.0, 0.0, math.sin(half)
     qd = multiply(q_tilt, q_yaw)  # eq. 3.17: tilt ⊗ yaw
-    for i in range(4):
-        tgt[TARGET.q_d + i] = qd[i]
     tgt[TARGET.rate_d_rad_s] = 0.0
     tgt[TARGET.rate_d_rad_s + 1] = 0.0
     tgt[TARGET.rate_d_rad_s + 2] = ref[REF.yaw_rate_rad_s]
+    ff = g[GAINS.qd_rate_ff]
+    if ff > 0.0 and tgt[TARGET.qd_prev_valid] > 0.5 and tgt[TARGET.mode] < 0.5:
+        # eq. 3.25's 2 d/dt ln q_d: q_d's body rate, from the previous run's q_d over one
+        # position period (desired frame); blended with the yaw-rate-only feed-forward
+        dq = multiply(conjugate(tgt[TARGET.q_d : TARGET.q_d + 4]), qd)
+        if dq[0] < 0.0:
+            for i in range(4):
+                dq[i] = -dq[i]
+        rot = log_vector(dq)
+        dt = g[GAINS.pos_dt_s]
+        for i in range(3):
+            r0 = tgt[TARGET.rate_d_rad_s + i]
+            tgt[TARGET.rate_d_rad_s + i] = r0 + ff * (rot[i] / dt - r0)
+    for i in range(4):
+        tgt[TARGET.q_d + i] = qd[i]
+    tgt[TARGET.qd_prev_valid] = 1.0
     tgt[TARGET.thrust_n] = 0.0
     tgt[TARGET.mode] = 0.0
     return code
@@ -211,6 +229,8 @@ class QuaternionController(ControllerBase):
         ("kp_rot_z", 30.0, 0.0, 1000.0, "N m/rad", "Yaw attitude gain K_p,rot"),
         ("kd_rot_z", 5.0, 0.0, 100.0, "N m s/rad", "Yaw rate gain K_d,rot"),
         ("tilt_max", 60.0, 5.0, 170.0, "deg", "Max tilt of the thrust axis in position modes"),
+        ("qd_rate_ff", 0.0, 0.0, 1.0, "",
+         "Fraction of q_d's rate fed forward (thesis eq. 3.25 as written: 1; 0: yaw rate only)"),
     )
 
     def __init__(self, airframe, gains: dict | None = None):
@@ -220,6 +240,7 @@ class QuaternionController(ControllerBase):
         self._g[GAINS.thrust_max_n] = airframe.max_thrust_n
         inertia = np.asarray(airframe.inertia_kg_m2, dtype=np.float64)
         self._g[span(GAINS, "inertia_kg_m2")] = inertia.ravel()
+        self._g[GAINS.pos_dt_s] = 0.01  # the flight controller sets its FC_POS_RATE's
         self._tgt = np.zeros(TARGET.size)
         super().__init__(airframe, gains)
         self._tgt[TARGET.q_d] = 1.0
@@ -233,6 +254,16 @@ class QuaternionController(ControllerBase):
         g[GAINS.kpr_xy], g[GAINS.kpr_z] = k["kp_rot"], k["kp_rot_z"]
         g[GAINS.kdr_xy], g[GAINS.kdr_z] = k["kd_rot"], k["kd_rot_z"]
         g[GAINS.cos_tilt_max] = math.cos(math.radians(k["tilt_max"]))
+        g[GAINS.qd_rate_ff] = k["qd_rate_ff"]
+
+    @property
+    def position_period_s(self) -> float:
+        """The position loop's period, over which q_d's rate is differenced [s]."""
+        return float(self._g[GAINS.pos_dt_s])
+
+    @position_period_s.setter
+    def position_period_s(self, value: float) -> None:
+        self._g[GAINS.pos_dt_s] = float(value)
 
     def reset(self, state) -> None:
         """Bumpless (re)start: hold the current attitude, the rotors' thrust and heading."""
