@@ -281,9 +281,8 @@ class SetpointStream:
         mask = MASK_POSITION_YAW if math.isfinite(yaw_rad) else MASK_POSITION_YAW | IGNORE_YAW
         yaw = yaw_rad if math.isfinite(yaw_rad) else 0.0
         self.send = lambda: v.mav.set_position_target_local_ned_send(
-            0, v.target_system, v.target_component, mavlink.MAV_FRAME_LOCAL_NED, mask, north,
-            east, down, 0, 0, 0,
-            0, 0, 0, yaw, 0)
+            0, v.target_system, v.target_component, mavlink.MAV_FRAME_LOCAL_NED, mask,
+            north, east, down, 0, 0, 0, 0, 0, 0, yaw, 0)
         self._next = 0.0
 
     def velocity(self, vn: float, ve: float, vd: float, yaw_rad: float) -> None:
@@ -291,9 +290,8 @@ class SetpointStream:
         mask = MASK_VELOCITY_YAW if math.isfinite(yaw_rad) else MASK_VELOCITY_YAW | IGNORE_YAW
         yaw = yaw_rad if math.isfinite(yaw_rad) else 0.0
         self.send = lambda: v.mav.set_position_target_local_ned_send(
-            0, v.target_system, v.target_component, mavlink.MAV_FRAME_LOCAL_NED, mask, 0, 0, 0,
-            vn, ve, vd, 0, 0, 0,
-            yaw, 0)
+            0, v.target_system, v.target_component, mavlink.MAV_FRAME_LOCAL_NED, mask,
+            0, 0, 0, vn, ve, vd, 0, 0, 0, yaw, 0)
         self._next = 0.0
 
     def attitude(self, q: list[float], thrust: float) -> None:

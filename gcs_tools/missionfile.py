@@ -17,7 +17,9 @@ QGC WPL 110 (``.waypoints``, ``.txt``; MAVProxy, Mission Planner, QGC)::
     Fields are separated by tabs or spaces. Line 0 is the planned home in QGC's convention;
     with ``home_item="auto"`` (default) a first item in frame 0 (GLOBAL, AMSL) with command
     16 is taken as home and not uploaded (QGC does the same for PX4), ``"keep"`` uploads it
-    as a waypoint (MAVProxy's behaviour), ``"skip"`` always drops line 0.
+    as a waypoint (MAVProxy's behaviour), ``"skip"`` always drops line 0. A DO_JUMP's
+    param1 is a line's seq (MAVProxy and Mission Planner write ArduPilot's item 0, home, as
+    line 0), so it is one less once the home line is dropped, and one more when written.
 
 QGroundControl ``.plan`` (JSON, ``fileType: Plan``): ``mission.items`` of type
 ``SimpleItem`` (``command``, ``frame``, ``params`` [7, null = NaN], ``autoContinue``,
@@ -259,7 +261,9 @@ def read_wpl(text: str, path: str | None = None, home_item: str = "auto") -> Mis
                                           and items[0].command == NAV_WAYPOINT)):
         h = items.pop(0)
         home = (h.x / 1e7, h.y / 1e7, h.z)
-        items = renumber(items)
+        # a DO_JUMP targets a line's seq, which counted the home line
+        items = [replace(it, param1=it.param1 - 1) if it.command == DO_JUMP and it.param1 >= 1
+                 else it for it in renumber(items)]
     items = [replace(it, current=0) for it in items]
     return Mission(items, home, "wpl")
 
@@ -272,7 +276,8 @@ def write_wpl(mission: Mission) -> str:
                f"{alt:f}\t1")
     for i, it in enumerate(mission.items, start=1):
         x, y = from_int_xy(it.x, it.frame), from_int_xy(it.y, it.frame)
-        out.append(f"{i}\t0\t{it.frame}\t{it.command}\t{it.param1:f}\t{it.param2:f}\t"
+        p1 = it.param1 + 1 if it.command == DO_JUMP else it.param1  # lines count home
+        out.append(f"{i}\t0\t{it.frame}\t{it.command}\t{p1:f}\t{it.param2:f}\t"
                    f"{it.param3:f}\t{it.param4:f}\t{x:.8f}\t{y:.8f}\t{it.z:f}\t"
                    f"{it.autocontinue}")
     return "\n".join(out) + "\n"

@@ -203,7 +203,7 @@ def test_mission_upload_puts_home_at_item_0_and_verifies(gcs, tmp_path, mission_
             assert st[2] == it.command
             if mission_int:
                 assert (st[7], st[8]) == (it.x, it.y)  # exact integer coordinates
-        assert stored[4][3] == 2.0  # DO_JUMP to file item 1 is vehicle item 2
+        assert stored[4][3] == 1.0  # DO_JUMP to the file's line 1: the vehicle's item 1
         # the peer asked with the legacy MISSION_REQUEST; the answer is its capability's
         sent = {m.get_type() for m in _uploaded(copter)}
         assert sent == ({"MISSION_ITEM_INT"} if mission_int else {"MISSION_ITEM"})

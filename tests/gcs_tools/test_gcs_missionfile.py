@@ -249,3 +249,19 @@ def test_item_ned_for_local_and_global_items():
     assert mf.item_ned(m.items[2], HOME) is None  # DO_CHANGE_SPEED has no position
     local = mf.read_yaml(SQUARE).items[2]
     assert mf.item_ned(local, None) == (20.0, 0.0, -5.0)
+
+
+def test_wpl_do_jump_targets_count_the_home_line():
+    text = ("QGC WPL 110\n"
+            "0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1\n"
+            "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t5.0\t1\n"
+            "2\t0\t3\t16\t0\t0\t0\t0\t47.3978\t8.5457\t5.0\t1\n"
+            "3\t0\t2\t177\t2\t3\t0\t0\t0\t0\t0\t1\n")
+    m = mf.read_wpl(text)
+    jump = m.items[2]
+    assert (jump.command, jump.param1, jump.param2) == (mf.DO_JUMP, 1.0, 3.0)  # line 2 = item 1
+    assert m.items[1].command == mf.NAV_WAYPOINT
+    back = mf.write_wpl(m).splitlines()
+    assert back[4].split("\t")[3:6] == ["177", "2.000000", "3.000000"]
+    kept = mf.read_wpl(text, home_item="keep")  # line 0 uploaded: seqs are the lines'
+    assert kept.items[3].param1 == 2.0
