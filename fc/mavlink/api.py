@@ -52,6 +52,9 @@ class VehicleApi(Protocol):
     landed_state: int
     """MAV_LANDED_STATE."""
     failsafe: Failsafe | None
+    estimator: object | None
+    """The state estimator (``fc.estimator``: the EKF with its simulated sensors, or the
+    truth estimator), or None: telemetry then reports a perfect estimate."""
     mode_label: int | None
     """The ground identity's own number for the current mode (ArduCopter's GUIDED and
     BRAKE both fly HOLD; fc/mavlink/dialect.py), None: the identity's name for px4_mode.
@@ -95,6 +98,8 @@ class VehicleApi(Protocol):
 
     def geodetic(self) -> tuple[float, float, float]:
         """The position as (lat [deg], lon [deg], alt AMSL [m])."""
+    def geodetic_of(self, pos_ned_m) -> tuple[float, float, float]:
+        """A local NED point [m] as (lat [deg], lon [deg], alt AMSL [m])."""
     def truth(self) -> tuple[np.ndarray, np.ndarray, tuple[float, float, float]]:
         """The plant's true attitude quaternion, body rates [rad/s] and (lat, lon, alt AMSL)
         (SIMSTATE); the estimate's where there is no plant."""

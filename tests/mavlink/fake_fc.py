@@ -54,6 +54,7 @@ class FakeFC:
         self.px4_mode: tuple[int, int] = HOLD
         self.landed_state = 1  # ON_GROUND
         self.failsafe = None
+        self.estimator = None  # a perfect estimate
         self.mode_label = None
         self.announce_modes = True
         self.battery_capacity_mah = 5000.0
@@ -96,6 +97,9 @@ class FakeFC:
         if not self.mission.items:
             return MissionState.NO_MISSION
         return MissionState.ACTIVE if self.px4_mode == MISSION else MissionState.NOT_STARTED
+
+    def geodetic_of(self, pos_ned_m) -> tuple[float, float, float]:
+        return self.geo.to_geodetic(pos_ned_m)
 
     def geodetic(self) -> tuple[float, float, float]:
         return self.geo.to_geodetic(self.pos_ned_m)
