@@ -22,9 +22,14 @@ from pathlib import Path
 
 from fc import DEFAULT_AIRFRAME, single_threaded_blas
 from fc.clock import DEFAULT_TICKS_PER_WAKE  # stdlib only: --help stays quick
-from fc.lab.cli import LAB_COMMANDS, add_lab_commands  # stdlib at import, as this file
 
 single_threaded_blas()  # before anything loads numpy
+
+# The offline lab's commands (fc/lab/cli.py). Named here so that `--help` lists them while the
+# emulator's process never imports the lab: fc.lab is imported only when one of them runs.
+LAB_COMMANDS = {"run": "fly a trajectory headless in lockstep",
+                "compare": "fly a trajectory with both controllers, write a report",
+                "sweep": "fly a sweep / Monte Carlo spec on Ray"}
 
 
 def _home(text: str) -> tuple[float, float, float]:
@@ -69,7 +74,9 @@ def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=int, default=1000, help="base (physics) rate [Hz]")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(lab: bool = False) -> argparse.ArgumentParser:
+    """The command line; with ``lab`` the lab's commands with their options (imports fc.lab),
+    else only their names (their arguments are left to the second parse, in main)."""
     parser = argparse.ArgumentParser(prog="python -m fc", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_vehicle_args(parser)
@@ -112,7 +119,13 @@ def build_parser() -> argparse.ArgumentParser:
                              "signing setup` writes one; docs/SECURITY.md)")
     sub = parser.add_subparsers(dest="command")
 
-    add_lab_commands(sub, _add_vehicle_args, _positive)
+    if lab:
+        from fc.lab.cli import add_lab_commands
+
+        add_lab_commands(sub, _add_vehicle_args, _positive, LAB_COMMANDS)
+    else:
+        for name, help_ in LAB_COMMANDS.items():
+            sub.add_parser(name, help=help_, add_help=False)
     sub.add_parser("params-doc", help="print the parameter reference as Markdown")
     sub.add_parser("airframes", help="list airframe presets")
     return parser
@@ -158,11 +171,14 @@ def cmd_emulate(args, on_exit=None) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.command in LAB_COMMANDS:
+    parser = build_parser()
+    args, unparsed = parser.parse_known_args(argv)
+    if args.command in LAB_COMMANDS:  # the lazily imported front door of the lab
         from fc.lab import cli
 
-        return cli.main(args)
+        return cli.main(build_parser(lab=True).parse_args(argv))
+    if unparsed:
+        parser.error(f"unrecognized arguments: {' '.join(unparsed)}")
     if args.command == "params-doc":
         from fc.params import ParamStore, build_specs
         from sim.airframe import load_airframe

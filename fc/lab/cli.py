@@ -14,8 +14,6 @@ from pathlib import Path
 
 from fc import DEFAULT_AIRFRAME
 
-LAB_COMMANDS = ("run", "compare", "sweep")
-
 SWEEP_HELP = """\
 Fly every run of a sweep spec (YAML: base flight, grid, random draws, seeds; docs/LAB.md)
 as Ray tasks and write OUT/results.parquet (one row per run: inputs, seed, metrics,
@@ -33,17 +31,17 @@ option is wrong (nothing ran); 3 Ray could not be started or reached (nothing ra
 """
 
 
-def add_lab_commands(sub, _add_vehicle_args, _positive) -> None:
-    """Add the lab's subcommands to ``python -m fc``'s subparsers (its vehicle options and
-    number type passed in, so both rooms parse them alike)."""
-    run = sub.add_parser("run", help="fly a trajectory headless in lockstep")
+def add_lab_commands(sub, _add_vehicle_args, _positive, helps: dict[str, str]) -> None:
+    """Add the lab's subcommands to ``python -m fc``'s subparsers (its vehicle options, number
+    type and the commands' one-line helps passed in, so both rooms parse them alike)."""
+    run = sub.add_parser("run", help=helps["run"])
     _add_vehicle_args(run)
     run.add_argument("--trajectory", default="step", help="trajectory name")
     run.add_argument("--duration", type=_positive, default=None,
                      help="simulated seconds (default: the trajectory's)")
     run.add_argument("--out", type=Path, default=Path("runs/latest"), help="output directory")
 
-    sweep = sub.add_parser("sweep", help="fly a sweep / Monte Carlo spec on Ray",
+    sweep = sub.add_parser("sweep", help=helps["sweep"],
                            description=SWEEP_HELP,
                            formatter_class=argparse.RawDescriptionHelpFormatter)
     sweep.add_argument("spec", type=Path, help="the sweep spec (YAML)")
@@ -58,7 +56,7 @@ def add_lab_commands(sub, _add_vehicle_args, _positive) -> None:
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     cmp_ = sub.add_parser(
-        "compare", help="fly a trajectory with both controllers, write a report",
+        "compare", help=helps["compare"],
         description="Fly one trajectory with the quaternion and the Euler-LQR controller "
                     "through the same lockstep flight controller as `run` and write "
                     "OUT/report.md (metrics table, thesis-style figures). Either "

@@ -160,4 +160,4 @@ def _args(spec, out, address=None):
     argv = ["sweep", str(spec), "--out", str(out), "--no-progress"]
     if address:
         argv += ["--address", address]
-    return build_parser().parse_args(argv)
+    return build_parser(lab=True).parse_args(argv)
