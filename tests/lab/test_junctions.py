@@ -13,6 +13,7 @@ import pytest
 from fc.lab.trajectories import Spiral, make_trajectory
 
 TRANSLATION = ["hover", "circle", "figure8", "spiral", "yaw180", "square"]
+NO_YAW = {"square"}  # yaw left free (NaN) throughout: the vehicle keeps its heading
 
 
 def _largest_change(traj, h: float) -> np.ndarray:
@@ -23,8 +24,11 @@ def _largest_change(traj, h: float) -> np.ndarray:
     for field in ("pos_ned_m", "vel_ned_m_s", "acc_ned_m_s2"):
         x = np.array([getattr(s, field) for s in sps])
         out.append(np.linalg.norm(np.diff(x, axis=0), axis=1).max())
-    yaw = np.unwrap(np.array([s.yaw_rad for s in sps]))
-    out.append(np.abs(np.diff(yaw)).max() if np.all(np.isfinite(yaw)) else 0.0)
+    # the yaw where it is given (NaN: free), wrapped, over its finite stretches; NaN if none
+    yaw = np.array([s.yaw_rad for s in sps])
+    given = np.isfinite(yaw[:-1]) & np.isfinite(yaw[1:])
+    step = np.angle(np.exp(1j * np.diff(yaw)[given]))
+    out.append(np.abs(step).max() if given.any() else np.nan)
     return np.array(out)
 
 
@@ -35,8 +39,10 @@ def test_reference_is_continuous_at_every_junction(name):
     big, small = _largest_change(traj, h), _largest_change(traj, h / 2)
     # continuous (Lipschitz) signals: halving the step halves the largest change (0.5);
     # a jump keeps it (1.0). 0.7 sits between; 1e-12 ignores signals that are constant.
-    for label, b, s in zip(("position", "velocity", "acceleration", "yaw"), big, small,
-                           strict=True):
+    assert np.isnan(big[3]) == np.isnan(small[3]) == (name in NO_YAW)
+    checked = 3 if name in NO_YAW else 4
+    for label, b, s in zip(("position", "velocity", "acceleration", "yaw")[:checked],
+                           big[:checked], small[:checked], strict=True):
         assert s <= 0.7 * b + 1e-12, f"{name}: {label} jumps ({s:.3g} at h/2 vs {b:.3g} at h)"
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.signal import cont2discrete
 
 from fc.lab.flight import fly_trajectory
 from fc.lab.modes import continuous_modes, sampled_modes
@@ -30,12 +31,36 @@ def test_continuous_cascade_is_its_characteristic_polynomial(thesis):
     assert slow.zeta == pytest.approx(0.0259, abs=2e-4)
 
 
+def _sampled_slowest_mode(airframe, gains, att_rate_hz=500, pos_rate_hz=100, axis=1):
+    """The same loop model built another way: the rigid body [x, v, θ, ω] discretised with
+    scipy's zero-order hold at the attitude period (the torque held between attitude runs),
+    the attitude law closed at each attitude step, the position law sampling the state on
+    the first step of its period after the attitude law has used the previous θ_d
+    (fc/tasks.py's order); the slowest-damped eigenvalue of that period map, in 1/s."""
+    m, g, inertia = airframe.mass_kg, airframe.gravity_m_s2, airframe.inertia_kg_m2[axis, axis]
+    kp, kd, kpr, kdr = (float(gains[k]) for k in ("kp_trs", "kd_trs", "kp_rot", "kd_rot"))
+    a = np.array([[0, 1, 0, 0], [0, 0, -g, 0], [0, 0, 0, 1], [0, 0, 0, 0]])
+    b = np.array([[0], [0], [0], [1 / inertia]])
+    ad, bd, *_ = cont2discrete((a, b, np.eye(4), np.zeros((4, 1))), 1 / att_rate_hz, "zoh")
+    step = np.eye(5)  # z = [x, v, θ, ω, θ_d]; τ = −K_p,rot (θ − θ_d) − K_d,rot ω
+    step[:4, :4] = ad + bd @ np.array([[0, 0, -kpr, -kdr]])
+    step[:4, 4] = bd[:, 0] * kpr
+    first = step.copy()
+    first[4] = [kp / (m * g), kd / (m * g), 0, 0, 0]
+    period = np.linalg.matrix_power(step, att_rate_hz // pos_rate_hz - 1) @ first
+    s = np.log(np.linalg.eigvals(period).astype(complex)) * pos_rate_hz
+    return min(s, key=lambda si: -si.real / abs(si))
+
+
 def test_the_flown_mode_is_the_sampled_cascades(thesis):
     """Hover on the thesis airframe, 3 mm off north: x rings at the sampled mode's
     frequency (zero crossings, 2 %) and decays with its time constant (peaks, 10 %)."""
     mode = sampled_modes(thesis, thesis.controller["quat"])[0]
     assert mode.freq_hz == pytest.approx(0.531, abs=2e-3)
-    assert mode.zeta == pytest.approx(0.0151, abs=5e-4)
+    expected = _sampled_slowest_mode(thesis, thesis.controller["quat"])
+    assert mode.zeta == pytest.approx(-expected.real / abs(expected), rel=1e-9)
+    assert abs(mode.s.imag) == pytest.approx(abs(expected.imag), rel=1e-9)
+    assert mode.zeta < continuous_modes(thesis, thesis.controller["quat"])[0].zeta  # sampling
     state0 = Quadrotor(thesis).hover_state((0.003, 0.0, -5.0))
     log = fly_trajectory(thesis, "quat", Hover(altitude_m=5.0, start_on_ground=False,
                                                duration_s=30.0), state0=state0)

@@ -73,9 +73,9 @@ def test_reference_attitude_of_a_level_hover_and_a_tilted_acceleration():
     # accelerating north at 2 m/s^2 asks for a nose-down pitch of atan(2 / 9.81)
     q = quat.from_euler(0.0, -math.atan2(2.0, 9.81), 0.0)
     assert attitude_error_to_reference_deg([q], rot[1:])[0] == pytest.approx(0, abs=1e-6)
-    q = quat.from_euler(0.3, 0.0, 0.0)  # and a roll of 0.3 rad off a level hover is 0.3 rad
-    assert attitude_error_to_reference_deg([q], rot[:1] @ np.eye(3))[0] == pytest.approx(
-        math.degrees(math.acos(0.5 * (np.trace(rot[0].T @ quat.to_dcm(q)) - 1))), rel=1e-9)
+    q = quat.from_euler(0.3, 0.0, 0.5)  # and a roll of 0.3 rad off a level hover is 0.3 rad
+    assert attitude_error_to_reference_deg([q], rot[:1])[0] == pytest.approx(
+        math.degrees(0.3), rel=1e-9)
 
 
 @pytest.mark.parametrize("spec, msg", [
