@@ -172,7 +172,37 @@ class _RampedPhase:
         return w * tr * 0.5 + w * (t - tr), w, 0.0
 
 
-class Circle(Trajectory):
+class _RampedCurve(Trajectory):
+    """A closed curve about ``center_ned_m`` traced at phase rate ``omega`` rad/s, ramped in
+    over ``ramp_s`` (``_RampedPhase``) and held still after ``duration_s``; a subclass gives
+    the curve's offset from the centre and its first two derivatives (``_curve``)."""
+
+    def __init__(self, omega: float, center_ned_m, ramp_s: float, duration_s: float,
+                 yaw_rad: float):
+        self.center = np.array(center_ned_m, dtype=float)
+        self.phase = _RampedPhase(omega, ramp_s)
+        self.duration_s = float(duration_s)
+        self.yaw_rad = float(yaw_rad)
+
+    def _curve(self, ph: float, dph: float, ddph: float) -> tuple[tuple, tuple, tuple]:
+        """Offset [m], velocity [m/s] and acceleration [m/s²] at phase ``ph`` and its rates."""
+        raise NotImplementedError
+
+    def sample(self, t_s: float) -> Setpoint:
+        ph, dph, ddph = self.phase(min(t_s, self.duration_s))
+        if t_s > self.duration_s:
+            dph = ddph = 0.0
+        offset, vel, acc = self._curve(ph, dph, ddph)
+        return Setpoint(
+            pos_ned_m=self.center + offset,
+            vel_ned_m_s=vel,
+            acc_ned_m_s2=acc,
+            yaw_rad=self.yaw_rad,
+            yaw_rate_rad_s=0.0,
+        )
+
+
+class Circle(_RampedCurve):
     """Horizontal circle of ``radius_m`` about ``center_ned_m`` at ``speed_m_s``, starting at
     ``center + (radius, 0, 0)`` (north of the centre), rate ramped in over ``ramp_s``."""
 
@@ -186,29 +216,15 @@ class Circle(Trajectory):
         yaw_rad: float = 0.0,
     ):
         self.r = float(radius_m)
-        self.center = np.array(center_ned_m, dtype=float)
-        self.phase = _RampedPhase(speed_m_s / self.r, ramp_s)
-        self.duration_s = float(duration_s)
-        self.yaw_rad = float(yaw_rad)
+        super().__init__(speed_m_s / self.r, center_ned_m, ramp_s, duration_s, yaw_rad)
 
-    def sample(self, t_s: float) -> Setpoint:
-        ph, dph, ddph = self.phase(min(t_s, self.duration_s))
-        if t_s > self.duration_s:
-            dph = ddph = 0.0
+    def _curve(self, ph, dph, ddph):
         c, s, r = math.cos(ph), math.sin(ph), self.r
-        pos = self.center + (r * c, r * s, 0.0)
-        vel = (-r * s * dph, r * c * dph, 0.0)
-        acc = (-r * s * ddph - r * c * dph**2, r * c * ddph - r * s * dph**2, 0.0)
-        return Setpoint(
-            pos_ned_m=pos,
-            vel_ned_m_s=vel,
-            acc_ned_m_s2=acc,
-            yaw_rad=self.yaw_rad,
-            yaw_rate_rad_s=0.0,
-        )
+        return ((r * c, r * s, 0.0), (-r * s * dph, r * c * dph, 0.0),
+                (-r * s * ddph - r * c * dph**2, r * c * ddph - r * s * dph**2, 0.0))
 
 
-class FigureEight(Trajectory):
+class FigureEight(_RampedCurve):
     """``x = A sin φ``, ``y = (A/2) sin 2φ`` about ``center_ned_m``; φ ramped in; one lap
     takes ``period_s``."""
 
@@ -222,27 +238,13 @@ class FigureEight(Trajectory):
         yaw_rad: float = 0.0,
     ):
         self.a = float(size_m)
-        self.center = np.array(center_ned_m, dtype=float)
-        self.phase = _RampedPhase(2.0 * math.pi / period_s, ramp_s)
-        self.duration_s = float(duration_s)
-        self.yaw_rad = float(yaw_rad)
+        super().__init__(2.0 * math.pi / period_s, center_ned_m, ramp_s, duration_s, yaw_rad)
 
-    def sample(self, t_s: float) -> Setpoint:
-        ph, dph, ddph = self.phase(min(t_s, self.duration_s))
-        if t_s > self.duration_s:
-            dph = ddph = 0.0
+    def _curve(self, ph, dph, ddph):
         a = self.a
         s1, c1, s2, c2 = math.sin(ph), math.cos(ph), math.sin(2 * ph), math.cos(2 * ph)
-        pos = self.center + (a * s1, 0.5 * a * s2, 0.0)
-        vel = (a * c1 * dph, a * c2 * dph, 0.0)
-        acc = (a * (c1 * ddph - s1 * dph**2), a * (c2 * ddph - 2.0 * s2 * dph**2), 0.0)
-        return Setpoint(
-            pos_ned_m=pos,
-            vel_ned_m_s=vel,
-            acc_ned_m_s2=acc,
-            yaw_rad=self.yaw_rad,
-            yaw_rate_rad_s=0.0,
-        )
+        return ((a * s1, 0.5 * a * s2, 0.0), (a * c1 * dph, a * c2 * dph, 0.0),
+                (a * (c1 * ddph - s1 * dph**2), a * (c2 * ddph - 2.0 * s2 * dph**2), 0.0))
 
 
 class Spiral(Trajectory):
