@@ -45,10 +45,13 @@ from fc.lab.trajectories import make_trajectory
 from fc.waypoints import Trajectory
 from sim import quat
 from sim.airframe import load_airframe
-from sim.quadrotor import POS, QUAT, RATE, VEL, PlantDiverged, Quadrotor
+from sim.layout import STATE, STATE_SLICES
+from sim.quadrotor import PlantDiverged, Quadrotor
 
-#: observation layout: position error, velocity error, attitude, body rates
-OBS_POS, OBS_VEL, OBS_RATE = slice(0, 3), slice(3, 6), slice(10, 13)
+#: the observation is the rigid-body part of the state, laid out as sim/layout.py's STATE
+#: (position, velocity, attitude, body rates), position and velocity as errors to the target
+OBS_SIZE = STATE.rotor_rad_s
+OBS = STATE_SLICES
 #: reward of the step that ends an episode by a crash or a lost vehicle
 CRASH_PENALTY = 100.0
 ACTIONS = ("attitude", "position")
@@ -92,7 +95,7 @@ class QuadrotorEnv(gym.Env):
         self.max_error_m = float(max_error_m)
         n = 4 if action == "attitude" else 3
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(13,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float32)
         if task == "track":
             self.reference = make_trajectory("circle", mass_kg=self.airframe.mass_kg,
                                              gravity_m_s2=self.airframe.gravity_m_s2)
@@ -108,10 +111,11 @@ class QuadrotorEnv(gym.Env):
         return np.array(sp.pos_ned_m, float), np.nan_to_num(np.array(sp.vel_ned_m_s, float))
 
     def _observation(self) -> np.ndarray:
-        est = self.sim.fc.est
+        obs = self.sim.fc.est[:OBS_SIZE].copy()
         pos_t, vel_t = self._target(self.sim.time_s)
-        return np.concatenate([est[POS] - pos_t, est[VEL] - vel_t, est[QUAT],
-                               est[RATE]]).astype(np.float32)
+        obs[OBS.pos_ned_m] -= pos_t
+        obs[OBS.vel_ned_m_s] -= vel_t
+        return obs.astype(np.float32)
 
     def _setpoint(self, action) -> Setpoint:
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
@@ -158,15 +162,15 @@ class QuadrotorEnv(gym.Env):
             if self.sim.state[DOWN] >= 0.0:
                 terminated, why = True, "touched the ground"
             elif not np.all(np.isfinite(obs)) or \
-                    np.linalg.norm(obs[OBS_POS]) > self.max_error_m:
+                    np.linalg.norm(obs[OBS.pos_ned_m]) > self.max_error_m:
                 terminated, why = True, "lost: position error too large"
         if terminated:
             reward = -CRASH_PENALTY
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         else:
-            reward = -(float(np.linalg.norm(obs[OBS_POS]))
-                       + 0.1 * float(np.linalg.norm(obs[OBS_VEL]))
-                       + 0.05 * float(np.linalg.norm(obs[OBS_RATE]))) * dt
+            reward = -(float(np.linalg.norm(obs[OBS.pos_ned_m]))
+                       + 0.1 * float(np.linalg.norm(obs[OBS.vel_ned_m_s]))
+                       + 0.05 * float(np.linalg.norm(obs[OBS.rate_frd_rad_s]))) * dt
         truncated = not terminated and self.sim.time_s >= self.episode_s - 1e-9
         info = {"time_s": self.sim.time_s}
         if why:
