@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from fc.lab.log import FlightLog
 from fc.lab.trajectories import make_trajectory
@@ -132,12 +133,7 @@ def reference_attitude(acc_ned_m_s2, yaw_rad, gravity_m_s2: float) -> np.ndarray
 def attitude_error_to_reference_deg(quat_wxyz, rot_ref) -> np.ndarray:
     """Angle of ``R_refᵀ R(q)`` per sample [deg]."""
     q = np.asarray(quat_wxyz, float)
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    r = np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], 1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], 1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], 1),
-    ], axis=1)
+    r = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()  # scipy's order is [x, y, z, w]
     c = (np.einsum("nij,nij->n", rot_ref, r) - 1.0) / 2.0  # trace(R_refᵀ R) = 1 + 2 cos
     return np.degrees(np.arccos(np.clip(c, -1.0, 1.0)))
 
