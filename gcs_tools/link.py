@@ -55,6 +55,7 @@ from gcs_tools.missionfile import MissionItem
 
 os.environ.setdefault("MAVLINK20", "1")  # speak MAVLink 2 from the first message
 from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import ardupilotmega  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 DEFAULT_URL = "udpin:127.0.0.1:14550"
@@ -350,6 +351,15 @@ class Vehicle:
         self.url = url
         key = _resolve_signing_key(signing_key)
         self.conn = _open(url, source_system, source_component)
+        wire = getattr(sys.modules.get(type(self.conn.mav).__module__), "WIRE_PROTOCOL_VERSION",
+                       "2.0")
+        if wire != "2.0":
+            # pymavlink picks its dialect when first imported: imported before
+            # MAVLINK20 was set (a script's own `from pymavlink import mavutil`), it speaks
+            # MAVLink 1 without the extension fields the tools send. Use MAVLink 2.
+            self.conn.mav = ardupilotmega.MAVLink(self.conn, srcSystem=source_system,
+                                                  srcComponent=source_component)
+            self.conn.mav.robust_parsing = True
         self.mav = self.conn.mav
         self.signing_key = key
         if key is not None:

@@ -319,3 +319,27 @@ def test_a_local_mission_goes_to_ardupilot_in_the_relative_frame(gcs, copter, tm
         (mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 5.0)
     lat, lon, _ = ned_to_geodetic((47.397742, 8.545594, 488.0), 20.0, 0.0, -5.0)
     assert (wp1[7], wp1[8], wp1[9]) == (round(lat * 1e7), round(lon * 1e7), 5.0)
+
+
+def test_a_script_that_imported_pymavlink_first_still_speaks_mavlink_2(copter):
+    """pymavlink picks MAVLink 1 when imported before MAVLINK20 is set; the library must
+    not inherit that (MISSION_ITEM_INT's mission_type is a MAVLink 2 extension)."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.emulator_process import ROOT
+
+    script = (
+        "from pymavlink import mavutil\n"  # first, without MAVLINK20
+        "from gcs_tools.link import Vehicle\n"
+        "from gcs_tools.missionfile import MissionItem\n"
+        f"v = Vehicle.connect({copter.url!r}, timeout_s=10)\n"
+        "v.mission_upload([MissionItem(seq=0, frame=6, command=16, x=473978123, "
+        "y=85457321, z=5.0)])\n"
+        "print(type(v.mav).__module__, v.mission_download()[0].x)\n")
+    env = {k: val for k, val in os.environ.items() if k != "MAVLINK20"}
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, text=True,
+                         capture_output=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["pymavlink.dialects.v20.ardupilotmega", "473978123"]
