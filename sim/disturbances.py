@@ -60,6 +60,7 @@ import numpy as np
 
 from sim import quat
 from sim.airframe import Airframe, AirframeError
+from sim.layout import STATE, STATE_SLICES
 from sim.quadrotor import ENV_FORCE, ENV_SIZE, ENV_TORQUE, ENV_WIND, Quadrotor
 from sim.wind import (
     DrydenTurbulence,
@@ -487,14 +488,15 @@ class Disturbances:
             if tx == ty == tz == 0.0 and max(abs(sx), abs(sy), abs(sz)) < 1e-6:
                 sx = sy = sz = 0.0  # the lag has died out: still air again
         self._steady[0], self._steady[1], self._steady[2] = sx, sy, sz
-        height_m = -float(state[2])
+        height_m = -float(state[STATE.pos_ned_m + 2])
         f = profile_factor(int(p.get("SIM_WIND_T", 0)), height_m, p["SIM_WIND_T_ALT"],
                            p["SIM_WIND_T_COEF"], math.sqrt(sx * sx + sy * sy + sz * sz))
         wx, wy, wz = sx * f, sy * f, sz * f
         w20 = p.get("SIM_WIND_TURB", 0.0)
         if w20 > 0.0:
             sigma, scale = dryden_low_altitude_floats(height_m, w20)
-            airspeed = math.hypot(state[3] - wx, state[4] - wy, state[5] - wz)
+            v = STATE.vel_ned_m_s
+            airspeed = math.hypot(state[v] - wx, state[v + 1] - wy, state[v + 2] - wz)
             tu, tv, tw = self.turbulence.step(sigma, scale, airspeed)
             h = math.hypot(wx, wy)
             cx, cy = (wx / h, wy / h) if h > 1e-9 else (1.0, 0.0)
@@ -532,7 +534,7 @@ class Disturbances:
                 force += pulse.force_ned_n
                 torque += pulse.torque_frd_nm
                 if pulse.accel_frd_m_s2 is not None:  # ArduPilot's shove: m a, body frame
-                    force += quat.rotate(state[6:10],
+                    force += quat.rotate(state[STATE_SLICES.q_frd_to_ned],
                                          self._payload_af.mass_kg * pulse.accel_frd_m_s2)
                     nxt = tick + 1
         for pulse in done:
