@@ -49,6 +49,10 @@ FLY = """steps:
 def identity(request, tmp_path_factory):
     spec = IDENTITIES[request.param]
     emu = start_emulator(tmp_path_factory.mktemp(request.param), *spec["args"])
+    # ready when it heartbeats: the ArduCopter identity starts a few seconds after its
+    # banner (more on a loaded machine), and the tests' own connects wait 10 s
+    with Vehicle.connect(emu.url, timeout_s=60, request_streams=False):
+        pass
     yield spec, emu
     emu.stop()
 
