@@ -96,7 +96,8 @@ class Px4:
     mission_offset = 0
     #: telemetry at the table's rates from boot (PX4) or nothing until asked (ArduPilot)
     streams_at_boot = True
-    #: SET_MESSAGE_INTERVAL is answered with MESSAGE_INTERVAL after the ACK (PX4)
+    #: SET_ and GET_MESSAGE_INTERVAL answered with MESSAGE_INTERVAL after the ACK (PX4);
+    #: ArduPilot sends none for SET and the one for GET before the ACK
     interval_replies_after_ack = True
 
     def __init__(self, fc):
@@ -148,6 +149,16 @@ class Px4:
             return M.MAV_RESULT_DENIED, f"NAV_TAKEOFF: altitude {alt} m AMSL out of range"
         return self.fc.cmd_takeoff(alt)
 
+    def land(self) -> tuple[int, str]:
+        return self.fc.cmd_land()
+
+    def rtl(self) -> tuple[int, str]:
+        return self.fc.cmd_rtl()
+
+    def mission_start(self, first: int | None) -> tuple[int, str]:
+        """MISSION_START from stored item ``first`` (None: where it was)."""
+        return self.fc.cmd_mission_start(first)
+
     def on_setpoint(self, sp) -> None:
         """An accepted offboard setpoint: PX4 flies it only in OFFBOARD, entered by the
         ground (the flight controller holds it until then)."""
@@ -175,9 +186,6 @@ class Px4:
         """PX4 ignores REQUEST_DATA_STREAM (MAVProxy sends it at 4 Hz)."""
 
     # -- missions ------------------------------------------------------------------------
-    def home_item(self) -> MissionItem | None:
-        return None
-
     def items_from_ground(self, items: list[MissionItem]) -> list[MissionItem]:
         return items
 
@@ -310,9 +318,6 @@ class ArduCopter(Px4):
         return M.MAV_STATE_STANDBY if landed else M.MAV_STATE_ACTIVE
 
     # -- modes ---------------------------------------------------------------------------
-    def mode_name(self, number: int) -> str:
-        return COPTER_MODES[number][0] if number in COPTER_MODES else f"Mode({number})"
-
     def set_mode(self, p2: float, p3: float) -> tuple[int, str]:
         """MAV_CMD_DO_SET_MODE: param2 is ArduCopter's mode number."""
         number = _int_in(p2, 0, 255)
@@ -366,6 +371,26 @@ class ArduCopter(Px4):
                 and alt_rel > -float(fc.pos_ned_m[2])):
             return M.MAV_RESULT_FAILED, ""
         result, reason = fc.cmd_takeoff(fc.home[2] + alt_rel, then=(fc.px4_mode, mode))
+        return (M.MAV_RESULT_FAILED if int(result) != M.MAV_RESULT_ACCEPTED else result), \
+            reason
+
+    def land(self) -> tuple[int, str]:
+        """GCS_MAVLINK_Copter NAV_LAND: set_mode(LAND), FAILED if refused."""
+        return self.set_mode_custom(LAND)
+
+    def rtl(self) -> tuple[int, str]:
+        """NAV_RETURN_TO_LAUNCH: set_mode(RTL) (allowed disarmed, as any mode)."""
+        return self.set_mode_custom(RTL)
+
+    def mission_start(self, first: int | None) -> tuple[int, str]:
+        """MAV_CMD_MISSION_START: armed, and AUTO accepted (it starts the mission), else
+        FAILED."""
+        if not self.fc.armed:
+            return M.MAV_RESULT_FAILED, ""
+        result, reason = self.set_mode_custom(AUTO)
+        if int(result) != M.MAV_RESULT_ACCEPTED or first is None:
+            return result, reason
+        result, reason = self.fc.cmd_mission_start(first)
         return (M.MAV_RESULT_FAILED if int(result) != M.MAV_RESULT_ACCEPTED else result), \
             reason
 
