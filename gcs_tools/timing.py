@@ -15,9 +15,9 @@ Over a window it measures
   reported as their increase during the window);
 * **command round trip**: COMMAND_LONG (GET_MESSAGE_INTERVAL) -> COMMAND_ACK.
 
-The stream's interval is the vehicle's answer to GET_MESSAGE_INTERVAL; a vehicle that only
-ACKs it (ArduPilot) gets the interval measured: the median gap in its own clock
-(``interval_source: measured`` in the JSON).
+The stream's interval is the vehicle's answer to GET_MESSAGE_INTERVAL (PX4 sends it after the
+ACK, ArduPilot before it: both are taken); a vehicle whose answer does not come gets the
+interval measured: the median gap in its own clock (``interval_source: measured`` in the JSON).
 
 It prints a table, writes JSON (``--json FILE``, ``-`` = stdout) and exits 1 when a given
 threshold is not met, e.g. ``--max-slips 0 --p99-jitter-us 500``.
@@ -109,7 +109,7 @@ class TimingReport:
     vehicle: dict = field(default_factory=dict)  # last T_* values
     vehicle_window: dict = field(default_factory=dict)  # counter increases in the window
     #: where interval_us came from: the vehicle's MESSAGE_INTERVAL, or "measured" (the
-    #: median gap in the vehicle's clock, when it only ACKs GET_MESSAGE_INTERVAL)
+    #: median gap in the vehicle's clock, when no MESSAGE_INTERVAL answer came)
     interval_source: str = "MESSAGE_INTERVAL"
     arrival_gaps_us: list[float] = field(default_factory=list, repr=False)
 
@@ -184,7 +184,7 @@ def measure(v: Vehicle, stream: str = "ATTITUDE", rate_hz: float | None = None,
         try:
             interval_us = float(v.get_message_interval(msg_id))
         except Timeout:
-            interval_us = None  # ACK without MESSAGE_INTERVAL (ArduPilot): measured below
+            interval_us = None  # no MESSAGE_INTERVAL either side of the ACK: measured below
         if interval_us is not None and interval_us <= 0:
             raise CheckFailed(f"{stream} is not streamed (interval {interval_us:g}); give --rate")
         v.pump(settle_s)

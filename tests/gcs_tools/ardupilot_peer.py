@@ -15,7 +15,10 @@ tool's ``udpin`` port), and models what ArduCopter 4.x does, from its source:
 * nothing but HEARTBEAT until streams are asked for, by SET_MESSAGE_INTERVAL or by
   REQUEST_DATA_STREAM (GCS_Param.cpp ``handle_request_data_stream``), in ArduCopter's stream
   groups (GCS_MAVLink_Copter.cpp ``STREAM_*_msgs``: EXTENDED_SYS_STATE is in none, so only
-  SET_MESSAGE_INTERVAL brings it); GET_MESSAGE_INTERVAL is only ACKed;
+  SET_MESSAGE_INTERVAL brings it); GET_MESSAGE_INTERVAL answered with MESSAGE_INTERVAL
+  *before* its COMMAND_ACK (GCS_Common.cpp ``handle_command_get_message_interval``: -1
+  for a message not streamed), or, with ``interval_reply=False``, only ACKed (a vehicle
+  whose answer is lost or that does not send one);
 * missions with home as item 0; uploads are requested with the legacy MISSION_REQUEST
   (MissionItemProtocol.cpp ``queued_request_send``) and accept MISSION_ITEM_INT or
   MISSION_ITEM as the answer; item 0 reads back as home, whatever was uploaded there;
@@ -87,12 +90,14 @@ class ArduCopterPeer:
     """The peer; ``start()`` it, point the tool at ``url``, ``stop()`` it."""
 
     def __init__(self, port: int, *, speedup: float = 5.0, message_interval: bool = True,
-                 mission_int: bool = True):
+                 mission_int: bool = True, interval_reply: bool = True):
         self.port = port
         self.url = f"udpin:127.0.0.1:{port}"
         self.speedup = speedup
         #: SET_MESSAGE_INTERVAL supported (else UNSUPPORTED, as firmware before it)
         self.message_interval = message_interval
+        #: GET_MESSAGE_INTERVAL answered with MESSAGE_INTERVAL before the ACK (ArduPilot)
+        self.interval_reply = interval_reply
         self.capabilities = (
             mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
             | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
@@ -308,7 +313,12 @@ class ArduCopterPeer:
                 self.intervals_s[name] = msg.param2 / 1e6
             return mavlink.MAV_RESULT_ACCEPTED
         if c == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
-            return mavlink.MAV_RESULT_ACCEPTED  # ACK only, no MESSAGE_INTERVAL
+            if self.interval_reply:
+                entry = mavlink.mavlink_map.get(int(msg.param1))
+                interval_s = self.intervals_s.get(entry.msgname) if entry else None
+                self.mav.message_interval_send(
+                    int(msg.param1), -1 if interval_s is None else round(interval_s * 1e6))
+            return mavlink.MAV_RESULT_ACCEPTED
         if c == mavlink.MAV_CMD_DO_SET_MODE:
             return self._set_mode(int(msg.param2))
         if c == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:

@@ -18,6 +18,15 @@ import pytest
 from gcs_tools.__main__ import main
 from tests.emulator_process import EmulatorProcess, free_udp_port  # noqa: F401 - for tests
 
+#: the 20 m square at 5 m the mission tests fly (local NED about home)
+SQUARE = """takeoff: 5
+waypoints:
+  - [20, 0, 5]
+  - [20, 20, 5]
+  - [0, 20, 5]
+  - [0, 0, 5]
+"""
+
 
 def start_emulator(tmp: Path, *extra: str, speedup: float = 4.0) -> EmulatorProcess:
     return EmulatorProcess(tmp, speedup=speedup, extra=extra)

@@ -2,8 +2,8 @@
 
 Each check is one the PX4 dialect gets wrong on ArduCopter: integer parameters C cast to
 float, modes numbered, streams off until asked for, home at mission item 0, NAV_TAKEOFF
-relative in GUIDED, landing seen without EXTENDED_SYS_STATE, GET_MESSAGE_INTERVAL only
-ACKed. MAVLink over UDP on 127.0.0.1 only.
+relative in GUIDED, landing seen without EXTENDED_SYS_STATE, MESSAGE_INTERVAL sent before
+the ACK of GET_MESSAGE_INTERVAL (or not at all). MAVLink over UDP on 127.0.0.1 only.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from gcs_tools.errors import Exit
 from gcs_tools.link import C_CAST, Vehicle, decode_param_value, mavlink
 
 from .ardupilot_peer import ArduCopterPeer
+from .conftest import SQUARE as _SQUARE
 from .conftest import free_udp_port
 
 
@@ -260,14 +261,7 @@ def test_fly_takes_off_in_guided_relative_and_sees_the_landing(gcs, tmp_path, me
         assert ("EXTENDED_SYS_STATE" in copter.intervals_s) == message_interval
 
 
-SQUARE = """takeoff: 5
-waypoints:
-  - [20, 0, 5]
-  - [20, 20, 5]
-  - [0, 20, 5]
-  - [0, 0, 5]
-end: land
-"""
+SQUARE = _SQUARE + "end: land\n"
 
 
 def test_mission_run_flies_the_square_in_auto(gcs, copter, tmp_path):
@@ -289,20 +283,28 @@ def test_mission_run_flies_the_square_in_auto(gcs, copter, tmp_path):
     assert not copter.armed
 
 
-def test_timing_measures_the_interval_without_message_interval(gcs, copter, tmp_path):
+@pytest.mark.parametrize("interval_reply", [True, False], ids=["reply-before-ack", "ack-only"])
+def test_timing_on_arducopter(gcs, tmp_path, interval_reply):
+    """ArduPilot sends MESSAGE_INTERVAL before the ACK: the tool takes it there; with no
+    answer at all it measures the interval from the arriving messages instead."""
     import json
 
     out = tmp_path / "t.json"
-    r = gcs("timing", "--rate", "20", "--duration", "2", "--rtt-count", "3", "--json", out,
-            "--url", copter.url)
+    with ArduCopterPeer(free_udp_port(), interval_reply=interval_reply) as copter:
+        r = gcs("timing", "--rate", "20", "--duration", "2", "--rtt-count", "3", "--json", out,
+                "--url", copter.url)
     assert r.code == 0, r.out + r.err
     rep = json.loads(out.read_text())
-    assert rep["interval_source"] == "measured"
-    # the peer sends every 50 ms of its clock to the nearest 10 ms loop step (at x5 speed)
-    assert 40e3 <= rep["interval_us"] <= 60e3
+    if interval_reply:
+        assert rep["interval_source"] == "MESSAGE_INTERVAL"
+        assert rep["interval_us"] == 50_000  # what --rate 20 set, as the vehicle reports it
+    else:
+        assert rep["interval_source"] == "measured"
+        # the peer sends every 50 ms of its clock to the nearest 10 ms loop step (at x5 speed)
+        assert 40e3 <= rep["interval_us"] <= 60e3
+        assert "measured" in r.out
     assert rep["received"] > 20 and rep["vehicle_speed"] == pytest.approx(5.0, rel=0.2)
     assert rep["rtt_ms"]["n"] == 3
-    assert "measured" in r.out
 
 
 def test_a_local_mission_goes_to_ardupilot_in_the_relative_frame(gcs, copter, tmp_path):

@@ -15,7 +15,7 @@ import pytest
 
 from gcs_tools.link import Vehicle
 
-from .conftest import start_emulator
+from .conftest import SQUARE, start_emulator
 
 #: per identity: emulator arguments, what status says, an INT32 parameter (default, new)
 IDENTITIES = {
@@ -26,13 +26,6 @@ IDENTITIES = {
                   "int_param": ("RTL_ALT", None, 2000)},
 }
 
-SQUARE = """takeoff: 5
-waypoints:
-  - [20, 0, 5]
-  - [20, 20, 5]
-  - [0, 20, 5]
-  - [0, 0, 5]
-"""
 
 FLY = """steps:
   - takeoff: 5

@@ -19,15 +19,7 @@ from gcs_tools import missionfile as mf
 from gcs_tools.errors import CommandRejected, Exit
 from gcs_tools.link import Vehicle
 
-from .conftest import start_emulator
-
-SQUARE = """takeoff: 5
-waypoints:
-  - [20, 0, 5]
-  - [20, 20, 5]
-  - [0, 20, 5]
-  - [0, 0, 5]
-"""
+from .conftest import SQUARE, start_emulator
 
 WPL_WITH_HOME = """QGC WPL 110
 0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1
