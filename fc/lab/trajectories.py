@@ -247,6 +247,25 @@ class FigureEight(_RampedCurve):
                 (a * (c1 * ddph - s1 * dph**2), a * (c2 * ddph - 2.0 * s2 * dph**2), 0.0))
 
 
+def eq_3_10_heading(r_ned_m, v_ned_m_s, a_ned_m_s2) -> tuple[float, float]:
+    """The thesis' eq. 3.10 taken as a heading, ``ψ = acos(r·ṙ / (|r||ṙ|))`` [rad], and its
+    time derivative [rad/s] from ``ṙ`` and ``r̈``; (0, 0) where it is not defined (r or ṙ
+    zero, or r ∥ ṙ, where acos has no derivative)."""
+    r, v, a = (np.asarray(x, dtype=float) for x in (r_ned_m, v_ned_m_s, a_ned_m_s2))
+    nr, nv = float(np.linalg.norm(r)), float(np.linalg.norm(v))
+    if nr == 0.0 or nv == 0.0:
+        return 0.0, 0.0
+    u = float(r @ v)
+    c = u / (nr * nv)
+    if abs(c) >= 1.0:
+        return (0.0 if c > 0 else math.pi), 0.0
+    # c = u/(|r||v|): ċ = u̇/(|r||v|) − c (|r|˙/|r| + |v|˙/|v|), u̇ = |v|² + r·a,
+    # |r|˙ = u/|r|, |v|˙ = v·a/|v|
+    du = nv * nv + float(r @ a)
+    dc = du / (nr * nv) - c * (u / (nr * nr) + float(v @ a) / (nv * nv))
+    return math.acos(c), -dc / math.sqrt(1.0 - c * c)
+
+
 class Spiral(Trajectory):
     """The thesis' spiral, eq. 3.1 as read in docs/CONTROL.md, after a climb from the ground.
 
@@ -262,6 +281,14 @@ class Spiral(Trajectory):
     and acceleration, so the junction is continuous. (A climb that ends at rest, as the
     thesis' two phases read literally, steps the reference velocity by 0.02 m/s at 40 s,
     which sets off the weakly damped mode of Table 1's gains: docs/CONTROL.md.)
+
+    ``yaw="thesis"`` replaces the fixed heading ``yaw_rad`` by the thesis' eq. 3.10,
+    ``ψ_d = acos(r_d·ṙ_d / (|r_d||ṙ_d|))`` on the reference's NED position from home and its
+    velocity (yaw rate: its closed-form time derivative), with two treatments where it is
+    not defined or not continuous: over the first ``yaw_ramp_s`` it is multiplied by the
+    quintic 0 -> 1 the climbs use (eq. 3.10 starts at ~90.5°, a heading step on the
+    ground, from the vehicle's heading 0), and after the spiral's end, where ṙ_d = 0, the
+    heading is held at its value on arrival.
     """
 
     start_on_ground = True
@@ -278,7 +305,14 @@ class Spiral(Trajectory):
         g: float = G_STD,
         climb_s: float = 40.0,
         yaw_rad: float = 0.0,
+        yaw: str = "fixed",
+        yaw_ramp_s: float = 5.0,
     ):
+        if yaw not in ("fixed", "thesis"):
+            raise ValueError(f"spiral yaw must be 'fixed' or 'thesis', not {yaw!r}")
+        if not yaw_ramp_s > 0.0:
+            raise ValueError(f"spiral yaw_ramp_s must be > 0, not {yaw_ramp_s!r}")
+        self.yaw, self.yaw_ramp_s = yaw, float(yaw_ramp_s)
         self.t_f, self.nu, self.turns = float(t_f_s), float(nu_m), float(turns)
         self.x0, self.y0, self.z0, self.h_scale, self.g = x0_m, y0_m, z0, h_scale, g
         self.climb_s = float(climb_s)
@@ -298,9 +332,22 @@ class Spiral(Trajectory):
     def sample(self, t_s: float) -> Setpoint:
         if t_s < self.climb_s:
             p, v, a = poly5(self._climb, max(t_s, 0.0))
-            return Setpoint(pos_ned_m=p, vel_ned_m_s=v, acc_ned_m_s2=a, yaw_rad=self.yaw_rad,
-                            yaw_rate_rad_s=0.0)
-        return self._spiral(t_s - self.climb_s)
+            sp = Setpoint(pos_ned_m=p, vel_ned_m_s=v, acc_ned_m_s2=a, yaw_rad=self.yaw_rad,
+                          yaw_rate_rad_s=0.0)
+        else:
+            sp = self._spiral(t_s - self.climb_s)
+        if self.yaw == "thesis":
+            if t_s >= self.duration_s:  # ṙ_d = 0: hold the heading of the last moving instant
+                end = self._spiral(math.nextafter(self.t_f, 0.0))
+                psi, _ = eq_3_10_heading(end.pos_ned_m, end.vel_ned_m_s, end.acc_ned_m_s2)
+                dpsi = 0.0
+            else:
+                psi, dpsi = eq_3_10_heading(sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2)
+            # the quintic ramp from the vehicle's heading 0 on the ground
+            s, ds, _ = _quintic(max(t_s, 0.0) / self.yaw_ramp_s)
+            sp.yaw_rad = s * psi
+            sp.yaw_rate_rad_s = s * dpsi + ds / self.yaw_ramp_s * psi
+        return sp
 
     def _spiral(self, t_s: float) -> Setpoint:
         """The spiral ``t_s`` after its start (held at its end after t_f)."""

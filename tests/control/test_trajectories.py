@@ -24,9 +24,10 @@ def _sample(traj, ts):
     return p, v, a, y, r
 
 
-@pytest.mark.parametrize("name", TRANSLATION)
-def test_derivatives_match_finite_differences(name):
-    traj = make_trajectory(name)
+@pytest.mark.parametrize(("name", "kw"), [(n, {}) for n in TRANSLATION]
+                         + [("spiral", {"yaw": "thesis"})])
+def test_derivatives_match_finite_differences(name, kw):
+    traj = make_trajectory(name, **kw)
     h = 1e-4
     rng = np.random.default_rng(7)
     ts = np.sort(rng.uniform(0.0, traj.duration_s, 60))
@@ -41,6 +42,48 @@ def test_derivatives_match_finite_differences(name):
     if not np.all(np.isnan(y0)):
         dy = ((yp - ym + math.pi) % (2 * math.pi) - math.pi) / (2 * h)
         np.testing.assert_allclose(dy, r0, atol=1e-5)
+
+
+def test_spiral_thesis_heading_is_eq_3_10_where_defined():
+    """``yaw="thesis"``: ψ_d = acos(r_d·ṙ_d / (|r_d||ṙ_d|)) (eq. 3.10) on eq. 3.1's position,
+    its velocity by central differences as the thesis computes it, at sampled spiral
+    times; in the climb, on the reference's own position and velocity; the quintic ramp
+    over the first 5 s; after the end, the heading on arrival held."""
+    sp = make_trajectory("spiral", yaw="thesis")
+    g, t_f, nu, turns = 9.81, 400.0, 8.0, 5.0
+
+    def r(t):  # eq. 3.1 at t after the spiral's start, NED from home
+        s = t / t_f
+        h = (2.0 + 0.5 * g * s * s) * 15.0 / (1.0 + g / 2.0)
+        w = 2 * math.pi * turns * s
+        return np.array([0.1 + nu * s * math.cos(w), 0.1 + nu * s * math.sin(w), -h])
+
+    def acos_angle(p, v):
+        return math.acos(p @ v / (np.linalg.norm(p) * np.linalg.norm(v)))
+
+    dt = 1e-3
+    for t in np.linspace(0.5, t_f - 0.5, 37):
+        want = acos_angle(r(t), (r(t + dt) - r(t - dt)) / (2 * dt))
+        assert sp.sample(sp.climb_s + t).yaw_rad == pytest.approx(want, abs=1e-6)
+    for t in (6.0, 10.0, 20.0, 39.0):  # the climb, after the ramp
+        ref = sp.sample(t)
+        want = acos_angle(np.asarray(ref.pos_ned_m), np.asarray(ref.vel_ned_m_s))
+        assert ref.yaw_rad == pytest.approx(want, abs=1e-12)
+    # the ramp: x³(10 − 15x + 6x²) of eq. 3.10's heading; eq. 3.10 starts near 90.5°
+    ref = sp.sample(2.5)
+    want = acos_angle(np.asarray(ref.pos_ned_m), np.asarray(ref.vel_ned_m_s))
+    assert ref.yaw_rad == pytest.approx(0.5 * want, abs=1e-12)
+    assert sp.sample(0.0).yaw_rad == 0.0 and sp.sample(0.0).yaw_rate_rad_s == 0.0
+    early = sp.sample(1e-3)
+    assert math.degrees(acos_angle(np.asarray(early.pos_ned_m),
+                                   np.asarray(early.vel_ned_m_s))) == pytest.approx(90.5, abs=0.1)
+    end = acos_angle(r(t_f), (r(t_f) - r(t_f - dt)) / dt)
+    for t in (t_f, t_f + 50.0):
+        held = sp.sample(sp.climb_s + t)
+        assert held.yaw_rad == pytest.approx(end, abs=1e-4) and held.yaw_rate_rad_s == 0.0
+    assert make_trajectory("spiral").sample(100.0).yaw_rad == 0.0  # default: today's yaw 0
+    with pytest.raises(ValueError, match="yaw"):
+        make_trajectory("spiral", yaw="eq3.10")
 
 
 def test_step_is_a_step():

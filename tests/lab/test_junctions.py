@@ -32,9 +32,13 @@ def _largest_change(traj, h: float) -> np.ndarray:
     return np.array(out)
 
 
-@pytest.mark.parametrize("name", TRANSLATION)
-def test_reference_is_continuous_at_every_junction(name):
-    traj = make_trajectory(name)
+CASES = [(n, {}) for n in TRANSLATION] + [("spiral", {"yaw": "thesis"})]  # + eq. 3.10 heading
+
+
+@pytest.mark.parametrize(("name", "kw"), CASES, ids=[n + "-" + "-".join(kw.values())
+                                                    for n, kw in CASES])
+def test_reference_is_continuous_at_every_junction(name, kw):
+    traj = make_trajectory(name, **kw)
     h = 0.02 if traj.duration_s > 100 else 0.004
     big, small = _largest_change(traj, h), _largest_change(traj, h / 2)
     # continuous (Lipschitz) signals: halving the step halves the largest change (0.5);
