@@ -17,13 +17,14 @@ Frames (body FRD, x forward, y right, z down; motor numbering of PX4 and ArduPil
              /   \\
         2 (CCW)  4 (CW)
 
-``quad-plus``: seed 000, eq. 23, taken literally in our NED/FRD sign convention. That matrix
+``quad-plus``: eq. 23 of the quadrotor-dynamics notes "Dinâmica — Modelo dinâmico de um
+quadricóptero" (in Portuguese), taken literally in our NED/FRD sign convention. That matrix
 is ``roll = l ρ (w4 − w2)``, ``pitch = l ρ (w3 − w1)``, ``yaw = κ (w1 − w2 + w3 − w4)``;
 with ``τ_x = −y T`` and ``τ_y = x T`` (below) it places motor 1 rear CCW, motor 2 right CW,
-motor 3 front CCW, motor 4 left CW. We keep the seed's numbering (not PX4's quad_+ order,
+motor 3 front CCW, motor 4 left CW. We keep the notes' numbering (not PX4's quad_+ order,
 1 right / 2 left / 3 front / 4 rear) so that the allocation matrix this module generates is
-eq. 23 exactly, with ρ = k_thrust and κ = k_drag; the seed's eq. 22 disagrees with eq. 23 in
-sign (one of the seed's slips) and is not used.
+eq. 23 exactly, with ρ = k_thrust and κ = k_drag; the notes' eq. 22 disagrees with eq. 23 in
+sign (a slip in the notes) and is not used.
 
 Torques: motor i at ``(x_i, y_i, 0)`` with thrust ``−T_i e3`` and spin ``s_i`` (+1 CCW seen
 from above) gives ``τ = Σ (−y_i T_i, x_i T_i, s_i Q_i)``. A CCW propeller's reaction yaws the
@@ -59,7 +60,7 @@ _FRAMES = {
         ((+_H, -_H), -1.0),  # 3 front-left  CW
         ((-_H, +_H), -1.0),  # 4 rear-right  CW
     ),
-    "quad-plus": (  # seed 000 eq. 23 read in NED/FRD (module docstring)
+    "quad-plus": (  # the dynamics notes' eq. 23 read in NED/FRD (module docstring)
         ((-1.0, 0.0), +1.0),  # 1 rear  CCW
         ((0.0, +1.0), -1.0),  # 2 right CW
         ((+1.0, 0.0), +1.0),  # 3 front CCW
