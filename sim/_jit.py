@@ -7,7 +7,49 @@ bit of floating-point contraction, which numba does not do without ``fastmath``)
 
 from __future__ import annotations
 
+import hashlib
 import os
+import shutil
+from pathlib import Path
+
+#: the packages whose modules hold kernels (every file that compiles with ``njit``)
+_KERNEL_ROOTS = ("sim", "fc")
+#: cache folders kept (one per checkout or version in use)
+_KEEP = 8
+
+
+def _kernel_cache_dir() -> str:
+    """Numba's on-disk cache, in a folder named by the kernels' sources.
+
+    Numba keys a cached kernel on its own file's time stamp only, so after an edit of a
+    function it calls from another module (``sim.quat`` from the controllers, say) it loads
+    stale machine code, which fails as "NRT_adapt_ndarray_to_python: descr is NULL" or,
+    worse, runs the old equation. A folder per content hash of every kernel file makes any
+    such edit a fresh cache; the most recent ``_KEEP`` folders are kept.
+    """
+    top = Path(__file__).resolve().parent.parent
+    digest = hashlib.sha256()
+    for root in _KERNEL_ROOTS:
+        for path in sorted((top / root).rglob("*.py")):
+            text = path.read_bytes()
+            if b"njit" in text:
+                digest.update(str(path.relative_to(top)).encode() + b"\0" + text)
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "quadfc" / "numba"
+    here = base / digest.hexdigest()[:16]
+    try:
+        here.mkdir(parents=True, exist_ok=True)
+        os.utime(here)
+        for old in sorted(base.iterdir(), key=lambda p: p.stat().st_mtime)[:-_KEEP]:
+            if old != here:
+                shutil.rmtree(old, ignore_errors=True)
+    except OSError:  # a read-only or shared cache: numba then compiles in memory each run
+        pass
+    return str(here)
+
+
+# set before numba is imported (its configuration is read once, at import); a user's own
+# NUMBA_CACHE_DIR wins
+os.environ.setdefault("NUMBA_CACHE_DIR", _kernel_cache_dir())
 
 try:  # numba is a declared dependency; the fallback keeps the code readable/debuggable
     import numba as _numba
