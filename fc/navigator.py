@@ -29,8 +29,6 @@ from sim import quat
 from sim.layout import STATE
 from sim.quadrotor import POS, QUAT, VEL
 
-NAN3 = (math.nan, math.nan, math.nan)
-
 #: navigation commands: those that move the vehicle (a takeoff from the ground climbs to
 #: the first of them that has a position)
 NAV_COMMANDS = frozenset({MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_UNLIM, MavCmd.NAV_LOITER_TIME,

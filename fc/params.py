@@ -20,7 +20,7 @@ import math
 import os
 import tempfile
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 
@@ -367,10 +367,6 @@ class ParamStore:
                     fn(name, coerced)
         return coerced
 
-    def reset_defaults(self) -> None:
-        for spec in self.specs:
-            self.set(spec.name, spec.default)
-
     # -- persistence -------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Write the values that differ from the default, atomically.
@@ -449,6 +445,3 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
         raise
 
 
-def with_default(spec: ParamSpec, default: float) -> ParamSpec:
-    """A copy of ``spec`` with another default (e.g. from the command line)."""
-    return replace(spec, default=default)

@@ -291,10 +291,6 @@ class Scheduler:
     def task(self, name: str) -> Task:
         return self._by_name[name]
 
-    def check_rate(self, rate_hz: float) -> int:
-        """Raise RateError unless ``rate_hz`` divides the base rate; return its interval."""
-        return ticks_per_run(self.base_rate_hz, rate_hz)
-
     def set_rate(self, name: str, rate_hz: float) -> None:
         """Change a task's rate; it takes effect at the next tick (due again ``interval``
         ticks after its last run)."""

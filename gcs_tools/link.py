@@ -1298,19 +1298,10 @@ class Vehicle:
                      timeout_s=timeout_s, name="mission start")
 
 
-_COMMAND_NAMES = {v.name.removeprefix("MAV_CMD_"): k for k, v in mavlink.enums["MAV_CMD"].items()}
-_COMMAND_IDS = {k: n for n, k in _COMMAND_NAMES.items()}
+_COMMAND_IDS = {k: v.name.removeprefix("MAV_CMD_") for k, v in mavlink.enums["MAV_CMD"].items()}
 
 
 def _command_name(command: int) -> str:
     return _COMMAND_IDS.get(int(command), f"command {command}")
 
 
-def command_id(text: str) -> int:
-    """``"NAV_TAKEOFF"``, ``"MAV_CMD_NAV_TAKEOFF"`` or ``"22"`` -> 22."""
-    key = text.strip().upper().removeprefix("MAV_CMD_")
-    if key.isdigit():
-        return int(key)
-    if key not in _COMMAND_NAMES:
-        raise ValueError(f"unknown MAV_CMD {text!r}")
-    return _COMMAND_NAMES[key]
