@@ -190,3 +190,15 @@ def test_airframe_sensors_table_overrides_defaults_and_bad_values_are_refused():
                 {"gps_pos_corr": 1.5}, {"baro_noise": "loud"}):
         with pytest.raises(AirframeError, match="sensors"):
             airframe_from_dict({**base, "sensors": bad})
+
+
+def test_sensor_parameters_out_of_range_or_nan_are_refused_like_any_parameter():
+    from fc.params import ParamError, ParamStore, build_specs
+
+    params = ParamStore(build_specs(AF))
+    for name, bad in (("SIM_GYRO_ND", -1.0), ("SIM_GYRO_ND", float("nan")),
+                      ("SIM_GPS_P_CORR", 1.0), ("SIM_GPS_NSAT", 2.5), ("EKF2_GPS_P_NOISE", 0.0),
+                      ("SIM_SEED", -1)):
+        with pytest.raises(ParamError):
+            params.set(name, bad)
+    assert params["SIM_GYRO_ND"] == pytest.approx(2.0 * 35.0 / 3600.0 / 180.0 * math.pi)
