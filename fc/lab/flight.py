@@ -19,6 +19,7 @@ import numpy as np
 
 from fc import modes
 from fc.control import CONTROLLERS, controller_index
+from fc.estimator import EKF
 from fc.lab.log import ROW, ROW_WIDTH, FlightLog
 from fc.modes import Result
 from fc.params import ParamError, ParamStore, build_specs, gain_param
@@ -43,6 +44,10 @@ DOWN = STATE.pos_ned_m + 2  # the state's height axis (NED down)
 #: above this height [m] a flight counts as airborne; touching the ground after is a crash
 AIRBORNE_M = 0.3
 
+#: longest estimator boot [s of simulated time] before a flight gives up (the EKF is
+#: armable after 1.4 s: docs/SENSORS.md)
+BOOT_MAX_S = 30.0
+
 
 class ReferenceRefused(ValueError):
     """The flight controller refused a setpoint of the reference (a trajectory bug)."""
@@ -54,8 +59,9 @@ class FlightRecorder:
 
     BLOCK = 4096
 
-    def __init__(self, sim: Simulation):
+    def __init__(self, sim: Simulation, t0_us: int = 0):
         self.sim = sim
+        self.t0_us = t0_us  # the reference clock's zero (after an estimator boot)
         self.n = 0
         self._blocks: list[np.ndarray] = []
 
@@ -67,7 +73,7 @@ class FlightRecorder:
         sim, fc = self.sim, self.sim.fc
         sp, out = fc.setpoint, fc.output
         thrust_act, torque_act = sim.plant.forces_torques(sim.state)
-        row[ROW.t_s] = fc.time_us * 1e-6
+        row[ROW.t_s] = (fc.time_us - self.t0_us) * 1e-6
         row[ROW.state] = sim.state
         row[ROW.sp_pos_ned_m] = sp.pos_ned_m
         row[ROW.sp_vel_ned_m_s] = sp.vel_ned_m_s
@@ -191,6 +197,42 @@ def build_simulation(airframe: Airframe, controller: str | int | None, state: np
     return sim, changed
 
 
+def boot_estimator(sim: Simulation) -> int:
+    """Power the vehicle on and wait until its estimator is armable, as a ground station
+    user waits for "ready to arm"; returns the base ticks that took (0 with the truth
+    estimator, FC_EST_TYPE = 0: nothing runs, the flight is the one it always was).
+
+    With the EKF the vehicle boots where the flight starts, in whole seconds of simulated
+    time (every loop keeps its phase to the reference clock that starts after): on the
+    ground it sits there, motors off; started in the air, the plant is held at its
+    initial state (the sensors read a vehicle at rest there: hover thrust, still) while
+    the filter aligns and fuses GPS. Armable: the estimator's preflight passes (and, on
+    the ground, the whole pre-arm check). Raises RuntimeError after :data:`BOOT_MAX_S`.
+    """
+    fc = sim.fc
+    if int(fc.params["FC_EST_TYPE"]) != EKF:
+        return 0
+    start = sim.scheduler.tick
+    # in the air: started above the ground (the landed flag is not set before a tick)
+    held = sim.state.copy() if sim.state[DOWN] < 0.0 else None
+
+    def armable() -> tuple[bool, str]:
+        why = fc.estimator.preflight()
+        if why is not None:
+            return False, why
+        return fc.prearm_ok() if held is None else (True, "")
+
+    while not (ok_why := armable())[0]:
+        if sim.scheduler.tick - start >= BOOT_MAX_S * sim.base_rate_hz:
+            raise RuntimeError(f"the estimator was not armable after {BOOT_MAX_S:g} s of "
+                               f"boot: {ok_why[1]}")
+        for _ in range(sim.base_rate_hz):
+            sim.tick()
+            if held is not None:
+                sim.state = held.copy()
+    return sim.scheduler.tick - start
+
+
 def start_offboard(sim: Simulation, source: ReferenceSource) -> None:
     """Arm and switch to offboard as a ground station would (force-arming when the flight
     starts in the air, as MAVLink's force flag allows), the source's first setpoint sent.
@@ -297,13 +339,15 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
                                     disturbances=disturbances)
     table = sim.fc.params
     fc = sim.fc
-    recorder = FlightRecorder(sim)
-    source = ReferenceSource(sim, trajectory)
+    boot = boot_estimator(sim)
+    t0_us = sim.scheduler.time_us  # the next tick's time: the reference's t = 0
+    recorder = FlightRecorder(sim, t0_us)
+    source = ReferenceSource(sim, trajectory, t0_us)
     sim.attach(recorder)
     sim.attach(source)
     messages: list[tuple[float, int, str]] = []
     fc.text_listeners.append(
-        lambda sev, text: messages.append((sim.scheduler.time_us * 1e-6, sev, text)))
+        lambda sev, text: messages.append(((sim.scheduler.time_us - t0_us) * 1e-6, sev, text)))
     if on_sim is not None:
         on_sim(sim)
     start_offboard(sim, source)
@@ -312,7 +356,7 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
             "rates_hz": {"base": sim.base_rate_hz,
                          **{n: int(table[n]) for n in RATE_PARAMS},
                          "flight_log": sim.scheduler.rate_hz("flight_log")},
-            "params": changed,
+            "params": changed, "boot_s": boot / sim.base_rate_hz,
             # what metrics need of the plant: rotor shaft power k_Q Ω³ and gravity
             "rotor_k_drag": af.k_drag, "gravity_m_s2": af.gravity_m_s2}
 
@@ -331,8 +375,9 @@ def _fly(sim: Simulation, meta: dict, duration_s: float, *, events: dict | None,
     at a crash (``meta["crashed"]``) or when ``done()``; the vehicle's failsafe and task
     faults go into ``meta``. Re-raises what ``source`` raised."""
     rate = sim.base_rate_hz
-    end_tick = int(round(duration_s * rate))
-    pending = sorted(((max(0, math.ceil(t * rate - 1e-6)), i, fn)
+    t0 = sim.scheduler.tick  # the reference clock's zero (after an estimator boot)
+    end_tick = t0 + int(round(duration_s * rate))
+    pending = sorted(((t0 + max(0, math.ceil(t * rate - 1e-6)), i, fn)
                       for i, (t, fn) in enumerate((events or {}).items())),
                      key=lambda e: (e[0], e[1]))
     chunk = max(1, int(round(max(1.0, duration_s / 100.0) * rate))) if progress else end_tick
@@ -355,7 +400,7 @@ def _fly(sim: Simulation, meta: dict, duration_s: float, *, events: dict | None,
         try:
             sim.run((stop - tick) / rate, until=until)
         except PlantDiverged as exc:
-            t = (sim.scheduler.tick - 1) / rate
+            t = (sim.scheduler.tick - 1 - t0) / rate
             meta["crashed"] = f"plant diverged at t = {t:.3f} s ({exc})"
             break
         finally:
@@ -366,7 +411,7 @@ def _fly(sim: Simulation, meta: dict, duration_s: float, *, events: dict | None,
         if sim.stop_requested:
             break
         if stop_on_crash and touched_down():
-            t = (sim.scheduler.tick - 1) / rate
+            t = (sim.scheduler.tick - 1 - t0) / rate
             meta["crashed"] = f"hit the ground at t = {t:.3f} s"
             break
         if done is not None and done():
@@ -399,11 +444,13 @@ def fly_mission(airframe: str | Airframe, controller: str | int | None, waypoint
     progress, stop_on_crash = kw.pop("progress", None), kw.pop("stop_on_crash", True)
     sim, changed = build_simulation(af, controller, make_state(), **kw)
     fc = sim.fc
-    recorder = FlightRecorder(sim)
+    boot = boot_estimator(sim)
+    t0_us = sim.scheduler.time_us  # the next tick's time: the reference's t = 0
+    recorder = FlightRecorder(sim, t0_us)
     sim.attach(recorder)
     messages: list[tuple[float, int, str]] = []
     fc.text_listeners.append(
-        lambda sev, text: messages.append((sim.scheduler.time_us * 1e-6, sev, text)))
+        lambda sev, text: messages.append(((sim.scheduler.time_us - t0_us) * 1e-6, sev, text)))
     fc.mission.replace([MissionItem(seq=i, frame=MavFrame.LOCAL_NED,
                                     command=MavCmd.NAV_WAYPOINT, x=round(n * 1e4),
                                     y=round(e * 1e4), z=float(d))
@@ -418,14 +465,15 @@ def fly_mission(airframe: str | Airframe, controller: str | int | None, waypoint
             "rates_hz": {"base": sim.base_rate_hz,
                          **{n: int(fc.params[n]) for n in RATE_PARAMS},
                          "flight_log": sim.scheduler.rate_hz("flight_log")},
-            "params": changed,
+            "params": changed, "boot_s": boot / sim.base_rate_hz,
             "rotor_k_drag": af.k_drag, "gravity_m_s2": af.gravity_m_s2}
     complete: list[float] = []
 
     def done() -> bool:
+        t_s = sim.time_s - meta["boot_s"]
         if not complete and fc.navigator.mission_state == MissionState.COMPLETE:
-            complete.append(sim.time_s)
-        return bool(complete) and sim.time_s >= complete[0] + hold_s
+            complete.append(t_s)
+        return bool(complete) and t_s >= complete[0] + hold_s
 
     _fly(sim, meta, duration_s, events=events, progress=progress,
          stop_on_crash=stop_on_crash, done=done)
