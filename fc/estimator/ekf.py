@@ -24,8 +24,9 @@ Formulation (as PX4's EKF2, reduced to the states a quadrotor in still air needs
   ``ν² / (gate² S)`` above 1 rejects the whole measurement (as EKF2 does per sensor).
   GPS position/velocity (delayed by ``EKF2_GPS_DELAY``: compared with the nominal state
   of that time, kept in a short history, and the correction applied now), baro height
-  (ISA altitude minus home altitude), magnetometer as a 3D vector against the World
-  Magnetic Model field at home (``h = R̂ᵀ m``, ``H_θ = R̂ᵀ [m]×``).
+  (ISA altitude minus home altitude), magnetic heading against the World Magnetic Model
+  field at home (heading only, as EKF2's heading fusion; its Jacobian keeps the first-order
+  coupling of tilt errors into the measured heading).
 
 Tested against filterpy's ExtendedKalmanFilter running the same model on recorded sensor
 data, and for consistency (NEES/NIS) over a Monte-Carlo set (tests/fc/test_ekf.py).
@@ -38,6 +39,7 @@ import math
 import numpy as np
 
 from sim._jit import njit
+from sim.quat import to_dcm
 
 # nominal state layout
 N_Q, N_V, N_P, N_BG, N_BA, N_SIZE = slice(0, 4), slice(4, 7), slice(7, 10), slice(10, 13), \
@@ -79,20 +81,6 @@ _A_R, _A_F, _A_DT, _A_SIZE = 0, 9, 12, 13
 
 
 @njit
-def _dcm(q, r):
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    r[0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    r[0, 1] = 2.0 * (x * y - w * z)
-    r[0, 2] = 2.0 * (x * z + w * y)
-    r[1, 0] = 2.0 * (x * y + w * z)
-    r[1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    r[1, 2] = 2.0 * (y * z - w * x)
-    r[2, 0] = 2.0 * (x * z - w * y)
-    r[2, 1] = 2.0 * (y * z + w * x)
-    r[2, 2] = 1.0 - 2.0 * (x * x + y * y)
-
-
-@njit
 def _rotate_q(q, vx, vy, vz, right):
     """``q ← q ⊗ exp(v)`` (right, body increment) or ``exp(v) ⊗ q`` (left, NED error)."""
     a = math.sqrt(vx * vx + vy * vy + vz * vz)
@@ -118,8 +106,7 @@ def strapdown(nom, gyro, accel, dt, g, acc, out):
     """One IMU sample: integrate the nominal state, accumulate ``R dt`` and ``R f dt`` for
     the covariance step, and write the controllers' estimate ``out`` (plant layout:
     pos, vel, quat, rate; the rotor slots are left alone)."""
-    r = np.empty((3, 3))
-    _dcm(nom, r)  # attitude at the start of the sample
+    r = to_dcm(nom[0:4])  # attitude at the start of the sample
     fx, fy, fz = accel[0] - nom[13], accel[1] - nom[14], accel[2] - nom[15]
     an = np.empty(3)
     for i in range(3):
@@ -193,14 +180,7 @@ def fuse(p_mat, dx, h_mat, innov, var, gate):
     ph = np.empty(15)
     ratios = np.empty(m)
     for k in range(m):
-        s = var[k]
-        for i in range(15):
-            acc = 0.0
-            for j in range(15):
-                acc += p_mat[i, j] * h_mat[k, j]
-            ph[i] = acc
-        for i in range(15):
-            s += h_mat[k, i] * ph[i]
+        s = _innovation_variance(p_mat, h_mat, k, var[k], ph)
         ratios[k] = innov[k] * innov[k] / (gate * gate * s)
         worst = max(worst, ratios[k])
     if worst > 1.0:
@@ -208,14 +188,7 @@ def fuse(p_mat, dx, h_mat, innov, var, gate):
             innov[k] = ratios[k]
         return worst
     for k in range(m):
-        s = var[k]
-        for i in range(15):
-            acc = 0.0
-            for j in range(15):
-                acc += p_mat[i, j] * h_mat[k, j]
-            ph[i] = acc
-        for i in range(15):
-            s += h_mat[k, i] * ph[i]
+        s = _innovation_variance(p_mat, h_mat, k, var[k], ph)
         nu = innov[k]
         for i in range(15):
             nu -= h_mat[k, i] * dx[i]
@@ -226,6 +199,20 @@ def fuse(p_mat, dx, h_mat, innov, var, gate):
                 p_mat[i, j] -= ph[i] * ph[j] / s
         innov[k] = ratios[k]
     return worst
+
+
+@njit
+def _innovation_variance(p_mat, h_mat, k, var, ph):
+    """``S = h P hᵀ + R`` of row ``k`` of ``H``; ``ph`` gets ``P hᵀ``."""
+    s = var
+    for i in range(15):
+        acc = 0.0
+        for j in range(15):
+            acc += p_mat[i, j] * h_mat[k, j]
+        ph[i] = acc
+    for i in range(15):
+        s += h_mat[k, i] * ph[i]
+    return s
 
 
 @njit
@@ -241,13 +228,18 @@ def inject(nom, dx):
         dx[i] = 0.0
 
 
-def mag_jacobian(q, field_ned):
-    """``h = R̂ᵀ m`` and ``H_θ = R̂ᵀ [m]×`` (3x3) for the NED attitude error."""
-    r = np.empty((3, 3))
-    _dcm(np.asarray(q, float), r)
+def mag_heading_innovation(q, mag_frd, field_ned, noise_gauss):
+    """(heading innovation [rad], its variance, H on δθ): with ``q = exp(δθ) ⊗ q̂`` the body
+    field rotated by R̂ is ``m − δθ × m``; its heading is short of the earth field's by
+    ``δθ_z − (m_x m_z δθ_x + m_y m_z δθ_y) / m_h²`` to first order."""
+    m = to_dcm(np.asarray(q, float)) @ np.asarray(mag_frd, float)
+    nu = math.atan2(field_ned[1], field_ned[0]) - math.atan2(m[1], m[0])
+    nu = (nu + math.pi) % (2.0 * math.pi) - math.pi
     mx, my, mz = field_ned
-    skew = np.array([[0.0, -mz, my], [mz, 0.0, -mx], [-my, mx, 0.0]])
-    return r.T @ field_ned, r.T @ skew
+    h2 = mx * mx + my * my
+    # tilting the estimate about x/y moves the vertical field into the horizontal plane
+    h_th = np.array([-mx * mz / h2, -my * mz / h2, 1.0])
+    return nu, noise_gauss * noise_gauss / h2, h_th
 
 
 def initial_attitude(accel_frd, mag_frd, field_ned) -> np.ndarray:
@@ -417,12 +409,16 @@ class Ekf:
                           self.p["EKF2_BARO_GATE"])
 
     def fuse_mag(self, mag_frd_gauss) -> bool:
-        """Body magnetic field [gauss] against the earth field at home."""
-        pred, h_th = mag_jacobian(self.nom[N_Q], self.field)
-        h = np.zeros((3, E_SIZE))
-        h[:, 0:3] = h_th
-        return self._fuse("mag", h, np.asarray(mag_frd_gauss) - pred,
-                          [self.p["EKF2_MAG_NOISE"] ** 2] * 3, self.p["EKF2_MAG_GATE"])
+        """Magnetic heading (EKF2's EKF2_MAG_TYPE heading fusion): the body field rotated
+        into NED by the estimated attitude, its horizontal direction against the earth
+        field's. Heading only, so the magnetometer never corrects tilt (and, through the
+        tilt-velocity correlation, velocity and position) but through the first-order
+        coupling of a tilt error into the measured heading."""
+        innov, var, h_th = mag_heading_innovation(self.nom[N_Q], mag_frd_gauss, self.field,
+                                                  self.p["EKF2_MAG_NOISE"])
+        h = np.zeros((1, E_SIZE))
+        h[0, 0:3] = h_th
+        return self._fuse("mag", h, [innov], [var], self.p["EKF2_MAG_GATE"])
 
     # -- status ---------------------------------------------------------------------------
     def sd(self, block: slice) -> np.ndarray:

@@ -64,7 +64,7 @@ P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name 
     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "PARAM_VALUE", "PARAM_ERROR",
     "FILE_TRANSFER_PROTOCOL", "SCALED_IMU", "SCALED_PRESSURE", "ESTIMATOR_STATUS",
-    "REQUEST_DATA_STREAM")}
+    "REQUEST_DATA_STREAM", "SIM_STATE")}
 #: ArduPilot's simulator truth (ardupilotmega.xml), sent by ArduCopter SITL in SR0_EXTRA1
 P["SIMSTATE"] = Packer(ardupilotmega.MAVLink_simstate_message)
 #: PARAM_VALUE with the int32 bit pattern written straight into the float field
@@ -321,6 +321,22 @@ class Telemetry:
         return P["SCALED_PRESSURE"].payload(self._ms(), press_pa / 100.0, 0.0,
                                             _i(temp_c * 100.0, -32768, 32767), 0)
 
+    def sim_state(self) -> bytes:
+        """The plant's true state (ArduPilot's SIMSTATE role in common's SIM_STATE), for
+        evaluating the estimate; off unless requested."""
+        fc = self.fc
+        x, accel = fc.sim_truth()
+        w, qx, qy, qz = _list(x[6:10])
+        roll, pitch, yaw = _list(quat.to_euler(x[6:10]))
+        lat, lon, alt = fc.truth()[2]
+        ax, ay, az = _list(accel)
+        gx, gy, gz = _list(x[10:13])
+        vn, ve, vd = _list(x[3:6])
+        return P["SIM_STATE"].payload(
+            w, qx, qy, qz, roll, pitch, yaw, ax, ay, az, gx, gy, gz, lat, lon, alt, 0.0, 0.0,
+            vn, ve, vd, _i(lat * 1e7, -900000000, 900000000),
+            _i(lon * 1e7, -1800000000, 1800000000))
+
     def estimator_status(self) -> bytes:
         fc = self.fc
         flags, ratios, acc = estimator_report(fc.estimator)
@@ -409,6 +425,7 @@ STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("SCALED_IMU",              0.0, Telemetry.scaled_imu),
     StreamSpec("SCALED_PRESSURE",         0.0, Telemetry.scaled_pressure),
     StreamSpec("ESTIMATOR_STATUS",        1.0, Telemetry.estimator_status),
+    StreamSpec("SIM_STATE",               0.0, Telemetry.sim_state),  # truth, on request
     StreamSpec("WIND_COV",                0.5, Telemetry.wind_cov),  # PX4 normal mode: 0.5 Hz
     StreamSpec("SIMSTATE",                0.0, Telemetry.simstate),  # ArduPilot's SR0_EXTRA1
 )
