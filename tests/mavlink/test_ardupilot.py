@@ -98,12 +98,15 @@ def test_streams_off_until_requested_then_by_group_and_interval(link):
     """Only HEARTBEAT until asked; REQUEST_DATA_STREAM(POSITION, 2 Hz) gives
     GLOBAL_POSITION_INT and LOCAL_POSITION_NED every 500 ms of simulated time and nothing
     else; SET_MESSAGE_INTERVAL is ACKed only; GET_MESSAGE_INTERVAL's answer comes first."""
-    seen = set()
-    end = time.monotonic() + 2.0  # 10 simulated seconds
-    while time.monotonic() < end:
+    # ten HEARTBEATs (1 Hz of vehicle time): 10 simulated seconds, however loaded the machine
+    seen, heartbeats = set(), 0
+    end = time.monotonic() + 60.0
+    while heartbeats < 10 and time.monotonic() < end:
         m = link.mav.recv_match(blocking=True, timeout=0.2)
-        if m is not None and m.get_srcSystem() == 1:
+        if m is not None and m.get_srcSystem() == SYSID:
             seen.add(m.get_type())
+            heartbeats += m.get_type() == "HEARTBEAT"
+    assert heartbeats == 10, "the vehicle's heartbeat did not come"
     assert seen <= {"HEARTBEAT", "STATUSTEXT"}, seen
     link.mav.mav.request_data_stream_send(SYSID, 1, M.MAV_DATA_STREAM_POSITION, 2, 1)
     stamps = []
