@@ -36,7 +36,5 @@ cases:
     disturbances: {model_error: {inertia: 1.3}}
   inertia_minus_30:
     disturbances: {model_error: {inertia: 0.7}}
-# Not here: sensor noise + EKF (FC_EST_TYPE: 1). The lab's headless flight arms at t = 0,
-# before the EKF has aligned ("Preflight Fail: attitude not aligned"), and the square starts
-# in the air, where it cannot align at rest; a case `params: {FC_EST_TYPE: 1}` is accepted
-# by the study once the flight boots the estimator first.
+  ekf:                    # sensor noise + the EKF (docs/SENSORS.md), seeded per flight;
+    params: {FC_EST_TYPE: 1}  # the flight boots the estimator first (fc.lab.flight)

@@ -371,6 +371,7 @@ def write_report(spec: dict, rows: list[dict], out_dir, command: str) -> Path:
     lines += ["## Cases", ""]
     for case, cdef in spec["cases"].items():
         lines.append(f"- **{case}**: `{cdef.get('disturbances') or {}}`"
+                     + (f", parameters `{cdef['params']}`" if cdef.get("params") else "")
                      + (f", drawn per seed: `{cdef['random']}`" if cdef.get("random") else ""))
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
