@@ -17,7 +17,8 @@ kernel compiles to the same fixed offset as a literal (``benchmarks/bench_micro.
 measures the kernels). In plain Python, :func:`slices` gives the fields as slices.
 
 The layouts shared between modules live here: :data:`STATE` (the plant's state, which
-is also the estimator's output and what the controllers read). A layout private to one
+is also the estimator's output and what the controllers read), :data:`ENV` and
+:data:`IMU` (a sample of the simulated IMU, read by the estimator). A layout private to one
 module (a controller's packed gains, its held target) is declared in that module with the
 same :func:`layout`. ``tests/sim/test_layout.py`` checks that the layouts agree where they
 meet.
@@ -101,3 +102,15 @@ still air and no external load."""
 
 ENV_SLICES = slices(ENV)
 """:data:`ENV`'s fields as slices."""
+
+# ------------------------------------------------------------------ the IMU sample
+IMU = layout(
+    "Imu",
+    gyro_frd_rad_s=3,  # body rate FRD [rad/s]
+    accel_frd_m_s2=3,  # specific force FRD [m/s^2] (reads -g up at rest)
+)
+"""One IMU sample: written by ``sim.sensors`` (its turn-on/drifting bias has the same
+layout), read by ``fc.estimator``."""
+
+IMU_SLICES = slices(IMU)
+""":data:`IMU`'s fields as slices."""

@@ -35,7 +35,7 @@ import numpy as np
 
 from sim import quat
 from sim._jit import njit
-from sim.layout import STATE
+from sim.layout import IMU, IMU_SLICES, STATE, layout
 from sim.layout import STATE_SLICES as S
 from sim.quadrotor import _P, ENV_SIZE, _specific_force_kernel, pack_params
 
@@ -150,8 +150,9 @@ def earth_field_ned_gauss(lat_deg: float, lon_deg: float, alt_amsl_m: float,
 _G = _P.gravity_m_s2  # offset of gravity in the plant's packed parameters
 # No full-scale clipping: the plant's ground contact stops the vehicle within one tick,
 # and the IMU has to see that whole velocity change, as a real one sees a landing.
-# IMU configuration vector (one array argument for the kernel)
-_C_GN, _C_GRW, _C_GTAU, _C_AN, _C_ARW, _C_ATAU, _C_DT = range(7)
+# IMU configuration vector (one array argument for the kernel): gyro white-noise density,
+# bias random-walk density, bias correlation time; the same for the accelerometer; dt
+_CFG = layout("ImuConfig", gn=1, grw=1, gtau=1, an=1, arw=1, atau=1, dt=1)
 _NOISE_BLOCK = 2048  # IMU samples per block of pre-drawn normal numbers
 
 
@@ -160,10 +161,11 @@ def _delta_v_specific_force(x0, x1, dt, g, out):
     """Mean specific force over the step x0 -> x1 in the body frame at x1:
     ``R(q1)ᵀ((v1 − v0)/dt − g e3)``: what an IMU integrating delta velocities reads, the
     ground's impulse at touchdown included."""
-    fx = (x1[3] - x0[3]) / dt
-    fy = (x1[4] - x0[4]) / dt
-    fz = (x1[5] - x0[5]) / dt - g
-    qw, qx, qy, qz = x1[6], x1[7], x1[8], x1[9]
+    v, q = STATE.vel_ned_m_s, STATE.q_frd_to_ned
+    fx = (x1[v] - x0[v]) / dt
+    fy = (x1[v + 1] - x0[v + 1]) / dt
+    fz = (x1[v + 2] - x0[v + 2]) / dt - g
+    qw, qx, qy, qz = x1[q], x1[q + 1], x1[q + 2], x1[q + 3]
     out[0] = (1.0 - 2.0 * (qy * qy + qz * qz)) * fx + 2.0 * (qx * qy + qw * qz) * fy \
         + 2.0 * (qx * qz - qw * qy) * fz
     out[1] = 2.0 * (qx * qy - qw * qz) * fx + (1.0 - 2.0 * (qx * qx + qz * qz)) * fy \
@@ -176,8 +178,9 @@ def _delta_v_specific_force(x0, x1, dt, g, out):
 def _delta_angle_rate(x0, x1, dt, out):
     """Mean body rate over the step: the rotation vector of ``q0* ⊗ q1`` over dt (what a
     delta-angle IMU reads; the ground levelling a vehicle at touchdown included)."""
-    aw, ax, ay, az = x0[6], -x0[7], -x0[8], -x0[9]
-    bw, bx, by, bz = x1[6], x1[7], x1[8], x1[9]
+    q = STATE.q_frd_to_ned
+    aw, ax, ay, az = x0[q], -x0[q + 1], -x0[q + 2], -x0[q + 3]
+    bw, bx, by, bz = x1[q], x1[q + 1], x1[q + 2], x1[q + 3]
     w = aw * bw - ax * bx - ay * by - az * bz
     vx = aw * bx + ax * bw + ay * bz - az * by
     vy = aw * by - ax * bz + ay * bw + az * bx
@@ -197,21 +200,22 @@ def _imu_kernel(x, x_prev, p, env, cfg, noise, row, bias, out):
     accel bias drive; ``bias`` = [b_g(3), b_a(3)] is advanced in place (exact discrete
     Gauss-Markov step, a random walk when the correlation time is 0).
     """
-    dt = cfg[_C_DT]
+    dt = cfg[_CFG.dt]
     sf = np.empty(3)
     rate = np.empty(3)
     if x_prev.shape[0] == x.shape[0]:
         _delta_v_specific_force(x_prev, x, dt, p[_G], sf)
         _delta_angle_rate(x_prev, x, dt, rate)
     else:
-        _specific_force_kernel(x, x[13], x[14], x[15], x[16], p, env, sf)
-        rate[0], rate[1], rate[2] = x[10], x[11], x[12]
+        w, r = STATE.rotor_rad_s, STATE.rate_frd_rad_s
+        _specific_force_kernel(x, x[w], x[w + 1], x[w + 2], x[w + 3], p, env, sf)
+        rate[0], rate[1], rate[2] = x[r], x[r + 1], x[r + 2]
 
     sq = math.sqrt(dt)
     for k in range(2):
-        n_white = cfg[_C_GN] if k == 0 else cfg[_C_AN]
-        k_rw = cfg[_C_GRW] if k == 0 else cfg[_C_ARW]
-        tau = cfg[_C_GTAU] if k == 0 else cfg[_C_ATAU]
+        n_white = cfg[_CFG.gn] if k == 0 else cfg[_CFG.an]
+        k_rw = cfg[_CFG.grw] if k == 0 else cfg[_CFG.arw]
+        tau = cfg[_CFG.gtau] if k == 0 else cfg[_CFG.atau]
         if tau > 0.0:
             phi = math.exp(-dt / tau)
             # variance of the discrete drive for the continuous density k_rw
@@ -219,8 +223,9 @@ def _imu_kernel(x, x_prev, p, env, cfg, noise, row, bias, out):
         else:
             phi = 1.0
             sd = k_rw * sq
+        at = IMU.gyro_frd_rad_s if k == 0 else IMU.accel_frd_m_s2
         for i in range(3):
-            j = 3 * k + i
+            j = at + i
             truth = rate[i] if k == 0 else sf[i]
             out[j] = truth + bias[j] + n_white / sq * noise[row, 6 * k + i]
             bias[j] = phi * bias[j] + sd * noise[row, 6 * k + 3 + i]
@@ -285,11 +290,11 @@ class Sensors:
         self.imu_bias = np.concatenate([
             rng_bias.normal(0.0, self.values["gyro_bias_on"], 3),
             rng_bias.normal(0.0, self.values["accel_bias_on"], 3)])
-        self._cfg = np.zeros(7)
+        self._cfg = np.zeros(_CFG.size)
         self._apply()
         self._noise = self._rng_imu.standard_normal((_NOISE_BLOCK, 12))
         self._row = 0
-        self.imu = np.zeros(6)  # the latest [gyro FRD rad/s, accel FRD m/s^2]
+        self.imu = np.zeros(IMU.size)  # the latest [gyro FRD rad/s, accel FRD m/s^2]
         self.field_ned_gauss = earth_field_ned_gauss(*self.home)
         self.mag_frd_gauss = np.zeros(3)
         self.baro_pa = isa_pressure_pa(self.home[2])
@@ -319,7 +324,8 @@ class Sensors:
             self.failures.pop(name, None)
             return
         self.failures[name] = ftype
-        self._stuck[name] = {"gyro": self.imu[0:3].copy(), "accel": self.imu[3:6].copy(),
+        self._stuck[name] = {"gyro": self.imu[IMU_SLICES.gyro_frd_rad_s].copy(),
+                             "accel": self.imu[IMU_SLICES.accel_frd_m_s2].copy(),
                              "mag": self.mag_frd_gauss.copy(), "baro": self.baro_pa,
                              "gps": self.gps}[name]
 
@@ -330,9 +336,11 @@ class Sensors:
 
     def _apply(self) -> None:
         v, c = self.values, self._cfg
-        c[_C_GN], c[_C_GRW], c[_C_GTAU] = v["gyro_noise"], v["gyro_bias_rw"], v["gyro_bias_tau"]
-        c[_C_AN], c[_C_ARW], c[_C_ATAU] = v["accel_noise"], v["accel_bias_rw"], v["accel_bias_tau"]
-        c[_C_DT] = self.dt_s
+        c[_CFG.gn], c[_CFG.grw], c[_CFG.gtau] = \
+            v["gyro_noise"], v["gyro_bias_rw"], v["gyro_bias_tau"]
+        c[_CFG.an], c[_CFG.arw], c[_CFG.atau] = \
+            v["accel_noise"], v["accel_bias_rw"], v["accel_bias_tau"]
+        c[_CFG.dt] = self.dt_s
 
     # -- sampling ------------------------------------------------------------------------
     def sample(self, state: np.ndarray, env: np.ndarray | None = None,
@@ -374,8 +382,9 @@ class Sensors:
 
     def _apply_failures(self) -> None:
         f, rng = self.failures, self._rng_fail
-        for name, sl, density in (("gyro", slice(0, 3), self.values["gyro_noise"]),
-                                  ("accel", slice(3, 6), self.values["accel_noise"])):
+        for name, sl, density in (
+                ("gyro", IMU_SLICES.gyro_frd_rad_s, self.values["gyro_noise"]),
+                ("accel", IMU_SLICES.accel_frd_m_s2, self.values["accel_noise"])):
             kind = f.get(name)
             if kind == FAIL_OFF:
                 self.imu[sl] = 0.0
@@ -461,11 +470,11 @@ class Sensors:
     # -- views -----------------------------------------------------------------------------
     @property
     def gyro_frd_rad_s(self) -> np.ndarray:
-        return self.imu[0:3]
+        return self.imu[IMU_SLICES.gyro_frd_rad_s]
 
     @property
     def accel_frd_m_s2(self) -> np.ndarray:
-        return self.imu[3:6]
+        return self.imu[IMU_SLICES.accel_frd_m_s2]
 
     @property
     def baro_alt_amsl_m(self) -> float:

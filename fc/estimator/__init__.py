@@ -16,7 +16,8 @@ import math
 
 import numpy as np
 
-from fc.estimator.ekf import E_P, E_TH, E_V, Ekf
+from fc.estimator.ekf import ES, Ekf
+from sim.layout import IMU_SLICES
 from sim.sensors import isa_altitude_m
 
 #: FC_EST_TYPE values
@@ -70,11 +71,10 @@ class EkfEstimator:
         self.home_alt_m = geo.home[2]
         self.ekf = Ekf(params, sensors.field_ned_gauss, gravity_m_s2, imu_dt_s)
         self.out = self.ekf.out
-        self.out[6] = 1.0
         self.have_fix = False
         self.gps = None
         self.blocked: set[str] = set()  # aiding sensors cut by failure injection
-        self._align_sum = np.zeros(6)
+        self._align_sum = np.zeros(6)  # [accel FRD (3), mag FRD (3)]
         self._align_n = [0, 0]
 
     def update(self, time_us: int) -> np.ndarray:
@@ -83,7 +83,7 @@ class EkfEstimator:
         if not ekf.aligned:
             # at rest after boot: average the accelerometer and magnetometer over
             # ALIGN_S before taking tilt and heading from them (EKF2 low-passes them too)
-            self._align_sum[0:3] += imu[3:6]
+            self._align_sum[0:3] += imu[IMU_SLICES.accel_frd_m_s2]
             self._align_n[0] += 1
             if s.new_mag:
                 self._align_sum[3:6] += s.mag_frd_gauss
@@ -93,7 +93,7 @@ class EkfEstimator:
                           self._align_sum[3:6] / self._align_n[1],
                           (0.0, 0.0, -(s.baro_alt_amsl_m - self.home_alt_m)))
             return self.out
-        ekf.predict(imu[0:3], imu[3:6], time_us)
+        ekf.predict(imu[IMU_SLICES.gyro_frd_rad_s], imu[IMU_SLICES.accel_frd_m_s2], time_us)
         if s.new_baro and "baro" not in self.blocked:
             ekf.fuse_baro(isa_altitude_m(s.baro_pa) - self.home_alt_m)
         if s.new_mag and "mag" not in self.blocked:
@@ -134,11 +134,11 @@ class EkfEstimator:
         if not self.gps_ok() or ekf.gps_fused_since_us is None or \
                 ekf.time_us - ekf.gps_fused_since_us < REQ_GPS_FUSED_S * 1e6:
             return "estimate not converged (GPS)"
-        if ekf.sd(E_P)[0:2].max() > REQ_POS_SD_M:
+        if ekf.sd(ES.pos_ned_m)[0:2].max() > REQ_POS_SD_M:
             return "horizontal position estimate error too high"
-        if ekf.sd(E_V).max() > REQ_VEL_SD_M_S:
+        if ekf.sd(ES.vel_ned_m_s).max() > REQ_VEL_SD_M_S:
             return "velocity estimate error too high"
-        if ekf.sd(E_TH)[0:2].max() > REQ_TILT_SD_RAD:
+        if ekf.sd(ES.rot_ned_rad)[0:2].max() > REQ_TILT_SD_RAD:
             return "attitude estimate error too high"
         if max(ekf.test_ratio.values()) > 1.0:
             return "estimator innovation test failed"
@@ -150,7 +150,7 @@ class EkfEstimator:
 
     @property
     def height_sd_m(self) -> float:
-        return float(self.ekf.sd(E_P)[2]) if self.ekf.aligned else 0.0
+        return float(self.ekf.sd(ES.pos_ned_m)[2]) if self.ekf.aligned else 0.0
 
     @property
     def diverged(self) -> bool:
@@ -161,8 +161,8 @@ class EkfEstimator:
             return False
         if not np.isfinite(ekf.nom).all() or not np.isfinite(ekf.P).all():
             return True
-        return self.lost or bool(ekf.sd(E_P).max() > DIVERGED_POS_SD_M or
-                                 ekf.sd(E_V).max() > DIVERGED_VEL_SD_M_S)
+        return self.lost or bool(ekf.sd(ES.pos_ned_m).max() > DIVERGED_POS_SD_M or
+                                 ekf.sd(ES.vel_ned_m_s).max() > DIVERGED_VEL_SD_M_S)
 
     @property
     def lost(self) -> bool:

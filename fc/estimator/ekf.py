@@ -2,11 +2,11 @@
 
 Formulation (as PX4's EKF2, reduced to the states a quadrotor in still air needs):
 
-- Nominal state (layout ``N_*``): attitude quaternion body->NED, velocity and position NED,
+- Nominal state (layout :data:`NOM`): attitude quaternion body->NED, velocity and position NED,
   gyro bias [rad/s] and accelerometer bias [m/s²] in the body frame. It is integrated at
   the IMU rate (strapdown: ``q ← q ⊗ exp((ω_m − b_g) dt)``, ``v ← v + (R (f_m − b_a) + g e3)
   dt``, ``p ← p + v dt + ½ a dt²``), so the controllers get an estimate every tick.
-- Error state (15, layout ``E_*``): ``δθ`` (rotation vector in NED, true ``q = exp(δθ) ⊗
+- Error state (15, layout :data:`ERR`): ``δθ`` (rotation vector in NED, true ``q = exp(δθ) ⊗
   q̂``, EKF2's choice), ``δv``, ``δp``, ``δb_g``, ``δb_a``. Its covariance is predicted at
   ``EKF2_PREDICT_US`` (10 ms, EKF2's default) with the first-order transition
   ``F = I + A Δt`` built from the interval's mean rotation ``R̄`` and specific force
@@ -39,14 +39,29 @@ import math
 import numpy as np
 
 from sim._jit import njit
+from sim.layout import STATE, layout, slices
 from sim.quat import to_dcm
 
-# nominal state layout
-N_Q, N_V, N_P, N_BG, N_BA, N_SIZE = slice(0, 4), slice(4, 7), slice(7, 10), slice(10, 13), \
-    slice(13, 16), 16
-# error state layout
-E_TH, E_V, E_P, E_BG, E_BA, E_SIZE = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), \
-    slice(12, 15), 15
+#: the nominal state (sim/layout.py's layout(); the kernels index it through NOM.*)
+NOM = layout(
+    "Nominal",
+    q_frd_to_ned=4,  # attitude [w, x, y, z], body FRD -> NED
+    vel_ned_m_s=3,
+    pos_ned_m=3,
+    gyro_bias_rad_s=3,  # b_g, FRD
+    accel_bias_m_s2=3,  # b_a, FRD
+)
+NS = slices(NOM)
+#: the error state: δθ (rotation vector, NED), then the nominal state's other fields
+ERR = layout(
+    "ErrorState",
+    rot_ned_rad=3,
+    vel_ned_m_s=3,
+    pos_ned_m=3,
+    gyro_bias_rad_s=3,
+    accel_bias_m_s2=3,
+)
+ES = slices(ERR)
 
 # fmt: off
 #: the estimator's parameters: name, default, min, max, unit, description (PX4 EKF2's
@@ -76,13 +91,18 @@ EKF_DEFAULTS = {s[0]: float(s[1]) for s in EKF_SPECS}
 #: mag sample), velocity [m/s], position [m], biases (the sensor models' turn-on sigmas x ~2)
 INIT_SD = (0.1, 0.5, 1.0, 0.02, 0.4)
 
-# per-step accumulators of the strapdown for the covariance prediction (layout A_*)
-_A_R, _A_F, _A_DT, _A_SIZE = 0, 9, 12, 13
+#: per-step accumulators of the strapdown for the covariance prediction: R dt (row-major),
+#: R f dt, dt
+ACC = layout("PredictAcc", r_dt=9, rf_dt=3, dt=1)
+#: one row of the delayed-GPS history: the nominal velocity and position at a step
+HIST = layout("GpsHistory", vel_ned_m_s=3, pos_ned_m=3)
+HS = slices(HIST)
 
 
 @njit
-def _rotate_q(q, vx, vy, vz, right):
-    """``q ← q ⊗ exp(v)`` (right, body increment) or ``exp(v) ⊗ q`` (left, NED error)."""
+def _rotate_q(st, at, vx, vy, vz, right):
+    """``q ← q ⊗ exp(v)`` (right, body increment) or ``exp(v) ⊗ q`` (left, NED error), for
+    the quaternion ``q = st[at:at + 4]``."""
     a = math.sqrt(vx * vx + vy * vy + vz * vz)
     if a < 1e-12:
         dw, s = 1.0, 0.5
@@ -90,15 +110,15 @@ def _rotate_q(q, vx, vy, vz, right):
         dw, s = math.cos(0.5 * a), math.sin(0.5 * a) / a
     dx, dy, dz = vx * s, vy * s, vz * s
     if right:
-        pw, px, py, pz, qw, qx, qy, qz = q[0], q[1], q[2], q[3], dw, dx, dy, dz
+        pw, px, py, pz, qw, qx, qy, qz = st[at], st[at + 1], st[at + 2], st[at + 3], dw, dx, dy, dz
     else:
-        pw, px, py, pz, qw, qx, qy, qz = dw, dx, dy, dz, q[0], q[1], q[2], q[3]
+        pw, px, py, pz, qw, qx, qy, qz = dw, dx, dy, dz, st[at], st[at + 1], st[at + 2], st[at + 3]
     w = pw * qw - px * qx - py * qy - pz * qz
     x = pw * qx + px * qw + py * qz - pz * qy
     y = pw * qy - px * qz + py * qw + pz * qx
     z = pw * qz + px * qy - py * qx + pz * qw
     n = math.sqrt(w * w + x * x + y * y + z * z)
-    q[0], q[1], q[2], q[3] = w / n, x / n, y / n, z / n
+    st[at], st[at + 1], st[at + 2], st[at + 3] = w / n, x / n, y / n, z / n
 
 
 @njit
@@ -106,65 +126,71 @@ def strapdown(nom, gyro, accel, dt, g, acc, out):
     """One IMU sample: integrate the nominal state, accumulate ``R dt`` and ``R f dt`` for
     the covariance step, and write the controllers' estimate ``out`` (plant layout:
     pos, vel, quat, rate; the rotor slots are left alone)."""
-    r = to_dcm(nom[0:4])  # attitude at the start of the sample
-    fx, fy, fz = accel[0] - nom[13], accel[1] - nom[14], accel[2] - nom[15]
+    ba, bg, v, p = NOM.accel_bias_m_s2, NOM.gyro_bias_rad_s, NOM.vel_ned_m_s, NOM.pos_ned_m
+    r = to_dcm(nom[NOM.q_frd_to_ned:NOM.q_frd_to_ned + 4])  # attitude at the sample's start
+    fx, fy, fz = accel[0] - nom[ba], accel[1] - nom[ba + 1], accel[2] - nom[ba + 2]
     an = np.empty(3)
     for i in range(3):
         an[i] = r[i, 0] * fx + r[i, 1] * fy + r[i, 2] * fz
         for j in range(3):
-            acc[_A_R + 3 * i + j] += r[i, j] * dt
-        acc[_A_F + i] += an[i] * dt
-    acc[_A_DT] += dt
+            acc[ACC.r_dt + 3 * i + j] += r[i, j] * dt
+        acc[ACC.rf_dt + i] += an[i] * dt
+    acc[ACC.dt] += dt
     an[2] += g
     for i in range(3):
-        nom[7 + i] += nom[4 + i] * dt + 0.5 * an[i] * dt * dt
-        nom[4 + i] += an[i] * dt
-    wx, wy, wz = gyro[0] - nom[10], gyro[1] - nom[11], gyro[2] - nom[12]
-    _rotate_q(nom, wx * dt, wy * dt, wz * dt, True)
+        nom[p + i] += nom[v + i] * dt + 0.5 * an[i] * dt * dt
+        nom[v + i] += an[i] * dt
+    wx, wy, wz = gyro[0] - nom[bg], gyro[1] - nom[bg + 1], gyro[2] - nom[bg + 2]
+    _rotate_q(nom, NOM.q_frd_to_ned, wx * dt, wy * dt, wz * dt, True)
     for i in range(3):
-        out[i] = nom[7 + i]
-        out[3 + i] = nom[4 + i]
+        out[STATE.pos_ned_m + i] = nom[p + i]
+        out[STATE.vel_ned_m_s + i] = nom[v + i]
     for i in range(4):
-        out[6 + i] = nom[i]
-    out[10], out[11], out[12] = wx, wy, wz
+        out[STATE.q_frd_to_ned + i] = nom[NOM.q_frd_to_ned + i]
+    out[STATE.rate_frd_rad_s], out[STATE.rate_frd_rad_s + 1], out[STATE.rate_frd_rad_s + 2] = \
+        wx, wy, wz
 
 
 @njit
 def transition(acc, f_mat):
     """``F = I + A Δt`` of the error state over the accumulated interval (``acc``)."""
-    for i in range(15):
-        for j in range(15):
+    th, v, p, bg, ba = ERR.rot_ned_rad, ERR.vel_ned_m_s, ERR.pos_ned_m, ERR.gyro_bias_rad_s, \
+        ERR.accel_bias_m_s2
+    for i in range(ERR.size):
+        for j in range(ERR.size):
             f_mat[i, j] = 1.0 if i == j else 0.0
     for i in range(3):
         for j in range(3):
-            rdt = acc[_A_R + 3 * i + j]
-            f_mat[0 + i, 9 + j] = -rdt  # δθ' = −R δb_g
-            f_mat[3 + i, 12 + j] = -rdt  # δv' = −R δb_a
-        f_mat[6 + i, 3 + i] = acc[_A_DT]  # δp' = δv
-    fx, fy, fz = acc[_A_F], acc[_A_F + 1], acc[_A_F + 2]  # R f Δt
+            rdt = acc[ACC.r_dt + 3 * i + j]
+            f_mat[th + i, bg + j] = -rdt  # δθ' = −R δb_g
+            f_mat[v + i, ba + j] = -rdt  # δv' = −R δb_a
+        f_mat[p + i, v + i] = acc[ACC.dt]  # δp' = δv
+    fx, fy, fz = acc[ACC.rf_dt], acc[ACC.rf_dt + 1], acc[ACC.rf_dt + 2]  # R f Δt
     # δv' = −[R f]× δθ
-    f_mat[3, 1], f_mat[3, 2] = fz, -fy
-    f_mat[4, 0], f_mat[4, 2] = -fz, fx
-    f_mat[5, 0], f_mat[5, 1] = fy, -fx
+    f_mat[v, th + 1], f_mat[v, th + 2] = fz, -fy
+    f_mat[v + 1, th], f_mat[v + 1, th + 2] = -fz, fx
+    f_mat[v + 2, th], f_mat[v + 2, th + 1] = fy, -fx
 
 
 @njit
 def predict_covariance(p_mat, acc, noise):
     """``P ← F P Fᵀ + Q`` over the accumulated interval; resets the accumulators.
     ``noise`` = [gyro, accel, gyro bias, accel bias] (EKF2_*_NOISE)."""
-    f_mat = np.empty((15, 15))
+    f_mat = np.empty((ERR.size, ERR.size))
     transition(acc, f_mat)
-    dt = acc[_A_DT]
+    dt = acc[ACC.dt]
     tmp = f_mat @ p_mat
     p_new = tmp @ f_mat.T
     for k in range(4):
         q = (noise[k] * dt) ** 2
+        # gyro noise drives δθ, accel noise δv, the bias noises the biases
+        at = (ERR.rot_ned_rad, ERR.vel_ned_m_s, ERR.gyro_bias_rad_s, ERR.accel_bias_m_s2)[k]
         for i in range(3):
-            p_new[3 * k + i + (3 if k >= 2 else 0), 3 * k + i + (3 if k >= 2 else 0)] += q
-    for i in range(15):
-        for j in range(15):
+            p_new[at + i, at + i] += q
+    for i in range(ERR.size):
+        for j in range(ERR.size):
             p_mat[i, j] = 0.5 * (p_new[i, j] + p_new[j, i])
-    for i in range(_A_SIZE):
+    for i in range(ACC.size):
         acc[i] = 0.0
 
 
@@ -177,7 +203,7 @@ def fuse(p_mat, dx, h_mat, innov, var, gate):
     m = innov.shape[0]
     # gate on the a-priori innovations, as EKF2 (all axes of a sensor together)
     worst = 0.0
-    ph = np.empty(15)
+    ph = np.empty(ERR.size)
     ratios = np.empty(m)
     for k in range(m):
         s = _innovation_variance(p_mat, h_mat, k, var[k], ph)
@@ -190,12 +216,12 @@ def fuse(p_mat, dx, h_mat, innov, var, gate):
     for k in range(m):
         s = _innovation_variance(p_mat, h_mat, k, var[k], ph)
         nu = innov[k]
-        for i in range(15):
+        for i in range(ERR.size):
             nu -= h_mat[k, i] * dx[i]
-        for i in range(15):
+        for i in range(ERR.size):
             dx[i] += ph[i] / s * nu
-        for i in range(15):
-            for j in range(15):
+        for i in range(ERR.size):
+            for j in range(ERR.size):
                 p_mat[i, j] -= ph[i] * ph[j] / s
         innov[k] = ratios[k]
     return worst
@@ -205,12 +231,12 @@ def fuse(p_mat, dx, h_mat, innov, var, gate):
 def _innovation_variance(p_mat, h_mat, k, var, ph):
     """``S = h P hᵀ + R`` of row ``k`` of ``H``; ``ph`` gets ``P hᵀ``."""
     s = var
-    for i in range(15):
+    for i in range(ERR.size):
         acc = 0.0
-        for j in range(15):
+        for j in range(ERR.size):
             acc += p_mat[i, j] * h_mat[k, j]
         ph[i] = acc
-    for i in range(15):
+    for i in range(ERR.size):
         s += h_mat[k, i] * ph[i]
     return s
 
@@ -218,13 +244,14 @@ def _innovation_variance(p_mat, h_mat, k, var, ph):
 @njit
 def inject(nom, dx):
     """Add the error estimate to the nominal state (``q ← exp(δθ) ⊗ q``) and zero it."""
-    _rotate_q(nom, dx[0], dx[1], dx[2], False)
+    th = ERR.rot_ned_rad
+    _rotate_q(nom, NOM.q_frd_to_ned, dx[th], dx[th + 1], dx[th + 2], False)
     for i in range(3):
-        nom[4 + i] += dx[3 + i]
-        nom[7 + i] += dx[6 + i]
-        nom[10 + i] += dx[9 + i]
-        nom[13 + i] += dx[12 + i]
-    for i in range(15):
+        nom[NOM.vel_ned_m_s + i] += dx[ERR.vel_ned_m_s + i]
+        nom[NOM.pos_ned_m + i] += dx[ERR.pos_ned_m + i]
+        nom[NOM.gyro_bias_rad_s + i] += dx[ERR.gyro_bias_rad_s + i]
+        nom[NOM.accel_bias_m_s2 + i] += dx[ERR.accel_bias_m_s2 + i]
+    for i in range(ERR.size):
         dx[i] = 0.0
 
 
@@ -287,12 +314,13 @@ class Ekf:
         self.field = np.asarray(field_ned_gauss, float)
         self.g = float(gravity_m_s2)
         self.imu_dt = float(imu_dt_s)
-        self.nom = np.zeros(N_SIZE)
-        self.nom[0] = 1.0
-        self.dx = np.zeros(E_SIZE)
-        self.P = np.zeros((E_SIZE, E_SIZE))
-        self.acc = np.zeros(_A_SIZE)
-        self.out = np.zeros(17)
+        self.nom = np.zeros(NOM.size)
+        self.nom[NOM.q_frd_to_ned] = 1.0
+        self.dx = np.zeros(ERR.size)
+        self.P = np.zeros((ERR.size, ERR.size))
+        self.acc = np.zeros(ACC.size)
+        self.out = np.zeros(STATE.size)
+        self.out[STATE.q_frd_to_ned] = 1.0
         self.noise = np.zeros(4)
         self.set_params(self.p)
         self.time_us = 0
@@ -304,7 +332,7 @@ class Ekf:
         self.innov = {"pos": np.zeros(3), "vel": np.zeros(3), "hgt": np.zeros(1),
                       "mag": np.zeros(3)}
         self._hist_t = np.full(self.HISTORY, -1, dtype=np.int64)
-        self._hist = np.zeros((self.HISTORY, 6))
+        self._hist = np.zeros((self.HISTORY, HIST.size))
         self._hist_i = 0
         self._samples = 0
 
@@ -317,11 +345,11 @@ class Ekf:
     # -- initialisation ----------------------------------------------------------------
     def align(self, accel_frd, mag_frd, pos_ned_m=(0.0, 0.0, 0.0)) -> None:
         """Start the filter at rest: attitude from the accel and mag, biases zero."""
-        self.nom[N_Q] = initial_attitude(accel_frd, mag_frd, self.field)
-        self.nom[N_V] = 0.0
-        self.nom[N_P] = pos_ned_m
-        self.nom[N_BG] = 0.0
-        self.nom[N_BA] = 0.0
+        self.nom[NS.q_frd_to_ned] = initial_attitude(accel_frd, mag_frd, self.field)
+        self.nom[NS.vel_ned_m_s] = 0.0
+        self.nom[NS.pos_ned_m] = pos_ned_m
+        self.nom[NS.gyro_bias_rad_s] = 0.0
+        self.nom[NS.accel_bias_m_s2] = 0.0
         sd = np.repeat(np.array(INIT_SD) ** 2, 3)
         self.P[:] = np.diag(sd)
         self.acc[:] = 0.0
@@ -329,9 +357,10 @@ class Ekf:
 
     def reset_horizontal(self, pos_ne_m, vel_ne_m_s, pos_sd_m, vel_sd_m_s) -> None:
         """Reset horizontal position and velocity to a GPS fix (EKF2 does at its first fix)."""
-        self.nom[7:9] = pos_ne_m
-        self.nom[4:6] = vel_ne_m_s
-        for idx, sd in ((slice(6, 8), pos_sd_m), (slice(3, 5), vel_sd_m_s)):
+        self.nom[NOM.pos_ned_m:NOM.pos_ned_m + 2] = pos_ne_m
+        self.nom[NOM.vel_ned_m_s:NOM.vel_ned_m_s + 2] = vel_ne_m_s
+        for idx, sd in ((slice(ERR.pos_ned_m, ERR.pos_ned_m + 2), pos_sd_m),
+                        (slice(ERR.vel_ned_m_s, ERR.vel_ned_m_s + 2), vel_sd_m_s)):
             self.P[idx, :] = 0.0
             self.P[:, idx] = 0.0
             for i in range(idx.start, idx.stop):
@@ -349,15 +378,15 @@ class Ekf:
             predict_covariance(self.P, self.acc, self.noise)
             i = self._hist_i
             self._hist_t[i] = time_us
-            self._hist[i, 0:3] = self.nom[N_V]
-            self._hist[i, 3:6] = self.nom[N_P]
+            self._hist[i, HS.vel_ned_m_s] = self.nom[NS.vel_ned_m_s]
+            self._hist[i, HS.pos_ned_m] = self.nom[NS.pos_ned_m]
             self._hist_i = (i + 1) % self.HISTORY
 
     def _at(self, time_us: int) -> np.ndarray:
         """Nominal [vel, pos] at (the latest step not after) ``time_us``; now if none kept."""
         ok = (self._hist_t >= 0) & (self._hist_t <= time_us)
         if time_us >= self.time_us or not ok.any():
-            return np.concatenate([self.nom[N_V], self.nom[N_P]])
+            return np.concatenate([self.nom[NS.vel_ned_m_s], self.nom[NS.pos_ned_m]])  # HIST
         i = int(np.argmax(np.where(ok, self._hist_t, -1)))
         return self._hist[i]
 
@@ -374,8 +403,8 @@ class Ekf:
             return False
         # the delayed-GPS history moves with the correction, so the next delayed
         # innovation is taken against the corrected past (as if it had been fused then)
-        self._hist[:, 0:3] += self.dx[3:6]
-        self._hist[:, 3:6] += self.dx[6:9]
+        self._hist[:, HS.vel_ned_m_s] += self.dx[ES.vel_ned_m_s]
+        self._hist[:, HS.pos_ned_m] += self.dx[ES.pos_ned_m]
         inject(self.nom, self.dx)
         return True
 
@@ -385,15 +414,17 @@ class Ekf:
         of the parameter and the receiver's accuracy (``eph_m``, ``sacc_m_s``), as EKF2."""
         p = self.p
         var_v = max(p["EKF2_GPS_V_NOISE"], sacc_m_s) ** 2
-        h_v = np.zeros((3, E_SIZE))
-        h_v[:, 3:6] = np.eye(3)
+        h_v = np.zeros((3, ERR.size))
+        h_v[:, ES.vel_ned_m_s] = np.eye(3)
         # vertical 1.2x / 1.5x the horizontal noise (as the receiver model, sim/sensors.py)
-        ok_v = self._fuse("vel", h_v, np.asarray(vel_ned_m_s) - self._at(measured_us)[0:3],
+        past = self._at(measured_us)
+        ok_v = self._fuse("vel", h_v, np.asarray(vel_ned_m_s) - past[HS.vel_ned_m_s],
                           [var_v, var_v, var_v * 1.44], p["EKF2_GPS_V_GATE"])
         var_p = max(p["EKF2_GPS_P_NOISE"], eph_m) ** 2
-        h_p = np.zeros((3, E_SIZE))
-        h_p[:, 6:9] = np.eye(3)
-        ok_p = self._fuse("pos", h_p, np.asarray(pos_ned_m) - self._at(measured_us)[3:6],
+        h_p = np.zeros((3, ERR.size))
+        h_p[:, ES.pos_ned_m] = np.eye(3)
+        past = self._at(measured_us)  # the velocity fusion moved the history
+        ok_p = self._fuse("pos", h_p, np.asarray(pos_ned_m) - past[HS.pos_ned_m],
                           [var_p, var_p, var_p * 2.25], p["EKF2_GPS_P_GATE"])
         if ok_p and ok_v:
             if self.gps_fused_since_us is None:
@@ -403,10 +434,10 @@ class Ekf:
 
     def fuse_baro(self, height_m: float) -> bool:
         """Baro height above home [m] (up)."""
-        h = np.zeros((1, E_SIZE))
-        h[0, 8] = -1.0
-        return self._fuse("hgt", h, [height_m + self.nom[9]], [self.p["EKF2_BARO_NOISE"] ** 2],
-                          self.p["EKF2_BARO_GATE"])
+        h = np.zeros((1, ERR.size))
+        h[0, ERR.pos_ned_m + 2] = -1.0  # up = -down
+        return self._fuse("hgt", h, [height_m + self.nom[NOM.pos_ned_m + 2]],
+                          [self.p["EKF2_BARO_NOISE"] ** 2], self.p["EKF2_BARO_GATE"])
 
     def fuse_mag(self, mag_frd_gauss) -> bool:
         """Magnetic heading (EKF2's EKF2_MAG_TYPE heading fusion): the body field rotated
@@ -414,10 +445,10 @@ class Ekf:
         field's. Heading only, so the magnetometer never corrects tilt (and, through the
         tilt-velocity correlation, velocity and position) but through the first-order
         coupling of a tilt error into the measured heading."""
-        innov, var, h_th = mag_heading_innovation(self.nom[N_Q], mag_frd_gauss, self.field,
-                                                  self.p["EKF2_MAG_NOISE"])
-        h = np.zeros((1, E_SIZE))
-        h[0, 0:3] = h_th
+        innov, var, h_th = mag_heading_innovation(self.nom[NS.q_frd_to_ned], mag_frd_gauss,
+                                                  self.field, self.p["EKF2_MAG_NOISE"])
+        h = np.zeros((1, ERR.size))
+        h[0, ES.rot_ned_rad] = h_th
         return self._fuse("mag", h, [innov], [var], self.p["EKF2_MAG_GATE"])
 
     # -- status ---------------------------------------------------------------------------

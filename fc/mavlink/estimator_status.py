@@ -13,7 +13,7 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fc.estimator.ekf import E_P
+from fc.estimator.ekf import ES
 
 _F = mavlink
 #: what a perfect estimate reports (truth estimator)
@@ -48,6 +48,6 @@ def estimator_report(est) -> tuple[int, tuple[float, ...], tuple[float, float]]:
         return 0, (0.0,) * 6, (0.0, 0.0)
     flags = FLAGS_GOOD if est.gps_ok() else FLAGS_NO_GPS
     r = {k: math.sqrt(max(v, 0.0)) for k, v in ekf.test_ratio.items()}
-    sd = ekf.sd(E_P)
+    sd = ekf.sd(ES.pos_ned_m)
     return flags, (r["vel"], r["pos"], r["hgt"], r["mag"], 0.0, 0.0), \
         (float(math.hypot(sd[0], sd[1])), float(sd[2]))

@@ -13,7 +13,7 @@ from filterpy.kalman import ExtendedKalmanFilter
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from fc.estimator.ekf import E_SIZE, Ekf
+from fc.estimator.ekf import ERR, Ekf
 from fc.modes import Result
 from fc.runner import Simulation
 from sim.airframe import load_airframe
@@ -79,8 +79,8 @@ class FilterpyReference:
     def __init__(self, params, field, ekf0):
         self.p = params
         self.field = np.asarray(field)
-        self.kf = ExtendedKalmanFilter(dim_x=E_SIZE, dim_z=3)
-        self.kf.x = np.zeros(E_SIZE)
+        self.kf = ExtendedKalmanFilter(dim_x=ERR.size, dim_z=3)
+        self.kf.x = np.zeros(ERR.size)
         self.kf.P = ekf0.P.copy()
         w, x, y, z = ekf0.nom[0:4]
         self.rot = Rotation.from_quat([x, y, z, w])
@@ -103,7 +103,7 @@ class FilterpyReference:
         self.n += 1
         if self.n == self.every:
             big_dt = self.n * dt
-            f = np.eye(E_SIZE)
+            f = np.eye(ERR.size)
             f[0:3, 9:12] = -self.sum_r
             f[3:6, 12:15] = -self.sum_r
             f[3:6, 0:3] = -skew(self.sum_f)
@@ -127,10 +127,10 @@ class FilterpyReference:
         self.pos = self.pos + d[6:9]
         self.bg = self.bg + d[9:12]
         self.ba = self.ba + d[12:15]
-        self.kf.x = np.zeros(E_SIZE)
+        self.kf.x = np.zeros(ERR.size)
 
     def fuse_baro(self, height):
-        h = np.zeros((1, E_SIZE))
+        h = np.zeros((1, ERR.size))
         h[0, 8] = -1.0
         self.update([height + self.pos[2]], h, [self.p["EKF2_BARO_NOISE"] ** 2])
 
@@ -139,17 +139,17 @@ class FilterpyReference:
         nu = np.angle(np.exp(1j * (np.arctan2(self.field[1], self.field[0])
                                    - np.arctan2(m[1], m[0]))))
         mx, my, mz = self.field
-        h = np.zeros((1, E_SIZE))
+        h = np.zeros((1, ERR.size))
         h[0, 0:3] = [-mx * mz / (mx**2 + my**2), -my * mz / (mx**2 + my**2), 1.0]
         var = (self.p["EKF2_MAG_NOISE"] / np.hypot(mx, my)) ** 2
         self.update([nu], h, [var])
 
     def fuse_gps(self, pos, vel):
-        hv = np.zeros((3, E_SIZE))
+        hv = np.zeros((3, ERR.size))
         hv[:, 3:6] = np.eye(3)
         sv = self.p["EKF2_GPS_V_NOISE"] ** 2
         self.update(vel - self.v, hv, [sv, sv, 1.44 * sv])
-        hp = np.zeros((3, E_SIZE))
+        hp = np.zeros((3, ERR.size))
         hp[:, 6:9] = np.eye(3)
         sp = self.p["EKF2_GPS_P_NOISE"] ** 2
         self.update(pos - self.pos, hp, [sp, sp, 2.25 * sp])

@@ -12,9 +12,10 @@ import pytest
 
 from fc.control import lqr, quaternion, setpoint
 from fc.control.base import rotor_thrust_n
-from sim import quadrotor
+from fc.estimator import ekf
+from sim import quadrotor, sensors
 from sim.airframe import load_airframe
-from sim.layout import STATE, STATE_SLICES, fields, layout, span, width
+from sim.layout import ENV, IMU, STATE, STATE_SLICES, fields, layout, span, width
 from sim.quadrotor import Quadrotor, make_state, pack_params
 
 ALL = {
@@ -27,6 +28,13 @@ ALL = {
     "lqr model u": lqr.U,
     "quat gains": quaternion.GAINS,
     "quat target": quaternion.TARGET,
+    "env": ENV,
+    "imu": IMU,
+    "imu config": sensors._CFG,
+    "ekf nominal": ekf.NOM,
+    "ekf error state": ekf.ERR,
+    "ekf predict accumulators": ekf.ACC,
+    "ekf gps history": ekf.HIST,
 }
 
 
@@ -101,3 +109,29 @@ def test_vectors_that_meet_have_the_same_widths():
     a, b = lqr.hover_model(af_mass := 2.0, np.eye(3), 9.81)
     assert a.shape == (lqr.X.size, lqr.X.size) and b.shape == (lqr.X.size, lqr.U.size)
     assert b[lqr.X.vel + 2, lqr.U.thrust] == -1.0 / af_mass
+
+
+def test_ekf_output_is_the_plant_state_and_its_nominal_state_maps_onto_it():
+    """The EKF's estimate (what the controllers read) is in STATE's layout: each field of
+    the nominal state that the plant has lands where STATE puts it, the body rate is the
+    gyro less its bias, and the error state mirrors the nominal one (δθ for q)."""
+    e = ekf.Ekf(field_ned_gauss=(0.2, 0.0, 0.4))
+    assert e.out.shape == (STATE.size,)
+    assert e.out[STATE.q_frd_to_ned] == 1.0  # a unit quaternion before the first sample
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=4)
+    e.nom[ekf.NS.q_frd_to_ned] = q / np.linalg.norm(q)
+    e.nom[ekf.NS.vel_ned_m_s] = [1.0, 2.0, 3.0]
+    e.nom[ekf.NS.pos_ned_m] = [4.0, 5.0, 6.0]
+    e.nom[ekf.NS.gyro_bias_rad_s] = [0.01, 0.02, 0.03]
+    gyro = np.array([0.1, 0.2, 0.3])
+    e.predict(gyro, np.array([0.0, 0.0, -9.80665]), 1000)  # one sample, dt = 1 ms
+    for f in ("pos_ned_m", "vel_ned_m_s", "q_frd_to_ned"):
+        np.testing.assert_array_equal(e.out[STATE_SLICES[fields(STATE).index(f)]],
+                                      e.nom[getattr(ekf.NS, f)], err_msg=f)
+    np.testing.assert_allclose(e.out[STATE_SLICES.rate_frd_rad_s], gyro - [0.01, 0.02, 0.03],
+                               rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(e.out[STATE_SLICES.rotor_rad_s], 0.0)
+    assert fields(ekf.ERR)[1:] == fields(ekf.NOM)[1:]
+    assert width(ekf.ERR, "rot_ned_rad") == width(ekf.NOM, "q_frd_to_ned") - 1
+    assert fields(ekf.HIST) == ("vel_ned_m_s", "pos_ned_m")
