@@ -59,7 +59,6 @@ class Navigator:
         self.takeoff_alt_m: float | None = None
         self.cruise_override_m_s: float | None = None
         self.landing = False
-        self.land_after_s: float | None = None
         self.seq_reached = -1
         self._mission_started = False
         self._mission_complete = False
@@ -102,7 +101,6 @@ class Navigator:
     # -- events from the flight controller -------------------------------------------------
     def on_mode(self, mode: modes.Mode) -> None:
         self.landing = False
-        self.land_after_s = None
         if mode == modes.MISSION and self.fc.mission.version != self._mission_version:
             self._reset_mission_progress()
         self._start(mode)
@@ -219,11 +217,7 @@ class Navigator:
         pos = self._stopping_point()
         yaw = self._current_yaw()
         self._hold_pos, self._hold_yaw = pos, yaw
-        start = self.now_s
         while True:
-            if self.land_after_s is not None and self.now_s - start >= self.land_after_s:
-                yield from self._land()
-                return
             yield self._hold_setpoint(pos, yaw)
 
     def _path(self, points_ned_m, speed_m_s: float, acceptance_radius_m: float) -> WaypointPath:
@@ -239,7 +233,8 @@ class Navigator:
                 if abs(d[2]) > 1e-6:
                     speed = min(speed, vz_max * n / abs(d[2]))
         return WaypointPath(points, cruise_m_s=speed, acceptance_m=acceptance_radius_m,
-                            accel_m_s2=min(p["MPC_ACC_HOR"], p["MPC_ACC_VERT"]))
+                            accel_m_s2=min(p["MPC_ACC_HOR"], p["MPC_ACC_UP_MAX"],
+                                           p["MPC_ACC_DOWN_MAX"]))
 
     def _follow(self, path: WaypointPath, yaw: float, targets=(), on_reached=None
                 ) -> Iterator[Setpoint]:

@@ -5,11 +5,13 @@ This one declaration feeds the code (``ParamStore.get``), the MAVLink parameter 
 (``python -m fc params-doc`` writes docs/PARAMETERS.md).
 
 Names follow PX4 where ground stations and MAVSDK look for them (MIS_TAKEOFF_ALT,
-MPC_XY_CRUISE, RTL_RETURN_ALT, MPC_XY_VEL_MAX, COM_*, NAV_*, BAT_*, GF_*); the rest use a
-short module prefix (FC_ loop, CTRL_ controller selection, QC_ quaternion law gains, LQR_
-Euler-LQR weights, SIM_ simulator). Controller gains are declared by the controllers
-themselves (``GAIN_SPECS``) and turned into parameters here, defaults taken from the
-airframe file, so they too are declared once.
+MPC_XY_CRUISE, RTL_RETURN_ALT, MPC_XY_VEL_MAX, COM_*, NAV_*, BAT_*, GF_*, SIM_BAT_*), and a
+PX4 name carries PX4's type, unit, values and default (tests/fc/test_px4_params.py holds
+PX4's definitions and the documented deviations); the rest use a module prefix PX4 does not
+use (FC_ loop, CTRL_ controller selection, QC_ quaternion law gains, LQR_ Euler-LQR
+weights). Controller gains are declared by the controllers themselves (``GAIN_SPECS``)
+and turned into parameters here, defaults taken from the airframe file, so they too are
+declared once.
 """
 
 from __future__ import annotations
@@ -64,10 +66,15 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
               reboot=True),
     # read by ground stations with PX4 identity; the emulator itself does not act on them
     ParamSpec("SYS_AUTOSTART", I, 4001, 0, 9999999, "",
-              "Airframe id shown by ground stations (4001: generic quadcopter); informational"),
-    ParamSpec("COM_RC_IN_MODE", I, 4, 0, 4, "",
-              "Manual control input; the emulator has none (informational)",
-              values={4: "stick input disabled"}),
+              "Airframe id shown by ground stations (PX4 default 0; 4001 is the id PX4 SITL's "
+              "generic quadcopter boots with); informational", reboot=True),
+    ParamSpec("COM_RC_IN_MODE", I, 4, 0, 8, "",
+              "Manual control input source (PX4 default 3; the emulator reads no sticks, so "
+              "4); informational",
+              values={0: "RC only", 1: "MAVLink only", 2: "RC or MAVLink with fallback",
+                      3: "RC or MAVLink keep first", 4: "Disable manual control",
+                      5: "Prio: RC > MAVL 1 > MAVL 2", 6: "Prio: MAVL 1 > MAVL 2 > RC",
+                      7: "Prio: RC > MAVL 2 > MAVL 1", 8: "Prio: MAVL 2 > MAVL 1 > RC"}),
     # controller selection (the Crazyflie-style controller table, fc/control/__init__.py)
     ParamSpec("CTRL_TYPE", I, 0, 0, 1, "", "Attitude/position controller",
               values={0: "quaternion (thesis sec. 3.3)", 1: "Euler-LQR (thesis sec. 3.2)"}),
@@ -78,50 +85,68 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("FC_TIMING_RPT", R, 1.0, 0.0, 10.0, "s",
               "Interval of the loop-timing report (NAMED_VALUE_FLOAT T_*) to the ground (0 = off)"),
     # takeoff, mission, navigation
-    ParamSpec("MIS_TAKEOFF_ALT", R, 2.5, 0.5, 100.0, "m", "Takeoff altitude above home"),
+    ParamSpec("MIS_TAKEOFF_ALT", R, 2.5, 0.5, 100.0, "m",
+              "Default takeoff altitude above home (PX4 has no maximum and a minimum of 0)"),
     ParamSpec("NAV_ACC_RAD", R, 2.0, 0.05, 200.0, "m",
-              "Default waypoint acceptance radius (items with param2 = 0)"),
-    ParamSpec("MPC_XY_CRUISE", R, 5.0, 0.5, 20.0, "m/s", "Horizontal cruise speed in missions"),
-    ParamSpec("MPC_XY_VEL_MAX", R, 12.0, 0.5, 20.0, "m/s", "Maximum horizontal speed"),
-    ParamSpec("MPC_Z_VEL_MAX_UP", R, 3.0, 0.5, 8.0, "m/s", "Maximum climb speed"),
-    ParamSpec("MPC_Z_VEL_MAX_DN", R, 1.5, 0.5, 4.0, "m/s", "Maximum descent speed"),
-    ParamSpec("MPC_ACC_HOR", R, 3.0, 0.5, 15.0, "m/s^2", "Horizontal acceleration limit"),
-    ParamSpec("MPC_ACC_VERT", R, 3.0, 0.5, 10.0, "m/s^2", "Vertical acceleration limit"),
-    ParamSpec("MPC_LAND_SPEED", R, 0.7, 0.2, 3.0, "m/s", "Final landing descent speed"),
+              "Default waypoint acceptance radius (items with param2 = 0). PX4 default 10 m; "
+              "2 m here: the mission path blends each corner inside this radius, and 10 m "
+              "would round a 20 m square into a circle"),
+    ParamSpec("MPC_XY_CRUISE", R, 5.0, 3.0, 20.0, "m/s",
+              "Default horizontal velocity in autonomous modes (missions, return, goto)"),
+    ParamSpec("MPC_XY_VEL_MAX", R, 12.0, 0.5, 20.0, "m/s",
+              "Maximum horizontal velocity (PX4 minimum 0; 0.5 here so a path always moves)"),
+    ParamSpec("MPC_Z_VEL_MAX_UP", R, 3.0, 0.5, 8.0, "m/s", "Maximum ascent velocity"),
+    ParamSpec("MPC_Z_VEL_MAX_DN", R, 1.5, 0.5, 4.0, "m/s", "Maximum descent velocity"),
+    ParamSpec("MPC_ACC_HOR", R, 3.0, 2.0, 15.0, "m/s^2",
+              "Acceleration for autonomous modes (horizontal)"),
+    ParamSpec("MPC_ACC_UP_MAX", R, 4.0, 2.0, 15.0, "m/s^2", "Maximum upwards acceleration"),
+    ParamSpec("MPC_ACC_DOWN_MAX", R, 3.0, 2.0, 15.0, "m/s^2", "Maximum downwards acceleration"),
+    ParamSpec("MPC_LAND_SPEED", R, 0.7, 0.6, 3.0, "m/s",
+              "Landing descend rate (PX4 has no maximum)"),
     ParamSpec("MPC_LAND_ALT2", R, 5.0, 0.0, 122.0, "m",
               "Below this height a landing descends at MPC_LAND_SPEED (above: MPC_Z_VEL_MAX_DN)"),
-    ParamSpec("MPC_TKO_SPEED", R, 1.5, 0.5, 5.0, "m/s", "Takeoff climb speed"),
-    ParamSpec("RTL_RETURN_ALT", R, 30.0, 0.0, 150.0, "m",
+    ParamSpec("MPC_TKO_SPEED", R, 1.5, 1.0, 5.0, "m/s", "Takeoff climb rate"),
+    ParamSpec("RTL_RETURN_ALT", R, 60.0, 0.0, 150.0, "m",
               "Return altitude above home (climb to it first when lower)"),
-    ParamSpec("RTL_DESCEND_ALT", R, 10.0, 2.0, 100.0, "m",
-              "Altitude above home at which RTL starts its final descent"),
+    ParamSpec("RTL_DESCEND_ALT", R, 30.0, 0.0, 150.0, "m",
+              "Altitude above home the return descends to before RTL_LAND_DELAY and landing"),
     ParamSpec("RTL_LAND_DELAY", R, 0.0, -1.0, 300.0, "s",
               "Hover time above home before landing (-1 = hover forever)"),
     ParamSpec("COM_DISARM_LAND", R, 2.0, -1.0, 20.0, "s",
-              "Auto-disarm this long after landing (-1 = off)"),
+              "Auto-disarm this long after landing (0 or less = off)"),
     ParamSpec("COM_DISARM_PRFLT", R, 10.0, -1.0, 60.0, "s",
-              "Auto-disarm this long after arming without takeoff (-1 = off)"),
+              "Auto-disarm this long after arming without takeoff (0 or less = off)"),
     # failsafes
     ParamSpec("COM_OF_LOSS_T", R, 1.0, 0.1, 60.0, "s", "Offboard setpoint stream loss timeout"),
-    ParamSpec("COM_OBL_ACT", I, 0, 0, 2, "", "Action on offboard loss",
-              values={0: "hold then land", 1: "land", 2: "return"}),
-    ParamSpec("COM_DL_LOSS_T", R, 10.0, 1.0, 300.0, "s", "Ground-station heartbeat loss timeout"),
-    ParamSpec("NAV_DLL_ACT", I, 2, 0, 3, "", "Action on ground-station link loss (in air)",
-              values={0: "disabled", 1: "hold", 2: "return", 3: "land"}),
-    ParamSpec("COM_LOW_BAT_ACT", I, 3, 0, 3, "", "Battery failsafe action",
-              values={0: "warning", 1: "return", 2: "land", 3: "return at low, land at critical"}),
-    ParamSpec("BAT_LOW_THR", R, 0.15, 0.12, 0.5, "", "Battery low threshold (fraction)"),
-    ParamSpec("BAT_CRIT_THR", R, 0.07, 0.05, 0.25, "", "Battery critical threshold (fraction)"),
-    ParamSpec("GF_ACTION", I, 2, 0, 3, "", "Geofence breach action",
-              values={0: "none", 1: "warning", 2: "return", 3: "land"}),
+    ParamSpec("COM_OBL_RC_ACT", I, 0, 0, 7, "",
+              "Action on offboard loss; the manual modes need stick input, without it PX4 "
+              "falls back to Hold",
+              values={0: "Position mode", 1: "Altitude mode", 2: "Stabilized", 3: "Return mode",
+                      4: "Land mode", 5: "Hold mode", 6: "Terminate", 7: "Disarm"}),
+    ParamSpec("COM_DL_LOSS_T", I, 10, 5, 300, "s", "Ground-station heartbeat loss timeout"),
+    ParamSpec("NAV_DLL_ACT", I, 0, 0, 6, "", "Action on ground-station link loss (in air)",
+              values={0: "Disabled", 1: "Hold mode", 2: "Return mode", 3: "Land mode",
+                      5: "Terminate", 6: "Disarm"}),
+    ParamSpec("COM_LOW_BAT_ACT", I, 0, 0, 3, "",
+              "Battery failsafe action (at BAT_LOW_THR always a warning)",
+              values={0: "Warning", 2: "Land mode",
+                      3: "Return at critical level, land at emergency level"}),
+    ParamSpec("BAT_LOW_THR", R, 0.15, 0.12, 0.4, "norm", "Battery low threshold (fraction)"),
+    ParamSpec("BAT_CRIT_THR", R, 0.07, 0.05, 0.1, "norm", "Battery critical threshold (fraction)"),
+    ParamSpec("BAT_EMERGEN_THR", R, 0.05, 0.03, 0.07, "norm",
+              "Battery emergency threshold (fraction)"),
+    ParamSpec("GF_ACTION", I, 2, 0, 5, "", "Geofence breach action",
+              values={0: "None", 1: "Warning", 2: "Hold mode", 3: "Return mode", 4: "Terminate",
+                      5: "Land mode"}),
     ParamSpec("GF_MAX_HOR_DIST", R, 0.0, 0.0, 10000.0, "m",
               "Geofence: maximum horizontal distance from home (0 = off)"),
     ParamSpec("GF_MAX_VER_DIST", R, 0.0, 0.0, 10000.0, "m",
               "Geofence: maximum altitude above home (0 = off)"),
     # simulator
-    ParamSpec("SIM_BAT_DRAIN", R, 0.0, 0.0, 100000.0, "s",
-              "Simulated battery: seconds from full to empty when flying (0 = use capacity)"),
-    ParamSpec("SIM_BAT_MIN_PCT", R, 0.0, 0.0, 100.0, "%",
+    ParamSpec("SIM_BAT_DRAIN", R, 0.0, 0.0, 86400.0, "s",
+              "Simulated battery: seconds from full to empty while armed. 0 (not in PX4, "
+              "whose default is 60 s): drain by the rotors' power and the airframe's capacity"),
+    ParamSpec("SIM_BAT_MIN_PCT", R, 50.0, 0.0, 100.0, "%",
               "Simulated battery never drains below this percentage"),
 )
 # fmt: on
@@ -239,6 +264,9 @@ class ParamStore:
             raise ParamError(f"{name}: integer parameter, got {value}")
         if not spec.min <= value <= spec.max:
             raise ParamError(f"{name}: {value:g} outside [{spec.min:g}, {spec.max:g}] {spec.unit}")
+        if spec.values and int(value) not in spec.values:
+            raise ParamError(f"{name}: {int(value)} is not one of its values "
+                             f"{sorted(spec.values)}")
         coerced = self._coerce(spec, value)
         for validator in self._validators:
             reason = validator(name, coerced)
@@ -269,7 +297,7 @@ class ParamStore:
         """
         changed = {s.name: self._values[s.name] for s in self.specs
                    if self._values[s.name] != self._coerce(s, s.default)}
-        atomic_write_text(path, json.dumps({"format": "quadfc-params-1", "params": changed},
+        atomic_write_text(path, json.dumps({"format": PARAMS_FORMAT, "params": changed},
                                            indent=1, sort_keys=True) + "\n")
 
     def load(self, path: str | os.PathLike) -> list[str]:
@@ -280,7 +308,10 @@ class ParamStore:
         """
         problems: list[str] = []
         data = json.loads(Path(path).read_text())
-        for name, value in data.get("params", {}).items():
+        saved = data.get("params", {})
+        if data.get("format") == "quadfc-params-1":
+            saved = migrate_v1(saved)
+        for name, value in saved.items():
             try:
                 self.set(name, value)
             except ParamError as exc:
@@ -292,6 +323,15 @@ class ParamStore:
         lines = ["# Parameters", "",
                  "Generated by `python -m fc params-doc` from `fc/params.py`. Defaults of the",
                  "controller gains come from the airframe file (here: the default airframe).", "",
+                 "A PX4 name means what it means in PX4: same type, unit, enum values and",
+                 "default, no value PX4's range excludes (tests/fc/test_px4_params.py holds PX4's",
+                 "definitions with the PX4-Autopilot file and commit each was read from, and",
+                 "every deviation with its reason; descriptions below name a different",
+                 "default). Parameters PX4 does not have use the prefixes CTRL_ (controller",
+                 "selection), FC_ (loop rates and reports), QC_ (quaternion law gains) and",
+                 "LQR_ (Euler-LQR weights), which PX4 does not use. Parameter files written",
+                 "before these names and values (format quadfc-params-1) are read in today's",
+                 "meanings.", "",
                  "| name | type | default | min | max | unit | description |",
                  "| --- | --- | --- | --- | --- | --- | --- |"]
         for s in self.specs:
@@ -303,6 +343,34 @@ class ParamStore:
             lines.append(f"| {s.name} | {s.type.name} | {s.default:g} | {s.min:g} | {s.max:g} "
                          f"| {s.unit} | {desc} |")
         return "\n".join(lines) + "\n"
+
+
+#: the parameter file's format; version 1 used names and values PX4 gives other meanings
+PARAMS_FORMAT = "quadfc-params-2"
+
+
+def migrate_v1(saved: dict) -> dict:
+    """A quadfc-params-1 file's values in today's names and PX4's value meanings.
+
+    Version 1 had GF_ACTION 2 = return, 3 = land (PX4: 2 Hold, 3 Return, 5 Land),
+    COM_OBL_ACT (0 hold then land, 1 land, 2 return; PX4 >= 1.14 has COM_OBL_RC_ACT),
+    COM_LOW_BAT_ACT 1/3 returning at BAT_LOW_THR (PX4 warns at low and returns at critical:
+    both become 3), and one MPC_ACC_VERT for PX4's MPC_ACC_UP_MAX / MPC_ACC_DOWN_MAX.
+    """
+    out = dict(saved)
+    if "GF_ACTION" in out:
+        out["GF_ACTION"] = {2: 3, 3: 5}.get(int(out["GF_ACTION"]), out["GF_ACTION"])
+    if "COM_OBL_ACT" in out:
+        out["COM_OBL_RC_ACT"] = {0: 5, 1: 4, 2: 3}.get(int(out.pop("COM_OBL_ACT")), 5)
+    if "COM_LOW_BAT_ACT" in out:
+        out["COM_LOW_BAT_ACT"] = {1: 3}.get(int(out["COM_LOW_BAT_ACT"]), out["COM_LOW_BAT_ACT"])
+    if "MPC_ACC_VERT" in out:
+        acc = out.pop("MPC_ACC_VERT")
+        out.setdefault("MPC_ACC_UP_MAX", acc)
+        out.setdefault("MPC_ACC_DOWN_MAX", acc)
+    if "COM_DL_LOSS_T" in out:  # REAL32 in version 1, INT32 seconds in PX4
+        out["COM_DL_LOSS_T"] = round(float(out["COM_DL_LOSS_T"]))
+    return out
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:

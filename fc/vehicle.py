@@ -49,9 +49,16 @@ LANDED_ALT_M, LANDED_SPEED_M_S, LANDED_THRUST_FRACTION = 0.05, 0.3, 0.9
 #: height above which a landed vehicle counts as in the air again [m]
 AIRBORNE_ALT_M = 0.1
 
-#: offboard lost with COM_OBL_ACT = hold: hover this long, then land [s] (PX4 holds, then
-#: lands when no pilot takes over; there is no pilot here)
-OFFBOARD_LOSS_HOLD_S = 5.0
+#: failsafe actions that are not a mode: a warning only, and motors off in the air (PX4's
+#: Terminate and Disarm are the same for a multicopter without a parachute)
+WARN, TERMINATE = "warn", "terminate"
+#: parameter value -> action, as PX4's commander/failsafe/failsafe.cpp reads them
+#: (COM_OBL_RC_ACT 0..2 are Position/Altitude/Stabilized, which need stick input: without
+#: it PX4 falls back to Hold)
+OFFBOARD_LOSS_ACTIONS = {0: modes.HOLD, 1: modes.HOLD, 2: modes.HOLD, 3: modes.RTL,
+                         4: modes.LAND, 5: modes.HOLD, 6: TERMINATE, 7: TERMINATE}
+LINK_LOSS_ACTIONS = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND, 5: TERMINATE, 6: TERMINATE}
+GEOFENCE_ACTIONS = {1: WARN, 2: modes.HOLD, 3: modes.RTL, 4: TERMINATE, 5: modes.LAND}
 
 
 def _zero_output() -> ControlOutput:
@@ -387,40 +394,48 @@ class FlightController:
         now = self.wall_clock()
         mode = self.px4_mode
         p = self.params
-        # offboard stream lost -> hold, then land (COM_OBL_ACT)
+        # offboard stream lost (COM_OBL_RC_ACT); PX4 falls back Position -> Altitude ->
+        # Stabilized -> Hold when a manual mode cannot run (no stick input here)
         if mode == modes.OFFBOARD and now - self.offboard_wall_s > p["COM_OF_LOSS_T"]:
-            action = {0: modes.HOLD, 1: modes.LAND, 2: modes.RTL}[int(p["COM_OBL_ACT"])]
-            self._enter_failsafe("offboard setpoints lost", action)
-            if action == modes.HOLD:
-                self.navigator.land_after_s = OFFBOARD_LOSS_HOLD_S
+            self._failsafe_action("offboard setpoints lost", "offboard",
+                                  OFFBOARD_LOSS_ACTIONS[int(p["COM_OBL_RC_ACT"])])
         # ground-station link lost (only once a ground station was seen)
         if self.gcs_seen_wall_s is not None and now - self.gcs_seen_wall_s > p["COM_DL_LOSS_T"]:
-            action = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND}.get(int(p["NAV_DLL_ACT"]))
+            action = LINK_LOSS_ACTIONS.get(int(p["NAV_DLL_ACT"]))
             if action is not None and self.failsafe != "link":
-                self._enter_failsafe("ground-station link lost", action, kind="link")
-        # battery
+                self._failsafe_action("ground-station link lost", "link", action)
+        # battery: a warning at BAT_LOW_THR; COM_LOW_BAT_ACT acts at critical and emergency
         _, _, remaining = self.battery
         act = int(p["COM_LOW_BAT_ACT"])
-        if remaining <= p["BAT_CRIT_THR"] and self.failsafe != "battery_critical" and act >= 2:
-            self._enter_failsafe("battery critical", modes.LAND, kind="battery_critical")
-        elif remaining <= p["BAT_LOW_THR"] and self.failsafe not in ("battery_low",
-                                                                      "battery_critical"):
-            if act in (1, 3):
-                self._enter_failsafe("battery low", modes.RTL, kind="battery_low")
-            else:
-                self.failsafe = "battery_low"
-                self.statustext(Severity.WARNING, "Battery low")
+        if remaining <= p["BAT_EMERGEN_THR"]:
+            if self.failsafe != "battery_emergency":
+                self._failsafe_action("battery emergency", "battery_emergency",
+                                      modes.LAND if act in (2, 3) else WARN)
+        elif remaining <= p["BAT_CRIT_THR"]:
+            if self.failsafe not in ("battery_critical", "battery_emergency"):
+                self._failsafe_action("battery critical", "battery_critical",
+                                      {2: modes.LAND, 3: modes.RTL}.get(act, WARN))
+        elif remaining <= p["BAT_LOW_THR"] and self.failsafe is None:
+            self._failsafe_action("battery low", "battery_low", WARN)
         # geofence
         hor, ver = p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"]
         x, y, z = self.est[0:3].tolist()
         breach = (hor > 0 and math.hypot(x, y) > hor) or (ver > 0 and -z > ver)
         if breach and self.failsafe != "geofence" and mode not in (modes.RTL, modes.LAND):
-            action = {2: modes.RTL, 3: modes.LAND}.get(int(p["GF_ACTION"]))
+            action = GEOFENCE_ACTIONS.get(int(p["GF_ACTION"]))
             if action is not None:
-                self._enter_failsafe("geofence breached", action, kind="geofence")
-            elif int(p["GF_ACTION"]) == 1:
-                self.failsafe = "geofence"
-                self.statustext(Severity.WARNING, "Geofence breached")
+                self._failsafe_action("geofence breached", "geofence", action)
+
+    def _failsafe_action(self, why: str, kind: str, action) -> None:
+        """Do a failsafe action: WARN, TERMINATE (motors off, in the air too) or a mode."""
+        self.failsafe = kind
+        if action == WARN:
+            self.statustext(Severity.WARNING, why[0].upper() + why[1:])
+        elif action == TERMINATE:
+            self.statustext(Severity.EMERGENCY, f"Failsafe: {why}, flight termination")
+            self._disarm(f"flight termination: {why}")
+        else:
+            self._enter_failsafe(why, action, kind=kind)
 
     def _enter_failsafe(self, why: str, mode: modes.Mode, kind: str | None = None) -> None:
         self.failsafe = kind or why
@@ -504,8 +519,9 @@ class FlightController:
             return Result.DENIED, "Offboard denied: no recent setpoint"
         if mode == self.px4_mode:
             return Result.ACCEPTED, ""
-        if self.failsafe in ("battery_critical",) and mode not in (modes.LAND,):
-            return Result.DENIED, "Mode change denied: battery critical, landing"
+        if self.failsafe in ("battery_critical", "battery_emergency") and \
+                self.px4_mode == modes.LAND and mode != modes.LAND:
+            return Result.DENIED, "Mode change denied: battery failsafe, landing"
         self.failsafe = None if self.failsafe in ("geofence", "link") else self.failsafe
         self._set_mode(mode)
         return Result.ACCEPTED, ""
@@ -521,7 +537,7 @@ class FlightController:
             alt_rel = alt_amsl_m - home_alt
         if not 0.5 <= alt_rel <= 1000.0:
             return Result.DENIED, f"Takeoff denied: altitude {alt_rel:.1f} m above home"
-        if self.failsafe == "battery_critical":
+        if self.failsafe in ("battery_critical", "battery_emergency"):
             return Result.DENIED, "Takeoff denied: battery critical"
         self.navigator.takeoff_alt_m = alt_rel
         self._set_mode(modes.TAKEOFF)

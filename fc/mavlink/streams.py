@@ -214,7 +214,9 @@ class Telemetry:
         params = fc.params
         state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
         if math.isfinite(remaining):
-            if "BAT_CRIT_THR" in params and remaining <= params.get("BAT_CRIT_THR"):
+            if "BAT_EMERGEN_THR" in params and remaining <= params.get("BAT_EMERGEN_THR"):
+                state = mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY
+            elif "BAT_CRIT_THR" in params and remaining <= params.get("BAT_CRIT_THR"):
                 state = mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL
             elif "BAT_LOW_THR" in params and remaining <= params.get("BAT_LOW_THR"):
                 state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW

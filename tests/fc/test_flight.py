@@ -199,16 +199,22 @@ def test_offboard_needs_a_fresh_stream_and_flies_position_setpoints():
     assert fc.px4_mode == modes.OFFBOARD
 
 
-def test_offboard_loss_holds_then_lands():
+@pytest.mark.parametrize(("action", "mode"), [(0, modes.HOLD), (4, modes.LAND),
+                                            (3, modes.RTL)])
+def test_offboard_loss_does_com_obl_rc_act(action, mode):
+    """PX4's COM_OBL_RC_ACT: 0 (Position) needs sticks, so it falls back to Hold and stays."""
     sim = make_sim()
     fc = sim.fc
+    fc.params.set("COM_OBL_RC_ACT", action)
     take_off(sim, 4.0)
     offboard_position(fc, [0.0, 0.0, -4.0])
     fc.cmd_set_mode(*modes.OFFBOARD)
     sim.run(fc.params["COM_OF_LOSS_T"] + 0.1)  # stream stops
-    assert fc.px4_mode == modes.HOLD and fc.failsafe
-    sim.run(20.0)
-    assert fc.landed
+    assert fc.px4_mode == mode and fc.failsafe == "offboard"
+    if mode == modes.HOLD:
+        sim.run(10.0)
+        assert fc.px4_mode == modes.HOLD and not fc.landed
+        assert abs(fc.pos_ned_m[2] + 4.0) < 0.2
 
 
 def test_offboard_setpoint_with_nan_used_field_or_bad_combination_is_refused():
@@ -218,39 +224,82 @@ def test_offboard_setpoint_with_nan_used_field_or_bad_combination_is_refused():
     assert sim.fc.offboard_sp is None
 
 
-def test_battery_low_returns_and_critical_lands():
+def test_battery_low_warns_critical_returns_emergency_lands():
+    """COM_LOW_BAT_ACT 3 (PX4): a warning at low, Return at critical, Land at emergency."""
     sim = make_sim()
     fc = sim.fc
     fc.params.set("RTL_RETURN_ALT", 6.0)
+    fc.params.set("SIM_BAT_MIN_PCT", 0.0)  # the levels below are set by hand
+    fc.params.set("COM_LOW_BAT_ACT", 3)
     take_off(sim, 5.0)
     fc.cmd_reposition(*fc.geo.to_geodetic([40.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
     sim.run(12.0)
     sim.battery.remaining = fc.params["BAT_LOW_THR"] - 0.01
     sim.run(0.1)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "battery_low"
-    sim.run(5.0)
-    sim.battery.remaining = fc.params["BAT_CRIT_THR"] - 0.01
+    assert fc.px4_mode == modes.HOLD and fc.failsafe == "battery_low"  # a warning only
+    sim.battery.remaining = fc.params["BAT_CRIT_THR"] - 0.005
     sim.run(0.1)
-    assert fc.px4_mode == modes.LAND
+    assert fc.px4_mode == modes.RTL and fc.failsafe == "battery_critical"
+    sim.run(5.0)
+    sim.battery.remaining = fc.params["BAT_EMERGEN_THR"] - 0.01
+    sim.run(0.1)
+    assert fc.px4_mode == modes.LAND and fc.failsafe == "battery_emergency"
     assert fc.cmd_set_mode(*modes.HOLD)[0] == Result.DENIED
     sim.run(30.0)
     assert fc.landed
 
 
-def test_geofence_breach_returns():
+def test_battery_default_action_only_warns():
+    sim = make_sim()
+    fc = sim.fc
+    fc.params.set("SIM_BAT_MIN_PCT", 0.0)
+    take_off(sim, 5.0)
+    sim.battery.remaining = fc.params["BAT_EMERGEN_THR"] - 0.01
+    sim.run(0.1)
+    assert fc.px4_mode == modes.HOLD and fc.failsafe == "battery_emergency"
+
+
+@pytest.mark.parametrize(("action", "mode"), [(2, modes.HOLD), (3, modes.RTL), (5, modes.LAND)])
+def test_geofence_breach_does_gf_action(action, mode):
+    """GF_ACTION as PX4: 2 Hold (the default), 3 Return, 5 Land."""
     sim = make_sim()
     fc = sim.fc
     fc.params.set("GF_MAX_HOR_DIST", 15.0)
+    if action != 2:
+        fc.params.set("GF_ACTION", action)
     take_off(sim, 5.0)
     fc.cmd_reposition(*fc.geo.to_geodetic([30.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
-    sim.run(20.0, until=lambda: fc.px4_mode == modes.RTL)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "geofence"
+    sim.run(20.0, until=lambda: fc.failsafe == "geofence")
+    assert fc.px4_mode == mode and fc.failsafe == "geofence"
     assert 15.0 < fc.pos_ned_m[0] < 19.0
+
+
+def test_geofence_terminate_stops_the_motors_in_the_air():
+    sim = make_sim()
+    fc = sim.fc
+    fc.params.set("GF_MAX_VER_DIST", 3.0)
+    fc.params.set("GF_ACTION", 4)
+    fc.params.set("MIS_TAKEOFF_ALT", 5.0)
+    fc.cmd_takeoff(math.nan)
+    fc.cmd_arm(True)
+    sim.run(10.0, until=lambda: not fc.armed)
+    assert not fc.armed and fc.failsafe == "geofence" and 3.0 < -fc.pos_ned_m[2] < 3.5
+    assert any("termination" in e[2] for e in fc.events if e[0] == "statustext")
+
+
+def test_ground_station_link_loss_is_off_by_default():
+    sim = make_sim()
+    fc = sim.fc
+    take_off(sim, 5.0)
+    fc.on_gcs_heartbeat(255, 190)
+    sim.run(fc.params["COM_DL_LOSS_T"] + 0.1)
+    assert fc.px4_mode == modes.HOLD and fc.failsafe is None
 
 
 def test_ground_station_link_loss_returns_and_recovery_is_reported():
     sim = make_sim()
     fc = sim.fc
+    fc.params.set("NAV_DLL_ACT", 2)
     take_off(sim, 5.0)
     fc.on_gcs_heartbeat(255, 190)
     sim.run(fc.params["COM_DL_LOSS_T"] + 0.1)

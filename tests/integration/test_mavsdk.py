@@ -75,6 +75,7 @@ def test_mission_upload_download_start_finish_and_rtl(emulator):
         home = await first(drone.telemetry.home())
         plan = plan_square(home.latitude_deg, home.longitude_deg)
         await drone.mission.set_return_to_launch_after_mission(False)
+        await drone.param.set_param_float("RTL_RETURN_ALT", 10.0)  # PX4's 60 m: a long climb
         await drone.mission.upload_mission(plan)
         back = await drone.mission.download_mission()
         assert len(back.mission_items) == 4

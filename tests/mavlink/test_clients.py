@@ -50,8 +50,8 @@ def test_mavproxy(tmp_path):
         t0 = time.monotonic()
         n = int(mp.expect(r"Received (\d+) parameters", timeout=10).group(1))
         assert n > 30 and time.monotonic() - t0 < 6  # FTP NAK: no 12 s FTP timeout
-        mp.send("param show NAV_DLL_ACT")
-        mp.expect(r"NAV_DLL_ACT\s+2\b")  # INT32, bytewise
+        mp.send("param show GF_ACTION")
+        mp.expect(r"GF_ACTION\s+2\b")  # INT32, bytewise
         mp.send("param set MIS_TAKEOFF_ALT 4.5")
         for _ in range(10):  # "show" prints MAVProxy's copy: updated by the PARAM_VALUE echo
             mp.send("param show MIS_TAKEOFF_ALT")

@@ -100,9 +100,9 @@ def test_read_by_name_and_index(vehicle):
     g.send(g.mav.param_request_read_encode(1, 1, b"MPC_XY_CRUISE", -1))
     m = value_msg(g, "MPC_XY_CRUISE")
     assert m.param_value == pytest.approx(5.0) and m.param_index == store.index("MPC_XY_CRUISE")
-    index = store.index("NAV_DLL_ACT")
+    index = store.index("GF_ACTION")
     g.send(g.mav.param_request_read_encode(1, 1, b"", index))
-    m = value_msg(g, "NAV_DLL_ACT")
+    m = value_msg(g, "GF_ACTION")
     assert m.param_type == M.MAV_PARAM_TYPE_INT32 and int32_of(m) == 2
 
 
@@ -128,7 +128,7 @@ def test_set_int32_bytewise(vehicle):
     ("MIS_TAKEOFF_ALT", math.nan, M.MAV_PARAM_TYPE_REAL32),
     ("MIS_TAKEOFF_ALT", math.inf, M.MAV_PARAM_TYPE_REAL32),
     ("MIS_TAKEOFF_ALT", 1e6, M.MAV_PARAM_TYPE_REAL32),  # out of [0.5, 100]
-    ("NAV_DLL_ACT", 9, M.MAV_PARAM_TYPE_INT32),  # out of [0, 3]
+    ("NAV_DLL_ACT", 9, M.MAV_PARAM_TYPE_INT32),  # out of [0, 6]
     ("NAV_DLL_ACT", 1.5, M.MAV_PARAM_TYPE_REAL32),  # not an integer
     ("NAV_DLL_ACT", 0, M.MAV_PARAM_TYPE_INT64),  # type that does not fit a float
 ])
