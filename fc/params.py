@@ -146,6 +146,8 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("SIM_BAT_DRAIN", R, 0.0, 0.0, 86400.0, "s",
               "Simulated battery: seconds from full to empty while armed. 0 (not in PX4, "
               "whose default is 60 s): drain by the rotors' power and the airframe's capacity"),
+    # PX4 v1.15 src/modules/simulation/battery_simulator: SIM_BAT_MIN_PCT 50, so a vehicle
+    # left hovering never reaches BAT_LOW_THR and returns on its own (set 0 to test that)
     ParamSpec("SIM_BAT_MIN_PCT", R, 50.0, 0.0, 100.0, "%",
               "Simulated battery never drains below this percentage"),
 )

@@ -228,8 +228,8 @@ def test_battery_low_warns_critical_returns_emergency_lands():
     """COM_LOW_BAT_ACT 3 (PX4): a warning at low, Return at critical, Land at emergency."""
     sim = make_sim()
     fc = sim.fc
+    fc.params.set("SIM_BAT_MIN_PCT", 0.0)  # the default 50 % floor keeps it above BAT_LOW_THR
     fc.params.set("RTL_RETURN_ALT", 6.0)
-    fc.params.set("SIM_BAT_MIN_PCT", 0.0)  # the levels below are set by hand
     fc.params.set("COM_LOW_BAT_ACT", 3)
     take_off(sim, 5.0)
     fc.cmd_reposition(*fc.geo.to_geodetic([40.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
@@ -257,6 +257,35 @@ def test_battery_default_action_only_warns():
     sim.battery.remaining = fc.params["BAT_EMERGEN_THR"] - 0.01
     sim.run(0.1)
     assert fc.px4_mode == modes.HOLD and fc.failsafe == "battery_emergency"
+
+
+def test_battery_floor_keeps_a_hovering_vehicle_from_returning():
+    """SIM_BAT_MIN_PCT (default 50, as PX4 SITL): with PX4's SIM_BAT_DRAIN of 60 s the
+    linear drain reaches the floor at 30 s and stays there for the rest of a 90 s hover;
+    no battery failsafe. Then the physical model: 30 simulated minutes at hover power
+    (to 15 % after ~17 min without a floor) end exactly at the floor."""
+    sim = make_sim()
+    fc = sim.fc
+    assert fc.params["SIM_BAT_MIN_PCT"] == 50.0
+    fc.params.set("SIM_BAT_DRAIN", 60.0)
+    t_armed = sim.time_s  # take_off arms at once
+    take_off(sim, 3.0)
+    sim.run(28.0 - (sim.time_s - t_armed))
+    assert fc.battery[2] == pytest.approx(1.0 - 28.0 / 60.0, abs=0.002)  # 2 s before the floor
+    sim.run(62.0)
+    assert fc.battery[2] == 0.5
+    assert fc.px4_mode == modes.HOLD and fc.failsafe is None and fc.armed
+    from sim.battery import Battery  # noqa: PLC0415
+
+    battery = Battery.from_airframe(sim.airframe)
+    hover_w = 4 * sim.airframe.k_drag * sim.airframe.hover_rotor_speed_rad_s ** 3
+    free = Battery.from_airframe(sim.airframe)
+    battery.min_remaining = 0.5
+    for _ in range(30 * 60 * 10):  # 100 ms steps
+        battery.update(hover_w, True, 0.1)
+        free.update(hover_w, True, 0.1)
+    assert free.remaining < fc.params["BAT_LOW_THR"]  # the failsafe the floor prevents
+    assert battery.remaining == 0.5
 
 
 @pytest.mark.parametrize(("action", "mode"), [(2, modes.HOLD), (3, modes.RTL), (5, modes.LAND)])
