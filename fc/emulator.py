@@ -68,12 +68,15 @@ class Emulator:
         self.sim = Simulation(af, base_rate_hz=base_rate_hz, home=home or DEFAULT_HOME,
                               params=params, wall_clock=wall_clock)
         fc = self.sim.fc
-        items, problem = self.storage.load_mission()
-        if problem:
-            self.problems.append(problem)
-        if items:
-            fc.mission.replace(items)
-        fc.mission.listeners.append(self.storage.queue_mission)
+        for kind in ("mission", "fence", "rally"):
+            store = getattr(fc, kind)
+            items, problem = self.storage.load_mission(kind)
+            problem = problem or _invalid_fence_or_rally(kind, items)
+            if problem:
+                self.problems.append(problem)
+            elif items:
+                store.replace(items)
+            store.listeners.append(lambda its, k=kind: self.storage.queue_mission(its, k))
         params.subscribe(None, lambda _n, _v: self.storage.queue_params(params))
         for text in self.problems:
             fc.statustext(4, f"Storage: {text}"[:50])
@@ -150,3 +153,20 @@ class Emulator:
             self.ulog.close()
         self.storage.queue_params(self.sim.fc.params)
         self.storage.close()
+
+
+def _invalid_fence_or_rally(kind: str, items) -> str | None:
+    """Saved fence/rally items are checked as an upload is (a hand-edited file must not
+    leave a half polygon in force); missions are checked when they fly."""
+    from fc.mavlink.fence import validate_fence_item, validate_rally_item  # noqa: PLC0415
+
+    for i, it in enumerate(items):
+        if kind == "fence":
+            result = validate_fence_item(it, list(items[:i]), len(items))
+        elif kind == "rally":
+            result = validate_rally_item(it)
+        else:
+            return None
+        if result:
+            return f"{kind}.json item {i} refused ({result}); not loaded"
+    return None

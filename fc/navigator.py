@@ -23,6 +23,7 @@ import numpy as np
 from fc import mission as ms
 from fc import modes
 from fc.control.setpoint import Setpoint
+from fc.fence import closest_return_point
 from fc.modes import Severity
 from fc.trajectories import WaypointPath
 from sim import quat
@@ -309,20 +310,26 @@ class Navigator:
         self.landing = False
 
     def _rtl(self) -> Iterator[Setpoint]:
+        """Climb, fly to the closest of home and the rally points (PX4's RTL_TYPE 0),
+        descend, wait, land. The simulated ground is flat at home's altitude: a rally
+        point's altitude is not used, the vehicle lands where it touches down."""
         fc = self.fc
         p = fc.params
         yaw = self._current_yaw()
         pos = fc.est[0:3].copy()
+        rally = [self.item_position(it) for it in fc.rally.items]
+        n, e = closest_return_point([(r[0], r[1]) for r in rally if r is not None],
+                                    float(pos[0]), float(pos[1]))
         return_alt = max(-pos[2], p["RTL_RETURN_ALT"])
         if -pos[2] < return_alt - 0.5:
             yield from self._fly_to(np.array([pos[0], pos[1], -return_alt]), yaw)
-        yield from self._fly_to(np.array([0.0, 0.0, -return_alt]), yaw)
+        yield from self._fly_to(np.array([n, e, -return_alt]), yaw)
         descend = min(return_alt, p["RTL_DESCEND_ALT"])
-        yield from self._fly_to(np.array([0.0, 0.0, -descend]), yaw)
+        yield from self._fly_to(np.array([n, e, -descend]), yaw)
         delay = p["RTL_LAND_DELAY"]
         t0 = self.now_s
         while delay < 0 or self.now_s - t0 < delay:
-            yield self._hold_setpoint([0.0, 0.0, -descend], yaw)
+            yield self._hold_setpoint([n, e, -descend], yaw)
         yield from self._land(yaw)
 
     # -- missions --------------------------------------------------------------------------

@@ -6,7 +6,8 @@ an fsync never stalls the fixed-rate loop and a crash at any moment leaves eithe
 or the new file. Files (JSON) in the vehicle's data directory:
 
 - ``params.json``: parameters that differ from their defaults,
-- ``mission.json``: the mission items verbatim (NaN kept as JSON NaN).
+- ``mission.json``: the mission items verbatim (NaN kept as JSON NaN),
+- ``fence.json``, ``rally.json``: the geofence and rally items (mission types 1, 2), alike.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from fc.params import ParamStore, atomic_write_text
 
 PARAMS_FILE = "params.json"
 MISSION_FILE = "mission.json"
+#: file of each mission store (the FlightController attribute names)
+MISSION_FILES = {"mission": MISSION_FILE, "fence": "fence.json", "rally": "rally.json"}
 
 
 def mission_to_json(items) -> str:
@@ -64,13 +67,14 @@ class Storage:
         except (ValueError, OSError) as exc:
             return [f"{self.params_path}: {exc}"]
 
-    def load_mission(self) -> tuple[list[MissionItem], str | None]:
-        if not self.mission_path.exists():
+    def load_mission(self, kind: str = "mission") -> tuple[list[MissionItem], str | None]:
+        path = self.dir / MISSION_FILES[kind]
+        if not path.exists():
             return [], None
         try:
-            return mission_from_json(self.mission_path.read_text()), None
+            return mission_from_json(path.read_text()), None
         except (ValueError, TypeError, KeyError, OSError) as exc:
-            return [], f"{self.mission_path}: {exc}"
+            return [], f"{path}: {exc}"
 
     def queue_params(self, store: ParamStore) -> None:
         """Snapshot the parameters now and write them in the background."""
@@ -79,9 +83,10 @@ class Storage:
             snapshot._values[name] = value  # a copy, already validated
         self._queue.put((self.params_path, snapshot.save))
 
-    def queue_mission(self, items) -> None:
+    def queue_mission(self, items, kind: str = "mission") -> None:
         text = mission_to_json(items)
-        self._queue.put((self.mission_path, lambda path: atomic_write_text(path, text)))
+        self._queue.put((self.dir / MISSION_FILES[kind],
+                         lambda path: atomic_write_text(path, text)))
 
     def _writer(self) -> None:
         while True:

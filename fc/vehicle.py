@@ -20,6 +20,7 @@ import numpy as np
 from fc import modes
 from fc.control import CONTROLLERS, make_controller, switch_controller
 from fc.control.setpoint import ControlOutput, Setpoint, SetpointError
+from fc.fence import areas_from_items, inside_fence
 from fc.geo import LocalFrame
 from fc.mission import MissionStore
 from fc.mixer import Mixer
@@ -93,6 +94,12 @@ class FlightController:
         self.geo = LocalFrame(*home)
         self.home = self.geo.home
         self.mission = MissionStore()
+        # geofence areas and rally points (mission types 1, 2), verbatim, and the fence
+        # areas in local NED, rebuilt on each upload (fc/fence.py)
+        self.fence = MissionStore()
+        self.rally = MissionStore()
+        self.fence_areas: tuple = ()
+        self.fence.listeners.append(self._on_fence)
         self.events: deque = deque(maxlen=512)
         self.text_listeners: list[Callable[[int, str], None]] = []  # e.g. the flight log
         self.sensor_source: Callable[[], np.ndarray] | None = None
@@ -420,11 +427,15 @@ class FlightController:
         # geofence
         hor, ver = p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"]
         x, y, z = self.est[0:3].tolist()
-        breach = (hor > 0 and math.hypot(x, y) > hor) or (ver > 0 and -z > ver)
+        breach = (hor > 0 and math.hypot(x, y) > hor) or (ver > 0 and -z > ver) or \
+            (self.fence_areas and not inside_fence(self.fence_areas, x, y))
         if breach and self.failsafe != "geofence" and mode not in (modes.RTL, modes.LAND):
             action = GEOFENCE_ACTIONS.get(int(p["GF_ACTION"]))
             if action is not None:
                 self._failsafe_action("geofence breached", "geofence", action)
+
+    def _on_fence(self, items) -> None:
+        self.fence_areas = areas_from_items(items, self.geo)
 
     def _failsafe_action(self, why: str, kind: str, action) -> None:
         """Do a failsafe action: WARN, TERMINATE (motors off, in the air too) or a mode."""
@@ -461,6 +472,10 @@ class FlightController:
             return False, "mode needs manual control input"
         if self.px4_mode == modes.MISSION and len(self.mission) == 0:
             return False, "no mission"
+        x, y = self.est[0], self.est[1]
+        if self.fence_areas and int(self.params["GF_ACTION"]) != 0 and \
+                not inside_fence(self.fence_areas, float(x), float(y)):
+            return False, "vehicle outside geofence"  # PX4's arming check
         return True, ""
 
     def cmd_arm(self, arm: bool, force: bool = False) -> tuple[int, str]:

@@ -1,4 +1,4 @@
-"""The mission protocol: upload, download, clear, set current (mission_type 0 only).
+"""The mission protocol: upload, download, clear, set current; missions, fence and rally.
 
 Upload (GCS -> vehicle), as PX4's mavlink_mission.cpp with the fixes MAVLINK.md asks for::
 
@@ -35,8 +35,12 @@ MISSION_REQUEST for any seq, in any order, any number of times, is answered with
 verbatim (MAVProxy pipelines requests and never sends the final ACK). ``current`` is 1 on
 the item ``fc.mission.current_seq``.
 
-Fence and rally (mission_type 1, 2) are not implemented (AUTOPILOT_VERSION does not claim
-them): a download gets COUNT 0, an upload MISSION_ACK UNSUPPORTED, a clear is accepted.
+Fence and rally (mission_type 1, 2; MAV_PROTOCOL_CAPABILITY_MISSION_FENCE / _RALLY in
+AUTOPILOT_VERSION) go through the same machinery into their own stores (``fc.fence``,
+``fc.rally``), items validated by fc/mavlink/fence.py; one transfer at a time, of any type.
+A vehicle without such a store answers an upload with MISSION_ACK UNSUPPORTED and a
+download with COUNT 0. MISSION_CLEAR_ALL clears its type's store (MAV_MISSION_TYPE_ALL:
+all three).
 """
 
 from __future__ import annotations
@@ -47,11 +51,18 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 import fc.mission as fc_mission
+from fc.mavlink.fence import validate_fence_item, validate_rally_item
 from fc.mavlink.transport import Destination, Source
 from fc.mission import MissionItem
 
 M = mavlink
 TYPE_MISSION = M.MAV_MISSION_TYPE_MISSION
+TYPE_FENCE = M.MAV_MISSION_TYPE_FENCE
+TYPE_RALLY = M.MAV_MISSION_TYPE_RALLY
+#: the FlightController attribute holding each mission type's store
+STORES = {TYPE_MISSION: "mission", TYPE_FENCE: "fence", TYPE_RALLY: "rally"}
+#: how STATUSTEXT names each type
+TYPE_NAMES = {TYPE_MISSION: "Mission", TYPE_FENCE: "Geofence", TYPE_RALLY: "Rally points"}
 
 #: re-request an item after this long without it at most [s wall] (and before the first
 #: round trip was measured); PX4 250 ms, MAVSDK waits 0.5 s
@@ -156,6 +167,7 @@ class _Upload:
     items: list[MissionItem]
     int_mode: bool  # ask with MISSION_REQUEST_INT (else legacy MISSION_REQUEST)
     last_request_s: float
+    mission_type: int = TYPE_MISSION
     retries: int = 0
     first_request_s: float = 0.0  # when next_seq was first asked for (round-trip sample)
     progress_s: float = 0.0  # when the last new item (or the start) was
@@ -204,6 +216,18 @@ class MissionProtocol:
     def capacity(self) -> int:
         return int(getattr(self.fc.mission, "capacity", fc_mission.MAX_ITEMS))
 
+    def _store(self, mission_type: int):
+        """The FC's store for ``mission_type``, or None when it has none."""
+        name = STORES.get(mission_type)
+        return getattr(self.fc, name, None) if name else None
+
+    def _validate(self, up: _Upload, item: MissionItem) -> int:
+        if up.mission_type == TYPE_FENCE:
+            return validate_fence_item(item, up.items, up.count)
+        if up.mission_type == TYPE_RALLY:
+            return validate_rally_item(item)
+        return validate_item(item, up.count)
+
     def _for_us(self, msg) -> bool:
         # PX4 also accepts MAV_COMP_ID_MISSIONPLANNER (190) as the target component
         ok = msg.target_system in (0, self.ep.sysid) and \
@@ -222,14 +246,14 @@ class MissionProtocol:
         if not retry:
             up.first_request_s = up.last_request_s
         name = "MISSION_REQUEST_INT" if up.int_mode else "MISSION_REQUEST"
-        self.ep.send(name, up.sysid, up.compid, up.next_seq, TYPE_MISSION, dest=up.dest)
+        self.ep.send(name, up.sysid, up.compid, up.next_seq, up.mission_type, dest=up.dest)
 
     def _abort(self, result: int, text: str | None = None) -> None:
         up = self.upload
         self.upload = None
         if up is not None:
-            self._failed = (up.sysid, up.compid, result)
-            self._ack((up.sysid, up.compid), up.dest, result)
+            self._failed = (up.sysid, up.compid, result, up.mission_type)
+            self._ack((up.sysid, up.compid), up.dest, result, up.mission_type)
         if text:
             self.ep.statustext(M.MAV_SEVERITY_WARNING, text)
 
@@ -239,13 +263,14 @@ class MissionProtocol:
             return
         ids = (src.sysid, src.compid)
         mission_type = int(msg.mission_type)
-        if mission_type != TYPE_MISSION:
+        store = self._store(mission_type)
+        if store is None:
             self._ack(ids, src.dest, M.MAV_MISSION_UNSUPPORTED, mission_type)
             return
         up = self.upload
         if up is not None and (up.sysid, up.compid) != ids:
             # another client is uploading: refuse the newcomer, do not disturb the transfer
-            self._ack(ids, src.dest, M.MAV_MISSION_ERROR)
+            self._ack(ids, src.dest, M.MAV_MISSION_ERROR, mission_type)
             self.ep.statustext(M.MAV_SEVERITY_WARNING, "Mission upload refused: another "
                                "upload in progress")
             return
@@ -254,17 +279,17 @@ class MissionProtocol:
         self._completed = None
         self._failed = None
         if count > self.capacity:
-            self._ack(ids, src.dest, M.MAV_MISSION_NO_SPACE)
-            self.ep.statustext(M.MAV_SEVERITY_WARNING,
-                               f"Mission refused: {count} items, at most {self.capacity} fit")
+            self._ack(ids, src.dest, M.MAV_MISSION_NO_SPACE, mission_type)
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, f"{TYPE_NAMES[mission_type]} refused: "
+                               f"{count} items, at most {self.capacity} fit")
             return
         if count == 0:  # PX4: an empty upload clears the mission
-            self.fc.mission.clear()
-            self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED)
+            store.clear()
+            self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED, mission_type)
             return
         now = self.ep.wall_clock()
         self.upload = _Upload(src.sysid, src.compid, src.dest, count, [], True, now,
-                              progress_s=now)
+                              mission_type=mission_type, progress_s=now)
         self._request(self.upload, now)
 
     def handle_item_int(self, msg, src: Source) -> None:
@@ -288,14 +313,16 @@ class MissionProtocol:
         seq = int(msg.seq)
         ids = (src.sysid, src.compid)
         if up is None or (up.sysid, up.compid) != ids:
-            if up is None and self._completed == ids + (seq + 1,):
-                self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED)  # our ACK was lost
+            if up is None and self._completed == ids + (seq + 1, int(msg.mission_type)):
+                self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED,
+                          int(msg.mission_type))  # our ACK was lost
             elif up is None and self._failed is not None and self._failed[:2] == ids:
-                self._ack(ids, src.dest, self._failed[2])  # our error ACK was lost
+                self._ack(ids, src.dest, self._failed[2],
+                          self._failed[3])  # our error ACK was lost
             else:
                 self.ep.stats.rx_ignored += 1
             return
-        if int(msg.mission_type) != TYPE_MISSION:
+        if int(msg.mission_type) != up.mission_type:
             self._abort(M.MAV_MISSION_ERROR, "Mission upload: item of another mission type")
             return
         if legacy and up.int_mode:
@@ -313,12 +340,12 @@ class MissionProtocol:
                            current=int(msg.current), autocontinue=int(msg.autocontinue),
                            param1=float(msg.param1), param2=float(msg.param2),
                            param3=float(msg.param3), param4=float(msg.param4),
-                           x=x, y=y, z=float(msg.z), mission_type=TYPE_MISSION)
-        result = validate_item(item, up.count)
+                           x=x, y=y, z=float(msg.z), mission_type=up.mission_type)
+        result = self._validate(up, item)
         if result != M.MAV_MISSION_ACCEPTED:
             name = M.enums["MAV_MISSION_RESULT"][result].name.replace("MAV_MISSION_", "")
-            self._abort(result, f"Mission item {seq} (command {item.command}, frame "
-                                f"{item.frame}) refused: {name}")
+            self._abort(result, f"{TYPE_NAMES[up.mission_type]} item {seq} (command "
+                                f"{item.command}, frame {item.frame}) refused: {name}")
             return
         now = self.ep.wall_clock()
         if up.retries == 0:  # Karn: only an unambiguous answer is a round-trip sample
@@ -330,15 +357,16 @@ class MissionProtocol:
             self._request(up, now)
             return
         self.upload = None
+        name = TYPE_NAMES[up.mission_type]
         try:
-            self.fc.mission.replace(up.items)
+            self._store(up.mission_type).replace(up.items)
         except ValueError as exc:
-            self._ack(ids, up.dest, M.MAV_MISSION_NO_SPACE)
-            self.ep.statustext(M.MAV_SEVERITY_WARNING, f"Mission refused: {exc}")
+            self._ack(ids, up.dest, M.MAV_MISSION_NO_SPACE, up.mission_type)
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, f"{name} refused: {exc}")
             return
-        self._completed = ids + (up.count,)
-        self._ack(ids, up.dest, M.MAV_MISSION_ACCEPTED)
-        self.ep.statustext(M.MAV_SEVERITY_INFO, f"Mission uploaded: {up.count} items")
+        self._completed = ids + (up.count, up.mission_type)
+        self._ack(ids, up.dest, M.MAV_MISSION_ACCEPTED, up.mission_type)
+        self.ep.statustext(M.MAV_SEVERITY_INFO, f"{name} uploaded: {up.count} items")
 
     def handle_ack(self, msg, src: Source) -> None:
         """A client's MISSION_ACK: the end of its download (nothing to do), or it cancels
@@ -375,7 +403,8 @@ class MissionProtocol:
         if not self._for_us(msg):
             return
         mission_type = int(msg.mission_type)
-        count = len(self.fc.mission.items) if mission_type == TYPE_MISSION else 0
+        store = self._store(mission_type)
+        count = len(store.items) if store is not None else 0
         self.ep.send("MISSION_COUNT", src.sysid, src.compid, count, mission_type, dest=src.dest)
 
     def handle_request_int(self, msg, src: Source) -> None:
@@ -387,33 +416,39 @@ class MissionProtocol:
     def _send_item(self, msg, src: Source, legacy: bool) -> None:
         if not self._for_us(msg):
             return
-        items = self.fc.mission.items
+        mission_type = int(msg.mission_type)
+        store = self._store(mission_type)
+        items = store.items if store is not None else ()
         seq = int(msg.seq)
-        if int(msg.mission_type) != TYPE_MISSION or not 0 <= seq < len(items):
+        if not 0 <= seq < len(items):
             self._ack((src.sysid, src.compid), src.dest, M.MAV_MISSION_INVALID_SEQUENCE,
-                      int(msg.mission_type))
+                      mission_type)
             return
         it = items[seq]
-        current = 1 if seq == self.fc.mission.current_seq else 0
+        current = 1 if mission_type == TYPE_MISSION and seq == store.current_seq else 0
         if legacy:
             self.ep.send("MISSION_ITEM", src.sysid, src.compid, seq, it.frame, it.command,
                          current, it.autocontinue, it.param1, it.param2, it.param3, it.param4,
                          _to_float_coord(it.x, it.frame), _to_float_coord(it.y, it.frame),
-                         it.z, TYPE_MISSION, dest=src.dest)
+                         it.z, mission_type, dest=src.dest)
         else:
             self.ep.send("MISSION_ITEM_INT", src.sysid, src.compid, seq, it.frame, it.command,
                          current, it.autocontinue, it.param1, it.param2, it.param3, it.param4,
-                         it.x, it.y, it.z, TYPE_MISSION, dest=src.dest)
+                         it.x, it.y, it.z, mission_type, dest=src.dest)
 
     # -- clear, set current --------------------------------------------------------------
     def handle_clear_all(self, msg, src: Source) -> None:
         if not self._for_us(msg):
             return
         mission_type = int(msg.mission_type)
-        if mission_type in (TYPE_MISSION, M.MAV_MISSION_TYPE_ALL):
-            if self.upload is not None:
+        types = tuple(STORES) if mission_type == M.MAV_MISSION_TYPE_ALL else (mission_type,)
+        for t in types:
+            store = self._store(t)
+            if store is None:
+                continue
+            if self.upload is not None and self.upload.mission_type == t:
                 self._abort(M.MAV_MISSION_OPERATION_CANCELLED)
-            self.fc.mission.clear()
+            store.clear()
             self._completed = None
         self._ack((src.sysid, src.compid), src.dest, M.MAV_MISSION_ACCEPTED, mission_type)
 

@@ -30,6 +30,8 @@ MAV_AUTOPILOT = mavlink.MAV_AUTOPILOT_PX4
 FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
 CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # MAVSDK refuses missions without
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE  # mission_type 1 (QGC plans)
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY  # mission_type 2
                 | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                 | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
                 | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET

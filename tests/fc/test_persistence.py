@@ -43,6 +43,35 @@ def test_parameters_and_mission_survive_a_restart(tmp_path):
         again.close()
 
 
+def test_fence_and_rally_survive_a_restart_and_a_broken_fence_file_is_not_loaded(tmp_path):
+    fence = [MissionItem(seq=i, frame=6, command=5001, param1=3.0, x=473977420 + 500 * dx,
+                         y=85455940 + 500 * dy, mission_type=1)
+             for i, (dx, dy) in enumerate(((-1, -1), (1, -1), (0, 1)))]
+    rally = [MissionItem(seq=0, frame=6, command=5100, x=473977520, y=85455940, z=12.0,
+                         mission_type=2)]
+    emu = Emulator(data_dir=tmp_path, outputs=free_outputs())
+    emu.sim.fc.fence.replace(fence)
+    emu.sim.fc.rally.replace(rally)
+    emu.close()
+    again = Emulator(data_dir=tmp_path, outputs=free_outputs())
+    try:
+        fc = again.sim.fc
+        assert [(a.command, a.x, a.y) for a in fc.fence.items] == \
+            [(b.command, b.x, b.y) for b in fence]
+        assert len(fc.fence_areas) == 1 and fc.rally.items[0].z == 12.0
+    finally:
+        again.close()
+    data = json.loads((tmp_path / "fence.json").read_text())
+    data["items"] = data["items"][:2]  # a triangle cut to two vertices
+    (tmp_path / "fence.json").write_text(json.dumps(data))
+    third = Emulator(data_dir=tmp_path, outputs=free_outputs())
+    try:
+        assert third.sim.fc.fence.items == () and third.sim.fc.fence_areas == ()
+        assert any("fence.json" in p for p in third.problems)
+    finally:
+        third.close()
+
+
 def test_a_corrupt_parameter_file_does_not_stop_the_vehicle_booting(tmp_path):
     (tmp_path / "params.json").write_text("{not json")
     emu = Emulator(data_dir=tmp_path, outputs=free_outputs())

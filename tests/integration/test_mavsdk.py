@@ -118,3 +118,61 @@ def test_offboard_position_setpoints(emulator):
         await drone.action.land()
         await first(drone.telemetry.armed(), lambda armed: not armed)
     asyncio.run(run())
+
+
+def offset(lat0, lon0, north_m, east_m):
+    return (lat0 + north_m / 111_320, lon0 + east_m / (111_320 * math.cos(math.radians(lat0))))
+
+
+@pytest.mark.parametrize("emulator", ["quat"], indirect=True)
+def test_geofence_and_rally_a_mission_across_the_fence_returns_to_a_rally_point(emulator):
+    """MAVSDK's geofence plugin uploads a 60 m inclusion square and an exclusion circle,
+    mission_raw two rally points; a mission that leaves the square breaches it, GF_ACTION 3
+    (Return) flies to the closer rally point and lands there."""
+    from mavsdk.geofence import Circle, FenceType, GeofenceData, Point, Polygon  # noqa: PLC0415
+    from mavsdk.mission_raw import MissionItem as RawItem  # noqa: PLC0415
+
+    async def run():
+        drone = await connect(emulator)
+        home = await first(drone.telemetry.home())
+        lat0, lon0 = home.latitude_deg, home.longitude_deg
+        square = [Point(*offset(lat0, lon0, n, e))
+                  for n, e in ((-30, -30), (30, -30), (30, 30), (-30, 30))]
+        hole = Circle(Point(*offset(lat0, lon0, -20, -20)), 5.0, FenceType.EXCLUSION)
+        await drone.geofence.upload_geofence(
+            GeofenceData([Polygon(square, FenceType.INCLUSION)], [hole]))
+        back = await drone.geofence.download_geofence()
+        assert len(back.polygons) == 1 and len(back.polygons[0].points) == 4
+        assert back.polygons[0].fence_type == FenceType.INCLUSION
+        assert back.circles[0].radius == pytest.approx(5.0)
+        assert back.polygons[0].points[2].latitude_deg == pytest.approx(square[2].latitude_deg,
+                                                                        abs=1e-7)
+        rally = [offset(lat0, lon0, 20, 10), offset(lat0, lon0, -25, 0)]
+        await drone.mission_raw.upload_rally_points([
+            RawItem(i, 6, 5100, 0, 1, 0.0, 0.0, 0.0, 0.0, round(lat * 1e7), round(lon * 1e7),
+                    10.0, 2) for i, (lat, lon) in enumerate(rally)])
+        assert len(await drone.mission_raw.download_rallypoints()) == 2
+        await drone.param.set_param_int("GF_ACTION", 3)
+        await drone.param.set_param_float("RTL_RETURN_ALT", 10.0)
+        items = [MissionItem(*offset(lat0, lon0, n, 0), 8.0, 5.0, True, math.nan, math.nan,
+                             MissionItem.CameraAction.NONE, math.nan, math.nan, 1.0, math.nan,
+                             math.nan, MissionItem.VehicleAction.NONE) for n in (10, 60)]
+        await drone.mission.set_return_to_launch_after_mission(False)
+        await drone.mission.upload_mission(MissionPlan(items))
+        texts = []
+
+        async def collect():
+            async for t in drone.telemetry.status_text():
+                texts.append(t.text)
+        collector = asyncio.ensure_future(collect())
+        await drone.action.arm()
+        await drone.mission.start_mission()
+        await first(drone.telemetry.flight_mode(), lambda m: m.name == "RETURN_TO_LAUNCH")
+        pos = await first(drone.telemetry.position_velocity_ned())
+        assert 29.0 < pos.position.north_m < 34.0  # caught at the fence, not at 60 m
+        await first(drone.telemetry.armed(), lambda armed: not armed, timeout=90)
+        pos = await first(drone.telemetry.position_velocity_ned())
+        assert math.hypot(pos.position.north_m - 20, pos.position.east_m - 10) < 1.0
+        collector.cancel()
+        assert any("geofence" in t.lower() for t in texts), texts
+    asyncio.run(run())

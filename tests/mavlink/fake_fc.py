@@ -51,6 +51,8 @@ class FakeFC:
                  home: tuple[float, float, float] = (47.397742, 8.545594, 488.0)):
         self.params = ParamStore(BASE_PARAMS)
         self.mission = MissionStore()
+        self.fence = MissionStore()  # geofence and rally items (mission types 1, 2)
+        self.rally = MissionStore()
         self.sysid, self.compid = sysid, compid
         self.time_us = 0
         self.armed = False

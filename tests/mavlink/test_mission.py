@@ -1,5 +1,5 @@
 """Mission protocol: upload/download round trips, failures that keep the old mission, items
-validated with the right MAV_MISSION_RESULT, fence/rally refused cleanly."""
+validated with the right MAV_MISSION_RESULT; fence and rally in tests/mavlink/test_fence.py."""
 
 from __future__ import annotations
 
@@ -308,8 +308,9 @@ def test_too_many_items_no_space(vehicle):
     assert MAX_ITEMS >= 1000
 
 
-def test_fence_and_rally_not_implemented(vehicle):
+def test_fence_and_rally_refused_by_a_vehicle_without_them(vehicle):
     g = vehicle.gcs
+    vehicle.loop.call(lambda: (delattr(vehicle.fc, "fence"), delattr(vehicle.fc, "rally")))
     for mission_type in (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY):
         g.send(g.mav.mission_request_list_encode(1, 1, mission_type))
         count = g.recv_match("MISSION_COUNT")
