@@ -22,7 +22,7 @@ from fc.fence import (
 )
 from fc.geo import LocalFrame
 from fc.mission import MissionItem
-from fc.modes import Result
+from fc.modes import Failsafe, Result
 
 
 def test_polygon_contains_matches_matplotlib_on_random_star_polygons():
@@ -89,8 +89,9 @@ def test_polygon_breach_does_gf_action_and_clears_health():
     fc.fence.replace(fence_items(fc, [(-10, -10), (20, -10), (20, 10), (-10, 10)]))
     take_off(sim, 5.0)
     fc.cmd_reposition(*fc.geo.to_geodetic([40.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
-    sim.run(20.0, until=lambda: fc.failsafe == "geofence")
-    assert fc.px4_mode == modes.HOLD and fc.failsafe == "geofence"  # GF_ACTION 2, PX4's default
+    sim.run(20.0, until=lambda: fc.failsafe is Failsafe.GEOFENCE)
+    # GF_ACTION 2 (Hold), PX4's default
+    assert fc.px4_mode == modes.HOLD and fc.failsafe is Failsafe.GEOFENCE
     assert 20.0 < fc.pos_ned_m[0] < 23.0  # at the boundary, plus the stopping distance
 
 

@@ -12,7 +12,7 @@ import pytest
 from fc import modes
 from fc.control.setpoint import Setpoint
 from fc.mission import MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE, MissionItem
-from fc.modes import Landed, Result
+from fc.modes import Failsafe, Landed, Result
 from fc.runner import Simulation
 
 CONTROLLERS = ["quat", "lqr"]
@@ -210,7 +210,7 @@ def test_offboard_loss_does_com_obl_rc_act(action, mode):
     offboard_position(fc, [0.0, 0.0, -4.0])
     fc.cmd_set_mode(*modes.OFFBOARD)
     sim.run(fc.params["COM_OF_LOSS_T"] + 0.1)  # stream stops
-    assert fc.px4_mode == mode and fc.failsafe == "offboard"
+    assert fc.px4_mode == mode and fc.failsafe is Failsafe.OFFBOARD_LOSS
     if mode == modes.HOLD:
         sim.run(10.0)
         assert fc.px4_mode == modes.HOLD and not fc.landed
@@ -236,14 +236,14 @@ def test_battery_low_warns_critical_returns_emergency_lands():
     sim.run(12.0)
     sim.battery.remaining = fc.params["BAT_LOW_THR"] - 0.01
     sim.run(0.1)
-    assert fc.px4_mode == modes.HOLD and fc.failsafe == "battery_low"  # a warning only
+    assert fc.px4_mode == modes.HOLD and fc.failsafe is Failsafe.BATTERY_LOW  # a warning only
     sim.battery.remaining = fc.params["BAT_CRIT_THR"] - 0.005
     sim.run(0.1)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "battery_critical"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.BATTERY_CRITICAL
     sim.run(5.0)
     sim.battery.remaining = fc.params["BAT_EMERGEN_THR"] - 0.01
     sim.run(0.1)
-    assert fc.px4_mode == modes.LAND and fc.failsafe == "battery_emergency"
+    assert fc.px4_mode == modes.LAND and fc.failsafe is Failsafe.BATTERY_EMERGENCY
     assert fc.cmd_set_mode(*modes.HOLD)[0] == Result.DENIED
     sim.run(30.0)
     assert fc.landed
@@ -256,7 +256,7 @@ def test_battery_default_action_only_warns():
     take_off(sim, 5.0)
     sim.battery.remaining = fc.params["BAT_EMERGEN_THR"] - 0.01
     sim.run(0.1)
-    assert fc.px4_mode == modes.HOLD and fc.failsafe == "battery_emergency"
+    assert fc.px4_mode == modes.HOLD and fc.failsafe is Failsafe.BATTERY_EMERGENCY
 
 
 def test_battery_floor_keeps_a_hovering_vehicle_from_returning():
@@ -298,8 +298,8 @@ def test_geofence_breach_does_gf_action(action, mode):
         fc.params.set("GF_ACTION", action)
     take_off(sim, 5.0)
     fc.cmd_reposition(*fc.geo.to_geodetic([30.0, 0.0, -5.0])[:2], fc.home[2] + 5.0)
-    sim.run(20.0, until=lambda: fc.failsafe == "geofence")
-    assert fc.px4_mode == mode and fc.failsafe == "geofence"
+    sim.run(20.0, until=lambda: fc.failsafe is Failsafe.GEOFENCE)
+    assert fc.px4_mode == mode and fc.failsafe is Failsafe.GEOFENCE
     assert 15.0 < fc.pos_ned_m[0] < 19.0
 
 
@@ -312,7 +312,7 @@ def test_geofence_terminate_stops_the_motors_in_the_air():
     fc.cmd_takeoff(math.nan)
     fc.cmd_arm(True)
     sim.run(10.0, until=lambda: not fc.armed)
-    assert not fc.armed and fc.failsafe == "geofence" and 3.0 < -fc.pos_ned_m[2] < 3.5
+    assert not fc.armed and fc.failsafe is Failsafe.GEOFENCE and 3.0 < -fc.pos_ned_m[2] < 3.5
     assert any("termination" in e[2] for e in fc.events if e[0] == "statustext")
 
 
@@ -332,7 +332,7 @@ def test_ground_station_link_loss_returns_and_recovery_is_reported():
     take_off(sim, 5.0)
     fc.on_gcs_heartbeat(255, 190)
     sim.run(fc.params["COM_DL_LOSS_T"] + 0.1)
-    assert fc.px4_mode == modes.RTL and fc.failsafe == "link"
+    assert fc.px4_mode == modes.RTL and fc.failsafe is Failsafe.LINK_LOSS
     fc.on_gcs_heartbeat(255, 190)
     assert fc.failsafe is None
     assert any("regained" in e[2] for e in fc.events if e[0] == "statustext")
