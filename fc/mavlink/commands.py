@@ -312,9 +312,10 @@ class CommandHandler:
         if not math.isfinite(interval) or (interval < 0 and interval != -1.0) or \
                 interval > StreamScheduler.MAX_INTERVAL_US:
             return DENIED, f"SET_MESSAGE_INTERVAL: interval {interval} us invalid", None
-        value = ep.streams.set_interval(msg_id, int(round(interval)), int(self.fc.time_us),
-                                        ep.min_stream_interval_us())
         dest = c.src.dest
+        # the link it came from only (PX4: per MAVLink instance)
+        value = ep.streams_for(dest).set_interval(msg_id, int(round(interval)),
+                                                  int(self.fc.time_us), ep.min_stream_interval_us())
         return ACCEPTED, "", lambda: ep.send("MESSAGE_INTERVAL", msg_id, value or -1, dest=dest)
 
     def _get_message_interval(self, c: Command) -> Reply:
@@ -325,7 +326,7 @@ class CommandHandler:
         if msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             value = 1_000_000
         else:
-            interval = ep.streams.interval_of(msg_id)
+            interval = ep.link_streams.get(c.src.dest, ep.streams).interval_of(msg_id)
             # MESSAGE_INTERVAL.interval_us: -1 = off, 0 = not available
             value = 0 if interval is None else interval if interval > 0 else -1
         dest = c.src.dest

@@ -113,7 +113,11 @@ class MavlinkEndpoint:
         self._setup_signing_text_s = -math.inf
         self._carry = None  # the rest of a datagram whose handling ran out of budget
         self.telemetry = Telemetry(fc)
+        # the stream set of every link that did not set its own (PX4 runs one set per
+        # MAVLink instance; a link here is one client address): SET_MESSAGE_INTERVAL gives
+        # the link it came from its own copy, so another ground station's rates stay
         self.streams = StreamScheduler(self.min_stream_interval_us())
+        self.link_streams: dict[Destination, StreamScheduler] = {}
         self.commands = CommandHandler(self)
         self.mission = MissionProtocol(self)
         self.params = ParamProtocol(self)
@@ -353,7 +357,10 @@ class MavlinkEndpoint:
                 self.note_error("mission check")
             if self.transport.pending:  # held across batches (free-running): out once due,
                 self.transport.flush()  # however rare the batches
-        if now_us < self.streams.next_due_us and not self._mission_send and \
+        due_us = self.streams.next_due_us
+        if self.link_streams:
+            due_us = min(due_us, min(s.next_due_us for s in self.link_streams.values()))
+        if now_us < due_us and not self._mission_send and \
                 now_us < self._timing_next_us and not self._mission_force and \
                 not self.fc.events and self.params.idle:
             return
@@ -371,11 +378,14 @@ class MavlinkEndpoint:
         if fc.events:
             self._drain_events()
         telemetry, send = self.telemetry, self.transport.send
-        for spec in self.streams.due(now_us):
-            try:
-                send(spec.msg_id, spec.crc_extra, spec.build(telemetry))
-            except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
-                self.note_error(spec.name)
+        if self.link_streams:
+            self._streams_per_link(now_us)
+        else:
+            for spec in self.streams.due(now_us):
+                try:
+                    send(spec.msg_id, spec.crc_extra, spec.build(telemetry))
+                except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
+                    self.note_error(spec.name)
         if self._mission_force:
             self._check_mission(now_us)
         if self._mission_send:
@@ -385,6 +395,45 @@ class MavlinkEndpoint:
             self.params.update()
         if now_us >= self._timing_next_us:
             self._timing_report(now_us)
+
+    def streams_for(self, dest: Destination) -> StreamScheduler:
+        """The stream set ``dest`` gets, made its own (a copy of the shared one) first."""
+        own = self.link_streams.get(dest)
+        if own is None:
+            own = self.link_streams[dest] = self.streams.copy()
+        return own
+
+    def _streams_per_link(self, now_us: int) -> None:
+        """Streams due on the shared set to the links without their own, then each link's
+        own; a payload due on several sets is built once."""
+        dests = self.transport.dests
+        own = self.link_streams
+        for gone in [d for d in own if dests.get(d.addr) is not d]:  # forgotten clients
+            del own[gone]
+        built: dict[int, bytes | None] = {}
+        telemetry, send = self.telemetry, self.transport.send
+
+        def payload(spec):
+            data = built.get(spec.msg_id, b"")
+            if data == b"":
+                try:
+                    data = spec.build(telemetry)
+                except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
+                    self.note_error(spec.name)
+                    data = None
+                built[spec.msg_id] = data
+            return data
+
+        shared = [d for d in dests.values() if d not in own]
+        for spec in self.streams.due(now_us):
+            data = payload(spec) if shared else None
+            for d in shared if data is not None else ():
+                send(spec.msg_id, spec.crc_extra, data, d)
+        for d, sched in own.items():
+            for spec in sched.due(now_us):
+                data = payload(spec)
+                if data is not None:
+                    send(spec.msg_id, spec.crc_extra, data, d)
 
     def _check_mission(self, now_us: int) -> None:
         """MISSION_CURRENT also at once on any change (MAVSDK set_current waits for it):

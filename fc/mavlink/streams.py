@@ -359,6 +359,13 @@ class StreamScheduler:
         self.next_due_us = -1
         self._index = {s.msg_id: i for i, s in enumerate(STREAMS)}
 
+    def copy(self) -> StreamScheduler:
+        """The same intervals and deadlines, to diverge from here (one link's own set)."""
+        new = StreamScheduler(self.min_interval_us)
+        new.interval_us = list(self.interval_us)
+        new._next_us = list(self._next_us)
+        return new
+
     @staticmethod
     def default_interval_us(spec: StreamSpec) -> int:
         return int(round(1e6 / spec.rate_hz)) if spec.rate_hz > 0 else 0

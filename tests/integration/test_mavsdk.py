@@ -176,3 +176,51 @@ def test_geofence_and_rally_a_mission_across_the_fence_returns_to_a_rally_point(
         collector.cancel()
         assert any("geofence" in t.lower() for t in texts), texts
     asyncio.run(run())
+
+
+def test_mavsdk_rate_change_leaves_another_ground_station_alone(tmp_path):
+    """Two links (two outputs): MAVSDK sets GLOBAL_POSITION_INT to 1 Hz on its own; a
+    pymavlink ground station on the other link still gets the default 10 Hz (intervals in
+    the vehicle's time_boot_ms, exact)."""
+    from pymavlink import mavutil  # noqa: PLC0415
+
+    from tests.emulator_process import EmulatorProcess  # noqa: PLC0415
+
+    mavsdk_port, gcs_port = free_udp_port(), free_udp_port()
+    emu = EmulatorProcess(tmp_path, [mavsdk_port, gcs_port])
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255,
+                                     source_component=190)
+
+    def gcs_positions(duration_s):
+        import time  # noqa: PLC0415
+        end, stamps = time.monotonic() + duration_s, []
+        while time.monotonic() < end:
+            m = gcs.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.5)
+            if m is not None:
+                stamps.append(m.time_boot_ms)
+        return stamps
+
+    async def run():
+        class Emu:  # what connect() reads
+            ports = [mavsdk_port]
+        drone = await connect(Emu)
+        await drone.telemetry.set_rate_position(1.0)
+        stamps = [t for t in await asyncio.to_thread(gcs_positions, 2.0) if t >= 100]
+        gaps = {b - a for a, b in zip(stamps, stamps[1:], strict=False)}  # after boot
+        assert gaps == {100} and len(stamps) >= 5, stamps  # 10 Hz, untouched
+        mine = []
+
+        async def count():
+            async for p in drone.telemetry.position():
+                mine.append(p)
+        task = asyncio.ensure_future(count())
+        await asyncio.sleep(3.5)  # the emulator runs at 4x real time: 14 simulated s
+        task.cancel()
+        # MAVSDK's position() follows GLOBAL_POSITION_INT: at 1 Hz of simulated time
+        assert 8 <= len(mine) <= 20, len(mine)
+
+    try:
+        asyncio.run(run())
+    finally:
+        gcs.close()
+        assert emu.stop() == 0, emu.output[-2000:]
