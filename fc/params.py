@@ -150,6 +150,46 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     # left hovering never reaches BAT_LOW_THR and returns on its own (set 0 to test that)
     ParamSpec("SIM_BAT_MIN_PCT", R, 50.0, 0.0, 100.0, "%",
               "Simulated battery never drains below this percentage"),
+    # simulated disturbances (sim/wind.py, sim/disturbances.py): ArduPilot SITL's names,
+    # defaults and meaning (libraries/SITL/SITL.cpp), except SIM_WIND_TURB (see its text)
+    ParamSpec("SIM_WIND_SPD", R, 0.0, 0.0, 50.0, "m/s", "Simulated steady wind speed"),
+    ParamSpec("SIM_WIND_DIR", R, 180.0, 0.0, 360.0, "deg",
+              "Direction the simulated wind comes from (true)"),
+    ParamSpec("SIM_WIND_DIR_Z", R, 0.0, -90.0, 90.0, "deg",
+              "Vertical direction of the simulated wind (0 = horizontal, 90 = updraft)"),
+    ParamSpec("SIM_WIND_TURB", R, 0.0, 0.0, 30.0, "m/s",
+              "Dryden turbulence (MIL-F-8785C low altitude): W20, the wind at 6.1 m that sets "
+              "its intensity (light 7.7, moderate 15.4, severe 23.2; 0 = off)"),
+    ParamSpec("SIM_WIND_TC", R, 5.0, 0.0, 100.0, "s",
+              "Time constant over which a change of the wind parameters takes effect"),
+    ParamSpec("SIM_WIND_T", I, 0, 0, 2, "", "Simulated wind profile with height above home",
+              values={0: "square law below SIM_WIND_T_ALT", 1: "none",
+                      2: "linear, SIM_WIND_T_COEF per m from SIM_WIND_T_ALT"}),
+    ParamSpec("SIM_WIND_T_ALT", R, 60.0, 0.1, 1000.0, "m",
+              "Height at which the simulated wind reaches full strength"),
+    ParamSpec("SIM_WIND_T_COEF", R, 0.01, -1.0, 1.0, "1/s",
+              "Linear wind profile: speed change per metre of height above SIM_WIND_T_ALT"),
+    ParamSpec("SIM_SHOVE_X", R, 0.0, -100.0, 100.0, "m/s^2", "Shove: body x acceleration"),
+    ParamSpec("SIM_SHOVE_Y", R, 0.0, -100.0, 100.0, "m/s^2", "Shove: body y acceleration"),
+    ParamSpec("SIM_SHOVE_Z", R, 0.0, -100.0, 100.0, "m/s^2", "Shove: body z acceleration"),
+    ParamSpec("SIM_SHOVE_TIME", I, 0, 0, 10000, "ms",
+              "Shove the vehicle with SIM_SHOVE_X/Y/Z for this long (goes back to 0 after)"),
+    ParamSpec("SIM_TWIST_X", R, 0.0, -100.0, 100.0, "rad/s^2", "Twist: roll acceleration"),
+    ParamSpec("SIM_TWIST_Y", R, 0.0, -100.0, 100.0, "rad/s^2", "Twist: pitch acceleration"),
+    ParamSpec("SIM_TWIST_Z", R, 0.0, -100.0, 100.0, "rad/s^2", "Twist: yaw acceleration"),
+    ParamSpec("SIM_TWIST_TIME", I, 0, 0, 10000, "ms",
+              "Twist the vehicle with SIM_TWIST_X/Y/Z for this long (goes back to 0 after)"),
+    ParamSpec("SIM_ENGINE_MUL", R, 1.0, 0.0, 1.0, "",
+              "Thrust factor of the motors in SIM_ENGINE_FAIL (motor efficiency loss)"),
+    ParamSpec("SIM_ENGINE_FAIL", I, 0, 0, 15, "",
+              "Bitmask of the motors SIM_ENGINE_MUL applies to (bit 0 = motor 1)"),
+    ParamSpec("SIM_SEED", I, 1, 0, 2**31 - 1, "",
+              "Seed of all sensor noise: the same seed gives the same flight bit for bit",
+              reboot=True),
+    # estimator (fc/estimator/)
+    ParamSpec("FC_EST_TYPE", I, 0, 0, 1, "", "State estimator the controllers fly on",
+              values={0: "truth (the plant's state, ideal sensors)",
+                      1: "EKF on the simulated sensors"}, reboot=True),
 )
 # fmt: on
 
@@ -183,9 +223,28 @@ def _controller_param_specs(airframe) -> tuple[ParamSpec, ...]:
     return tuple(specs)
 
 
+def _sensor_param_specs(airframe) -> tuple[ParamSpec, ...]:
+    """Sensor-model constants (sim/sensors.py SENSOR_SPECS) as SIM_* parameters, defaults
+    from the airframe file's ``[sensors]`` table where it gives them; and the estimator's
+    EKF2_* parameters (fc/estimator/ekf.py EKF_SPECS)."""
+    from fc.estimator.ekf import EKF_SPECS  # noqa: PLC0415 - numba import path
+    from sim.sensors import SENSOR_SPECS  # noqa: PLC0415
+
+    overrides = getattr(airframe, "sensors", None) or {}
+    specs = []
+    for key, name, default, lo, hi, unit, description in SENSOR_SPECS:
+        kind = I if name == "SIM_GPS_NSAT" else R
+        specs.append(ParamSpec(name, kind, overrides.get(key, default), lo, hi, unit,
+                               description))
+    for name, default, lo, hi, unit, description in EKF_SPECS:
+        kind = I if name == "EKF2_PREDICT_US" else R
+        specs.append(ParamSpec(name, kind, default, lo, hi, unit, description))
+    return tuple(specs)
+
+
 def build_specs(airframe=None) -> tuple[ParamSpec, ...]:
     """The whole table for one airframe, in a stable order (the protocol's indices)."""
-    return BASE_PARAMS + _controller_param_specs(airframe)
+    return BASE_PARAMS + _controller_param_specs(airframe) + _sensor_param_specs(airframe)
 
 
 class ParamError(ValueError):
@@ -331,9 +390,10 @@ class ParamStore:
                  "every deviation with its reason; descriptions below name a different",
                  "default). Parameters PX4 does not have use the prefixes CTRL_ (controller",
                  "selection), FC_ (loop rates and reports), QC_ (quaternion law gains) and",
-                 "LQR_ (Euler-LQR weights), which PX4 does not use. Parameter files written",
-                 "before these names and values (format quadfc-params-1) are read in today's",
-                 "meanings.", "",
+                 "LQR_ (Euler-LQR weights), which PX4 does not use; the simulator's SIM_",
+                 "parameters other than PX4's SIM_BAT_* carry ArduPilot SITL's names.",
+                 "Parameter files written before these names and values (format",
+                 "quadfc-params-1) are read in today's meanings.", "",
                  "| name | type | default | min | max | unit | description |",
                  "| --- | --- | --- | --- | --- | --- | --- |"]
         for s in self.specs:

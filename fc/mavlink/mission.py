@@ -1,6 +1,7 @@
 """The mission protocol: upload, download, clear, set current; missions, fence and rally.
 
-Upload (GCS -> vehicle), as PX4's mavlink_mission.cpp with the fixes MAVLINK.md asks for::
+Upload (GCS -> vehicle), as PX4's mavlink_mission.cpp with what the clients need
+(docs/MAVLINK.md section 5)::
 
     GCS  MISSION_COUNT(n)          vehicle  MISSION_REQUEST_INT(0)   to the sender's ids
     GCS  MISSION_ITEM_INT(0)       vehicle  MISSION_REQUEST_INT(1)   at once (pipelined)
@@ -38,8 +39,8 @@ the item ``fc.mission.current_seq``.
 Fence and rally (mission_type 1, 2; MAV_PROTOCOL_CAPABILITY_MISSION_FENCE / _RALLY in
 AUTOPILOT_VERSION) go through the same machinery into their own stores (``fc.fence``,
 ``fc.rally``), items validated by fc/mavlink/fence.py; one transfer at a time, of any type.
-A vehicle without such a store answers an upload with MISSION_ACK UNSUPPORTED and a
-download with COUNT 0. MISSION_CLEAR_ALL clears its type's store (MAV_MISSION_TYPE_ALL:
+Another mission type gets MISSION_ACK UNSUPPORTED on upload and COUNT 0 on download.
+MISSION_CLEAR_ALL clears its type's store (MAV_MISSION_TYPE_ALL:
 all three).
 """
 
@@ -214,12 +215,12 @@ class MissionProtocol:
 
     @property
     def capacity(self) -> int:
-        return int(getattr(self.fc.mission, "capacity", fc_mission.MAX_ITEMS))
+        return fc_mission.MAX_ITEMS
 
     def _store(self, mission_type: int):
-        """The FC's store for ``mission_type``, or None when it has none."""
+        """The FC's store for ``mission_type`` (None: a type no vehicle has)."""
         name = STORES.get(mission_type)
-        return getattr(self.fc, name, None) if name else None
+        return getattr(self.fc, name) if name else None
 
     def _validate(self, up: _Upload, item: MissionItem) -> int:
         if up.mission_type == TYPE_FENCE:

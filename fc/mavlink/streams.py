@@ -24,7 +24,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from fc.mavlink.codec import Packer
 from fc.modes import Failsafe
 
-# -- identity (MAVLINK.md section 1) ------------------------------------------------------
+# -- identity (docs/MAVLINK.md section 1) -------------------------------------------------
 MAV_TYPE = mavlink.MAV_TYPE_QUADROTOR
 MAV_AUTOPILOT = mavlink.MAV_AUTOPILOT_PX4
 #: PX4 v1.15.0 official (maj<<24 | min<<16 | patch<<8 | type); QGC nags below 1.4.1
@@ -67,7 +67,7 @@ P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name 
     "HEARTBEAT", "SYS_STATUS", "EXTENDED_SYS_STATE", "ATTITUDE", "ATTITUDE_QUATERNION",
     "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "GPS_RAW_INT", "HOME_POSITION",
     "BATTERY_STATUS", "VFR_HUD", "SERVO_OUTPUT_RAW", "ACTUATOR_OUTPUT_STATUS",
-    "MISSION_CURRENT", "MISSION_ITEM_REACHED", "HIGHRES_IMU", "AUTOPILOT_VERSION",
+    "MISSION_CURRENT", "MISSION_ITEM_REACHED", "HIGHRES_IMU", "WIND_COV", "AUTOPILOT_VERSION",
     "NAMED_VALUE_FLOAT", "STATUSTEXT", "COMMAND_ACK", "MESSAGE_INTERVAL", "PING", "TIMESYNC",
     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "PARAM_VALUE", "PARAM_ERROR",
@@ -143,7 +143,7 @@ class Telemetry:
         health = SENSORS_PRESENT & ~PREARM_BIT
         if fc.prearm_ok()[0]:
             health |= PREARM_BIT
-        if getattr(fc, "failsafe", None) is Failsafe.GEOFENCE:
+        if fc.failsafe is Failsafe.GEOFENCE:
             health &= ~GEOFENCE_BIT
         return P["SYS_STATUS"].payload(
             SENSORS_PRESENT, SENSORS_PRESENT, health,
@@ -217,11 +217,11 @@ class Telemetry:
         params = fc.params
         state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
         if math.isfinite(remaining):
-            if "BAT_EMERGEN_THR" in params and remaining <= params.get("BAT_EMERGEN_THR"):
+            if remaining <= params.get("BAT_EMERGEN_THR"):
                 state = mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY
-            elif "BAT_CRIT_THR" in params and remaining <= params.get("BAT_CRIT_THR"):
+            elif remaining <= params.get("BAT_CRIT_THR"):
                 state = mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL
-            elif "BAT_LOW_THR" in params and remaining <= params.get("BAT_LOW_THR"):
+            elif remaining <= params.get("BAT_LOW_THR"):
                 state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
         # no per-cell voltages: voltages[0] carries the pack voltage, the rest "unknown"
         voltages = (_i(volt * 1000.0, 0, UINT16_MAX - 1, UINT16_MAX),) + (UINT16_MAX,) * 9
@@ -260,6 +260,16 @@ class Telemetry:
         # accel + gyro only (fields_updated bits 0..5); no magnetometer/baro model
         return P["HIGHRES_IMU"].payload(int(fc.time_us), ax, ay, az, gx, gy, gz, 0.0, 0.0,
                                         0.0, 0.0, 0.0, 0.0, 0.0, 0x3F, 0)
+
+    def wind_cov(self) -> bytes:
+        """The estimator's wind (PX4 mavlink streams/WIND_COV.hpp: north/east of the wind
+        estimate, variances summed, altitude AMSL; the accuracies 0 as PX4). With the truth
+        estimator wind_z is the plant's vertical wind (PX4's EKF2 estimates none: 0)."""
+        fc = self.fc
+        wind, var_h, var_v = fc.wind_estimate
+        wx, wy, wz = _list(wind)
+        return P["WIND_COV"].payload(int(fc.time_us), wx, wy, wz, float(var_h), float(var_v),
+                                     float(self._geodetic()[2]), 0.0, 0.0)
 
     def mission_current(self) -> bytes:
         fc = self.fc
@@ -312,7 +322,7 @@ class StreamSpec:
 
 
 # fmt: off
-#   message                  default [Hz]  builder           MAVLINK.md section 2 / issue
+#   message                  default [Hz]  builder           (docs/MAVLINK.md section 3)
 STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("ATTITUDE",               50.0, Telemetry.attitude),
     StreamSpec("ATTITUDE_QUATERNION",    50.0, Telemetry.attitude_quaternion),
@@ -328,6 +338,7 @@ STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("ACTUATOR_OUTPUT_STATUS", 10.0, Telemetry.actuator_output_status),
     StreamSpec("MISSION_CURRENT",         1.0, Telemetry.mission_current),  # + on change
     StreamSpec("HIGHRES_IMU",             0.0, Telemetry.highres_imu),  # MAVSDK telemetry.imu
+    StreamSpec("WIND_COV",                0.5, Telemetry.wind_cov),  # PX4 normal mode: 0.5 Hz
 )
 # fmt: on
 STREAMS_BY_ID: dict[int, StreamSpec] = {s.msg_id: s for s in STREAMS}

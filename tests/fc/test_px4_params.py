@@ -7,14 +7,16 @@ copied from PX4-Autopilot's parameter files (module ``*_params.yaml`` / ``*_para
 the commit given per file; where this vehicle deviates, the deviation is listed with its
 reason, and the test fails when a deviation is not listed or a listed one has gone.
 Parameters PX4 does not have carry a prefix PX4 does not use (``CTRL_``, ``FC_``, ``QC_``,
-``LQR_``: none of PX4's parameter files defines a name with these prefixes).
+``LQR_``: none of PX4's parameter files defines a name with these prefixes), or are the
+simulator's ``SIM_`` parameters that ArduPilot SITL names (SIM_WIND_SPD, SIM_SHOVE_X ...:
+PX4 does not define these names, PX4's own SIM_BAT_* are in the table).
 """
 
 import math
 
 import pytest
 
-from fc.params import BASE_PARAMS, ParamError, ParamStore, ParamType, build_specs, migrate_v1
+from fc.params import ParamError, ParamStore, ParamType, build_specs, migrate_v1
 from sim.airframe import load_airframe
 
 I, F = ParamType.INT32, ParamType.REAL32
@@ -42,6 +44,14 @@ SIM_BAT_C = ("src/modules/simulation/battery_simulator/battery_simulator_params.
 SIM_BAT_Y = ("src/modules/simulation/battery_simulator/battery_simulator_params.yaml @ "
              "13bd7b2af68aea8568b05e8d2c558b35bcea6cbc")
 SYSTEM = "PX4 parameter reference, group System (SYS_AUTOSTART)"
+EKF2 = "src/modules/ekf2/module.yaml @ 02e5d22ee36f5062c72204343e58d69217206a72"
+EKF2_GYRB = "src/modules/ekf2/params_gyro_bias.yaml @ 1e944a5a8cc08b2bd95dc978ce006eb5a1980128"
+EKF2_ACCB = "src/modules/ekf2/params_accel_bias.yaml @ 19fb21db7e9c829180d8f6f0a490d9cdb299ce1c"
+EKF2_GNSS = "src/modules/ekf2/params_gnss.yaml @ 01a986dbce2e6fea5bde8ab2747f2c1c0e2f32c4"
+EKF2_GNSS_115 = ("src/modules/ekf2/params_gnss.yaml, PX4 1.15 (PX4 1.18 moves it to "
+                 "SENS_GPS0_DELAY)")
+EKF2_BARO = "src/modules/ekf2/params_barometer.yaml @ 11944d1790a546f825f2d90f690d28809ebe06b2"
+EKF2_MAG = "src/modules/ekf2/params_magnetometer.yaml @ 11944d1790a546f825f2d90f690d28809ebe06b2"
 
 DISABLED_HOLD_RTL_LAND = {0: "Disabled", 1: "Hold mode", 2: "Return mode", 3: "Land mode",
                           5: "Terminate", 6: "Disarm"}
@@ -92,6 +102,20 @@ PX4 = {
     "GF_MAX_VER_DIST": (F, 0.0, 0, 10000, "m", None, GEOFENCE),
     "SIM_BAT_DRAIN": (F, 60.0, 1, 86400, "s", None, SIM_BAT_C),
     "SIM_BAT_MIN_PCT": (F, 50.0, 0, 100, "%", None, SIM_BAT_Y),
+    "EKF2_PREDICT_US": (I, 10000, 1000, 20000, "us", None, EKF2),
+    "EKF2_GYR_NOISE": (F, 0.015, 0.0001, 0.1, "rad/s", None, EKF2),
+    "EKF2_ACC_NOISE": (F, 0.35, 0.01, 1.0, "m/s^2", None, EKF2),
+    "EKF2_GYR_B_NOISE": (F, 0.001, 0.0, 0.01, "rad/s^2", None, EKF2_GYRB),
+    "EKF2_ACC_B_NOISE": (F, 0.003, 0.0, 0.01, "m/s^3", None, EKF2_ACCB),
+    "EKF2_GPS_P_NOISE": (F, 0.5, 0.01, 10.0, "m", None, EKF2_GNSS),
+    "EKF2_GPS_V_NOISE": (F, 0.3, 0.01, 5.0, "m/s", None, EKF2_GNSS),
+    "EKF2_GPS_P_GATE": (F, 5.0, 1.0, INF, "SD", None, EKF2_GNSS),
+    "EKF2_GPS_V_GATE": (F, 5.0, 1.0, INF, "SD", None, EKF2_GNSS),
+    "EKF2_GPS_DELAY": (F, 110.0, 0, 300, "ms", None, EKF2_GNSS_115),
+    "EKF2_BARO_NOISE": (F, 3.5, 0.01, 15.0, "m", None, EKF2_BARO),
+    "EKF2_BARO_GATE": (F, 5.0, 1.0, INF, "SD", None, EKF2_BARO),
+    "EKF2_MAG_NOISE": (F, 0.05, 0.001, 1.0, "gauss", None, EKF2_MAG),
+    "EKF2_MAG_GATE": (F, 3.0, 1.0, INF, "SD", None, EKF2_MAG),
 }
 
 # (name, field): why this vehicle differs; a narrower range refuses values PX4 would take
@@ -113,11 +137,15 @@ DEVIATIONS = {
     ("COM_OF_LOSS_T", "min"): "0.1 s: a zero timeout fails every offboard stream",
     ("SIM_BAT_DRAIN", "default"): "0: drain by rotor power and the airframe's capacity",
     ("SIM_BAT_DRAIN", "min"): "0 selects the physics drain",
+    ("EKF2_GPS_P_GATE", "max"): "10 SD",
+    ("EKF2_GPS_V_GATE", "max"): "10 SD",
+    ("EKF2_BARO_GATE", "max"): "10 SD",
+    ("EKF2_MAG_GATE", "max"): "10 SD",
 }
 #: the one bound that admits a value PX4 does not have (it means nothing in PX4)
 EXTENSIONS = {("SIM_BAT_DRAIN", "min")}
 
-OUR_PREFIXES = ("CTRL_", "FC_", "QC_", "LQR_")
+OUR_PREFIXES = ("CTRL_", "FC_", "QC_", "LQR_", "SIM_")
 
 
 @pytest.fixture(scope="module")
@@ -156,7 +184,7 @@ def test_parameters_px4_does_not_have_carry_our_prefixes(store):
     for spec in store.specs:
         if spec.name not in PX4:
             assert spec.name.startswith(OUR_PREFIXES), spec.name
-    assert {s.name for s in BASE_PARAMS} >= set(PX4)
+    assert {s.name for s in store.specs} >= set(PX4)
 
 
 @pytest.mark.parametrize(("name", "value"), [
