@@ -101,6 +101,15 @@ class Emulator:
             self.sim.scheduler.task("flight_log").fn = self.ulog.task_flight_log
             fc.text_listeners.append(self.ulog.log_statustext)
             self.link.text_listeners.append(self.ulog.log_statustext)
+        # what the ground may read (LOG_* and FTP, read-only): the flight logs, the one
+        # being written left out, and the saved parameters, mission, fence and rally points
+        from fc.mavlink.files import ExposedFiles  # noqa: PLC0415
+
+        ulog = self.ulog
+        self.link.files = ExposedFiles(
+            {"log": (Path(log_dir or self.storage.dir / "logs"), "*.ulg"),
+             "params": (self.storage.dir, "*.json")},
+            busy=lambda: {ulog.writer.path} if ulog is not None and ulog.writer else set())
 
     def banner(self, clock) -> str:
         from fc.mavlink.signing import fingerprint  # noqa: PLC0415

@@ -9,7 +9,11 @@ Layout:
 - ``streams.py``   the telemetry table (messages, default rates, MAVLink scaling)
 - ``commands.py``  COMMAND_LONG / COMMAND_INT -> COMMAND_ACK, SET_MODE
 - ``mission.py``   mission upload / download / clear / set current
-- ``params.py``    parameter protocol (bytewise INT32), FTP NAK
+- ``params.py``    parameter protocol (bytewise INT32)
+- ``fence.py``     geofence and rally items: validation (the transfer is mission.py's)
+- ``files.py``     the read-only directories the ground may read (logs, saved parameters)
+- ``logs.py``      log download: LOG_REQUEST_LIST / LOG_ENTRY / LOG_REQUEST_DATA / LOG_DATA
+- ``ftp.py``       MAVLink FTP server, read-only (list, read, burst read, CRC32)
 - ``offboard.py``  SET_POSITION_TARGET_LOCAL_NED / SET_ATTITUDE_TARGET -> Setpoint
 """
 

@@ -33,6 +33,9 @@ from pymavlink.dialects.v20 import common as mavlink
 from fc.mavlink.api import VehicleApi
 from fc.mavlink.codec import Decoder
 from fc.mavlink.commands import CommandHandler
+from fc.mavlink.files import ExposedFiles
+from fc.mavlink.ftp import FtpServer
+from fc.mavlink.logs import LogProtocol
 from fc.mavlink.mission import MissionProtocol
 from fc.mavlink.offboard import OffboardHandler
 from fc.mavlink.params import ParamProtocol
@@ -124,6 +127,10 @@ class MavlinkEndpoint:
         self.mission = MissionProtocol(self)
         self.params = ParamProtocol(self)
         self.offboard = OffboardHandler(self)
+        #: the files the ground may read (LOG_*, FTP); the emulator sets them, None: none
+        self.files: ExposedFiles | None = None
+        self.logs = LogProtocol(self)
+        self.ftp = FtpServer(self)
         self._timing_next_us = 0  # due at the first tick, which schedules the first report
         self._timing_scheduled = False
         self._mission_key: tuple | None = None
@@ -152,7 +159,11 @@ class MavlinkEndpoint:
             M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self.params.handle_request_list,
             M.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self.params.handle_request_read,
             M.MAVLINK_MSG_ID_PARAM_SET: self.params.handle_set,
-            M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self.params.handle_ftp,
+            M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self.ftp.handle,
+            M.MAVLINK_MSG_ID_LOG_REQUEST_LIST: self.logs.handle_request_list,
+            M.MAVLINK_MSG_ID_LOG_REQUEST_DATA: self.logs.handle_request_data,
+            M.MAVLINK_MSG_ID_LOG_REQUEST_END: self.logs.handle_request_end,
+            M.MAVLINK_MSG_ID_LOG_ERASE: self.logs.handle_erase,
             M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self.offboard.handle_position_target,
             M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self.offboard.handle_attitude_target,
             M.MAVLINK_MSG_ID_PING: self._on_ping,
@@ -259,6 +270,8 @@ class MavlinkEndpoint:
             if not self.transport.waiting():  # the common, idle tick
                 if self.mission.upload is not None:
                     self._mission_update()
+                if self.logs.transfer is not None or self.ftp.sending:
+                    self._file_update()
                 return
         t_end = time.perf_counter() + RECEIVE_BUDGET_S  # CPU budget, not a protocol time
         try:
@@ -275,6 +288,16 @@ class MavlinkEndpoint:
             self.note_error("task_receive")
         finally:
             self._mission_update()
+            if self.logs.transfer is not None or self.ftp.sending:
+                self._file_update()
+
+    def _file_update(self) -> None:
+        """The next frames of a log download or FTP burst in progress."""
+        try:
+            self.logs.update()
+            self.ftp.update()
+        except Exception:  # noqa: BLE001 - a file gone mid-transfer: never out of the loop
+            self.note_error("file transfer")
 
     def _mission_update(self) -> None:
         try:

@@ -1,4 +1,4 @@
-"""The parameter protocol, and the NAK that sends MAVProxy from parameter FTP to it.
+"""The parameter protocol.
 
 * PARAM_REQUEST_LIST -> every parameter as PARAM_VALUE (0-based ``param_index``,
   ``param_count``), streamed ``LIST_BATCH`` per tick to the requester (8 per 1 ms tick =
@@ -18,14 +18,12 @@
 * A change made by anyone else (the flight controller itself, a file load) is broadcast
   as PARAM_VALUE too, so every ground station's copy stays true.
 
-FILE_TRANSFER_PROTOCOL: MAVProxy first tries to download ``@PARAM/param.pck`` over MAVLink
-FTP. There is no FTP server here: every request is answered with a NAK (opcode 129), which
-makes MAVProxy fall back to PARAM_REQUEST_LIST at once (12 s later if ignored).
+MAVProxy first tries to download ``@PARAM/param.pck`` over MAVLink FTP: the FTP server
+(fc/mavlink/ftp.py) answers NAK FileNotFound, which makes MAVProxy fall back to
+PARAM_REQUEST_LIST at once (12 s later if ignored).
 """
 
 from __future__ import annotations
-
-import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -45,13 +43,6 @@ PARAM_ERROR_DOES_NOT_EXIST = 1
 PARAM_ERROR_VALUE_OUT_OF_RANGE = 2
 PARAM_ERROR_TYPE_UNSUPPORTED = 6
 
-# MAVLink FTP (mavlink.io/en/services/ftp.html)
-FTP_OP_OPEN_FILE_RO = 4
-FTP_OP_NAK = 129
-FTP_ERR_FAIL = 1
-FTP_ERR_UNKNOWN_COMMAND = 7
-FTP_ERR_FILE_NOT_FOUND = 10
-_FTP_HEADER = struct.Struct("<HBBBBBBI")  # seq, session, opcode, size, req_opcode, burst, pad, ofs
 
 
 def _name_bytes(name: str) -> bytes:
@@ -197,21 +188,3 @@ class ParamProtocol:
                 self._lists[dest] = stop
 
     # -- FTP -------------------------------------------------------------------------------
-    def handle_ftp(self, msg, src: Source) -> None:
-        if msg.target_system not in (0, self.ep.sysid) or \
-                msg.target_component not in (0, self.ep.compid):
-            self.ep.stats.rx_ignored += 1
-            return
-        payload = bytes(msg.payload)
-        if len(payload) < _FTP_HEADER.size:
-            return
-        seq, session, opcode, _size, _req, _burst, _pad, offset = \
-            _FTP_HEADER.unpack_from(payload)
-        if opcode in (FTP_OP_NAK, 128):  # a reply (ACK/NAK), not a request
-            return
-        error = FTP_ERR_FILE_NOT_FOUND if opcode == FTP_OP_OPEN_FILE_RO else \
-            FTP_ERR_UNKNOWN_COMMAND
-        header = _FTP_HEADER.pack((seq + 1) & 0xFFFF, session, FTP_OP_NAK, 1, opcode, 0, 0,
-                                  offset)
-        data = tuple(header + bytes((error,))) + (0,) * (251 - _FTP_HEADER.size - 1)
-        self.ep.send("FILE_TRANSFER_PROTOCOL", 0, src.sysid, src.compid, data, dest=src.dest)

@@ -71,7 +71,7 @@ P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name 
     "NAMED_VALUE_FLOAT", "STATUSTEXT", "COMMAND_ACK", "MESSAGE_INTERVAL", "PING", "TIMESYNC",
     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "PARAM_VALUE", "PARAM_ERROR",
-    "FILE_TRANSFER_PROTOCOL")}
+    "FILE_TRANSFER_PROTOCOL", "LOG_ENTRY", "LOG_DATA")}
 #: PARAM_VALUE with the int32 bit pattern written straight into the float field
 P_PARAM_VALUE_INT32 = Packer(mavlink.MAVLink_param_value_message, fmt="<iHH16sB")
 

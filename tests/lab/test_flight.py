@@ -20,7 +20,7 @@ def test_geofence_acts_on_a_lab_flight_when_enabled():
     """No bypass: a fence set through the parameters fires and the vehicle lands."""
     seen = {}
     log = fly_trajectory("x500", "quat", Hover(altitude_m=3.0), 8.0,
-                         params={"GF_MAX_VER_DIST": 1.5, "GF_ACTION": 3},
+                         params={"GF_MAX_VER_DIST": 1.5, "GF_ACTION": 5},  # PX4: Land
                          on_sim=lambda sim: seen.setdefault("sim", sim))
     assert log.meta["failsafe"] == "geofence"
     assert any("Failsafe: geofence breached" in m[2] for m in log.meta["statustext"])
