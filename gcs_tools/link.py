@@ -58,6 +58,9 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
 DEFAULT_URL = "udpin:127.0.0.1:14550"
+#: COMPONENT_ARM_DISARM param2 that skips the checks (MAVLink's MAV_CMD description; PX4
+#: commander and ArduPilot AP_Arming both test for it); pymavlink has no name for it
+FORCE_ARM = 21196.0
 DEFAULT_TAKEOFF_ALT_M = 2.5  # PX4's MIS_TAKEOFF_ALT default, when the vehicle has none
 
 #: telemetry the tools read, and the rate [Hz, vehicle time] they ask for from a vehicle
@@ -379,6 +382,7 @@ class Vehicle:
         self.streams: dict[str, str] = {}
         #: home as ArduPilot's mission item 0 said it in the last download
         self.mission_home: tuple[float, float, float] | None = None
+        self.uploaded_items: list[MissionItem] = []
 
     # -- lifetime ----------------------------------------------------------------------
     @classmethod
@@ -628,7 +632,8 @@ class Vehicle:
 
     # -- sending -------------------------------------------------------------------------
     def _reason_since(self, t0: float) -> str:
-        texts = [text for t, sev, text in self.statustexts if t >= t0 and sev <= 4]
+        texts = [text for t, sev, text in self.statustexts
+                 if t >= t0 and sev <= mavlink.MAV_SEVERITY_WARNING]
         return texts[-1] if texts else ""
 
     def _await_ack(self, command: int, timeout_s: float):
@@ -713,12 +718,12 @@ class Vehicle:
 
     def arm(self, force: bool = False, *, timeout_s: float = 1.0) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, param1=1.0,
-                     param2=21196.0 if force else 0.0, timeout_s=timeout_s, name="arm")
+                     param2=FORCE_ARM if force else 0.0, timeout_s=timeout_s, name="arm")
         self.wait_until(lambda s: s.armed, 3.0, "HEARTBEAT showing armed")
 
     def disarm(self, force: bool = False, *, timeout_s: float = 1.0) -> None:
         self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, param1=0.0,
-                     param2=21196.0 if force else 0.0, timeout_s=timeout_s, name="disarm")
+                     param2=FORCE_ARM if force else 0.0, timeout_s=timeout_s, name="disarm")
         self.wait_until(lambda s: not s.armed, 3.0, "HEARTBEAT showing disarmed")
 
     def default_takeoff_alt_m(self) -> float:
@@ -734,22 +739,24 @@ class Vehicle:
     def takeoff(self, alt_m: float | None = None, *, timeout_s: float = 1.0) -> None:
         """NAV_TAKEOFF to ``alt_m`` above home (None: the vehicle's default).
 
-        PX4: param7 AMSL (home's altitude + ``alt_m``, as QGC), in the current mode.
-        ArduCopter: NAV_TAKEOFF is obeyed only armed and in GUIDED (or AUTO), and param7 is
-        above home, so the vehicle is switched to GUIDED and armed first (MAVProxy's
-        ``mode guided; arm throttle; takeoff``).
+        A disarmed vehicle is armed first (as QGroundControl's takeoff does), so a takeoff
+        step means the same on both autopilots. PX4: param7 AMSL (home's altitude +
+        ``alt_m``, as QGC), in the current mode. ArduCopter: NAV_TAKEOFF is obeyed only
+        armed and in GUIDED (or LOITER, POSHOLD), and param7 is above home, so the vehicle
+        is switched to GUIDED before arming (MAVProxy's ``mode guided; arm throttle;
+        takeoff``).
         """
         d = self.dialect
         if d.takeoff_relative:
             p7 = float(alt_m) if alt_m is not None else self.default_takeoff_alt_m()
             if not self.in_mode("takeoff"):
                 self.set_mode(self.mode_for("takeoff"), timeout_s=timeout_s)
-            if not self.state.armed:
-                self.arm(timeout_s=timeout_s)
         elif alt_m is None:
             p7 = math.nan
         else:
             p7 = self.home(timeout_s=max(timeout_s, 3.0))[2] + float(alt_m)  # AMSL, as QGC
+        if not self.state.armed:
+            self.arm(timeout_s=timeout_s)
         self.command(mavlink.MAV_CMD_NAV_TAKEOFF, param1=-1.0, param4=math.nan,
                      param5=math.nan, param6=math.nan, param7=p7, timeout_s=timeout_s,
                      name="takeoff")
@@ -881,12 +888,26 @@ class Vehicle:
                      timeout_s=timeout_s, name="set message interval")
 
     def get_message_interval(self, msg_id: int, *, timeout_s: float = 1.0) -> int:
-        """The vehicle's interval for a message [µs] (-1 off, 0 unknown)."""
-        self.command(mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, param1=msg_id, timeout_s=timeout_s,
-                     name="get message interval")
-        msg = self.wait("MESSAGE_INTERVAL", timeout_s, lambda m: m.message_id == msg_id,
-                        "MESSAGE_INTERVAL")
-        return int(msg.interval_us)
+        """The vehicle's interval for a message [µs] (-1 off, 0 unknown); Timeout when it
+        sends no MESSAGE_INTERVAL (ArduPilot may only ACK). The answer may come before the
+        ACK (ArduPilot sends it first) or after it (PX4)."""
+        answers = []
+
+        def catch(m) -> None:
+            if m.get_type() == "MESSAGE_INTERVAL" and m.message_id == msg_id:
+                answers.append(m)
+
+        self.listeners.append(catch)
+        try:
+            self.command(mavlink.MAV_CMD_GET_MESSAGE_INTERVAL, param1=msg_id,
+                         timeout_s=timeout_s, name="get message interval")
+            if not answers:
+                self.recv("MESSAGE_INTERVAL", timeout_s, lambda m: m.message_id == msg_id)
+        finally:
+            self.listeners.remove(catch)
+        if not answers:
+            raise Timeout(f"no MESSAGE_INTERVAL from the vehicle within {timeout_s:g} s")
+        return int(answers[-1].interval_us)
 
     # -- parameters ----------------------------------------------------------------------
     def param_encoding(self, *, timeout_s: float = 1.0) -> str:
@@ -1042,7 +1063,7 @@ class Vehicle:
     def _for_us(self, msg) -> bool:
         return msg.target_system in (0, self.source_system) and \
             msg.target_component in (0, self.source_component) and \
-            getattr(msg, "mission_type", 0) == 0
+            getattr(msg, "mission_type", 0) == mavlink.MAV_MISSION_TYPE_MISSION
 
     def _send_item(self, it: MissionItem, legacy: bool) -> None:
         """Answer a request for ``it``: MISSION_ITEM_INT (exact integer coordinates), also
@@ -1064,23 +1085,42 @@ class Vehicle:
                 it.z, 0)
 
     def to_vehicle_items(self, items: list[MissionItem]) -> list[MissionItem]:
-        """The items as this vehicle numbers them: on ArduPilot home comes first as item
-        0 (the vehicle rewrites it with its home), every item one seq later and DO_JUMP
-        targets with it; on PX4 unchanged."""
+        """The items as this vehicle takes them; on PX4 unchanged.
+
+        ArduPilot: home comes first as item 0 (the vehicle rewrites it with its home),
+        every item one seq later and DO_JUMP targets with it; and since its missions have
+        no local frames (AP_Mission refuses MAV_FRAME_LOCAL_NED), a navigation item in
+        LOCAL_NED becomes GLOBAL_RELATIVE_ALT_INT about the vehicle's home, through the
+        same topocentric frame (:mod:`gcs_tools.geo`), so one file flies alike on both.
+        """
         if not self.dialect.mission_home_item:
             return list(items)
         lat, lon, alt = self.home()
         home = MissionItem(seq=0, frame=mavlink.MAV_FRAME_GLOBAL,
                            command=mavlink.MAV_CMD_NAV_WAYPOINT, x=int(round(lat * 1e7)),
                            y=int(round(lon * 1e7)), z=float(alt))
-        return [home] + [dataclasses.replace(
-            it, seq=it.seq + 1,
-            param1=it.param1 + 1 if it.command == mavlink.MAV_CMD_DO_JUMP else it.param1)
-            for it in items]
+        out = [home]
+        for it in items:
+            it = dataclasses.replace(
+                it, seq=it.seq + 1,
+                param1=it.param1 + 1 if it.command == mavlink.MAV_CMD_DO_JUMP else it.param1)
+            if it.frame == mavlink.MAV_FRAME_LOCAL_NED and \
+                    it.command in mf.NAV_POSITION_COMMANDS:
+                up = -it.z if math.isfinite(it.z) else 0.0
+                if it.command == mavlink.MAV_CMD_NAV_TAKEOFF and it.x == 0 and it.y == 0:
+                    # a takeoff "here" (the YAML's): climb where it is, no position
+                    x = y = 0
+                else:
+                    ilat, ilon, _ = ned_to_geodetic((lat, lon, alt), it.x / 1e4, it.y / 1e4, -up)
+                    x, y = int(round(ilat * 1e7)), int(round(ilon * 1e7))
+                it = dataclasses.replace(it, frame=mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                         x=x, y=y, z=up)
+            out.append(it)
+        return out
 
     def from_vehicle_items(self, items: list[MissionItem]) -> list[MissionItem]:
-        """Inverse of :meth:`to_vehicle_items`: ArduPilot's home item (0) is dropped (and
-        kept in :attr:`mission_home`)."""
+        """The vehicle's items in a file's numbering: ArduPilot's home item (0) is dropped
+        (and kept in :attr:`mission_home`), seqs and DO_JUMP targets one less."""
         if not self.dialect.mission_home_item or not items:
             return list(items)
         h = items[0]
@@ -1113,6 +1153,8 @@ class Vehicle:
                 raise ValueError(f"item {i} has seq {it.seq}")
         self.request_capabilities()  # may legacy requests be answered with ITEM_INT?
         items = self.to_vehicle_items(items)
+        #: what was uploaded, as a download reads it back (file numbering, vehicle frames)
+        self.uploaded_items = self.from_vehicle_items(items)
         n = len(items)
         t0 = time.monotonic()
         self.mav.mission_count_send(self.target_system, self.target_component, n, 0)
@@ -1138,10 +1180,10 @@ class Vehicle:
                 continue
             last_answer = now
             if msg.get_type() == "MISSION_ACK":
-                if msg.type == 0 and last is not None and last[0] == n - 1 or \
-                        msg.type == 0 and n == 0:
+                ok = msg.type == mavlink.MAV_MISSION_ACCEPTED
+                if ok and (last is not None and last[0] == n - 1 or n == 0):
                     return
-                if msg.type == 0:
+                if ok:
                     # an ACK ACCEPTED before the last item: a stale ACK of an earlier transfer
                     continue
                 self.pump(0.05)
@@ -1149,7 +1191,8 @@ class Vehicle:
                                       self._reason_since(t0))
             seq = int(msg.seq)
             if not 0 <= seq < n:
-                raise MissionRejected(13, seq, f"vehicle requested item {seq} of {n}")
+                raise MissionRejected(mavlink.MAV_MISSION_INVALID_SEQUENCE, seq,
+                                      f"vehicle requested item {seq} of {n}")
             if last is not None and seq < last[0] and seq in requested:
                 continue  # a late duplicate of a request already answered
             requested.add(seq)
@@ -1202,7 +1245,7 @@ class Vehicle:
             if item is None:
                 continue
             if item.get_type() == "MISSION_ACK":
-                if item.type == 0:
+                if item.type == mavlink.MAV_MISSION_ACCEPTED:
                     continue  # stale (e.g. the end of an upload): not for this download
                 raise MissionRejected(item.type, min(asked) if asked else None,
                                       "download refused")
@@ -1233,7 +1276,7 @@ class Vehicle:
             ack = self.recv("MISSION_ACK", timeout_s, self._for_us)
             if ack is None:
                 continue
-            if ack.type != 0:
+            if ack.type != mavlink.MAV_MISSION_ACCEPTED:
                 raise MissionRejected(ack.type, None, self._reason_since(t0))
             return
         raise Timeout("mission clear: no MISSION_ACK")

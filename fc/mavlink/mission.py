@@ -40,8 +40,13 @@ Fence and rally (mission_type 1, 2; MAV_PROTOCOL_CAPABILITY_MISSION_FENCE / _RAL
 AUTOPILOT_VERSION) go through the same machinery into their own stores (``fc.fence``,
 ``fc.rally``), items validated by fc/mavlink/fence.py; one transfer at a time, of any type.
 Another mission type gets MISSION_ACK UNSUPPORTED on upload and COUNT 0 on download.
-MISSION_CLEAR_ALL clears its type's store (MAV_MISSION_TYPE_ALL:
-all three).
+MISSION_CLEAR_ALL clears its type's store (MAV_MISSION_TYPE_ALL: all three).
+
+ArduCopter identity (fc/mavlink/dialect.py ``mission_offset`` 1): item 0 of a mission
+(type 0 only) is home, as in ArduPilot's AP_Mission. An upload's item 0 is taken and
+dropped (ArduPilot overwrites it with home), a download's item 0 is the current home, and
+every other sequence number, MISSION_CURRENT, MISSION_ITEM_REACHED and DO_JUMP target is the
+stored item's + 1.
 """
 
 from __future__ import annotations
@@ -279,7 +284,8 @@ class MissionProtocol:
         self.upload = None  # a new COUNT from the same client restarts
         self._completed = None
         self._failed = None
-        if count > self.capacity:
+        offset = self.ep.dialect.mission_offset if mission_type == TYPE_MISSION else 0
+        if count - offset > self.capacity:
             self._ack(ids, src.dest, M.MAV_MISSION_NO_SPACE, mission_type)
             self.ep.statustext(M.MAV_SEVERITY_WARNING, f"{TYPE_NAMES[mission_type]} refused: "
                                f"{count} items, at most {self.capacity} fit")
@@ -342,7 +348,9 @@ class MissionProtocol:
                            param1=float(msg.param1), param2=float(msg.param2),
                            param3=float(msg.param3), param4=float(msg.param4),
                            x=x, y=y, z=float(msg.z), mission_type=up.mission_type)
-        result = self._validate(up, item)
+        # ArduPilot's item 0 (home) is replaced by home whatever it holds
+        result = self._validate(up, item) if up.mission_type != TYPE_MISSION or \
+            seq >= self.ep.dialect.mission_offset else M.MAV_MISSION_ACCEPTED
         if result != M.MAV_MISSION_ACCEPTED:
             name = M.enums["MAV_MISSION_RESULT"][result].name.replace("MAV_MISSION_", "")
             self._abort(result, f"{TYPE_NAMES[up.mission_type]} item {seq} (command "
@@ -360,7 +368,9 @@ class MissionProtocol:
         self.upload = None
         name = TYPE_NAMES[up.mission_type]
         try:
-            self._store(up.mission_type).replace(up.items)
+            items = up.items if up.mission_type != TYPE_MISSION else \
+                self.ep.dialect.items_from_ground(up.items)
+            self._store(up.mission_type).replace(items)
         except ValueError as exc:
             self._ack(ids, up.dest, M.MAV_MISSION_NO_SPACE, up.mission_type)
             self.ep.statustext(M.MAV_SEVERITY_WARNING, f"{name} refused: {exc}")
@@ -406,6 +416,8 @@ class MissionProtocol:
         mission_type = int(msg.mission_type)
         store = self._store(mission_type)
         count = len(store.items) if store is not None else 0
+        if mission_type == TYPE_MISSION:
+            count += self.ep.dialect.mission_offset
         self.ep.send("MISSION_COUNT", src.sysid, src.compid, count, mission_type, dest=src.dest)
 
     def handle_request_int(self, msg, src: Source) -> None:
@@ -420,13 +432,17 @@ class MissionProtocol:
         mission_type = int(msg.mission_type)
         store = self._store(mission_type)
         items = store.items if store is not None else ()
+        offset = self.ep.dialect.mission_offset if mission_type == TYPE_MISSION else 0
         seq = int(msg.seq)
-        if not 0 <= seq < len(items):
+        if not 0 <= seq < len(items) + offset:
             self._ack((src.sysid, src.compid), src.dest, M.MAV_MISSION_INVALID_SEQUENCE,
                       mission_type)
             return
-        it = items[seq]
-        current = 1 if mission_type == TYPE_MISSION and seq == store.current_seq else 0
+        if mission_type == TYPE_MISSION:
+            it = self.ep.dialect.item_to_ground(seq)
+            current = 1 if seq == store.current_seq + offset else 0
+        else:
+            it, current = items[seq], 0
         if legacy:
             self.ep.send("MISSION_ITEM", src.sysid, src.compid, seq, it.frame, it.command,
                          current, it.autocontinue, it.param1, it.param2, it.param3, it.param4,
@@ -458,7 +474,8 @@ class MissionProtocol:
         MISSION_CURRENT change detection reports the new item at once."""
         if not self._for_us(msg):
             return
-        result, reason = self.fc.cmd_set_mission_current(int(msg.seq))
+        seq = max(0, int(msg.seq) - self.ep.dialect.mission_offset)
+        result, reason = self.fc.cmd_set_mission_current(seq)
         if int(result) != M.MAV_RESULT_ACCEPTED:
             self.ep.statustext(M.MAV_SEVERITY_WARNING, reason or f"no mission item {msg.seq}")
             self.ep.force_mission_current()  # MAVSDK waits for MISSION_CURRENT either way

@@ -19,25 +19,17 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
 
 from fc.mavlink.codec import Packer
+from fc.mavlink.estimator_status import estimator_report, estimator_unhealthy_bits
 from fc.modes import Failsafe
+from sim import quat
+from sim.sensors import ISA_LAPSE_K_M, ISA_T0_K, isa_pressure_pa
 
-# -- identity (docs/MAVLINK.md section 1) -------------------------------------------------
+# -- identity: autopilot, version, capabilities and modes are the dialect's (dialect.py) ---
 MAV_TYPE = mavlink.MAV_TYPE_QUADROTOR
-MAV_AUTOPILOT = mavlink.MAV_AUTOPILOT_PX4
-#: PX4 v1.15.0 official (maj<<24 | min<<16 | patch<<8 | type); QGC nags below 1.4.1
-FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255
-CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # MAVSDK refuses missions without
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE  # mission_type 1 (QGC plans)
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY  # mission_type 2
-                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-                | mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
-                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
-                | mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2)
 #: "quadfc\0\0" where PX4 puts its git hash
 FLIGHT_CUSTOM_VERSION = tuple(b"quadfc\x00\x00")
 
@@ -71,9 +63,17 @@ P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name 
     "NAMED_VALUE_FLOAT", "STATUSTEXT", "COMMAND_ACK", "MESSAGE_INTERVAL", "PING", "TIMESYNC",
     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "PARAM_VALUE", "PARAM_ERROR",
-    "FILE_TRANSFER_PROTOCOL", "LOG_ENTRY", "LOG_DATA")}
+    "FILE_TRANSFER_PROTOCOL", "SCALED_IMU", "SCALED_PRESSURE", "ESTIMATOR_STATUS",
+    "REQUEST_DATA_STREAM", "LOG_ENTRY", "LOG_DATA")}
+#: ArduPilot's simulator truth (ardupilotmega.xml), sent by ArduCopter SITL in SR0_EXTRA1
+P["SIMSTATE"] = Packer(ardupilotmega.MAVLink_simstate_message)
 #: PARAM_VALUE with the int32 bit pattern written straight into the float field
 P_PARAM_VALUE_INT32 = Packer(mavlink.MAVLink_param_value_message, fmt="<iHH16sB")
+
+
+def _sensors(fc):
+    """The simulated sensors the EKF reads, or None (truth estimator: ideal mode)."""
+    return getattr(fc.estimator, "sensors", None)
 
 
 def _i(x: float, lo: int, hi: int, default: int = 0) -> int:
@@ -104,8 +104,13 @@ class Telemetry:
     conversion (PROJ), is computed once per simulated tick however many streams use it.
     """
 
-    def __init__(self, fc):
+    def __init__(self, fc, dialect=None):
+        if dialect is None:
+            from fc.mavlink.dialect import Px4  # noqa: PLC0415 - dialect.py imports this module
+
+            dialect = Px4(fc)
         self.fc = fc
+        self.dialect = dialect  # fc/mavlink/dialect.py: PX4 (default) or ArduCopter
         self._geo_t: int | None = None
         self._geo = (math.nan, math.nan, math.nan)
 
@@ -121,19 +126,15 @@ class Telemetry:
 
     # -- identity ------------------------------------------------------------------------
     def heartbeat(self) -> bytes:
-        fc = self.fc
-        main, sub = fc.px4_mode
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if fc.armed:
-            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        custom = ((int(main) & 0xFF) << 16) | ((int(sub) & 0xFF) << 24)  # PX4 encoding
-        return P["HEARTBEAT"].payload(MAV_TYPE, MAV_AUTOPILOT, base, custom,
-                                      int(fc.system_status), 3)
+        d = self.dialect
+        return P["HEARTBEAT"].payload(MAV_TYPE, d.autopilot, d.base_mode(), d.custom_mode(),
+                                      d.system_status(), 3)
 
     def autopilot_version(self) -> bytes:
         uid = (0x5155414446430000 | int(self.fc.sysid)) & 0xFFFFFFFFFFFFFFFF  # "QUADFC" + id
+        d = self.dialect
         return P["AUTOPILOT_VERSION"].payload(
-            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, FLIGHT_CUSTOM_VERSION, (0,) * 8,
+            d.capabilities, d.flight_sw_version, 0, 0, 0, FLIGHT_CUSTOM_VERSION, (0,) * 8,
             (0,) * 8, 0, 0, uid, (0,) * 18)
 
     # -- state ---------------------------------------------------------------------------
@@ -141,6 +142,9 @@ class Telemetry:
         fc = self.fc
         volt, amp, remaining = fc.battery
         health = SENSORS_PRESENT & ~PREARM_BIT
+        est = fc.estimator
+        if est is not None:  # the EKF's health drives the bits MAVSDK's health reads
+            health &= ~estimator_unhealthy_bits(est)
         if fc.prearm_ok()[0]:
             health |= PREARM_BIT
         if fc.failsafe is Failsafe.GEOFENCE:
@@ -190,6 +194,20 @@ class Telemetry:
 
     def gps_raw_int(self) -> bytes:
         fc = self.fc
+        g = getattr(fc.estimator, "gps", None)
+        if g is not None:  # the simulated receiver's latest solution (sim/sensors.py)
+            vn, ve, _ = _list(g.vel_ned_m_s)
+            speed = math.hypot(vn, ve)
+            cog = _cdeg(math.atan2(ve, vn)) if speed > 0.2 else UINT16_MAX
+            alt_mm = _i(g.alt_amsl_m * 1000.0, -(2**31), 2**31 - 1)
+            return P["GPS_RAW_INT"].payload(
+                int(g.time_us), int(g.fix_type), _i(g.lat_deg * 1e7, -900000000, 900000000),
+                _i(g.lon_deg * 1e7, -1800000000, 1800000000), alt_mm,
+                _i(g.hdop * 100.0, 0, UINT16_MAX - 1, UINT16_MAX),
+                _i(g.vdop * 100.0, 0, UINT16_MAX - 1, UINT16_MAX),
+                _i(speed * 100.0, 0, UINT16_MAX - 1), cog, int(g.satellites), alt_mm,
+                _i(g.eph_m * 1000.0, 0, 2**32 - 1), _i(g.epv_m * 1000.0, 0, 2**32 - 1),
+                _i(g.sacc_m_s * 1000.0, 0, 2**32 - 1), 0, 0)
         lat, lon, alt = self._geodetic()
         vn, ve, _ = _list(fc.vel_ned_m_s)
         speed = math.hypot(vn, ve)
@@ -255,6 +273,13 @@ class Telemetry:
 
     def highres_imu(self) -> bytes:
         fc = self.fc
+        s = _sensors(fc)
+        if s is not None:  # the simulated sensors' latest readings (sim/sensors.py)
+            gx, gy, gz, ax, ay, az = _list(s.imu)
+            mx, my, mz = _list(s.mag_frd_gauss)
+            return P["HIGHRES_IMU"].payload(
+                int(fc.time_us), ax, ay, az, gx, gy, gz, mx, my, mz, s.baro_pa / 100.0, 0.0,
+                s.baro_alt_amsl_m, s.baro_temp_c, 0x1BFF, 0)  # all but diff pressure
         ax, ay, az = _list(fc.accel_frd_m_s2)
         gx, gy, gz = _list(fc.rate_frd_rad_s)
         # accel + gyro only (fields_updated bits 0..5); no magnetometer/baro model
@@ -271,19 +296,64 @@ class Telemetry:
         return P["WIND_COV"].payload(int(fc.time_us), wx, wy, wz, float(var_h), float(var_v),
                                      float(self._geodetic()[2]), 0.0, 0.0)
 
+    def scaled_imu(self) -> bytes:
+        fc = self.fc
+        s = _sensors(fc)
+        if s is None:
+            gx, gy, gz = _list(fc.rate_frd_rad_s)
+            ax, ay, az = _list(fc.accel_frd_m_s2)
+            mag, temp = (0.0, 0.0, 0.0), 0.0
+        else:
+            gx, gy, gz, ax, ay, az = _list(s.imu)
+            mag, temp = _list(s.mag_frd_gauss), s.baro_temp_c
+        mg = [_i(a / 9.80665 * 1000.0, -32768, 32767) for a in (ax, ay, az)]  # [mG]
+        mrad = [_i(g * 1000.0, -32768, 32767) for g in (gx, gy, gz)]  # [mrad/s]
+        mgauss = [_i(m * 1000.0, -32768, 32767) for m in mag]  # [mgauss]
+        return P["SCALED_IMU"].payload(self._ms(), *mg, *mrad, *mgauss,
+                                       _i(temp * 100.0, -32768, 32767))
+
+    def scaled_pressure(self) -> bytes:
+        fc = self.fc
+        s = _sensors(fc)
+        if s is None:  # ideal mode: the ISA at the true altitude, no noise
+            alt = fc.home[2] - float(fc.pos_ned_m[2])
+            press_pa, temp_c = isa_pressure_pa(alt), ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
+        else:
+            press_pa, temp_c = s.baro_pa, s.baro_temp_c
+        return P["SCALED_PRESSURE"].payload(self._ms(), press_pa / 100.0, 0.0,
+                                            _i(temp_c * 100.0, -32768, 32767), 0)
+
+    def estimator_status(self) -> bytes:
+        fc = self.fc
+        flags, ratios, acc = estimator_report(fc.estimator)
+        return P["ESTIMATOR_STATUS"].payload(int(fc.time_us), flags, *ratios, *acc)
+
     def mission_current(self) -> bytes:
         fc = self.fc
+        # total excludes a home item 0 (ArduPilot), so on the last item seq == total
         total = len(fc.mission.items)
-        mode = 1 if tuple(fc.px4_mode) == (4, 4) else 2  # MISSION_MODE: in mission / suspended
+        mode = 1 if self.dialect.mission_mode() else 2  # MISSION_MODE: in mission / suspended
+        seq = fc.mission.current_seq + self.dialect.mission_offset
         return P["MISSION_CURRENT"].payload(
-            _i(fc.mission.current_seq, 0, UINT16_MAX), total if total else UINT16_MAX,
-            int(fc.mission_state), mode)
+            _i(seq, 0, UINT16_MAX), total if total else UINT16_MAX, int(fc.mission_state), mode)
 
     def mission_state_key(self) -> tuple:
         """What MISSION_CURRENT reports; a change triggers an immediate send."""
         fc = self.fc
         return (fc.mission.current_seq, len(fc.mission.items), fc.mission_state,
-                tuple(fc.px4_mode) == (4, 4))
+                self.dialect.mission_mode())
+
+    def simstate(self) -> bytes:
+        """SIMSTATE (ardupilotmega): the plant's true attitude, rates and position, which
+        a ground tool compares with what the estimator reports."""
+        fc = self.fc
+        q, rate, (lat, lon, _) = fc.truth()
+        r, p, y = _list(quat.to_euler(q))
+        ax, ay, az = _list(fc.accel_frd_m_s2)
+        wx, wy, wz = _list(rate)
+        return P["SIMSTATE"].payload(r, p, y, ax, ay, az, wx, wy, wz,
+                                     _i(lat * 1e7, -900000000, 900000000),
+                                     _i(lon * 1e7, -1800000000, 1800000000))
 
     def timing(self) -> list[bytes]:
         """The loop-timing report, one NAMED_VALUE_FLOAT per figure (names: timing_name)."""
@@ -338,7 +408,11 @@ STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("ACTUATOR_OUTPUT_STATUS", 10.0, Telemetry.actuator_output_status),
     StreamSpec("MISSION_CURRENT",         1.0, Telemetry.mission_current),  # + on change
     StreamSpec("HIGHRES_IMU",             0.0, Telemetry.highres_imu),  # MAVSDK telemetry.imu
+    StreamSpec("SCALED_IMU",              0.0, Telemetry.scaled_imu),
+    StreamSpec("SCALED_PRESSURE",         0.0, Telemetry.scaled_pressure),
+    StreamSpec("ESTIMATOR_STATUS",        1.0, Telemetry.estimator_status),
     StreamSpec("WIND_COV",                0.5, Telemetry.wind_cov),  # PX4 normal mode: 0.5 Hz
+    StreamSpec("SIMSTATE",                0.0, Telemetry.simstate),  # ArduPilot's SR0_EXTRA1
 )
 # fmt: on
 STREAMS_BY_ID: dict[int, StreamSpec] = {s.msg_id: s for s in STREAMS}
@@ -361,10 +435,12 @@ class StreamScheduler:
     #: slowest interval SET_MESSAGE_INTERVAL accepts [µs]; longer is refused as absurd
     MAX_INTERVAL_US = 60_000_000
 
-    def __init__(self, min_interval_us: int = 1000):
+    def __init__(self, min_interval_us: int = 1000, on_at_boot: bool = True):
         self.min_interval_us = max(1, int(min_interval_us))
         self.specs = STREAMS
-        self.interval_us: list[int] = [self.default_interval_us(s) for s in STREAMS]
+        # ArduPilot sends nothing but HEARTBEAT until a stream is asked for
+        self.interval_us: list[int] = [self.default_interval_us(s) if on_at_boot else 0
+                                       for s in STREAMS]
         self._next_us: list[int | None] = [None] * len(STREAMS)
         #: no stream is due before this [µs]: most ticks stop here (-1: look again)
         self.next_due_us = -1

@@ -15,7 +15,7 @@ from fc.fence import (
     FENCE_POLYGON_INCLUSION,
     RALLY_POINT,
 )
-from fc.mavlink.streams import CAPABILITIES
+from fc.mavlink.dialect import ArduCopter, Px4
 from fc.mission import MissionItem
 
 from .gcs import Gcs
@@ -83,8 +83,9 @@ def fields(items):
 
 
 def test_autopilot_version_claims_fence_and_rally():
-    assert CAPABILITIES & M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-    assert CAPABILITIES & M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+    for dialect in (Px4, ArduCopter):
+        assert dialect.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+        assert dialect.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
 
 
 def test_fence_and_rally_round_trip_into_their_own_stores(vehicle):

@@ -90,9 +90,14 @@ def test_list_with_target_component_0_and_restart(vehicle):
     g = vehicle.gcs
     g.send(g.mav.param_request_list_encode(1, 0))
     g.send(g.mav.param_request_list_encode(1, 0))
-    msgs = g.collect(0.3, "PARAM_VALUE")
-    assert {m.param_index for m in msgs} == set(range(len(vehicle.fc.params)))
-    assert len(msgs) <= 2 * len(vehicle.fc.params)
+    n = len(vehicle.fc.params)
+    msgs = []
+    while {m.param_index for m in msgs} != set(range(n)):  # however slow the machine
+        m = g.recv_match("PARAM_VALUE", timeout=2.0)
+        assert m is not None, f"list stalled at {len(msgs)}"
+        msgs.append(m)
+    msgs += g.collect(0.3, "PARAM_VALUE")  # the rest of the restarted list, if any
+    assert len(msgs) <= 2 * n
 
 
 def test_read_by_name_and_index(vehicle):
@@ -172,7 +177,8 @@ def test_change_by_the_vehicle_is_broadcast(vehicle):
 
 
 def test_ftp_nak(vehicle):
-    """MAVProxy's @PARAM/param.pck request gets NAK (FileNotFound); others UnknownCommand."""
+    """MAVProxy's @PARAM/param.pck request gets NAK (FileNotFound); closing a session that
+    is not open, InvalidSession (the FTP server: tests/mavlink/test_files.py)."""
     g = vehicle.gcs
     name = b"@PARAM/param.pck"
     header = struct.pack("<HBBBBBBI", 17, 0, 4, len(name), 0, 0, 0, 0)  # OpenFileRO
@@ -185,4 +191,4 @@ def test_ftp_nak(vehicle):
     header = struct.pack("<HBBBBBBI", 18, 0, 1, 0, 0, 0, 0, 0)  # TerminateSession
     g.send(g.mav.file_transfer_protocol_encode(0, 1, 1, list(header) + [0] * 239))
     m = g.recv_match("FILE_TRANSFER_PROTOCOL")
-    assert (m.payload[3], m.payload[5], m.payload[12]) == (129, 1, 7)  # NAK, UnknownCommand
+    assert (m.payload[3], m.payload[5], m.payload[12]) == (129, 1, 4)  # NAK, InvalidSession
