@@ -2,8 +2,8 @@
 
 Each check is one the PX4 dialect gets wrong on ArduCopter: integer parameters C cast to
 float, modes numbered, streams off until asked for, home at mission item 0, NAV_TAKEOFF
-relative in GUIDED, landing seen without EXTENDED_SYS_STATE, GET_MESSAGE_INTERVAL only
-ACKed. MAVLink over UDP on 127.0.0.1 only.
+relative in GUIDED, landing seen without EXTENDED_SYS_STATE, MESSAGE_INTERVAL sent before
+the ACK of GET_MESSAGE_INTERVAL (or not at all). MAVLink over UDP on 127.0.0.1 only.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from gcs_tools.errors import Exit
 from gcs_tools.link import C_CAST, Vehicle, decode_param_value, mavlink
 
 from .ardupilot_peer import ArduCopterPeer
+from .conftest import SQUARE as _SQUARE
 from .conftest import free_udp_port
 
 
@@ -203,7 +204,7 @@ def test_mission_upload_puts_home_at_item_0_and_verifies(gcs, tmp_path, mission_
             assert st[2] == it.command
             if mission_int:
                 assert (st[7], st[8]) == (it.x, it.y)  # exact integer coordinates
-        assert stored[4][3] == 2.0  # DO_JUMP to file item 1 is vehicle item 2
+        assert stored[4][3] == 1.0  # DO_JUMP to the file's line 1: the vehicle's item 1
         # the peer asked with the legacy MISSION_REQUEST; the answer is its capability's
         sent = {m.get_type() for m in _uploaded(copter)}
         assert sent == ({"MISSION_ITEM_INT"} if mission_int else {"MISSION_ITEM"})
@@ -260,14 +261,7 @@ def test_fly_takes_off_in_guided_relative_and_sees_the_landing(gcs, tmp_path, me
         assert ("EXTENDED_SYS_STATE" in copter.intervals_s) == message_interval
 
 
-SQUARE = """takeoff: 5
-waypoints:
-  - [20, 0, 5]
-  - [20, 20, 5]
-  - [0, 20, 5]
-  - [0, 0, 5]
-end: land
-"""
+SQUARE = _SQUARE + "end: land\n"
 
 
 def test_mission_run_flies_the_square_in_auto(gcs, copter, tmp_path):
@@ -289,20 +283,28 @@ def test_mission_run_flies_the_square_in_auto(gcs, copter, tmp_path):
     assert not copter.armed
 
 
-def test_timing_measures_the_interval_without_message_interval(gcs, copter, tmp_path):
+@pytest.mark.parametrize("interval_reply", [True, False], ids=["reply-before-ack", "ack-only"])
+def test_timing_on_arducopter(gcs, tmp_path, interval_reply):
+    """ArduPilot sends MESSAGE_INTERVAL before the ACK: the tool takes it there; with no
+    answer at all it measures the interval from the arriving messages instead."""
     import json
 
     out = tmp_path / "t.json"
-    r = gcs("timing", "--rate", "20", "--duration", "2", "--rtt-count", "3", "--json", out,
-            "--url", copter.url)
+    with ArduCopterPeer(free_udp_port(), interval_reply=interval_reply) as copter:
+        r = gcs("timing", "--rate", "20", "--duration", "2", "--rtt-count", "3", "--json", out,
+                "--url", copter.url)
     assert r.code == 0, r.out + r.err
     rep = json.loads(out.read_text())
-    assert rep["interval_source"] == "measured"
-    # the peer sends every 50 ms of its clock to the nearest 10 ms loop step (at x5 speed)
-    assert 40e3 <= rep["interval_us"] <= 60e3
+    if interval_reply:
+        assert rep["interval_source"] == "MESSAGE_INTERVAL"
+        assert rep["interval_us"] == 50_000  # what --rate 20 set, as the vehicle reports it
+    else:
+        assert rep["interval_source"] == "measured"
+        # the peer sends every 50 ms of its clock to the nearest 10 ms loop step (at x5 speed)
+        assert 40e3 <= rep["interval_us"] <= 60e3
+        assert "measured" in r.out
     assert rep["received"] > 20 and rep["vehicle_speed"] == pytest.approx(5.0, rel=0.2)
     assert rep["rtt_ms"]["n"] == 3
-    assert "measured" in r.out
 
 
 def test_a_local_mission_goes_to_ardupilot_in_the_relative_frame(gcs, copter, tmp_path):
@@ -319,3 +321,27 @@ def test_a_local_mission_goes_to_ardupilot_in_the_relative_frame(gcs, copter, tm
         (mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 5.0)
     lat, lon, _ = ned_to_geodetic((47.397742, 8.545594, 488.0), 20.0, 0.0, -5.0)
     assert (wp1[7], wp1[8], wp1[9]) == (round(lat * 1e7), round(lon * 1e7), 5.0)
+
+
+def test_a_script_that_imported_pymavlink_first_still_speaks_mavlink_2(copter):
+    """pymavlink picks MAVLink 1 when imported before MAVLINK20 is set; the library must
+    not inherit that (MISSION_ITEM_INT's mission_type is a MAVLink 2 extension)."""
+    import os
+    import subprocess
+    import sys
+
+    from tests.emulator_process import ROOT
+
+    script = (
+        "from pymavlink import mavutil\n"  # first, without MAVLINK20
+        "from gcs_tools.link import Vehicle\n"
+        "from gcs_tools.missionfile import MissionItem\n"
+        f"v = Vehicle.connect({copter.url!r}, timeout_s=10)\n"
+        "v.mission_upload([MissionItem(seq=0, frame=6, command=16, x=473978123, "
+        "y=85457321, z=5.0)])\n"
+        "print(type(v.mav).__module__, v.mission_download()[0].x)\n")
+    env = {k: val for k, val in os.environ.items() if k != "MAVLINK20"}
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, text=True,
+                         capture_output=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["pymavlink.dialects.v20.ardupilotmega", "473978123"]

@@ -15,7 +15,7 @@ import pytest
 
 from gcs_tools.link import Vehicle
 
-from .conftest import start_emulator
+from .conftest import SQUARE, start_emulator
 
 #: per identity: emulator arguments, what status says, an INT32 parameter (default, new)
 IDENTITIES = {
@@ -26,13 +26,6 @@ IDENTITIES = {
                   "int_param": ("RTL_ALT", None, 2000)},
 }
 
-SQUARE = """takeoff: 5
-waypoints:
-  - [20, 0, 5]
-  - [20, 20, 5]
-  - [0, 20, 5]
-  - [0, 0, 5]
-"""
 
 FLY = """steps:
   - takeoff: 5
@@ -49,6 +42,10 @@ FLY = """steps:
 def identity(request, tmp_path_factory):
     spec = IDENTITIES[request.param]
     emu = start_emulator(tmp_path_factory.mktemp(request.param), *spec["args"])
+    # ready when it heartbeats: the ArduCopter identity starts a few seconds after its
+    # banner (more on a loaded machine), and the tests' own connects wait 10 s
+    with Vehicle.connect(emu.url, timeout_s=60, request_streams=False):
+        pass
     yield spec, emu
     emu.stop()
 
