@@ -93,6 +93,8 @@ class Failsafe(enum.StrEnum):
     BATTERY_CRITICAL = "battery_critical"  # BAT_CRIT_THR: COM_LOW_BAT_ACT (Land or Return)
     BATTERY_EMERGENCY = "battery_emergency"  # BAT_EMERGEN_THR: COM_LOW_BAT_ACT (Land)
     GEOFENCE = "geofence"  # GF_MAX_* or the uploaded fence areas (GF_ACTION)
+    GPS_LOSS = "gps_loss"  # the EKF has not fused GPS for GPS_TIMEOUT_S: land
+    ESTIMATOR = "estimator"  # the EKF diverged: land (disarm when not finite)
 
 
 class MavCmd(enum.IntEnum):

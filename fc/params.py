@@ -22,7 +22,7 @@ import math
 import os
 import tempfile
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 
@@ -183,6 +183,9 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
               "Thrust factor of the motors in SIM_ENGINE_FAIL (motor efficiency loss)"),
     ParamSpec("SIM_ENGINE_FAIL", I, 0, 0, 15, "",
               "Bitmask of the motors SIM_ENGINE_MUL applies to (bit 0 = motor 1)"),
+    ParamSpec("SYS_FAILURE_EN", I, 0, 0, 1, "",
+              "Allow failure injection (MAV_CMD_INJECT_FAILURE), as PX4",
+              values={0: "disabled", 1: "enabled"}),
     ParamSpec("SIM_SEED", I, 1, 0, 2**31 - 1, "",
               "Seed of all sensor noise: the same seed gives the same flight bit for bit",
               reboot=True),
@@ -396,10 +399,6 @@ class ParamStore:
                     fn(name, coerced)
         return coerced
 
-    def reset_defaults(self) -> None:
-        for spec in self.specs:
-            self.set(spec.name, spec.default)
-
     # -- persistence -------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Write the values that differ from the default, atomically.
@@ -519,6 +518,3 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
         raise
 
 
-def with_default(spec: ParamSpec, default: float) -> ParamSpec:
-    """A copy of ``spec`` with another default (e.g. from the command line)."""
-    return replace(spec, default=default)
