@@ -511,6 +511,7 @@ class FlightController:
             action = GEOFENCE_ACTIONS.get(int(p["GF_ACTION"]))
             if action is not None:
                 self._failsafe_action("geofence breached", Failsafe.GEOFENCE, action)
+        self._check_estimator_failsafes()
 
     def _on_fence(self, items) -> None:
         self.fence_areas = areas_from_items(items, self.geo)
@@ -525,8 +526,6 @@ class FlightController:
             self._disarm(f"flight termination: {why}")
         else:
             self._enter_failsafe(why, action, kind)
-
-        self._check_estimator_failsafes()
 
     def _check_estimator_failsafes(self) -> None:
         """GPS lost -> Land on dead reckoning; the EKF diverged (uncertainty beyond use) ->

@@ -152,10 +152,11 @@ def test_motor_slow_and_ok_restores_it():
 def test_battery_off_reads_empty_and_lands():
     sim = hovering()
     fc = sim.fc
+    fc.params.set("COM_LOW_BAT_ACT", 2)  # PX4's default (0) only warns
     fc.cmd_inject_failure(U.FAILURE_UNIT_SYSTEM_BATTERY, T.FAILURE_TYPE_OFF, 0)
     sim.run(0.1)
     assert fc.battery[2] == 0.0
-    assert fc.failsafe is Failsafe.BATTERY_CRITICAL and fc.px4_mode == modes.LAND
+    assert fc.failsafe is Failsafe.BATTERY_EMERGENCY and fc.px4_mode == modes.LAND
 
 
 def test_mavlink_signal_off_blocks_the_link_flag_and_ok_clears_it():

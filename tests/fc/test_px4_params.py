@@ -44,6 +44,9 @@ SIM_BAT_C = ("src/modules/simulation/battery_simulator/battery_simulator_params.
 SIM_BAT_Y = ("src/modules/simulation/battery_simulator/battery_simulator_params.yaml @ "
              "13bd7b2af68aea8568b05e8d2c558b35bcea6cbc")
 SYSTEM = "PX4 parameter reference, group System (SYS_AUTOSTART)"
+SYS_FAILURE = "PX4 parameter reference, group Failure Detector (SYS_FAILURE_EN, boolean)"
+#: a PX4 boolean: 0/1, however the labels read
+BOOLEAN = "boolean"
 EKF2 = "src/modules/ekf2/module.yaml @ 02e5d22ee36f5062c72204343e58d69217206a72"
 EKF2_GYRB = "src/modules/ekf2/params_gyro_bias.yaml @ 1e944a5a8cc08b2bd95dc978ce006eb5a1980128"
 EKF2_ACCB = "src/modules/ekf2/params_accel_bias.yaml @ 19fb21db7e9c829180d8f6f0a490d9cdb299ce1c"
@@ -102,6 +105,7 @@ PX4 = {
     "GF_MAX_VER_DIST": (F, 0.0, 0, 10000, "m", None, GEOFENCE),
     "SIM_BAT_DRAIN": (F, 60.0, 1, 86400, "s", None, SIM_BAT_C),
     "SIM_BAT_MIN_PCT": (F, 50.0, 0, 100, "%", None, SIM_BAT_Y),
+    "SYS_FAILURE_EN": (I, 0, 0, 1, "", BOOLEAN, SYS_FAILURE),
     "EKF2_PREDICT_US": (I, 10000, 1000, 20000, "us", None, EKF2),
     "EKF2_GYR_NOISE": (F, 0.015, 0.0001, 0.1, "rad/s", None, EKF2),
     "EKF2_ACC_NOISE": (F, 0.35, 0.01, 1.0, "m/s^2", None, EKF2),
@@ -157,7 +161,10 @@ def differences(spec, row):
     ptype, default, lo, hi, unit, values, _source = row
     assert spec.type is ptype, f"{spec.name}: type {spec.type.name}, PX4 {ptype.name}"
     assert spec.unit == unit, f"{spec.name}: unit {spec.unit!r}, PX4 {unit!r}"
-    assert (spec.values or None) == values, f"{spec.name}: enum values differ from PX4's"
+    if values == BOOLEAN:
+        assert set(spec.values or (0, 1)) == {0, 1}, f"{spec.name}: a boolean in PX4"
+    else:
+        assert (spec.values or None) == values, f"{spec.name}: enum values differ from PX4's"
     assert (lo <= spec.min or (spec.name, "min") in EXTENSIONS) and spec.max <= hi, \
         f"{spec.name}: [{spec.min}, {spec.max}] accepts values outside PX4's [{lo}, {hi}]"
     found = set()
