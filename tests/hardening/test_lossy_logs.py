@@ -17,6 +17,7 @@ from .relay import Faults, LossyRelay
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", FutureWarning)
     from mavsdk import System
+    from mavsdk.log_files import LogFilesError
 
 
 def test_mavsdk_log_download_completes_at_20_percent_loss_each_way(tmp_path):
@@ -38,7 +39,13 @@ def test_mavsdk_log_download_completes_at_20_percent_loss_each_way(tmp_path):
         async for state in drone.core.connection_state():
             if state.is_connected:
                 break
-        entries = await asyncio.wait_for(drone.log_files.get_entries(), 60)
+        # the list is one LOG_ENTRY here: when it is lost MAVSDK gives up, so ask again
+        for _ in range(10):
+            try:
+                entries = await asyncio.wait_for(drone.log_files.get_entries(), 30)
+                break
+            except LogFilesError:
+                continue
         assert [e.size_bytes for e in entries] == [len(content)]
         out = tmp_path / "got.ulg"
 
