@@ -256,3 +256,39 @@ def test_ftp_sessions_are_limited_and_reset(files):
     r = c.call(ftp.READ, session=0, offset=0, size=10)
     assert (r["opcode"], r["data"][0]) == (ftp.NAK, ftp.ERR_INVALID_SESSION)
     assert c.call(ftp.OPEN_RO, path)["opcode"] == ftp.ACK
+
+
+def test_random_ftp_and_log_requests_never_break_the_server(files):
+    """2000 random FTP packets (any opcode, session, size, offset, hostile paths) and LOG_*
+    requests: every handler error would fail the fixture's teardown; a download still
+    works afterwards."""
+    v, contents, busy = files
+    g = v.gcs
+    rng = random.Random(9)
+    paths = [b"/log/../../etc/passwd", b"/", b"/log", b"//", b"/params/escape.json",
+             b"\xff\xfe", b"/log/" + sorted(contents)[5].encode(), b"@PARAM/param.pck", b""]
+    for i in range(2000):
+        if i % 10 == 9:
+            kind = rng.randrange(3)
+            if kind == 0:
+                g.send(g.mav.log_request_data_encode(1, 1, rng.randrange(12),
+                                                     rng.randrange(2**32), rng.randrange(2**32)))
+            elif kind == 1:
+                g.send(g.mav.log_request_list_encode(1, 1, rng.randrange(65536),
+                                                     rng.randrange(65536)))
+            else:
+                g.send(g.mav.log_request_end_encode(1, 1))
+            continue
+        data = rng.choice(paths) if rng.random() < 0.7 else \
+            bytes(rng.randrange(256) for _ in range(rng.randrange(240)))
+        packet = ftp.HEADER.pack(rng.randrange(65536), rng.randrange(256),
+                                 rng.choice([rng.randrange(256), 3, 4, 5, 14, 15, 1, 2]),
+                                 rng.randrange(256), 0, 0, 0, rng.randrange(2**32)) + data
+        g.send(g.mav.file_transfer_protocol_encode(0, 1, 1, packet[:251].ljust(251, b"\0")))
+    time.sleep(0.5)
+    g.drain()
+    c = FtpClient(g)
+    assert c.call(ftp.RESET)["opcode"] == ftp.ACK
+    name = sorted(contents)[5]
+    assert read_all(c, f"/log/{name}", burst=True)[1] == contents[name]
+    assert busy.exists() and all((busy.parent / n).exists() for n in contents)
