@@ -20,6 +20,7 @@ import numpy as np
 from fc import failures, modes
 from fc.control import CONTROLLERS, make_controller, switch_controller
 from fc.control.setpoint import ControlOutput, Setpoint, SetpointError
+from fc.fence import areas_from_items, inside_fence
 from fc.geo import LocalFrame
 from fc.mission import MissionStore
 from fc.mixer import Mixer
@@ -47,9 +48,16 @@ LANDED_ALT_M, LANDED_SPEED_M_S, LANDED_THRUST_FRACTION = 0.05, 0.3, 0.9
 #: height above which a landed vehicle counts as in the air again [m]
 AIRBORNE_ALT_M = 0.1
 
-#: offboard lost with COM_OBL_ACT = hold: hover this long, then land [s] (PX4 holds, then
-#: lands when no pilot takes over; there is no pilot here)
-OFFBOARD_LOSS_HOLD_S = 5.0
+#: failsafe actions that are not a mode: a warning only, and motors off in the air (PX4's
+#: Terminate and Disarm are the same for a multicopter without a parachute)
+WARN, TERMINATE = "warn", "terminate"
+#: parameter value -> action, as PX4's commander/failsafe/failsafe.cpp reads them
+#: (COM_OBL_RC_ACT 0..2 are Position/Altitude/Stabilized, which need stick input: without
+#: it PX4 falls back to Hold)
+OFFBOARD_LOSS_ACTIONS = {0: modes.HOLD, 1: modes.HOLD, 2: modes.HOLD, 3: modes.RTL,
+                         4: modes.LAND, 5: modes.HOLD, 6: TERMINATE, 7: TERMINATE}
+LINK_LOSS_ACTIONS = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND, 5: TERMINATE, 6: TERMINATE}
+GEOFENCE_ACTIONS = {1: WARN, 2: modes.HOLD, 3: modes.RTL, 4: TERMINATE, 5: modes.LAND}
 
 
 def _zero_output() -> ControlOutput:
@@ -84,6 +92,12 @@ class FlightController:
         self.geo = LocalFrame(*home)
         self.home = self.geo.home
         self.mission = MissionStore()
+        # geofence areas and rally points (mission types 1, 2), verbatim, and the fence
+        # areas in local NED, rebuilt on each upload (fc/fence.py)
+        self.fence = MissionStore()
+        self.rally = MissionStore()
+        self.fence_areas: tuple = ()
+        self.fence.listeners.append(self._on_fence)
         self.events: deque = deque(maxlen=512)
         self.text_listeners: list[Callable[[int, str], None]] = []  # e.g. the flight log
         self.sensor_source: Callable[[], np.ndarray] | None = None
@@ -464,44 +478,54 @@ class FlightController:
         now = self.wall_clock()
         mode = self.px4_mode
         p = self.params
-        # offboard stream lost -> hold, then land (COM_OBL_ACT)
+        # offboard stream lost (COM_OBL_RC_ACT); PX4 falls back Position -> Altitude ->
+        # Stabilized -> Hold when a manual mode cannot run (no stick input here)
         if mode == modes.OFFBOARD and now - self.offboard_wall_s > p["COM_OF_LOSS_T"]:
-            action = {0: modes.HOLD, 1: modes.LAND, 2: modes.RTL}[int(p["COM_OBL_ACT"])]
-            self._enter_failsafe("offboard setpoints lost", action, Failsafe.OFFBOARD_LOSS)
-            if action == modes.HOLD:
-                self.navigator.land_after_s = OFFBOARD_LOSS_HOLD_S
+            self._failsafe_action("offboard setpoints lost", Failsafe.OFFBOARD_LOSS,
+                                  OFFBOARD_LOSS_ACTIONS[int(p["COM_OBL_RC_ACT"])])
         # ground-station link lost (only once a ground station was seen)
         if self.gcs_seen_wall_s is not None and now - self.gcs_seen_wall_s > p["COM_DL_LOSS_T"]:
-            action = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND}.get(int(p["NAV_DLL_ACT"]))
+            action = LINK_LOSS_ACTIONS.get(int(p["NAV_DLL_ACT"]))
             if action is not None and self.failsafe is not Failsafe.LINK_LOSS:
-                self._enter_failsafe("ground-station link lost", action, Failsafe.LINK_LOSS)
-        # battery
+                self._failsafe_action("ground-station link lost", Failsafe.LINK_LOSS, action)
+        # battery: a warning at BAT_LOW_THR; COM_LOW_BAT_ACT acts at critical and emergency
         _, _, remaining = self.battery
         act = int(p["COM_LOW_BAT_ACT"])
-        if remaining <= p["BAT_CRIT_THR"] and self.failsafe is not Failsafe.BATTERY_CRITICAL \
-                and act >= 2:
-            self._enter_failsafe("battery critical", modes.LAND, Failsafe.BATTERY_CRITICAL)
-        elif remaining <= p["BAT_LOW_THR"] and self.failsafe not in (Failsafe.BATTERY_LOW,
-                                                                      Failsafe.BATTERY_CRITICAL):
-            if act in (1, 3):
-                self._enter_failsafe("battery low", modes.RTL, Failsafe.BATTERY_LOW)
-            else:
-                self.failsafe = Failsafe.BATTERY_LOW
-                self.statustext(Severity.WARNING, "Battery low")
+        if remaining <= p["BAT_EMERGEN_THR"]:
+            if self.failsafe is not Failsafe.BATTERY_EMERGENCY:
+                self._failsafe_action("battery emergency", Failsafe.BATTERY_EMERGENCY,
+                                      modes.LAND if act in (2, 3) else WARN)
+        elif remaining <= p["BAT_CRIT_THR"]:
+            if self.failsafe not in (Failsafe.BATTERY_CRITICAL, Failsafe.BATTERY_EMERGENCY):
+                self._failsafe_action("battery critical", Failsafe.BATTERY_CRITICAL,
+                                      {2: modes.LAND, 3: modes.RTL}.get(act, WARN))
+        elif remaining <= p["BAT_LOW_THR"] and self.failsafe is None:
+            self._failsafe_action("battery low", Failsafe.BATTERY_LOW, WARN)
         # geofence
         hor, ver = p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"]
         x, y, z = self.est[POS].tolist()
-        breach = (hor > 0 and math.hypot(x, y) > hor) or (ver > 0 and -z > ver)
+        breach = (hor > 0 and math.hypot(x, y) > hor) or (ver > 0 and -z > ver) or \
+            (self.fence_areas and not inside_fence(self.fence_areas, x, y))
         if breach and self.failsafe is not Failsafe.GEOFENCE \
                 and mode not in (modes.RTL, modes.LAND):
-            action = {2: modes.RTL, 3: modes.LAND}.get(int(p["GF_ACTION"]))
+            action = GEOFENCE_ACTIONS.get(int(p["GF_ACTION"]))
             if action is not None:
-                self._enter_failsafe("geofence breached", action, Failsafe.GEOFENCE)
-            elif int(p["GF_ACTION"]) == 1:
-                self.failsafe = Failsafe.GEOFENCE
-                self.statustext(Severity.WARNING, "Geofence breached")
-
+                self._failsafe_action("geofence breached", Failsafe.GEOFENCE, action)
         self._check_estimator_failsafes()
+
+    def _on_fence(self, items) -> None:
+        self.fence_areas = areas_from_items(items, self.geo)
+
+    def _failsafe_action(self, why: str, kind: Failsafe, action) -> None:
+        """Do a failsafe action: WARN, TERMINATE (motors off, in the air too) or a mode."""
+        self.failsafe = kind
+        if action == WARN:
+            self.statustext(Severity.WARNING, why[0].upper() + why[1:])
+        elif action == TERMINATE:
+            self.statustext(Severity.EMERGENCY, f"Failsafe: {why}, flight termination")
+            self._disarm(f"flight termination: {why}")
+        else:
+            self._enter_failsafe(why, action, kind)
 
     def _check_estimator_failsafes(self) -> None:
         """GPS lost -> Land on dead reckoning; the EKF diverged (uncertainty beyond use) ->
@@ -566,6 +590,10 @@ class FlightController:
             return False, "mode needs manual control input"
         if self.px4_mode == modes.MISSION and len(self.mission) == 0:
             return False, "no mission"
+        x, y = self.est[0], self.est[1]
+        if self.fence_areas and int(self.params["GF_ACTION"]) != 0 and \
+                not inside_fence(self.fence_areas, float(x), float(y)):
+            return False, "vehicle outside geofence"  # PX4's arming check
         return True, ""
 
     def cmd_arm(self, arm: bool, force: bool = False) -> tuple[int, str]:
@@ -629,8 +657,9 @@ class FlightController:
             return Result.DENIED, "Offboard denied: no recent setpoint"
         if mode == self.px4_mode and label == self.mode_label:
             return Result.ACCEPTED, ""
-        if self.failsafe is Failsafe.BATTERY_CRITICAL and mode != modes.LAND:
-            return Result.DENIED, "Mode change denied: battery critical, landing"
+        if self.failsafe in (Failsafe.BATTERY_CRITICAL, Failsafe.BATTERY_EMERGENCY) and \
+                self.px4_mode == modes.LAND and mode != modes.LAND:
+            return Result.DENIED, "Mode change denied: battery failsafe, landing"
         if self.failsafe in (Failsafe.GEOFENCE, Failsafe.LINK_LOSS):
             self.failsafe = None  # the pilot took over
         self._set_mode(mode, label)
@@ -651,7 +680,7 @@ class FlightController:
             alt_rel = alt_amsl_m - home_alt
         if not 0.5 <= alt_rel <= 1000.0:
             return Result.DENIED, f"Takeoff denied: altitude {alt_rel:.1f} m above home"
-        if self.failsafe is Failsafe.BATTERY_CRITICAL:
+        if self.failsafe in (Failsafe.BATTERY_CRITICAL, Failsafe.BATTERY_EMERGENCY):
             return Result.DENIED, "Takeoff denied: battery critical"
         self.navigator.takeoff_alt_m = alt_rel
         self.navigator.after_takeoff = then

@@ -69,10 +69,11 @@ ES = slices(ERR)
 EKF_SPECS: tuple[tuple[str, float, float, float, str, str], ...] = (
     ("EKF2_PREDICT_US", 10000, 1000, 20000, "us",
      "Covariance prediction period (EKF2 default 10 ms)"),
-    ("EKF2_GYR_NOISE", 1.5e-2, 1e-4, 1.0, "rad/s", "Rate gyro noise for covariance prediction"),
-    ("EKF2_ACC_NOISE", 3.5e-1, 1e-3, 5.0, "m/s^2", "Accelerometer noise for covariance prediction"),
-    ("EKF2_GYR_B_NOISE", 1.0e-3, 0.0, 0.1, "rad/s^2", "Process noise for gyro bias prediction"),
-    ("EKF2_ACC_B_NOISE", 3.0e-3, 0.0, 0.1, "m/s^3",
+    # ranges are PX4's (tests/fc/test_px4_params.py)
+    ("EKF2_GYR_NOISE", 1.5e-2, 1e-4, 0.1, "rad/s", "Rate gyro noise for covariance prediction"),
+    ("EKF2_ACC_NOISE", 3.5e-1, 0.01, 1.0, "m/s^2", "Accelerometer noise for covariance prediction"),
+    ("EKF2_GYR_B_NOISE", 1.0e-3, 0.0, 0.01, "rad/s^2", "Process noise for gyro bias prediction"),
+    ("EKF2_ACC_B_NOISE", 3.0e-3, 0.0, 0.01, "m/s^3",
      "Process noise for accelerometer bias prediction"),
     ("EKF2_GPS_P_NOISE", 0.5, 0.01, 10.0, "m", "GPS position measurement noise"),
     ("EKF2_GPS_V_NOISE", 0.3, 0.01, 5.0, "m/s", "GPS velocity measurement noise"),

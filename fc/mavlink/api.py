@@ -39,6 +39,10 @@ class VehicleApi(Protocol):
     """The parameter table (PARAM_* protocol; FC_ATT_RATE, FC_TIMING_RPT, BAT_* read)."""
     mission: MissionStore
     """The mission in force (MISSION_* protocol replaces it whole)."""
+    fence: MissionStore
+    """Geofence items (mission_type 1), verbatim; replaced whole, as the mission."""
+    rally: MissionStore
+    """Rally points (mission_type 2), verbatim."""
     events: deque
     """``("statustext", severity, text)``, ``("mission_item_reached", seq)``,
     ``("mission_current",)``: drained by the endpoint's telemetry task."""

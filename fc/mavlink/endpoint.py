@@ -34,6 +34,9 @@ from fc.mavlink.api import VehicleApi
 from fc.mavlink.codec import Decoder
 from fc.mavlink.commands import CommandHandler
 from fc.mavlink.dialect import make_dialect
+from fc.mavlink.files import ExposedFiles
+from fc.mavlink.ftp import FtpServer
+from fc.mavlink.logs import LogProtocol
 from fc.mavlink.mission import MissionProtocol
 from fc.mavlink.offboard import OffboardHandler
 from fc.mavlink.params import ParamProtocol
@@ -122,10 +125,18 @@ class MavlinkEndpoint:
         self.telemetry = Telemetry(fc, self.dialect)
         self.streams = StreamScheduler(self.min_stream_interval_us(),
                                        on_at_boot=self.dialect.streams_at_boot)
+        # the stream set of every link that did not set its own (PX4 runs one set per
+        # MAVLink instance; a link here is one client address): SET_MESSAGE_INTERVAL gives
+        # the link it came from its own copy, so another ground station's rates stay
+        self.link_streams: dict[Destination, StreamScheduler] = {}
         self.commands = CommandHandler(self)
         self.mission = MissionProtocol(self)
         self.params = ParamProtocol(self)
         self.offboard = OffboardHandler(self)
+        #: the files the ground may read (LOG_*, FTP); the emulator sets them, None: none
+        self.files: ExposedFiles | None = None
+        self.logs = LogProtocol(self)
+        self.ftp = FtpServer(self)
         self.dialect.attach(self)
         self._timing_next_us = 0  # due at the first tick, which schedules the first report
         self._timing_scheduled = False
@@ -155,7 +166,11 @@ class MavlinkEndpoint:
             M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self.params.handle_request_list,
             M.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self.params.handle_request_read,
             M.MAVLINK_MSG_ID_PARAM_SET: self.params.handle_set,
-            M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self.params.handle_ftp,
+            M.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: self.ftp.handle,
+            M.MAVLINK_MSG_ID_LOG_REQUEST_LIST: self.logs.handle_request_list,
+            M.MAVLINK_MSG_ID_LOG_REQUEST_DATA: self.logs.handle_request_data,
+            M.MAVLINK_MSG_ID_LOG_REQUEST_END: self.logs.handle_request_end,
+            M.MAVLINK_MSG_ID_LOG_ERASE: self.logs.handle_erase,
             M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self.offboard.handle_position_target,
             M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self.offboard.handle_attitude_target,
             M.MAVLINK_MSG_ID_PING: self._on_ping,
@@ -264,6 +279,8 @@ class MavlinkEndpoint:
             if not self.transport.waiting():  # the common, idle tick
                 if self.mission.upload is not None:
                     self._mission_update()
+                if self.logs.transfer is not None or self.ftp.sending:
+                    self._file_update()
                 return
         t_end = time.perf_counter() + RECEIVE_BUDGET_S  # CPU budget, not a protocol time
         try:
@@ -280,6 +297,16 @@ class MavlinkEndpoint:
             self.note_error("task_receive")
         finally:
             self._mission_update()
+            if self.logs.transfer is not None or self.ftp.sending:
+                self._file_update()
+
+    def _file_update(self) -> None:
+        """The next frames of a log download or FTP burst in progress."""
+        try:
+            self.logs.update()
+            self.ftp.update()
+        except Exception:  # noqa: BLE001 - a file gone mid-transfer: never out of the loop
+            self.note_error("file transfer")
 
     def _mission_update(self) -> None:
         try:
@@ -364,7 +391,10 @@ class MavlinkEndpoint:
                 self.note_error("mission check")
             if self.transport.pending:  # held across batches (free-running): out once due,
                 self.transport.flush()  # however rare the batches
-        if now_us < self.streams.next_due_us and not self._mission_send and \
+        due_us = self.streams.next_due_us
+        if self.link_streams:
+            due_us = min(due_us, min(s.next_due_us for s in self.link_streams.values()))
+        if now_us < due_us and not self._mission_send and \
                 now_us < self._timing_next_us and not self._mission_force and \
                 not self.fc.events and self.params.idle:
             return
@@ -382,11 +412,14 @@ class MavlinkEndpoint:
         if fc.events:
             self._drain_events()
         telemetry, send = self.telemetry, self.transport.send
-        for spec in self.streams.due(now_us):
-            try:
-                send(spec.msg_id, spec.crc_extra, spec.build(telemetry))
-            except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
-                self.note_error(spec.name)
+        if self.link_streams:
+            self._streams_per_link(now_us)
+        else:
+            for spec in self.streams.due(now_us):
+                try:
+                    send(spec.msg_id, spec.crc_extra, spec.build(telemetry))
+                except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
+                    self.note_error(spec.name)
         if self._mission_force:
             self._check_mission(now_us)
         if self._mission_send:
@@ -396,6 +429,45 @@ class MavlinkEndpoint:
             self.params.update()
         if now_us >= self._timing_next_us:
             self._timing_report(now_us)
+
+    def streams_for(self, dest: Destination) -> StreamScheduler:
+        """The stream set ``dest`` gets, made its own (a copy of the shared one) first."""
+        own = self.link_streams.get(dest)
+        if own is None:
+            own = self.link_streams[dest] = self.streams.copy()
+        return own
+
+    def _streams_per_link(self, now_us: int) -> None:
+        """Streams due on the shared set to the links without their own, then each link's
+        own; a payload due on several sets is built once."""
+        dests = self.transport.dests
+        own = self.link_streams
+        for gone in [d for d in own if dests.get(d.addr) is not d]:  # forgotten clients
+            del own[gone]
+        built: dict[int, bytes | None] = {}
+        telemetry, send = self.telemetry, self.transport.send
+
+        def payload(spec):
+            data = built.get(spec.msg_id, b"")
+            if data == b"":
+                try:
+                    data = spec.build(telemetry)
+                except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
+                    self.note_error(spec.name)
+                    data = None
+                built[spec.msg_id] = data
+            return data
+
+        shared = [d for d in dests.values() if d not in own]
+        for spec in self.streams.due(now_us):
+            data = payload(spec) if shared else None
+            for d in shared if data is not None else ():
+                send(spec.msg_id, spec.crc_extra, data, d)
+        for d, sched in own.items():
+            for spec in sched.due(now_us):
+                data = payload(spec)
+                if data is not None:
+                    send(spec.msg_id, spec.crc_extra, data, d)
 
     def _check_mission(self, now_us: int) -> None:
         """MISSION_CURRENT also at once on any change (MAVSDK set_current waits for it):

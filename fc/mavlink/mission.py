@@ -1,4 +1,4 @@
-"""The mission protocol: upload, download, clear, set current (mission_type 0 only).
+"""The mission protocol: upload, download, clear, set current; missions, fence and rally.
 
 Upload (GCS -> vehicle), as PX4's mavlink_mission.cpp with what the clients need
 (docs/MAVLINK.md section 5)::
@@ -36,13 +36,17 @@ MISSION_REQUEST for any seq, in any order, any number of times, is answered with
 verbatim (MAVProxy pipelines requests and never sends the final ACK). ``current`` is 1 on
 the item ``fc.mission.current_seq``.
 
-ArduCopter identity (fc/mavlink/dialect.py ``mission_offset`` 1): item 0 is home, as in
-ArduPilot's AP_Mission. An upload's item 0 is taken and dropped (ArduPilot overwrites it
-with home), a download's item 0 is the current home, and every other sequence number,
-MISSION_CURRENT, MISSION_ITEM_REACHED and DO_JUMP target is the stored item's + 1.
+Fence and rally (mission_type 1, 2; MAV_PROTOCOL_CAPABILITY_MISSION_FENCE / _RALLY in
+AUTOPILOT_VERSION) go through the same machinery into their own stores (``fc.fence``,
+``fc.rally``), items validated by fc/mavlink/fence.py; one transfer at a time, of any type.
+Another mission type gets MISSION_ACK UNSUPPORTED on upload and COUNT 0 on download.
+MISSION_CLEAR_ALL clears its type's store (MAV_MISSION_TYPE_ALL: all three).
 
-Fence and rally (mission_type 1, 2) are not implemented (AUTOPILOT_VERSION does not claim
-them): a download gets COUNT 0, an upload MISSION_ACK UNSUPPORTED, a clear is accepted.
+ArduCopter identity (fc/mavlink/dialect.py ``mission_offset`` 1): item 0 of a mission
+(type 0 only) is home, as in ArduPilot's AP_Mission. An upload's item 0 is taken and
+dropped (ArduPilot overwrites it with home), a download's item 0 is the current home, and
+every other sequence number, MISSION_CURRENT, MISSION_ITEM_REACHED and DO_JUMP target is the
+stored item's + 1.
 """
 
 from __future__ import annotations
@@ -53,11 +57,18 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 import fc.mission as fc_mission
+from fc.mavlink.fence import validate_fence_item, validate_rally_item
 from fc.mavlink.transport import Destination, Source
 from fc.mission import MissionItem
 
 M = mavlink
 TYPE_MISSION = M.MAV_MISSION_TYPE_MISSION
+TYPE_FENCE = M.MAV_MISSION_TYPE_FENCE
+TYPE_RALLY = M.MAV_MISSION_TYPE_RALLY
+#: the FlightController attribute holding each mission type's store
+STORES = {TYPE_MISSION: "mission", TYPE_FENCE: "fence", TYPE_RALLY: "rally"}
+#: how STATUSTEXT names each type
+TYPE_NAMES = {TYPE_MISSION: "Mission", TYPE_FENCE: "Geofence", TYPE_RALLY: "Rally points"}
 
 #: re-request an item after this long without it at most [s wall] (and before the first
 #: round trip was measured); PX4 250 ms, MAVSDK waits 0.5 s
@@ -162,6 +173,7 @@ class _Upload:
     items: list[MissionItem]
     int_mode: bool  # ask with MISSION_REQUEST_INT (else legacy MISSION_REQUEST)
     last_request_s: float
+    mission_type: int = TYPE_MISSION
     retries: int = 0
     first_request_s: float = 0.0  # when next_seq was first asked for (round-trip sample)
     progress_s: float = 0.0  # when the last new item (or the start) was
@@ -210,6 +222,18 @@ class MissionProtocol:
     def capacity(self) -> int:
         return fc_mission.MAX_ITEMS
 
+    def _store(self, mission_type: int):
+        """The FC's store for ``mission_type`` (None: a type no vehicle has)."""
+        name = STORES.get(mission_type)
+        return getattr(self.fc, name) if name else None
+
+    def _validate(self, up: _Upload, item: MissionItem) -> int:
+        if up.mission_type == TYPE_FENCE:
+            return validate_fence_item(item, up.items, up.count)
+        if up.mission_type == TYPE_RALLY:
+            return validate_rally_item(item)
+        return validate_item(item, up.count)
+
     def _for_us(self, msg) -> bool:
         # PX4 also accepts MAV_COMP_ID_MISSIONPLANNER (190) as the target component
         ok = msg.target_system in (0, self.ep.sysid) and \
@@ -228,14 +252,14 @@ class MissionProtocol:
         if not retry:
             up.first_request_s = up.last_request_s
         name = "MISSION_REQUEST_INT" if up.int_mode else "MISSION_REQUEST"
-        self.ep.send(name, up.sysid, up.compid, up.next_seq, TYPE_MISSION, dest=up.dest)
+        self.ep.send(name, up.sysid, up.compid, up.next_seq, up.mission_type, dest=up.dest)
 
     def _abort(self, result: int, text: str | None = None) -> None:
         up = self.upload
         self.upload = None
         if up is not None:
-            self._failed = (up.sysid, up.compid, result)
-            self._ack((up.sysid, up.compid), up.dest, result)
+            self._failed = (up.sysid, up.compid, result, up.mission_type)
+            self._ack((up.sysid, up.compid), up.dest, result, up.mission_type)
         if text:
             self.ep.statustext(M.MAV_SEVERITY_WARNING, text)
 
@@ -245,13 +269,14 @@ class MissionProtocol:
             return
         ids = (src.sysid, src.compid)
         mission_type = int(msg.mission_type)
-        if mission_type != TYPE_MISSION:
+        store = self._store(mission_type)
+        if store is None:
             self._ack(ids, src.dest, M.MAV_MISSION_UNSUPPORTED, mission_type)
             return
         up = self.upload
         if up is not None and (up.sysid, up.compid) != ids:
             # another client is uploading: refuse the newcomer, do not disturb the transfer
-            self._ack(ids, src.dest, M.MAV_MISSION_ERROR)
+            self._ack(ids, src.dest, M.MAV_MISSION_ERROR, mission_type)
             self.ep.statustext(M.MAV_SEVERITY_WARNING, "Mission upload refused: another "
                                "upload in progress")
             return
@@ -259,18 +284,19 @@ class MissionProtocol:
         self.upload = None  # a new COUNT from the same client restarts
         self._completed = None
         self._failed = None
-        if count - self.ep.dialect.mission_offset > self.capacity:
-            self._ack(ids, src.dest, M.MAV_MISSION_NO_SPACE)
-            self.ep.statustext(M.MAV_SEVERITY_WARNING,
-                               f"Mission refused: {count} items, at most {self.capacity} fit")
+        offset = self.ep.dialect.mission_offset if mission_type == TYPE_MISSION else 0
+        if count - offset > self.capacity:
+            self._ack(ids, src.dest, M.MAV_MISSION_NO_SPACE, mission_type)
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, f"{TYPE_NAMES[mission_type]} refused: "
+                               f"{count} items, at most {self.capacity} fit")
             return
         if count == 0:  # PX4: an empty upload clears the mission
-            self.fc.mission.clear()
-            self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED)
+            store.clear()
+            self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED, mission_type)
             return
         now = self.ep.wall_clock()
         self.upload = _Upload(src.sysid, src.compid, src.dest, count, [], True, now,
-                              progress_s=now)
+                              mission_type=mission_type, progress_s=now)
         self._request(self.upload, now)
 
     def handle_item_int(self, msg, src: Source) -> None:
@@ -294,14 +320,16 @@ class MissionProtocol:
         seq = int(msg.seq)
         ids = (src.sysid, src.compid)
         if up is None or (up.sysid, up.compid) != ids:
-            if up is None and self._completed == ids + (seq + 1,):
-                self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED)  # our ACK was lost
+            if up is None and self._completed == ids + (seq + 1, int(msg.mission_type)):
+                self._ack(ids, src.dest, M.MAV_MISSION_ACCEPTED,
+                          int(msg.mission_type))  # our ACK was lost
             elif up is None and self._failed is not None and self._failed[:2] == ids:
-                self._ack(ids, src.dest, self._failed[2])  # our error ACK was lost
+                self._ack(ids, src.dest, self._failed[2],
+                          self._failed[3])  # our error ACK was lost
             else:
                 self.ep.stats.rx_ignored += 1
             return
-        if int(msg.mission_type) != TYPE_MISSION:
+        if int(msg.mission_type) != up.mission_type:
             self._abort(M.MAV_MISSION_ERROR, "Mission upload: item of another mission type")
             return
         if legacy and up.int_mode:
@@ -319,14 +347,14 @@ class MissionProtocol:
                            current=int(msg.current), autocontinue=int(msg.autocontinue),
                            param1=float(msg.param1), param2=float(msg.param2),
                            param3=float(msg.param3), param4=float(msg.param4),
-                           x=x, y=y, z=float(msg.z), mission_type=TYPE_MISSION)
+                           x=x, y=y, z=float(msg.z), mission_type=up.mission_type)
         # ArduPilot's item 0 (home) is replaced by home whatever it holds
-        result = validate_item(item, up.count) if seq >= self.ep.dialect.mission_offset \
-            else M.MAV_MISSION_ACCEPTED
+        result = self._validate(up, item) if up.mission_type != TYPE_MISSION or \
+            seq >= self.ep.dialect.mission_offset else M.MAV_MISSION_ACCEPTED
         if result != M.MAV_MISSION_ACCEPTED:
             name = M.enums["MAV_MISSION_RESULT"][result].name.replace("MAV_MISSION_", "")
-            self._abort(result, f"Mission item {seq} (command {item.command}, frame "
-                                f"{item.frame}) refused: {name}")
+            self._abort(result, f"{TYPE_NAMES[up.mission_type]} item {seq} (command "
+                                f"{item.command}, frame {item.frame}) refused: {name}")
             return
         now = self.ep.wall_clock()
         if up.retries == 0:  # Karn: only an unambiguous answer is a round-trip sample
@@ -338,15 +366,18 @@ class MissionProtocol:
             self._request(up, now)
             return
         self.upload = None
+        name = TYPE_NAMES[up.mission_type]
         try:
-            self.fc.mission.replace(self.ep.dialect.items_from_ground(up.items))
+            items = up.items if up.mission_type != TYPE_MISSION else \
+                self.ep.dialect.items_from_ground(up.items)
+            self._store(up.mission_type).replace(items)
         except ValueError as exc:
-            self._ack(ids, up.dest, M.MAV_MISSION_NO_SPACE)
-            self.ep.statustext(M.MAV_SEVERITY_WARNING, f"Mission refused: {exc}")
+            self._ack(ids, up.dest, M.MAV_MISSION_NO_SPACE, up.mission_type)
+            self.ep.statustext(M.MAV_SEVERITY_WARNING, f"{name} refused: {exc}")
             return
-        self._completed = ids + (up.count,)
-        self._ack(ids, up.dest, M.MAV_MISSION_ACCEPTED)
-        self.ep.statustext(M.MAV_SEVERITY_INFO, f"Mission uploaded: {up.count} items")
+        self._completed = ids + (up.count, up.mission_type)
+        self._ack(ids, up.dest, M.MAV_MISSION_ACCEPTED, up.mission_type)
+        self.ep.statustext(M.MAV_SEVERITY_INFO, f"{name} uploaded: {up.count} items")
 
     def handle_ack(self, msg, src: Source) -> None:
         """A client's MISSION_ACK: the end of its download (nothing to do), or it cancels
@@ -383,8 +414,10 @@ class MissionProtocol:
         if not self._for_us(msg):
             return
         mission_type = int(msg.mission_type)
-        count = len(self.fc.mission.items) + self.ep.dialect.mission_offset \
-            if mission_type == TYPE_MISSION else 0
+        store = self._store(mission_type)
+        count = len(store.items) if store is not None else 0
+        if mission_type == TYPE_MISSION:
+            count += self.ep.dialect.mission_offset
         self.ep.send("MISSION_COUNT", src.sysid, src.compid, count, mission_type, dest=src.dest)
 
     def handle_request_int(self, msg, src: Source) -> None:
@@ -396,34 +429,43 @@ class MissionProtocol:
     def _send_item(self, msg, src: Source, legacy: bool) -> None:
         if not self._for_us(msg):
             return
-        offset = self.ep.dialect.mission_offset
+        mission_type = int(msg.mission_type)
+        store = self._store(mission_type)
+        items = store.items if store is not None else ()
+        offset = self.ep.dialect.mission_offset if mission_type == TYPE_MISSION else 0
         seq = int(msg.seq)
-        if int(msg.mission_type) != TYPE_MISSION or \
-                not 0 <= seq < len(self.fc.mission.items) + offset:
+        if not 0 <= seq < len(items) + offset:
             self._ack((src.sysid, src.compid), src.dest, M.MAV_MISSION_INVALID_SEQUENCE,
-                      int(msg.mission_type))
+                      mission_type)
             return
-        it = self.ep.dialect.item_to_ground(seq)
-        current = 1 if seq == self.fc.mission.current_seq + offset else 0
+        if mission_type == TYPE_MISSION:
+            it = self.ep.dialect.item_to_ground(seq)
+            current = 1 if seq == store.current_seq + offset else 0
+        else:
+            it, current = items[seq], 0
         if legacy:
             self.ep.send("MISSION_ITEM", src.sysid, src.compid, seq, it.frame, it.command,
                          current, it.autocontinue, it.param1, it.param2, it.param3, it.param4,
                          _to_float_coord(it.x, it.frame), _to_float_coord(it.y, it.frame),
-                         it.z, TYPE_MISSION, dest=src.dest)
+                         it.z, mission_type, dest=src.dest)
         else:
             self.ep.send("MISSION_ITEM_INT", src.sysid, src.compid, seq, it.frame, it.command,
                          current, it.autocontinue, it.param1, it.param2, it.param3, it.param4,
-                         it.x, it.y, it.z, TYPE_MISSION, dest=src.dest)
+                         it.x, it.y, it.z, mission_type, dest=src.dest)
 
     # -- clear, set current --------------------------------------------------------------
     def handle_clear_all(self, msg, src: Source) -> None:
         if not self._for_us(msg):
             return
         mission_type = int(msg.mission_type)
-        if mission_type in (TYPE_MISSION, M.MAV_MISSION_TYPE_ALL):
-            if self.upload is not None:
+        types = tuple(STORES) if mission_type == M.MAV_MISSION_TYPE_ALL else (mission_type,)
+        for t in types:
+            store = self._store(t)
+            if store is None:
+                continue
+            if self.upload is not None and self.upload.mission_type == t:
                 self._abort(M.MAV_MISSION_OPERATION_CANCELLED)
-            self.fc.mission.clear()
+            store.clear()
             self._completed = None
         self._ack((src.sysid, src.compid), src.dest, M.MAV_MISSION_ACCEPTED, mission_type)
 

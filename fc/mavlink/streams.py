@@ -64,7 +64,7 @@ P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name 
     "MISSION_ACK", "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM",
     "MISSION_REQUEST_INT", "MISSION_REQUEST", "PARAM_VALUE", "PARAM_ERROR",
     "FILE_TRANSFER_PROTOCOL", "SCALED_IMU", "SCALED_PRESSURE", "ESTIMATOR_STATUS",
-    "REQUEST_DATA_STREAM", "SIM_STATE")}
+    "REQUEST_DATA_STREAM", "SIM_STATE", "LOG_ENTRY", "LOG_DATA")}
 #: ArduPilot's simulator truth (ardupilotmega.xml), sent by ArduCopter SITL in SR0_EXTRA1
 P["SIMSTATE"] = Packer(ardupilotmega.MAVLink_simstate_message)
 #: PARAM_VALUE with the int32 bit pattern written straight into the float field
@@ -235,7 +235,9 @@ class Telemetry:
         params = fc.params
         state = mavlink.MAV_BATTERY_CHARGE_STATE_OK
         if math.isfinite(remaining):
-            if remaining <= params.get("BAT_CRIT_THR"):
+            if remaining <= params.get("BAT_EMERGEN_THR"):
+                state = mavlink.MAV_BATTERY_CHARGE_STATE_EMERGENCY
+            elif remaining <= params.get("BAT_CRIT_THR"):
                 state = mavlink.MAV_BATTERY_CHARGE_STATE_CRITICAL
             elif remaining <= params.get("BAT_LOW_THR"):
                 state = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
@@ -460,6 +462,13 @@ class StreamScheduler:
         #: no stream is due before this [µs]: most ticks stop here (-1: look again)
         self.next_due_us = -1
         self._index = {s.msg_id: i for i, s in enumerate(STREAMS)}
+
+    def copy(self) -> StreamScheduler:
+        """The same intervals and deadlines, to diverge from here (one link's own set)."""
+        new = StreamScheduler(self.min_interval_us)
+        new.interval_us = list(self.interval_us)
+        new._next_us = list(self._next_us)
+        return new
 
     @staticmethod
     def default_interval_us(spec: StreamSpec) -> int:

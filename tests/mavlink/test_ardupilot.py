@@ -159,7 +159,7 @@ def test_parameters_c_cast_names_and_units(link):
     """ArduPilot's names and units over the same table: RTL_ALT is RTL_RETURN_ALT in cm,
     an INT32 sent as a float (C cast), not as its bytes; a set round-trips."""
     rtl = link.param("RTL_ALT")
-    assert rtl.param_type == M.MAV_PARAM_TYPE_INT32 and rtl.param_value == 3000.0
+    assert rtl.param_type == M.MAV_PARAM_TYPE_INT32 and rtl.param_value == 6000.0
     link.mav.mav.param_request_read_send(SYSID, 1, b"RTL_RETURN_ALT", -1)  # the PX4 name
     assert link.recv("PARAM_VALUE", lambda m: m.param_id == "RTL_RETURN_ALT", 2.0) is None
     assert link.param("SYSID_THISMAV").param_value == SYSID  # MAV_SYS_ID
@@ -327,7 +327,8 @@ def test_ardupilot_name_map_covers_the_table_once_and_converts_both_ways():
     by_name = {w.name: w for w in wire}
     assert by_name["RTL_ALT"].to_wire(30.0) == 3000 and by_name["RTL_ALT"].from_wire(2000) == 20
     assert by_name["BATT_LOW_MAH"].to_wire(0.15) == pytest.approx(750.0)  # 5000 mAh pack
-    fence = by_name["FENCE_ACTION"]  # 0 report only, 1 RTL, 2 land <-> warning, return, land
-    assert [fence.from_wire(v) for v in (0, 1, 2)] == [1, 2, 3]
+    # 0 report only, 1 RTL, 2 land, 4 brake or land <-> (PX4's) warning, Return, Land, Hold
+    fence = by_name["FENCE_ACTION"]
+    assert [fence.from_wire(v) for v in (0, 1, 2, 4)] == [1, 3, 5, 2]
     with pytest.raises(ParamError):
-        fence.from_wire(4)  # SmartRTL-or-land: no such action here
+        fence.from_wire(3)  # SmartRTL-or-RTL-or-land: no such action here

@@ -53,8 +53,8 @@ def test_mavproxy(tmp_path):
         # the machine's load, so only that the list arrives is asserted here
         n = int(mp.expect(r"Received (\d+) parameters", timeout=30).group(1))
         assert n > 30
-        mp.send("param show NAV_DLL_ACT")
-        mp.expect(r"NAV_DLL_ACT\s+2\b")  # INT32, bytewise
+        mp.send("param show GF_ACTION")
+        mp.expect(r"GF_ACTION\s+2\b")  # INT32, bytewise
         mp.send("param set MIS_TAKEOFF_ALT 4.5")
         for _ in range(10):  # "show" prints MAVProxy's copy: updated by the PARAM_VALUE echo
             mp.send("param show MIS_TAKEOFF_ALT")
@@ -100,7 +100,7 @@ def test_mavproxy_flies_the_arducopter_identity(tmp_path):
         mp.expect(r"Mode STABILIZE", timeout=5)  # ArduCopter's boot mode, from HEARTBEAT
         mp.expect(r"Received \d+ parameters", timeout=15)
         mp.send("param show RTL_ALT")
-        mp.expect(r"RTL_ALT\s+3000\b")  # RTL_RETURN_ALT 30 m, in cm, an INT32 cast to float
+        mp.expect(r"RTL_ALT\s+6000\b")  # RTL_RETURN_ALT 60 m, in cm, an INT32 cast to float
         mp.send("param set RTL_ALT 2000")
         for _ in range(10):
             mp.send("param show RTL_ALT")

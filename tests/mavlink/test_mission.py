@@ -1,5 +1,5 @@
 """Mission protocol: upload/download round trips, failures that keep the old mission, items
-validated with the right MAV_MISSION_RESULT, fence/rally refused cleanly."""
+validated with the right MAV_MISSION_RESULT; fence and rally in tests/mavlink/test_fence.py."""
 
 from __future__ import annotations
 
@@ -308,15 +308,14 @@ def test_too_many_items_no_space(vehicle):
     assert MAX_ITEMS >= 1000
 
 
-def test_fence_and_rally_not_implemented(vehicle):
+def test_an_unknown_mission_type_is_refused(vehicle):
     g = vehicle.gcs
-    for mission_type in (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY):
-        g.send(g.mav.mission_request_list_encode(1, 1, mission_type))
-        count = g.recv_match("MISSION_COUNT")
-        assert (count.count, count.mission_type) == (0, mission_type)
-        g.send(g.mav.mission_count_encode(1, 1, 4, mission_type))
-        ack = g.recv_match("MISSION_ACK")
-        assert (ack.type, ack.mission_type) == (M.MAV_MISSION_UNSUPPORTED, mission_type)
+    g.send(g.mav.mission_request_list_encode(1, 1, 7))
+    count = g.recv_match("MISSION_COUNT")
+    assert (count.count, count.mission_type) == (0, 7)
+    g.send(g.mav.mission_count_encode(1, 1, 4, 7))
+    ack = g.recv_match("MISSION_ACK")
+    assert (ack.type, ack.mission_type) == (M.MAV_MISSION_UNSUPPORTED, 7)
 
 
 def test_clear_all_and_empty_upload(vehicle):
