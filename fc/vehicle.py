@@ -20,6 +20,7 @@ import numpy as np
 from fc import failures, modes
 from fc.control import CONTROLLERS, make_controller, switch_controller
 from fc.control.setpoint import ControlOutput, Setpoint, SetpointError
+from fc.estimator import Estimator
 from fc.fence import areas_from_items, inside_fence
 from fc.geo import LocalFrame
 from fc.mission import MissionStore
@@ -103,7 +104,9 @@ class FlightController:
         self.sensor_source: Callable[[], np.ndarray] | None = None
         #: the plant's true state (SIMSTATE, simulators' "truth"); None: the estimate
         self.truth_source: Callable[[], np.ndarray] | None = None
-        self.estimator = None  # fc.estimator: the state the laws fly on (runner sets it)
+        # the state the laws fly on (the runner sets it; None: the plant's state is set
+        # directly)
+        self.estimator: Estimator | None = None
         #: the world's side of failure injection (runner): (unit, type, instance) -> None
         self.failure_sink: Callable[[int, int, int], None] | None = None
         self.link_blocked = False  # MAVLink signal failure injected (fc/failures.py)
@@ -426,15 +429,15 @@ class FlightController:
     def _detect_landing(self) -> None:
         z, vx, vy, vz = self.est[STATE.pos_ned_m + 2 : STATE.vel_ned_m_s + 3].tolist()
         alt_m = -z
-        xy_valid = getattr(self.estimator, "gps_ok", None)
-        if xy_valid is not None and not xy_valid(self.time_us):
+        est = self.estimator
+        if est is not None and not est.gps_ok(self.time_us):
             # no horizontal velocity reference (GPS lost): judge by the vertical speed
             # only, as PX4's land detector when v_xy is not valid
             speed = abs(vz)
         else:
             speed = max(abs(vx), abs(vy), abs(vz))
         # an estimated height is only known to its uncertainty (3 sigma; 0 on truth)
-        alt_tol_m = LANDED_ALT_M + 3.0 * getattr(self.estimator, "height_sd_m", 0.0)
+        alt_tol_m = LANDED_ALT_M + 3.0 * (0.0 if est is None else est.height_sd_m)
         on_ground = alt_m < alt_tol_m and speed < LANDED_SPEED_M_S
         if self.controller_active and on_ground:
             # touching the ground counts as landed only when the law is not trying to climb
@@ -533,7 +536,7 @@ class FlightController:
         termination, since flying on it is a fly-away (PX4: navigation failure; there is
         no pilot to take over in an altitude mode)."""
         est = self.estimator
-        if est is None or not hasattr(est, "gps_ok"):
+        if est is None:
             return
         if est.diverged:
             if est.lost or not np.isfinite(self.est).all():  # flying on it would fly away
@@ -548,7 +551,7 @@ class FlightController:
     def cmd_inject_failure(self, unit: float, ftype: float, instance: float
                            ) -> tuple[int, str]:
         """MAV_CMD_INJECT_FAILURE (fc/failures.py): validated, then applied to the world."""
-        have_sensors = getattr(self.estimator, "sensors", None) is not None
+        have_sensors = self.estimator is not None and self.estimator.sensors is not None
         result, reason, what = failures.check(unit, ftype, instance,
                                               bool(self.params["SYS_FAILURE_EN"]), have_sensors)
         if what is None:

@@ -5,20 +5,22 @@
 - ``ekf`` (1): :class:`fc.estimator.ekf.Ekf` fed by the simulated sensors (sim/sensors.py):
   IMU every tick, baro 20 Hz, mag 50 Hz, GPS 8 Hz with its latency.
 
-Each estimator has ``update(time_us) -> ndarray (17,)`` in the plant's state layout
-(sim/quadrotor.py: pos, vel, quat, rate, rotor) and a ``status`` for preflight checks and
-telemetry. No I/O.
+Both implement :class:`Estimator`: ``update(time_us) -> ndarray`` in the plant's state
+layout (sim/layout.py STATE), preflight and health for the commander and telemetry, and
+the filter, sensors and GPS solution behind the estimate (None on truth), so the
+flight controller and the MAVLink streams read one interface whatever the kind. No I/O.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from fc.estimator.ekf import ES, Ekf
 from sim.layout import IMU_SLICES
-from sim.sensors import isa_altitude_m
+from sim.sensors import GpsReading, Sensors, isa_altitude_m
 
 #: FC_EST_TYPE values
 TRUTH, EKF = 0, 1
@@ -41,10 +43,52 @@ ALIGN_S = 0.3
 GPS_TIMEOUT_S = 1.0
 
 
+@runtime_checkable
+class Estimator(Protocol):
+    """What the flight controller and telemetry read from an estimator (either kind)."""
+
+    name: str
+    ekf: Ekf | None
+    """The filter (ESTIMATOR_STATUS test ratios, uncertainties), None on truth."""
+    sensors: Sensors | None
+    """The simulated sensors it reads (HIGHRES_IMU, SCALED_*; failure injection), None on
+    truth (ideal mode: telemetry derives the readings from the state)."""
+    gps: GpsReading | None
+    """The latest GPS solution received (GPS_RAW_INT), None before the first or on truth."""
+
+    def update(self, time_us: int) -> np.ndarray:
+        """The estimate after the tick ending at ``time_us`` (STATE layout)."""
+
+    def preflight(self) -> str | None:
+        """Why the estimate is not good enough to arm on, or None."""
+
+    def gps_ok(self, time_us: int | None = None) -> bool:
+        """A horizontal position reference is being fused (always, on truth)."""
+
+    @property
+    def healthy(self) -> bool: ...
+
+    @property
+    def diverged(self) -> bool: ...
+
+    @property
+    def lost(self) -> bool: ...
+
+    @property
+    def height_sd_m(self) -> float:
+        """Standard deviation of the height estimate [m] (0: exact)."""
+
+
 class TruthEstimator:
-    """The plant's state as the estimate (``source()`` returns it each tick)."""
+    """The plant's state as the estimate (``source()`` returns it each tick): a perfect
+    estimate, with no filter, sensors or receiver behind it."""
 
     name = "truth"
+    ekf: Ekf | None = None
+    sensors: Sensors | None = None
+    gps: GpsReading | None = None
+    healthy, diverged, lost = True, False, False
+    height_sd_m = 0.0
 
     def __init__(self, source):
         self.source = source
@@ -56,7 +100,8 @@ class TruthEstimator:
     def preflight(self) -> str | None:
         return None
 
-    healthy, diverged, lost = True, False, False
+    def gps_ok(self, time_us: int | None = None) -> bool:
+        return True
 
 
 class EkfEstimator:
@@ -72,7 +117,7 @@ class EkfEstimator:
         self.ekf = Ekf(params, sensors.field_ned_gauss, gravity_m_s2, imu_dt_s)
         self.out = self.ekf.out
         self.have_fix = False
-        self.gps = None
+        self.gps: GpsReading | None = None
         self.blocked: set[str] = set()  # aiding sensors cut by failure injection
         self._align_sum = np.zeros(6)  # [accel FRD (3), mag FRD (3)]
         self._align_n = [0, 0]
@@ -175,7 +220,8 @@ class EkfEstimator:
         return bool(gps_off and abs(ekf.innov["hgt"][0]) > LOST_INNOV_M)
 
 
-def make_estimator(kind: int, sim_state_source, sensors, params, geo, airframe, base_rate_hz):
+def make_estimator(kind: int, sim_state_source, sensors, params, geo, airframe, base_rate_hz
+                   ) -> Estimator:
     if kind == EKF:
         return EkfEstimator(sensors, params, geo, airframe.gravity_m_s2, 1.0 / base_rate_hz)
     return TruthEstimator(sim_state_source)

@@ -18,6 +18,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from fc.estimator import Estimator
 from fc.mission import MissionStore
 from fc.modes import Failsafe
 from fc.params import ParamStore
@@ -56,9 +57,6 @@ class VehicleApi(Protocol):
     landed_state: int
     """MAV_LANDED_STATE."""
     failsafe: Failsafe | None
-    estimator: object | None
-    """The state estimator (``fc.estimator``: the EKF with its simulated sensors, or the
-    truth estimator), or None: telemetry then reports a perfect estimate."""
     mode_label: int | None
     """The ground identity's own number for the current mode (ArduCopter's GUIDED and
     BRAKE both fly HOLD; fc/mavlink/dialect.py), None: the identity's name for px4_mode.
@@ -68,10 +66,11 @@ class VehicleApi(Protocol):
     """STATUSTEXT "Mode X" on each change (PX4's names; the ArduCopter identity turns it off)."""
     battery_capacity_mah: float
     """The battery's capacity [mAh] (ArduPilot's BATT_*_MAH thresholds)."""
-    estimator: object | None
-    """The state estimator (fc/estimator): its ``sensors`` (HIGHRES_IMU, SCALED_*), ``gps``
-    (GPS_RAW_INT), health and EKF (ESTIMATOR_STATUS, SYS_STATUS bits); None or the truth
-    estimator: ideal mode, readings from the state."""
+    estimator: Estimator | None
+    """The state estimator (fc.estimator.Estimator, either kind): its ``sensors``
+    (HIGHRES_IMU, SCALED_*), ``gps`` (GPS_RAW_INT), health and EKF (ESTIMATOR_STATUS,
+    SYS_STATUS bits); the truth estimator's are None, and None means no estimator: ideal
+    mode, readings from the state."""
     link_blocked: bool
     """A MAVLink-signal failure is injected: no streams or heartbeats go out, ground
     heartbeats are ignored (fc/failures.py)."""

@@ -30,8 +30,7 @@ def estimator_unhealthy_bits(est) -> int:
     bits = 0
     if not est.healthy:
         bits |= _F.MAV_SYS_STATUS_AHRS
-    gps_ok = getattr(est, "gps_ok", None)
-    if gps_ok is not None and not gps_ok():
+    if not est.gps_ok():
         bits |= _F.MAV_SYS_STATUS_SENSOR_GPS
     return bits
 
@@ -41,8 +40,8 @@ def estimator_report(est) -> tuple[int, tuple[float, ...], tuple[float, float]]:
 
     A test ratio is the innovation over its gate, sqrt(nu^2 / (gate^2 S)): above 1 the
     measurement was rejected (as EKF2's estimator_status)."""
-    ekf = getattr(est, "ekf", None)
-    if ekf is None:
+    ekf = None if est is None else est.ekf
+    if ekf is None:  # no estimator, or the truth: a perfect estimate
         return FLAGS_GOOD, (0.0,) * 6, (0.0, 0.0)
     if not ekf.aligned:
         return 0, (0.0,) * 6, (0.0, 0.0)

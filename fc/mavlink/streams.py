@@ -73,7 +73,8 @@ P_PARAM_VALUE_INT32 = Packer(mavlink.MAVLink_param_value_message, fmt="<iHH16sB"
 
 def _sensors(fc):
     """The simulated sensors the EKF reads, or None (truth estimator: ideal mode)."""
-    return getattr(fc.estimator, "sensors", None)
+    est = fc.estimator
+    return None if est is None else est.sensors
 
 
 def _i(x: float, lo: int, hi: int, default: int = 0) -> int:
@@ -194,7 +195,7 @@ class Telemetry:
 
     def gps_raw_int(self) -> bytes:
         fc = self.fc
-        g = getattr(fc.estimator, "gps", None)
+        g = None if fc.estimator is None else fc.estimator.gps
         if g is not None:  # the simulated receiver's latest solution (sim/sensors.py)
             vn, ve, _ = _list(g.vel_ned_m_s)
             speed = math.hypot(vn, ve)

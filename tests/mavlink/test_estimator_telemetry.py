@@ -2,12 +2,15 @@
 GPS_RAW_INT, ESTIMATOR_STATUS and the SYS_STATUS bits MAVSDK's health plugin reads."""
 
 import math
+from typing import Protocol
 
 import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as M
 
+from fc.estimator import Estimator
 from fc.mavlink.codec import Decoder, frame
+from fc.mavlink.estimator_status import FLAGS_GOOD
 from fc.mavlink.streams import STREAMS, Telemetry
 from fc.params import ParamStore, build_specs
 from fc.runner import Simulation
@@ -139,3 +142,44 @@ def test_sim_state_on_request_over_mavlink():
     finally:
         ep.close()
         gcs.close()
+
+
+class OnlyTheEstimator:
+    """The wrapped estimator with only fc.estimator.Estimator's members visible."""
+
+    def __init__(self, est):
+        object.__setattr__(self, "_est", est)
+
+    def __getattr__(self, name):
+        if name not in ESTIMATOR_MEMBERS:
+            raise AttributeError(f"telemetry used estimator.{name}, which Estimator lacks")
+        return getattr(self._est, name)
+
+
+ESTIMATOR_MEMBERS = frozenset(
+    n for n in dir(Estimator) if not n.startswith("_") and n not in dir(Protocol)
+) | frozenset(Estimator.__annotations__)
+
+
+@pytest.mark.parametrize("kind", [0, 1], ids=["truth", "ekf"])
+def test_both_estimators_give_telemetry_the_estimator_protocol_and_nothing_else(kind):
+    """Each kind has every member (truth: no filter, sensors or fix, GPS always usable),
+    and every stream builds on an estimator that exposes nothing but those."""
+    sim = ekf_sim(FC_EST_TYPE=kind)
+    sim.run(0.5)
+    est = sim.fc.estimator
+    assert isinstance(est, Estimator) and est.name == ("truth", "ekf")[kind]
+    for name in ESTIMATOR_MEMBERS:
+        getattr(est, name)
+    if kind == 0:
+        assert (est.ekf, est.sensors, est.gps) == (None, None, None)
+        assert est.gps_ok() and est.height_sd_m == 0.0
+    else:
+        assert est.ekf is not None and est.sensors is sim.sensors and est.gps is not None
+    want = {name: SPEC[name].build(Telemetry(sim.fc)) for name in SPEC}
+    sim.fc.estimator = OnlyTheEstimator(est)
+    tel = Telemetry(sim.fc)
+    for name, payload in want.items():
+        assert SPEC[name].build(tel) == payload, name
+    if kind == 0:  # a perfect estimate
+        assert decode("ESTIMATOR_STATUS", tel).flags == FLAGS_GOOD
