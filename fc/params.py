@@ -22,7 +22,7 @@ import math
 import os
 import tempfile
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 
@@ -196,6 +196,81 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
 )
 # fmt: on
 
+# ------------------------------------------------ sensor models and estimator parameters
+# fmt: off
+_ADIS = "PX4-SITL_gazebo-classic gazebo_imu_plugin.h (ADIS16448 defaults)"
+_GPSSIM = "PX4 src/modules/simulation/sensor_gps_sim/SensorGpsSim.hpp"
+#: the sensor models' constants (sim/sensors.py: SENSOR_PARAM maps the airframe file's
+#: ``[sensors]`` keys to these names, and an airframe's ``[sensors]`` table overrides the
+#: defaults), with each number's source
+SENSOR_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("SIM_GYRO_ND", R, 2.0 * 35.0 / 3600.0 / 180.0 * math.pi, 0.0, 0.1,
+              "rad/s/rtHz", f"Gyro white-noise density ({_ADIS})"),
+    ParamSpec("SIM_GYRO_RW", R, 2.0 * 4.0 / 3600.0 / 180.0 * math.pi, 0.0, 0.01,
+              "rad/s^2/rtHz", f"Gyro bias random-walk density ({_ADIS})"),
+    ParamSpec("SIM_GYRO_TAU", R, 1000.0, 0.0, 1e6, "s",
+              f"Gyro bias correlation time, 0 = random walk ({_ADIS})"),
+    ParamSpec("SIM_GYRO_B0", R, 0.5 / 180.0 * math.pi, 0.0, 0.2, "rad/s",
+              f"Gyro turn-on bias sigma ({_ADIS})"),
+    ParamSpec("SIM_ACC_ND", R, 2.0 * 2.0e-3, 0.0, 1.0, "m/s^2/rtHz",
+              f"Accelerometer white-noise density ({_ADIS})"),
+    ParamSpec("SIM_ACC_RW", R, 2.0 * 3.0e-3, 0.0, 0.1, "m/s^3/rtHz",
+              f"Accelerometer bias random-walk density ({_ADIS})"),
+    ParamSpec("SIM_ACC_TAU", R, 300.0, 0.0, 1e6, "s",
+              f"Accelerometer bias correlation time, 0 = random walk ({_ADIS})"),
+    ParamSpec("SIM_ACC_B0", R, 20.0e-3 * 9.8, 0.0, 2.0, "m/s^2",
+              f"Accelerometer turn-on bias sigma ({_ADIS})"),
+    ParamSpec("SIM_BARO_NOISE", R, 1.0, 0.0, 100.0, "Pa",
+              "Barometer white noise (PX4 sensor_baro_sim: 1 Pa RMS)"),
+    ParamSpec("SIM_BARO_DRIFT", R, 0.0, -10.0, 10.0, "Pa/s",
+              "Barometer drift rate (PX4 sensor_baro_sim: _baro_drift_pa_per_sec, 0)"),
+    ParamSpec("SIM_MAG_NOISE", R, 0.02, 0.0, 1.0, "gauss",
+              "Magnetometer white noise per axis (PX4 sensor_mag_sim: 0.02, 0.02, 0.03 gauss)"),
+    ParamSpec("SIM_GPS_DELAY", R, 0.11, 0.0, 0.5, "s",
+              "GPS latency from measurement to delivery (PX4 EKF2_GPS_DELAY default 110 ms)"),
+    ParamSpec("SIM_GPS_P_NOISE", R, 0.02 * 0.8, 0.0, 10.0, "m",
+              f"GPS horizontal position Gauss-Markov driving noise per 8 Hz sample ({_GPSSIM}: "
+              "random walk 0.02 x amplitude 0.8; vertical 1.5x)"),
+    ParamSpec("SIM_GPS_P_CORR", R, 0.76, 0.0, 0.999, "",
+              f"GPS position Gauss-Markov coefficient per sample, 0 = white ({_GPSSIM})"),
+    ParamSpec("SIM_GPS_V_NOISE", R, 0.4 * 0.05, 0.0, 5.0, "m/s",
+              f"GPS velocity Gauss-Markov driving noise per sample ({_GPSSIM}: density 0.4 x "
+              "amplitude 0.05; vertical 1.2x)"),
+    ParamSpec("SIM_GPS_V_CORR", R, 0.54, 0.0, 0.999, "",
+              f"GPS velocity Gauss-Markov coefficient per sample, 0 = white ({_GPSSIM})"),
+    ParamSpec("SIM_GPS_NSAT", I, 10, 0, 50, "",
+              "GPS satellites used; fewer than 4 = no fix (PX4 SIM_GPS_USED, default 10)"),
+)
+#: the estimator's (fc/estimator/): PX4 EKF2's names, defaults and ranges
+#: (tests/fc/test_px4_params.py holds PX4's definitions)
+EKF_PARAMS: tuple[ParamSpec, ...] = (
+    ParamSpec("EKF2_PREDICT_US", I, 10000, 1000, 20000, "us",
+              "Covariance prediction period (EKF2 default 10 ms)"),
+    ParamSpec("EKF2_GYR_NOISE", R, 1.5e-2, 1e-4, 0.1, "rad/s",
+              "Rate gyro noise for covariance prediction"),
+    ParamSpec("EKF2_ACC_NOISE", R, 3.5e-1, 0.01, 1.0, "m/s^2",
+              "Accelerometer noise for covariance prediction"),
+    ParamSpec("EKF2_GYR_B_NOISE", R, 1.0e-3, 0.0, 0.01, "rad/s^2",
+              "Process noise for gyro bias prediction"),
+    ParamSpec("EKF2_ACC_B_NOISE", R, 3.0e-3, 0.0, 0.01, "m/s^3",
+              "Process noise for accelerometer bias prediction"),
+    ParamSpec("EKF2_GPS_P_NOISE", R, 0.5, 0.01, 10.0, "m", "GPS position measurement noise"),
+    ParamSpec("EKF2_GPS_V_NOISE", R, 0.3, 0.01, 5.0, "m/s", "GPS velocity measurement noise"),
+    ParamSpec("EKF2_GPS_P_GATE", R, 5.0, 1.0, 10.0, "SD", "GPS position innovation gate"),
+    ParamSpec("EKF2_GPS_V_GATE", R, 5.0, 1.0, 10.0, "SD", "GPS velocity innovation gate"),
+    ParamSpec("EKF2_GPS_DELAY", R, 110.0, 0.0, 300.0, "ms",
+              "GPS measurement delay relative to the IMU"),
+    ParamSpec("EKF2_BARO_NOISE", R, 3.5, 0.01, 15.0, "m", "Barometric height measurement noise"),
+    ParamSpec("EKF2_BARO_GATE", R, 5.0, 1.0, 10.0, "SD", "Baro height innovation gate"),
+    ParamSpec("EKF2_MAG_NOISE", R, 5.0e-2, 1e-3, 1.0, "gauss", "Magnetometer measurement noise"),
+    ParamSpec("EKF2_MAG_GATE", R, 3.0, 1.0, 10.0, "SD", "Magnetometer innovation gate"),
+    # GPS quality checks before the fix is used (PX4 ekf2_params.c @ 014b89c: EKF2_REQ_NSATS
+    # 6 in [4, 12], EKF2_REQ_EPH 3 m in [2, 100] m)
+    ParamSpec("EKF2_REQ_NSATS", I, 6, 4, 12, "", "Required satellite count to use GPS"),
+    ParamSpec("EKF2_REQ_EPH", R, 3.0, 2.0, 100.0, "m", "Required EPH to use GPS"),
+)
+# fmt: on
+
 
 @dataclass(frozen=True)
 class ForeignName:
@@ -278,22 +353,38 @@ def _controller_param_specs(airframe) -> tuple[ParamSpec, ...]:
 
 
 def _sensor_param_specs(airframe) -> tuple[ParamSpec, ...]:
-    """Sensor-model constants (sim/sensors.py SENSOR_SPECS) as SIM_* parameters, defaults
-    from the airframe file's ``[sensors]`` table where it gives them; and the estimator's
-    EKF2_* parameters (fc/estimator/ekf.py EKF_SPECS)."""
-    from fc.estimator.ekf import EKF_SPECS  # noqa: PLC0415 - numba import path
-    from sim.sensors import SENSOR_SPECS  # noqa: PLC0415
+    """SENSOR_PARAMS with the airframe file's ``[sensors]`` values as defaults (checked
+    against the range here, where the range is), then EKF_PARAMS."""
+    from sim.airframe import AirframeError  # noqa: PLC0415
+    from sim.sensors import SENSOR_PARAM  # noqa: PLC0415
 
-    overrides = getattr(airframe, "sensors", None) or {}
+    overrides = {SENSOR_PARAM[k]: (k, v) for k, v in (getattr(airframe, "sensors", None)
+                                                      or {}).items()}
     specs = []
-    for key, name, default, lo, hi, unit, description in SENSOR_SPECS:
-        kind = I if name == "SIM_GPS_NSAT" else R
-        specs.append(ParamSpec(name, kind, overrides.get(key, default), lo, hi, unit,
-                               description))
-    for name, default, lo, hi, unit, description in EKF_SPECS:
-        kind = I if name == "EKF2_PREDICT_US" else R
-        specs.append(ParamSpec(name, kind, default, lo, hi, unit, description))
-    return tuple(specs)
+    for spec in SENSOR_PARAMS:
+        if spec.name in overrides:
+            key, value = overrides[spec.name]
+            if not spec.min <= value <= spec.max:
+                raise AirframeError(
+                    f"airframe {airframe.name!r}: [sensors] {key} = {value} outside "
+                    f"[{spec.min}, {spec.max}] {spec.unit}")
+            spec = replace(spec, default=value)
+        specs.append(spec)
+    return (*specs, *EKF_PARAMS)
+
+
+def sensor_values(airframe=None, **changes: float) -> dict[str, float]:
+    """The sensor models' values by ``sim.sensors`` key: the parameters' defaults (with
+    the airframe's ``[sensors]`` overrides), then ``changes`` (keys)."""
+    from sim.sensors import SENSOR_PARAM  # noqa: PLC0415
+
+    default = {s.name: s.default for s in _sensor_param_specs(airframe)}
+    out = {key: float(default[name]) for key, name in SENSOR_PARAM.items()}
+    unknown = changes.keys() - out.keys()
+    if unknown:
+        raise KeyError(f"unknown sensor keys: {', '.join(sorted(unknown))}")
+    out.update({k: float(v) for k, v in changes.items()})
+    return out
 
 
 def build_specs(airframe=None) -> tuple[ParamSpec, ...]:

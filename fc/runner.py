@@ -31,7 +31,7 @@ from sim.battery import Battery
 from sim.disturbances import PARAMS as DISTURBANCE_PARAMS
 from sim.disturbances import Disturbances, Schedule, parse_schedule
 from sim.quadrotor import ROTOR, Quadrotor, make_state
-from sim.sensors import SENSOR_SPECS, Sensors
+from sim.sensors import SENSOR_PARAM, Sensors
 
 LINK_TASKS = ("receive", "telemetry", "heartbeat")
 
@@ -133,7 +133,7 @@ class Simulation:
         """The simulated sensors when the EKF flies (the truth estimator needs none)."""
         if int(params["FC_EST_TYPE"]) != EKF:
             return None
-        keys = {name: key for key, name, *_ in SENSOR_SPECS}
+        keys = {name: key for key, name in SENSOR_PARAM.items()}
         sensors = Sensors(self.airframe, {k: params[n] for n, k in keys.items()},
                           seed=int(params["SIM_SEED"]), base_rate_hz=self.base_rate_hz,
                           home=home, to_geodetic=self.fc.geo.to_geodetic)

@@ -132,7 +132,8 @@ class Airframe:
     battery : dict
         Battery description (``cells``, ``capacity_mah``, ...), carried through.
     sensors : dict
-        Sensor-model overrides (keys of ``sim.sensors.SENSOR_SPECS``), checked on load.
+        Sensor-model overrides (keys of ``sim.sensors.SENSOR_PARAM``): numbers checked on
+        load, their ranges when the parameter table is built (fc/params.py).
     rotor_pos_frd_m : ndarray (4, 3)
         Rotor positions [m], motor order of the frame (generated).
     rotor_spin : ndarray (4,)

@@ -4,7 +4,7 @@ Each reading is the truth plus seeded noise: the same seed and the same flight g
 same readings bit for bit (one ``numpy.random.PCG64`` stream per sensor, drawn in blocks).
 Nothing here knows about the flight controller; the runner hands the readings to it.
 
-Models (defaults in :data:`SENSOR_SPECS`, each with its source; an airframe file's
+Models (defaults in fc/params.py SENSOR_PARAMS, each with its source; an airframe file's
 ``[sensors]`` table overrides them, and they are parameters ``SIM_*`` at run time):
 
 - IMU, every base tick (1 kHz): ``gyro = ω + b_g + n_g``, ``accel = f + b_a + n_a`` with
@@ -47,52 +47,28 @@ ISA_T0_K, ISA_P0_PA, ISA_LAPSE_K_M, ISA_EXPONENT = 288.15, 101325.0, 0.0065, 5.2
 #: (declination 3.66 deg, inclination 63.54 deg, 0.484 gauss)
 FALLBACK_FIELD_NED_GAUSS = (0.21526, 0.01377, 0.43333)
 
-_ADIS = "PX4-SITL_gazebo-classic gazebo_imu_plugin.h (ADIS16448 defaults)"
-_GPSSIM = "PX4 src/modules/simulation/sensor_gps_sim/SensorGpsSim.hpp"
-
-# fmt: off
-#: (key, parameter, default, min, max, unit, description and source). The airframe file's
-#: [sensors] table uses the keys; the parameter table (fc/params.py) the parameter names.
-SENSOR_SPECS: tuple[tuple[str, str, float, float, float, str, str], ...] = (
-    ("gyro_noise", "SIM_GYRO_ND", 2.0 * 35.0 / 3600.0 / 180.0 * math.pi, 0.0, 0.1,
-     "rad/s/rtHz", f"Gyro white-noise density ({_ADIS})"),
-    ("gyro_bias_rw", "SIM_GYRO_RW", 2.0 * 4.0 / 3600.0 / 180.0 * math.pi, 0.0, 0.01,
-     "rad/s^2/rtHz", f"Gyro bias random-walk density ({_ADIS})"),
-    ("gyro_bias_tau", "SIM_GYRO_TAU", 1000.0, 0.0, 1e6, "s",
-     f"Gyro bias correlation time, 0 = random walk ({_ADIS})"),
-    ("gyro_bias_on", "SIM_GYRO_B0", 0.5 / 180.0 * math.pi, 0.0, 0.2, "rad/s",
-     f"Gyro turn-on bias sigma ({_ADIS})"),
-    ("accel_noise", "SIM_ACC_ND", 2.0 * 2.0e-3, 0.0, 1.0, "m/s^2/rtHz",
-     f"Accelerometer white-noise density ({_ADIS})"),
-    ("accel_bias_rw", "SIM_ACC_RW", 2.0 * 3.0e-3, 0.0, 0.1, "m/s^3/rtHz",
-     f"Accelerometer bias random-walk density ({_ADIS})"),
-    ("accel_bias_tau", "SIM_ACC_TAU", 300.0, 0.0, 1e6, "s",
-     f"Accelerometer bias correlation time, 0 = random walk ({_ADIS})"),
-    ("accel_bias_on", "SIM_ACC_B0", 20.0e-3 * 9.8, 0.0, 2.0, "m/s^2",
-     f"Accelerometer turn-on bias sigma ({_ADIS})"),
-    ("baro_noise", "SIM_BARO_NOISE", 1.0, 0.0, 100.0, "Pa",
-     "Barometer white noise (PX4 sensor_baro_sim: 1 Pa RMS)"),
-    ("baro_drift", "SIM_BARO_DRIFT", 0.0, -10.0, 10.0, "Pa/s",
-     "Barometer drift rate (PX4 sensor_baro_sim: _baro_drift_pa_per_sec, 0)"),
-    ("mag_noise", "SIM_MAG_NOISE", 0.02, 0.0, 1.0, "gauss",
-     "Magnetometer white noise per axis (PX4 sensor_mag_sim: 0.02, 0.02, 0.03 gauss)"),
-    ("gps_delay", "SIM_GPS_DELAY", 0.11, 0.0, 0.5, "s",
-     "GPS latency from measurement to delivery (PX4 EKF2_GPS_DELAY default 110 ms)"),
-    ("gps_pos_noise", "SIM_GPS_P_NOISE", 0.02 * 0.8, 0.0, 10.0, "m",
-     f"GPS horizontal position Gauss-Markov driving noise per 8 Hz sample ({_GPSSIM}: "
-     "random walk 0.02 x amplitude 0.8; vertical 1.5x)"),
-    ("gps_pos_corr", "SIM_GPS_P_CORR", 0.76, 0.0, 0.999, "",
-     f"GPS position Gauss-Markov coefficient per sample, 0 = white ({_GPSSIM})"),
-    ("gps_vel_noise", "SIM_GPS_V_NOISE", 0.4 * 0.05, 0.0, 5.0, "m/s",
-     f"GPS velocity Gauss-Markov driving noise per sample ({_GPSSIM}: density 0.4 x "
-     "amplitude 0.05; vertical 1.2x)"),
-    ("gps_vel_corr", "SIM_GPS_V_CORR", 0.54, 0.0, 0.999, "",
-     f"GPS velocity Gauss-Markov coefficient per sample, 0 = white ({_GPSSIM})"),
-    ("gps_nsat", "SIM_GPS_NSAT", 10, 0, 50, "",
-     "GPS satellites used; fewer than 4 = no fix (PX4 SIM_GPS_USED, default 10)"),
-)
-# fmt: on
-SENSOR_KEYS = {s[0]: s for s in SENSOR_SPECS}
+#: the models' constants: key (the airframe file's ``[sensors]`` table, ``Sensors.values``)
+#: -> parameter. Defaults, ranges and sources are the parameters' (fc/params.py
+#: SENSOR_PARAMS: the one table).
+SENSOR_PARAM: dict[str, str] = {
+    "gyro_noise": "SIM_GYRO_ND",
+    "gyro_bias_rw": "SIM_GYRO_RW",
+    "gyro_bias_tau": "SIM_GYRO_TAU",
+    "gyro_bias_on": "SIM_GYRO_B0",
+    "accel_noise": "SIM_ACC_ND",
+    "accel_bias_rw": "SIM_ACC_RW",
+    "accel_bias_tau": "SIM_ACC_TAU",
+    "accel_bias_on": "SIM_ACC_B0",
+    "baro_noise": "SIM_BARO_NOISE",
+    "baro_drift": "SIM_BARO_DRIFT",
+    "mag_noise": "SIM_MAG_NOISE",
+    "gps_delay": "SIM_GPS_DELAY",
+    "gps_pos_noise": "SIM_GPS_P_NOISE",
+    "gps_pos_corr": "SIM_GPS_P_CORR",
+    "gps_vel_noise": "SIM_GPS_V_NOISE",
+    "gps_vel_corr": "SIM_GPS_V_CORR",
+    "gps_nsat": "SIM_GPS_NSAT",
+}
 #: output rates [Hz] (PX4 sensor_baro_sim 20 Hz, sensor_mag_sim 50 Hz, sensor_gps_sim 8 Hz)
 BARO_RATE_HZ, MAG_RATE_HZ, GPS_RATE_HZ = 20, 50, 8
 #: PX4 sensor_gps_sim's reported accuracies with a fix [m, m, m/s] and dops
@@ -108,20 +84,20 @@ GARBAGE_IMU_FACTOR, GARBAGE_BARO_PA, GARBAGE_MAG_GAUSS, GARBAGE_GPS_M, WRONG_GPS
 
 
 def check_overrides(table: dict, where: str) -> dict:
-    """The ``[sensors]`` table of an airframe file, checked: known keys, finite, in range.
+    """The ``[sensors]`` table of an airframe file, checked: known keys, finite numbers
+    (the ranges are the parameters', checked where the table is built: fc/params.py).
     Raises ValueError naming the key."""
     out = {}
     for key, value in table.items():
-        if key not in SENSOR_KEYS:
+        if key not in SENSOR_PARAM:
             raise ValueError(f"{where}: unknown key in [sensors]: {key!r} "
-                             f"(known: {', '.join(SENSOR_KEYS)})")
-        _, _, _, lo, hi, unit, _ = SENSOR_KEYS[key]
+                             f"(known: {', '.join(SENSOR_PARAM)})")
         try:
             v = float(value)
         except (TypeError, ValueError):
             raise ValueError(f"{where}: [sensors] {key} = {value!r} is not a number") from None
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise ValueError(f"{where}: [sensors] {key} = {value} outside [{lo}, {hi}] {unit}")
+        if not math.isfinite(v):
+            raise ValueError(f"{where}: [sensors] {key} = {value} is not finite")
         out[key] = v
     return out
 
@@ -257,7 +233,8 @@ class Sensors:
     ----------
     airframe : sim.airframe.Airframe
     values : dict
-        ``{key: value}`` of :data:`SENSOR_SPECS` (defaults for missing keys).
+        ``{key: value}`` for every key of :data:`SENSOR_PARAM` (the parameters' values;
+        ``fc.params.sensor_values`` gives the defaults).
     seed : int
         One seed for all noise; each sensor gets its own stream (``SeedSequence.spawn``),
         so turning one sensor's failure on does not shift another's noise.
@@ -268,11 +245,13 @@ class Sensors:
         The home frame's geodesy (the GPS reports latitude/longitude).
     """
 
-    def __init__(self, airframe, values: dict | None = None, seed: int = 0,
+    def __init__(self, airframe, values: dict, seed: int = 0,
                  base_rate_hz: int = 1000, home=(47.397742, 8.545594, 488.0),
                  to_geodetic=None):
-        self.values = {s[0]: float(s[2]) for s in SENSOR_SPECS}
-        self.values.update(values or {})
+        missing = SENSOR_PARAM.keys() - values.keys()
+        if missing:
+            raise ValueError(f"Sensors: no value for {', '.join(sorted(missing))}")
+        self.values = {k: float(values[k]) for k in SENSOR_PARAM}
         self.base_rate_hz = int(base_rate_hz)
         self.dt_s = 1.0 / self.base_rate_hz
         self.home = tuple(float(v) for v in home)

@@ -26,12 +26,11 @@ from sim.sensors import GpsReading, Sensors, isa_altitude_m
 TRUTH, EKF = 0, 1
 NAMES = {TRUTH: "truth", EKF: "ekf"}
 
-# convergence for arming (PX4 commander's preflight checks in spirit, EKF2_REQ_* style):
+# convergence for arming (PX4 commander's preflight checks in spirit):
 #: GPS must have been fused this long [s], the horizontal position/velocity/tilt standard
-#: deviations below these [m, m/s, rad]; a fix with at least REQ_NSATS satellites and eph
-#: below REQ_EPH (PX4 EKF2_REQ_NSATS 6, EKF2_REQ_EPH 3 m)
+#: deviations below these [m, m/s, rad]; the fix is used only with at least EKF2_REQ_NSATS
+#: satellites and eph below EKF2_REQ_EPH (parameters)
 REQ_GPS_FUSED_S, REQ_POS_SD_M, REQ_VEL_SD_M_S, REQ_TILT_SD_RAD = 1.0, 1.0, 0.5, 0.05
-REQ_NSATS, REQ_EPH_M = 6, 3.0
 #: beyond these standard deviations the estimate counts as diverged [m, m/s]
 DIVERGED_POS_SD_M, DIVERGED_VEL_SD_M_S = 50.0, 10.0
 #: GPS (position or velocity) and baro innovations both beyond these: the estimate is
@@ -149,7 +148,9 @@ class EkfEstimator:
 
     def _gps(self, g) -> None:
         self.gps = g
-        ok = g.fix_type >= 3 and g.satellites >= REQ_NSATS and g.eph_m <= REQ_EPH_M
+        p = self.ekf.p
+        ok = g.fix_type >= 3 and g.satellites >= p["EKF2_REQ_NSATS"] and \
+            g.eph_m <= p["EKF2_REQ_EPH"]
         if not ok:
             self.have_fix = False
             return
@@ -174,7 +175,7 @@ class EkfEstimator:
             return "attitude not aligned"
         if self.gps is None or self.gps.fix_type < 3:
             return "GPS fix too low"
-        if self.gps.satellites < REQ_NSATS:
+        if self.gps.satellites < ekf.p["EKF2_REQ_NSATS"]:
             return "not enough GPS satellites"
         if not self.gps_ok() or ekf.gps_fused_since_us is None or \
                 ekf.time_us - ekf.gps_fused_since_us < REQ_GPS_FUSED_S * 1e6:

@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 
+from fc.params import EKF_PARAMS
 from sim._jit import njit
 from sim.layout import STATE, layout, slices
 from sim.quat import to_dcm
@@ -63,30 +64,8 @@ ERR = layout(
 )
 ES = slices(ERR)
 
-# fmt: off
-#: the estimator's parameters: name, default, min, max, unit, description (PX4 EKF2's
-#: names; defaults PX4 v1.15 ekf2_params.c unless said)
-EKF_SPECS: tuple[tuple[str, float, float, float, str, str], ...] = (
-    ("EKF2_PREDICT_US", 10000, 1000, 20000, "us",
-     "Covariance prediction period (EKF2 default 10 ms)"),
-    # ranges are PX4's (tests/fc/test_px4_params.py)
-    ("EKF2_GYR_NOISE", 1.5e-2, 1e-4, 0.1, "rad/s", "Rate gyro noise for covariance prediction"),
-    ("EKF2_ACC_NOISE", 3.5e-1, 0.01, 1.0, "m/s^2", "Accelerometer noise for covariance prediction"),
-    ("EKF2_GYR_B_NOISE", 1.0e-3, 0.0, 0.01, "rad/s^2", "Process noise for gyro bias prediction"),
-    ("EKF2_ACC_B_NOISE", 3.0e-3, 0.0, 0.01, "m/s^3",
-     "Process noise for accelerometer bias prediction"),
-    ("EKF2_GPS_P_NOISE", 0.5, 0.01, 10.0, "m", "GPS position measurement noise"),
-    ("EKF2_GPS_V_NOISE", 0.3, 0.01, 5.0, "m/s", "GPS velocity measurement noise"),
-    ("EKF2_GPS_P_GATE", 5.0, 1.0, 10.0, "SD", "GPS position innovation gate"),
-    ("EKF2_GPS_V_GATE", 5.0, 1.0, 10.0, "SD", "GPS velocity innovation gate"),
-    ("EKF2_GPS_DELAY", 110.0, 0.0, 300.0, "ms", "GPS measurement delay relative to the IMU"),
-    ("EKF2_BARO_NOISE", 3.5, 0.01, 15.0, "m", "Barometric height measurement noise"),
-    ("EKF2_BARO_GATE", 5.0, 1.0, 10.0, "SD", "Baro height innovation gate"),
-    ("EKF2_MAG_NOISE", 5.0e-2, 1e-3, 1.0, "gauss", "Magnetometer measurement noise"),
-    ("EKF2_MAG_GATE", 3.0, 1.0, 10.0, "SD", "Magnetometer innovation gate"),
-)
-# fmt: on
-EKF_DEFAULTS = {s[0]: float(s[1]) for s in EKF_SPECS}
+#: the estimator's parameters and their defaults (fc/params.py EKF_PARAMS: PX4 EKF2's names)
+EKF_DEFAULTS = {s.name: float(s.default) for s in EKF_PARAMS}
 
 #: initial standard deviations: attitude [rad] (tilt from one accel sample, heading from one
 #: mag sample), velocity [m/s], position [m], biases (the sensor models' turn-on sigmas x ~2)

@@ -15,6 +15,7 @@ from scipy.stats import chi2
 
 from fc.estimator.ekf import ERR, Ekf
 from fc.modes import Result
+from fc.params import sensor_values
 from fc.runner import Simulation
 from sim.airframe import load_airframe
 from sim.sensors import Sensors, isa_altitude_m
@@ -30,8 +31,8 @@ def record(seed, duration_s=6.0, values=None):
     holder = {}
     sim = Simulation(AF, wall_clock=lambda: holder["sim"].time_s)
     holder["sim"] = sim
-    sensors = Sensors(AF, {"gps_delay": 0.0, **(values or {})}, seed=seed, base_rate_hz=RATE,
-                      home=sim.fc.home)
+    sensors = Sensors(AF, sensor_values(**{"gps_delay": 0.0, **(values or {})}), seed=seed,
+                      base_rate_hz=RATE, home=sim.fc.home)
     fc = sim.fc
     fc.params.set("MIS_TAKEOFF_ALT", 3.0)
     assert fc.cmd_takeoff(math.nan)[0] == Result.ACCEPTED
@@ -201,10 +202,7 @@ MATCHED_SENSORS = {"gps_pos_corr": 0.0, "gps_vel_corr": 0.0, "gps_pos_noise": 0.
 
 
 def matched_params(v):
-    from sim.sensors import SENSOR_SPECS
-
-    d = {k: x for k, _, x, *_ in SENSOR_SPECS}
-    d.update(v)
+    d = sensor_values(**v)
     rt = math.sqrt(0.01)
     return {"EKF2_PREDICT_US": 10000, "EKF2_GYR_NOISE": d["gyro_noise"] / rt,
             "EKF2_ACC_NOISE": d["accel_noise"] / rt, "EKF2_GYR_B_NOISE": d["gyro_bias_rw"] / rt,

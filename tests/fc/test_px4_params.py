@@ -55,6 +55,7 @@ EKF2_GNSS_115 = ("src/modules/ekf2/params_gnss.yaml, PX4 1.15 (PX4 1.18 moves it
                  "SENS_GPS0_DELAY)")
 EKF2_BARO = "src/modules/ekf2/params_barometer.yaml @ 11944d1790a546f825f2d90f690d28809ebe06b2"
 EKF2_MAG = "src/modules/ekf2/params_magnetometer.yaml @ 11944d1790a546f825f2d90f690d28809ebe06b2"
+EKF2_C = "src/modules/ekf2/ekf2_params.c @ 014b89c74117e57138c8a77c573496e9e2337692"
 
 DISABLED_HOLD_RTL_LAND = {0: "Disabled", 1: "Hold mode", 2: "Return mode", 3: "Land mode",
                           5: "Terminate", 6: "Disarm"}
@@ -120,6 +121,8 @@ PX4 = {
     "EKF2_BARO_GATE": (F, 5.0, 1.0, INF, "SD", None, EKF2_BARO),
     "EKF2_MAG_NOISE": (F, 0.05, 0.001, 1.0, "gauss", None, EKF2_MAG),
     "EKF2_MAG_GATE": (F, 3.0, 1.0, INF, "SD", None, EKF2_MAG),
+    "EKF2_REQ_NSATS": (I, 6, 4, 12, "", None, EKF2_C),
+    "EKF2_REQ_EPH": (F, 3.0, 2, 100, "m", None, EKF2_C),
 }
 
 # (name, field): why this vehicle differs; a narrower range refuses values PX4 would take

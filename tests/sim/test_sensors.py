@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
+from fc.params import sensor_values
 from sim.airframe import AirframeError, airframe_from_dict, load_airframe
 from sim.quadrotor import Quadrotor, make_state
 from sim.sensors import (
     GPS_RATE_HZ,
-    SENSOR_SPECS,
     Sensors,
     earth_field_ned_gauss,
     isa_altitude_m,
@@ -43,11 +43,11 @@ def test_imu_white_noise_allan_slope_and_level_are_the_configured_density():
     """At rest, with no bias drift, the Allan deviation is N/sqrt(tau): slope -1/2 and
     sigma(1 s) = N. 60 s at 1 kHz, 3 axes: each sigma estimate within ~5 % (1 sigma of an
     Allan estimate at tau is ~1/sqrt(2 T/tau)), bounds at 15 %."""
-    s = Sensors(AF, {"gyro_bias_rw": 0.0, "accel_bias_rw": 0.0}, seed=3, base_rate_hz=RATE)
+    s = Sensors(AF, sensor_values(gyro_bias_rw=0.0, accel_bias_rw=0.0), seed=3, base_rate_hz=RATE)
     data = record_imu(s, make_state(), 60_000)
     taus = np.array([0.01, 0.1, 1.0])
     for axis, key in ((0, "gyro_noise"), (4, "accel_noise")):
-        n = dict((k, d) for k, _, d, *_ in SENSOR_SPECS)[key]
+        n = sensor_values()[key]
         ad = allan_deviation(data[:, axis], 1.0 / RATE, taus)
         slope = np.polyfit(np.log(taus), np.log(ad), 1)[0]
         assert slope == pytest.approx(-0.5, abs=0.05)
@@ -59,8 +59,8 @@ def test_imu_bias_random_walk_allan_slope_and_level_are_the_configured_density()
     """With the white noise off and a pure random walk (tau = 0), sigma(tau) = K sqrt(tau/3):
     slope +1/2, sigma(3 s) = K. 200 s of data: sigma at 3 s within ~15 %, bounds 30 %."""
     k_rw = 1e-3
-    s = Sensors(AF, {"gyro_noise": 0.0, "gyro_bias_rw": k_rw, "gyro_bias_tau": 0.0,
-                     "gyro_bias_on": 0.0}, seed=5, base_rate_hz=RATE)
+    s = Sensors(AF, sensor_values(gyro_noise=0.0, gyro_bias_rw=k_rw, gyro_bias_tau=0.0,
+                                      gyro_bias_on=0.0), seed=5, base_rate_hz=RATE)
     data = record_imu(s, make_state(), 200_000)
     taus = np.array([0.3, 1.0, 3.0])
     ads = [allan_deviation(data[:, i], 1.0 / RATE, taus) for i in range(3)]
@@ -73,9 +73,9 @@ def test_imu_bias_random_walk_allan_slope_and_level_are_the_configured_density()
 def test_imu_reads_rates_and_specific_force_of_the_true_state():
     """Noise off: the gyro is the body rate, the accelerometer the plant's specific force
     (hovering: thrust = weight, -g along body z; resting on the ground: R^T [0, 0, -g])."""
-    quiet = {k: 0.0 for k, *_ in SENSOR_SPECS if k not in ("gps_pos_corr", "gps_vel_corr",
+    quiet = {k: 0.0 for k in sensor_values() if k not in ("gps_pos_corr", "gps_vel_corr",
                                                              "gps_delay", "gps_nsat")}
-    s = Sensors(AF, quiet, seed=1, base_rate_hz=RATE)
+    s = Sensors(AF, sensor_values(**quiet), seed=1, base_rate_hz=RATE)
     plant = Quadrotor(AF)
     x = plant.hover_state((0.0, 0.0, -5.0))
     x[10:13] = [0.1, -0.2, 0.3]
@@ -90,7 +90,7 @@ def test_gps_rate_latency_and_noise_statistics():
     """8 Hz in simulated time, each solution delivered exactly SIM_GPS_DELAY after it was
     measured; position noise a Gauss-Markov process of stationary sigma
     q/sqrt(1-phi^2) (horizontal; vertical 1.5x)."""
-    s = Sensors(AF, {"gps_delay": 0.11}, seed=11, base_rate_hz=RATE)
+    s = Sensors(AF, sensor_values(gps_delay=0.11), seed=11, base_rate_hz=RATE)
     x = make_state(pos_ned_m=(3.0, -4.0, -10.0))
     deliveries, noise = [], []
     for tick in range(400_000):
@@ -103,7 +103,7 @@ def test_gps_rate_latency_and_noise_statistics():
     assert np.all(d[:, 0] - d[:, 1] == 110_000)  # delivered 110 ms after measurement
     assert d[0, 1] == 0
     noise = np.array(noise)
-    spec = {k: v for k, _, v, *_ in SENSOR_SPECS}
+    spec = sensor_values()
     sigma = spec["gps_pos_noise"] / math.sqrt(1 - spec["gps_pos_corr"] ** 2)
     # 3200 correlated samples (correlation ~4 samples): ~4 % sampling error, bound 15 %
     assert noise[:, 0].std() == pytest.approx(sigma, rel=0.15)
@@ -114,7 +114,7 @@ def test_gps_rate_latency_and_noise_statistics():
 
 
 def test_gps_without_enough_satellites_reports_no_fix():
-    s = Sensors(AF, {"gps_nsat": 3, "gps_delay": 0.0}, seed=1, base_rate_hz=RATE)
+    s = Sensors(AF, sensor_values(gps_nsat=3, gps_delay=0.0), seed=1, base_rate_hz=RATE)
     s.sample(make_state())
     assert s.new_gps and s.gps.fix_type == 0 and s.gps.eph_m == 100.0
 
@@ -125,7 +125,7 @@ def test_baro_is_the_isa_atmosphere_with_its_noise():
     assert isa_pressure_pa(0.0) == pytest.approx(101325.0)
     assert isa_pressure_pa(1000.0) == pytest.approx(89874.6, abs=0.5)
     assert isa_altitude_m(isa_pressure_pa(488.0)) == pytest.approx(488.0, abs=1e-9)
-    s = Sensors(AF, seed=2, base_rate_hz=RATE, home=(47.0, 8.0, 488.0))
+    s = Sensors(AF, sensor_values(), seed=2, base_rate_hz=RATE, home=(47.0, 8.0, 488.0))
     x = make_state(pos_ned_m=(0.0, 0.0, -10.0))
     p = []
     for _ in range(20_000):
@@ -147,7 +147,7 @@ def test_mag_reads_the_world_magnetic_model_field_in_the_body():
     assert math.degrees(math.atan2(m[2], math.hypot(m[0], m[1]))) == pytest.approx(63.5,
                                                                                       abs=0.5)
     assert math.degrees(math.atan2(m[1], m[0])) == pytest.approx(3.7, abs=0.5)
-    s = Sensors(AF, seed=4, base_rate_hz=RATE)
+    s = Sensors(AF, sensor_values(), seed=4, base_rate_hz=RATE)
     x = make_state(quat=(math.cos(0.5), 0.0, 0.0, math.sin(0.5)))  # yaw 1 rad
     readings = []
     for _ in range(10_000):
@@ -163,7 +163,7 @@ def test_mag_reads_the_world_magnetic_model_field_in_the_body():
 
 def test_same_seed_same_readings_other_seed_other_readings():
     def run(seed):
-        s = Sensors(AF, seed=seed, base_rate_hz=RATE)
+        s = Sensors(AF, sensor_values(), seed=seed, base_rate_hz=RATE)
         x = make_state(pos_ned_m=(0, 0, -3.0))
         rows = []
         for _ in range(500):
@@ -186,10 +186,14 @@ def test_airframe_sensors_table_overrides_defaults_and_bad_values_are_refused():
 
     params = ParamStore(build_specs(af))
     assert params["SIM_GYRO_ND"] == pytest.approx(1e-3) and params["SIM_GPS_NSAT"] == 12
-    for bad in ({"gyro_noise": -1.0}, {"gyro_noise": float("nan")}, {"nonsense": 1.0},
-                {"gps_pos_corr": 1.5}, {"baro_noise": "loud"}):
+    for bad in ({"gyro_noise": float("nan")}, {"nonsense": 1.0}, {"baro_noise": "loud"}):
         with pytest.raises(AirframeError, match="sensors"):
             airframe_from_dict({**base, "sensors": bad})
+    # the ranges are the parameters': refused when the airframe's table is built
+    for bad in ({"gyro_noise": -1.0}, {"gps_pos_corr": 1.5}):
+        af = airframe_from_dict({**base, "sensors": bad})
+        with pytest.raises(AirframeError, match=r"\[sensors\] .* outside"):
+            build_specs(af)
 
 
 def test_sensor_parameters_out_of_range_or_nan_are_refused_like_any_parameter():
