@@ -7,7 +7,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fc.lab.flight import BOOT_MAX_S, boot_estimator, build_simulation, fly_trajectory
+from fc.lab.flight import (
+    BOOT_MAX_S,
+    boot_estimator,
+    build_simulation,
+    fly_mission,
+    fly_trajectory,
+)
 from fc.lab.trajectories import make_trajectory
 from sim.airframe import load_airframe
 from sim.quadrotor import Quadrotor, make_state
@@ -59,3 +65,12 @@ def test_truth_flight_runs_nothing_before_the_reference():
 def test_an_estimator_that_never_becomes_armable_is_a_clear_error():
     with pytest.raises(RuntimeError, match=f"not armable after {BOOT_MAX_S:g} s.*satellites"):
         fly_trajectory("x500", "quat", "hover", 1.0, params={**EKF, "SIM_GPS_NSAT": 4})
+
+
+def test_ekf_mission_boots_on_the_ground_then_arms_and_completes():
+    log = fly_mission("x500", "quat", [(0.0, 0.0, -5.0), (5.0, 0.0, -5.0)], 20.0, params=EKF)
+    assert log.meta["boot_s"] == 2.0 and log.t_s[0] == 0.0 and "crashed" not in log.meta
+    assert log.meta["statustext"][0] == (0.0, 6, "Armed")
+    # completes on the mission's clock: the truth flight's time within the EKF's scatter
+    truth = fly_mission("x500", "quat", [(0.0, 0.0, -5.0), (5.0, 0.0, -5.0)], 20.0)
+    assert abs(log.meta["mission_complete_s"] - truth.meta["mission_complete_s"]) < 1.0
