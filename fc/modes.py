@@ -87,11 +87,12 @@ class Failsafe(enum.StrEnum):
     A ``StrEnum``: the value is what run metadata and logs record.
     """
 
-    OFFBOARD_LOSS = "offboard_loss"  # offboard setpoints stopped (COM_OF_LOSS_T, COM_OBL_ACT)
+    OFFBOARD_LOSS = "offboard_loss"  # offboard setpoints stopped (COM_OF_LOSS_T, COM_OBL_RC_ACT)
     LINK_LOSS = "link_loss"  # ground-station heartbeats stopped (COM_DL_LOSS_T, NAV_DLL_ACT)
-    BATTERY_LOW = "battery_low"  # BAT_LOW_THR (COM_LOW_BAT_ACT)
-    BATTERY_CRITICAL = "battery_critical"  # BAT_CRIT_THR: land, no other mode
-    GEOFENCE = "geofence"  # GF_MAX_HOR_DIST / GF_MAX_VER_DIST (GF_ACTION)
+    BATTERY_LOW = "battery_low"  # BAT_LOW_THR: a warning
+    BATTERY_CRITICAL = "battery_critical"  # BAT_CRIT_THR: COM_LOW_BAT_ACT (Land or Return)
+    BATTERY_EMERGENCY = "battery_emergency"  # BAT_EMERGEN_THR: COM_LOW_BAT_ACT (Land)
+    GEOFENCE = "geofence"  # GF_MAX_* or the uploaded fence areas (GF_ACTION)
     GPS_LOSS = "gps_loss"  # the EKF has not fused GPS for GPS_TIMEOUT_S: land
     ESTIMATOR = "estimator"  # the EKF diverged: land (disarm when not finite)
 

@@ -23,6 +23,7 @@ import numpy as np
 from fc import mission as ms
 from fc import modes
 from fc.control.setpoint import Setpoint
+from fc.fence import closest_return_point
 from fc.modes import MavCmd, MavFrame, MissionState, Severity
 from fc.waypoints import WaypointPath
 from sim import quat
@@ -54,7 +55,6 @@ class Navigator:
         self.after_takeoff: tuple[modes.Mode, int | None] = (modes.HOLD, None)
         self.cruise_override_m_s: float | None = None
         self.landing = False
-        self.land_after_s: float | None = None
         self.seq_reached = -1
         self._mission_started = False
         self._mission_complete = False
@@ -95,7 +95,6 @@ class Navigator:
     # -- events from the flight controller -------------------------------------------------
     def on_mode(self, mode: modes.Mode) -> None:
         self.landing = False
-        self.land_after_s = None
         if mode == modes.MISSION and self.fc.mission.version != self._mission_version:
             self._reset_mission_progress()
         self._start(mode)
@@ -217,11 +216,7 @@ class Navigator:
         pos = self._stopping_point()
         yaw = self._current_yaw()
         self._hold_pos, self._hold_yaw = pos, yaw
-        start = self.now_s
         while True:
-            if self.land_after_s is not None and self.now_s - start >= self.land_after_s:
-                yield from self._land()
-                return
             yield self._hold_setpoint(pos, yaw)
 
     def _path(self, points_ned_m, speed_m_s: float, acceptance_radius_m: float) -> WaypointPath:
@@ -237,7 +232,8 @@ class Navigator:
                 if abs(d[2]) > 1e-6:
                     speed = min(speed, vz_max * n / abs(d[2]))
         return WaypointPath(points, cruise_m_s=speed, acceptance_m=acceptance_radius_m,
-                            accel_m_s2=min(p["MPC_ACC_HOR"], p["MPC_ACC_VERT"]))
+                            accel_m_s2=min(p["MPC_ACC_HOR"], p["MPC_ACC_UP_MAX"],
+                                           p["MPC_ACC_DOWN_MAX"]))
 
     def _follow(self, path: WaypointPath, yaw: float, targets=(), on_reached=None
                 ) -> Iterator[Setpoint]:
@@ -312,20 +308,26 @@ class Navigator:
         self.landing = False
 
     def _rtl(self) -> Iterator[Setpoint]:
+        """Climb, fly to the closest of home and the rally points (PX4's RTL_TYPE 0),
+        descend, wait, land. The simulated ground is flat at home's altitude: a rally
+        point's altitude is not used, the vehicle lands where it touches down."""
         fc = self.fc
         p = fc.params
         yaw = self._current_yaw()
         pos = fc.est[POS].copy()
+        rally = [self.item_position(it) for it in fc.rally.items]
+        n, e = closest_return_point([(r[0], r[1]) for r in rally if r is not None],
+                                    float(pos[0]), float(pos[1]))
         return_alt = max(-pos[2], p["RTL_RETURN_ALT"])
         if -pos[2] < return_alt - 0.5:
             yield from self._fly_to(np.array([pos[0], pos[1], -return_alt]), yaw)
-        yield from self._fly_to(np.array([0.0, 0.0, -return_alt]), yaw)
+        yield from self._fly_to(np.array([n, e, -return_alt]), yaw)
         descend = min(return_alt, p["RTL_DESCEND_ALT"])
-        yield from self._fly_to(np.array([0.0, 0.0, -descend]), yaw)
+        yield from self._fly_to(np.array([n, e, -descend]), yaw)
         delay = p["RTL_LAND_DELAY"]
         t0 = self.now_s
         while delay < 0 or self.now_s - t0 < delay:
-            yield self._hold_setpoint([0.0, 0.0, -descend], yaw)
+            yield self._hold_setpoint([n, e, -descend], yaw)
         yield from self._land(yaw)
 
     # -- missions --------------------------------------------------------------------------

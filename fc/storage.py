@@ -6,7 +6,8 @@ an fsync never stalls the fixed-rate loop and a crash at any moment leaves eithe
 or the new file. Files (JSON) in the vehicle's data directory:
 
 - ``params.json``: parameters that differ from their defaults,
-- ``mission.json``: the mission items verbatim (NaN kept as JSON NaN).
+- ``mission.json``: the mission items verbatim (NaN kept as JSON NaN),
+- ``fence.json``, ``rally.json``: the geofence and rally items (mission types 1, 2), alike.
 
 Every write gets a ticket (1, 2, ...) when queued; :attr:`Storage.saved` is the ticket of
 the last write finished, in queue order. The parameter protocol holds a PARAM_SET's echo
@@ -27,6 +28,8 @@ from fc.params import ParamStore, atomic_write_text
 
 PARAMS_FILE = "params.json"
 MISSION_FILE = "mission.json"
+#: file of each mission store (the FlightController attribute names)
+MISSION_FILES = {"mission": MISSION_FILE, "fence": "fence.json", "rally": "rally.json"}
 
 
 def mission_to_json(items) -> str:
@@ -73,13 +76,14 @@ class Storage:
         except (ValueError, OSError) as exc:
             return [f"{self.params_path}: {exc}"]
 
-    def load_mission(self) -> tuple[list[MissionItem], str | None]:
-        if not self.mission_path.exists():
+    def load_mission(self, kind: str = "mission") -> tuple[list[MissionItem], str | None]:
+        path = self.dir / MISSION_FILES[kind]
+        if not path.exists():
             return [], None
         try:
-            return mission_from_json(self.mission_path.read_text()), None
+            return mission_from_json(path.read_text()), None
         except (ValueError, TypeError, KeyError, OSError) as exc:
-            return [], f"{self.mission_path}: {exc}"
+            return [], f"{path}: {exc}"
 
     def queue_params(self, store: ParamStore) -> int:
         """Snapshot the parameters now and write them in the background; the ticket."""
@@ -88,10 +92,11 @@ class Storage:
             snapshot._values[name] = value  # a copy, already validated
         return self._put(self.params_path, snapshot.save)
 
-    def queue_mission(self, items) -> int:
-        """Write the mission in the background; the ticket."""
+    def queue_mission(self, items, kind: str = "mission") -> int:
+        """Write a mission store (mission, fence or rally) in the background; the ticket."""
         text = mission_to_json(items)
-        return self._put(self.mission_path, lambda path: atomic_write_text(path, text))
+        return self._put(self.dir / MISSION_FILES[kind],
+                         lambda path: atomic_write_text(path, text))
 
     def _put(self, path: Path, write) -> int:
         self.queued += 1

@@ -18,6 +18,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from fc.estimator import Estimator
 from fc.mission import MissionStore
 from fc.modes import Failsafe
 from fc.params import ParamStore
@@ -39,6 +40,10 @@ class VehicleApi(Protocol):
     """The parameter table (PARAM_* protocol; FC_ATT_RATE, FC_TIMING_RPT, BAT_* read)."""
     mission: MissionStore
     """The mission in force (MISSION_* protocol replaces it whole)."""
+    fence: MissionStore
+    """Geofence items (mission_type 1), verbatim; replaced whole, as the mission."""
+    rally: MissionStore
+    """Rally points (mission_type 2), verbatim."""
     events: deque
     """``("statustext", severity, text)``, ``("mission_item_reached", seq)``,
     ``("mission_current",)``: drained by the endpoint's telemetry task."""
@@ -52,9 +57,6 @@ class VehicleApi(Protocol):
     landed_state: int
     """MAV_LANDED_STATE."""
     failsafe: Failsafe | None
-    estimator: object | None
-    """The state estimator (``fc.estimator``: the EKF with its simulated sensors, or the
-    truth estimator), or None: telemetry then reports a perfect estimate."""
     mode_label: int | None
     """The ground identity's own number for the current mode (ArduCopter's GUIDED and
     BRAKE both fly HOLD; fc/mavlink/dialect.py), None: the identity's name for px4_mode.
@@ -64,10 +66,11 @@ class VehicleApi(Protocol):
     """STATUSTEXT "Mode X" on each change (PX4's names; the ArduCopter identity turns it off)."""
     battery_capacity_mah: float
     """The battery's capacity [mAh] (ArduPilot's BATT_*_MAH thresholds)."""
-    estimator: object | None
-    """The state estimator (fc/estimator): its ``sensors`` (HIGHRES_IMU, SCALED_*), ``gps``
-    (GPS_RAW_INT), health and EKF (ESTIMATOR_STATUS, SYS_STATUS bits); None or the truth
-    estimator: ideal mode, readings from the state."""
+    estimator: Estimator | None
+    """The state estimator (fc.estimator.Estimator, either kind): its ``sensors``
+    (HIGHRES_IMU, SCALED_*), ``gps`` (GPS_RAW_INT), health and EKF (ESTIMATOR_STATUS,
+    SYS_STATUS bits); the truth estimator's are None, and None means no estimator: ideal
+    mode, readings from the state."""
     link_blocked: bool
     """A MAVLink-signal failure is injected: no streams or heartbeats go out, ground
     heartbeats are ignored (fc/failures.py)."""

@@ -37,6 +37,8 @@ INT_TYPES = {M.MAV_PARAM_TYPE_UINT8, M.MAV_PARAM_TYPE_INT8, M.MAV_PARAM_TYPE_UIN
 
 _COMMON_CAPABILITIES = (M.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
                         | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT  # MAVSDK refuses missions without
+                        | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE  # mission_type 1 (QGC plans)
+                        | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY  # mission_type 2
                         | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
                         | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
                         | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
@@ -436,9 +438,12 @@ class ArduCopter(Px4):
 
     @staticmethod
     def _apply_rate(ep, msg_name: str, rate_hz: int) -> None:
+        # the SR0_* rates are one parameter set here: every link's streams follow them,
+        # also a link that set intervals of its own
         interval = int(round(1e6 / rate_hz)) if rate_hz > 0 else -1
-        ep.streams.set_interval(P[msg_name].msg_id, interval, int(ep.fc.time_us),
-                                ep.min_stream_interval_us())
+        for streams in (ep.streams, *ep.link_streams.values()):
+            streams.set_interval(P[msg_name].msg_id, interval, int(ep.fc.time_us),
+                                 ep.min_stream_interval_us())
 
     def request_data_stream(self, ep, stream_id: int, rate_hz: int, start_stop: int) -> None:
         """GCS_MAVLINK::handle_request_data_stream: start_stop 0 stops, 1 starts at the

@@ -13,7 +13,7 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fc.estimator.ekf import E_P
+from fc.estimator.ekf import ES
 
 _F = mavlink
 #: what a perfect estimate reports (truth estimator)
@@ -30,8 +30,7 @@ def estimator_unhealthy_bits(est) -> int:
     bits = 0
     if not est.healthy:
         bits |= _F.MAV_SYS_STATUS_AHRS
-    gps_ok = getattr(est, "gps_ok", None)
-    if gps_ok is not None and not gps_ok():
+    if not est.gps_ok():
         bits |= _F.MAV_SYS_STATUS_SENSOR_GPS
     return bits
 
@@ -41,13 +40,13 @@ def estimator_report(est) -> tuple[int, tuple[float, ...], tuple[float, float]]:
 
     A test ratio is the innovation over its gate, sqrt(nu^2 / (gate^2 S)): above 1 the
     measurement was rejected (as EKF2's estimator_status)."""
-    ekf = getattr(est, "ekf", None)
-    if ekf is None:
+    ekf = None if est is None else est.ekf
+    if ekf is None:  # no estimator, or the truth: a perfect estimate
         return FLAGS_GOOD, (0.0,) * 6, (0.0, 0.0)
     if not ekf.aligned:
         return 0, (0.0,) * 6, (0.0, 0.0)
     flags = FLAGS_GOOD if est.gps_ok() else FLAGS_NO_GPS
     r = {k: math.sqrt(max(v, 0.0)) for k, v in ekf.test_ratio.items()}
-    sd = ekf.sd(E_P)
+    sd = ekf.sd(ES.pos_ned_m)
     return flags, (r["vel"], r["pos"], r["hgt"], r["mag"], 0.0, 0.0), \
         (float(math.hypot(sd[0], sd[1])), float(sd[2]))

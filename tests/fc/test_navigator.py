@@ -56,7 +56,8 @@ def test_a_corner_the_vehicle_misses_by_less_than_twice_the_radius_counts_once_p
     script = nav._mission()
     path = WaypointPath([(0, 0, -alt)] + [(n, e, -alt) for n, e in corners],
                         cruise_m_s=nav.cruise_m_s(), acceptance_m=radius,
-                        accel_m_s2=min(fc.params["MPC_ACC_HOR"], fc.params["MPC_ACC_VERT"]))
+                        accel_m_s2=min(fc.params["MPC_ACC_HOR"], fc.params["MPC_ACC_UP_MAX"],
+                                       fc.params["MPC_ACC_DOWN_MAX"]))
     reached_at = {}
     dt_us, t0_us = 20_000, fc.time_us
     for _ in range(5000):

@@ -75,6 +75,7 @@ def test_mission_upload_download_start_finish_and_rtl(emulator):
         home = await first(drone.telemetry.home())
         plan = plan_square(home.latitude_deg, home.longitude_deg)
         await drone.mission.set_return_to_launch_after_mission(False)
+        await drone.param.set_param_float("RTL_RETURN_ALT", 10.0)  # PX4's 60 m: a long climb
         await drone.mission.upload_mission(plan)
         back = await drone.mission.download_mission()
         assert len(back.mission_items) == 4
@@ -117,3 +118,109 @@ def test_offboard_position_setpoints(emulator):
         await drone.action.land()
         await first(drone.telemetry.armed(), lambda armed: not armed)
     asyncio.run(run())
+
+
+def offset(lat0, lon0, north_m, east_m):
+    return (lat0 + north_m / 111_320, lon0 + east_m / (111_320 * math.cos(math.radians(lat0))))
+
+
+@pytest.mark.parametrize("emulator", ["quat"], indirect=True)
+def test_geofence_and_rally_a_mission_across_the_fence_returns_to_a_rally_point(emulator):
+    """MAVSDK's geofence plugin uploads a 60 m inclusion square and an exclusion circle,
+    mission_raw two rally points; a mission that leaves the square breaches it, GF_ACTION 3
+    (Return) flies to the closer rally point and lands there."""
+    from mavsdk.geofence import Circle, FenceType, GeofenceData, Point, Polygon  # noqa: PLC0415
+    from mavsdk.mission_raw import MissionItem as RawItem  # noqa: PLC0415
+
+    async def run():
+        drone = await connect(emulator)
+        home = await first(drone.telemetry.home())
+        lat0, lon0 = home.latitude_deg, home.longitude_deg
+        square = [Point(*offset(lat0, lon0, n, e))
+                  for n, e in ((-30, -30), (30, -30), (30, 30), (-30, 30))]
+        hole = Circle(Point(*offset(lat0, lon0, -20, -20)), 5.0, FenceType.EXCLUSION)
+        await drone.geofence.upload_geofence(
+            GeofenceData([Polygon(square, FenceType.INCLUSION)], [hole]))
+        back = await drone.geofence.download_geofence()
+        assert len(back.polygons) == 1 and len(back.polygons[0].points) == 4
+        assert back.polygons[0].fence_type == FenceType.INCLUSION
+        assert back.circles[0].radius == pytest.approx(5.0)
+        assert back.polygons[0].points[2].latitude_deg == pytest.approx(square[2].latitude_deg,
+                                                                        abs=1e-7)
+        rally = [offset(lat0, lon0, 20, 10), offset(lat0, lon0, -25, 0)]
+        await drone.mission_raw.upload_rally_points([
+            RawItem(i, 6, 5100, 0, 1, 0.0, 0.0, 0.0, 0.0, round(lat * 1e7), round(lon * 1e7),
+                    10.0, 2) for i, (lat, lon) in enumerate(rally)])
+        assert len(await drone.mission_raw.download_rallypoints()) == 2
+        await drone.param.set_param_int("GF_ACTION", 3)
+        await drone.param.set_param_float("RTL_RETURN_ALT", 10.0)
+        items = [MissionItem(*offset(lat0, lon0, n, 0), 8.0, 5.0, True, math.nan, math.nan,
+                             MissionItem.CameraAction.NONE, math.nan, math.nan, 1.0, math.nan,
+                             math.nan, MissionItem.VehicleAction.NONE) for n in (10, 60)]
+        await drone.mission.set_return_to_launch_after_mission(False)
+        await drone.mission.upload_mission(MissionPlan(items))
+        texts = []
+
+        async def collect():
+            async for t in drone.telemetry.status_text():
+                texts.append(t.text)
+        collector = asyncio.ensure_future(collect())
+        await drone.action.arm()
+        await drone.mission.start_mission()
+        await first(drone.telemetry.flight_mode(), lambda m: m.name == "RETURN_TO_LAUNCH")
+        pos = await first(drone.telemetry.position_velocity_ned())
+        assert 29.0 < pos.position.north_m < 34.0  # caught at the fence, not at 60 m
+        await first(drone.telemetry.armed(), lambda armed: not armed, timeout=90)
+        pos = await first(drone.telemetry.position_velocity_ned())
+        assert math.hypot(pos.position.north_m - 20, pos.position.east_m - 10) < 1.0
+        collector.cancel()
+        assert any("geofence" in t.lower() for t in texts), texts
+    asyncio.run(run())
+
+
+def test_mavsdk_rate_change_leaves_another_ground_station_alone(tmp_path):
+    """Two links (two outputs): MAVSDK sets GLOBAL_POSITION_INT to 1 Hz on its own; a
+    pymavlink ground station on the other link still gets the default 10 Hz (intervals in
+    the vehicle's time_boot_ms, exact)."""
+    from pymavlink import mavutil  # noqa: PLC0415
+
+    from tests.emulator_process import EmulatorProcess  # noqa: PLC0415
+
+    mavsdk_port, gcs_port = free_udp_port(), free_udp_port()
+    emu = EmulatorProcess(tmp_path, [mavsdk_port, gcs_port])
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255,
+                                     source_component=190)
+
+    def gcs_positions(duration_s):
+        import time  # noqa: PLC0415
+        end, stamps = time.monotonic() + duration_s, []
+        while time.monotonic() < end:
+            m = gcs.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.5)
+            if m is not None:
+                stamps.append(m.time_boot_ms)
+        return stamps
+
+    async def run():
+        class Emu:  # what connect() reads
+            ports = [mavsdk_port]
+        drone = await connect(Emu)
+        await drone.telemetry.set_rate_position(1.0)
+        stamps = [t for t in await asyncio.to_thread(gcs_positions, 2.0) if t >= 100]
+        gaps = {b - a for a, b in zip(stamps, stamps[1:], strict=False)}  # after boot
+        assert gaps == {100} and len(stamps) >= 5, stamps  # 10 Hz, untouched
+        mine = []
+
+        async def count():
+            async for p in drone.telemetry.position():
+                mine.append(p)
+        task = asyncio.ensure_future(count())
+        await asyncio.sleep(3.5)  # the emulator runs at 4x real time: 14 simulated s
+        task.cancel()
+        # MAVSDK's position() follows GLOBAL_POSITION_INT: at 1 Hz of simulated time
+        assert 8 <= len(mine) <= 20, len(mine)
+
+    try:
+        asyncio.run(run())
+    finally:
+        gcs.close()
+        assert emu.stop() == 0, emu.output[-2000:]

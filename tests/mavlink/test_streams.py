@@ -53,9 +53,9 @@ def test_autopilot_version(vehicle, how):
     av = g.recv_match("AUTOPILOT_VERSION")
     assert av is not None and av.capabilities == Px4.capabilities
     for cap in ("MISSION_INT", "MAVLINK2", "COMMAND_INT", "PARAM_ENCODE_BYTEWISE",
-                "SET_POSITION_TARGET_LOCAL_NED", "SET_ATTITUDE_TARGET"):
+                "SET_POSITION_TARGET_LOCAL_NED", "SET_ATTITUDE_TARGET", "MISSION_FENCE",
+                "MISSION_RALLY"):
         assert av.capabilities & getattr(M, "MAV_PROTOCOL_CAPABILITY_" + cap), cap
-    assert not av.capabilities & M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE  # not implemented
     assert av.flight_sw_version == Px4.flight_sw_version
     major, minor, patch = av.flight_sw_version >> 24, (av.flight_sw_version >> 16) & 0xFF, \
         (av.flight_sw_version >> 8) & 0xFF
