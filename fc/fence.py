@@ -20,6 +20,9 @@ import math
 from dataclasses import dataclass
 
 # MAV_CMD values of fence and rally items (MAVLink common.xml)
+#: where a breached fixed-wing returns to: accepted and kept (MAVProxy's `fence load` sends
+#: one first), not used by a multicopter (PX4 geofence.cpp skips it, ArduCopter ignores it)
+FENCE_RETURN_POINT = 5000  # MAV_CMD_NAV_FENCE_RETURN_POINT
 FENCE_POLYGON_INCLUSION = 5001  # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, param1 vertices
 FENCE_POLYGON_EXCLUSION = 5002  # MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION
 FENCE_CIRCLE_INCLUSION = 5003  # MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION, param1 radius [m]
@@ -65,6 +68,9 @@ def areas_from_items(items, geo) -> tuple[Area, ...]:
     i = 0
     while i < len(items):
         it = items[i]
+        if it.command == FENCE_RETURN_POINT:
+            i += 1
+            continue
         if it.command in CIRCLES:
             n, e, _ = geo.to_ned(it.x * 1e-7, it.y * 1e-7, geo.home[2])
             areas.append(Area(it.command, center_ne_m=(float(n), float(e)),

@@ -5,7 +5,8 @@ download and clear, one store per mission type, nothing kept of a refused upload
 refused, with which MAV_MISSION_RESULT (PX4's mavlink_mission.cpp and navigator/geofence.cpp
 accept the same item set):
 
-- a command other than the four fence areas (rally: other than MAV_CMD_NAV_RALLY_POINT):
+- a command other than the four fence areas and the return point (rally: other than
+  MAV_CMD_NAV_RALLY_POINT):
   MAV_MISSION_UNSUPPORTED; a frame other than a global one: MAV_MISSION_UNSUPPORTED_FRAME;
 - latitude / longitude out of range: INVALID_PARAM5_X / INVALID_PARAM6_Y;
 - a polygon vertex count below 3 or not an integer, a vertex whose count differs from its
@@ -20,7 +21,7 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fc.fence import CIRCLES, POLYGONS, RALLY_POINT
+from fc.fence import CIRCLES, FENCE_RETURN_POINT, POLYGONS, RALLY_POINT
 from fc.mission import MissionItem
 
 M = mavlink
@@ -40,7 +41,8 @@ def _position_result(item: MissionItem) -> int:
 
 def validate_fence_item(item: MissionItem, previous: list[MissionItem], count: int) -> int:
     """MAV_MISSION_RESULT for fence item ``item`` after ``previous`` of ``count`` items."""
-    if item.command not in POLYGONS and item.command not in CIRCLES:
+    if item.command not in POLYGONS and item.command not in CIRCLES \
+            and item.command != FENCE_RETURN_POINT:
         return M.MAV_MISSION_UNSUPPORTED
     result = _position_result(item)
     if result != M.MAV_MISSION_ACCEPTED:
@@ -67,7 +69,7 @@ def validate_fence_item(item: MissionItem, previous: list[MissionItem], count: i
         if not (math.isfinite(p1) and p1 == int(p1) and p1 >= 3):
             return M.MAV_MISSION_INVALID_PARAM1
         due = int(p1) - 1
-    elif not (math.isfinite(p1) and p1 > 0):  # circle radius [m]
+    elif item.command in CIRCLES and not (math.isfinite(p1) and p1 > 0):  # radius [m]
         return M.MAV_MISSION_INVALID_PARAM1
     if len(previous) + 1 + due > count:
         return M.MAV_MISSION_INVALID_PARAM1  # the upload would end inside this polygon

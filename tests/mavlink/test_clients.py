@@ -82,7 +82,8 @@ def test_mavproxy_flies_the_arducopter_identity(tmp_path):
     """MAVProxy's own ArduPilot commands, no workaround: parameters by ArduPilot name in
     cm (C cast), `wp load` with home as item 0, `mode GUIDED`, `arm throttle`,
     `takeoff 10`, `mode AUTO` (the mission goes on from the takeoff), `mode RTL`,
-    `mode LAND` to the auto-disarm."""
+    `mode LAND` to the auto-disarm; `fence load` / `fence list` (an inclusion polygon round
+    the flight, after MAVProxy's return point) and `rally load` / `rally list`."""
     port = free_udp_port()
     emu = EmulatorProcess(tmp_path / "data", [port], speedup=4.0,
                           extra=["--autopilot", "ardupilot", "--duration", "600"])
@@ -92,6 +93,12 @@ def test_mavproxy_flies_the_arducopter_identity(tmp_path):
                    "1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t10.0\t1\n"
                    "2\t0\t3\t16\t0\t2\t0\t0\t47.39790\t8.5456\t10.0\t1\n"
                    "3\t0\t3\t16\t0\t2\t0\t0\t47.39790\t8.5458\t10.0\t1\n")
+    # MAVProxy's fence file: the return point, then the polygon closed on its first vertex
+    fence = tmp_path / "fence.txt"
+    fence.write_text("47.397742 8.545594\n47.3970 8.5445\n47.3990 8.5445\n47.3990 8.5470\n"
+                     "47.3970 8.5470\n47.3970 8.5445\n")
+    rally = tmp_path / "rally.txt"
+    rally.write_text("RALLY 47.39776 8.54560 30 0 0 0\n")
     mp = ChildProcess([os.path.join(os.path.dirname(sys.executable), "mavproxy.py"),
                        f"--master=udpin:127.0.0.1:{port}", f"--state-basedir={tmp_path}"],
                       cwd=tmp_path, stdin=True)
@@ -114,6 +121,23 @@ def test_mavproxy_flies_the_arducopter_identity(tmp_path):
         mp.send("wp list")
         mp.expect(r"Requesting 4 waypoints")
         mp.expect(r"Saved 4 waypoints", timeout=5)
+        mp.send(f"fence load {fence}")
+        mp.expect(r"Got MISSION_ACK: TYPE_FENCE: ACCEPTED", timeout=10)
+        mp.send("fence list")
+        mp.expect(r"Requesting 5 fence items")
+        for lat, lon in [(47.397742, 8.545594), (47.3970, 8.5445), (47.3990, 8.5445),
+                         (47.3990, 8.5470), (47.3970, 8.5470)]:  # back verbatim, in order
+            m = mp.expect(r"^(500[01]) 0 (\S+) (\S+) .* p1=(\S+)", timeout=5)
+            assert (float(m.group(2)), float(m.group(3))) == pytest.approx((lat, lon), abs=1e-7)
+            assert float(m.group(4)) == (0.0 if m.group(1) == "5000" else 4.0)  # vertex count
+        mp.expect(r"Saved 5 fence items", timeout=5)
+        mp.send(f"rally load {rally}")
+        mp.expect(r"Got MISSION_ACK: TYPE_RALLY: ACCEPTED", timeout=10)
+        mp.send("rally list")
+        m = mp.expect(r"^5100 \d+ (\S+) (\S+) ", timeout=10)
+        assert (float(m.group(1)), float(m.group(2))) == pytest.approx((47.39776, 8.54560),
+                                                                      abs=1e-7)
+        mp.expect(r"Saved 1 rally items", timeout=5)
         mp.send("mode GUIDED")
         mp.expect(r"DO_SET_MODE: ACCEPTED")
         mp.expect(r"Mode GUIDED", timeout=5)
