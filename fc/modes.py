@@ -59,7 +59,7 @@ NAMES: dict[Mode, str] = {
     (Main.STABILIZED, 0): "STABILIZED",
 }
 
-#: modes that need a pilot's sticks; the emulator has no RC input, so they are refused
+#: stick modes not built (Position and Altitude fly by MANUAL_CONTROL, fc/manual.py): refused
 NEEDS_MANUAL_CONTROL = {Main.MANUAL, Main.ACRO, Main.STABILIZED}
 
 

@@ -20,8 +20,8 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from fc import manual, modes
 from fc import mission as ms
-from fc import modes
 from fc.control.setpoint import Setpoint
 from fc.fence import closest_return_point
 from fc.modes import MavCmd, MavFrame, MissionState, Severity
@@ -62,6 +62,8 @@ class Navigator:
         self._script: Iterator[Setpoint] | None = None
         self._hold_pos = np.zeros(3)
         self._hold_yaw = 0.0
+        #: a manual mode's throttle asks to go down (touching the ground is landing)
+        self._manual_descending = False
 
     # -- public state ----------------------------------------------------------------------
     @property
@@ -77,7 +79,7 @@ class Navigator:
 
     def wants_ground(self) -> bool:
         """True when touching the ground means 'landed' (landing, or idling on the ground)."""
-        return self.landing or self._script is None
+        return self.landing or self._script is None or self._manual_descending
 
     @property
     def now_s(self) -> float:
@@ -95,6 +97,7 @@ class Navigator:
     # -- events from the flight controller -------------------------------------------------
     def on_mode(self, mode: modes.Mode) -> None:
         self.landing = False
+        self._manual_descending = False
         if mode == modes.MISSION and self.fc.mission.version != self._mission_version:
             self._reset_mission_progress()
         self._start(mode)
@@ -178,7 +181,13 @@ class Navigator:
             self._script = None if fc.landed else self._rtl()
         elif mode == modes.MISSION:
             self._script = self._mission()
-        else:  # HOLD, POSCTL, ALTCTL: hold where we are (idle on the ground)
+        elif mode in (modes.POSITION, modes.ALTITUDE):
+            # the sticks fly (fc/manual.py); the script engages the law itself, on the
+            # ground only when the throttle asks to climb
+            self._script = self._manual(mode)
+            self.fc.setpoint = next(self._script)
+            return
+        else:  # HOLD: hold where we are (idle on the ground)
             self._script = None if fc.landed else self._hold_here()
         if self._script is not None:
             fc.engage()
@@ -329,6 +338,77 @@ class Navigator:
         while delay < 0 or self.now_s - t0 < delay:
             yield self._hold_setpoint([n, e, -descend], yaw)
         yield from self._land(yaw)
+
+    # -- manual modes ----------------------------------------------------------------------
+    def _manual(self, mode: modes.Mode) -> Iterator[Setpoint]:
+        """Position / Altitude mode: the sticks as velocity (or tilt) and climb-rate demands;
+        a centred axis holds (position at the stopping point, altitude, heading)."""
+        fc = self.fc
+        p = fc.params
+        g = fc.airframe.gravity_m_s2
+        nan = math.nan
+        vel_sp = fc.est[VEL].copy() if fc.controller_active else np.zeros(3)
+        hold_xy: np.ndarray | None = None
+        hold_z: float | None = None
+        hold_yaw: float | None = self._current_yaw()
+        t_prev = self.now_s
+        self._manual_descending = False
+        while True:
+            t = self.now_s
+            dt = max(t - t_prev, 0.0)
+            t_prev = t
+            d = manual.shape(fc.current_sticks(), p)
+            yaw = self._current_yaw()
+            vz_target = manual.climb_rate_down_m_s(d, p)
+            self._manual_descending = vz_target > 0.0 or (d.climb == 0.0 and fc.landed)
+            if not fc.controller_active:
+                if fc.landed and vz_target < 0.0:
+                    fc.engage()  # throttle up on the ground: take off
+                    vel_sp[:] = 0.0
+                    hold_xy, hold_z, hold_yaw = None, None, yaw
+                else:
+                    yield self._hold_setpoint(fc.est[POS], yaw)
+                    continue
+            pos = np.full(3, nan)
+            acc = np.full(3, nan)
+            # vertical: climb rate, slewed at the vertical acceleration limits
+            up = vz_target < vel_sp[2]
+            vel_sp[2] = manual.slew(vel_sp[2], vz_target,
+                                    p["MPC_ACC_UP_MAX"] if up else p["MPC_ACC_DOWN_MAX"], dt)
+            if d.climb == 0.0 and abs(vel_sp[2]) < 1e-6:
+                if hold_z is None:
+                    hold_z = float(fc.est[STATE.pos_ned_m + 2])
+                pos[2] = hold_z
+            else:
+                hold_z = None
+            # horizontal
+            if mode == modes.POSITION:
+                vn, ve = manual.heading_to_ned(d.forward * p["MPC_VEL_MANUAL"],
+                                               d.right * p["MPC_VEL_MANUAL"], yaw)
+                for i, target in ((0, vn), (1, ve)):
+                    vel_sp[i] = manual.slew(vel_sp[i], target, p["MPC_ACC_HOR"], dt)
+                if d.forward == 0.0 and d.right == 0.0 and not vel_sp[:2].any():
+                    if hold_xy is None:
+                        hold_xy = self._stopping_point()[:2]
+                    pos[:2] = hold_xy
+                else:
+                    hold_xy = None
+                vel = vel_sp.copy()
+            else:  # ALTCTL: tilt -> horizontal acceleration, no position hold
+                an, ae = manual.tilt_acc_ned_m_s2(d, p, yaw, g)
+                acc[:2] = an, ae
+                vel = np.array([nan, nan, vel_sp[2]])
+            # heading: yaw rate, or held where the stick was released
+            rate = manual.yaw_rate_rad_s(d, p)
+            if rate != 0.0:
+                hold_yaw = None
+                yield Setpoint(pos_ned_m=pos, vel_ned_m_s=vel, acc_ned_m_s2=acc,
+                               yaw_rate_rad_s=rate)
+            else:
+                if hold_yaw is None:
+                    hold_yaw = yaw
+                yield Setpoint(pos_ned_m=pos, vel_ned_m_s=vel, acc_ned_m_s2=acc,
+                               yaw_rad=hold_yaw)
 
     # -- missions --------------------------------------------------------------------------
     def item_position(self, item: ms.MissionItem) -> np.ndarray | None:

@@ -68,9 +68,9 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("SYS_AUTOSTART", I, 4001, 0, 9999999, "",
               "Airframe id shown by ground stations (PX4 default 0; 4001 is the id PX4 SITL's "
               "generic quadcopter boots with); informational", reboot=True),
-    ParamSpec("COM_RC_IN_MODE", I, 4, 0, 8, "",
-              "Manual control input source (PX4 default 3; the emulator reads no sticks, so "
-              "4); informational",
+    ParamSpec("COM_RC_IN_MODE", I, 3, 0, 8, "",
+              "Manual control input source; the emulator has no RC receiver, so MAVLink "
+              "MANUAL_CONTROL is the input whatever the value but 4, which ignores it",
               values={0: "RC only", 1: "MAVLink only", 2: "RC or MAVLink with fallback",
                       3: "RC or MAVLink keep first", 4: "Disable manual control",
                       5: "Prio: RC > MAVL 1 > MAVL 2", 6: "Prio: MAVL 1 > MAVL 2 > RC",
@@ -106,6 +106,20 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_LAND_ALT2", R, 5.0, 0.0, 122.0, "m",
               "Below this height a landing descends at MPC_LAND_SPEED (above: MPC_Z_VEL_MAX_DN)"),
     ParamSpec("MPC_TKO_SPEED", R, 1.5, 1.0, 5.0, "m/s", "Takeoff climb rate"),
+    # manual modes (fc/manual.py; PX4 mc_pos_control parameter files)
+    ParamSpec("MPC_VEL_MANUAL", R, 10.0, 3.0, 20.0, "m/s",
+              "Maximum horizontal velocity setpoint in Position mode (full stick)"),
+    ParamSpec("MPC_MAN_TILT_MAX", R, 35.0, 1.0, 70.0, "deg",
+              "Maximal tilt angle in Altitude mode (full stick)"),
+    ParamSpec("MPC_MAN_Y_MAX", R, 150.0, 0.0, 400.0, "deg/s",
+              "Max manual yaw rate for Altitude and Position mode (full stick)"),
+    ParamSpec("MPC_HOLD_DZ", R, 0.1, 0.0, 1.0, "", "Deadzone for sticks in manual piloted modes"),
+    ParamSpec("MPC_XY_MAN_EXPO", R, 0.6, 0.0, 1.0, "",
+              "Manual position control stick exponential curve (0 linear, 1 cubic)"),
+    ParamSpec("MPC_Z_MAN_EXPO", R, 0.6, 0.0, 1.0, "",
+              "Manual control stick vertical exponential curve (0 linear, 1 cubic)"),
+    ParamSpec("MPC_YAW_EXPO", R, 0.6, 0.0, 1.0, "",
+              "Manual control stick yaw rotation exponential curve (0 linear, 1 cubic)"),
     ParamSpec("RTL_RETURN_ALT", R, 60.0, 0.0, 150.0, "m",
               "Return altitude above home (climb to it first when lower)"),
     ParamSpec("RTL_DESCEND_ALT", R, 30.0, 0.0, 150.0, "m",
@@ -118,6 +132,8 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
               "Auto-disarm this long after arming without takeoff (0 or less = off)"),
     # failsafes
     ParamSpec("COM_OF_LOSS_T", R, 1.0, 0.1, 60.0, "s", "Offboard setpoint stream loss timeout"),
+    ParamSpec("COM_RC_LOSS_T", R, 0.5, 0.0, 35.0, "s",
+              "Manual control (MANUAL_CONTROL) loss timeout: the sticks read as centred after it"),
     ParamSpec("COM_OBL_RC_ACT", I, 0, 0, 7, "",
               "Action on offboard loss; the manual modes need stick input, without it PX4 "
               "falls back to Hold",

@@ -23,6 +23,7 @@ from fc.control.setpoint import ControlOutput, Setpoint, SetpointError
 from fc.estimator import Estimator
 from fc.fence import areas_from_items, inside_fence
 from fc.geo import LocalFrame
+from fc.manual import Sticks
 from fc.mission import MissionStore
 from fc.mixer import Mixer
 from fc.modes import Failsafe, Landed, Result, Severity
@@ -59,6 +60,9 @@ OFFBOARD_LOSS_ACTIONS = {0: modes.HOLD, 1: modes.HOLD, 2: modes.HOLD, 3: modes.R
                          4: modes.LAND, 5: modes.HOLD, 6: TERMINATE, 7: TERMINATE}
 LINK_LOSS_ACTIONS = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND, 5: TERMINATE, 6: TERMINATE}
 GEOFENCE_ACTIONS = {1: WARN, 2: modes.HOLD, 3: modes.RTL, 4: TERMINATE, 5: modes.LAND}
+
+#: sticks at rest (throttle centred): what the manual modes fly without input
+CENTRED = Sticks()
 
 
 def _zero_output() -> ControlOutput:
@@ -155,6 +159,9 @@ class FlightController:
 
         self.offboard_sp: Setpoint | None = None
         self.offboard_wall_s = -math.inf
+        #: the latest MANUAL_CONTROL (fc.manual.Sticks) and when it came [s wall]
+        self.sticks: Sticks | None = None
+        self.sticks_wall_s = -math.inf
         self.gcs_seen_wall_s: float | None = None
         self.navigator = Navigator(self)
         self.params.subscribe(None, self._on_param)
@@ -765,6 +772,20 @@ class FlightController:
         self.offboard_sp = sp
         self.offboard_wall_s = self.wall_clock()
         return True, ""
+
+    def set_manual_control(self, sticks: Sticks) -> None:
+        """MANUAL_CONTROL as PX4's virtual RC (ignored with COM_RC_IN_MODE 4, as PX4)."""
+        if int(self.params["COM_RC_IN_MODE"]) == 4:
+            return
+        self.sticks = sticks
+        self.sticks_wall_s = self.wall_clock()
+
+    def current_sticks(self) -> Sticks:
+        """The sticks in force: centred when none came for COM_RC_LOSS_T."""
+        if self.sticks is None or \
+                self.wall_clock() - self.sticks_wall_s > self.params["COM_RC_LOSS_T"]:
+            return CENTRED
+        return self.sticks
 
     def set_param(self, name: str, value: float):
         """PARAM_SET entry point: returns the value in force; raises ParamError."""

@@ -127,6 +127,9 @@ class VehicleApi(Protocol):
     # -- inputs ----------------------------------------------------------------------------
     def on_gcs_heartbeat(self, sysid: int, compid: int) -> None:
         """A ground station's HEARTBEAT (the link-loss failsafe watches them)."""
+    def set_manual_control(self, sticks) -> None:
+        """A MANUAL_CONTROL as :class:`fc.manual.Sticks` (PX4's virtual RC)."""
+
     def set_position_target(self, sp) -> tuple[bool, str]:
         """An offboard :class:`fc.control.setpoint.Setpoint`; ``(accepted, reason)``."""
     def cmd_arm(self, arm: bool, force: bool) -> CommandResult: ...

@@ -30,6 +30,7 @@ from collections.abc import Callable, Sequence
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from fc.manual import Sticks
 from fc.mavlink.api import VehicleApi
 from fc.mavlink.codec import Decoder
 from fc.mavlink.commands import CommandHandler
@@ -173,6 +174,7 @@ class MavlinkEndpoint:
             M.MAVLINK_MSG_ID_LOG_ERASE: self.logs.handle_erase,
             M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self.offboard.handle_position_target,
             M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self.offboard.handle_attitude_target,
+            M.MAVLINK_MSG_ID_MANUAL_CONTROL: self._on_manual_control,
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_SETUP_SIGNING: self._on_setup_signing,
@@ -532,6 +534,12 @@ class MavlinkEndpoint:
             return
         if msg.autopilot == M.MAV_AUTOPILOT_INVALID or msg.type == M.MAV_TYPE_GCS:
             self.fc.on_gcs_heartbeat(src.sysid, src.compid)
+
+    def _on_manual_control(self, msg, src: Source) -> None:
+        # PX4 mavlink_receiver: a MANUAL_CONTROL for another system is ignored
+        if msg.target not in (0, self.sysid):
+            return
+        self.fc.set_manual_control(Sticks.from_mavlink(msg.x, msg.y, msg.z, msg.r, msg.buttons))
 
     def _on_ping(self, msg, src: Source) -> None:
         # a request has target 0/0; a ping addressed to us would be an answer to ours

@@ -37,6 +37,11 @@ MPC_ALT = ("src/modules/mc_pos_control/multicopter_altitude_mode_params.yaml @ "
            "64a7e0c0a87cb40af03cfb35bc77659013a37c38")
 MPC_TKO = ("src/modules/mc_pos_control/multicopter_takeoff_land_params.yaml @ "
            "149d4358c778aac78db342d83c49253f5ce76572")
+MPC_POSMODE = ("src/modules/mc_pos_control/multicopter_position_mode_params.yaml @ "
+               "05cb49b30913e3a1393f1061f8b58fab3b7e9ae0")
+MPC_STAB = ("src/modules/mc_pos_control/multicopter_stabilized_mode_params.yaml @ "
+            "0d67d76adabb747ccb15470e64f10e72e35726fc")
+MPC_C = "src/modules/mc_pos_control/mc_pos_control_params.c (PX4 1.13, MPC_HOLD_DZ and expos)"
 BATTERY = "src/lib/battery/battery_params_common.c @ 08ac0ca9459cd231283f9b277042cf56fc09394f"
 SIM_BAT_C = ("src/modules/simulation/battery_simulator/battery_simulator_params.c @ "
              "dd0e187eecd6849ef1a2db829be6e9aae949602c (PX4 <= 1.15; later PX4 drains by current, "
@@ -82,12 +87,20 @@ PX4 = {
     "MPC_LAND_SPEED": (F, 0.7, 0.6, INF, "m/s", None, MPC_TKO),
     "MPC_LAND_ALT2": (F, 5.0, 0, 122, "m", None, MPC_TKO),
     "MPC_TKO_SPEED": (F, 1.5, 1, 5, "m/s", None, MPC_TKO),
+    "MPC_VEL_MANUAL": (F, 10.0, 3, 20, "m/s", None, MPC_POSMODE),
+    "MPC_MAN_TILT_MAX": (F, 35.0, 1, 70, "deg", None, MPC_STAB),
+    "MPC_MAN_Y_MAX": (F, 150.0, 0, 400, "deg/s", None, MPC_STAB),
+    "MPC_HOLD_DZ": (F, 0.1, 0, 1, "", None, MPC_C),
+    "MPC_XY_MAN_EXPO": (F, 0.6, 0, 1, "", None, MPC_C),
+    "MPC_Z_MAN_EXPO": (F, 0.6, 0, 1, "", None, MPC_C),
+    "MPC_YAW_EXPO": (F, 0.6, 0, 1, "", None, MPC_C),
     "RTL_RETURN_ALT": (F, 60.0, 0, INF, "m", None, RTL),
     "RTL_DESCEND_ALT": (F, 30.0, 0, INF, "m", None, RTL),
     "RTL_LAND_DELAY": (F, 0.0, -1, INF, "s", None, RTL),
     "COM_DISARM_LAND": (F, 2.0, -INF, INF, "s", None, COMMANDER),
     "COM_DISARM_PRFLT": (F, 10.0, -INF, INF, "s", None, COMMANDER),
     "COM_OF_LOSS_T": (F, 1.0, 0, 60, "s", None, COMMANDER),
+    "COM_RC_LOSS_T": (F, 0.5, 0, 35, "s", None, COMMANDER),
     "COM_OBL_RC_ACT": (I, 0, 0, 7, "", {
         0: "Position mode", 1: "Altitude mode", 2: "Stabilized", 3: "Return mode",
         4: "Land mode", 5: "Hold mode", 6: "Terminate", 7: "Disarm"}, COMMANDER),
@@ -128,7 +141,6 @@ PX4 = {
 # (name, field): why this vehicle differs; a narrower range refuses values PX4 would take
 DEVIATIONS = {
     ("SYS_AUTOSTART", "default"): "4001, the id PX4 SITL's generic quadcopter boots with",
-    ("COM_RC_IN_MODE", "default"): "4 (disabled): the emulator reads no stick input",
     ("MIS_TAKEOFF_ALT", "min"): "0.5 m: a takeoff below it would not leave the land detector",
     ("MIS_TAKEOFF_ALT", "max"): "100 m",
     ("NAV_ACC_RAD", "default"): "2 m: corners are blended inside it",

@@ -250,6 +250,9 @@ class FakeFC:
         self.events.append(("mission_current",))
         return ACCEPTED, ""
 
+    def set_manual_control(self, sticks) -> None:
+        self.calls.append(("set_manual_control", sticks))
+
     def set_position_target(self, sp) -> tuple[bool, str]:
         self.calls.append(("set_position_target",))
         if self.px4_mode == (99, 99):  # a test hook for an FC-side refusal

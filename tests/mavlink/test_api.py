@@ -112,6 +112,7 @@ def _frames(mav):
     yield mav.set_position_target_local_ned_encode(0, 1, 1, M.MAV_FRAME_LOCAL_NED, 0x9F8,
                                                    0, 0, -5, 0, 0, 0, 0, 0, 0, 0, 0)
     yield mav.set_attitude_target_encode(0, 1, 1, 7, [1, 0, 0, 0], 0, 0, 0, 0.5)
+    yield mav.manual_control_encode(1, 500, -250, 750, 0, 1)
     yield mav.ping_encode(0, 1, 0, 0)
     yield mav.timesync_encode(0, 123)
     yield mav.mission_clear_all_encode(1, 1, 0)
@@ -138,4 +139,4 @@ def test_the_endpoint_runs_on_nothing_but_the_protocol():
         assert ep.stats.handler_errors == 0
     # the calls reached the vehicle through the Protocol's methods
     assert {"cmd_arm", "cmd_set_mode", "cmd_takeoff", "set_position_target", "params",
-            "mission", "on_gcs_heartbeat", "timing_report"} <= fc.touched
+            "mission", "on_gcs_heartbeat", "timing_report", "set_manual_control"} <= fc.touched
