@@ -268,6 +268,16 @@ EKF_PARAMS: tuple[ParamSpec, ...] = (
     # 6 in [4, 12], EKF2_REQ_EPH 3 m in [2, 100] m)
     ParamSpec("EKF2_REQ_NSATS", I, 6, 4, 12, "", "Required satellite count to use GPS"),
     ParamSpec("EKF2_REQ_EPH", R, 3.0, 2.0, 100.0, "m", "Required EPH to use GPS"),
+    # the initial covariance (PX4 ekf2_params.c @ 014b89c; EKF2 covariance.cpp
+    # initialiseCovariance takes velocity/position from EKF2_GPS_V/P_NOISE, EKF2_BARO_NOISE)
+    ParamSpec("EKF2_ANGERR_INIT", R, 0.1, 0.0, 0.5, "rad",
+              "1-sigma tilt angle uncertainty after gravity vector alignment", reboot=True),
+    ParamSpec("EKF2_GBIAS_INIT", R, 0.02, 0.0, 0.2, "rad/s",
+              "1-sigma IMU gyro switch-on bias (PX4 0.1; here ~2x the simulated gyro's "
+              "SIM_GYRO_B0)", reboot=True),
+    ParamSpec("EKF2_ABIAS_INIT", R, 0.4, 0.0, 0.5, "m/s^2",
+              "1-sigma IMU accelerometer switch-on bias (PX4 0.2; here ~2x the simulated "
+              "accelerometer's SIM_ACC_B0)", reboot=True),
 )
 # fmt: on
 

@@ -43,9 +43,6 @@ from sim.quadrotor import _P, ENV_SIZE, _specific_force_kernel, pack_params
 # ArduPilot's AP_Baro): sea-level temperature and pressure, lapse rate, g M / (R L)
 ISA_T0_K, ISA_P0_PA, ISA_LAPSE_K_M, ISA_EXPONENT = 288.15, 101325.0, 0.0065, 5.2558774
 
-#: mag field fallback when pygeomag is missing: WMM-2025 at PX4's Zurich home, 2026.9
-#: (declination 3.66 deg, inclination 63.54 deg, 0.484 gauss)
-FALLBACK_FIELD_NED_GAUSS = (0.21526, 0.01377, 0.43333)
 
 #: the models' constants: key (the airframe file's ``[sensors]`` table, ``Sensors.values``)
 #: -> parameter. Defaults, ranges and sources are the parameters' (fc/params.py
@@ -71,6 +68,11 @@ SENSOR_PARAM: dict[str, str] = {
 }
 #: output rates [Hz] (PX4 sensor_baro_sim 20 Hz, sensor_mag_sim 50 Hz, sensor_gps_sim 8 Hz)
 BARO_RATE_HZ, MAG_RATE_HZ, GPS_RATE_HZ = 20, 50, 8
+#: PX4 sensor_gps_sim (SensorGpsSim.cpp): the down axis' position noise is 1.5x, its velocity
+#: noise 1.2x the north/east axes'
+GPS_POS_NOISE_DOWN_FACTOR, GPS_VEL_NOISE_DOWN_FACTOR = 1.5, 1.2
+#: PX4 sensor_mag_sim: the z axis' noise is 1.5x the x/y axes' (0.03 vs 0.02 gauss)
+MAG_NOISE_Z_FACTOR = 1.5
 #: PX4 sensor_gps_sim's reported accuracies with a fix [m, m, m/s] and dops
 GPS_EPH_M, GPS_EPV_M, GPS_SACC_M_S, GPS_HDOP, GPS_VDOP = 0.9, 1.78, 0.4, 0.7, 1.1
 
@@ -115,10 +117,8 @@ def isa_altitude_m(pressure_pa: float) -> float:
 def earth_field_ned_gauss(lat_deg: float, lon_deg: float, alt_amsl_m: float,
                           year: float = 2026.0) -> np.ndarray:
     """Geomagnetic field NED [gauss] from the World Magnetic Model (pygeomag)."""
-    try:
-        from pygeomag import GeoMag  # noqa: PLC0415 - optional at import time
-    except ImportError:  # pragma: no cover - pygeomag is a declared dependency
-        return np.array(FALLBACK_FIELD_NED_GAUSS)
+    from pygeomag import GeoMag  # noqa: PLC0415 - loads its coefficient file on first use
+
     r = GeoMag().calculate(glat=lat_deg, glon=lon_deg, alt=alt_amsl_m / 1000.0, time=year)
     return np.array([r.x, r.y, r.z]) * 1e-5  # nT -> gauss
 
@@ -418,17 +418,16 @@ class Sensors:
         # R(q)^T m: body reading of the earth field
         r = quat.to_dcm(np.asarray(state[S.q_frd_to_ned], dtype=np.float64))
         sigma = self.values["mag_noise"]
-        # PX4 sensor_mag_sim: z axis 1.5x noisier (0.03 vs 0.02 gauss)
         self.mag_frd_gauss = r.T @ self.field_ned_gauss + \
-            self._rng_mag.standard_normal(3) * np.array([sigma, sigma, 1.5 * sigma])
+            self._rng_mag.standard_normal(3) * np.array([sigma, sigma, MAG_NOISE_Z_FACTOR * sigma])
 
     def _measure_gps(self, time_us: int, state) -> None:
         v = self.values
         g = self._rng_gps.standard_normal(6)
         self._gps_pos_noise = v["gps_pos_corr"] * self._gps_pos_noise + \
-            v["gps_pos_noise"] * g[:3] * np.array([1.0, 1.0, 1.5])
+            v["gps_pos_noise"] * g[:3] * np.array([1.0, 1.0, GPS_POS_NOISE_DOWN_FACTOR])
         self._gps_vel_noise = v["gps_vel_corr"] * self._gps_vel_noise + \
-            v["gps_vel_noise"] * g[3:] * np.array([1.0, 1.0, 1.2])
+            v["gps_vel_noise"] * g[3:] * np.array([1.0, 1.0, GPS_VEL_NOISE_DOWN_FACTOR])
         pos = np.array(state[S.pos_ned_m], dtype=float) + self._gps_pos_noise
         vel = np.array(state[S.vel_ned_m_s], dtype=float) + self._gps_vel_noise
         nsat = int(v["gps_nsat"])

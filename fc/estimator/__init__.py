@@ -26,10 +26,11 @@ from sim.sensors import GpsReading, Sensors, isa_altitude_m
 TRUTH, EKF = 0, 1
 NAMES = {TRUTH: "truth", EKF: "ekf"}
 
-# convergence for arming (PX4 commander's preflight checks in spirit):
-#: GPS must have been fused this long [s], the horizontal position/velocity/tilt standard
-#: deviations below these [m, m/s, rad]; the fix is used only with at least EKF2_REQ_NSATS
-#: satellites and eph below EKF2_REQ_EPH (parameters)
+# convergence for arming: this vehicle's own gates, PX4 has none like them (its commander
+# arms on EKF2's innovation test ratios and GPS checks; the test ratios are checked here
+# too). GPS must have been fused this long [s], the horizontal position/velocity/tilt
+# standard deviations below these [m, m/s, rad]; the fix is used only with at least
+# EKF2_REQ_NSATS satellites and eph below EKF2_REQ_EPH (parameters)
 REQ_GPS_FUSED_S, REQ_POS_SD_M, REQ_VEL_SD_M_S, REQ_TILT_SD_RAD = 1.0, 1.0, 0.5, 0.05
 #: beyond these standard deviations the estimate counts as diverged [m, m/s]
 DIVERGED_POS_SD_M, DIVERGED_VEL_SD_M_S = 50.0, 10.0
@@ -157,10 +158,12 @@ class EkfEstimator:
         pos = self.geo.to_ned(g.lat_deg, g.lon_deg, g.alt_amsl_m)
         ekf = self.ekf
         if not self.have_fix:  # first good fix: horizontal reset to it, as EKF2
-            ekf.reset_horizontal(pos[0:2], g.vel_ned_m_s[0:2], max(g.eph_m, 0.5),
-                                 max(g.sacc_m_s, 0.3))
+            # to the fix's accuracy, at least the parameters' noise (as fuse_gps)
+            ekf.reset_horizontal(pos[0:2], g.vel_ned_m_s[0:2],
+                                 max(g.eph_m, p["EKF2_GPS_P_NOISE"]),
+                                 max(g.sacc_m_s, p["EKF2_GPS_V_NOISE"]))
             self.have_fix = True
-        ekf.fuse_gps(pos, g.vel_ned_m_s, g.time_us, g.eph_m, g.sacc_m_s)
+        ekf.fuse_gps(pos, g.vel_ned_m_s, g.time_us, g.eph_m, g.sacc_m_s, g.epv_m)
 
     # -- status ---------------------------------------------------------------------------
     def gps_ok(self, time_us: int | None = None) -> bool:

@@ -67,9 +67,10 @@ ES = slices(ERR)
 #: the estimator's parameters and their defaults (fc/params.py EKF_PARAMS: PX4 EKF2's names)
 EKF_DEFAULTS = {s.name: float(s.default) for s in EKF_PARAMS}
 
-#: initial standard deviations: attitude [rad] (tilt from one accel sample, heading from one
-#: mag sample), velocity [m/s], position [m], biases (the sensor models' turn-on sigmas x ~2)
-INIT_SD = (0.1, 0.5, 1.0, 0.02, 0.4)
+#: EKF2's ratio of the vertical to the horizontal GPS noise ("a typical ratio of
+#: vacc/hacc": EKF2 gnss_height_control.cpp, and the vertical velocity variance in
+#: gps_control.cpp updateGnssVel and covariance.cpp initialiseCovariance)
+GPS_VERT_FACTOR = 1.5
 
 #: per-step accumulators of the strapdown for the covariance prediction: R dt (row-major),
 #: R f dt, dt
@@ -284,8 +285,7 @@ class Ekf:
 
     HISTORY = 64  # covariance steps of nominal velocity/position kept for delayed GPS
 
-    def __init__(self, params=None, field_ned_gauss=(0.2, 0.0, 0.4), gravity_m_s2=9.80665,
-                 imu_dt_s=0.001):
+    def __init__(self, params, field_ned_gauss, gravity_m_s2=9.80665, imu_dt_s=0.001):
         self.p = dict(EKF_DEFAULTS)
         if params is not None:
             for name in EKF_DEFAULTS:
@@ -330,7 +330,18 @@ class Ekf:
         self.nom[NS.pos_ned_m] = pos_ned_m
         self.nom[NS.gyro_bias_rad_s] = 0.0
         self.nom[NS.accel_bias_m_s2] = 0.0
-        sd = np.repeat(np.array(INIT_SD) ** 2, 3)
+        # EKF2 covariance.cpp initialiseCovariance: EKF2_ANGERR_INIT on the attitude (here
+        # on heading too), the GPS noise on velocity and horizontal position (vertical
+        # velocity x GPS_VERT_FACTOR), the baro noise on height, the switch-on biases
+        p = self.p
+        var_v = p["EKF2_GPS_V_NOISE"] ** 2
+        var_p = p["EKF2_GPS_P_NOISE"] ** 2
+        sd = np.zeros(ERR.size)
+        sd[ES.rot_ned_rad] = p["EKF2_ANGERR_INIT"] ** 2
+        sd[ES.vel_ned_m_s] = (var_v, var_v, var_v * GPS_VERT_FACTOR**2)
+        sd[ES.pos_ned_m] = (var_p, var_p, p["EKF2_BARO_NOISE"] ** 2)
+        sd[ES.gyro_bias_rad_s] = p["EKF2_GBIAS_INIT"] ** 2
+        sd[ES.accel_bias_m_s2] = p["EKF2_ABIAS_INIT"] ** 2
         self.P[:] = np.diag(sd)
         self.acc[:] = 0.0
         self.aligned = True
@@ -389,23 +400,26 @@ class Ekf:
         return True
 
     def fuse_gps(self, pos_ned_m, vel_ned_m_s, measured_us: int,
-                 eph_m: float = 0.0, sacc_m_s: float = 0.0) -> bool:
+                 eph_m: float = 0.0, sacc_m_s: float = 0.0, epv_m: float = 0.0) -> bool:
         """GPS velocity, then position, measured at ``measured_us``. The noise is the larger
-        of the parameter and the receiver's accuracy (``eph_m``, ``sacc_m_s``), as EKF2."""
+        of the parameter and the receiver's accuracy (``eph_m``, ``epv_m``, ``sacc_m_s``),
+        as EKF2: ``max(sacc, EKF2_GPS_V_NOISE)`` (vertical x1.5, gps_control.cpp),
+        ``max(eph, EKF2_GPS_P_NOISE)`` and vertically ``max(epv, 1.5 EKF2_GPS_P_NOISE)``
+        (gnss_height_control.cpp)."""
         p = self.p
         var_v = max(p["EKF2_GPS_V_NOISE"], sacc_m_s) ** 2
         h_v = np.zeros((3, ERR.size))
         h_v[:, ES.vel_ned_m_s] = np.eye(3)
-        # vertical 1.2x / 1.5x the horizontal noise (as the receiver model, sim/sensors.py)
         past = self._at(measured_us)
         ok_v = self._fuse("vel", h_v, np.asarray(vel_ned_m_s) - past[HS.vel_ned_m_s],
-                          [var_v, var_v, var_v * 1.44], p["EKF2_GPS_V_GATE"])
+                          [var_v, var_v, var_v * GPS_VERT_FACTOR**2], p["EKF2_GPS_V_GATE"])
         var_p = max(p["EKF2_GPS_P_NOISE"], eph_m) ** 2
         h_p = np.zeros((3, ERR.size))
         h_p[:, ES.pos_ned_m] = np.eye(3)
         past = self._at(measured_us)  # the velocity fusion moved the history
+        var_h = max(epv_m, GPS_VERT_FACTOR * p["EKF2_GPS_P_NOISE"]) ** 2
         ok_p = self._fuse("pos", h_p, np.asarray(pos_ned_m) - past[HS.pos_ned_m],
-                          [var_p, var_p, var_p * 2.25], p["EKF2_GPS_P_GATE"])
+                          [var_p, var_p, var_h], p["EKF2_GPS_P_GATE"])
         if ok_p and ok_v:
             if self.gps_fused_since_us is None:
                 self.gps_fused_since_us = self.time_us

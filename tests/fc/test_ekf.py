@@ -149,7 +149,7 @@ class FilterpyReference:
         hv = np.zeros((3, ERR.size))
         hv[:, 3:6] = np.eye(3)
         sv = self.p["EKF2_GPS_V_NOISE"] ** 2
-        self.update(vel - self.v, hv, [sv, sv, 1.44 * sv])
+        self.update(vel - self.v, hv, [sv, sv, 1.5**2 * sv])  # EKF2 gps_control.cpp
         hp = np.zeros((3, ERR.size))
         hp[:, 6:9] = np.eye(3)
         sp = self.p["EKF2_GPS_P_NOISE"] ** 2
@@ -267,7 +267,7 @@ def test_ekf_is_consistent_nees_and_nis_within_chi_square_bounds(runs):
             if gps is not None:
                 sv = params["EKF2_GPS_V_NOISE"] ** 2
                 nu = gps[1] - ekf.nom[4:7]
-                s = ekf.P[3:6, 3:6] + np.diag([sv, sv, 1.44 * sv])
+                s = ekf.P[3:6, 3:6] + np.diag([sv, sv, 1.5**2 * sv])  # the filter's S
                 if k >= 2000:
                     nis["vel"].append(nu @ np.linalg.solve(s, nu))
                 ekf.fuse_gps(gps[0], gps[1], gps[2])

@@ -123,10 +123,18 @@ PX4 = {
     "EKF2_MAG_GATE": (F, 3.0, 1.0, INF, "SD", None, EKF2_MAG),
     "EKF2_REQ_NSATS": (I, 6, 4, 12, "", None, EKF2_C),
     "EKF2_REQ_EPH": (F, 3.0, 2, 100, "m", None, EKF2_C),
+    "EKF2_ANGERR_INIT": (F, 0.1, 0.0, 0.5, "rad", None, EKF2),
+    "EKF2_GBIAS_INIT": (F, 0.1, 0.0, 0.2, "rad/s", None, EKF2_C),
+    "EKF2_ABIAS_INIT": (F, 0.2, 0.0, 0.5, "m/s^2", None, EKF2_C),
 }
 
 # (name, field): why this vehicle differs; a narrower range refuses values PX4 would take
 DEVIATIONS = {
+    ("EKF2_GBIAS_INIT", "default"): "0.02 rad/s: about twice the simulated gyro's turn-on bias "
+                                    "sigma (SIM_GYRO_B0 0.0087 rad/s); PX4's 0.1 covers real "
+                                    "IMUs and doubles the time to armable (tilt sigma 0.05 rad)",
+    ("EKF2_ABIAS_INIT", "default"): "0.4 m/s^2: about twice the simulated accelerometer's "
+                                    "turn-on bias sigma (SIM_ACC_B0 0.196 m/s^2)",
     ("SYS_AUTOSTART", "default"): "4001, the id PX4 SITL's generic quadcopter boots with",
     ("COM_RC_IN_MODE", "default"): "4 (disabled): the emulator reads no stick input",
     ("MIS_TAKEOFF_ALT", "min"): "0.5 m: a takeoff below it would not leave the land detector",

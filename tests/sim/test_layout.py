@@ -115,7 +115,7 @@ def test_ekf_output_is_the_plant_state_and_its_nominal_state_maps_onto_it():
     """The EKF's estimate (what the controllers read) is in STATE's layout: each field of
     the nominal state that the plant has lands where STATE puts it, the body rate is the
     gyro less its bias, and the error state mirrors the nominal one (δθ for q)."""
-    e = ekf.Ekf(field_ned_gauss=(0.2, 0.0, 0.4))
+    e = ekf.Ekf(None, (0.2, 0.0, 0.4))
     assert e.out.shape == (STATE.size,)
     assert e.out[STATE.q_frd_to_ned] == 1.0  # a unit quaternion before the first sample
     rng = np.random.default_rng(3)
