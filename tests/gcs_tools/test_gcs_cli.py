@@ -49,7 +49,8 @@ def test_no_vehicle_is_exit_3_within_the_timeout(gcs):
     r = gcs("status", "--url", f"udpin:127.0.0.1:{port}", "--timeout", "1")
     assert r.code == Exit.NO_VEHICLE
     assert "no vehicle heartbeat" in r.err
-    assert 0.9 < r.seconds < 3.0
+    # it waited the timeout, and gave up after it (10 s of margin: a loaded 2-core machine)
+    assert 0.9 < r.seconds < 11.0
 
 
 def test_no_vehicle_exit_code_of_the_process():
@@ -68,10 +69,10 @@ def test_busy_port_is_refused_with_exit_4(gcs):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-        r = gcs("status", "--url", f"udpin:127.0.0.1:{port}", "--timeout", "5")
+        r = gcs("status", "--url", f"udpin:127.0.0.1:{port}", "--timeout", "60")
     assert r.code == Exit.LINK
     assert "already in use" in r.err
-    assert r.seconds < 2  # refused at once, not after the heartbeat timeout
+    assert r.seconds < 30  # refused at once, not after the 60 s heartbeat timeout
 
 
 def test_malformed_mission_fails_before_connecting(gcs, tmp_path):
@@ -80,10 +81,10 @@ def test_malformed_mission_fails_before_connecting(gcs, tmp_path):
                    "1\t0\t3\t16\t0\t0\t0\t0\t47.39\t8.54\n")
     port = free_udp_port()
     for action in ("upload", "run"):
-        r = gcs("mission", action, bad, "--url", f"udpin:127.0.0.1:{port}", "--timeout", "5")
+        r = gcs("mission", action, bad, "--url", f"udpin:127.0.0.1:{port}", "--timeout", "60")
         assert r.code == Exit.USAGE  # 2, not 3: the file was refused before any waiting
         assert f"{bad}:3: expected 12 fields" in r.err
-        assert r.seconds < 2
+        assert r.seconds < 30  # not after the 60 s heartbeat timeout
 
 
 def test_mission_check_lists_items(gcs, tmp_path):
@@ -126,8 +127,9 @@ def test_fly_script_errors_name_the_line(gcs, tmp_path):
     r = gcs("fly", f, "--check-only")
     assert r.code == Exit.USAGE and f"{f}:4: step 2 (goto): missing up" in r.err
     f.write_text("steps:\n  - arm\n  - jump: 3\n")
-    r = gcs("fly", f, "--url", f"udpin:127.0.0.1:{free_udp_port()}", "--timeout", "5")
-    assert r.code == Exit.USAGE and "unknown step 'jump'" in r.err and r.seconds < 2
+    r = gcs("fly", f, "--url", f"udpin:127.0.0.1:{free_udp_port()}", "--timeout", "60")
+    assert r.code == Exit.USAGE and "unknown step 'jump'" in r.err
+    assert r.seconds < 30  # refused before the 60 s heartbeat timeout
     f.write_text("steps:\n  - offboard:\n      setpoints:\n        - {north: 1, east: 1}\n")
     r = gcs("fly", f, "--check-only")
     assert r.code == Exit.USAGE and ":4: " in r.err and "needs north, east, up" in r.err

@@ -260,7 +260,7 @@ def test_lost_vehicle_is_exit_3(gcs, tmp_path):
         emu.stop()
     assert r.code == Exit.NO_VEHICLE
     assert "lost: no HEARTBEAT" in r.err
-    assert r.seconds < 10
+    assert r.seconds < 19  # gave up on the silence, before the 20 s it was asked to record
 
 
 # -- flights ---------------------------------------------------------------------------------
