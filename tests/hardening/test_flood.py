@@ -67,7 +67,10 @@ def test_udp_junk_flood_then_next_command_answered(tmp_path):
             g.pump(0.01)
         out, _ = flooder.communicate(timeout=10)
         assert out.startswith(f"sent {N_JUNK} ")
-        # the next valid command after the flood
+        # the next valid command after the flood, once this client has read what queued up
+        # while it waited for the flooder (else its newest vehicle time, the lower bound of
+        # "sent at", is stale by that wait and the latency below overstated)
+        g.pump(0.2)
         sent_ms = g.timed_command(10**6)
         t0 = time.monotonic()
         while 10**6 not in g.handled and time.monotonic() - t0 < 2:
@@ -105,11 +108,12 @@ def test_udp_junk_flood_then_next_command_answered(tmp_path):
             name
     s = result["stats"]
     assert not result["armed"] and s["handler_errors"] == 0
-    # it did read the flood: at least what its socket buffer holds (1 MiB, ~3000 of these
-    # datagrams). The flood takes ~30 ms; how many more the vehicle reads meanwhile depends
-    # on the scheduler (5 000-10 000 here, ~3 700 when the VM stalled it through the burst),
-    # and the kernel drops the rest
-    assert s["rx_datagrams"] >= 2000
+    # it did read the flood: about what its socket buffer holds (1 MiB: 2 000-3 000 of these
+    # datagrams by the kernel's per-datagram accounting). The flood takes ~30 ms; how many
+    # more the vehicle reads meanwhile depends on the scheduler (5 000-10 000 on an idle
+    # machine, 1 936 and 3 701 seen when a loaded one stalled it through the burst), and the
+    # kernel drops the rest
+    assert s["rx_datagrams"] >= 1000
     print(f"vehicle: {s['rx_datagrams']} datagrams read, {s['rx_bad']} bad, "
           f"{s['rx_unknown']} unknown ids, {s['rx_oversized']} oversized, "
           f"{s['rx_shed']} shed, {s['rx_ignored']} for others; slipped ticks "
