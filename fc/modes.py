@@ -88,6 +88,7 @@ class Failsafe(enum.StrEnum):
     """
 
     OFFBOARD_LOSS = "offboard_loss"  # offboard setpoints stopped (COM_OF_LOSS_T, COM_OBL_RC_ACT)
+    MANUAL_LOSS = "manual_control_loss"  # sticks seen, then none (COM_RC_LOSS_T, NAV_RCL_ACT)
     LINK_LOSS = "link_loss"  # ground-station heartbeats stopped (COM_DL_LOSS_T, NAV_DLL_ACT)
     BATTERY_LOW = "battery_low"  # BAT_LOW_THR: a warning
     BATTERY_CRITICAL = "battery_critical"  # BAT_CRIT_THR: COM_LOW_BAT_ACT (Land or Return)

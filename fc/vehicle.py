@@ -55,10 +55,16 @@ AIRBORNE_ALT_M = 0.1
 WARN, TERMINATE = "warn", "terminate"
 #: parameter value -> action, as PX4's commander/failsafe/failsafe.cpp reads them
 #: (COM_OBL_RC_ACT 0..2 are Position/Altitude/Stabilized, which need stick input: without
-#: it PX4 falls back to Hold)
+#: it PX4 falls back to Hold; with live sticks 0/1 fly the stick mode, _check_failsafes)
 OFFBOARD_LOSS_ACTIONS = {0: modes.HOLD, 1: modes.HOLD, 2: modes.HOLD, 3: modes.RTL,
                          4: modes.LAND, 5: modes.HOLD, 6: TERMINATE, 7: TERMINATE}
 LINK_LOSS_ACTIONS = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND, 5: TERMINATE, 6: TERMINATE}
+#: NAV_RCL_ACT 1-6 mean what NAV_DLL_ACT's do; its 7 "Hold mode (no failsafe)" is Hold as a
+#: plain mode change, in the stick modes only (_check_failsafes)
+MANUAL_LOSS_ACTIONS = LINK_LOSS_ACTIONS
+#: PX4 commander: Position/Altitude refuse to arm with the throttle above centre (stick
+#: 2 z - 1 > 0.2); the climb-rate modes would otherwise climb at once
+THROTTLE_ABOVE_CENTRE = 0.2
 GEOFENCE_ACTIONS = {1: WARN, 2: modes.HOLD, 3: modes.RTL, 4: TERMINATE, 5: modes.LAND}
 
 #: sticks at rest (throttle centred): what the manual modes fly without input
@@ -162,6 +168,8 @@ class FlightController:
         #: the latest MANUAL_CONTROL (fc.manual.Sticks) and when it came [s wall]
         self.sticks: Sticks | None = None
         self.sticks_wall_s = -math.inf
+        #: the loss of the sticks was acted on (NAV_RCL_ACT), until they come back
+        self.sticks_loss_handled = False
         self.gcs_seen_wall_s: float | None = None
         self.navigator = Navigator(self)
         self.params.subscribe(None, self._on_param)
@@ -489,15 +497,32 @@ class FlightController:
         mode = self.px4_mode
         p = self.params
         # offboard stream lost (COM_OBL_RC_ACT); PX4 falls back Position -> Altitude ->
-        # Stabilized -> Hold when a manual mode cannot run (no stick input here)
+        # Stabilized -> Hold when a manual mode cannot run: Position and Altitude run with
+        # live sticks, Stabilized is not built
         if mode == modes.OFFBOARD and now - self.offboard_wall_s > p["COM_OF_LOSS_T"]:
-            self._failsafe_action("offboard setpoints lost", Failsafe.OFFBOARD_LOSS,
-                                  OFFBOARD_LOSS_ACTIONS[int(p["COM_OBL_RC_ACT"])])
+            act = int(p["COM_OBL_RC_ACT"])
+            sticks_live = self.sticks is not None and \
+                now - self.sticks_wall_s <= p["COM_RC_LOSS_T"]
+            action = (modes.POSITION, modes.ALTITUDE)[act] if act in (0, 1) and sticks_live \
+                else OFFBOARD_LOSS_ACTIONS[act]
+            self._failsafe_action("offboard setpoints lost", Failsafe.OFFBOARD_LOSS, action)
         # ground-station link lost (only once a ground station was seen)
         if self.gcs_seen_wall_s is not None and now - self.gcs_seen_wall_s > p["COM_DL_LOSS_T"]:
             action = LINK_LOSS_ACTIONS.get(int(p["NAV_DLL_ACT"]))
             if action is not None and self.failsafe is not Failsafe.LINK_LOSS:
                 self._failsafe_action("ground-station link lost", Failsafe.LINK_LOSS, action)
+        # manual control lost (only once sticks were seen; PX4 COM_RCL_EXCEPT 0: any mode)
+        if self.sticks is not None and now - self.sticks_wall_s > p["COM_RC_LOSS_T"] and \
+                not self.sticks_loss_handled and mode not in (modes.RTL, modes.LAND):
+            self.sticks_loss_handled = True  # once per loss
+            act = int(p["NAV_RCL_ACT"])
+            if act == 7:
+                if mode in (modes.POSITION, modes.ALTITUDE):
+                    self.statustext(Severity.WARNING, "Manual control lost, switching to Hold")
+                    self._set_mode(modes.HOLD)
+            else:
+                self._failsafe_action("manual control lost", Failsafe.MANUAL_LOSS,
+                                      MANUAL_LOSS_ACTIONS[act])
         # battery: a warning at BAT_LOW_THR; COM_LOW_BAT_ACT acts at critical and emergency
         _, _, remaining = self.battery
         act = int(p["COM_LOW_BAT_ACT"])
@@ -600,6 +625,9 @@ class FlightController:
             return False, "mode needs manual control input"
         if self.px4_mode == modes.MISSION and len(self.mission) == 0:
             return False, "no mission"
+        if self.px4_mode in (modes.POSITION, modes.ALTITUDE) and \
+                2.0 * self.current_sticks().z - 1.0 > THROTTLE_ABOVE_CENTRE:
+            return False, "throttle above center"  # PX4's words
         x, y = self.est[0], self.est[1]
         if self.fence_areas and int(self.params["GF_ACTION"]) != 0 and \
                 not inside_fence(self.fence_areas, float(x), float(y)):
@@ -779,6 +807,11 @@ class FlightController:
             return
         self.sticks = sticks
         self.sticks_wall_s = self.wall_clock()
+        if self.sticks_loss_handled:
+            self.sticks_loss_handled = False
+            if self.failsafe is Failsafe.MANUAL_LOSS:
+                self.failsafe = None
+            self.statustext(Severity.INFO, "Manual control regained")
 
     def current_sticks(self) -> Sticks:
         """The sticks in force: centred when none came for COM_RC_LOSS_T."""

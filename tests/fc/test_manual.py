@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from fc import manual, modes
+from fc.control.setpoint import Setpoint
 from fc.manual import Sticks
 from fc.modes import Result
 from fc.runner import Simulation
@@ -162,3 +163,84 @@ def test_sticks_time_out_to_centred_and_com_rc_in_mode_4_ignores_them():
     fc.params.set("COM_RC_IN_MODE", 4)
     fc.set_manual_control(Sticks(x=1.0))
     assert fc.current_sticks() == Sticks()
+
+
+def test_arming_in_position_or_altitude_needs_the_throttle_not_above_centre():
+    sim = make_sim("quat")
+    fc = sim.fc
+    for mode in (modes.POSITION, modes.ALTITUDE):
+        assert fc.cmd_set_mode(*mode)[0] == Result.ACCEPTED
+        # PX4 commander: throttle 2 z - 1 > 0.2 refuses; z = 0.6 is the edge
+        fc.set_manual_control(Sticks(z=0.61))
+        result, why = fc.cmd_arm(True)
+        assert result == Result.DENIED and "throttle above center" in why
+        assert not fc.armed
+        fc.set_manual_control(Sticks(z=0.59))
+        assert fc.cmd_arm(True)[0] == Result.ACCEPTED
+        assert fc.cmd_arm(False)[0] == Result.ACCEPTED
+    # a throttle stuck high does not matter in an auto mode
+    assert fc.cmd_set_mode(*modes.HOLD)[0] == Result.ACCEPTED
+    fc.set_manual_control(Sticks(z=1.0))
+    assert fc.cmd_arm(True)[0] == Result.ACCEPTED
+
+
+def _airborne_in_position(controller="quat"):
+    sim = make_sim(controller)
+    fc = sim.fc
+    assert fc.cmd_set_mode(*modes.POSITION)[0] == Result.ACCEPTED
+    fly(sim, Sticks(), 0.2)
+    assert fc.cmd_arm(True)[0] == Result.ACCEPTED
+    fly(sim, Sticks(z=1.0), 2.0)
+    fly(sim, Sticks(), 1.0)
+    assert not fc.landed
+    return sim, fc
+
+
+def test_manual_control_loss_in_air_returns_after_com_rc_loss_t_and_clears_when_back():
+    sim, fc = _airborne_in_position()
+    fc.set_manual_control(Sticks())  # the last sticks
+    t_last = sim.time_s
+    loss_t = fc.params["COM_RC_LOSS_T"]
+    # no sticks: the failsafe within a navigation tick after the timeout
+    sim.run(until=lambda: fc.px4_mode != modes.POSITION or sim.time_s - t_last > 2.0)
+    assert fc.px4_mode == modes.RTL  # NAV_RCL_ACT 2 (PX4's default): Return
+    assert fc.failsafe is modes.Failsafe.MANUAL_LOSS
+    nav_period_s = 1.0 / fc.params["FC_NAV_RATE"]
+    assert loss_t < sim.time_s - t_last <= loss_t + nav_period_s + 2.0 / sim.base_rate_hz
+    fc.set_manual_control(Sticks())
+    assert fc.failsafe is None
+    assert fc.px4_mode == modes.RTL  # regaining the sticks does not change the mode
+
+
+@pytest.mark.parametrize(("act", "mode"), [(1, modes.HOLD), (3, modes.LAND), (7, modes.HOLD)])
+def test_nav_rcl_act_selects_the_loss_action(act, mode):
+    sim, fc = _airborne_in_position()
+    fc.params.set("NAV_RCL_ACT", act)
+    sim.run(fc.params["COM_RC_LOSS_T"] + 0.1)
+    assert fc.px4_mode == mode
+    # 7 "Hold mode (no failsafe)": a plain mode change, no failsafe state
+    assert fc.failsafe is (None if act == 7 else modes.Failsafe.MANUAL_LOSS)
+
+
+def test_no_sticks_ever_means_no_manual_control_loss():
+    sim = make_sim("quat")
+    fc = sim.fc
+    assert fc.cmd_takeoff()[0] == Result.ACCEPTED
+    assert fc.cmd_arm(True)[0] == Result.ACCEPTED
+    sim.run(5.0)
+    assert fc.px4_mode == modes.HOLD and fc.failsafe is None
+
+
+@pytest.mark.parametrize(("action", "mode"), [(0, modes.POSITION), (1, modes.ALTITUDE)])
+def test_offboard_loss_with_live_sticks_falls_back_to_the_stick_mode(action, mode):
+    """COM_OBL_RC_ACT 0/1 (Position/Altitude) run when sticks are live (PX4: with RC)."""
+    sim, fc = _airborne_in_position()
+    fc.params.set("COM_OBL_RC_ACT", action)
+    fc.params.set("NAV_RCL_ACT", 1)
+    pos = fc.pos_ned_m.copy()
+    assert fc.set_position_target(Setpoint(pos_ned_m=pos, yaw_rad=0.0))[0]
+    assert fc.cmd_set_mode(*modes.OFFBOARD)[0] == Result.ACCEPTED
+    fly(sim, Sticks(), fc.params["COM_OF_LOSS_T"] + 0.2)  # setpoints stop, sticks go on
+    assert fc.px4_mode == mode and fc.failsafe is modes.Failsafe.OFFBOARD_LOSS
+    fly(sim, Sticks(), 2.0)  # the stick mode holds the altitude
+    assert abs(fc.pos_ned_m[2] - pos[2]) < 0.5

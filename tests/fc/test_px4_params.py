@@ -106,6 +106,9 @@ PX4 = {
         4: "Land mode", 5: "Hold mode", 6: "Terminate", 7: "Disarm"}, COMMANDER),
     "COM_DL_LOSS_T": (I, 10, 5, 300, "s", None, COMMANDER),
     "NAV_DLL_ACT": (I, 0, 0, 6, "", DISABLED_HOLD_RTL_LAND, COMMANDER),
+    "NAV_RCL_ACT": (I, 2, 1, 7, "", {
+        1: "Hold mode", 2: "Return mode", 3: "Land mode", 5: "Terminate", 6: "Disarm",
+        7: "Hold mode (no failsafe)"}, COMMANDER),
     "COM_LOW_BAT_ACT": (I, 0, 0, 3, "", {
         0: "Warning", 2: "Land mode", 3: "Return at critical level, land at emergency level"},
         COMMANDER),
@@ -219,7 +222,7 @@ def test_parameters_px4_does_not_have_carry_our_prefixes(store):
 
 @pytest.mark.parametrize(("name", "value"), [
     ("GF_ACTION", 6), ("NAV_DLL_ACT", 4), ("COM_LOW_BAT_ACT", 1), ("COM_OBL_RC_ACT", 8),
-    ("COM_DL_LOSS_T", 2)])
+    ("NAV_RCL_ACT", 0), ("NAV_RCL_ACT", 4), ("COM_DL_LOSS_T", 2)])
 def test_values_px4_does_not_define_are_refused(store, name, value):
     before = store[name]
     with pytest.raises(ParamError):

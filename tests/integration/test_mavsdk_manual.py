@@ -19,19 +19,11 @@ with warnings.catch_warnings():
 
 from fc.manual import expo_deadzone
 from tests.emulator_process import free_udp_port
+from tests.integration.test_mavsdk import first
 
-TIMEOUT_S = 90
 STICK = 0.6
 LEG_M = 10.0
 ALT_M = 5.0
-
-
-async def first(stream, predicate=lambda _v: True, timeout=TIMEOUT_S):
-    async def scan():
-        async for value in stream:
-            if predicate(value):
-                return value
-    return await asyncio.wait_for(scan(), timeout)
 
 
 @pytest.mark.parametrize("emulator", ["quat", "lqr"], indirect=True)
