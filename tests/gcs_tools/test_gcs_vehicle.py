@@ -114,7 +114,9 @@ def test_param_save_diff_load(gcs, shared_emulator, tmp_path):
     assert r.code == 0 and "changed 1," in r.out
     assert gcs("param", "diff", qgc, "--url", url).code == 0
     r = gcs("param", "list", "MPC_XY_*", "--json", "--url", url)
-    assert json.loads(r.out) == {"MPC_XY_CRUISE": 5.0, "MPC_XY_VEL_MAX": 12.0}
+    # values as the vehicle holds them: float32 (0.6 reads 0.6000000238...)
+    assert json.loads(r.out) == pytest.approx(
+        {"MPC_XY_CRUISE": 5.0, "MPC_XY_MAN_EXPO": 0.6, "MPC_XY_VEL_MAX": 12.0}, rel=1e-7)
     bad = tmp_path / "bad.parm"
     bad.write_text("MIS_TAKEOFF_ALT 3\nNOT_A_PARAM 1\n")
     r = gcs("param", "load", bad, "--url", url)
