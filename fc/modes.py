@@ -99,7 +99,7 @@ class Failsafe(enum.StrEnum):
 
 
 class MavCmd(enum.IntEnum):
-    """MAV_CMD: the mission items the navigator executes."""
+    """MAV_CMD: the mission items the navigator executes, and the fence and rally items."""
 
     NAV_WAYPOINT = 16
     NAV_LOITER_UNLIM = 17
@@ -109,6 +109,12 @@ class MavCmd(enum.IntEnum):
     NAV_TAKEOFF = 22
     DO_JUMP = 177
     DO_CHANGE_SPEED = 178
+    NAV_FENCE_RETURN_POINT = 5000
+    NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001  # param1: the polygon's vertex count
+    NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
+    NAV_FENCE_CIRCLE_INCLUSION = 5003  # param1: radius [m]
+    NAV_FENCE_CIRCLE_EXCLUSION = 5004
+    NAV_RALLY_POINT = 5100
 
 
 class MavFrame(enum.IntEnum):
