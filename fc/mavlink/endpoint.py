@@ -126,6 +126,10 @@ class MavlinkEndpoint:
         self.telemetry = Telemetry(fc, self.dialect)
         self.streams = StreamScheduler(self.min_stream_interval_us(),
                                        on_at_boot=self.dialect.streams_at_boot)
+        #: the telemetry task does nothing before this simulated time [µs] unless an event,
+        #: parameter traffic or a forced MISSION_CURRENT waits (task_telemetry)
+        self._wake_us = -1
+        self.streams.on_change = self._wake  # copied into every link's own set
         # the stream set of every link that did not set its own (PX4 runs one set per
         # MAVLink instance; a link here is one client address): SET_MESSAGE_INTERVAL gives
         # the link it came from its own copy, so another ground station's rates stay
@@ -381,11 +385,23 @@ class MavlinkEndpoint:
     def task_telemetry(self) -> None:
         """Streams due, events, parameter batches, timing report (every base tick), sent
         as one datagram per destination (Transport.begin_batch)."""
-        if self.fc.link_blocked:  # MAVLink signal failure: nothing goes out
+        fc = self.fc
+        now_us = fc.time_us
+        # most ticks have nothing to do: one comparison with the earliest simulated time at
+        # which anything is due (streams, the 10 ms mission check, the timing report; see
+        # _next_wake_us), plus what can arrive at any time (events, parameter traffic)
+        if now_us < self._wake_us and not fc.events and not self._mission_force and \
+                self.params.idle:
             return
-        now_us = self.fc.time_us
-        # most ticks have nothing to send: find that out before building a batch (the
-        # mission check, every 10 ms, only needs one when MISSION_CURRENT changed)
+        if fc.link_blocked:  # MAVLink signal failure: nothing goes out
+            return
+        try:
+            self._telemetry_due(now_us)
+        finally:
+            self._wake_us = self._next_wake_us()
+
+    def _telemetry_due(self, now_us: int) -> None:
+        # the mission check, every 10 ms, only needs a batch when MISSION_CURRENT changed
         if now_us >= self._mission_check_us:  # every 10 ms
             try:
                 self._check_mission(now_us)
@@ -407,6 +423,33 @@ class MavlinkEndpoint:
             self.note_error("task_telemetry")
         finally:
             self.transport.flush()
+
+    def _next_wake_us(self) -> int:
+        """The earliest simulated time [µs] at which the telemetry task has scheduled work:
+        a stream due (shared set or a link's own), the mission check, the timing report;
+        now (0) while a MISSION_CURRENT is still to go."""
+        if self._mission_send:
+            return 0
+        wake = min(self.streams.next_due_us, self._mission_check_us, self._timing_next_us)
+        for own in self.link_streams.values():
+            if own.next_due_us < wake:
+                wake = own.next_due_us
+        return wake
+
+    def _wake(self) -> None:
+        """Something changed what is due (a stream's interval, a link's own set): look
+        again at the next tick."""
+        self._wake_us = -1
+
+    def telemetry_idle_until_us(self) -> int:
+        """Simulated time [µs] before which :meth:`task_telemetry` has nothing to do, as
+        things stand (a loop may skip its calls until then, or until anything calls into
+        the endpoint or the flight controller: a received message, an event, a parameter
+        change); the current time when something is waiting now."""
+        fc = self.fc
+        if fc.events or self._mission_force or not self.params.idle:
+            return int(fc.time_us)
+        return self._wake_us
 
     def _telemetry(self) -> None:
         fc = self.fc
@@ -437,6 +480,7 @@ class MavlinkEndpoint:
         own = self.link_streams.get(dest)
         if own is None:
             own = self.link_streams[dest] = self.streams.copy()
+            self._wake()
         return own
 
     def _streams_per_link(self, now_us: int) -> None:

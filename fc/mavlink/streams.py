@@ -463,12 +463,15 @@ class StreamScheduler:
         #: no stream is due before this [µs]: most ticks stop here (-1: look again)
         self.next_due_us = -1
         self._index = {s.msg_id: i for i, s in enumerate(STREAMS)}
+        #: called after :meth:`set_interval` (the endpoint's task then looks again at once)
+        self.on_change: Callable[[], None] | None = None
 
     def copy(self) -> StreamScheduler:
         """The same intervals and deadlines, to diverge from here (one link's own set)."""
         new = StreamScheduler(self.min_interval_us)
         new.interval_us = list(self.interval_us)
         new._next_us = list(self._next_us)
+        new.on_change = self.on_change
         return new
 
     @staticmethod
@@ -525,4 +528,6 @@ class StreamScheduler:
         self.interval_us[i] = value
         self._next_us[i] = now_us  # first message at the next tick, then every interval
         self.next_due_us = -1
+        if self.on_change is not None:
+            self.on_change()
         return value
