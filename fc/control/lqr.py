@@ -50,6 +50,18 @@ attitude. Without it a large position error makes the linear law command tilts f
 The thrust through eq. 2.8 is ``T = (m g + δT) / (cφ cθ)`` (vertical component = m g + δT,
 ``cφ cθ`` floored at 0.5) in position modes; in attitude mode ``T = thrust_n``.
 
+Rate mode (``Setpoint.rates``: body rates ω_d FRD + thrust, PX4's Acro). Euler rates mean
+nothing to a pilot asking for body rates (and are singular at θ = ±90°, where an Acro
+flip goes), so the rate loop is the same law's rate part on the body rates, with the
+rigid-body inverse dynamics in place of the Euler-Lagrange map::
+
+    K_ω = K[1:4, 9:12]         the LQR gain on η' (at hover η' = ω, W = I)
+    τ   = −K_ω (ω − ω_d) + ω × I ω,   T = thrust_n
+
+For Q, R diagonal and I diagonal the hover model decouples by axis, so K_ω is diagonal and
+each axis is first order, I ω' = −K_ω,ii (ω − ω_d), time constant I_ii / K_ω,ii; no
+integral (the LQR has none). Torque is clipped as in the attitude loop; no singularity.
+
 The singularity and how this degrades. ``det W = cos θ``: the Euler rates
 ``η' = W⁻¹ ω`` and the map ``W⁻ᵀ`` blow up at θ = ±90°, and φ, ψ are undefined there.
 When ``|cos θ| < sing_cos`` (of the vehicle, or of the attitude target in attitude mode)
@@ -69,6 +81,7 @@ import numpy as np
 from fc.control.base import ControllerBase, rotor_thrust_n
 from fc.control.setpoint import (
     MODE_ATTITUDE,
+    MODE_RATE,
     REF,
     ControlOutput,
     Setpoint,
@@ -135,10 +148,10 @@ PARAMS = layout(
 # Held target (written by the position loop, read by the attitude loop).
 TARGET = layout(
     "LqrTarget",
-    u=4,  # u_pos = [δT, u_φ, u_θ, u_ψ] (attitude mode: [T, 0, 0, 0])
+    u=4,  # u_pos = [δT, u_φ, u_θ, u_ψ] (attitude and rate mode: [T, 0, 0, 0])
     eta_rad=3,  # η_ref
-    eta_rate_rad_s=3,  # η'_ref
-    mode=1,  # 0 translation, 1 attitude
+    eta_rate_rad_s=3,  # η'_ref; rate mode: the body rates ω_d FRD [rad/s]
+    mode=1,  # 0 translation, 1 attitude, 2 body rates (MODE_RATE)
     q_target=4,  # attitude target for logs
 )
 
@@ -294,6 +307,16 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, k
             tgt[TARGET.q_target + i] = ref[REF.q_att + i]
         tgt[TARGET.mode] = 1.0
         return code
+    if code == MODE_RATE:
+        tgt[TARGET.u] = ref[REF.thrust_n]
+        for i in range(3):
+            tgt[TARGET.u + 1 + i] = 0.0
+            tgt[TARGET.eta_rad + i] = eta[i]
+            tgt[TARGET.eta_rate_rad_s + i] = ref[REF.rate_frd_rad_s + i]
+        for i in range(4):
+            tgt[TARGET.q_target + i] = state[STATE.q_frd_to_ned + i]
+        tgt[TARGET.mode] = 2.0
+        return code
 
     m, g = p[PARAMS.mass_kg], p[PARAMS.gravity_m_s2]
     cy, sy = math.cos(psi), math.sin(psi)
@@ -348,11 +371,40 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, k
 
 
 @njit
+def _rate_kernel(state, k, p, tgt, out):
+    """Rate mode of :func:`_attitude_kernel`: the LQR's η' gain on the body-rate error and
+    the rigid-body inverse dynamics (no Euler angles, so no singularity)."""
+    w = STATE.rate_frd_rad_s
+    i = PARAMS.inertia_kg_m2
+    h = np.empty(3)
+    for r in range(3):
+        h[r] = p[i + 3 * r] * state[w] + p[i + 3 * r + 1] * state[w + 1] + \
+            p[i + 3 * r + 2] * state[w + 2]
+    wx, wy, wz = state[w], state[w + 1], state[w + 2]
+    gyro = np.empty(3)
+    gyro[0], gyro[1], gyro[2] = wy * h[2] - wz * h[1], wz * h[0] - wx * h[2], wx * h[1] - wy * h[0]
+    for r in range(3):
+        s = gyro[r]
+        for j in range(3):
+            s -= k[U.torque + r, X.eta_rate + j] * (state[w + j] - tgt[TARGET.eta_rate_rad_s + j])
+        lim = p[PARAMS.torque_max_nm + r]
+        out[1 + r] = min(max(s, -lim), lim)
+    out[0] = min(max(tgt[TARGET.u], 0.0), p[PARAMS.thrust_max_n])
+    for r in range(4):
+        out[4 + r] = state[STATE.q_frd_to_ned + r]
+    out[8] = 0.0
+
+
+@njit
 def _attitude_kernel(state, k, p, tgt, out):
     """Attitude loop: u = u_pos − K[:, 6:12] e_att, then the Euler-Lagrange output maps.
 
-    ``out`` = [T, τ_x, τ_y, τ_z, q_target (4), singular (0/1)].
+    ``out`` = [T, τ_x, τ_y, τ_z, q_target (4), singular (0/1)]. Rate mode (``tgt`` mode 2):
+    ``τ = −K[1:4, 9:12] (ω − ω_d) + ω × I ω`` (module docstring), q_target the attitude now.
     """
+    if tgt[TARGET.mode] > 1.5:
+        _rate_kernel(state, k, p, tgt, out)
+        return
     eta = to_euler(state[STATE.q_frd_to_ned : STATE.q_frd_to_ned + 4])
     c_min = p[PARAMS.sing_cos]
     c_th = math.cos(eta[1])

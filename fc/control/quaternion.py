@@ -14,6 +14,17 @@ Attitude loop::
     τ   = −K_p,rot λ_e − K_d,rot (ω − ω_d) + ω × I ω             eq. 3.23
     T   = −F_d · b3   (F_d on the current thrust axis, >= 0)
 
+Rate mode (``Setpoint.rates``: body rates ω_d FRD + thrust, PX4's Acro) uses the same
+attitude-loop law with the attitude error removed (q_e = 1, λ_e = 0, ω_d in the current
+body frame)::
+
+    τ = −K_d,rot (ω − ω_d) + ω × I ω,   T = thrust_n
+
+so on the rigid body (I ω' = τ − ω × I ω) each axis of a diagonal I is first order,
+I ω' = −K_d,rot (ω − ω_d), time constant I_ii / K_d,rot (no integral: a torque disturbance
+leaves a rate error τ_d / K_d,rot, the law's own stiffness; PX4's rate loop has an
+integrator, the thesis law has none and this does not add one).
+
 The thesis' K matrices are diagonal; here the horizontal and vertical translation gains,
 and the roll/pitch and yaw rotation gains, may differ (thesis Table 1 has them equal).
 Translation errors in position mode are masked per axis group by the setpoint
@@ -40,6 +51,7 @@ import numpy as np
 from fc.control.base import ControllerBase, rotor_thrust_n
 from fc.control.setpoint import (
     MODE_ATTITUDE,
+    MODE_RATE,
     REF,
     ControlOutput,
     Setpoint,
@@ -76,8 +88,9 @@ TARGET = layout(
     force_ned_n=3,  # F_d
     q_d=4,  # desired attitude
     rate_d_rad_s=3,  # ω_d, desired body frame
-    thrust_n=1,  # thrust in attitude mode
-    mode=1,  # 0 translation (thrust = F_d on the axis), 1 attitude (thrust as given)
+    thrust_n=1,  # thrust in attitude and rate mode
+    mode=1,  # 0 translation (thrust = F_d on the axis), 1 attitude (thrust as given),
+    # 2 body rates (MODE_RATE: no attitude error, ω_d = rate_d_rad_s in the current body frame)
     qd_prev_valid=1,  # 1: q_d holds the previous position run's target (for its rate)
 )
 
@@ -101,6 +114,14 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, g
             tgt[TARGET.force_ned_n + i] = 0.0
         tgt[TARGET.thrust_n] = ref[REF.thrust_n]
         tgt[TARGET.mode] = 1.0
+        tgt[TARGET.qd_prev_valid] = 0.0
+        return code
+    if code == MODE_RATE:
+        for i in range(3):
+            tgt[TARGET.rate_d_rad_s + i] = ref[REF.rate_frd_rad_s + i]
+            tgt[TARGET.force_ned_n + i] = 0.0
+        tgt[TARGET.thrust_n] = ref[REF.thrust_n]
+        tgt[TARGET.mode] = 2.0
         tgt[TARGET.qd_prev_valid] = 0.0
         return code
 
@@ -168,16 +189,22 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, g
 def _attitude_kernel(state, g, tgt, out):
     """Attitude loop: torque from the held q_d, ω_d; thrust on the current axis.
 
-    ``out`` = [T, τ_x, τ_y, τ_z, q_target (4)].
+    ``out`` = [T, τ_x, τ_y, τ_z, q_target (4)]. Rate mode (``tgt`` mode 2): no attitude
+    error, ω_d is the current body frame's, q_target the current attitude.
     """
     q = state[STATE.q_frd_to_ned : STATE.q_frd_to_ned + 4]
-    qe = multiply(conjugate(tgt[TARGET.q_d : TARGET.q_d + 4]), q)
-    if qe[0] < 0.0:  # q and −q are the same attitude: take the short way round
-        for i in range(4):
-            qe[i] = -qe[i]
-    lam = log_vector(qe)
-    # ω_d in the current body frame
-    wd = rotate_inverse(qe, tgt[TARGET.rate_d_rad_s : TARGET.rate_d_rad_s + 3])
+    rate_mode = tgt[TARGET.mode] > 1.5
+    if rate_mode:
+        lam = np.zeros(3)
+        wd = tgt[TARGET.rate_d_rad_s : TARGET.rate_d_rad_s + 3].copy()
+    else:
+        qe = multiply(conjugate(tgt[TARGET.q_d : TARGET.q_d + 4]), q)
+        if qe[0] < 0.0:  # q and −q are the same attitude: take the short way round
+            for i in range(4):
+                qe[i] = -qe[i]
+        lam = log_vector(qe)
+        # ω_d in the current body frame
+        wd = rotate_inverse(qe, tgt[TARGET.rate_d_rad_s : TARGET.rate_d_rad_s + 3])
     w = STATE.rate_frd_rad_s
     wx, wy, wz = state[w], state[w + 1], state[w + 2]
     i = GAINS.inertia_kg_m2
@@ -197,7 +224,7 @@ def _attitude_kernel(state, g, tgt, out):
         t = -(tgt[f] * b3[0] + tgt[f + 1] * b3[1] + tgt[f + 2] * b3[2])
     out[0] = min(max(t, 0.0), g[GAINS.thrust_max_n])
     for k in range(4):
-        out[4 + k] = tgt[TARGET.q_d + k]
+        out[4 + k] = q[k] if rate_mode else tgt[TARGET.q_d + k]
 
 
 class QuaternionController(ControllerBase):
@@ -296,5 +323,5 @@ class QuaternionController(ControllerBase):
 
     @property
     def force_target_ned_n(self) -> np.ndarray:
-        """The held F_d [N] (NED; zeros in attitude mode)."""
+        """The held F_d [N] (NED; zeros in attitude and rate mode)."""
         return self._tgt[span(TARGET, "force_ned_n")].copy()

@@ -8,7 +8,7 @@ attitude is a quaternion ``[w, x, y, z]`` rotating body FRD into NED.
 
 Accepted combinations
 ---------------------
-Two families, never mixed:
+Three families, never mixed:
 
 **Translation** (``q_att``, ``thrust_n`` and ``rate_frd_rad_s`` all unset). Each axis group,
 ``xy`` (north, east) and ``z`` (down), is controlled independently, by the first of:
@@ -35,10 +35,15 @@ yaw rate must all be unset; ``rate_frd_rad_s`` is an optional body-rate feed-for
 (desired body frame, all 3 components, 0 if unset). ``q_att`` must be a unit quaternion
 within 1e-3 (it is renormalised); a 360-degree flip is a sequence of valid setpoints.
 
+**Body rates** (``rate_frd_rad_s`` with all 3 components and ``thrust_n`` >= 0 set,
+``q_att`` unset): the attitude loop tracks the body rates (FRD) with no attitude error
+(PX4's Acro mode and ``SET_ATTITUDE_TARGET`` with the attitude ignored); translation fields,
+yaw and yaw rate must be unset.
+
 Everything else is refused with a :class:`SetpointError` naming the field: partial
-vectors, translation fields mixed with an attitude target, ``q_att`` without thrust or
-thrust without ``q_att``, a body-rate feed-forward without ``q_att``, infinities, negative
-thrust.
+vectors, translation fields mixed with an attitude or rate target, ``q_att`` without
+thrust, thrust with neither ``q_att`` nor body rates, body rates without thrust,
+infinities, negative thrust.
 
 Both controllers call the same compiled :func:`resolve_setpoint`, so there is one source for
 these rules; :meth:`Setpoint.validate` reports its verdict in words.
@@ -71,11 +76,13 @@ REF = layout(
     yaw_hold_rad=1,  # heading held while yaw is unset, NaN when not holding
     q_att=4,  # attitude target (attitude mode), normalised
     thrust_n=1,  # collective thrust (attitude mode)
-    rate_frd_rad_s=3,  # body-rate feed-forward (attitude mode)
+    rate_frd_rad_s=3,  # body-rate feed-forward (attitude mode), the body rates (rate mode)
 )
 
 MODE_TRANSLATION = 0
 MODE_ATTITUDE = 1
+#: body-rate mode: the controllers' held target has ``mode`` = 2 (both laws' TARGET layouts)
+MODE_RATE = 2
 
 # Refusal codes (negative) and their messages.
 E_NONFINITE = -1
@@ -101,13 +108,16 @@ MESSAGES = {
     E_XY_ACC: "acc_ned_m_s2: x and y must be both set or both NaN (xy group)",
     E_NO_XY: "xy group: none of pos_ned_m, vel_ned_m_s, acc_ned_m_s2 is set",
     E_NO_Z: "z group: none of pos_ned_m, vel_ned_m_s, acc_ned_m_s2 is set",
-    E_ATT_MIXED: "q_att (attitude mode) excludes pos_ned_m, vel_ned_m_s and acc_ned_m_s2",
-    E_ATT_YAW: "q_att (attitude mode) excludes yaw_rad and yaw_rate_rad_s (q_att has the yaw)",
+    E_ATT_MIXED: "q_att or rate_frd_rad_s (attitude/rate mode) excludes pos_ned_m, "
+                 "vel_ned_m_s and acc_ned_m_s2",
+    E_ATT_YAW: "q_att or rate_frd_rad_s (attitude/rate mode) excludes yaw_rad and "
+               "yaw_rate_rad_s",
     E_ATT_NO_THRUST: "q_att is set but thrust_n is not (attitude mode needs both)",
-    E_THRUST_NO_ATT: "thrust_n is set but q_att is not (attitude mode needs both)",
+    E_THRUST_NO_ATT: "thrust_n is set but neither q_att (attitude mode) nor rate_frd_rad_s "
+                     "(rate mode) is",
     E_ATT_PARTIAL: "q_att: all 4 components must be set, or none",
     E_ATT_NORM: "q_att must be a unit quaternion (|q| within 1e-3 of 1)",
-    E_RATE_NO_ATT: "rate_frd_rad_s is a feed-forward of q_att and needs it set",
+    E_RATE_NO_ATT: "rate_frd_rad_s is set but thrust_n is not (rate mode needs both)",
     E_RATE_PARTIAL: "rate_frd_rad_s: all 3 components must be set, or none",
     E_THRUST_NEG: "thrust_n must be >= 0",
 }
@@ -157,9 +167,25 @@ def resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, cur_yaw,
     has_thrust = not math.isnan(thrust)
     n_trans = _count_set(pos, 3) + _count_set(vel, 3) + _count_set(acc, 3)
 
-    if n_q > 0 or has_thrust or n_rate > 0:  # ------------------------------ attitude
-        if n_q == 0:
-            return E_RATE_NO_ATT if not has_thrust else E_THRUST_NO_ATT
+    if n_q == 0 and (has_thrust or n_rate > 0):  # ------------------------- body rates
+        if not has_thrust:
+            return E_RATE_NO_ATT
+        if n_rate == 0:
+            return E_THRUST_NO_ATT
+        if n_trans > 0:
+            return E_ATT_MIXED
+        if not (math.isnan(yaw) and math.isnan(yaw_rate)):
+            return E_ATT_YAW
+        if n_rate != 3:
+            return E_RATE_PARTIAL
+        if thrust < 0.0:
+            return E_THRUST_NEG
+        ref[REF.thrust_n] = thrust
+        for i in range(3):
+            ref[REF.rate_frd_rad_s + i] = rate[i]
+        ref[REF.yaw_rad] = cur_yaw
+        return MODE_RATE
+    if n_q > 0:  # ------------------------------------------------------------ attitude
         if n_q != 4:
             return E_ATT_PARTIAL
         if not has_thrust:
@@ -266,7 +292,8 @@ class Setpoint:
     thrust_n : float
         Collective thrust [N] with ``q_att``.
     rate_frd_rad_s : ndarray (3,)
-        Body-rate feed-forward [rad/s] with ``q_att`` (flips).
+        Body-rate feed-forward [rad/s] with ``q_att`` (flips); without ``q_att``, the body
+        rates to track (rate mode, with ``thrust_n``).
 
     Examples
     --------
@@ -341,9 +368,15 @@ class Setpoint:
             rate_frd_rad_s=_nan3() if rate_frd_rad_s is None else rate_frd_rad_s,
         )
 
+    @classmethod
+    def rates(cls, rate_frd_rad_s, thrust_n) -> Setpoint:
+        """Body rates FRD [rad/s] with collective thrust [N] (rate mode, PX4's Acro)."""
+        return cls(rate_frd_rad_s=rate_frd_rad_s, thrust_n=thrust_n)
+
     # -- checks ---------------------------------------------------------------------------
     def classify(self) -> int:
-        """``MODE_TRANSLATION``, ``MODE_ATTITUDE`` or a negative refusal code."""
+        """``MODE_TRANSLATION``, ``MODE_ATTITUDE``, ``MODE_RATE`` or a negative refusal
+        code."""
         return int(
             resolve_setpoint(
                 self.pos_ned_m,
@@ -370,6 +403,11 @@ class Setpoint:
     def is_attitude(self) -> bool:
         """True for an attitude-mode setpoint (``q_att`` + ``thrust_n``)."""
         return not math.isnan(self.q_att[0])
+
+    @property
+    def is_rate(self) -> bool:
+        """True for a body-rate setpoint (``rate_frd_rad_s`` + ``thrust_n``, no ``q_att``)."""
+        return math.isnan(self.q_att[0]) and not math.isnan(self.thrust_n)
 
 
 def refusal(code: int) -> SetpointError:

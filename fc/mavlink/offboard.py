@@ -10,7 +10,11 @@ decision (``fc.set_position_target`` validates and gives the reason).
 Supported: SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED only (MAVSDK offboard uses
 it with masks 0x9F8 position+yaw, 0x9C7 velocity+yaw ...); the FORCE bit (acceleration as
 force) is refused. SET_ATTITUDE_TARGET with ``q`` and ``thrust`` 0..1 (mask 7: body rates
-ignored), body rates optional as a feed-forward; ``thrust_body`` is refused.
+ignored), body rates optional as a feed-forward; with the attitude ignored (mask bit 7, 128:
+MAVSDK's ``set_attitude_rate``) the body rates and thrust are a body-rate setpoint, flown
+by the law's rate loop (PX4 mavlink_receiver publishes vehicle_rates_setpoint then; PX4
+holds the current rate on an ignored axis, here all three rates are required and a
+partial set is refused); ``thrust_body`` is refused.
 
 Refusals are reported by STATUSTEXT at most once per ``REFUSAL_TEXT_PERIOD_S`` (wall): a
 client streams setpoints at 20-50 Hz and would otherwise flood the ground station.

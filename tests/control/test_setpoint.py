@@ -43,8 +43,9 @@ def make(setf: set[str]) -> Setpoint:
 def oracle(s: set[str]) -> bool:
     """The spec table, restated independently of the implementation."""
     trans = {f for f in s if f[0] in "pva" and f[1] in "xyz"}
-    if s & {"q", "thrust", "rate"}:
-        return {"q", "thrust"} <= s and not trans and not (s & {"yaw", "yaw_rate"})
+    if s & {"q", "thrust", "rate"}:  # attitude (q + thrust) or body rates (rate + thrust)
+        return ({"q", "thrust"} <= s or {"rate", "thrust"} <= s) and not trans and \
+            not (s & {"yaw", "yaw_rate"})
     for k in "pva":
         if (f"{k}x" in s) != (f"{k}y" in s):
             return False
@@ -83,8 +84,8 @@ def test_every_combination_of_unset_fields(controllers, x500):
                     c.update_position(state, sp)
             refused += 1
     # xy group: 4 ways of 3 kinds both-or-none minus none = 7; z: 7; yaw 4 -> 196 translation
-    # combinations; attitude: q + thrust with or without rate = 2.
-    assert accepted == 7 * 7 * 4 + 2
+    # combinations; attitude: q + thrust with or without rate = 2; body rates + thrust = 1.
+    assert accepted == 7 * 7 * 4 + 2 + 1
     assert accepted + refused == 2 ** len(FIELDS)
 
 

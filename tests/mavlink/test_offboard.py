@@ -120,6 +120,16 @@ def test_attitude_target_q_and_thrust(vehicle):
     assert list(sp.rate_frd_rad_s) == [1.0, 2.0, 3.0]
 
 
+def test_attitude_target_body_rates(vehicle):
+    """Attitude ignored (bit 7, MAVSDK set_attitude_rate's mask 128): a body-rate setpoint."""
+    att_target(vehicle.gcs, 128, q=(1.0, 0.0, 0.0, 0.0), rates=(0.5, -0.25, 1.0), thrust=0.4)
+    sp = latest(vehicle, 0)
+    assert sp.is_rate and all(nan_mask(sp.q_att))
+    assert list(sp.rate_frd_rad_s) == [0.5, -0.25, 1.0]
+    assert sp.thrust_n == pytest.approx(0.4 * vehicle.fc.max_thrust_n)
+    sp.validate()  # the flight controller's rules take it (a partial set: test_rate_mode.py)
+
+
 @pytest.mark.parametrize("kwargs, why", [
     (dict(thrust=1.5), "thrust"),
     (dict(thrust=-0.1), "thrust"),
