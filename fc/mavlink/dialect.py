@@ -228,7 +228,8 @@ COPTER_MODES: dict[int, tuple[str, modes.Mode | None, str]] = {
     27: ("AUTO_RTL", None, "not implemented"),
     28: ("TURTLE", None, RC),
 }
-STABILIZE, ALT_HOLD, AUTO, GUIDED, LOITER, RTL, LAND, POSHOLD, BRAKE = 0, 2, 3, 4, 5, 6, 9, 16, 17
+STABILIZE, ALT_HOLD, AUTO, GUIDED, LOITER, RTL, CIRCLE, LAND = 0, 2, 3, 4, 5, 6, 7, 9
+POSHOLD, BRAKE, AVOID_ADSB, SMART_RTL, FOLLOW = 16, 17, 19, 21, 23
 #: the mode shown when the flight controller entered one by itself (failsafe, takeoff end)
 COPTER_DEFAULT_NAME: dict[modes.Mode, int] = {
     modes.HOLD: GUIDED, modes.TAKEOFF: GUIDED, modes.OFFBOARD: GUIDED, modes.MISSION: AUTO,
@@ -239,7 +240,8 @@ COPTER_ARMABLE = {STABILIZE, ALT_HOLD, GUIDED, LOITER, POSHOLD}
 #: when param3 (horizontal navigation by the pilot acceptable) is set
 COPTER_TAKEOFF = {GUIDED, LOITER, POSHOLD}
 #: GCS_MAVLINK_Copter::base_mode: MAV_MODE_FLAG_GUIDED_ENABLED in these
-COPTER_GUIDED_FLAG = {AUTO, RTL, LOITER, GUIDED, POSHOLD, BRAKE, 19, 21, 23, 7}
+COPTER_GUIDED_FLAG = {AUTO, RTL, LOITER, GUIDED, POSHOLD, BRAKE, AVOID_ADSB, SMART_RTL, FOLLOW,
+                      CIRCLE}
 
 #: MAV_DATA_STREAM id -> SR0_* parameter, and the messages of the group that the emulator
 #: has (ArduCopter/GCS_Mavlink.cpp STREAM_*_msgs)

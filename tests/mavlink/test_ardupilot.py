@@ -332,3 +332,19 @@ def test_ardupilot_name_map_covers_the_table_once_and_converts_both_ways():
     assert [fence.from_wire(v) for v in (0, 1, 2, 4)] == [1, 3, 5, 2]
     with pytest.raises(ParamError):
         fence.from_wire(3)  # SmartRTL-or-RTL-or-land: no such action here
+
+
+def test_copter_mode_numbers_are_pymavlinks():
+    """Every ArduCopter mode number the identity knows names the mode pymavlink (what
+    MAVProxy and most scripts use) gives it, and the named constants are those numbers."""
+    from fc.mavlink import dialect  # noqa: PLC0415
+
+    acm = mavutil.mode_mapping_acm
+    assert {n: name for n, (name, _, _) in dialect.COPTER_MODES.items()} == \
+        {n: acm[n] for n in dialect.COPTER_MODES}
+    for name in ("STABILIZE", "ALT_HOLD", "AUTO", "GUIDED", "LOITER", "RTL", "CIRCLE", "LAND",
+                 "POSHOLD", "BRAKE", "AVOID_ADSB", "SMART_RTL", "FOLLOW"):
+        assert acm[getattr(dialect, name)] == name
+    # pymavlink's numbers the table leaves out are ones ArduCopter itself dropped
+    # (8 POSITION, 10 OF_LOITER) or newer than the 4.7.0-dev source it follows
+    assert set(acm) - set(dialect.COPTER_MODES) <= {8, 10, 29}
