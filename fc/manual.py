@@ -17,6 +17,21 @@ centre); ``r`` yaw stick, +1 clockwise (yaw right). Mapping, as PX4's flight tas
   MPC_MAN_TILT_MAX, flown as the horizontal acceleration ``g tan(tilt)`` it makes (open
   loop: the vehicle drifts with the wind, as PX4's altitude mode); vertical and yaw as
   Position.
+- Stabilized, and Manual (a multicopter's MANUAL is Stabilized in PX4: commander's
+  control-mode table enables attitude control for rotary wings), PX4 mc_att_control
+  ``generate_attitude_setpoint``: roll/pitch sticks -> the tilt vector
+  ``(y, -x) MPC_MAN_TILT_MAX`` (norm limited to it, no deadzone or expo), an axis-angle
+  rotation composed after the yaw setpoint; yaw stick -> yaw rate up to MPC_MAN_Y_MAX
+  (expo_deadzone with MPC_YAW_EXPO, heading locked where it is released); throttle ->
+  collective thrust directly by ``throttle_curve`` (MPC_THR_CURVE, MPC_MANTHR_MIN,
+  MPC_THR_HOVER, MPC_THR_MAX).
+- Acro, PX4 mc_rate_control: sticks -> body rates ``superexpo(y)`` MC_ACRO_R_MAX,
+  ``superexpo(-x)`` MC_ACRO_P_MAX, ``superexpo(r)`` MC_ACRO_Y_MAX (MC_ACRO_EXPO /
+  MC_ACRO_SUPEXPO, yaw MC_ACRO_EXPO_Y / MC_ACRO_SUPEXPOY; no deadzone); throttle -> thrust
+  ``z`` of the maximum, linear.
+
+Normalised thrust 0..1 is of the airframe's maximum thrust (the flight controller's
+``thrust_from_normalized``, linear in thrust, as SET_ATTITUDE_TARGET's).
 """
 
 from __future__ import annotations
@@ -47,6 +62,85 @@ def deadzone(v: float, dz: float) -> float:
 def expo_deadzone(v: float, e: float, dz: float) -> float:
     """PX4 math::expo_deadzone."""
     return expo(deadzone(v, dz), e)
+
+
+def superexpo(v: float, e: float, g: float) -> float:
+    """PX4 math::superexpo: expo(v, e) (1 - g) / (1 - |v| g), g clamped to [0, 0.99]."""
+    v = constrain(v, -1.0, 1.0)
+    g = constrain(g, 0.0, 0.99)
+    return expo(v, e) * (1.0 - g) / (1.0 - abs(v) * g)
+
+
+def _interpolate3(x: float, ys: tuple[float, float, float]) -> float:
+    """PX4 math::interpolateNXY over the breakpoints -1, 0, 1 (clamped outside)."""
+    x = constrain(x, -1.0, 1.0)
+    if x < 0.0:
+        return ys[0] + (x + 1.0) * (ys[1] - ys[0])
+    return ys[1] + x * (ys[2] - ys[1])
+
+
+#: PX4 clamps the hover thrust estimate it rescales to (mc_att_control Run: 0.05 .. 0.9)
+HOVER_ESTIMATE_RANGE = (0.05, 0.9)
+
+
+def throttle_curve(z: float, params, landed: bool, hover_estimate01: float) -> float:
+    """Stabilized-mode collective thrust 0..1 from the throttle stick ``z`` (0..1), PX4
+    mc_att_control ``throttle_curve`` on the stick ``2 z - 1``.
+
+    The bottom is MPC_MANTHR_MIN in the air and 0 on the ground (PX4 slews between the two
+    at 5 %/s; here it switches). MPC_THR_CURVE 0 rescales the centre to the hover thrust
+    estimate (here ``hover_estimate01``: what PX4's hover thrust estimator converges to),
+    2 to MPC_THR_HOVER, 1 is linear from the bottom to MPC_THR_MAX. PX4's spool-up ramp of
+    the top (COM_SPOOLUP_TIME) is not modelled.
+    """
+    stick = 2.0 * constrain(z, 0.0, 1.0) - 1.0
+    lo = 0.0 if landed else params["MPC_MANTHR_MIN"]
+    hi = params["MPC_THR_MAX"]
+    curve = int(params["MPC_THR_CURVE"])
+    if curve == 1:
+        return lo + (stick + 1.0) * 0.5 * (hi - lo)
+    mid = params["MPC_THR_HOVER"] if curve == 2 else \
+        constrain(hover_estimate01, *HOVER_ESTIMATE_RANGE)
+    return _interpolate3(stick, (lo, mid, hi))
+
+
+def stabilized_tilt(s: Sticks, params) -> tuple[float, float]:
+    """The tilt vector [rad] (about body x, about body y) the roll/pitch sticks ask for:
+    ``(y, -x) MPC_MAN_TILT_MAX``, its norm limited to MPC_MAN_TILT_MAX."""
+    tilt_max = math.radians(params["MPC_MAN_TILT_MAX"])
+    vx, vy = s.y * tilt_max, -s.x * tilt_max
+    n = math.hypot(vx, vy)
+    if n > tilt_max:
+        vx, vy = vx * tilt_max / n, vy * tilt_max / n
+    return vx, vy
+
+
+def tilt_quaternion(vx: float, vy: float, yaw_rad: float) -> tuple[float, ...]:
+    """``q_yaw(yaw) ⊗ AxisAngle(vx, vy, 0)`` as [w, x, y, z] (PX4's q_sp)."""
+    a = math.hypot(vx, vy)
+    if a < 1e-12:
+        rw, rx, ry = 1.0, 0.0, 0.0
+    else:
+        k = math.sin(0.5 * a) / a
+        rw, rx, ry = math.cos(0.5 * a), vx * k, vy * k
+    cy, sy = math.cos(0.5 * yaw_rad), math.sin(0.5 * yaw_rad)
+    # [cy, 0, 0, sy] ⊗ [rw, rx, ry, 0]
+    return (cy * rw, cy * rx - sy * ry, cy * ry + sy * rx, sy * rw)
+
+
+def acro_rates_rad_s(s: Sticks, params) -> tuple[float, float, float]:
+    """Acro body rates FRD [rad/s]: PX4 mc_rate_control's superexpo sticks times the
+    MC_ACRO_*_MAX rates (roll stick y -> roll, pitch stick forward -> pitch down)."""
+    e, g = params["MC_ACRO_EXPO"], params["MC_ACRO_SUPEXPO"]
+    ey, gy = params["MC_ACRO_EXPO_Y"], params["MC_ACRO_SUPEXPOY"]
+    return (superexpo(s.y, e, g) * math.radians(params["MC_ACRO_R_MAX"]),
+            superexpo(-s.x, e, g) * math.radians(params["MC_ACRO_P_MAX"]),
+            superexpo(s.r, ey, gy) * math.radians(params["MC_ACRO_Y_MAX"]))
+
+
+def acro_thrust01(s: Sticks) -> float:
+    """Acro collective thrust 0..1: the throttle stick, linear (PX4 mc_rate_control)."""
+    return constrain(s.z, 0.0, 1.0)
 
 
 @dataclass(frozen=True)

@@ -51,16 +51,24 @@ LAND: Mode = (Main.AUTO, Auto.LAND)
 POSITION: Mode = (Main.POSCTL, 0)
 ALTITUDE: Mode = (Main.ALTCTL, 0)
 OFFBOARD: Mode = (Main.OFFBOARD, 0)
+STABILIZED: Mode = (Main.STABILIZED, 0)
+ACRO: Mode = (Main.ACRO, 0)
+#: PX4's MANUAL main mode; a multicopter flies it as Stabilized (commander enables attitude
+#: control in MANUAL for rotary wings), QGroundControl's "Manual" sends main mode 1
+MANUAL: Mode = (Main.MANUAL, 0)
 
 NAMES: dict[Mode, str] = {
     TAKEOFF: "TAKEOFF", HOLD: "HOLD", MISSION: "MISSION", RTL: "RTL", LAND: "LAND",
     POSITION: "POSCTL", ALTITUDE: "ALTCTL", OFFBOARD: "OFFBOARD",
-    (Main.AUTO, Auto.READY): "READY", (Main.MANUAL, 0): "MANUAL", (Main.ACRO, 0): "ACRO",
-    (Main.STABILIZED, 0): "STABILIZED",
+    (Main.AUTO, Auto.READY): "READY", MANUAL: "MANUAL", ACRO: "ACRO", STABILIZED: "STABILIZED",
 }
 
-#: stick modes not built (Position and Altitude fly by MANUAL_CONTROL, fc/manual.py): refused
+#: stick modes with the throttle as thrust (fc/manual.py): entered and armed only with live
+#: MANUAL_CONTROL sticks (PX4's mode requirement "manual control"), armed with the throttle
+#: low (PX4 commander: "Arming denied: high throttle")
 NEEDS_MANUAL_CONTROL = {Main.MANUAL, Main.ACRO, Main.STABILIZED}
+#: every mode flown by the sticks (fc/manual.py)
+STICK_MODES = {POSITION, ALTITUDE, STABILIZED, ACRO, MANUAL}
 
 
 def encode_custom_mode(mode: Mode) -> int:

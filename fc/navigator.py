@@ -181,10 +181,12 @@ class Navigator:
             self._script = None if fc.landed else self._rtl()
         elif mode == modes.MISSION:
             self._script = self._mission()
-        elif mode in (modes.POSITION, modes.ALTITUDE):
+        elif mode in modes.STICK_MODES:
             # the sticks fly (fc/manual.py); the script engages the law itself, on the
             # ground only when the throttle asks to climb
-            self._script = self._manual(mode)
+            thrust_modes = (modes.STABILIZED, modes.MANUAL, modes.ACRO)
+            self._script = self._stick_thrust(mode) if mode in thrust_modes \
+                else self._manual(mode)
             self.fc.setpoint = next(self._script)
             return
         else:  # HOLD: hold where we are (idle on the ground)
@@ -409,6 +411,48 @@ class Navigator:
                     hold_yaw = yaw
                 yield Setpoint(pos_ned_m=pos, vel_ned_m_s=vel, acc_ned_m_s2=acc,
                                yaw_rad=hold_yaw)
+
+    def _stick_thrust(self, mode: modes.Mode) -> Iterator[Setpoint]:
+        """Stabilized / Manual (attitude + thrust) and Acro (body rates + thrust): the
+        throttle is the collective thrust (fc/manual.py). On the ground the law engages
+        when the throttle asks for the land detector's airborne thrust, and a throttle
+        below it makes touching the ground a landing."""
+        from fc.vehicle import LANDED_THRUST_FRACTION  # noqa: PLC0415 - fc.vehicle imports us
+
+        fc = self.fc
+        p = fc.params
+        weight_n = fc.airframe.mass_kg * fc.airframe.gravity_m_s2
+        engage_n = LANDED_THRUST_FRACTION * weight_n
+        # PX4 rescales the centre to its hover thrust estimate; the estimate it converges
+        # to is the airframe's true hover thrust
+        hover01 = weight_n / fc.max_thrust_n
+        hold_yaw: float | None = None
+        while True:
+            s = fc.current_sticks()
+            if mode == modes.ACRO:
+                thrust_n = fc.thrust_from_normalized(manual.acro_thrust01(s))
+                sp = Setpoint.rates(manual.acro_rates_rad_s(s, p), thrust_n)
+            else:
+                thrust_n = fc.thrust_from_normalized(
+                    manual.throttle_curve(s.z, p, fc.landed, hover01))
+                rate = manual.expo_deadzone(s.r, p["MPC_YAW_EXPO"], p["MPC_HOLD_DZ"]) * \
+                    math.radians(p["MPC_MAN_Y_MAX"])
+                yaw = self._current_yaw()
+                if rate != 0.0 or fc.landed:
+                    hold_yaw = None  # turning (or on the ground): no heading to return to
+                    yaw_sp = yaw
+                else:
+                    if hold_yaw is None:
+                        hold_yaw = yaw
+                    yaw_sp = hold_yaw
+                q = manual.tilt_quaternion(*manual.stabilized_tilt(s, p), yaw_sp)
+                # the yaw rate about NED down, as a feed-forward in the desired body frame
+                ff = quat.rotate_inverse(np.array(q), np.array([0.0, 0.0, rate]))
+                sp = Setpoint.attitude(q, thrust_n, ff)
+            self._manual_descending = thrust_n < engage_n
+            if not fc.controller_active and (not fc.landed or thrust_n >= engage_n):
+                fc.engage()
+            yield sp
 
     # -- missions --------------------------------------------------------------------------
     def item_position(self, item: ms.MissionItem) -> np.ndarray | None:

@@ -110,9 +110,9 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("MPC_VEL_MANUAL", R, 10.0, 3.0, 20.0, "m/s",
               "Maximum horizontal velocity setpoint in Position mode (full stick)"),
     ParamSpec("MPC_MAN_TILT_MAX", R, 35.0, 1.0, 70.0, "deg",
-              "Maximal tilt angle in Altitude mode (full stick)"),
+              "Maximal tilt angle in Stabilized and Altitude mode (full stick)"),
     ParamSpec("MPC_MAN_Y_MAX", R, 150.0, 0.0, 400.0, "deg/s",
-              "Max manual yaw rate for Altitude and Position mode (full stick)"),
+              "Max manual yaw rate for Stabilized, Altitude and Position mode (full stick)"),
     ParamSpec("MPC_HOLD_DZ", R, 0.1, 0.0, 1.0, "", "Deadzone for sticks in manual piloted modes"),
     ParamSpec("MPC_XY_MAN_EXPO", R, 0.6, 0.0, 1.0, "",
               "Manual position control stick exponential curve (0 linear, 1 cubic)"),
@@ -120,6 +120,33 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
               "Manual control stick vertical exponential curve (0 linear, 1 cubic)"),
     ParamSpec("MPC_YAW_EXPO", R, 0.6, 0.0, 1.0, "",
               "Manual control stick yaw rotation exponential curve (0 linear, 1 cubic)"),
+    # Stabilized (and Manual) mode thrust: PX4 mc_att_control throttle_curve (fc/manual.py)
+    ParamSpec("MPC_MANTHR_MIN", R, 0.08, 0.0, 1.0, "norm",
+              "Minimum collective thrust in Stabilized mode (lowest throttle, in the air; "
+              "0 on the ground)"),
+    ParamSpec("MPC_THR_HOVER", R, 0.5, 0.1, 0.8, "norm",
+              "Hover thrust, mapped to the centred throttle in Stabilized mode with "
+              "MPC_THR_CURVE 2"),
+    ParamSpec("MPC_THR_MAX", R, 1.0, 0.0, 1.0, "norm",
+              "Maximum collective thrust in Stabilized mode (full throttle)"),
+    ParamSpec("MPC_THR_CURVE", I, 0, 0, 2, "",
+              "Throttle to thrust in Stabilized mode: centre at the hover thrust estimate "
+              "(the airframe's true hover thrust, as PX4's estimator converges to it), "
+              "linear, or centre at MPC_THR_HOVER",
+              values={0: "Rescale to estimate", 1: "No rescale", 2: "Rescale to parameter"}),
+    # Acro mode: PX4 mc_rate_control (fc/manual.py)
+    ParamSpec("MC_ACRO_R_MAX", R, 100.0, 0.0, 1800.0, "deg/s",
+              "Acro mode maximum roll rate (full stick)"),
+    ParamSpec("MC_ACRO_P_MAX", R, 100.0, 0.0, 1800.0, "deg/s",
+              "Acro mode maximum pitch rate (full stick)"),
+    ParamSpec("MC_ACRO_Y_MAX", R, 100.0, 0.0, 1800.0, "deg/s",
+              "Acro mode maximum yaw rate (full stick)"),
+    ParamSpec("MC_ACRO_EXPO", R, 0.0, 0.0, 1.0, "",
+              "Acro mode roll, pitch expo factor (0 linear, 1 cubic)"),
+    ParamSpec("MC_ACRO_EXPO_Y", R, 0.0, 0.0, 1.0, "", "Acro mode yaw expo factor"),
+    ParamSpec("MC_ACRO_SUPEXPO", R, 0.0, 0.0, 0.95, "",
+              "Acro mode roll, pitch super expo factor (0 pure expo)"),
+    ParamSpec("MC_ACRO_SUPEXPOY", R, 0.0, 0.0, 0.95, "", "Acro mode yaw super expo factor"),
     ParamSpec("RTL_RETURN_ALT", R, 60.0, 0.0, 150.0, "m",
               "Return altitude above home (climb to it first when lower)"),
     ParamSpec("RTL_DESCEND_ALT", R, 30.0, 0.0, 150.0, "m",
@@ -143,6 +170,10 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("NAV_DLL_ACT", I, 0, 0, 6, "", "Action on ground-station link loss (in air)",
               values={0: "Disabled", 1: "Hold mode", 2: "Return mode", 3: "Land mode",
                       5: "Terminate", 6: "Disarm"}),
+    ParamSpec("COM_RCL_EXCEPT", I, 0, 0, 31, "",
+              "Manual control loss exceptions, a bitmask of modes where the loss is ignored: "
+              "1 Mission, 2 Auto modes (Hold, Takeoff, Land, Return), 4 Offboard; 8 (External "
+              "mode) and 16 (Altitude Cruise) are PX4's, accepted and without effect here"),
     ParamSpec("NAV_RCL_ACT", I, 2, 1, 7, "",
               "Action on manual control (MANUAL_CONTROL) loss, once sticks were seen (in air)",
               values={1: "Hold mode", 2: "Return mode", 3: "Land mode", 5: "Terminate",

@@ -55,7 +55,7 @@ AIRBORNE_ALT_M = 0.1
 WARN, TERMINATE = "warn", "terminate"
 #: parameter value -> action, as PX4's commander/failsafe/failsafe.cpp reads them
 #: (COM_OBL_RC_ACT 0..2 are Position/Altitude/Stabilized, which need stick input: without
-#: it PX4 falls back to Hold; with live sticks 0/1 fly the stick mode, _check_failsafes)
+#: it PX4 falls back to Hold; with live sticks they fly the stick mode, _check_failsafes)
 OFFBOARD_LOSS_ACTIONS = {0: modes.HOLD, 1: modes.HOLD, 2: modes.HOLD, 3: modes.RTL,
                          4: modes.LAND, 5: modes.HOLD, 6: TERMINATE, 7: TERMINATE}
 LINK_LOSS_ACTIONS = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND, 5: TERMINATE, 6: TERMINATE}
@@ -65,6 +65,13 @@ MANUAL_LOSS_ACTIONS = LINK_LOSS_ACTIONS
 #: PX4 commander: Position/Altitude refuse to arm with the throttle above centre (stick
 #: 2 z - 1 > 0.2); the climb-rate modes would otherwise climb at once
 THROTTLE_ABOVE_CENTRE = 0.2
+#: PX4 commander: the modes where the throttle is the thrust (Manual, Stabilized, Acro)
+#: arm only with the throttle low (stick 2 z - 1 < -0.8, ``_is_throttle_low``)
+THROTTLE_LOW = -0.8
+#: COM_RCL_EXCEPT bits and the modes each exempts from the manual control loss failsafe
+RCL_EXCEPT_MODES = ((1, (modes.MISSION,)),
+                    (2, (modes.HOLD, modes.TAKEOFF, modes.LAND, modes.RTL)),
+                    (4, (modes.OFFBOARD,)))
 GEOFENCE_ACTIONS = {1: WARN, 2: modes.HOLD, 3: modes.RTL, 4: TERMINATE, 5: modes.LAND}
 
 #: sticks at rest (throttle centred): what the manual modes fly without input
@@ -497,27 +504,31 @@ class FlightController:
         mode = self.px4_mode
         p = self.params
         # offboard stream lost (COM_OBL_RC_ACT); PX4 falls back Position -> Altitude ->
-        # Stabilized -> Hold when a manual mode cannot run: Position and Altitude run with
-        # live sticks, Stabilized is not built
+        # Stabilized -> Hold when a manual mode cannot run: the stick modes run with live
+        # sticks
         if mode == modes.OFFBOARD and now - self.offboard_wall_s > p["COM_OF_LOSS_T"]:
             act = int(p["COM_OBL_RC_ACT"])
             sticks_live = self.sticks is not None and \
                 now - self.sticks_wall_s <= p["COM_RC_LOSS_T"]
-            action = (modes.POSITION, modes.ALTITUDE)[act] if act in (0, 1) and sticks_live \
-                else OFFBOARD_LOSS_ACTIONS[act]
+            action = (modes.POSITION, modes.ALTITUDE, modes.STABILIZED)[act] \
+                if act in (0, 1, 2) and sticks_live else OFFBOARD_LOSS_ACTIONS[act]
             self._failsafe_action("offboard setpoints lost", Failsafe.OFFBOARD_LOSS, action)
         # ground-station link lost (only once a ground station was seen)
         if self.gcs_seen_wall_s is not None and now - self.gcs_seen_wall_s > p["COM_DL_LOSS_T"]:
             action = LINK_LOSS_ACTIONS.get(int(p["NAV_DLL_ACT"]))
             if action is not None and self.failsafe is not Failsafe.LINK_LOSS:
                 self._failsafe_action("ground-station link lost", Failsafe.LINK_LOSS, action)
-        # manual control lost (only once sticks were seen; PX4 COM_RCL_EXCEPT 0: any mode)
+        # manual control lost (only once sticks were seen), except in the modes
+        # COM_RCL_EXCEPT names (checked each tick: leaving such a mode acts then)
+        except_bits = int(p["COM_RCL_EXCEPT"])
+        exempt = any(except_bits & bit and mode in names for bit, names in RCL_EXCEPT_MODES)
         if self.sticks is not None and now - self.sticks_wall_s > p["COM_RC_LOSS_T"] and \
-                not self.sticks_loss_handled and mode not in (modes.RTL, modes.LAND):
+                not self.sticks_loss_handled and mode not in (modes.RTL, modes.LAND) and \
+                not exempt:
             self.sticks_loss_handled = True  # once per loss
             act = int(p["NAV_RCL_ACT"])
             if act == 7:
-                if mode in (modes.POSITION, modes.ALTITUDE):
+                if mode in modes.STICK_MODES:
                     self.statustext(Severity.WARNING, "Manual control lost, switching to Hold")
                     self._set_mode(modes.HOLD)
             else:
@@ -622,7 +633,10 @@ class FlightController:
         if remaining <= self.params["BAT_CRIT_THR"]:
             return False, "battery critical"
         if self.px4_mode[0] in modes.NEEDS_MANUAL_CONTROL:
-            return False, "mode needs manual control input"
+            if not self.sticks_live():
+                return False, "mode needs manual control input"
+            if 2.0 * self.sticks.z - 1.0 >= THROTTLE_LOW:
+                return False, "high throttle"  # PX4's words
         if self.px4_mode == modes.MISSION and len(self.mission) == 0:
             return False, "no mission"
         if self.px4_mode in (modes.POSITION, modes.ALTITUDE) and \
@@ -682,7 +696,7 @@ class FlightController:
         main, sub = int(main), int(sub)
         if main != modes.Main.AUTO:
             sub = 0
-        if main in modes.NEEDS_MANUAL_CONTROL:
+        if main in modes.NEEDS_MANUAL_CONTROL and not self.sticks_live():
             return Result.DENIED, f"{modes.mode_name((main, 0))} needs an RC/manual input"
         if main == modes.Main.AUTO and sub in (modes.Auto.NONE, modes.Auto.READY):
             sub = modes.Auto.LOITER
@@ -812,6 +826,11 @@ class FlightController:
             if self.failsafe is Failsafe.MANUAL_LOSS:
                 self.failsafe = None
             self.statustext(Severity.INFO, "Manual control regained")
+
+    def sticks_live(self) -> bool:
+        """MANUAL_CONTROL came within COM_RC_LOSS_T (PX4: a valid manual control signal)."""
+        return self.sticks is not None and \
+            self.wall_clock() - self.sticks_wall_s <= self.params["COM_RC_LOSS_T"]
 
     def current_sticks(self) -> Sticks:
         """The sticks in force: centred when none came for COM_RC_LOSS_T."""

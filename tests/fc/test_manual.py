@@ -244,3 +244,186 @@ def test_offboard_loss_with_live_sticks_falls_back_to_the_stick_mode(action, mod
     assert fc.px4_mode == mode and fc.failsafe is modes.Failsafe.OFFBOARD_LOSS
     fly(sim, Sticks(), 2.0)  # the stick mode holds the altitude
     assert abs(fc.pos_ned_m[2] - pos[2]) < 0.5
+
+
+# -- Stabilized, Manual, Acro: the throttle is the thrust -------------------------------
+def px4_superexpo(v, e, g):
+    x = min(max(v, -1.0), 1.0)
+    gc = min(max(g, 0.0), 0.99)
+    return px4_expo(x, e) * (1 - gc) / (1 - abs(x) * gc)
+
+
+@pytest.mark.parametrize("e", [0.0, 0.4, 1.0])
+@pytest.mark.parametrize("g", [0.0, 0.7, 0.95, 1.0])
+def test_superexpo_is_pxfours(e, g):
+    for v in np.linspace(-1.2, 1.2, 121):
+        assert manual.superexpo(v, e, g) == pytest.approx(px4_superexpo(v, e, g), abs=1e-12)
+    assert manual.superexpo(1.0, e, g) == pytest.approx(1.0)  # full stick: the maximum rate
+
+
+def test_throttle_curve_is_pxfours_three_point_map():
+    """PX4 mc_att_control throttle_curve on the stick 2 z - 1: curve 0 through (-1, min),
+    (0, hover estimate), (1, MPC_THR_MAX), linear between; 2 the same with MPC_THR_HOVER;
+    1 a straight line; the bottom MPC_MANTHR_MIN in the air, 0 on the ground."""
+    from fc.params import ParamStore, build_specs
+    from sim.airframe import load_airframe
+
+    p = ParamStore(build_specs(load_airframe("x500")))
+    p.set("MPC_THR_MAX", 0.9)
+    p.set("MPC_THR_HOVER", 0.3)
+    lo, hi = p["MPC_MANTHR_MIN"], 0.9
+    for z in np.linspace(0.0, 1.0, 41):
+        u = 2 * z - 1
+        p.set("MPC_THR_CURVE", 0)
+        want = lo + (u + 1) * (0.45 - lo) if u < 0 else 0.45 + u * (hi - 0.45)
+        assert manual.throttle_curve(z, p, False, 0.45) == pytest.approx(want)
+        p.set("MPC_THR_CURVE", 2)
+        want = lo + (u + 1) * (0.3 - lo) if u < 0 else 0.3 + u * (hi - 0.3)
+        assert manual.throttle_curve(z, p, False, 0.45) == pytest.approx(want)
+        assert manual.throttle_curve(z, p, True, 0.45) == pytest.approx(
+            (u + 1) * 0.3 if u < 0 else 0.3 + u * (hi - 0.3))  # landed: bottom 0
+        p.set("MPC_THR_CURVE", 1)
+        assert manual.throttle_curve(z, p, False, 0.45) == pytest.approx(lo + z * (hi - lo))
+    p.set("MPC_THR_CURVE", 0)
+    assert manual.throttle_curve(0.5, p, False, 0.99) == pytest.approx(0.9)  # PX4's clamp
+
+
+def stick_sim(controller, mode, z):
+    sim = make_sim(controller)
+    fc = sim.fc
+    assert fc.cmd_set_mode(*mode)[0] == Result.DENIED  # no sticks yet: PX4 refuses
+    fc.set_manual_control(Sticks(z=0.0))
+    assert fc.cmd_set_mode(*mode)[0] == Result.ACCEPTED
+    assert fc.cmd_arm(True)[0] == Result.ACCEPTED
+    return sim, fc
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+@pytest.mark.parametrize("mode", [modes.STABILIZED, modes.MANUAL])
+def test_stabilized_takes_off_on_the_throttle_and_holds_the_tilt_the_stick_asks(controller,
+                                                                                mode):
+    sim, fc = stick_sim(controller, mode, 0.0)
+    p = fc.params
+    weight_n = fc.airframe.mass_kg * fc.airframe.gravity_m_s2
+    fly(sim, Sticks(z=0.0), 0.5)
+    assert fc.landed and not fc.controller_active  # throttle low: idle on the ground
+    fly(sim, Sticks(z=0.75), 1.5)  # above the hover thrust: climbs
+    assert not fc.landed and -fc.pos_ned_m[2] > 0.5
+    # MPC_THR_CURVE 0: stick 0.5 (z 0.75) halfway from the hover thrust to MPC_THR_MAX
+    hover01 = weight_n / fc.max_thrust_n
+    assert fc.setpoint.thrust_n == pytest.approx((hover01 + 0.5 * (1 - hover01)) *
+                                                 fc.max_thrust_n, rel=1e-9)
+    fly(sim, Sticks(z=0.5), 1.0)
+    # centred throttle is the hover thrust (the true one, where PX4's estimate converges)
+    assert fc.setpoint.thrust_n == pytest.approx(weight_n, rel=1e-9)
+    # thrust = weight: only the body's vertical drag c decelerates the climb,
+    # v(t) = v0 exp(-c t / m)
+    vz0 = fc.vel_ned_m_s[2]
+    fly(sim, Sticks(z=0.5), 1.0)
+    c_z = fc.airframe.drag_n_s_m[2]
+    assert fc.vel_ned_m_s[2] == pytest.approx(vz0 * math.exp(-c_z / fc.airframe.mass_kg),
+                                              abs=0.1)
+    # half right stick: roll to half of MPC_MAN_TILT_MAX, held (open loop in position)
+    fly(sim, Sticks(y=0.5, z=0.5), 1.0)
+    want = 0.5 * math.radians(p["MPC_MAN_TILT_MAX"])
+    rolls = []
+    for _ in range(5):
+        fly(sim, Sticks(y=0.5, z=0.5), 0.1)
+        rolls.append(float(fc.euler_rad[0]))
+    assert np.mean(rolls) == pytest.approx(want, abs=math.radians(1.5))
+    assert abs(float(fc.euler_rad[1])) < math.radians(1.5)
+    assert fc.vel_ned_m_s[1] > 0.5  # drifting right, as a tilted vehicle does
+    # full forward pitch stick: nose down by MPC_MAN_TILT_MAX
+    fly(sim, Sticks(x=1.0, z=0.5), 1.0)
+    assert float(fc.euler_rad[1]) == pytest.approx(-math.radians(p["MPC_MAN_TILT_MAX"]),
+                                                   abs=math.radians(2.0))
+
+
+def rate_step_model(k, inertia, motor_tau_s, t_end_s, dt_s=1e-4):
+    """Unit rate step through the law's rate loop behind first-order motors:
+    I τ_m ω'' + I ω' + K ω = K ω_d (docs/CONTROL.md's I ω' = −K (ω − ω_d), the torque
+    lagging by τ_m), integrated finely; returns ω(t) / ω_d on a dt_s grid."""
+    w = wd = 0.0
+    out = []
+    for _ in range(int(round(t_end_s / dt_s))):
+        wdd = (k * (1.0 - w) - inertia * wd) / (inertia * motor_tau_s)
+        wd += wdd * dt_s
+        w += wd * dt_s
+        out.append(w)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_acro_roll_stick_gives_mc_acro_r_max_with_the_laws_rate_dynamics(controller):
+    """Acro: full right stick asks MC_ACRO_R_MAX; the body rate follows the law's rate loop,
+    I ω' = −K (ω − ω_d) with K its own rate gain, behind the 30 ms motors (the closed form
+    above), one position period late (the loop that takes the setpoint): within 8 % of the
+    maximum all along, and the maximum within 3 % once settled."""
+    sim, fc = stick_sim(controller, modes.ACRO, 0.0)
+    p = fc.params
+    p.set("MC_ACRO_R_MAX", 60.0)
+    weight_n = fc.airframe.mass_kg * fc.airframe.gravity_m_s2
+    hover_z = weight_n / fc.max_thrust_n
+    fly(sim, Sticks(z=hover_z + 0.15), 1.2)
+    assert not fc.landed
+    fly(sim, Sticks(z=hover_z), 0.3)
+    if controller == "quat":
+        k = fc.controller.gains["kd_rot"]
+    else:
+        k = float(fc.controller.K[1, 9])
+    inertia = fc.airframe.inertia_kg_m2[0][0]
+    model = rate_step_model(k, inertia, fc.airframe.motor_time_constant_s, 0.6)
+    delay_s = 1.0 / p["FC_POS_RATE"]
+    w_max = math.radians(60.0)
+    t0 = sim.time_s
+    errs = []
+    while sim.time_s - t0 < 0.6 - 1e-9:
+        fc.set_manual_control(Sticks(y=1.0, z=hover_z))
+        sim.run(0.01)
+        t = sim.time_s - t0 - delay_s
+        want = model[int(round(t / 1e-4)) - 1] if t > 1e-4 else 0.0
+        errs.append(abs(float(fc.rate_frd_rad_s[0]) / w_max - want))
+        assert abs(float(fc.rate_frd_rad_s[1])) < 0.08 * w_max  # no cross-coupling
+    assert fc.setpoint.rate_frd_rad_s[0] == pytest.approx(w_max)
+    assert max(errs) < 0.08
+    assert max(errs[-10:]) < 0.03  # the last 0.1 s: at MC_ACRO_R_MAX
+    assert fc.setpoint.thrust_n == pytest.approx(hover_z * fc.max_thrust_n)  # z, linear
+
+
+def test_stick_thrust_modes_arm_only_with_the_throttle_low_and_need_sticks():
+    sim = make_sim("quat")
+    fc = sim.fc
+    fc.set_manual_control(Sticks(z=0.2))
+    for mode in (modes.STABILIZED, modes.ACRO, modes.MANUAL):
+        assert fc.cmd_set_mode(*mode)[0] == Result.ACCEPTED
+        # PX4: the throttle must be low, stick 2 z - 1 < -0.8 (z < 0.1)
+        fc.set_manual_control(Sticks(z=0.11))
+        result, why = fc.cmd_arm(True)
+        assert result == Result.DENIED and "high throttle" in why
+        fc.set_manual_control(Sticks(z=0.09))
+        assert fc.cmd_arm(True)[0] == Result.ACCEPTED
+        assert fc.cmd_arm(False)[0] == Result.ACCEPTED
+    sim.run(fc.params["COM_RC_LOSS_T"] + 0.1)  # sticks gone
+    result, why = fc.cmd_arm(True)
+    assert result == Result.DENIED and "manual control" in why
+
+
+def test_com_rcl_except_ignores_manual_control_loss_in_the_modes_it_names():
+    sim, fc = _airborne_in_position()
+    fc.params.set("COM_RCL_EXCEPT", 2)  # bit 1: auto modes (Hold ...)
+    assert fc.cmd_set_mode(*modes.HOLD)[0] == Result.ACCEPTED
+    sim.run(fc.params["COM_RC_LOSS_T"] + 0.5)
+    assert fc.px4_mode == modes.HOLD and fc.failsafe is None
+    fc.params.set("COM_RCL_EXCEPT", 1)  # Mission only: Hold is no longer exempt
+    sim.run(0.1)
+    assert fc.px4_mode == modes.RTL and fc.failsafe is modes.Failsafe.MANUAL_LOSS
+
+
+def test_offboard_loss_with_live_sticks_and_com_obl_rc_act_2_flies_stabilized():
+    sim, fc = _airborne_in_position()
+    fc.params.set("COM_OBL_RC_ACT", 2)
+    assert fc.set_position_target(Setpoint(pos_ned_m=fc.pos_ned_m.copy(), yaw_rad=0.0))[0]
+    assert fc.cmd_set_mode(*modes.OFFBOARD)[0] == Result.ACCEPTED
+    fly(sim, Sticks(), fc.params["COM_OF_LOSS_T"] + 0.2)
+    assert fc.px4_mode == modes.STABILIZED and fc.failsafe is modes.Failsafe.OFFBOARD_LOSS
+    assert fc.setpoint.is_attitude

@@ -41,6 +41,9 @@ MPC_POSMODE = ("src/modules/mc_pos_control/multicopter_position_mode_params.yaml
                "05cb49b30913e3a1393f1061f8b58fab3b7e9ae0")
 MPC_STAB = ("src/modules/mc_pos_control/multicopter_stabilized_mode_params.yaml @ "
             "0d67d76adabb747ccb15470e64f10e72e35726fc")
+MPC_POSCTL = ("src/modules/mc_pos_control/multicopter_position_control_params.yaml @ "
+              "3f37953fe9dec3723a320d1ab69fe3582eecd44d")
+ACRO = "src/modules/mc_rate_control/mc_acro_params.yaml @ f781c2885af81a59073eef47a0479e567eee83eb"
 MPC_C = "src/modules/mc_pos_control/mc_pos_control_params.c (PX4 1.13, MPC_HOLD_DZ and expos)"
 BATTERY = "src/lib/battery/battery_params_common.c @ 08ac0ca9459cd231283f9b277042cf56fc09394f"
 SIM_BAT_C = ("src/modules/simulation/battery_simulator/battery_simulator_params.c @ "
@@ -94,6 +97,19 @@ PX4 = {
     "MPC_XY_MAN_EXPO": (F, 0.6, 0, 1, "", None, MPC_C),
     "MPC_Z_MAN_EXPO": (F, 0.6, 0, 1, "", None, MPC_C),
     "MPC_YAW_EXPO": (F, 0.6, 0, 1, "", None, MPC_C),
+    "MPC_MANTHR_MIN": (F, 0.08, 0, 1, "norm", None, MPC_STAB),
+    "MPC_THR_CURVE": (I, 0, 0, 2, "", {
+        0: "Rescale to estimate", 1: "No rescale", 2: "Rescale to parameter"}, MPC_STAB),
+    "MPC_THR_HOVER": (F, 0.5, 0.1, 0.8, "norm", None, MPC_POSCTL),
+    "MPC_THR_MAX": (F, 1.0, 0, 1, "norm", None, MPC_LIMITS),
+    "MC_ACRO_R_MAX": (F, 100.0, 0, 1800, "deg/s", None, ACRO),
+    "MC_ACRO_P_MAX": (F, 100.0, 0, 1800, "deg/s", None, ACRO),
+    "MC_ACRO_Y_MAX": (F, 100.0, 0, 1800, "deg/s", None, ACRO),
+    "MC_ACRO_EXPO": (F, 0.0, 0, 1, "", None, ACRO),
+    "MC_ACRO_EXPO_Y": (F, 0.0, 0, 1, "", None, ACRO),
+    "MC_ACRO_SUPEXPO": (F, 0.0, 0, 0.95, "", None, ACRO),
+    "MC_ACRO_SUPEXPOY": (F, 0.0, 0, 0.95, "", None, ACRO),
+    "COM_RCL_EXCEPT": (I, 0, 0, 31, "", None, COMMANDER),  # a bitmask, bits 0..4
     "RTL_RETURN_ALT": (F, 60.0, 0, INF, "m", None, RTL),
     "RTL_DESCEND_ALT": (F, 30.0, 0, INF, "m", None, RTL),
     "RTL_LAND_DELAY": (F, 0.0, -1, INF, "s", None, RTL),
