@@ -82,6 +82,9 @@ BASE_PARAMS: tuple[ParamSpec, ...] = (
     ParamSpec("FC_ATT_RATE", I, 500, 10, 1000, "Hz", "Attitude controller and mixer rate"),
     ParamSpec("FC_POS_RATE", I, 100, 10, 1000, "Hz", "Position controller rate"),
     ParamSpec("FC_NAV_RATE", I, 50, 1, 1000, "Hz", "Navigation, flight modes and mission rate"),
+    ParamSpec("FC_XY_POS_I", R, 2.0, 0.0, 50.0, "1/s^3",
+              "Horizontal position-error integral, as an acceleration feed-forward outside the "
+              "laws, on the EKF only (fc/hold_integral.py; PX4's MPC_XY_VEL_I_ACC role); 0 = off"),
     ParamSpec("FC_TIMING_RPT", R, 1.0, 0.0, 10.0, "s",
               "Interval of the loop-timing report (NAMED_VALUE_FLOAT T_*) to the ground (0 = off)"),
     # takeoff, mission, navigation

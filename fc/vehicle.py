@@ -23,6 +23,7 @@ from fc.control.setpoint import ControlOutput, Setpoint, SetpointError
 from fc.estimator import Estimator
 from fc.fence import areas_from_items, inside_fence
 from fc.geo import LocalFrame
+from fc.hold_integral import XYIntegral
 from fc.manual import Sticks
 from fc.mission import MissionStore
 from fc.mixer import Mixer
@@ -152,6 +153,8 @@ class FlightController:
         self.controller = self._get_controller(int(self.params["CTRL_TYPE"]))
         self.mixer = Mixer(airframe)
         self.setpoint = Setpoint()
+        #: horizontal position-error integral on the EKF (fc/hold_integral.py)
+        self.xy_integral = XYIntegral()
         self.output = _zero_output()
         self.rotor_cmd_rad_s = np.zeros(4)
         self.saturated = False
@@ -387,8 +390,13 @@ class FlightController:
             # takes trajectory_setpoint each step; the navigator only starts the law)
             self.setpoint = self.offboard_sp
         if self.controller_active:
+            sp = self.setpoint
+            if self.estimator is not None and self.estimator.ekf is not None:
+                # the EKF's tilt/accel-bias ambiguity: a setpoint correction, off on truth
+                sp = self.xy_integral.apply(sp, self.est[POS], self.params["FC_XY_POS_I"],
+                                            1.0 / self.params["FC_POS_RATE"], self.saturated)
             try:
-                self.controller.update_position(self.est, self.setpoint)
+                self.controller.update_position(self.est, sp)
             except SetpointError as exc:
                 # cannot happen with validated inputs; if it does, hold here rather than
                 # fly a stale target, and say why
@@ -408,6 +416,7 @@ class FlightController:
         from the current state (attitude, rotor thrust, heading held until its setpoint)."""
         if not self.controller_active:
             self.controller.reset(self.est)
+            self.xy_integral.reset()
             self.controller_active = True
 
     def task_navigation(self) -> None:

@@ -36,8 +36,10 @@ RATE_PARAMS = ("FC_ATT_RATE", "FC_POS_RATE", "FC_NAV_RATE")
 #: parameters an offline flight starts with unless ``params`` says otherwise. The battery
 #: only feeds telemetry and the failsafes, not the plant, and a flight that compares laws
 #: should not end in a battery RTL (the thesis airframe reaches BAT_LOW_THR at 437 s of
-#: the 440 s spiral): it is kept full
-LAB_PARAMS = {"SIM_BAT_MIN_PCT": 100.0}
+#: the 440 s spiral): it is kept full. The position-error integral the vehicle adds on
+#: the EKF (fc/hold_integral.py) is off: a lab flight compares the laws as written, on
+#: either estimator (``params={"FC_XY_POS_I": 2.0}`` flies it)
+LAB_PARAMS = {"SIM_BAT_MIN_PCT": 100.0, "FC_XY_POS_I": 0.0}
 
 DOWN = STATE.pos_ned_m + 2  # the state's height axis (NED down)
 

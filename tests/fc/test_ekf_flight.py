@@ -72,9 +72,9 @@ def fly_up(sim, alt_m):
     assert fc.px4_mode == modes.HOLD
 
 
-def hover_rms_m(seed, **params):
+def hover_rms_m(seed, controller="quat", **params):
     """Horizontal RMS of the true position about the held point over 10 s at 10 m."""
-    sim = ekf_sim(seed=seed, **params)
+    sim = ekf_sim(controller, seed=seed, **params)
     fly_up(sim, 10.0)
     track = []
     for _ in range(1000):  # 10 s
@@ -84,16 +84,53 @@ def hover_rms_m(seed, **params):
     return np.sqrt(np.mean(np.sum(track[:, 0:2] ** 2, axis=1))), track
 
 
-@pytest.mark.parametrize("seed", [1, 2, 4])
-def test_hover_at_10_m_horizontal_rms_within_10_cm_on_the_ekf(seed):
-    """With the accelerometer's turn-on bias off (SIM_ACC_B0 = 0; PX4's SIH and
-    sensor_*_sim IMUs have none): in hover a horizontal accel bias cannot be told from
-    tilt, and neither law has integral action, so such a bias (ADIS default 0.196 m/s^2
-    per axis) becomes a held position offset: 0.02-0.10 m over seeds 1-6 (docs/SENSORS.md).
-    Seeds 2 and 4 are this configuration's worst of 1-6 (0.067, 0.062 m)."""
-    rms, track = hover_rms_m(seed, SIM_ACC_B0=0.0)
-    assert rms <= 0.1
-    assert np.abs(track[:, 2]).max() < 0.5
+HOVER_SEEDS = (1, 2, 3, 4, 5)
+
+
+@pytest.mark.parametrize("controller", ["quat", "lqr"])
+def test_hover_at_10_m_horizontal_rms_within_10_cm_on_the_ekf(controller):
+    """The issue's figure with the default sensors (the ADIS accelerometer turn-on bias
+    included): <= 0.1 m horizontal RMS about the held point, every seed of 1-5. The
+    position-error integral (FC_XY_POS_I, fc/hold_integral.py) removes the offset a
+    horizontal accel bias leaves (it cannot be told from tilt in hover); measured 0.030-
+    0.057 m (quat), 0.032-0.055 m (LQR), means 0.040 / 0.039 m (docs/SENSORS.md)."""
+    for seed in HOVER_SEEDS:
+        rms, track = hover_rms_m(seed, controller)
+        assert rms <= 0.1, (seed, rms)
+        assert np.abs(track[:, 2]).max() < 0.5
+
+
+def test_without_the_integral_the_accel_bias_is_a_held_offset_beyond_the_bound():
+    """FC_XY_POS_I = 0 (the laws alone): seed 4's turn-on bias (-0.32, 0.33 m/s^2 body x/y)
+    holds the quaternion law ~0.1 m off the point (measured 0.115 m RMS, mean offset
+    0.108 m), so the figure above is the integral's doing; with it the mean offset over
+    the same 10 s is less than half that (0.039 m: the integral, with its ~4.5 s pole,
+    is still converging) and the RMS 0.057 m."""
+    rms, track = hover_rms_m(4, FC_XY_POS_I=0.0)
+    offset = np.hypot(*track[:, 0:2].mean(axis=0))
+    assert rms > 0.1 and offset > 0.09
+    rms_i, track_i = hover_rms_m(4)
+    assert np.hypot(*track_i[:, 0:2].mean(axis=0)) < offset / 2 and rms_i < 0.07
+
+
+def test_the_integral_is_not_applied_on_truth():
+    """With the truth estimator the laws fly exactly as written (the thesis comparison,
+    docs/CONTROL.md): FC_XY_POS_I changes nothing, bit for bit, even in a steady wind that
+    holds the laws off the point."""
+    def fly(gain):
+        p = ParamStore(build_specs(AF))
+        p.set("FC_XY_POS_I", gain)
+        sim = Simulation(AF, "quat", params=p, disturbances={
+            "params": {"SIM_WIND_SPD": 5.0, "SIM_WIND_DIR": 270.0, "SIM_WIND_T": 1}})
+        sim.fc.params.set("MIS_TAKEOFF_ALT", 3.0)
+        assert sim.fc.cmd_takeoff(math.nan)[0] == Result.ACCEPTED
+        assert sim.fc.cmd_arm(True)[0] == Result.ACCEPTED
+        sim.run(8.0)
+        return sim.state.copy()
+
+    a, b = fly(0.0), fly(20.0)
+    assert np.array_equal(a, b)
+    assert abs(a[1]) > 0.03  # the wind's drag holds it off the point: there was an error
 
 
 @pytest.mark.parametrize("controller", ["quat", "lqr"])

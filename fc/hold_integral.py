@@ -1,0 +1,85 @@
+"""Horizontal position-error integral, applied as a setpoint correction outside the laws.
+
+Why. Neither control law (docs/CONTROL.md) has integral action. On the EKF a horizontal
+accelerometer bias cannot be told from tilt in hover (both read as the same body-x/y
+specific force until the vehicle yaws or changes its thrust), so the estimated attitude is
+off by ``b / g`` and the law, levelling the *estimated* attitude, holds a true tilt that
+pushes it off the point by ``m b / k_p`` for good (the accelerometer's turn-on bias,
+SIM_ACC_B0, ~0.2 m/s² per axis: up to ~0.1 m); a steady wind's drag does the same.
+PX4's position controller removes such offsets with a velocity-error integrator
+(mc_pos_control PositionControl.cpp, ``MPC_XY_VEL_I_ACC``: "allows to eliminate steady
+state errors in disturbances like wind").
+
+What. Each position step, while a law flies the vehicle in position or velocity mode::
+
+    i  += (p_sp − p) Δt                     (north, east; frozen while the mixer saturates)
+    a_ff = a_ff,sp + FC_XY_POS_I · i        (clamped to A_MAX_M_S2)
+
+the law receiving the setpoint with this acceleration feed-forward, which both laws take
+as the setpoint's ``acc_ned_m_s2`` (fc/control/setpoint.py): the laws' own equations are
+unchanged, they fly a corrected setpoint. In PX4's cascade (velocity setpoint
+``MPC_XY_P (p_sp − p)``, integrated with ``MPC_XY_VEL_I_ACC``) a held position error is
+integrated with ``MPC_XY_P · MPC_XY_VEL_I_ACC = 0.95 · 0.4 = 0.38`` m/s² per m s, and the
+integrator's pole sits near ``0.38 / 1.71 = 0.22`` 1/s (1.71 1/s²: PX4's effective
+position stiffness ``MPC_XY_P · MPC_XY_VEL_P_ACC``). The laws here are stiffer (the x500's
+quaternion law ``k_p / m = 9`` 1/s²), so the default ``FC_XY_POS_I = 2.0`` 1/s³ puts the
+pole at the same place (``2.0 / 9 = 0.22`` 1/s; ``s³ + 5.4 s² + 9 s + 2`` is stable).
+
+When. Only on the EKF: with the truth estimator (``FC_EST_TYPE = 0``, the thesis
+comparison and the exact-number tests) there is no estimate error to integrate away and
+the laws fly exactly as written; ``FC_XY_POS_I = 0`` turns it off on the EKF too. The
+integral restarts whenever the laws (re)start flying the vehicle (engage after takeoff,
+a landing) and in attitude or acceleration-only setpoints it is held and not applied.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fc.control.setpoint import Setpoint
+
+#: the largest correction [m/s²] (anti-windup): 0.3 g, ~17° of tilt, beyond the drag of a
+#: 15 m/s wind on the x500 (1.9 m/s²) plus a 3-sigma turn-on bias (0.6 m/s²)
+A_MAX_M_S2 = 0.3 * 9.80665
+
+
+class XYIntegral:
+    """The integral state and its application (see the module docstring)."""
+
+    def __init__(self) -> None:
+        self.i_ne_m_s = np.zeros(2)  # ∫ (p_sp − p) dt, north/east [m s]
+        self.correction_ne_m_s2 = np.zeros(2)  # the acceleration last applied
+
+    def reset(self) -> None:
+        self.i_ne_m_s[:] = 0.0
+        self.correction_ne_m_s2[:] = 0.0
+
+    def apply(self, sp: Setpoint, pos_ned_m, gain_1_s3: float, dt_s: float,
+              saturated: bool) -> Setpoint:
+        """The setpoint to fly: ``sp`` with the integral's acceleration added (``sp``
+        itself when nothing applies; ``sp`` is never modified)."""
+        if gain_1_s3 <= 0.0:
+            self.reset()
+            return sp
+        px, py = sp.pos_ned_m[0], sp.pos_ned_m[1]
+        have_pos = not (math.isnan(px) or math.isnan(py))
+        have_vel = not (math.isnan(sp.vel_ned_m_s[0]) or math.isnan(sp.vel_ned_m_s[1]))
+        if not (have_pos or have_vel) or not math.isnan(sp.thrust_n):
+            return sp  # attitude or acceleration-only setpoint: held, not applied
+        if have_pos and not saturated:
+            self.i_ne_m_s[0] += (px - pos_ned_m[0]) * dt_s
+            self.i_ne_m_s[1] += (py - pos_ned_m[1]) * dt_s
+        a = gain_1_s3 * self.i_ne_m_s
+        norm = math.hypot(a[0], a[1])
+        if norm > A_MAX_M_S2:  # clamp the state too, so it unwinds at once
+            a *= A_MAX_M_S2 / norm
+            self.i_ne_m_s[:] = a / gain_1_s3
+        self.correction_ne_m_s2[:] = a
+        acc = sp.acc_ned_m_s2.copy()
+        if math.isnan(acc[0]) or math.isnan(acc[1]):
+            acc[0:2] = 0.0
+        acc[0:2] += a
+        return Setpoint(pos_ned_m=sp.pos_ned_m, vel_ned_m_s=sp.vel_ned_m_s, acc_ned_m_s2=acc,
+                        yaw_rad=sp.yaw_rad, yaw_rate_rad_s=sp.yaw_rate_rad_s)
