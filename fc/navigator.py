@@ -210,8 +210,10 @@ class Navigator:
         return float(quat.heading_of(self.fc.est[QUAT]))
 
     def _hold_setpoint(self, pos, yaw) -> Setpoint:
-        return Setpoint(pos_ned_m=np.array(pos, float), vel_ned_m_s=np.zeros(3),
-                        acc_ned_m_s2=np.zeros(3), yaw_rad=float(yaw))
+        # a fresh setpoint each navigator tick, built from floats (what the constructor
+        # would make of these arguments, without its coercion: this runs at 50 Hz)
+        return Setpoint.of_floats([float(c) for c in pos], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0],
+                                  yaw, math.nan)
 
     def _stopping_point(self) -> np.ndarray:
         """Where the vehicle can stop from its current velocity at the acceleration limit."""

@@ -12,13 +12,13 @@ signals (controller status, rotor speeds, loop timing) have topics of their own.
 
 from __future__ import annotations
 
+import math
 import queue
 import struct
 import threading
 import time
 from pathlib import Path
 
-from sim import quat
 from sim.layout import STATE
 from sim.quadrotor import QUAT, RATE, ROTOR
 
@@ -207,7 +207,8 @@ class ULogRecorder:
         s = sim.state.tolist()  # plain floats: unpacking them is cheaper than numpy scalars
         sp, out = fc.setpoint, fc.output
         w0, x, y, z = s[QUAT]
-        yaw = float(quat.heading_of(sim.state[QUAT]))  # the kernel telemetry warmed up
+        # quat.heading_of's expression on the floats at hand (a kernel call costs more)
+        yaw = math.atan2(2.0 * (w0 * z + x * y), 1.0 - 2.0 * (y * y + z * z))
         thrust_n = out.thrust_n
         h = self._row_headers
         # one pack for the row (ROW_TOPICS, in order): header, timestamp, fields

@@ -529,11 +529,9 @@ class FlightController:
                 self._failsafe_action("ground-station link lost", Failsafe.LINK_LOSS, action)
         # manual control lost (only once sticks were seen), except in the modes
         # COM_RCL_EXCEPT names (checked each tick: leaving such a mode acts then)
-        except_bits = int(p["COM_RCL_EXCEPT"])
-        exempt = any(except_bits & bit and mode in names for bit, names in RCL_EXCEPT_MODES)
         if self.sticks is not None and now - self.sticks_wall_s > p["COM_RC_LOSS_T"] and \
                 not self.sticks_loss_handled and mode not in (modes.RTL, modes.LAND) and \
-                not exempt:
+                not self._rcl_exempt(mode):
             self.sticks_loss_handled = True  # once per loss
             act = int(p["NAV_RCL_ACT"])
             if act == 7:
@@ -567,6 +565,11 @@ class FlightController:
             if action is not None:
                 self._failsafe_action("geofence breached", Failsafe.GEOFENCE, action)
         self._check_estimator_failsafes()
+
+    def _rcl_exempt(self, mode) -> bool:
+        """Whether COM_RCL_EXCEPT exempts ``mode`` from the manual-control-loss failsafe."""
+        except_bits = int(self.params["COM_RCL_EXCEPT"])
+        return any(except_bits & bit and mode in names for bit, names in RCL_EXCEPT_MODES)
 
     def _on_fence(self, items) -> None:
         self.fence_areas = areas_from_items(items, self.geo)

@@ -312,8 +312,11 @@ class UdpTransport:
         self._batching = True
 
     #: with holding on, a batch flushed sooner than this after the previous one is held
-    #: for the next [ns]
-    HOLD_NS = 500_000
+    #: for the next [ns]. A send wakes the client: ~25-80 µs of CPU on a VM, more than a
+    #: tick; 2 ms bounds the syscalls of a 100x lockstep run by the data (a full 1200-byte
+    #: datagram every ~150 simulated ms) rather than the hold (PX4's MAVLink loop itself
+    #: sends every 1.5-10 ms: MAVLINK_MIN/MAX_INTERVAL, mavlink_main.h)
+    HOLD_NS = 2_000_000
 
     def flush(self) -> None:
         """End the batch: send what is pending, as few datagrams as fit.
