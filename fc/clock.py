@@ -131,6 +131,11 @@ class LockstepClock:
         """Forget the time origin (e.g. after a pause); the next tick starts now."""
         self._t0_ns = None
 
+    def wakes_at(self, tick: int) -> bool:
+        """Whether :meth:`wait_tick` for ``tick`` starts a wake-up (may wait), rather than
+        running the tick right after the previous one."""
+        return self.speedup is not None and not tick % self.ticks_per_wake
+
     def wait_tick(self, tick: int) -> int:
         """Wait until tick ``tick`` is due; return how late it starts [ns] (0 when free).
 

@@ -242,8 +242,24 @@ class Simulation:
                 if link is not None:
                     link.free_running(False)
             return
-        while scheduler.tick < end_tick and not self.stop_requested:
-            lateness = clock.wait_tick(scheduler.tick) if clock is not None else 0
-            tick(lateness, period)
-            if until is not None and until():
-                break
+        # paced, several ticks per wake-up: the telemetry of a wake-up's ticks goes out in
+        # one datagram per destination just before the loop sleeps (a send wakes the
+        # client: tens of µs of CPU each on a VM)
+        link = self.link if period is not None and \
+            getattr(clock, "ticks_per_wake", 1) > 1 and hasattr(clock, "wakes_at") else None
+        if link is not None:
+            link.hold_until_flush(True)
+        try:
+            while scheduler.tick < end_tick and not self.stop_requested:
+                if clock is None:
+                    lateness = 0
+                else:
+                    if link is not None and clock.wakes_at(scheduler.tick):
+                        link.flush()
+                    lateness = clock.wait_tick(scheduler.tick)
+                tick(lateness, period)
+                if until is not None and until():
+                    break
+        finally:
+            if link is not None:
+                link.hold_until_flush(False)

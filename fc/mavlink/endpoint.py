@@ -218,6 +218,19 @@ class MavlinkEndpoint:
         if not on:
             self.transport.flush_held()
 
+    def hold_until_flush(self, on: bool) -> None:
+        """A paced loop running several ticks per wake-up (fc/clock.py): telemetry of the
+        ticks of one wake-up goes out together, at :meth:`flush` (the loop calls it before
+        it sleeps), one datagram per destination instead of one per tick that had any.
+        Replies still go at once (after what is held). Turning it off sends what is held."""
+        self.transport.hold_all = bool(on)
+        if not on:
+            self.transport.flush_held()
+
+    def flush(self) -> None:
+        """Send whatever telemetry is held (hold_until_flush, free_running)."""
+        self.transport.flush_held()
+
     def __enter__(self) -> MavlinkEndpoint:
         return self
 
@@ -565,11 +578,16 @@ class MavlinkEndpoint:
         """HEARTBEAT to every destination (1 Hz); forget clients gone silent."""
         if self.fc.link_blocked:
             return
+        # a batch of its own: with holding on (free-running, or a paced wake-up of several
+        # ticks) it joins the telemetry's datagram instead of a send of its own
+        self.transport.begin_batch()
         try:
             self.send_payload("HEARTBEAT", self.telemetry.heartbeat())
             self.transport.forget_silent()
         except Exception:  # noqa: BLE001
             self.note_error("task_heartbeat")
+        finally:
+            self.transport.flush()
 
     # -- small messages --------------------------------------------------------------------
     def _on_heartbeat(self, msg, src: Source) -> None:

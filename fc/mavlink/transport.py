@@ -140,6 +140,9 @@ class UdpTransport:
         self.pending: dict[Destination, bytearray] = {}
         #: fill datagrams across ticks (see flush); off by default, set by the loop
         self.hold = False
+        #: hold every batch until :meth:`flush_held` (a paced loop's burst of ticks: one
+        #: datagram per destination per wake-up, sent before the loop sleeps)
+        self.hold_all = False
         self._flushed_ns = 0  # monotonic time of the last flush that sent
         #: the clock of the hold (wall time, ns); tests freeze it to make holding exact
         self.monotonic_ns = time.monotonic_ns
@@ -330,7 +333,7 @@ class UdpTransport:
         returns) and at :meth:`close`.
         """
         self._batching = False
-        if self.pending and not (
+        if self.pending and not self.hold_all and not (
                 self.hold and self.monotonic_ns() - self._flushed_ns < self.HOLD_NS):
             self.flush_held()
 

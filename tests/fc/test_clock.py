@@ -100,3 +100,52 @@ def test_simulated_time_and_state_do_not_depend_on_pacing(ticks_per_wake):
     sim.run(0.05, clock=paced(ft, ticks_per_wake=ticks_per_wake))
     assert sim.scheduler.tick == ref.scheduler.tick == 50
     assert np.array_equal(sim.state, ref.state)
+
+
+def _paced_link_run(ticks_per_wake: int):
+    """0.2 s of a simulated vehicle, paced by a fake clock, sending to a ground socket:
+    the frames it got (type, seq) and the datagrams; what is held at each wait-up."""
+    from fc.mavlink.endpoint import MavlinkEndpoint  # noqa: PLC0415
+    from tests.mavlink.gcs import Gcs  # noqa: PLC0415
+
+    g = Gcs()
+    sim = Simulation("x500")
+    ep = MavlinkEndpoint(sim.fc, outputs=[("127.0.0.1", g.port)])
+    ep.streams.set_interval(30, 2000, 0)  # ATTITUDE at 500 Hz: a batch every other tick
+    sim.attach_link(ep)
+    ft = FakeTime()
+    held_at_wait = []
+    idle = ft.idle
+
+    def waiting(s):
+        held_at_wait.append(bool(ep.transport.pending))
+        idle(s)
+
+    ft.idle = waiting
+    try:
+        sim.run(0.2, clock=paced(ft, ticks_per_wake=ticks_per_wake))
+        assert not ep.transport.pending and not ep.transport.hold_all  # all out at the end
+        datagrams = []
+        g.sock.settimeout(0.2)
+        try:
+            while True:
+                datagrams.append(g.sock.recvfrom(65536)[0])
+        except TimeoutError:
+            pass
+        frames = [(m.get_type(), m.get_seq()) for d in datagrams
+                  for m in g.mav.parse_buffer(d) or []]
+        return frames, datagrams, held_at_wait
+    finally:
+        ep.close()
+        g.close()
+
+
+def test_a_wake_up_sends_its_ticks_telemetry_in_one_datagram_before_it_sleeps():
+    """Paced, several ticks per wake-up: the frames of a wake-up's ticks go out together,
+    before the loop waits (nothing is held while it sleeps), the same frames in the same
+    order as one tick per wake-up sends, in no more datagrams than wake-ups."""
+    frames_1, datagrams_1, _ = _paced_link_run(1)
+    frames_4, datagrams_4, held = _paced_link_run(4)
+    assert frames_4 == frames_1 and len(frames_1) > 30
+    assert len(datagrams_4) <= 50 < 100 <= len(datagrams_1)  # 200 ticks, 50 wake-ups
+    assert held and not any(held)

@@ -1,0 +1,108 @@
+"""The telemetry task's idle ticks: it works only at the simulated times something is due
+(MavlinkEndpoint._next_wake_us, telemetry_idle_until_us), and the streams of every link
+keep their exact intervals in simulated time."""
+
+from __future__ import annotations
+
+import time
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from fc.mavlink.endpoint import MISSION_CHECK_US, MavlinkEndpoint
+
+from .fake_fc import FakeFC
+from .gcs import Gcs
+
+M = mavlink
+ATT = M.MAVLINK_MSG_ID_ATTITUDE
+
+
+def _attitude_ms(g: Gcs) -> list[int]:
+    return [m.time_boot_ms for m in g.collect(0.2, "ATTITUDE")]
+
+
+def test_the_task_works_exactly_at_the_due_ticks_and_each_link_keeps_its_interval():
+    """Two ground stations (the output, and a learned client with its own stream set),
+    every stream off but ATTITUDE: 400 Hz (2500 µs: gaps of 3, 2, 3, 2 ms) to the output,
+    7 ms to the client, no timing report. Over 3 simulated seconds the task has work at
+    exactly the ticks where one of the two is due or the 10 ms mission check falls, and
+    each client gets its own ATTITUDE at exactly its own interval."""
+    fc = FakeFC()
+    fc.params.set("FC_TIMING_RPT", 0.0)
+    a = Gcs()
+    ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", a.port)])
+    b = Gcs(245, 190, vehicle=ep.local_addresses[0])
+    try:
+        ep.streams.interval_us[:] = [0] * len(ep.streams.interval_us)
+        ep.streams.next_due_us = -1
+        b.send(b.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        deadline = time.monotonic() + 2.0
+        while len(ep.transport.dests) < 2 and time.monotonic() < deadline:
+            ep.task_receive()  # b becomes a known client
+        (dest_b,) = [d for d in ep.transport.dests.values() if not d.permanent]
+        assert ep.streams.set_interval(ATT, 2500, fc.time_us) == 2500
+        assert ep.streams_for(dest_b).set_interval(ATT, 7000, fc.time_us) == 7000
+        ep.task_telemetry()  # tick 0: starts every stream
+        a.drain()
+        b.drain()
+        worked = []
+        for _ in range(3000):
+            fc.tick()
+            now = fc.time_us
+            if ep.telemetry_idle_until_us() <= now:
+                worked.append(now)
+            sent = ep.stats.tx_msgs
+            ep.task_telemetry()
+            if ep.stats.tx_msgs != sent:
+                assert worked and worked[-1] == now  # never sends on a tick it called idle
+        a_times, b_times = set(), set()
+        t = 0
+        while t < 3_000_000:  # deadline accumulation (fc/mavlink/streams.py)
+            t += 2500
+            a_times.add(-(-t // 1000) * 1000)  # the first 1 ms tick at or after it
+        b_times = set(range(7000, 3_000_001, 7000))
+        checks = set(range(MISSION_CHECK_US, 3_000_001, MISSION_CHECK_US))
+        # the timing report is off: its parameter is looked at again once a second
+        params = set(range(1_000_000, 3_000_001, 1_000_000))
+        assert worked == sorted(a_times | b_times | checks | params)
+        att_a, att_b = _attitude_ms(a), _attitude_ms(b)
+        gaps_a = [y - x for x, y in zip(att_a, att_a[1:], strict=False)]
+        assert len(att_a) == 1200 and sum(gaps_a) == 2997
+        assert set(gaps_a) == {2, 3} and gaps_a.count(3) in (599, 600)
+        assert len(att_b) == 428 and {y - x for x, y in zip(att_b, att_b[1:],
+                                                            strict=False)} == {7}
+    finally:
+        ep.close()
+        a.close()
+        b.close()
+
+
+def test_an_event_or_a_new_interval_is_handled_at_the_next_tick():
+    """Between due ticks the task idles, but a STATUSTEXT from the flight controller and
+    a SET_MESSAGE_INTERVAL (StreamScheduler.on_change) are acted on at the next tick."""
+    fc = FakeFC()
+    g = Gcs()
+    ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
+    try:
+        ep.streams.interval_us[:] = [0] * len(ep.streams.interval_us)
+        ep.streams.next_due_us = -1
+        ep.task_telemetry()
+        fc.tick()
+        ep.task_telemetry()  # the next wake-up is the mission check, 10 ms from the start
+        assert ep.telemetry_idle_until_us() > fc.time_us
+        fc.statustext(6, "hello")
+        assert ep.telemetry_idle_until_us() == fc.time_us
+        fc.tick()
+        ep.task_telemetry()
+        assert [m.text for m in g.collect(0.2, "STATUSTEXT")] == ["hello"]
+        assert ep.telemetry_idle_until_us() > fc.time_us
+        ep.streams.set_interval(ATT, 5000, fc.time_us)
+        assert ep.telemetry_idle_until_us() <= fc.time_us
+        for _ in range(21):
+            fc.tick()
+            ep.task_telemetry()
+        stamps = _attitude_ms(g)
+        assert stamps == [3, 7, 12, 17, 22]  # due from 2 ms (when set), every 5 ms
+    finally:
+        ep.close()
+        g.close()
