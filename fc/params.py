@@ -403,7 +403,43 @@ def _sensor_param_specs(airframe) -> tuple[ParamSpec, ...]:
                     f"[{spec.min}, {spec.max}] {spec.unit}")
             spec = replace(spec, default=value)
         specs.append(spec)
-    return (*specs, *EKF_PARAMS)
+    return (*specs, *EKF_PARAMS, *_drag_param_specs(airframe))
+
+
+def _drag_param_specs(airframe) -> tuple[ParamSpec, ...]:
+    """EKF2's drag fusion (fc/estimator/wind.py; PX4 src/modules/ekf2/params_drag.yaml and
+    params_wind.yaml: names, units, ranges, tests/fc/test_px4_params.py). The
+    coefficients' defaults are the airframe's own drag (PX4's defaults 0.15 1/s and
+    100 kg/m^2 without one): EKF2_MCOEF the linear drag per mass, the mean of body x and
+    y (drag_n_s_m / mass_kg), EKF2_BCOEF_* the ballistic coefficient of the quadratic
+    drag, rho0 m / (2 c) at the sea-level density (wind.RHO0), 0 = off when the airframe
+    has none (and at most 200)."""
+    mcoef, bcoef = 0.15, [100.0, 100.0]
+    if airframe is not None:
+        d, c = airframe.drag_n_s_m, airframe.drag_quad_n_s2_m2
+        mcoef = min(max(0.5 * (float(d[0]) + float(d[1])) / airframe.mass_kg, 0.0), 1.0)
+        bcoef = [0.0 if c[i] <= 0.0 else min(0.5 * 1.225 * airframe.mass_kg / float(c[i]),
+                                             200.0) for i in (0, 1)]
+    src = "the airframe's drag" if airframe is not None else "PX4's default"
+    return (
+        ParamSpec("EKF2_DRAG_CTRL", I, 1, 0, 1, "",
+                  "Multirotor wind estimation from the drag specific force (PX4 default 0; on "
+                  "here: the simulated thrust is along body z exactly, what the model needs)",
+                  values={0: "disabled", 1: "enabled"}),
+        ParamSpec("EKF2_DRAG_NOISE", R, 2.5, 0.5, 10.0, "(m/s^2)^2",
+                  "Specific drag force observation noise variance"),
+        ParamSpec("EKF2_BCOEF_X", R, round(bcoef[0], 3), 0.0, 200.0, "kg/m^2",
+                  f"X-axis ballistic coefficient for wind estimation, 0 = off (PX4 default "
+                  f"100; here {src})"),
+        ParamSpec("EKF2_BCOEF_Y", R, round(bcoef[1], 3), 0.0, 200.0, "kg/m^2",
+                  f"Y-axis ballistic coefficient for wind estimation, 0 = off (PX4 default "
+                  f"100; here {src})"),
+        ParamSpec("EKF2_MCOEF", R, round(mcoef, 4), 0.0, 1.0, "1/s",
+                  f"Propeller momentum drag coefficient for wind estimation (PX4 default "
+                  f"0.15; here {src})"),
+        ParamSpec("EKF2_WIND_NSD", R, 0.05, 0.0, 1.0, "m/s^2/sqrt(Hz)",
+                  "Process noise spectral density for wind velocity prediction"),
+    )
 
 
 def sensor_values(airframe=None, **changes: float) -> dict[str, float]:

@@ -112,9 +112,14 @@ class Simulation:
         self.fc.failure_sink = self._inject_failure
         self.fc.truth_accel_source = self._true_specific_force
         self.motor_failure = np.ones(4)  # injected thrust factors (fc/failures.py)
-        # WIND_COV: the truth estimator knows the plant's wind; the EKF estimates none (as
-        # PX4's EKF2 without airspeed or drag fusion), so it reports no wind source
-        self.fc.wind_source = self._true_wind if int(params["FC_EST_TYPE"]) != EKF else None
+        # WIND_COV: the truth estimator knows the plant's wind; the EKF's estimate is from
+        # the drag (fc/estimator/wind.py), fused while the land detector says in the air
+        if int(params["FC_EST_TYPE"]) == EKF:
+            wind = self.fc.estimator.wind
+            wind.in_air = lambda: not self.fc.landed
+            self.fc.wind_source = wind.estimate
+        else:
+            self.fc.wind_source = self._true_wind
         params.subscribe(("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT"), self._on_battery_param)
         self._on_battery_param("", 0)
         self.link = None

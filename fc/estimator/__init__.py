@@ -3,7 +3,8 @@
 - ``truth`` (0, default): the plant's true state, a perfect estimate (ideal mode: the
   comparisons of the control laws and the exact-number tests use it).
 - ``ekf`` (1): :class:`fc.estimator.ekf.Ekf` fed by the simulated sensors (sim/sensors.py):
-  IMU every tick, baro 20 Hz, mag 50 Hz, GPS 8 Hz with its latency.
+  IMU every tick, baro 20 Hz, mag 50 Hz, GPS 8 Hz with its latency; beside it the wind
+  from the drag (:class:`fc.estimator.wind.WindEstimator`, EKF2_DRAG_CTRL).
 
 Both implement :class:`Estimator`: ``update(time_us) -> ndarray`` in the plant's state
 layout (sim/layout.py STATE), preflight and health for the commander and telemetry, and
@@ -19,6 +20,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from fc.estimator.ekf import ES, Ekf
+from fc.estimator.wind import WindEstimator
 from sim.layout import IMU_SLICES
 from sim.sensors import GpsReading, Sensors, isa_altitude_m
 
@@ -115,6 +117,8 @@ class EkfEstimator:
         self.geo = geo
         self.home_alt_m = geo.home[2]
         self.ekf = Ekf(params, sensors.field_ned_gauss, gravity_m_s2, imu_dt_s)
+        #: the wind from the drag the accelerometer reads (EKF2_DRAG_CTRL, wind.py)
+        self.wind = WindEstimator(self.ekf, params, imu_dt_s)
         self.out = self.ekf.out
         self.have_fix = False
         self.gps: GpsReading | None = None
@@ -139,6 +143,7 @@ class EkfEstimator:
                           (0.0, 0.0, -(s.baro_alt_amsl_m - self.home_alt_m)))
             return self.out
         ekf.predict(imu[IMU_SLICES.gyro_frd_rad_s], imu[IMU_SLICES.accel_frd_m_s2], time_us)
+        self.wind.sample(imu)
         if s.new_baro and "baro" not in self.blocked:
             ekf.fuse_baro(isa_altitude_m(s.baro_pa) - self.home_alt_m)
         if s.new_mag and "mag" not in self.blocked:

@@ -61,6 +61,8 @@ EKF2_GNSS_115 = ("src/modules/ekf2/params_gnss.yaml, PX4 1.15 (PX4 1.18 moves it
 EKF2_BARO = "src/modules/ekf2/params_barometer.yaml @ 11944d1790a546f825f2d90f690d28809ebe06b2"
 EKF2_MAG = "src/modules/ekf2/params_magnetometer.yaml @ 11944d1790a546f825f2d90f690d28809ebe06b2"
 EKF2_C = "src/modules/ekf2/ekf2_params.c @ 014b89c74117e57138c8a77c573496e9e2337692"
+EKF2_DRAG = "src/modules/ekf2/params_drag.yaml @ 15c4f0887da95b50c9b17e2a64dabe42dbd7a683"
+EKF2_WIND = "src/modules/ekf2/params_wind.yaml @ 1e944a5a8cc08b2bd95dc978ce006eb5a1980128"
 
 DISABLED_HOLD_RTL_LAND = {0: "Disabled", 1: "Hold mode", 2: "Return mode", 3: "Land mode",
                           5: "Terminate", 6: "Disarm"}
@@ -142,6 +144,12 @@ PX4 = {
     "EKF2_ANGERR_INIT": (F, 0.1, 0.0, 0.5, "rad", None, EKF2),
     "EKF2_GBIAS_INIT": (F, 0.1, 0.0, 0.2, "rad/s", None, EKF2_C),
     "EKF2_ABIAS_INIT": (F, 0.2, 0.0, 0.5, "m/s^2", None, EKF2_C),
+    "EKF2_DRAG_CTRL": (I, 0, 0, 1, "", BOOLEAN, EKF2_DRAG),
+    "EKF2_DRAG_NOISE": (F, 2.5, 0.5, 10.0, "(m/s^2)^2", None, EKF2_DRAG),
+    "EKF2_BCOEF_X": (F, 100.0, 0.0, 200.0, "kg/m^2", None, EKF2_DRAG),
+    "EKF2_BCOEF_Y": (F, 100.0, 0.0, 200.0, "kg/m^2", None, EKF2_DRAG),
+    "EKF2_MCOEF": (F, 0.15, 0.0, 1.0, "1/s", None, EKF2_DRAG),
+    "EKF2_WIND_NSD": (F, 0.05, 0.0, 1.0, "m/s^2/sqrt(Hz)", None, EKF2_WIND),
 }
 
 # (name, field): why this vehicle differs; a narrower range refuses values PX4 would take
@@ -151,6 +159,13 @@ DEVIATIONS = {
                                     "IMUs and doubles the time to armable (tilt sigma 0.05 rad)",
     ("EKF2_ABIAS_INIT", "default"): "0.4 m/s^2: about twice the simulated accelerometer's "
                                     "turn-on bias sigma (SIM_ACC_B0 0.196 m/s^2)",
+    ("EKF2_DRAG_CTRL", "default"): "1: the simulated thrust is along body z exactly (what "
+                                   "drag fusion needs), so the EKF reports the wind",
+    ("EKF2_BCOEF_X", "default"): "the airframe's quadratic drag as rho0 m / (2 c); 0 (off) "
+                                 "for the x500, whose drag is linear only",
+    ("EKF2_BCOEF_Y", "default"): "as EKF2_BCOEF_X",
+    ("EKF2_MCOEF", "default"): "the airframe's linear drag per mass (x500: 0.25 N s/m / 2 kg "
+                               "= 0.125 1/s)",
     ("SYS_AUTOSTART", "default"): "4001, the id PX4 SITL's generic quadcopter boots with",
     ("MIS_TAKEOFF_ALT", "min"): "0.5 m: a takeoff below it would not leave the land detector",
     ("MIS_TAKEOFF_ALT", "max"): "100 m",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from collections import defaultdict
 
 import numpy as np
@@ -329,19 +330,49 @@ def test_wind_cov_reports_the_true_wind_of_the_simulation():
     assert msg.time_usec == sim.fc.time_us
 
 
-def test_wind_cov_with_the_ekf_reports_no_estimate():
-    """The EKF estimates no wind (as PX4's EKF2 without airspeed or drag fusion): WIND_COV
-    says zero wind of unknown (NaN) variance, not the plant's true wind."""
-    from fc.params import ParamStore, build_specs
-    from fc.runner import Simulation
-    from sim.airframe import load_airframe
+def test_wind_cov_with_the_ekf_reports_its_drag_estimate_over_udp():
+    """FC_EST_TYPE 1: on the ground zero wind of unknown (NaN) variance (the drag model
+    holds in the air only); hovering at 10 m in 6 m/s from the west, WIND_COV read by
+    pymavlink over UDP on 127.0.0.1 (MAV_CMD_REQUEST_MESSAGE) carries the drag estimate
+    (fc/estimator/wind.py) as PX4 sends it: north/east within 0.1 m/s of (0, 6) (an
+    accelerometer without bias, tests/fc/test_wind_estimate.py CLEAN), wind_z 0,
+    var_horiz = var_north + var_east of the filter, var_vert 0."""
+    from pymavlink.dialects.v20 import common as M
 
-    af = load_airframe("x500")
-    params = ParamStore(build_specs(af))
-    params.set("FC_EST_TYPE", 1)
-    sim = Simulation(af, params=params, disturbances={
-        "params": {"SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 270.0, "SIM_WIND_T": 1}})
-    sim.run(0.05)
+    from fc.mavlink import MavlinkEndpoint
+    from tests.fc.test_ekf_flight import ekf_sim, fly_up
+    from tests.fc.test_wind_estimate import CLEAN
+    from tests.mavlink.gcs import Gcs
+
+    sim = ekf_sim(SIM_WIND_SPD=6.0, SIM_WIND_DIR=270.0, SIM_WIND_T=1, **CLEAN)
+    sim.run(0.5)
     msg = _wind_cov(sim)
     assert (msg.wind_x, msg.wind_y, msg.wind_z) == (0.0, 0.0, 0.0)
     assert math.isnan(msg.var_horiz) and math.isnan(msg.var_vert)
+    fly_up(sim, 10.0)
+    sim.run(10.0)
+    gcs = Gcs(255, 190)
+    ep = MavlinkEndpoint(sim.fc, outputs=[("127.0.0.1", gcs.port)], bind_ports=[0])
+    sim.attach_link(ep)
+    gcs.vehicle = ep.local_addresses[0]
+    try:
+        gcs.command_long(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_WIND_COV, 0, 0, 0, 0, 0,
+                         0)
+        msg = None
+        for _ in range(50):
+            time.sleep(0.002)
+            sim.run(0.002)
+            msg = gcs.recv_match("WIND_COV", timeout=0.01)
+            if msg is not None:
+                break
+        assert msg is not None
+        w = sim.fc.estimator.wind
+        assert (msg.wind_x, msg.wind_y) == pytest.approx((0.0, 6.0), abs=0.1)
+        assert (msg.wind_x, msg.wind_y) == pytest.approx(tuple(w.x[0:2]), abs=1e-3)
+        assert msg.wind_z == 0.0 and msg.var_vert == 0.0
+        assert msg.var_horiz == pytest.approx(w.P[0, 0] + w.P[1, 1], rel=1e-3)
+        assert 0.0 < msg.var_horiz < 2.0
+        assert msg.wind_alt == pytest.approx(488.0 + 10.0, abs=0.5)
+    finally:
+        ep.close()
+        gcs.close()
