@@ -19,7 +19,9 @@ not learnt. ``β`` stands for what EKF2's joint covariance knows and a decoupled
 would otherwise forget: a horizontal accel bias reads exactly like drag, so in hover at a
 fixed heading the wind is known only to ``σ_β / EKF2_MCOEF`` (yawing, or flying at other
 headings, separates them as it separates the EKF's own bias from tilt). ``β`` starts with
-the EKF's x/y bias covariance and walks with ``EKF2_ACC_B_NOISE``; the wind walks with
+the EKF's x/y bias covariance and walks with ``EKF2_ACC_B_NOISE``; when the EKF learns its
+bias (yawing separates bias from tilt there too) β moves with it and takes the EKF's
+variance (a pseudo-measurement, :meth:`WindEstimator._follow_the_ekf_bias`); the wind walks with
 ``EKF2_WIND_NSD`` (EKF2's wind process noise) from ``WIND_INIT_SD_M_S``.
 
 Rate. The accelerometer is averaged over ``DRAG_SAMPLE_PREDICTS`` EKF prediction periods
@@ -61,6 +63,11 @@ BCOEF_MIN_KG_M2, MCOEF_MIN_1_S = 1.0, 0.001
 #: reported uncertainty (the NEES test), the first samples pull the estimate there at once
 WIND_INIT_SD_M_S = 10.0
 
+#: the EKF's bias variance below β's by this factor counts as news about β (a yaw, a
+#: thrust change); the EKF's slow drift in hover (its tilt-bias correlation, not
+#: knowledge of the bias) does not, so β stays the conservative prior there
+BETA_NEWS_RATIO = 2.0
+
 AX, AY = IMU_SLICES.accel_frd_m_s2.start, IMU_SLICES.accel_frd_m_s2.start + 1
 W, B = slice(0, 2), slice(2, 4)  # state: wind N/E, residual bias body x/y
 
@@ -95,6 +102,7 @@ class WindEstimator:
         self.rejected = 0
         self._ax = self._ay = 0.0
         self._n = 0
+        self._bias_ref = np.zeros(2)  # the EKF's x/y accel bias β is relative to
 
     # -- per IMU sample ------------------------------------------------------------------
     def sample(self, imu) -> None:
@@ -117,7 +125,30 @@ class WindEstimator:
         self.P[W, W] = np.eye(2) * WIND_INIT_SD_M_S**2
         b = ES.accel_bias_m_s2.start
         self.P[B, B] = self.ekf.P[b:b + 2, b:b + 2]
+        self._bias_ref[:] = self.ekf.nom[NS.accel_bias_m_s2][0:2]
         self.started = True
+
+    def _follow_the_ekf_bias(self) -> None:
+        """β is the bias the EKF has not learnt. When the EKF's estimate moves by Δ (it
+        learns the x/y bias from yawing or thrust changes: gravity and GPS, information
+        independent of the drag), the residual moves by −Δ; and when the EKF's bias
+        variance falls below half of β's, that is news about β: "β = 0 to the EKF's variance",
+        fused as a pseudo-measurement of variance ``R = 1 / (1/P_ekf − 1/P_β)`` so that
+        β's variance becomes the EKF's (the wind, correlated with β, moves with it)."""
+        b_now = self.ekf.nom[NS.accel_bias_m_s2][0:2]
+        self.x[B] -= b_now - self._bias_ref
+        self._bias_ref[:] = b_now
+        b = ES.accel_bias_m_s2.start
+        for i in (2, 3):
+            p_ekf, p_beta = self.ekf.P[b + i - 2, b + i - 2], self.P[i, i]
+            if not p_beta > BETA_NEWS_RATIO * p_ekf > 0.0:
+                continue
+            r = 1.0 / (1.0 / p_ekf - 1.0 / p_beta)
+            k = self.P[:, i] / (p_beta + r)
+            self.x -= k * self.x[i]
+            a = np.eye(4)
+            a[:, i] -= k
+            self.P = a @ self.P @ a.T + r * np.outer(k, k)
 
     def step(self, accel_x_m_s2: float, accel_y_m_s2: float, dt_s: float) -> None:
         """Predict over ``dt_s``, then fuse the mean body-x/y specific force of it."""
@@ -135,6 +166,7 @@ class WindEstimator:
         self.P[1, 1] += q_w
         self.P[2, 2] += q_b
         self.P[3, 3] += q_b
+        self._follow_the_ekf_bias()
         if self.in_air():
             self._fuse(accel_x_m_s2, accel_y_m_s2)
 

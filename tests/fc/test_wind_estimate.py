@@ -93,10 +93,10 @@ def test_reported_variance_is_finite_and_shrinks(from_west):
 def test_nees_of_the_wind_over_seeds_within_chi_square_bounds():
     """The default sensors (turn-on bias on), the EKF's bias prior matched to it: the wind
     error is mostly that bias over EKF2_MCOEF (~1.6 m/s per axis), and the filter's 2x2
-    wind covariance says as much: the mean NEES of 6 seeds (12 degrees of freedom) inside
-    the two-sided 95 % chi-square interval [0.73, 3.89] (measured 3.25; seeds 1-8: 2.7)."""
+    wind covariance says as much: the mean NEES of 8 seeds (16 degrees of freedom) inside
+    the two-sided 95 % chi-square interval [0.86, 3.61] (measured 2.94)."""
     nees = []
-    for seed in range(1, 7):
+    for seed in range(1, 9):
         sim, _ = hover_in_wind(5.0, 30.0 * seed, seed=seed, hover_s=10.0,
                                EKF2_ABIAS_INIT=0.196)
         w = sim.fc.estimator.wind
@@ -105,6 +105,24 @@ def test_nees_of_the_wind_over_seeds_within_chi_square_bounds():
     dof = 2 * len(nees)
     lo, hi = chi2.ppf(0.025, dof) / len(nees), chi2.ppf(0.975, dof) / len(nees)
     assert lo <= np.mean(nees) <= hi, nees
+
+
+def test_yawing_separates_the_accel_bias_from_the_wind():
+    """The default sensors, seed 4 (turn-on bias -0.32, +0.33 m/s^2 body x/y): hovering at
+    one heading the estimate is ~3.5 m/s off, inside its own 3 sigma; two yaws (90 deg,
+    then 180 deg, 4 s each: Reposition in place) let the EKF learn its x/y bias from
+    gravity, the wind filter's residual-bias state follows, and the estimate comes within
+    0.5 m/s (measured 0.22 m/s), its sigma a third or less of before."""
+    sim, _ = hover_in_wind(5.0, 270.0, seed=4, hover_s=5.0)
+    w = sim.fc.estimator.wind
+    before, sd_before = error_m_s(sim), np.sqrt(np.diag(w.P)[0:2])
+    assert np.hypot(*before) > 1.5 and (np.abs(before) <= 3.0 * sd_before).all()
+    for yaw in (math.pi / 2, math.pi):
+        assert sim.fc.cmd_reposition(math.nan, math.nan, math.nan, yaw_rad=yaw)[0] == 0
+        sim.run(4.0)
+    after, sd_after = error_m_s(sim), np.sqrt(np.diag(w.P)[0:2])
+    assert np.hypot(*after) <= 0.5 and (np.abs(after) <= 3.0 * sd_after).all()
+    assert (sd_after <= sd_before / 3.0).all()
 
 
 def test_on_the_ground_and_with_drag_fusion_off_no_estimate():
