@@ -175,6 +175,13 @@ class FlightController:
 
         self.offboard_sp: Setpoint | None = None
         self.offboard_wall_s = -math.inf
+        #: the latest offboard rotor command [rad/s] (set_rotor_command); it and
+        #: ``offboard_sp`` are never both set: the latest offboard input wins
+        self.offboard_rotor_cmd: np.ndarray | None = None
+        #: rotor speeds [rad/s] the motors task applies as they are, bypassing the laws
+        #: and the mixer (offboard rotor commands); None whenever it is not in use, so
+        #: ``direct_rotor_cmd is not None`` tells that the control laws are not flying
+        self.direct_rotor_cmd: np.ndarray | None = None
         #: the latest MANUAL_CONTROL (fc.manual.Sticks) and when it came [s wall]
         self.sticks: Sticks | None = None
         self.sticks_wall_s = -math.inf
@@ -383,6 +390,13 @@ class FlightController:
         if not self.armed:
             self.rotor_cmd_rad_s[:] = 0.0
             self.saturated = False
+        elif self.direct_rotor_cmd is not None:
+            # the commanded rotor speeds as they are; the output is what they produce
+            # (A Ω², for telemetry and the land detector)
+            self.rotor_cmd_rad_s[:] = self.direct_rotor_cmd
+            self.saturated = False
+            wrench = self.airframe.allocation_matrix @ (self.direct_rotor_cmd ** 2)
+            self.output = ControlOutput(float(wrench[0]), wrench[1:4], self.est[QUAT].copy())
         elif not self.controller_active:
             self.rotor_cmd_rad_s[:] = self.idle_rad_s
             self.saturated = False
@@ -391,7 +405,25 @@ class FlightController:
             self.saturated = self.mixer.mix_into(out.thrust_n, out.torque_frd_nm,
                                                  self.rotor_cmd_rad_s)
 
+    def _update_direct_rotor_cmd(self) -> None:
+        """Offboard rotor commands take the motors from the laws while they are the latest
+        offboard input, in OFFBOARD, armed; stale ones keep flying until the offboard loss
+        failsafe (COM_OF_LOSS_T) leaves OFFBOARD, but on the ground they stop at once (the
+        failsafes act in the air only). Handing back engages the laws at once, bumpless
+        (from the rotors' thrust and the attitude now)."""
+        cmd = self.offboard_rotor_cmd if self.armed and self.px4_mode == modes.OFFBOARD \
+            else None
+        if cmd is not None and self.landed and \
+                self.wall_clock() - self.offboard_wall_s > self.params["COM_OF_LOSS_T"]:
+            cmd = None
+        if cmd is not None:
+            self.controller_active = False
+        elif self.direct_rotor_cmd is not None and not self.landed and self.armed:
+            self.engage()
+        self.direct_rotor_cmd = cmd
+
     def task_position(self) -> None:
+        self._update_direct_rotor_cmd()
         if self.px4_mode == modes.OFFBOARD and self.offboard_sp is not None:
             # the latest offboard setpoint, at the position rate (PX4's mc_pos_control
             # takes trajectory_setpoint each step; the navigator only starts the law)
@@ -470,7 +502,7 @@ class FlightController:
         # an estimated height is only known to its uncertainty (3 sigma; 0 on truth)
         alt_tol_m = LANDED_ALT_M + 3.0 * (0.0 if est is None else est.height_sd_m)
         on_ground = alt_m < alt_tol_m and speed < LANDED_SPEED_M_S
-        if self.controller_active and on_ground:
+        if (self.controller_active or self.direct_rotor_cmd is not None) and on_ground:
             # touching the ground counts as landed only when the law is not trying to climb
             on_ground = self.output.thrust_n < LANDED_THRUST_FRACTION * self.airframe.mass_kg * \
                 self.airframe.gravity_m_s2 and self.navigator.wants_ground()
@@ -493,7 +525,8 @@ class FlightController:
             self.landed_state = Landed.IN_AIR
 
     def _auto_disarm(self) -> None:
-        if not self.armed or not self.landed or self.controller_active:
+        if not self.armed or not self.landed or self.controller_active or \
+                self.direct_rotor_cmd is not None:
             return
         since_land = self.params["COM_DISARM_LAND"]
         preflight = self.params["COM_DISARM_PRFLT"]
@@ -685,6 +718,7 @@ class FlightController:
     def _disarm(self, why: str) -> None:
         self.armed = False
         self.controller_active = False
+        self.direct_rotor_cmd = None
         self.rotor_cmd_rad_s[:] = 0.0
         self.output = _zero_output()
         self.statustext(Severity.INFO, f"Disarmed ({why})")
@@ -695,6 +729,8 @@ class FlightController:
         old = self.px4_mode
         self.px4_mode = (int(mode[0]), int(mode[1]))
         self.mode_label = label
+        if self.px4_mode != modes.OFFBOARD:
+            self.direct_rotor_cmd = None  # the new mode's script engages the laws
         if old != self.px4_mode:
             if self.announce_modes:
                 self.statustext(Severity.INFO, f"Mode {modes.mode_name(self.px4_mode)}")
@@ -821,6 +857,30 @@ class FlightController:
         except SetpointError as exc:
             return False, f"Offboard setpoint refused: {exc}"
         self.offboard_sp = sp
+        self.offboard_rotor_cmd = None
+        self.offboard_wall_s = self.wall_clock()
+        return True, ""
+
+    def set_rotor_command(self, cmd, normalized: bool = True) -> tuple[bool, str]:
+        """Accept an offboard rotor command: four rotor speeds, motor order of the frame,
+        as fractions 0..1 of the maximum rotor speed (``actuator_outputs``' scale) or in
+        rad/s (``normalized=False``). In OFFBOARD, armed, the motors task applies them as
+        they are (``direct_rotor_cmd``), bypassing the laws and the mixer; a speed below
+        the airframe's minimum is raised to it. Arming, the failsafes and the offboard
+        timeout (COM_OF_LOSS_T) apply as to any offboard setpoint."""
+        try:
+            a = np.array(cmd, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            return False, "Rotor command refused: not 4 numbers"
+        if a.shape != (4,) or not np.isfinite(a).all():
+            return False, "Rotor command refused: need 4 finite values"
+        top = 1.0 if normalized else self.airframe.rotor_speed_max_rad_s
+        if (a < 0.0).any() or (a > top).any():
+            unit = "0..1" if normalized else f"0..{top:g} rad/s"
+            return False, f"Rotor command refused: outside {unit}"
+        speed = a * self.airframe.rotor_speed_max_rad_s if normalized else a
+        self.offboard_rotor_cmd = np.maximum(speed, self.airframe.rotor_speed_min_rad_s)
+        self.offboard_sp = None
         self.offboard_wall_s = self.wall_clock()
         return True, ""
 

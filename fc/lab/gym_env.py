@@ -14,8 +14,18 @@ flies ``1 / control_hz`` of simulated time in lockstep. Action levels (``action=
 - ``"attitude"``: ``[roll, pitch, yaw, thrust]`` in [-1, 1]: roll and pitch times
   ``tilt_max_rad``, yaw times π, thrust (a + 1)/2 of the airframe's maximum; flown by the
   selected law's attitude loop (``Setpoint.attitude``).
+- ``"rates"``: ``[roll rate, pitch rate, yaw rate, thrust]`` in [-1, 1]: body rates (FRD)
+  times ``rate_max_rad_s``, thrust (a + 1)/2 of the maximum; flown by the selected law's
+  rate loop (``Setpoint.rates``: ``τ = −K (ω − ω_d) + ω × I ω``, docs/CONTROL.md).
+- ``"rotors"``: four rotor commands in [-1, 1], motor order of the frame: (a + 1)/2 of the
+  maximum rotor speed, applied by the motors task as they are, bypassing the laws and the
+  mixer (``FlightController.set_rotor_command``; the plant's motor lag and thrust
+  ``k_T Σ ω²`` follow).
 - ``"position"``: ``[north, east, down]`` in [-1, 1] times ``offset_m``: a position
   setpoint relative to the task's target, flown by the position loop.
+
+Every level starts an episode hovering on the selected law (the first step's action takes
+over) and keeps the flight controller's arming, failsafes and land detector.
 
 Observation (float32, 13): position error to the target (NED, m), velocity error (NED,
 m/s), the attitude quaternion (w x y z, FRD to NED), the body rates (FRD, rad/s), from the
@@ -40,7 +50,13 @@ import numpy as np
 from gymnasium import spaces
 
 from fc.control.setpoint import Setpoint
-from fc.lab.flight import DOWN, ReferenceSource, build_simulation, start_offboard
+from fc.lab.flight import (
+    DOWN,
+    ReferenceRefused,
+    ReferenceSource,
+    build_simulation,
+    start_offboard,
+)
 from fc.lab.trajectories import make_trajectory
 from fc.waypoints import Trajectory
 from sim import quat
@@ -54,7 +70,9 @@ OBS_SIZE = STATE.rotor_rad_s
 OBS = STATE_SLICES
 #: reward of the step that ends an episode by a crash or a lost vehicle
 CRASH_PENALTY = 100.0
-ACTIONS = ("attitude", "position")
+ACTIONS = ("attitude", "rates", "rotors", "position")
+#: action vector length per level
+ACTION_SIZE = {"attitude": 4, "rates": 4, "rotors": 4, "position": 3}
 TASKS = ("hover", "track")
 
 
@@ -63,11 +81,24 @@ class _Held(Trajectory):
 
     duration_s = math.inf
 
-    def __init__(self, sp: Setpoint):
+    def __init__(self, sp: Setpoint | np.ndarray):
         self.sp = sp
 
-    def sample(self, t_s: float) -> Setpoint:
+    def sample(self, t_s: float) -> Setpoint | np.ndarray:
         return self.sp
+
+
+class _AgentSource(ReferenceSource):
+    """The agent's latest action as the in-process offboard program sends it: a Setpoint
+    through ``set_position_target``, rotor commands (0..1) through ``set_rotor_command``."""
+
+    def send(self, t_s: float) -> None:
+        sp = self.setpoint(t_s)
+        fc = self.sim.fc
+        ok, why = fc.set_position_target(sp) if isinstance(sp, Setpoint) else \
+            fc.set_rotor_command(sp)
+        if not ok:
+            raise ReferenceRefused(f"t = {t_s:.3f} s: {why}")
 
 
 class QuadrotorEnv(gym.Env):
@@ -79,7 +110,7 @@ class QuadrotorEnv(gym.Env):
                  controller: str = "quat", control_hz: int = 50, episode_s: float = 10.0,
                  disturbances: dict | None = None, start_spread_m: float = 0.5,
                  tilt_max_rad: float = math.radians(30.0), offset_m: float = 5.0,
-                 max_error_m: float = 10.0):
+                 max_error_m: float = 10.0, rate_max_rad_s: float = math.radians(100.0)):
         if task not in TASKS:
             raise ValueError(f"task must be one of {TASKS}, got {task!r}")
         if action not in ACTIONS:
@@ -93,7 +124,8 @@ class QuadrotorEnv(gym.Env):
         self.start_spread_m = float(start_spread_m)
         self.tilt_max_rad, self.offset_m = float(tilt_max_rad), float(offset_m)
         self.max_error_m = float(max_error_m)
-        n = 4 if action == "attitude" else 3
+        self.rate_max_rad_s = float(rate_max_rad_s)  # PX4's MC_ACRO_*_MAX default, 100 deg/s
+        n = ACTION_SIZE[action]
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(OBS_SIZE,), dtype=np.float32)
         if task == "track":
@@ -117,12 +149,17 @@ class QuadrotorEnv(gym.Env):
         obs[OBS.vel_ned_m_s] -= vel_t
         return obs.astype(np.float32)
 
-    def _setpoint(self, action) -> Setpoint:
+    def _setpoint(self, action) -> Setpoint | np.ndarray:
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         if self.action_level == "attitude":
             q = quat.from_euler(a[0] * self.tilt_max_rad, a[1] * self.tilt_max_rad,
                                 a[2] * math.pi)
             return Setpoint.attitude(q, 0.5 * (a[3] + 1.0) * self.airframe.max_thrust_n)
+        if self.action_level == "rates":
+            return Setpoint.rates(a[:3] * self.rate_max_rad_s,
+                                  0.5 * (a[3] + 1.0) * self.airframe.max_thrust_n)
+        if self.action_level == "rotors":
+            return 0.5 * (a + 1.0)  # fractions of the maximum rotor speed
         pos_t, _ = self._target(self.sim.time_s + 1.0 / self.control_hz)
         return Setpoint(pos_ned_m=pos_t + a * self.offset_m, yaw_rad=0.0)
 
@@ -139,7 +176,7 @@ class QuadrotorEnv(gym.Env):
                                        disturbances=schedule)
         hold = Setpoint(pos_ned_m=start, vel_ned_m_s=np.zeros(3), yaw_rad=0.0)
         self._held = _Held(hold)
-        self._source = ReferenceSource(self.sim, self._held)
+        self._source = _AgentSource(self.sim, self._held)
         self.sim.attach(self._source)
         start_offboard(self.sim, self._source)
         self._airborne = True
