@@ -84,10 +84,12 @@ def build_parser(lab: bool = False) -> argparse.ArgumentParser:
                         help="simulated time per wall time (default 1 = real time)")
     parser.add_argument("--ticks-per-wake", type=_positive_int, default=DEFAULT_TICKS_PER_WAKE,
                         metavar="N",
-                        help="paced runs: wake every N ticks and run them back to back "
-                             "(default %(default)s: 100 wake-ups/s at 1 kHz, a fraction of the "
-                             "CPU of N = 1, docs/BENCHMARKS.md; ticks up to N-1 periods early, "
-                             "telemetry in bursts; datagrams are still answered between wake-ups)")
+                        help="paced runs: wake at most every N ticks and run them back to "
+                             "back, each wake-up at the first tick at least N/2 after the last "
+                             "at which telemetry is due (default %(default)s: ~60 wake-ups/s at "
+                             "1 kHz, a fraction of the CPU of N = 1, docs/BENCHMARKS.md; ticks "
+                             "up to N-1 periods early, telemetry at most N/2-1; datagrams are "
+                             "still answered between wake-ups)")
     parser.add_argument("--lockstep", action="store_true",
                         help="run ticks back to back, as fast as the CPU allows")
     parser.add_argument("--home", type=_home, default=None,

@@ -41,9 +41,11 @@ _SCHED_OTHER = 0
 #: (sched_setattr, sched_getattr) syscall numbers; glibc < 2.41 has no wrapper
 _SCHED_ATTR_SYSCALLS = {"x86_64": (314, 315), "aarch64": (274, 275)}
 #: ticks per wake-up of a paced ``python -m fc`` (its ``--ticks-per-wake`` default; a
-#: LockstepClock built in code wakes every tick unless told otherwise): 100 wake-ups a
-#: second at 1 kHz instead of 1 000, each of which costs CPU (LockstepClock.ticks_per_wake)
-DEFAULT_TICKS_PER_WAKE = 10
+#: LockstepClock built in code wakes every tick unless told otherwise): at most 20, at
+#: least 10, the wake-ups following the telemetry (LockstepClock.wakes_at): ~60 a second
+#: at 1 kHz with the default streams instead of 1 000, each of which costs CPU (on a
+#: shared VM mostly the caches refilled after the sleep, docs/BENCHMARKS.md)
+DEFAULT_TICKS_PER_WAKE = 20
 
 
 class _SchedAttr(ctypes.Structure):
@@ -117,6 +119,12 @@ class LockstepClock:
         self.wall_period_ns = (
             0 if speedup is None else int(round(1e9 / (self.base_rate_hz * speedup))))
         self._t0_ns: int | None = None
+        #: what leaves the vehicle when (the runner sets it from its MAVLink link): called
+        #: with a tick, True if telemetry is due at it. With it, wake-ups follow the
+        #: telemetry instead of the tick count: see :meth:`wakes_at`
+        self.sends_at: Callable[[int], bool] | None = None
+        self._wake_tick: int | None = None  # the tick of the last wake-up
+        self._decided = (-1, False)  # (tick, wakes_at(tick)) of the last decision
 
     @property
     def paced(self) -> bool:
@@ -130,11 +138,32 @@ class LockstepClock:
     def restart(self) -> None:
         """Forget the time origin (e.g. after a pause); the next tick starts now."""
         self._t0_ns = None
+        self._wake_tick = None
 
     def wakes_at(self, tick: int) -> bool:
         """Whether :meth:`wait_tick` for ``tick`` starts a wake-up (may wait), rather than
-        running the tick right after the previous one."""
-        return self.speedup is not None and not tick % self.ticks_per_wake
+        running the tick right after the previous one.
+
+        Without :attr:`sends_at`: every ``ticks_per_wake``-th tick. With it (a paced
+        vehicle with a link), n = ``ticks_per_wake`` > 1: the first tick at least
+        ceil(n/2) ticks after the last wake-up at which telemetry is due, and at the
+        latest the n-th. The batch of a wake-up's first tick leaves at its deadline, no
+        batch leaves more than ceil(n/2) - 1 periods early, and a stream that is due less
+        often than every n/2 ticks spaces the wake-ups out (fewer, each costs CPU).
+        """
+        if self.speedup is None:
+            return False
+        n = self.ticks_per_wake
+        if self.sends_at is None or n < 2:
+            return not tick % n
+        decided_tick, wakes = self._decided
+        if decided_tick == tick:
+            return wakes
+        last = self._wake_tick
+        since = n if last is None or tick <= last else tick - last
+        wakes = since >= n or (since >= (n + 1) // 2 and self.sends_at(tick))
+        self._decided = (tick, wakes)
+        return wakes
 
     def wait_tick(self, tick: int) -> int:
         """Wait until tick ``tick`` is due; return how late it starts [ns] (0 when free).
@@ -148,8 +177,9 @@ class LockstepClock:
         if self._t0_ns is None:
             self._t0_ns = now - tick * self.wall_period_ns
         deadline = self._t0_ns + tick * self.wall_period_ns
-        if tick % self.ticks_per_wake:
+        if not self.wakes_at(tick):
             return max(0, now - deadline)
+        self._wake_tick = tick
         spin_ns = self.spin_ns
         while True:
             remaining = deadline - now

@@ -250,10 +250,15 @@ class Simulation:
         # paced, several ticks per wake-up: the telemetry of a wake-up's ticks goes out in
         # one datagram per destination just before the loop sleeps (a send wakes the
         # client: tens of µs of CPU each on a VM)
+        # wake-ups follow the telemetry: the first tick of each sends a batch at its deadline
+        # (LockstepClock.wakes_at)
         link = self.link if period is not None and \
             getattr(clock, "ticks_per_wake", 1) > 1 and hasattr(clock, "wakes_at") else None
         if link is not None:
             link.hold_until_flush(True)
+            sends_before = clock.sends_at
+            rate = self.base_rate_hz
+            clock.sends_at = lambda n: link.telemetry_sends_at_us(n * 1_000_000 // rate)
         try:
             while scheduler.tick < end_tick and not self.stop_requested:
                 if clock is None:
@@ -268,3 +273,4 @@ class Simulation:
         finally:
             if link is not None:
                 link.hold_until_flush(False)
+                clock.sends_at = sends_before

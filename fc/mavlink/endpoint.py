@@ -454,6 +454,18 @@ class MavlinkEndpoint:
         again at the next tick."""
         self._wake_us = -1
 
+    def telemetry_sends_at_us(self, t_us: int) -> bool:
+        """Whether the telemetry task sends at simulated time ``t_us``, as things stand: a
+        stream or the timing report due, an event or parameter traffic waiting (not the
+        mission check, which sends only on a change). A paced loop wakes for those ticks
+        (fc/clock.py ``LockstepClock.wakes_at``)."""
+        due = min(self.streams.next_due_us, self._timing_next_us)
+        for own in self.link_streams.values():
+            if own.next_due_us < due:
+                due = own.next_due_us
+        return t_us >= due or bool(self.fc.events) or self._mission_force or \
+            self._mission_send or not self.params.idle
+
     def telemetry_idle_until_us(self) -> int:
         """Simulated time [µs] before which :meth:`task_telemetry` has nothing to do, as
         things stand (a loop may skip its calls until then, or until anything calls into

@@ -111,7 +111,7 @@ def _paced_link_run(ticks_per_wake: int):
     g = Gcs()
     sim = Simulation("x500")
     ep = MavlinkEndpoint(sim.fc, outputs=[("127.0.0.1", g.port)])
-    ep.streams.set_interval(30, 2000, 0)  # ATTITUDE at 500 Hz: a batch every other tick
+    ep.streams.set_interval(30, 1000, 0, min_interval_us=1000)  # ATTITUDE: a batch a tick
     sim.attach_link(ep)
     ft = FakeTime()
     held_at_wait = []
@@ -145,7 +145,48 @@ def test_a_wake_up_sends_its_ticks_telemetry_in_one_datagram_before_it_sleeps():
     before the loop waits (nothing is held while it sleeps), the same frames in the same
     order as one tick per wake-up sends, in no more datagrams than wake-ups."""
     frames_1, datagrams_1, _ = _paced_link_run(1)
-    frames_4, datagrams_4, held = _paced_link_run(4)
-    assert frames_4 == frames_1 and len(frames_1) > 30
-    assert len(datagrams_4) <= 50 < 100 <= len(datagrams_1)  # 200 ticks, 50 wake-ups
+    frames_8, datagrams_8, held = _paced_link_run(8)  # telemetry due at every tick: a
+    assert frames_8 == frames_1 and len(frames_1) > 200  # wake-up every 4 (wakes_at)
+    assert len(datagrams_8) <= 50 < 200 <= len(datagrams_1)
     assert held and not any(held)
+
+
+@pytest.mark.parametrize(("interval_us", "expected"), [
+    (7000, list(range(0, 200, 14))),  # due every 7 ticks: the first at least 10 after
+    (30_000, [0, 20, 30, 50, 60, 80, 90, 110, 120, 140, 150, 170, 180]),  # or the 20th
+])
+def test_wake_ups_follow_the_telemetry(interval_us, expected):
+    """With a link, ticks_per_wake n = 20 is the longest burst: a wake-up comes at the
+    first tick at least n/2 after the previous one at which telemetry is due, else at the
+    n-th; so a batch that starts a wake-up leaves at its tick's deadline."""
+    from fc.mavlink.endpoint import MavlinkEndpoint  # noqa: PLC0415
+    from tests.mavlink.gcs import Gcs  # noqa: PLC0415
+
+    g = Gcs()
+    sim = Simulation("x500")
+    sim.fc.params.set("FC_TIMING_RPT", 0.0)
+    ep = MavlinkEndpoint(sim.fc, outputs=[("127.0.0.1", g.port)])
+    ep.streams.interval_us[:] = [0] * len(ep.streams.interval_us)
+    ep.streams.set_interval(30, interval_us, 0)  # ATTITUDE only
+    sim.attach_link(ep)
+    ft = FakeTime()
+    clock = paced(ft, ticks_per_wake=20)
+    wakes = []
+    wait = clock.wait_tick
+
+    def wait_tick(tick):
+        late = wait(tick)
+        if clock._wake_tick == tick:
+            wakes.append(tick)
+        return late
+
+    clock.wait_tick = wait_tick
+    try:
+        sim.run(0.2, clock=clock)
+        assert wakes == expected
+        assert clock.sends_at is None  # the runner's hook is gone with the run
+        stamps = [m.time_boot_ms for m in g.collect(0.2, "ATTITUDE")]
+        assert stamps == list(range(0, 200, interval_us // 1000))
+    finally:
+        ep.close()
+        g.close()
