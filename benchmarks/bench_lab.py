@@ -6,7 +6,7 @@
   table, no link, ideal estimator: the plant's state), hovering and on a circle, each
   controller: simulated seconds per CPU-second of this process (``time.process_time``)
   and per wall second. Setup (parameter table, LQR gain) is outside the timed window:
-  the flight is built once, then timed.
+  the flight is built once, then timed. One BLAS thread, as ``python -m fc`` runs.
 - **sweep throughput**: the same runs (``RUN_SPEC``: a step, both controllers) flown
   serially in this process (``run_sweep(serial=True)``) and as Ray tasks on a local Ray
   with 1 and 2 worker CPUs: runs per minute of wall time, Ray's start-up excluded (timed
@@ -155,4 +155,11 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from fc import single_threaded_blas
+
+    # as `python -m fc run/compare/sweep` does before numpy loads: otherwise the BLAS
+    # threads that the LQR's gain solve woke spin ~0.1 s on another core after it, and
+    # this process's CPU time (the figure's denominator) counts them (it halved the LQR
+    # figure before 2026-12)
+    single_threaded_blas()
     sys.exit(main())

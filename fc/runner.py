@@ -15,6 +15,7 @@ a zero-order hold, as a real board's ESC output.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 
@@ -24,16 +25,21 @@ from fc.control import controller_index
 from fc.estimator import EKF, make_estimator
 from fc.params import ParamStore, build_specs
 from fc.scheduler import Scheduler
+from fc.segment import CompiledSegment
 from fc.tasks import TASKS
 from fc.vehicle import DEFAULT_HOME, FlightController
 from sim.airframe import Airframe, load_airframe
-from sim.battery import Battery
+from sim.battery import Battery, rotor_power_w
 from sim.disturbances import PARAMS as DISTURBANCE_PARAMS
 from sim.disturbances import Disturbances, Schedule, parse_schedule
-from sim.quadrotor import ROTOR, Quadrotor, make_state
+from sim.layout import STATE
+from sim.quadrotor import Quadrotor, make_state
 from sim.sensors import SENSOR_PARAM, Sensors
 
 LINK_TASKS = ("receive", "telemetry", "heartbeat")
+
+#: QUADFC_NO_SEGMENTS=1: every tick through the Python path (Simulation.compiled_segments)
+SEGMENTS_DEFAULT = os.environ.get("QUADFC_NO_SEGMENTS", "0") != "1"
 
 
 def _idle() -> None:
@@ -125,6 +131,11 @@ class Simulation:
         self.fc.observe()  # boots knowing where it is (on the ground or, started so, in the air)
         self._k_drag = self.airframe.k_drag
         self.stop_requested = False
+        #: free-running runs put the ticks where only kernels are due into one compiled
+        #: call (fc/segment.py: bit for bit the per-tick flight); False: every tick in
+        #: Python (the tests compare the two)
+        self.compiled_segments = SEGMENTS_DEFAULT
+        self._segment = CompiledSegment(self, _idle)
 
     def _sensor(self) -> np.ndarray:
         return self.state
@@ -213,8 +224,8 @@ class Simulation:
             self._battery_update()
 
     def _battery_update(self) -> None:
-        w0, w1, w2, w3 = self.state[ROTOR].tolist()
-        power_w = self._k_drag * (w0 ** 3 + w1 ** 3 + w2 ** 3 + w3 ** 3)
+        # the kernels the compiled segment calls too (fc/segment.py)
+        power_w = rotor_power_w(self.state, float(self._k_drag))
         self.battery.update(power_w, self.fc.armed, 10 * self.dt_s)
 
     def run(self, duration_s: float | None = None, clock=None,
@@ -223,27 +234,65 @@ class Simulation:
 
         ``clock`` paces the ticks (fc/clock.py); None (or a free-running clock) runs them
         back to back: the scheduler is then in its free-running mode (the receive task at
-        the lower rate the task table declares) and telemetry fills datagrams across ticks.
+        the lower rate the task table declares; not with ``until``, which the offline
+        lab passes) and telemetry fills datagrams across ticks. Free-running, the ticks
+        where only kernels are due run as compiled segments (fc/segment.py, bit for bit
+        the same flight) when ``until`` is None or has a compiled form (:class:`Touchdown`).
         """
         end_tick = math.inf if duration_s is None else \
             self.scheduler.tick + int(round(duration_s * self.base_rate_hz))
         period = clock.wall_period_ns if clock is not None and clock.paced else None
         scheduler, tick = self.scheduler, self.tick
-        if period is None and until is None:  # lockstep, free-running: the tight loop
+        if period is None:  # free-running lockstep: the tight loop
+            watch = getattr(until, "watch", None)
+            segment = self._segment.run if self.compiled_segments and \
+                (until is None or watch is not None) else None
+            seg_end = 2 ** 62 if end_tick == math.inf else end_tick
             link = self.link
-            scheduler.free_running = True
-            if link is not None:
-                link.free_running(True)
-            try:
-                while scheduler.tick < end_tick and not self.stop_requested:
-                    tick()
-            finally:
-                scheduler.free_running = False
+            free = until is None
+            if free:
+                scheduler.free_running = True
                 if link is not None:
-                    link.free_running(False)
+                    link.free_running(True)
+            try:
+                python_next = False  # a segment ends before a Python tick
+                while scheduler.tick < end_tick and not self.stop_requested:
+                    if python_next or segment is None or not segment(seg_end, watch):
+                        tick()
+                        python_next = False
+                    else:
+                        python_next = True
+                    if until is not None and until():
+                        break
+            finally:
+                if free:
+                    scheduler.free_running = False
+                    if link is not None:
+                        link.free_running(False)
             return
         while scheduler.tick < end_tick and not self.stop_requested:
             lateness = clock.wait_tick(scheduler.tick) if clock is not None else 0
             tick(lateness, period)
             if until is not None and until():
                 break
+
+
+class Touchdown:
+    """A stop condition for :meth:`Simulation.run` (``until``): the vehicle was above
+    ``airborne_m`` and is on the ground (z >= 0) again, i.e. it crashed or landed. Its
+    ``watch`` array is the same test for the compiled segment (fc/segment.py)."""
+
+    def __init__(self, sim: Simulation, airborne_m: float):
+        self.sim = sim
+        #: [compiled test on, airborne so far (0/1), height that counts as airborne (NED z)]
+        self.watch = np.array([1.0, 0.0, -float(airborne_m)])
+
+    @property
+    def airborne(self) -> bool:
+        return bool(self.watch[1] > 0.5)
+
+    def __call__(self) -> bool:
+        z = self.sim.state[STATE.pos_ned_m + 2]
+        if z < self.watch[2]:
+            self.watch[1] = 1.0
+        return self.watch[1] > 0.5 and z >= 0.0

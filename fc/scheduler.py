@@ -197,7 +197,7 @@ class Task:
     budget when the samples are binned)."""
 
     __slots__ = ("spec", "fn", "rate_interval_ticks", "interval_ticks", "next_tick", "hist",
-                 "samples", "errors", "_runs_before")
+                 "samples", "errors", "_runs_before", "compiled_runs")
 
     def __init__(self, spec: TaskSpec, fn: Callable[[], None], interval_ticks: int):
         self.spec = spec
@@ -209,6 +209,8 @@ class Task:
         self.next_tick = 0  # due at tick 0
         self.errors = 0
         self._runs_before = 0  # runs forgotten by reset_stats (the count stays cumulative)
+        #: runs inside compiled segments (fc/segment.py): counted, not timed one by one
+        self.compiled_runs = 0
         self._new_hist()
 
     def _new_hist(self) -> None:
@@ -218,7 +220,7 @@ class Task:
 
     @property
     def runs(self) -> int:
-        return self._runs_before + self.hist.count()
+        return self._runs_before + self.hist.count() + self.compiled_runs
 
     @property
     def overruns(self) -> int:
@@ -273,6 +275,9 @@ class Scheduler:
         self._ticks_prior = 0
         self._load_from = 0           # first pending tick sample of the load window
         self.load_percent = 0.0
+        # compiled segments (fc/segment.py): one sample per call [ns], and their ticks
+        self.segment_hist = Histogram()
+        self.segment_ticks = 0
 
     def _resolve(self, spec: TaskSpec) -> float:
         if spec.rate == "base":
@@ -366,6 +371,24 @@ class Scheduler:
             else:
                 self._flush()
 
+    def account_segment(self, ticks: int, elapsed_ns: int) -> None:
+        """``ticks`` base ticks ran in one compiled segment (fc/segment.py) in
+        ``elapsed_ns``: advance the tick, give each of them an even share of the time in
+        the tick histogram (plant step included: it ran inside), and do the load refresh
+        or binning that a tick inside would have done."""
+        tick0 = self.tick
+        share = elapsed_ns // ticks
+        self._tick_samples.extend([share] * ticks)
+        self._late_samples.extend([0] * ticks)  # free-running: no deadline to be late for
+        self.segment_hist.pending.append(elapsed_ns)
+        self.segment_ticks += ticks
+        self.tick = tick0 + ticks
+        last = tick0 + ticks - 1
+        if last // self.FLUSH_TICKS != (tick0 - 1) // self.FLUSH_TICKS:
+            self._flush()
+        elif last // self.LOAD_TICKS != (tick0 - 1) // self.LOAD_TICKS:
+            self._refresh_load()
+
     def _refresh_load(self) -> None:
         """Load over the ticks since the previous refresh: busy / allowed wall time."""
         samples = self._tick_samples
@@ -382,6 +405,7 @@ class Scheduler:
             t.hist.flush()
         self.tick_hist.flush()
         self.late_hist.flush()
+        self.segment_hist.flush()
 
     @property
     def slipped_ticks(self) -> int:
@@ -405,6 +429,7 @@ class Scheduler:
         run counts stay cumulative."""
         for t in self.tasks:
             t._runs_before = t.runs
+            t.compiled_runs = 0
             t._new_hist()
         self._reset_loop_stats()
 
@@ -462,7 +487,17 @@ class Scheduler:
             "overruns": sum(t.overruns for t in self.tasks),
             "load_pct": 100.0 * self.busy_ns / self.elapsed_ns if self.elapsed_ns else 0.0,
             "tasks": tasks,
+            "segment": self.segment_summary(),
         }
+
+    def segment_summary(self) -> dict:
+        """Compiled segments (fc/segment.py): calls, ticks they ran, time per call (µs)
+        and per tick of them (plant step included)."""
+        h = self.segment_hist
+        s = h.summary_us()
+        s["calls"], s["ticks"] = h.count(), self.segment_ticks
+        s["us_per_tick"] = h.total_ns / 1e3 / self.segment_ticks if self.segment_ticks else 0.0
+        return s
 
     def format_report(self) -> str:
         """The report as a fixed-width table (printed on exit)."""
@@ -477,4 +512,9 @@ class Scheduler:
             lines.append(f"{name:<12}{s['rate_hz']:>7g}{s['runs']:>10}{s['mean_us']:>9.1f}"
                          f"{s['p50_us']:>8.1f}{s['p99_us']:>8.1f}{s['max_us']:>9.1f}"
                          f"{s['budget_us']:>8g}{s['overruns']:>7}")
+        seg = r["segment"]
+        if seg["calls"]:
+            lines.append(f"compiled segments: {seg['calls']} calls, {seg['ticks']} ticks"
+                         f" ({seg['us_per_tick']:.1f} us per tick, plant included; the"
+                         " rows' runs in them are counted above, their times are not)")
         return "\n".join(lines)

@@ -12,6 +12,32 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from sim._jit import njit
+from sim.layout import STATE
+
+_W = STATE.rotor_rad_s
+
+
+@njit
+def rotor_power_w(state, k_drag):
+    """Mechanical power the rotors draw, ``P = k_Q Σ Ω³`` [W] (state layout sim.layout)."""
+    w0, w1, w2, w3 = state[_W], state[_W + 1], state[_W + 2], state[_W + 3]
+    return k_drag * (w0 ** 3 + w1 ** 3 + w2 ** 3 + w3 ** 3)
+
+
+@njit
+def drain(rotor_power_w, armed, dt_s, cells, cell_full_v, cell_empty_v, efficiency,
+          avionics_a, drain_s, capacity_mah, min_remaining, remaining):
+    """:meth:`Battery.update` as a kernel (the flight loop's compiled segment calls it
+    too, fc/segment.py): returns ``(current_a, remaining)``."""
+    nominal_v = cells * 0.5 * (cell_full_v + cell_empty_v)
+    current_a = (rotor_power_w / efficiency / nominal_v + avionics_a) if armed else avionics_a
+    if drain_s > 0.0:
+        used = dt_s / drain_s if armed else 0.0
+    else:
+        used = current_a * dt_s / 3600.0 / (capacity_mah / 1000.0)
+    return current_a, max(min_remaining, remaining - used)
+
 
 @dataclass
 class Battery:
@@ -41,14 +67,15 @@ class Battery:
 
     def update(self, rotor_power_w: float, armed: bool, dt_s: float) -> None:
         """Draw charge for ``dt_s`` seconds at the given rotor mechanical power [W]."""
-        nominal_v = self.cells * 0.5 * (self.cell_full_v + self.cell_empty_v)
-        self.current_a = (rotor_power_w / self.efficiency / nominal_v + self.avionics_a) \
-            if armed else self.avionics_a
-        if self.drain_s > 0.0:
-            used = dt_s / self.drain_s if armed else 0.0
-        else:
-            used = self.current_a * dt_s / 3600.0 / (self.capacity_mah / 1000.0)
-        self.remaining = max(self.min_remaining, self.remaining - used)
+        self.current_a, self.remaining = drain(
+            float(rotor_power_w), bool(armed), float(dt_s), int(self.cells),
+            *self.constants(), float(self.remaining))
+
+    def constants(self) -> tuple[float, ...]:
+        """The :func:`drain` arguments after ``cells`` up to ``remaining``, as floats."""
+        return (float(self.cell_full_v), float(self.cell_empty_v), float(self.efficiency),
+                float(self.avionics_a), float(self.drain_s), float(self.capacity_mah),
+                float(self.min_remaining))
 
     def reading(self) -> tuple[float, float, float]:
         """(voltage [V], current [A], remaining 0..1), as the FC's power module reads it."""

@@ -527,6 +527,21 @@ class LqrController(ControllerBase):
         if code < 0:
             raise refusal(code)
 
+    #: :meth:`update_attitude`'s kernel output: its size and the index of the singularity
+    #: flag, for the flight loop's compiled segment (fc/segment.py)
+    ATTITUDE_OUT, SINGULAR_AT = 9, 8
+
+    def attitude_kernel(self) -> tuple:
+        """``(kernel, args)``: :meth:`update_attitude` is ``kernel(state, *args, out)``
+        (the compiled segment of the flight loop calls the same kernel, fc/segment.py)."""
+        return _attitude_kernel, (self._k, self._p, self._tgt)
+
+    @property
+    def singular(self) -> bool:
+        """The attitude loop's last run was near the Euler singularity (its STATUSTEXT
+        goes out when this changes)."""
+        return self._singular
+
     def update_attitude(self, state) -> ControlOutput:
         """Attitude loop (~500 Hz): attitude part of the law and the Euler-Lagrange maps."""
         out = np.empty(9)  # fresh: the ControlOutput keeps views of it, not copies

@@ -288,6 +288,15 @@ class QuaternionController(ControllerBase):
         if code < 0:
             raise refusal(code)
 
+    #: :meth:`update_attitude`'s kernel output: its size and the index of a singularity
+    #: flag (-1: none), for the flight loop's compiled segment (fc/segment.py)
+    ATTITUDE_OUT, SINGULAR_AT = 8, -1
+
+    def attitude_kernel(self) -> tuple:
+        """``(kernel, args)``: :meth:`update_attitude` is ``kernel(state, *args, out)``
+        (the compiled segment of the flight loop calls the same kernel, fc/segment.py)."""
+        return _attitude_kernel, (self._g, self._tgt)
+
     def update_attitude(self, state) -> ControlOutput:
         """Attitude loop (~500 Hz) on the held target."""
         out = np.empty(8)  # fresh: the ControlOutput keeps views of it, not copies

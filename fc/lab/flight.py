@@ -23,7 +23,7 @@ from fc.estimator import EKF
 from fc.lab.log import ROW, ROW_WIDTH, FlightLog
 from fc.modes import Result
 from fc.params import ParamError, ParamStore, build_specs, gain_param
-from fc.runner import Simulation
+from fc.runner import Simulation, Touchdown
 from fc.scheduler import RateError, ticks_per_run
 from sim.airframe import Airframe, load_airframe
 from sim.disturbances import Schedule
@@ -381,14 +381,9 @@ def _fly(sim: Simulation, meta: dict, duration_s: float, *, events: dict | None,
                       for i, (t, fn) in enumerate((events or {}).items())),
                      key=lambda e: (e[0], e[1]))
     chunk = max(1, int(round(max(1.0, duration_s / 100.0) * rate))) if progress else end_tick
-    airborne = [False]
-
-    def touched_down() -> bool:
-        z = sim.state[DOWN]
-        if z < -AIRBORNE_M:
-            airborne[0] = True
-        return airborne[0] and z >= 0.0
-
+    # the crash check after every tick; compiled too, so a flight keeps its compiled
+    # segments (fc/segment.py)
+    touched_down = Touchdown(sim, AIRBORNE_M)
     checks = [c for c in (touched_down if stop_on_crash else None, done) if c is not None]
     until = None if not checks else checks[0] if len(checks) == 1 else \
         (lambda: touched_down() or done())

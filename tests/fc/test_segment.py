@@ -1,0 +1,138 @@
+"""The compiled segment (fc/segment.py) flies bit for bit the per-tick Python flight.
+
+Each flight is flown twice, once with ``Simulation.compiled_segments`` (the ticks where only
+kernels are due in one compiled call) and once forced through the per-tick Python path,
+and everything the flight leaves is compared exactly: the flight log (state, setpoints,
+commands, saturation), every row's run count and next tick, the final plant state, the
+controller output, the battery, the status texts and how the flight ended.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from fc.lab.flight import fly_trajectory
+from fc.runner import Simulation, Touchdown
+
+
+def fly_both(controller, trajectory, duration_s, **kw):
+    """The flight with and without compiled segments: [(log, sim), (log, sim)]."""
+    out = []
+    for compiled in (False, True):
+        box = {}
+
+        def on_sim(sim, compiled=compiled, box=box):
+            sim.compiled_segments = compiled
+            box["sim"] = sim
+
+        log = fly_trajectory("x500", controller, trajectory, duration_s, on_sim=on_sim, **kw)
+        out.append((log, box["sim"]))
+    return out
+
+
+def assert_same_flight(per_tick, compiled):
+    (log_a, sim_a), (log_b, sim_b) = per_tick, compiled
+    assert sim_a.scheduler.segment_summary()["calls"] == 0
+    assert sim_b.scheduler.segment_summary()["ticks"] > 0  # the segments did fly
+    for name in ("t_s", "state", "sp_pos_ned_m", "q_target", "thrust_cmd_n",
+                 "torque_cmd_frd_nm", "thrust_act_n", "rotor_cmd_rad_s", "saturated",
+                 "singular"):
+        a, b = getattr(log_a, name), getattr(log_b, name)
+        assert a.shape == b.shape and a.shape[0] > 0, name
+        assert np.array_equal(a, b, equal_nan=True), name
+    assert [(t.spec.name, t.runs, t.next_tick) for t in sim_a.scheduler.tasks] == \
+        [(t.spec.name, t.runs, t.next_tick) for t in sim_b.scheduler.tasks]
+    assert sim_a.scheduler.tick == sim_b.scheduler.tick
+    assert np.array_equal(sim_a.state, sim_b.state)
+    assert np.array_equal(sim_a.fc.est, sim_b.fc.est)
+    assert np.array_equal(sim_a.fc.rotor_cmd_rad_s, sim_b.fc.rotor_cmd_rad_s)
+    oa, ob = sim_a.fc.output, sim_b.fc.output
+    assert (oa.thrust_n, oa.singular) == (ob.thrust_n, ob.singular)
+    assert np.array_equal(oa.torque_frd_nm, ob.torque_frd_nm)
+    assert np.array_equal(oa.q_target, ob.q_target)
+    assert sim_a.fc.saturated == sim_b.fc.saturated
+    assert sim_a.fc.time_us == sim_b.fc.time_us
+    assert (sim_a.battery.current_a, sim_a.battery.remaining) == \
+        (sim_b.battery.current_a, sim_b.battery.remaining)
+    meta_a = {k: v for k, v in log_a.meta.items()}
+    meta_b = {k: v for k, v in log_b.meta.items()}
+    assert meta_a == meta_b  # status texts (with their times), crash, failsafe
+
+
+@pytest.mark.parametrize("controller", ["quat", "lqr"])
+@pytest.mark.parametrize("trajectory,duration_s", [("hover", 1.5), ("circle", 4.0)])
+def test_compiled_segments_fly_the_per_tick_flight_bit_for_bit(controller, trajectory,
+                                                              duration_s):
+    assert_same_flight(*fly_both(controller, trajectory, duration_s))
+
+
+def test_lqr_singularity_report_comes_from_the_python_tick_it_would_have():
+    """Through 90° of pitch the LQR flags its singularity (a STATUSTEXT built in
+    Python): the segment ends before the attitude run whose flag changes."""
+    per_tick, compiled = fly_both("lqr", "pitch90", 3.0, stop_on_crash=False)
+    texts = [text for _, _, text in compiled[0].meta["statustext"]]
+    assert any("Euler singularity" in text for text in texts)
+    assert_same_flight(per_tick, compiled)
+
+
+def test_crash_check_and_battery_drain_inside_segments():
+    """Motors cut in the air (an event at 3 s): the fall ends at the same tick, the
+    crash check (fc.runner.Touchdown) compiled; a fast SIM_BAT_DRAIN drains as per tick."""
+    def cut(sim):
+        sim.fc._disarm("test: motors cut")
+
+    per_tick, compiled = fly_both("quat", "hover", 5.0, events={3.0: cut},
+                                  params={"SIM_BAT_DRAIN": 30.0, "SIM_BAT_MIN_PCT": 0.0})
+    assert "hit the ground" in compiled[0].meta["crashed"]
+    assert compiled[1].battery.remaining < 1.0
+    assert_same_flight(per_tick, compiled)
+
+
+def test_segments_stop_at_disturbance_updates():
+    """Wind with turbulence changes the plant's environment on its own grid: segments end
+    before each update and the flight stays the per-tick one."""
+    wind = {"params": {"SIM_WIND_SPD": 4.0, "SIM_WIND_TURB": 2.0}}
+    assert_same_flight(*fly_both("quat", "hover", 2.0, disturbances=wind))
+
+
+def test_a_diverged_plant_stops_at_the_same_tick():
+    """A non-finite environment from 0.5 s: PlantDiverged from the same step either way."""
+    def poison(sim):
+        sim.env[0] = math.nan
+
+    per_tick, compiled = fly_both("quat", "hover", 2.0, events={0.5: poison})
+    assert "plant diverged at t = 0.500 s" in compiled[0].meta["crashed"]
+    assert_same_flight(per_tick, compiled)
+
+
+def test_free_running_run_without_a_flight_log_counts_every_row_as_per_tick():
+    """The emulator's tight loop (Simulation.run with no clock), armed on the ground and
+    taking off: run counts, next ticks and the state as per tick."""
+    sims = []
+    for compiled in (False, True):
+        sim = Simulation("x500", controller="lqr")
+        sim.compiled_segments = compiled
+        sim.run(0.5)
+        sim.fc.cmd_arm(True)
+        sim.fc.cmd_takeoff(math.nan)
+        sim.run(3.0)
+        sims.append(sim)
+    a, b = sims
+    assert b.scheduler.segment_summary()["ticks"] > 0
+    assert -a.state[2] > 0.5  # it flew
+    assert np.array_equal(a.state, b.state)
+    assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
+        [(t.runs, t.next_tick) for t in b.scheduler.tasks]
+    assert a.scheduler.report()["tasks"]["attitude"]["runs"] == 1750
+
+
+def test_touchdown_condition():
+    sim = Simulation("x500")
+    touchdown = Touchdown(sim, 0.3)
+    assert not touchdown() and not touchdown.airborne
+    sim.state = sim.state.copy()
+    sim.state[2] = -0.31
+    assert not touchdown() and touchdown.airborne
+    sim.state[2] = 0.0
+    assert touchdown()
