@@ -209,18 +209,28 @@ class Simulation:
 
     def tick(self, lateness_ns: int = 0, period_ns: int | None = None) -> None:
         """One base tick: FC tasks at t_n, then the plant from t_n to t_n+1."""
+        self._rows(lateness_ns, period_ns)
+        self._finish_tick()
+
+    def _rows(self, lateness_ns: int = 0, period_ns: int | None = None,
+              first_row: int = 0) -> None:
+        """A tick's first part: the rows of the table due (from ``first_row``: the rows
+        before it ran in a compiled segment, fc/segment.py), then the disturbances."""
         scheduler = self.scheduler
-        if self.sensors is not None:  # the world's sensors read the state at t_n
+        if self.sensors is not None and not first_row:  # the sensors read the state at t_n
             self.sensors.sample(self.state, self.env, self.plant._params, self._prev_state)
-        scheduler.run_tick(lateness_ns, period_ns)
+        scheduler.run_tick(lateness_ns, period_ns, first_row)
         dist = self.disturbances
         if dist.active and scheduler.tick > dist.next_tick:  # tick n ran: the step from t_n
             dist.update(scheduler.tick - 1, self.state)
             if dist.plant_changed:
                 self.plant = dist.make_plant()
+
+    def _finish_tick(self) -> None:
+        """A tick's second part: the plant from t_n to t_n+1, the battery every 10th."""
         self._prev_state = self.state  # the IMU's delta velocity over the step (pure step)
         self.state = self.plant.step(self.state, self.fc.rotor_cmd_rad_s, self.dt_s, self.env)
-        if not scheduler.tick % 10:  # battery at 100 Hz: its dynamics are minutes
+        if not self.scheduler.tick % 10:  # battery at 100 Hz: its dynamics are minutes
             self._battery_update()
 
     def _battery_update(self) -> None:
@@ -254,16 +264,28 @@ class Simulation:
                 scheduler.free_running = True
                 if link is not None:
                     link.free_running(True)
+            owed = False  # the last tick's rows ran, its plant step is still to do
             try:
-                python_next = False  # a segment ends before a Python tick
                 while scheduler.tick < end_tick and not self.stop_requested:
-                    if python_next or segment is None or not segment(seg_end, watch):
+                    if segment is None:
                         tick()
-                        python_next = False
                     else:
-                        python_next = True
+                        row = segment(seg_end, watch, owed)
+                        if row is None:  # nothing compiled to run now
+                            if owed:
+                                self._finish_tick()
+                            else:
+                                tick()
+                        elif row >= 0:  # a tick whose rows from `row` on are Python's
+                            owed = False
+                            self._rows(first_row=row)
+                            owed = True
+                            continue  # the tick ends in the next segment
+                        owed = False
                     if until is not None and until():
                         break
+                if owed:
+                    self._finish_tick()
             finally:
                 if free:
                     scheduler.free_running = False

@@ -331,7 +331,8 @@ class Scheduler:
             if task.spec.free_running_every != 1:
                 self._apply_interval(task)
 
-    def run_tick(self, lateness_ns: int = 0, period_ns: int | None = None) -> None:
+    def run_tick(self, lateness_ns: int = 0, period_ns: int | None = None,
+                 first_row: int = 0) -> None:
         """Run every task due at the current tick, then advance to the next tick.
 
         ``lateness_ns`` is how late the tick started against its deadline (from the clock);
@@ -340,7 +341,8 @@ class Scheduler:
 
         This is the hot path of the whole emulator (thousands of times per second), so it
         only runs the due tasks and appends raw samples; counting, binning and the load
-        figure happen every ``FLUSH_TICKS`` ticks.
+        figure happen every ``FLUSH_TICKS`` ticks. ``first_row`` > 0: the rows before it
+        ran already, in a compiled segment (fc/segment.py).
         """
         if period_ns is not None and period_ns != self._allowed_ns:
             self._refresh_load()
@@ -352,7 +354,7 @@ class Scheduler:
         # one timer read per task run: a task's time runs from the previous read (so the
         # due checks of the tasks skipped before it, tens of ns, count as its time)
         start = prev = timer()
-        for task in self.tasks:
+        for task in self.tasks if not first_row else self.tasks[first_row:]:
             if tick >= task.next_tick:
                 try:
                     task.fn()
@@ -377,10 +379,12 @@ class Scheduler:
         the tick histogram (plant step included: it ran inside), and do the load refresh
         or binning that a tick inside would have done."""
         tick0 = self.tick
+        self.segment_hist.pending.append(elapsed_ns)
+        if not ticks:  # only the end of a tick and the start of the next (fc/segment.py)
+            return
         share = elapsed_ns // ticks
         self._tick_samples.extend([share] * ticks)
         self._late_samples.extend([0] * ticks)  # free-running: no deadline to be late for
-        self.segment_hist.pending.append(elapsed_ns)
         self.segment_ticks += ticks
         self.tick = tick0 + ticks
         last = tick0 + ticks - 1

@@ -53,26 +53,67 @@ ROW_NOOP = 0  # nothing (a row nobody owns): counted as a run, as the Python pat
 ROW_TRUTH = 1  # sensors with the ideal estimator: the estimate is the state (no work)
 ROW_ATTITUDE = 2  # the law's attitude kernel, if the laws fly
 ROW_MOTORS = 3  # the mixer kernel (armed and flying), idle or stopped rotors
+#: a row whose owner says until when it has nothing to do (``<row>_idle_until_us()``, e.g.
+#: the MAVLink endpoint's ``telemetry_idle_until_us``): a no-op run up to then, a Python
+#: row from then on
+ROW_QUIET = 4
 
 #: why a segment ended (a positive status is the plant kernel's error code)
-DONE, BEFORE_SINGULAR, WATCH, BEFORE_PYTHON = 0, -1, -2, -3
+DONE, BEFORE_SINGULAR, WATCH, BEFORE_PYTHON, PYTHON_ROWS = 0, -1, -2, -3, -4
 
 _DOWN = STATE.pos_ned_m + 2
 _N = STATE.size
 
 
 @njit
-def _segment_kernel(n, tick0, rowtab, x0, prev, out, dt, plant_p, env,
+def _finish(tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
+            batt_dt, cells, bconst, current_a, remaining, watch):
+    """The end of tick ``tick`` as ``Simulation._finish_tick``: the plant step from ``a``
+    into ``b`` (``prev`` gets ``a``), the battery every ``batt_every`` ticks, then the
+    run's stop condition (fc.runner.Touchdown). Returns ``(status, current_a,
+    remaining)``; status 0, a plant error code, or WATCH."""
+    for i in range(_N):
+        prev[i] = a[i]
+    status = _step_kernel(a, rotor_cmd, dt, plant_p, env, b)
+    if status != 0:
+        return status, current_a, remaining
+    if (tick + 1) % batt_every == 0:
+        current_a, remaining = drain(rotor_power_w(b, k_drag), armed, batt_dt, cells,
+                                     bconst[0], bconst[1], bconst[2], bconst[3],
+                                     bconst[4], bconst[5], bconst[6], remaining)
+    if watch[0] > 0.5:
+        z = b[_DOWN]
+        if z < watch[2]:
+            watch[1] = 1.0
+        if watch[1] > 0.5 and z >= 0.0:
+            return WATCH, current_a, remaining
+    return 0, current_a, remaining
+
+
+@njit
+def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p, env,
                     att_kernel, att_args, scratch, att_out, thrust_n, torque_frd_nm, sing_at,
                     singular, active, armed, saturated, idle_rad_s, mix_m, mix_a, lo, hi,
                     mix_out, rotor_cmd, k_drag, batt_every, batt_dt, cells, bconst,
                     current_a, remaining, watch):
-    """Up to ``n`` base ticks from ``tick0``: the rows of the table (``rowtab`` rows:
-    kind, next_tick, interval, runs in this call), then the plant step, then the battery
-    every ``batt_every`` ticks, as ``Simulation.tick`` does them. ``out`` gets the state
-    after them, ``prev`` the state at the last tick's start (the estimate the rows read),
-    ``att_out`` the last attitude run's output. Returns ``(ticks done, status, attitude
-    ran, saturated, current_a, remaining)``."""
+    """``Simulation`` ticks from ``tick0`` (the scheduler's tick now), as
+    ``Simulation.tick`` runs them:
+
+    - ``owed``: first the end of tick ``tick0 - 1`` (whose rows ran in Python): the plant
+      step, the battery, the stop condition;
+    - ``n`` whole ticks: the rows of the table (``rowtab`` rows: kind, next_tick,
+      interval, and the runs made here), the plant step, the battery every
+      ``batt_every`` ticks, the stop condition;
+    - ``partial``: then the rows of tick ``tick0 + n`` before its first due Python row
+      (the caller runs the rest, and owes its end).
+
+    ``out`` gets the state reached, ``prev`` the state the last plant step started from,
+    ``att_out`` the last attitude run's output. Returns ``(whole ticks done, status,
+    first Python row of the partial tick or -1, attitude ran, saturated, current_a,
+    remaining)``; status DONE, BEFORE_SINGULAR (stopped before an attitude run whose
+    singularity flag changes: the Python path reports it), WATCH (the stop condition
+    holds), PYTHON_ROWS (the partial tick's Python rows are due) or a plant error code.
+    """
     rows = rowtab.shape[1]
     kinds, next_tick, interval, runs = rowtab[0], rowtab[1], rowtab[2], rowtab[3]
     for r in range(rows):
@@ -83,22 +124,39 @@ def _segment_kernel(n, tick0, rowtab, x0, prev, out, dt, plant_p, env,
     att_ran = False
     a = x0.copy()
     b = np.empty(_N)
-    for k in range(n):
+    if owed:
+        status, current_a, remaining = _finish(
+            tick0 - 1, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
+            batt_dt, cells, bconst, current_a, remaining, watch)
+        if status > 0:
+            out[:] = a
+            return 0, status, -1, att_ran, saturated, current_a, remaining
+        a, b = b, a
+        if status == WATCH:
+            out[:] = a
+            return 0, status, -1, att_ran, saturated, current_a, remaining
+    last = n + 1 if partial else n
+    for k in range(last):
         tick = tick0 + k
+        first_py = rows  # the first due Python row
         att_due = False
         for r in range(rows):
             if tick >= next_tick[r]:
-                if kinds[r] == ROW_PYTHON:
-                    out[:] = a
-                    return k, BEFORE_PYTHON, att_ran, saturated, current_a, remaining
+                # (a quiet row is Python's at the partial tick: its quiet time ends there)
+                if kinds[r] == ROW_PYTHON or (k == n and kinds[r] == ROW_QUIET):
+                    first_py = r
+                    break
                 if kinds[r] == ROW_ATTITUDE:
                     att_due = True
+        if k < n and first_py < rows:  # cannot happen: the caller stops before it
+            out[:] = a
+            return k, BEFORE_PYTHON, -1, att_ran, saturated, current_a, remaining
         if att_due and active:
             att_kernel(a, *att_args, scratch)
             if sing_at >= 0 and (scratch[sing_at] > 0.5) != singular:
                 out[:] = a  # the Python path says so (a STATUSTEXT)
-                return k, BEFORE_SINGULAR, att_ran, saturated, current_a, remaining
-        for r in range(rows):
+                return k, BEFORE_SINGULAR, -1, att_ran, saturated, current_a, remaining
+        for r in range(first_py):
             if tick >= next_tick[r]:
                 kind = kinds[r]
                 if kind == ROW_ATTITUDE:
@@ -120,28 +178,26 @@ def _segment_kernel(n, tick0, rowtab, x0, prev, out, dt, plant_p, env,
                                                mix_m, mix_a, lo, hi, rotor_cmd, mix_out) != 0
                 runs[r] += 1
                 next_tick[r] = tick + interval[r]
-        prev[:] = a
-        status = _step_kernel(a, rotor_cmd, dt, plant_p, env, b)
-        if status != 0:
+        if k == n:  # the partial tick: its rows from first_py on are Python's
             out[:] = a
-            return k + 1, status, att_ran, saturated, current_a, remaining
+            return n, PYTHON_ROWS, first_py, att_ran, saturated, current_a, remaining
+        status, current_a, remaining = _finish(
+            tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
+            batt_dt, cells, bconst, current_a, remaining, watch)
+        if status > 0:
+            out[:] = a
+            return k + 1, status, -1, att_ran, saturated, current_a, remaining
         a, b = b, a
-        if (tick + 1) % batt_every == 0:
-            current_a, remaining = drain(rotor_power_w(a, k_drag), armed, batt_dt, cells,
-                                         bconst[0], bconst[1], bconst[2], bconst[3],
-                                         bconst[4], bconst[5], bconst[6], remaining)
-        if watch[0] > 0.5:  # the run's stop condition (fc.runner.Touchdown)
-            z = a[_DOWN]
-            if z < watch[2]:
-                watch[1] = 1.0
-            if watch[1] > 0.5 and z >= 0.0:
-                out[:] = a
-                return k + 1, WATCH, att_ran, saturated, current_a, remaining
+        if status == WATCH:
+            out[:] = a
+            return k + 1, status, -1, att_ran, saturated, current_a, remaining
     out[:] = a
-    return n, DONE, att_ran, saturated, current_a, remaining
+    return n, DONE, -1, att_ran, saturated, current_a, remaining
 
 
 _NO_WATCH = np.zeros(3)
+#: positions in the argument tuple of :func:`_segment_kernel`: the law's kernel, the plant
+_KERNEL_ARG, _PLANT_ARG = 11, 9
 
 
 class CompiledSegment:
@@ -169,6 +225,8 @@ class CompiledSegment:
         self._cells = int(sim.battery.cells)
         self._kinds_key: tuple | None = None
         self._python_rows: list = []
+        self._truth_row = -1
+        self._quiet_rows: list = []
         self._entries: dict = {}
 
     def _kind(self, task, fc) -> int:
@@ -187,6 +245,10 @@ class CompiledSegment:
         elif name == "motors" and fn == fc.task_motors:
             if getattr(fc, "direct_rotor_cmd", None) is None:  # no direct rotor path
                 return ROW_MOTORS
+        owner = getattr(fn, "__self__", None)
+        if getattr(fn, "__name__", None) == "task_" + name and \
+                callable(getattr(owner, name + "_idle_until_us", None)):
+            return ROW_QUIET
         return ROW_PYTHON
 
     def _refresh_kinds(self, tasks, fc) -> None:
@@ -197,6 +259,9 @@ class CompiledSegment:
         kinds = [self._kind(task, fc) for task in tasks]
         self.rowtab[0] = kinds
         self._python_rows = [t for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_PYTHON]
+        self._truth_row = kinds.index(ROW_TRUTH) if ROW_TRUTH in kinds else -1
+        self._quiet_rows = [(t, getattr(t.fn.__self__, t.spec.name + "_idle_until_us"))
+                            for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_QUIET]
         self._kinds_key = key
 
     def _call(self, args):
@@ -208,7 +273,7 @@ class CompiledSegment:
         kernel = _segment_kernel
         if not hasattr(kernel, "get_overload"):  # QUADFC_NO_JIT: plain Python
             return kernel(*args)
-        key = (args[9], args[7].flags.writeable)
+        key = (args[_KERNEL_ARG], args[_PLANT_ARG].flags.writeable)
         entry = self._entries.get(key)
         if entry is None:
             result = kernel(*args)
@@ -220,10 +285,14 @@ class CompiledSegment:
             return result
         return entry(*args)
 
-    def run(self, end_tick: int, watch: np.ndarray | None = None) -> int:
-        """Run the ticks from now up to (not including) the next one at which a row
-        without a compiled form is due, ``end_tick`` or the disturbances' next change;
-        returns how many ran (0: the current tick is a Python tick)."""
+    def run(self, end_tick: int, watch: np.ndarray | None, owed: bool) -> int | None:
+        """Run from now: the end of the previous tick if ``owed`` (its rows ran in Python),
+        then the whole ticks up to the next one at which a row without a compiled form is
+        due (or ``end_tick``, or the disturbances' next change), then that tick's rows
+        before its first Python row. Returns that row's index (the caller runs the rest
+        of the tick, ``Simulation._rows``, and then owes its end), -1 when it stopped at
+        a whole tick, or None when it ran nothing (the caller finishes what it owes and
+        ticks in Python)."""
         sim = self.sim
         sch = sim.scheduler
         timer = sch.timer_ns
@@ -236,18 +305,26 @@ class CompiledSegment:
         for task in self._python_rows:
             if task.next_tick < stop:
                 stop = task.next_tick
+        for task, idle_until_us in self._quiet_rows:
+            # the first tick at or after the owner's time: the row is Python's from there
+            # (rounded down: a tick too early only runs a no-op in Python)
+            quiet = int(min(idle_until_us(), 2.0 ** 62)) * sch.base_rate_hz // 1_000_000
+            if quiet < stop:
+                stop = max(quiet, task.next_tick)
         dist = sim.disturbances
         if dist.active and dist.next_tick < stop:
             stop = dist.next_tick
         n = int(stop - tick0)
-        if n < 1:
-            return 0
+        if n < 0:
+            n = 0
+        partial = stop < end_tick  # the tick that stops it is flown, at least in part
         state, env = sim.state, sim.env
-        if not (type(state) is np.ndarray and state.dtype == np.float64 and
+        if not (owed or n or partial) or not (
+                type(state) is np.ndarray and state.dtype == np.float64 and
                 state.shape == (_N,) and state.flags.c_contiguous and
                 type(env) is np.ndarray and env.dtype == np.float64 and
                 env.ndim == 1 and env.flags.c_contiguous):
-            return 0  # an unusual state or env array: the Python path coerces it
+            return None  # nothing to do, or an unusual array: the Python path coerces it
         rowtab = self.rowtab
         rowtab[1] = [t.next_tick for t in tasks]
         intervals = [t.interval_ticks for t in tasks]
@@ -260,9 +337,9 @@ class CompiledSegment:
         battery = sim.battery
         mixer = fc.mixer
         prev, out = np.empty(_N), np.empty(_N)
-        done, status, att_ran, saturated, current_a, remaining = self._call((
-            n, tick0, rowtab, state, prev, out, sim.dt_s, sim.plant._params, env, kernel,
-            args, self._scratch[controller.ATTITUDE_OUT], self.att_out,
+        done, status, py_row, att_ran, saturated, current_a, remaining = self._call((
+            n, tick0, owed, partial, rowtab, state, prev, out, sim.dt_s, sim.plant._params,
+            env, kernel, args, self._scratch[controller.ATTITUDE_OUT], self.att_out,
             float(output.thrust_n), output.torque_frd_nm, sing_at,
             bool(getattr(controller, "singular", False)), bool(fc.controller_active),
             bool(fc.armed), bool(fc.saturated), float(fc.idle_rad_s), mixer.inverse,
@@ -270,16 +347,25 @@ class CompiledSegment:
             self._k_drag, self.BATTERY_EVERY, self._batt_dt, self._cells,
             battery.constants(), float(battery.current_a), float(battery.remaining),
             _NO_WATCH if watch is None else watch))
-        if done == 0:
-            return 0
+        stepped = owed or done  # a plant step ran
+        if not (stepped or py_row >= 0):
+            return None  # stopped before its first tick (a singularity change)
         # leave what the Python path would have left
-        for task, runs, nxt in zip(tasks, rowtab[3].tolist(), rowtab[1].tolist(), strict=True):
+        for task, runs, nxt in zip(tasks, rowtab[3].tolist(), rowtab[1].tolist(),
+                                   strict=True):
             if runs:
                 task.next_tick = nxt
                 task.compiled_runs += runs
-        fc.time_us = (tick0 + done - 1) * 1_000_000 // sch.base_rate_hz
-        fc.est = sim._prev_state = prev
+        if stepped:
+            sim._prev_state = prev
         sim.state = out
+        truth = self._truth_row  # the sensors row, when it is compiled (else Python's)
+        if 0 <= truth < py_row:  # it ran at the partial tick: on the state reached
+            fc.time_us = (tick0 + done) * 1_000_000 // sch.base_rate_hz
+            fc.est = out
+        elif truth >= 0 and done:  # its last run was at the last whole tick
+            fc.time_us = (tick0 + done - 1) * 1_000_000 // sch.base_rate_hz
+            fc.est = prev
         if att_ran:
             o = self.att_out[:controller.ATTITUDE_OUT].copy()
             fc.output = ControlOutput(o.item(0), o[1:4], o[4:8],
@@ -289,4 +375,4 @@ class CompiledSegment:
         sch.account_segment(done, timer() - t_start)
         if status > 0:
             _raise("Quadrotor.step", int(status))
-        return done
+        return py_row

@@ -136,3 +136,63 @@ def test_touchdown_condition():
     assert not touchdown() and touchdown.airborne
     sim.state[2] = 0.0
     assert touchdown()
+
+
+def _frames(data: bytes):
+    """(msgid, payload) of each MAVLink 2 frame in a datagram (unsigned frames)."""
+    i = 0
+    while i + 12 <= len(data) and data[i] == 0xFD:
+        n, incompat = data[i + 1], data[i + 2]
+        msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+        yield msgid, data[i + 10 : i + 10 + n]
+        i += 12 + n + (13 if incompat & 1 else 0)
+
+
+def test_lockstep_with_the_mavlink_link_attached_sends_the_per_tick_telemetry(tmp_path):
+    """The emulator as ``python -m fc`` builds it (link, ULog recorder), free-running
+    lockstep: the state, every row's runs and the telemetry a client receives (message
+    by message; the vehicle's state messages byte for byte) as per tick."""
+    import socket
+
+    from fc.clock import LockstepClock
+    from fc.emulator import Emulator
+
+    runs = []
+    for compiled in (False, True):
+        client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        client.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        client.bind(("127.0.0.1", 0))
+        client.setblocking(False)
+        emu = Emulator(controller="quat", data_dir=tmp_path / str(compiled),
+                       outputs=[client.getsockname()], bind_ports=[0])
+        try:
+            sim = emu.sim
+            sim.compiled_segments = compiled
+            clock = LockstepClock(sim.base_rate_hz, None)
+            emu.run(clock, 0.5)
+            sim.fc.cmd_arm(True)
+            sim.fc.cmd_takeoff(math.nan)
+            emu.run(clock, 2.5)
+            frames, received = [], 0
+            while True:
+                try:
+                    data = client.recv(65536)
+                except BlockingIOError:
+                    break
+                received += len(data)
+                frames += _frames(data)
+            # nothing dropped: what was sent fits the receive buffer many times over
+            assert received < client.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) // 4
+            runs.append((sim, frames))
+        finally:
+            emu.close()
+            client.close()
+    (a, fa), (b, fb) = runs
+    assert b.scheduler.segment_summary()["calls"] > 0
+    assert -a.state[2] > 0.5
+    assert np.array_equal(a.state, b.state)
+    assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
+        [(t.runs, t.next_tick) for t in b.scheduler.tasks]
+    assert [m for m, _ in fa] == [m for m, _ in fb] and len(fa) > 100
+    state_msgs = (30, 31, 32, 33)  # ATTITUDE(_QUATERNION), LOCAL_POSITION_NED, GLOBAL_POSITION_INT
+    assert [p for m, p in fa if m in state_msgs] == [p for m, p in fb if m in state_msgs]
