@@ -23,6 +23,7 @@ from fc.control.setpoint import ControlOutput, Setpoint, SetpointError
 from fc.estimator import Estimator
 from fc.fence import areas_from_items, inside_fence
 from fc.geo import LocalFrame
+from fc.hold_integral import XYIntegral
 from fc.manual import Sticks
 from fc.mission import MissionStore
 from fc.mixer import Mixer
@@ -55,7 +56,7 @@ AIRBORNE_ALT_M = 0.1
 WARN, TERMINATE = "warn", "terminate"
 #: parameter value -> action, as PX4's commander/failsafe/failsafe.cpp reads them
 #: (COM_OBL_RC_ACT 0..2 are Position/Altitude/Stabilized, which need stick input: without
-#: it PX4 falls back to Hold; with live sticks 0/1 fly the stick mode, _check_failsafes)
+#: it PX4 falls back to Hold; with live sticks they fly the stick mode, _check_failsafes)
 OFFBOARD_LOSS_ACTIONS = {0: modes.HOLD, 1: modes.HOLD, 2: modes.HOLD, 3: modes.RTL,
                          4: modes.LAND, 5: modes.HOLD, 6: TERMINATE, 7: TERMINATE}
 LINK_LOSS_ACTIONS = {1: modes.HOLD, 2: modes.RTL, 3: modes.LAND, 5: TERMINATE, 6: TERMINATE}
@@ -65,6 +66,13 @@ MANUAL_LOSS_ACTIONS = LINK_LOSS_ACTIONS
 #: PX4 commander: Position/Altitude refuse to arm with the throttle above centre (stick
 #: 2 z - 1 > 0.2); the climb-rate modes would otherwise climb at once
 THROTTLE_ABOVE_CENTRE = 0.2
+#: PX4 commander: the modes where the throttle is the thrust (Manual, Stabilized, Acro)
+#: arm only with the throttle low (stick 2 z - 1 < -0.8, ``_is_throttle_low``)
+THROTTLE_LOW = -0.8
+#: COM_RCL_EXCEPT bits and the modes each exempts from the manual control loss failsafe
+RCL_EXCEPT_MODES = ((1, (modes.MISSION,)),
+                    (2, (modes.HOLD, modes.TAKEOFF, modes.LAND, modes.RTL)),
+                    (4, (modes.OFFBOARD,)))
 GEOFENCE_ACTIONS = {1: WARN, 2: modes.HOLD, 3: modes.RTL, 4: TERMINATE, 5: modes.LAND}
 
 #: sticks at rest (throttle centred): what the manual modes fly without input
@@ -152,6 +160,8 @@ class FlightController:
         self.controller = self._get_controller(int(self.params["CTRL_TYPE"]))
         self.mixer = Mixer(airframe)
         self.setpoint = Setpoint()
+        #: horizontal position-error integral on the EKF (fc/hold_integral.py)
+        self.xy_integral = XYIntegral()
         self.output = _zero_output()
         self.rotor_cmd_rad_s = np.zeros(4)
         self.saturated = False
@@ -165,6 +175,13 @@ class FlightController:
 
         self.offboard_sp: Setpoint | None = None
         self.offboard_wall_s = -math.inf
+        #: the latest offboard rotor command [rad/s] (set_rotor_command); it and
+        #: ``offboard_sp`` are never both set: the latest offboard input wins
+        self.offboard_rotor_cmd: np.ndarray | None = None
+        #: rotor speeds [rad/s] the motors task applies as they are, bypassing the laws
+        #: and the mixer (offboard rotor commands); None whenever it is not in use, so
+        #: ``direct_rotor_cmd is not None`` tells that the control laws are not flying
+        self.direct_rotor_cmd: np.ndarray | None = None
         #: the latest MANUAL_CONTROL (fc.manual.Sticks) and when it came [s wall]
         self.sticks: Sticks | None = None
         self.sticks_wall_s = -math.inf
@@ -373,6 +390,13 @@ class FlightController:
         if not self.armed:
             self.rotor_cmd_rad_s[:] = 0.0
             self.saturated = False
+        elif self.direct_rotor_cmd is not None:
+            # the commanded rotor speeds as they are; the output is what they produce
+            # (A Ω², for telemetry and the land detector)
+            self.rotor_cmd_rad_s[:] = self.direct_rotor_cmd
+            self.saturated = False
+            wrench = self.airframe.allocation_matrix @ (self.direct_rotor_cmd ** 2)
+            self.output = ControlOutput(float(wrench[0]), wrench[1:4], self.est[QUAT].copy())
         elif not self.controller_active:
             self.rotor_cmd_rad_s[:] = self.idle_rad_s
             self.saturated = False
@@ -381,14 +405,37 @@ class FlightController:
             self.saturated = self.mixer.mix_into(out.thrust_n, out.torque_frd_nm,
                                                  self.rotor_cmd_rad_s)
 
+    def _update_direct_rotor_cmd(self) -> None:
+        """Offboard rotor commands take the motors from the laws while they are the latest
+        offboard input, in OFFBOARD, armed; stale ones keep flying until the offboard loss
+        failsafe (COM_OF_LOSS_T) leaves OFFBOARD, but on the ground they stop at once (the
+        failsafes act in the air only). Handing back engages the laws at once, bumpless
+        (from the rotors' thrust and the attitude now)."""
+        cmd = self.offboard_rotor_cmd if self.armed and self.px4_mode == modes.OFFBOARD \
+            else None
+        if cmd is not None and self.landed and \
+                self.wall_clock() - self.offboard_wall_s > self.params["COM_OF_LOSS_T"]:
+            cmd = None
+        if cmd is not None:
+            self.controller_active = False
+        elif self.direct_rotor_cmd is not None and not self.landed and self.armed:
+            self.engage()
+        self.direct_rotor_cmd = cmd
+
     def task_position(self) -> None:
+        self._update_direct_rotor_cmd()
         if self.px4_mode == modes.OFFBOARD and self.offboard_sp is not None:
             # the latest offboard setpoint, at the position rate (PX4's mc_pos_control
             # takes trajectory_setpoint each step; the navigator only starts the law)
             self.setpoint = self.offboard_sp
         if self.controller_active:
+            sp = self.setpoint
+            if self.estimator is not None and self.estimator.ekf is not None:
+                # the EKF's tilt/accel-bias ambiguity: a setpoint correction, off on truth
+                sp = self.xy_integral.apply(sp, self.est[POS], self.params["FC_XY_POS_I"],
+                                            1.0 / self.params["FC_POS_RATE"], self.saturated)
             try:
-                self.controller.update_position(self.est, self.setpoint)
+                self.controller.update_position(self.est, sp)
             except SetpointError as exc:
                 # cannot happen with validated inputs; if it does, hold here rather than
                 # fly a stale target, and say why
@@ -408,6 +455,7 @@ class FlightController:
         from the current state (attitude, rotor thrust, heading held until its setpoint)."""
         if not self.controller_active:
             self.controller.reset(self.est)
+            self.xy_integral.reset()
             self.controller_active = True
 
     def task_navigation(self) -> None:
@@ -454,7 +502,7 @@ class FlightController:
         # an estimated height is only known to its uncertainty (3 sigma; 0 on truth)
         alt_tol_m = LANDED_ALT_M + 3.0 * (0.0 if est is None else est.height_sd_m)
         on_ground = alt_m < alt_tol_m and speed < LANDED_SPEED_M_S
-        if self.controller_active and on_ground:
+        if (self.controller_active or self.direct_rotor_cmd is not None) and on_ground:
             # touching the ground counts as landed only when the law is not trying to climb
             on_ground = self.output.thrust_n < LANDED_THRUST_FRACTION * self.airframe.mass_kg * \
                 self.airframe.gravity_m_s2 and self.navigator.wants_ground()
@@ -477,7 +525,8 @@ class FlightController:
             self.landed_state = Landed.IN_AIR
 
     def _auto_disarm(self) -> None:
-        if not self.armed or not self.landed or self.controller_active:
+        if not self.armed or not self.landed or self.controller_active or \
+                self.direct_rotor_cmd is not None:
             return
         since_land = self.params["COM_DISARM_LAND"]
         preflight = self.params["COM_DISARM_PRFLT"]
@@ -497,27 +546,31 @@ class FlightController:
         mode = self.px4_mode
         p = self.params
         # offboard stream lost (COM_OBL_RC_ACT); PX4 falls back Position -> Altitude ->
-        # Stabilized -> Hold when a manual mode cannot run: Position and Altitude run with
-        # live sticks, Stabilized is not built
+        # Stabilized -> Hold when a manual mode cannot run: the stick modes run with live
+        # sticks
         if mode == modes.OFFBOARD and now - self.offboard_wall_s > p["COM_OF_LOSS_T"]:
             act = int(p["COM_OBL_RC_ACT"])
             sticks_live = self.sticks is not None and \
                 now - self.sticks_wall_s <= p["COM_RC_LOSS_T"]
-            action = (modes.POSITION, modes.ALTITUDE)[act] if act in (0, 1) and sticks_live \
-                else OFFBOARD_LOSS_ACTIONS[act]
+            action = (modes.POSITION, modes.ALTITUDE, modes.STABILIZED)[act] \
+                if act in (0, 1, 2) and sticks_live else OFFBOARD_LOSS_ACTIONS[act]
             self._failsafe_action("offboard setpoints lost", Failsafe.OFFBOARD_LOSS, action)
         # ground-station link lost (only once a ground station was seen)
         if self.gcs_seen_wall_s is not None and now - self.gcs_seen_wall_s > p["COM_DL_LOSS_T"]:
             action = LINK_LOSS_ACTIONS.get(int(p["NAV_DLL_ACT"]))
             if action is not None and self.failsafe is not Failsafe.LINK_LOSS:
                 self._failsafe_action("ground-station link lost", Failsafe.LINK_LOSS, action)
-        # manual control lost (only once sticks were seen; PX4 COM_RCL_EXCEPT 0: any mode)
+        # manual control lost (only once sticks were seen), except in the modes
+        # COM_RCL_EXCEPT names (checked each tick: leaving such a mode acts then)
+        except_bits = int(p["COM_RCL_EXCEPT"])
+        exempt = any(except_bits & bit and mode in names for bit, names in RCL_EXCEPT_MODES)
         if self.sticks is not None and now - self.sticks_wall_s > p["COM_RC_LOSS_T"] and \
-                not self.sticks_loss_handled and mode not in (modes.RTL, modes.LAND):
+                not self.sticks_loss_handled and mode not in (modes.RTL, modes.LAND) and \
+                not exempt:
             self.sticks_loss_handled = True  # once per loss
             act = int(p["NAV_RCL_ACT"])
             if act == 7:
-                if mode in (modes.POSITION, modes.ALTITUDE):
+                if mode in modes.STICK_MODES:
                     self.statustext(Severity.WARNING, "Manual control lost, switching to Hold")
                     self._set_mode(modes.HOLD)
             else:
@@ -622,7 +675,10 @@ class FlightController:
         if remaining <= self.params["BAT_CRIT_THR"]:
             return False, "battery critical"
         if self.px4_mode[0] in modes.NEEDS_MANUAL_CONTROL:
-            return False, "mode needs manual control input"
+            if not self.sticks_live():
+                return False, "mode needs manual control input"
+            if 2.0 * self.sticks.z - 1.0 >= THROTTLE_LOW:
+                return False, "high throttle"  # PX4's words
         if self.px4_mode == modes.MISSION and len(self.mission) == 0:
             return False, "no mission"
         if self.px4_mode in (modes.POSITION, modes.ALTITUDE) and \
@@ -662,6 +718,7 @@ class FlightController:
     def _disarm(self, why: str) -> None:
         self.armed = False
         self.controller_active = False
+        self.direct_rotor_cmd = None
         self.rotor_cmd_rad_s[:] = 0.0
         self.output = _zero_output()
         self.statustext(Severity.INFO, f"Disarmed ({why})")
@@ -672,6 +729,8 @@ class FlightController:
         old = self.px4_mode
         self.px4_mode = (int(mode[0]), int(mode[1]))
         self.mode_label = label
+        if self.px4_mode != modes.OFFBOARD:
+            self.direct_rotor_cmd = None  # the new mode's script engages the laws
         if old != self.px4_mode:
             if self.announce_modes:
                 self.statustext(Severity.INFO, f"Mode {modes.mode_name(self.px4_mode)}")
@@ -682,7 +741,7 @@ class FlightController:
         main, sub = int(main), int(sub)
         if main != modes.Main.AUTO:
             sub = 0
-        if main in modes.NEEDS_MANUAL_CONTROL:
+        if main in modes.NEEDS_MANUAL_CONTROL and not self.sticks_live():
             return Result.DENIED, f"{modes.mode_name((main, 0))} needs an RC/manual input"
         if main == modes.Main.AUTO and sub in (modes.Auto.NONE, modes.Auto.READY):
             sub = modes.Auto.LOITER
@@ -798,6 +857,30 @@ class FlightController:
         except SetpointError as exc:
             return False, f"Offboard setpoint refused: {exc}"
         self.offboard_sp = sp
+        self.offboard_rotor_cmd = None
+        self.offboard_wall_s = self.wall_clock()
+        return True, ""
+
+    def set_rotor_command(self, cmd, normalized: bool = True) -> tuple[bool, str]:
+        """Accept an offboard rotor command: four rotor speeds, motor order of the frame,
+        as fractions 0..1 of the maximum rotor speed (``actuator_outputs``' scale) or in
+        rad/s (``normalized=False``). In OFFBOARD, armed, the motors task applies them as
+        they are (``direct_rotor_cmd``), bypassing the laws and the mixer; a speed below
+        the airframe's minimum is raised to it. Arming, the failsafes and the offboard
+        timeout (COM_OF_LOSS_T) apply as to any offboard setpoint."""
+        try:
+            a = np.array(cmd, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            return False, "Rotor command refused: not 4 numbers"
+        if a.shape != (4,) or not np.isfinite(a).all():
+            return False, "Rotor command refused: need 4 finite values"
+        top = 1.0 if normalized else self.airframe.rotor_speed_max_rad_s
+        if (a < 0.0).any() or (a > top).any():
+            unit = "0..1" if normalized else f"0..{top:g} rad/s"
+            return False, f"Rotor command refused: outside {unit}"
+        speed = a * self.airframe.rotor_speed_max_rad_s if normalized else a
+        self.offboard_rotor_cmd = np.maximum(speed, self.airframe.rotor_speed_min_rad_s)
+        self.offboard_sp = None
         self.offboard_wall_s = self.wall_clock()
         return True, ""
 
@@ -812,6 +895,11 @@ class FlightController:
             if self.failsafe is Failsafe.MANUAL_LOSS:
                 self.failsafe = None
             self.statustext(Severity.INFO, "Manual control regained")
+
+    def sticks_live(self) -> bool:
+        """MANUAL_CONTROL came within COM_RC_LOSS_T (PX4: a valid manual control signal)."""
+        return self.sticks is not None and \
+            self.wall_clock() - self.sticks_wall_s <= self.params["COM_RC_LOSS_T"]
 
     def current_sticks(self) -> Sticks:
         """The sticks in force: centred when none came for COM_RC_LOSS_T."""
