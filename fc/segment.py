@@ -253,7 +253,7 @@ class CompiledSegment:
 
     def _refresh_kinds(self, tasks, fc) -> None:
         key = (tuple([t.fn for t in tasks]), fc.estimator, fc.controller, self.sim.sensors,
-               getattr(fc, "direct_rotor_cmd", None))
+               getattr(fc, "direct_rotor_cmd", None) is None)
         if key == self._kinds_key:
             return
         kinds = [self._kind(task, fc) for task in tasks]
