@@ -20,11 +20,12 @@ import numpy as np
 from fc import modes
 from fc.control import CONTROLLERS, controller_index
 from fc.estimator import EKF
-from fc.lab.log import ROW, ROW_WIDTH, FlightLog
+from fc.lab.log import ROW_LAYOUT, ROW_WIDTH, FlightLog
 from fc.modes import Result
 from fc.params import ParamError, ParamStore, build_specs, gain_param
 from fc.runner import Simulation, Touchdown
 from fc.scheduler import RateError, ticks_per_run
+from sim._jit import njit
 from sim.airframe import Airframe, load_airframe
 from sim.disturbances import Schedule
 from sim.layout import STATE
@@ -55,6 +56,41 @@ class ReferenceRefused(ValueError):
     """The flight controller refused a setpoint of the reference (a trajectory bug)."""
 
 
+_R = ROW_LAYOUT
+_ROTOR = STATE.rotor_rad_s
+
+
+@njit
+def _write_row(row, t_s, state, sp_pos, sp_vel, sp_acc, sp_yaw, q_target, thrust_cmd,
+               torque_cmd, allocation, rotor_cmd, saturated, singular):
+    """A recorder row (layout :data:`fc.lab.log.ROW_LAYOUT`); the rotors' wrench as
+    ``Quadrotor.forces_torques``: ``A Ω²`` with the plant's allocation (efficiencies in)."""
+    row[_R.t_s] = t_s
+    for i in range(STATE.size):
+        row[_R.state + i] = state[i]
+    for i in range(3):
+        row[_R.sp_pos_ned_m + i] = sp_pos[i]
+        row[_R.sp_vel_ned_m_s + i] = sp_vel[i]
+        row[_R.sp_acc_ned_m_s2 + i] = sp_acc[i]
+        row[_R.torque_cmd_frd_nm + i] = torque_cmd[i]
+    row[_R.sp_yaw_rad] = sp_yaw
+    for i in range(4):
+        row[_R.q_target + i] = q_target[i]
+        row[_R.rotor_cmd_rad_s + i] = rotor_cmd[i]
+    row[_R.thrust_cmd_n] = thrust_cmd
+    for r in range(4):
+        s = 0.0
+        for j in range(4):
+            w = state[_ROTOR + j]
+            s += allocation[r, j] * (w * w)
+        if r == 0:
+            row[_R.thrust_act_n] = s
+        else:
+            row[_R.torque_act_frd_nm + r - 1] = s
+    row[_R.saturated] = 1.0 if saturated else 0.0
+    row[_R.singular] = 1.0 if singular else 0.0
+
+
 class FlightRecorder:
     """Keeps a row of the flight's signals (laid out by :data:`fc.lab.log.ROW`) per run of
     the flight_log task, in preallocated blocks, and turns them into a FlightLog."""
@@ -71,24 +107,14 @@ class FlightRecorder:
         i = self.n % self.BLOCK
         if i == 0:
             self._blocks.append(np.empty((self.BLOCK, ROW_WIDTH)))
-        row = self._blocks[-1][i]
         sim, fc = self.sim, self.sim.fc
         sp, out = fc.setpoint, fc.output
-        thrust_act, torque_act = sim.plant.forces_torques(sim.state)
-        row[ROW.t_s] = (fc.time_us - self.t0_us) * 1e-6
-        row[ROW.state] = sim.state
-        row[ROW.sp_pos_ned_m] = sp.pos_ned_m
-        row[ROW.sp_vel_ned_m_s] = sp.vel_ned_m_s
-        row[ROW.sp_acc_ned_m_s2] = sp.acc_ned_m_s2
-        row[ROW.sp_yaw_rad] = sp.yaw_rad
-        row[ROW.q_target] = out.q_target
-        row[ROW.thrust_cmd_n] = out.thrust_n
-        row[ROW.torque_cmd_frd_nm] = out.torque_frd_nm
-        row[ROW.thrust_act_n] = thrust_act
-        row[ROW.torque_act_frd_nm] = torque_act
-        row[ROW.rotor_cmd_rad_s] = fc.rotor_cmd_rad_s
-        row[ROW.saturated] = fc.saturated
-        row[ROW.singular] = out.singular
+        # one kernel call instead of a dozen numpy slice assignments (100 Hz)
+        _write_row(self._blocks[-1][i], (fc.time_us - self.t0_us) * 1e-6, sim.state,
+                   sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, float(sp.yaw_rad),
+                   out.q_target, float(out.thrust_n), out.torque_frd_nm,
+                   sim.plant._allocation, fc.rotor_cmd_rad_s, bool(fc.saturated),
+                   bool(out.singular))
         self.n += 1
 
     def array(self) -> np.ndarray:
