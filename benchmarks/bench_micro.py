@@ -18,6 +18,9 @@ The kernels are warmed (compiled or loaded from numba's cache) before timing.
   at a tick is a different tick).
 - ``rx_command_long``: one COMMAND_LONG datagram split and decoded by the endpoint's
   ``Decoder`` (the receive path before the handler).
+- ``wind_sample``: ``WindEstimator.sample(imu)`` (fc/estimator/wind.py), the call the EKF
+  estimator makes once per IMU sample, in the air: amortised over its drag step every
+  50 samples (``wind_step``: that step alone, predict + bias follow + two fusions).
 """
 
 from __future__ import annotations
@@ -125,6 +128,20 @@ def main() -> int:
     datagram = bytes(mav.command_long_encode(1, 1, 178, 0, 1.0, -1.0, 0, 0, 0, 0, 0).pack(mav))
     dec = Decoder()
     out["rx_command_long"] = measure(lambda: list(dec.split_datagram(datagram)), n_tx, repeat)
+    from fc.estimator.ekf import Ekf  # noqa: PLC0415
+    from fc.estimator.wind import WindEstimator  # noqa: PLC0415
+
+    ekf = Ekf(None, (0.2, 0.0, 0.4), af.gravity_m_s2, 0.001)
+    ekf.align((0.0, 0.0, -af.gravity_m_s2), (0.2, 0.0, 0.4))
+    ekf.nom[4:6] = (1.0, -0.5)  # drifting in a wind: a drag to fuse
+    wind = WindEstimator(ekf, {"EKF2_DRAG_CTRL": 1, "EKF2_WIND_NSD": 0.05,
+                               "EKF2_ACC_B_NOISE": 3e-3, "EKF2_BCOEF_X": 100.0,
+                               "EKF2_BCOEF_Y": 100.0, "EKF2_MCOEF": 0.125,
+                               "EKF2_DRAG_NOISE": 2.5}, 0.001)
+    wind.in_air = lambda: True
+    imu = np.array([0.0, 0.0, 0.0, -0.12, 0.06, -af.gravity_m_s2])
+    out["wind_sample"] = measure(lambda: wind.sample(imu), number, repeat)
+    out["wind_step"] = measure(lambda: wind.step(-0.12, 0.06, 0.05), n_tx, repeat)
     try:
         imports = import_times()
     except Exception as exc:  # noqa: BLE001 - a detail, not a figure

@@ -44,8 +44,9 @@ import math
 
 import numpy as np
 
-from fc.estimator.ekf import ES, NS
-from sim.layout import IMU_SLICES
+from fc.estimator.ekf import ERR, ES, NOM
+from sim._jit import njit
+from sim.layout import IMU_SLICES, layout
 from sim.quat import to_dcm
 
 #: ISA sea-level density [kg/m³] (PX4 atmosphere::kAirDensitySeaLevelStandardAtmos)
@@ -70,6 +71,124 @@ BETA_NEWS_RATIO = 2.0
 
 AX, AY = IMU_SLICES.accel_frd_m_s2.start, IMU_SLICES.accel_frd_m_s2.start + 1
 W, B = slice(0, 2), slice(2, 4)  # state: wind N/E, residual bias body x/y
+#: the kernel's parameter vector (built from the parameter table at each step)
+PRM = layout("WindParams", in_air=1, wind_nsd=1, acc_b_noise=1, bcoef_x=1, bcoef_y=1,
+             mcoef=1, drag_noise=1)
+#: the kernel's counters: drag samples fused, rejected by the gate (per axis)
+CNT = layout("WindCounts", fused=1, rejected=1)
+
+
+@njit
+def _scalar_update(x, p_mat, h, nu, r):
+    """Fuse one scalar of innovation ``nu``, row ``h``, variance ``r`` (Joseph form, so
+    ``P`` stays symmetric and positive at 20 Hz for hours). Returns the innovation
+    variance."""
+    n = x.shape[0]
+    ph = p_mat @ h
+    s = r
+    for i in range(n):
+        s += h[i] * ph[i]
+    k = ph / s
+    for i in range(n):
+        x[i] += k[i] * nu
+    a = np.eye(n)
+    for i in range(n):
+        for j in range(n):
+            a[i, j] -= k[i] * h[j]
+    p_new = a @ p_mat @ a.T
+    for i in range(n):
+        for j in range(n):
+            p_mat[i, j] = p_new[i, j] + r * k[i] * k[j]
+    return s
+
+
+@njit
+def _innovation_variance(p_mat, h, r):
+    s = r
+    n = h.shape[0]
+    for i in range(n):
+        for j in range(n):
+            s += h[i] * p_mat[i, j] * h[j]
+    return s
+
+
+@njit
+def wind_step(x, p_mat, nom, ekf_p, bias_ref, ax, ay, dt, prm, innov, ratio, counts):
+    """One drag sample interval: predict over ``dt``, follow the EKF's bias (see
+    :meth:`WindEstimator._follow_the_ekf_bias`), then, in the air, fuse the mean body-x/y
+    specific force ``ax, ay`` (EKF2 drag_fusion.cpp's model and gate)."""
+    q_w = prm[PRM.wind_nsd] ** 2 * dt  # density² dt (EKF2: wind_vel_nsd)
+    q_b = (prm[PRM.acc_b_noise] * dt) ** 2  # the EKF's convention (ekf.py)
+    p_mat[0, 0] += q_w
+    p_mat[1, 1] += q_w
+    p_mat[2, 2] += q_b
+    p_mat[3, 3] += q_b
+    ba, eb = NOM.accel_bias_m_s2, ERR.accel_bias_m_s2
+    for i in range(2):  # the residual moves by −Δ when the EKF's estimate moves by Δ
+        x[2 + i] -= nom[ba + i] - bias_ref[i]
+        bias_ref[i] = nom[ba + i]
+    h = np.zeros(4)
+    for i in range(2):  # the EKF's bias variance far below β's: "β = 0" to its variance
+        j = 2 + i
+        p_ekf, p_beta = ekf_p[eb + i, eb + i], p_mat[j, j]
+        if p_ekf > 0.0 and p_beta > BETA_NEWS_RATIO * p_ekf:
+            h[:] = 0.0
+            h[j] = 1.0
+            _scalar_update(x, p_mat, h, -x[j], 1.0 / (1.0 / p_ekf - 1.0 / p_beta))
+    if prm[PRM.in_air] < 0.5:
+        return
+    bx, by, mcoef = prm[PRM.bcoef_x], prm[PRM.bcoef_y], prm[PRM.mcoef]
+    use_bx, use_by, use_m = bx > BCOEF_MIN_KG_M2, by > BCOEF_MIN_KG_M2, \
+        mcoef > MCOEF_MIN_1_S
+    if not (use_bx or use_by or use_m):
+        return
+    if not use_m:
+        mcoef = 0.0
+    r = to_dcm(nom[NOM.q_frd_to_ned:NOM.q_frd_to_ned + 4])  # body -> NED
+    v = NOM.vel_ned_m_s
+    rel = np.array([nom[v] - x[0], nom[v + 1] - x[1], nom[v + 2]])  # EKF2: no vertical wind
+    u = r.T @ rel  # air-relative velocity, body FRD
+    speed = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    binv = np.zeros(2)
+    if use_bx:
+        binv[0] = 1.0 / bx
+    if use_by:
+        binv[1] = 1.0 / by
+    uxy = math.sqrt(u[0] * u[0] + u[1] * u[1])
+    if use_bx and use_by and uxy > 1e-6:
+        # EKF2: an elliptic distribution between the two axes' coefficients
+        e = math.sqrt((binv[0] * u[0]) ** 2 + (binv[1] * u[1]) ** 2) / uxy
+        binv[0] = e
+        binv[1] = e
+    noise = max(prm[PRM.drag_noise], DRAG_NOISE_MIN)
+    measured = (ax - nom[ba], ay - nom[ba + 1])
+    da_du = np.zeros(3)
+    for i in range(2):
+        if not (binv[i] > 0.0 or use_m):
+            continue
+        k_b = 0.5 * RHO0 * binv[i]
+        predicted = -k_b * u[i] * speed - mcoef * u[i] + x[2 + i]
+        # ∂a_i/∂u_k = −mcoef δ_ik − k_b (δ_ik |u| + u_i u_k / |u|); ∂u/∂w_j = −Rᵀ e_j
+        da_du[:] = 0.0
+        da_du[i] = -mcoef - k_b * speed
+        if speed > 1e-6:
+            for k in range(3):
+                da_du[k] -= k_b * u[i] * u[k] / speed
+        h[:] = 0.0
+        for j in range(2):
+            h[j] = -(da_du[0] * r[j, 0] + da_du[1] * r[j, 1] + da_du[2] * r[j, 2])
+        h[2 + i] = 1.0
+        s = _innovation_variance(p_mat, h, noise)
+        nu = measured[i] - predicted
+        innov[i] = nu
+        ratio[i] = nu * nu / (DRAG_GATE_SD * DRAG_GATE_SD * s)
+        if not (ratio[i] < 1.0 and math.isfinite(s)):
+            counts[CNT.rejected] += 1
+            continue
+        _scalar_update(x, p_mat, h, nu, noise)
+        counts[CNT.fused] += 1
+
+
 
 
 class WindEstimator:
@@ -81,7 +200,7 @@ class WindEstimator:
         The filter whose velocity, attitude and accel bias the drag is referred to.
     params : mapping
         EKF2_DRAG_CTRL, EKF2_DRAG_NOISE, EKF2_BCOEF_X/Y, EKF2_MCOEF, EKF2_WIND_NSD,
-        EKF2_ACC_B_NOISE (read at each fusion, so a change applies at once).
+        EKF2_ACC_B_NOISE (read at each step, so a change applies at once).
     imu_dt_s : float
         The IMU sample period (one :meth:`sample` call per sample).
     """
@@ -93,20 +212,28 @@ class WindEstimator:
         self.every = DRAG_SAMPLE_PREDICTS * ekf.predict_every
         self.x = np.zeros(4)
         self.P = np.zeros((4, 4))
-        self.started = False  # the first in-air fusion started the states
+        self.started = False  # the first in-air step started the states
         #: the flight controller's "in the air" (the runner wires the land detector)
         self.in_air = lambda: False
         self.innov = np.zeros(2)
         self.test_ratio = np.zeros(2)
-        self.fused = 0
-        self.rejected = 0
+        self.counts = np.zeros(CNT.size, dtype=np.int64)
+        self._prm = np.zeros(PRM.size)
         self._ax = self._ay = 0.0
         self._n = 0
         self._bias_ref = np.zeros(2)  # the EKF's x/y accel bias β is relative to
 
+    @property
+    def fused(self) -> int:
+        return int(self.counts[CNT.fused])
+
+    @property
+    def rejected(self) -> int:
+        return int(self.counts[CNT.rejected])
+
     # -- per IMU sample ------------------------------------------------------------------
     def sample(self, imu) -> None:
-        """One IMU sample (after the EKF's prediction of it): accumulate, fuse when due."""
+        """One IMU sample (after the EKF's prediction of it): accumulate, step when due."""
         self._ax += imu[AX]
         self._ay += imu[AY]
         self._n += 1
@@ -125,30 +252,17 @@ class WindEstimator:
         self.P[W, W] = np.eye(2) * WIND_INIT_SD_M_S**2
         b = ES.accel_bias_m_s2.start
         self.P[B, B] = self.ekf.P[b:b + 2, b:b + 2]
-        self._bias_ref[:] = self.ekf.nom[NS.accel_bias_m_s2][0:2]
+        self._bias_ref[:] = self.ekf.nom[NOM.accel_bias_m_s2:NOM.accel_bias_m_s2 + 2]
         self.started = True
 
     def _follow_the_ekf_bias(self) -> None:
-        """β is the bias the EKF has not learnt. When the EKF's estimate moves by Δ (it
-        learns the x/y bias from yawing or thrust changes: gravity and GPS, information
-        independent of the drag), the residual moves by −Δ; and when the EKF's bias
-        variance falls below half of β's, that is news about β: "β = 0 to the EKF's variance",
-        fused as a pseudo-measurement of variance ``R = 1 / (1/P_ekf − 1/P_β)`` so that
-        β's variance becomes the EKF's (the wind, correlated with β, moves with it)."""
-        b_now = self.ekf.nom[NS.accel_bias_m_s2][0:2]
-        self.x[B] -= b_now - self._bias_ref
-        self._bias_ref[:] = b_now
-        b = ES.accel_bias_m_s2.start
-        for i in (2, 3):
-            p_ekf, p_beta = self.ekf.P[b + i - 2, b + i - 2], self.P[i, i]
-            if not p_beta > BETA_NEWS_RATIO * p_ekf > 0.0:
-                continue
-            r = 1.0 / (1.0 / p_ekf - 1.0 / p_beta)
-            k = self.P[:, i] / (p_beta + r)
-            self.x -= k * self.x[i]
-            a = np.eye(4)
-            a[:, i] -= k
-            self.P = a @ self.P @ a.T + r * np.outer(k, k)
+        """(Documentation of the kernel's middle step.) β is the bias the EKF has not
+        learnt. When the EKF's estimate moves by Δ (it learns the x/y bias from yawing or
+        thrust changes: gravity and GPS, information independent of the drag), the
+        residual moves by −Δ; and when the EKF's bias variance falls below
+        1/BETA_NEWS_RATIO of β's, that is news about β: "β = 0 to the EKF's variance",
+        fused as a pseudo-measurement of variance ``R = 1 / (1/P_ekf − 1/P_β)`` so that β's
+        variance becomes the EKF's (the wind, correlated with β, moves with it)."""
 
     def step(self, accel_x_m_s2: float, accel_y_m_s2: float, dt_s: float) -> None:
         """Predict over ``dt_s``, then fuse the mean body-x/y specific force of it."""
@@ -156,70 +270,21 @@ class WindEstimator:
         if not p["EKF2_DRAG_CTRL"] or not self.ekf.aligned:
             self.started = False
             return
+        in_air = self.in_air()
         if not self.started:
-            if not self.in_air():
+            if not in_air:
                 return
             self.start()
-        q_w = p["EKF2_WIND_NSD"] ** 2 * dt_s  # density² dt (EKF2: wind_vel_nsd)
-        q_b = (p["EKF2_ACC_B_NOISE"] * dt_s) ** 2  # the EKF's convention (ekf.py)
-        self.P[0, 0] += q_w
-        self.P[1, 1] += q_w
-        self.P[2, 2] += q_b
-        self.P[3, 3] += q_b
-        self._follow_the_ekf_bias()
-        if self.in_air():
-            self._fuse(accel_x_m_s2, accel_y_m_s2)
-
-    def _fuse(self, ax: float, ay: float) -> None:
-        p, ekf = self.params, self.ekf
-        bx, by = p["EKF2_BCOEF_X"], p["EKF2_BCOEF_Y"]
-        mcoef = p["EKF2_MCOEF"]
-        use_bx, use_by, use_m = bx > BCOEF_MIN_KG_M2, by > BCOEF_MIN_KG_M2, \
-            mcoef > MCOEF_MIN_1_S
-        if not (use_bx or use_by or use_m):
-            return
-        mcoef = mcoef if use_m else 0.0
-        r = to_dcm(ekf.nom[NS.q_frd_to_ned])  # body -> NED
-        v = ekf.nom[NS.vel_ned_m_s]
-        rel = np.array([v[0] - self.x[0], v[1] - self.x[1], v[2]])  # EKF2: no vertical wind
-        u = r.T @ rel  # air-relative velocity, body FRD
-        speed = math.sqrt(u @ u)
-        binv = np.array([1.0 / bx if use_bx else 0.0, 1.0 / by if use_by else 0.0])
-        if use_bx and use_by and math.hypot(u[0], u[1]) > 1e-6:
-            # EKF2: an elliptic distribution between the two axes' coefficients
-            binv[:] = math.hypot(binv[0] * u[0], binv[1] * u[1]) / math.hypot(u[0], u[1])
-        bias = ekf.nom[NS.accel_bias_m_s2]
-        measured = (ax - bias[0], ay - bias[1])
-        noise = max(p["EKF2_DRAG_NOISE"], DRAG_NOISE_MIN)
-        # ∂u/∂w_j = −Rᵀ e_j (j = north, east): rows of R
-        du_dw = -r[0:2, :].T  # (3 body axes, 2 wind axes)
-        for i in (0, 1):
-            if not (binv[i] > 0.0 or use_m):
-                continue
-            k_b = 0.5 * RHO0 * binv[i]
-            predicted = -k_b * u[i] * speed - mcoef * u[i] + self.x[2 + i]
-            # ∂a_i/∂u_k = −mcoef δ_ik − k_b (δ_ik |u| + u_i u_k / |u|)
-            da_du = np.zeros(3)
-            da_du[i] = -mcoef - k_b * speed
-            if speed > 1e-6:
-                da_du -= k_b * u[i] * u / speed
-            h = np.zeros(4)
-            h[W] = da_du @ du_dw
-            h[2 + i] = 1.0
-            ph = self.P @ h
-            s = h @ ph + noise
-            nu = measured[i] - predicted
-            self.innov[i] = nu
-            self.test_ratio[i] = nu * nu / (DRAG_GATE_SD**2 * s)
-            if self.test_ratio[i] >= 1.0 or not math.isfinite(s):
-                self.rejected += 1
-                continue
-            k = ph / s
-            self.x += k * nu
-            # Joseph form: P stays symmetric and positive at 20 Hz for hours
-            a = np.eye(4) - np.outer(k, h)
-            self.P = a @ self.P @ a.T + noise * np.outer(k, k)
-            self.fused += 1
+        prm = self._prm
+        prm[PRM.in_air] = 1.0 if in_air else 0.0
+        prm[PRM.wind_nsd] = p["EKF2_WIND_NSD"]
+        prm[PRM.acc_b_noise] = p["EKF2_ACC_B_NOISE"]
+        prm[PRM.bcoef_x] = p["EKF2_BCOEF_X"]
+        prm[PRM.bcoef_y] = p["EKF2_BCOEF_Y"]
+        prm[PRM.mcoef] = p["EKF2_MCOEF"]
+        prm[PRM.drag_noise] = p["EKF2_DRAG_NOISE"]
+        wind_step(self.x, self.P, self.ekf.nom, self.ekf.P, self._bias_ref, accel_x_m_s2,
+                  accel_y_m_s2, dt_s, prm, self.innov, self.test_ratio, self.counts)
 
     # -- output --------------------------------------------------------------------------
     @property
