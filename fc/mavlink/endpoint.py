@@ -126,6 +126,10 @@ class MavlinkEndpoint:
         self.telemetry = Telemetry(fc, self.dialect)
         self.streams = StreamScheduler(self.min_stream_interval_us(),
                                        on_at_boot=self.dialect.streams_at_boot)
+        #: the telemetry task does nothing before this simulated time [µs] unless an event,
+        #: parameter traffic or a forced MISSION_CURRENT waits (task_telemetry)
+        self._wake_us = -1
+        self.streams.on_change = self._wake  # copied into every link's own set
         # the stream set of every link that did not set its own (PX4 runs one set per
         # MAVLink instance; a link here is one client address): SET_MESSAGE_INTERVAL gives
         # the link it came from its own copy, so another ground station's rates stay
@@ -213,6 +217,19 @@ class MavlinkEndpoint:
         self.transport.hold = bool(on)
         if not on:
             self.transport.flush_held()
+
+    def hold_until_flush(self, on: bool) -> None:
+        """A paced loop running several ticks per wake-up (fc/clock.py): telemetry of the
+        ticks of one wake-up goes out together, at :meth:`flush` (the loop calls it before
+        it sleeps), one datagram per destination instead of one per tick that had any.
+        Replies still go at once (after what is held). Turning it off sends what is held."""
+        self.transport.hold_all = bool(on)
+        if not on:
+            self.transport.flush_held()
+
+    def flush(self) -> None:
+        """Send whatever telemetry is held (hold_until_flush, free_running)."""
+        self.transport.flush_held()
 
     def __enter__(self) -> MavlinkEndpoint:
         return self
@@ -381,11 +398,23 @@ class MavlinkEndpoint:
     def task_telemetry(self) -> None:
         """Streams due, events, parameter batches, timing report (every base tick), sent
         as one datagram per destination (Transport.begin_batch)."""
-        if self.fc.link_blocked:  # MAVLink signal failure: nothing goes out
+        fc = self.fc
+        now_us = fc.time_us
+        # most ticks have nothing to do: one comparison with the earliest simulated time at
+        # which anything is due (streams, the 10 ms mission check, the timing report; see
+        # _next_wake_us), plus what can arrive at any time (events, parameter traffic)
+        if now_us < self._wake_us and not fc.events and not self._mission_force and \
+                self.params.idle:
             return
-        now_us = self.fc.time_us
-        # most ticks have nothing to send: find that out before building a batch (the
-        # mission check, every 10 ms, only needs one when MISSION_CURRENT changed)
+        if fc.link_blocked:  # MAVLink signal failure: nothing goes out
+            return
+        try:
+            self._telemetry_due(now_us)
+        finally:
+            self._wake_us = self._next_wake_us()
+
+    def _telemetry_due(self, now_us: int) -> None:
+        # the mission check, every 10 ms, only needs a batch when MISSION_CURRENT changed
         if now_us >= self._mission_check_us:  # every 10 ms
             try:
                 self._check_mission(now_us)
@@ -407,6 +436,33 @@ class MavlinkEndpoint:
             self.note_error("task_telemetry")
         finally:
             self.transport.flush()
+
+    def _next_wake_us(self) -> int:
+        """The earliest simulated time [µs] at which the telemetry task has scheduled work:
+        a stream due (shared set or a link's own), the mission check, the timing report;
+        now (0) while a MISSION_CURRENT is still to go."""
+        if self._mission_send:
+            return 0
+        wake = min(self.streams.next_due_us, self._mission_check_us, self._timing_next_us)
+        for own in self.link_streams.values():
+            if own.next_due_us < wake:
+                wake = own.next_due_us
+        return wake
+
+    def _wake(self) -> None:
+        """Something changed what is due (a stream's interval, a link's own set): look
+        again at the next tick."""
+        self._wake_us = -1
+
+    def telemetry_idle_until_us(self) -> int:
+        """Simulated time [µs] before which :meth:`task_telemetry` has nothing to do, as
+        things stand (a loop may skip its calls until then, or until anything calls into
+        the endpoint or the flight controller: a received message, an event, a parameter
+        change); the current time when something is waiting now."""
+        fc = self.fc
+        if fc.events or self._mission_force or not self.params.idle:
+            return int(fc.time_us)
+        return self._wake_us
 
     def _telemetry(self) -> None:
         fc = self.fc
@@ -437,6 +493,7 @@ class MavlinkEndpoint:
         own = self.link_streams.get(dest)
         if own is None:
             own = self.link_streams[dest] = self.streams.copy()
+            self._wake()
         return own
 
     def _streams_per_link(self, now_us: int) -> None:
@@ -521,11 +578,16 @@ class MavlinkEndpoint:
         """HEARTBEAT to every destination (1 Hz); forget clients gone silent."""
         if self.fc.link_blocked:
             return
+        # a batch of its own: with holding on (free-running, or a paced wake-up of several
+        # ticks) it joins the telemetry's datagram instead of a send of its own
+        self.transport.begin_batch()
         try:
             self.send_payload("HEARTBEAT", self.telemetry.heartbeat())
             self.transport.forget_silent()
         except Exception:  # noqa: BLE001
             self.note_error("task_heartbeat")
+        finally:
+            self.transport.flush()
 
     # -- small messages --------------------------------------------------------------------
     def _on_heartbeat(self, msg, src: Source) -> None:

@@ -140,6 +140,9 @@ class UdpTransport:
         self.pending: dict[Destination, bytearray] = {}
         #: fill datagrams across ticks (see flush); off by default, set by the loop
         self.hold = False
+        #: hold every batch until :meth:`flush_held` (a paced loop's burst of ticks: one
+        #: datagram per destination per wake-up, sent before the loop sleeps)
+        self.hold_all = False
         self._flushed_ns = 0  # monotonic time of the last flush that sent
         #: the clock of the hold (wall time, ns); tests freeze it to make holding exact
         self.monotonic_ns = time.monotonic_ns
@@ -312,8 +315,11 @@ class UdpTransport:
         self._batching = True
 
     #: with holding on, a batch flushed sooner than this after the previous one is held
-    #: for the next [ns]
-    HOLD_NS = 500_000
+    #: for the next [ns]. A send wakes the client: ~25-80 µs of CPU on a VM, more than a
+    #: tick; 2 ms bounds the syscalls of a 100x lockstep run by the data (a full 1200-byte
+    #: datagram every ~150 simulated ms) rather than the hold (PX4's MAVLink loop itself
+    #: sends every 1.5-10 ms: MAVLINK_MIN/MAX_INTERVAL, mavlink_main.h)
+    HOLD_NS = 2_000_000
 
     def flush(self) -> None:
         """End the batch: send what is pending, as few datagrams as fit.
@@ -327,7 +333,7 @@ class UdpTransport:
         returns) and at :meth:`close`.
         """
         self._batching = False
-        if self.pending and not (
+        if self.pending and not self.hold_all and not (
                 self.hold and self.monotonic_ns() - self._flushed_ns < self.HOLD_NS):
             self.flush_held()
 
