@@ -118,9 +118,14 @@ class Simulation:
         self.fc.failure_sink = self._inject_failure
         self.fc.truth_accel_source = self._true_specific_force
         self.motor_failure = np.ones(4)  # injected thrust factors (fc/failures.py)
-        # WIND_COV: the truth estimator knows the plant's wind; the EKF estimates none (as
-        # PX4's EKF2 without airspeed or drag fusion), so it reports no wind source
-        self.fc.wind_source = self._true_wind if int(params["FC_EST_TYPE"]) != EKF else None
+        # WIND_COV: the truth estimator knows the plant's wind; the EKF's estimate is from
+        # the drag (fc/estimator/wind.py), fused while the land detector says in the air
+        if int(params["FC_EST_TYPE"]) == EKF:
+            wind = self.fc.estimator.wind
+            wind.in_air = lambda: not self.fc.landed
+            self.fc.wind_source = wind.estimate
+        else:
+            self.fc.wind_source = self._true_wind
         params.subscribe(("SIM_BAT_DRAIN", "SIM_BAT_MIN_PCT"), self._on_battery_param)
         self._on_battery_param("", 0)
         self.link = None
@@ -292,11 +297,27 @@ class Simulation:
                     if link is not None:
                         link.free_running(False)
             return
-        while scheduler.tick < end_tick and not self.stop_requested:
-            lateness = clock.wait_tick(scheduler.tick) if clock is not None else 0
-            tick(lateness, period)
-            if until is not None and until():
-                break
+        # paced, several ticks per wake-up: the telemetry of a wake-up's ticks goes out in
+        # one datagram per destination just before the loop sleeps (a send wakes the
+        # client: tens of µs of CPU each on a VM)
+        link = self.link if period is not None and \
+            getattr(clock, "ticks_per_wake", 1) > 1 and hasattr(clock, "wakes_at") else None
+        if link is not None:
+            link.hold_until_flush(True)
+        try:
+            while scheduler.tick < end_tick and not self.stop_requested:
+                if clock is None:
+                    lateness = 0
+                else:
+                    if link is not None and clock.wakes_at(scheduler.tick):
+                        link.flush()
+                    lateness = clock.wait_tick(scheduler.tick)
+                tick(lateness, period)
+                if until is not None and until():
+                    break
+        finally:
+            if link is not None:
+                link.hold_until_flush(False)
 
 
 class Touchdown:
