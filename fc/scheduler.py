@@ -258,6 +258,8 @@ class Scheduler:
         self.tasks = [Task(spec, fn, ticks_per_run(self.base_rate_hz, self._resolve(spec)))
                       for spec, fn in tasks]
         self._by_name = {t.spec.name: t for t in self.tasks}
+        #: bumped whenever a task's interval changes (rate parameter, free-running)
+        self.intervals_version = 0
         self.tick = 0
         self._free_running = False
         #: wall time a tick is allowed [ns]: the base period, shorter with a speed-up
@@ -304,6 +306,7 @@ class Scheduler:
         self._apply_interval(task)
 
     def _apply_interval(self, task: Task) -> None:
+        self.intervals_version += 1  # fc/segment.py re-reads the intervals
         interval = task.rate_interval_ticks
         if self._free_running:
             interval *= task.spec.free_running_every

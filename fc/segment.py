@@ -217,7 +217,9 @@ class CompiledSegment:
         rows = len(sim.scheduler.tasks)
         #: per row: kind, next_tick, interval, runs in the last call
         self.rowtab = np.zeros((4, rows), dtype=np.int64)
-        self._intervals: list[int] = []
+        self._intervals = -1  # Scheduler.intervals_version of rowtab[2]
+        self._batt_key: tuple = ()
+        self._batt_const: tuple = ()
         self.att_out = np.zeros(9)
         self._scratch = {size: np.zeros(size) for size in range(1, 10)}
         self._k_drag = float(sim._k_drag)
@@ -227,6 +229,8 @@ class CompiledSegment:
         self._python_rows: list = []
         self._truth_row = -1
         self._quiet_rows: list = []
+        self._compiled_rows: list = []
+        self._args: list = [None] * 37  # _segment_kernel's, in its order
         self._entries: dict = {}
 
     def _kind(self, task, fc) -> int:
@@ -253,7 +257,8 @@ class CompiledSegment:
 
     def _refresh_kinds(self, tasks, fc) -> None:
         key = (tuple([t.fn for t in tasks]), fc.estimator, fc.controller, self.sim.sensors,
-               getattr(fc, "direct_rotor_cmd", None) is None)
+               getattr(fc, "direct_rotor_cmd", None) is None, fc.mixer,
+               id(fc.rotor_cmd_rad_s), fc.idle_rad_s)
         if key == self._kinds_key:
             return
         kinds = [self._kind(task, fc) for task in tasks]
@@ -262,9 +267,28 @@ class CompiledSegment:
         self._truth_row = kinds.index(ROW_TRUTH) if ROW_TRUTH in kinds else -1
         self._quiet_rows = [(t, getattr(t.fn.__self__, t.spec.name + "_idle_until_us"))
                             for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_QUIET]
+        self._compiled_rows = [(r, t) for r, (t, kind) in enumerate(zip(tasks, kinds,
+                                                                         strict=True))
+                               if kind != ROW_PYTHON]
+        # the kernel's arguments that stay until the rows, the law or the estimator change
+        controller, mixer = fc.controller, fc.mixer
+        kernel, args = controller.attitude_kernel()
+        a = self._args
+        a[4], a[8], a[11], a[12] = self.rowtab, float(self.sim.dt_s), kernel, args
+        a[13], a[14] = self._scratch[controller.ATTITUDE_OUT], self.att_out
+        a[17], a[22] = int(controller.SINGULAR_AT), float(fc.idle_rad_s)
+        a[23], a[24], a[25], a[26] = mixer.inverse, mixer.allocation, mixer.lo, mixer.hi
+        a[27], a[28], a[29] = mixer._out, fc.rotor_cmd_rad_s, self._k_drag
+        a[30], a[31], a[32] = self.BATTERY_EVERY, self._batt_dt, self._cells
         self._kinds_key = key
 
-    def _call(self, args):
+    def _battery_constants(self, battery) -> tuple:
+        key = (battery.drain_s, battery.min_remaining)  # what parameters change
+        if key != self._batt_key:
+            self._batt_const, self._batt_key = battery.constants(), key
+        return self._batt_const
+
+    def _call(self, args: list):
         """The kernel on ``args``: through numba's dispatcher the first time for a law,
         then straight to the compiled overload it chose (the dispatcher types a kernel
         passed as an argument in Python, ~5 µs a call, more than the ticks it saves).
@@ -292,7 +316,8 @@ class CompiledSegment:
         before its first Python row. Returns that row's index (the caller runs the rest
         of the tick, ``Simulation._rows``, and then owes its end), -1 when it stopped at
         a whole tick, or None when it ran nothing (the caller finishes what it owes and
-        ticks in Python)."""
+        ticks in Python): also when no whole tick is free of Python rows, where the
+        call would cost more than the kernels it saves."""
         sim = self.sim
         sch = sim.scheduler
         timer = sch.timer_ns
@@ -315,47 +340,44 @@ class CompiledSegment:
         if dist.active and dist.next_tick < stop:
             stop = dist.next_tick
         n = int(stop - tick0)
-        if n < 0:
-            n = 0
+        if n < 1:  # a call pays for itself only with a whole tick in it
+            return None
         partial = stop < end_tick  # the tick that stops it is flown, at least in part
         state, env = sim.state, sim.env
-        if not (owed or n or partial) or not (
-                type(state) is np.ndarray and state.dtype == np.float64 and
+        if not (type(state) is np.ndarray and state.dtype == np.float64 and
                 state.shape == (_N,) and state.flags.c_contiguous and
                 type(env) is np.ndarray and env.dtype == np.float64 and
                 env.ndim == 1 and env.flags.c_contiguous):
             return None  # nothing to do, or an unusual array: the Python path coerces it
         rowtab = self.rowtab
         rowtab[1] = [t.next_tick for t in tasks]
-        intervals = [t.interval_ticks for t in tasks]
-        if intervals != self._intervals:
-            rowtab[2] = self._intervals = intervals
+        if sch.intervals_version != self._intervals:
+            rowtab[2] = [t.interval_ticks for t in tasks]
+            self._intervals = sch.intervals_version
         controller = fc.controller
-        kernel, args = controller.attitude_kernel()
-        sing_at = controller.SINGULAR_AT
         output = fc.output
         battery = sim.battery
-        mixer = fc.mixer
         prev, out = np.empty(_N), np.empty(_N)
-        done, status, py_row, att_ran, saturated, current_a, remaining = self._call((
-            n, tick0, owed, partial, rowtab, state, prev, out, sim.dt_s, sim.plant._params,
-            env, kernel, args, self._scratch[controller.ATTITUDE_OUT], self.att_out,
-            float(output.thrust_n), output.torque_frd_nm, sing_at,
-            bool(getattr(controller, "singular", False)), bool(fc.controller_active),
-            bool(fc.armed), bool(fc.saturated), float(fc.idle_rad_s), mixer.inverse,
-            mixer.allocation, mixer.lo, mixer.hi, mixer._out, fc.rotor_cmd_rad_s,
-            self._k_drag, self.BATTERY_EVERY, self._batt_dt, self._cells,
-            battery.constants(), float(battery.current_a), float(battery.remaining),
-            _NO_WATCH if watch is None else watch))
+        a = self._args  # the constant slots were set by _refresh_kinds
+        a[0], a[1], a[2], a[3] = n, tick0, owed, partial
+        a[5], a[6], a[7], a[9], a[10] = state, prev, out, sim.plant._params, env
+        a[15], a[16] = float(output.thrust_n), output.torque_frd_nm
+        a[18] = bool(getattr(controller, "singular", False))
+        a[19], a[20], a[21] = bool(fc.controller_active), bool(fc.armed), bool(fc.saturated)
+        a[33] = self._battery_constants(battery)
+        a[34], a[35] = float(battery.current_a), float(battery.remaining)
+        a[36] = _NO_WATCH if watch is None else watch
+        done, status, py_row, att_ran, saturated, current_a, remaining = self._call(a)
+        sing_at = a[17]
         stepped = owed or done  # a plant step ran
         if not (stepped or py_row >= 0):
             return None  # stopped before its first tick (a singularity change)
         # leave what the Python path would have left
-        for task, runs, nxt in zip(tasks, rowtab[3].tolist(), rowtab[1].tolist(),
-                                   strict=True):
-            if runs:
-                task.next_tick = nxt
-                task.compiled_runs += runs
+        runs, nxt = rowtab[3].tolist(), rowtab[1].tolist()
+        for r, task in self._compiled_rows:
+            if runs[r]:
+                task.next_tick = nxt[r]
+                task.compiled_runs += runs[r]
         if stepped:
             sim._prev_state = prev
         sim.state = out
