@@ -10,7 +10,7 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore", FutureWarning)  # mavsdk<4 announces its rename
     from mavsdk import System
     from mavsdk.mission import MissionItem, MissionPlan
-    from mavsdk.offboard import PositionNedYaw
+    from mavsdk.offboard import AttitudeRate, PositionNedYaw
 
 from tests.emulator_process import free_udp_port
 
@@ -117,6 +117,41 @@ def test_offboard_position_setpoints(emulator):
         assert str(mode) == "HOLD"
         await drone.action.land()
         await first(drone.telemetry.armed(), lambda armed: not armed)
+    asyncio.run(run())
+
+
+@BOTH
+def test_offboard_attitude_rate_setpoints(emulator):
+    """MAVSDK's set_attitude_rate (SET_ATTITUDE_TARGET, attitude ignored) flies the law's
+    rate loop: a 40 deg/s yaw rate at hover thrust turns at 40 deg/s (the law's first-order
+    rate loop settled: within 10 %), level at hover thrust, the height within 0.5 m (what
+    starting at 5 cm/s of vertical speed leaves over the 2 s)."""
+    from sim.airframe import load_airframe  # noqa: PLC0415
+
+    af = load_airframe("x500")
+    hover = af.mass_kg * af.gravity_m_s2 / af.max_thrust_n
+    async def run():
+        drone = await connect(emulator)
+        await take_off(drone, 3.0)
+        # Hold stops the takeoff's climb first: rate mode has no height loop
+        await first(drone.telemetry.position_velocity_ned(),
+                    lambda p: abs(p.velocity.down_m_s) < 0.05)
+        alt0 = (await first(drone.telemetry.position())).relative_altitude_m
+        await drone.offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 0.0, hover))
+        await drone.offboard.start()
+        await drone.offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 40.0, hover))
+        await asyncio.sleep(1.5)  # ten time constants of the yaw rate loop
+        rates = []
+        for _ in range(5):
+            w = await first(drone.telemetry.attitude_angular_velocity_body())
+            rates.append(math.degrees(w.yaw_rad_s))
+            await asyncio.sleep(0.1)
+        assert sum(rates) / len(rates) == pytest.approx(40.0, rel=0.1)
+        pos = await first(drone.telemetry.position())
+        assert pos.relative_altitude_m == pytest.approx(alt0, abs=0.5)
+        await drone.offboard.stop()
+        mode = await first(drone.telemetry.flight_mode())
+        assert str(mode) == "HOLD"
     asyncio.run(run())
 
 
