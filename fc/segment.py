@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fc.control import lqr, quaternion
 from fc.control.setpoint import ControlOutput
 from fc.mixer import mix_kernel
 from sim._jit import njit
@@ -63,6 +64,21 @@ DONE, BEFORE_SINGULAR, WATCH, BEFORE_PYTHON, PYTHON_ROWS = 0, -1, -2, -3, -4
 
 _DOWN = STATE.pos_ned_m + 2
 _N = STATE.size
+
+
+#: the laws whose attitude kernels a segment calls (``attitude_kernel()`` of each law's
+#: class names its kernel). A kernel is selected by number, not passed as an argument:
+#: numba can pass a dispatcher to a compiled function, but then cannot keep the compiled
+#: function in its disk cache (the type holds a weak reference to the dispatcher: saving
+#: a second law's version raises ReferenceError), so every process would recompile it
+_quat_attitude = quaternion._attitude_kernel
+_lqr_attitude = lqr._attitude_kernel
+LAW_QUAT, LAW_LQR = 0, 1
+LAWS = {_quat_attitude: LAW_QUAT, _lqr_attitude: LAW_LQR}
+#: the arguments of the law not flying (never read; they fix the kernel's signature)
+_IDLE_ARGS = {LAW_QUAT: (np.zeros((lqr.N_INPUT, lqr.N_STATE)), np.zeros(lqr.PARAMS.size),
+                         np.zeros(lqr.TARGET.size)),
+              LAW_LQR: (np.zeros(quaternion.GAINS.size), np.zeros(quaternion.TARGET.size))}
 
 
 @njit
@@ -92,7 +108,7 @@ def _finish(tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_e
 
 @njit
 def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p, env,
-                    att_kernel, att_args, scratch, att_out, thrust_n, torque_frd_nm, sing_at,
+                    law, quat_args, lqr_args, scratch, att_out, thrust_n, torque_frd_nm, sing_at,
                     singular, active, armed, saturated, idle_rad_s, mix_m, mix_a, lo, hi,
                     mix_out, rotor_cmd, k_drag, batt_every, batt_dt, cells, bconst,
                     current_a, remaining, watch):
@@ -152,7 +168,10 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
             out[:] = a
             return k, BEFORE_PYTHON, -1, att_ran, saturated, current_a, remaining
         if att_due and active:
-            att_kernel(a, *att_args, scratch)
+            if law == LAW_QUAT:
+                _quat_attitude(a, *quat_args, scratch)
+            else:
+                _lqr_attitude(a, *lqr_args, scratch)
             if sing_at >= 0 and (scratch[sing_at] > 0.5) != singular:
                 out[:] = a  # the Python path says so (a STATUSTEXT)
                 return k, BEFORE_SINGULAR, -1, att_ran, saturated, current_a, remaining
@@ -196,8 +215,8 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
 
 
 _NO_WATCH = np.zeros(3)
-#: positions in the argument tuple of :func:`_segment_kernel`: the law's kernel, the plant
-_KERNEL_ARG, _PLANT_ARG = 11, 9
+#: position of the plant's parameters in :func:`_segment_kernel`'s arguments
+_PLANT_ARG = 9
 
 
 class CompiledSegment:
@@ -230,7 +249,7 @@ class CompiledSegment:
         self._truth_row = -1
         self._quiet_rows: list = []
         self._compiled_rows: list = []
-        self._args: list = [None] * 37  # _segment_kernel's, in its order
+        self._args: list = [None] * 38  # _segment_kernel's, in its order
         self._entries: dict = {}
 
     def _kind(self, task, fc) -> int:
@@ -244,7 +263,8 @@ class CompiledSegment:
                     est.source == sim._sensor:
                 return ROW_TRUTH
         elif name == "attitude" and fn == fc.task_attitude:
-            if hasattr(fc.controller, "attitude_kernel"):
+            kernel = getattr(fc.controller, "attitude_kernel", None)
+            if kernel is not None and kernel()[0] in LAWS:
                 return ROW_ATTITUDE
         elif name == "motors" and fn == fc.task_motors:
             if getattr(fc, "direct_rotor_cmd", None) is None:  # no direct rotor path
@@ -272,14 +292,19 @@ class CompiledSegment:
                                if kind != ROW_PYTHON]
         # the kernel's arguments that stay until the rows, the law or the estimator change
         controller, mixer = fc.controller, fc.mixer
-        kernel, args = controller.attitude_kernel()
+        kernel, args = controller.attitude_kernel() if \
+            hasattr(controller, "attitude_kernel") else (None, ())
+        law = LAWS.get(kernel, LAW_QUAT)  # (no compiled attitude row if not a known one)
         a = self._args
-        a[4], a[8], a[11], a[12] = self.rowtab, float(self.sim.dt_s), kernel, args
-        a[13], a[14] = self._scratch[controller.ATTITUDE_OUT], self.att_out
-        a[17], a[22] = int(controller.SINGULAR_AT), float(fc.idle_rad_s)
-        a[23], a[24], a[25], a[26] = mixer.inverse, mixer.allocation, mixer.lo, mixer.hi
-        a[27], a[28], a[29] = mixer._out, fc.rotor_cmd_rad_s, self._k_drag
-        a[30], a[31], a[32] = self.BATTERY_EVERY, self._batt_dt, self._cells
+        a[4], a[8], a[11] = self.rowtab, float(self.sim.dt_s), law
+        a[12] = args if law == LAW_QUAT and kernel is not None else _IDLE_ARGS[LAW_LQR]
+        a[13] = args if law == LAW_LQR else _IDLE_ARGS[LAW_QUAT]
+        size = getattr(controller, "ATTITUDE_OUT", 9)
+        a[14], a[15] = self._scratch[size], self.att_out
+        a[18], a[23] = int(getattr(controller, "SINGULAR_AT", -1)), float(fc.idle_rad_s)
+        a[24], a[25], a[26], a[27] = mixer.inverse, mixer.allocation, mixer.lo, mixer.hi
+        a[28], a[29], a[30] = mixer._out, fc.rotor_cmd_rad_s, self._k_drag
+        a[31], a[32], a[33] = self.BATTERY_EVERY, self._batt_dt, self._cells
         self._kinds_key = key
 
     def _battery_constants(self, battery) -> tuple:
@@ -290,14 +315,14 @@ class CompiledSegment:
 
     def _call(self, args: list):
         """The kernel on ``args``: through numba's dispatcher the first time for a law,
-        then straight to the compiled overload it chose (the dispatcher types a kernel
-        passed as an argument in Python, ~5 µs a call, more than the ticks it saves).
-        Every argument's type is fixed by :meth:`run` except the law's kernel and its
-        arguments and whether the plant's parameters are read-only: the key."""
+        then straight to the compiled overload it chose (the dispatcher types its ~40
+        arguments on every call, a few µs: as much as the kernels of a tick).
+        Every argument's type is fixed by :meth:`run` except whether the plant's
+        parameters are read-only: the key."""
         kernel = _segment_kernel
         if not hasattr(kernel, "get_overload"):  # QUADFC_NO_JIT: plain Python
             return kernel(*args)
-        key = (args[_KERNEL_ARG], args[_PLANT_ARG].flags.writeable)
+        key = args[_PLANT_ARG].flags.writeable
         entry = self._entries.get(key)
         if entry is None:
             result = kernel(*args)
@@ -361,14 +386,14 @@ class CompiledSegment:
         a = self._args  # the constant slots were set by _refresh_kinds
         a[0], a[1], a[2], a[3] = n, tick0, owed, partial
         a[5], a[6], a[7], a[9], a[10] = state, prev, out, sim.plant._params, env
-        a[15], a[16] = float(output.thrust_n), output.torque_frd_nm
-        a[18] = bool(getattr(controller, "singular", False))
-        a[19], a[20], a[21] = bool(fc.controller_active), bool(fc.armed), bool(fc.saturated)
-        a[33] = self._battery_constants(battery)
-        a[34], a[35] = float(battery.current_a), float(battery.remaining)
-        a[36] = _NO_WATCH if watch is None else watch
+        a[16], a[17] = float(output.thrust_n), output.torque_frd_nm
+        a[19] = bool(getattr(controller, "singular", False))
+        a[20], a[21], a[22] = bool(fc.controller_active), bool(fc.armed), bool(fc.saturated)
+        a[34] = self._battery_constants(battery)
+        a[35], a[36] = float(battery.current_a), float(battery.remaining)
+        a[37] = _NO_WATCH if watch is None else watch
         done, status, py_row, att_ran, saturated, current_a, remaining = self._call(a)
-        sing_at = a[17]
+        sing_at = a[18]
         stepped = owed or done  # a plant step ran
         if not (stepped or py_row >= 0):
             return None  # stopped before its first tick (a singularity change)
@@ -389,7 +414,7 @@ class CompiledSegment:
             fc.time_us = (tick0 + done - 1) * 1_000_000 // sch.base_rate_hz
             fc.est = prev
         if att_ran:
-            o = self.att_out[:controller.ATTITUDE_OUT].copy()
+            o = self.att_out[:self._args[14].shape[0]].copy()
             fc.output = ControlOutput(o.item(0), o[1:4], o[4:8],
                                       bool(o[sing_at] > 0.5) if sing_at >= 0 else False)
         fc.saturated = saturated
