@@ -66,6 +66,9 @@ RECEIVE_BUDGET_S = 250e-6
 #: how often MISSION_CURRENT's content is compared for changes [µs of vehicle time]
 MISSION_CHECK_US = 10_000
 MAX_EVENTS_PER_TICK = 32
+#: free-running compiled segments skip the receive task this long [µs of simulated time]
+#: while nothing waits (receive_idle_until_us): ~0.1-0.3 ms of wall time at 70-200x
+FREE_RUNNING_RECEIVE_QUIET_US = 20_000
 #: STATUSTEXT text field length
 STATUSTEXT_LEN = 50
 
@@ -318,6 +321,21 @@ class MavlinkEndpoint:
             self._mission_update()
             if self.logs.transfer is not None or self.ftp.sending:
                 self._file_update()
+
+    def receive_idle_until_us(self) -> int:
+        """For a free-running loop's compiled segments (fc/segment.py): the simulated time
+        [µs] until which the receive task may be skipped. Now while anything waits (a
+        datagram in a socket or queued, the rest of one, an upload or a file transfer in
+        progress); else ``FREE_RUNNING_RECEIVE_QUIET_US`` from now. Free-running, ticks
+        are microseconds of wall time apart and when a datagram arrives is arbitrary in
+        simulated time (fc/tasks.py), so the skip only spaces the socket polls out in wall
+        time, as the task table's every-5th-tick does; a paced loop runs the task every
+        tick."""
+        now_us = int(self.fc.time_us)
+        if self._carry is not None or self.mission.upload is not None or \
+                self.logs.transfer is not None or self.ftp.sending or self.transport.waiting():
+            return now_us
+        return now_us + FREE_RUNNING_RECEIVE_QUIET_US
 
     def _file_update(self) -> None:
         """The next frames of a log download or FTP burst in progress."""
