@@ -337,6 +337,14 @@ def test_stabilized_takes_off_on_the_throttle_and_holds_the_tilt_the_stick_asks(
     fly(sim, Sticks(x=1.0, z=0.5), 1.0)
     assert float(fc.euler_rad[1]) == pytest.approx(-math.radians(p["MPC_MAN_TILT_MAX"]),
                                                    abs=math.radians(2.0))
+    # level again; full yaw stick turns at MPC_MAN_Y_MAX, the heading held where released
+    fly(sim, Sticks(z=0.5), 1.0)
+    fly(sim, Sticks(r=1.0, z=0.5), 1.0)
+    assert fc.rate_frd_rad_s[2] == pytest.approx(math.radians(p["MPC_MAN_Y_MAX"]), rel=0.1)
+    fly(sim, Sticks(z=0.5), 1.5)
+    yaw_held = float(fc.euler_rad[2])
+    fly(sim, Sticks(z=0.5), 1.0)
+    assert abs(float(fc.euler_rad[2]) - yaw_held) < math.radians(1.0)
 
 
 def rate_step_model(k, inertia, motor_tau_s, t_end_s, dt_s=1e-4):
