@@ -1,0 +1,425 @@
+"""The flight loop's compiled segment: the ticks where only kernels are due, in one call.
+
+The task table (fc/tasks.py) stays the one definition of what runs when; this module only
+runs some of its ticks faster. Most base ticks of a flight run nothing but kernels: the
+sensors row with the ideal estimator (the estimate *is* the plant's state), the attitude
+law (``_attitude_kernel`` of fc/control/quaternion.py or fc/control/lqr.py), the mixer
+(``mix_kernel``, fc/mixer.py), a row nothing owns (no link, not recording), then the
+plant's RK4 step (``_step_kernel``, sim/quadrotor.py) and every 10th tick the battery
+(``rotor_power_w`` and ``drain``, sim/battery.py). In Python each of those ticks costs ~10 µs
+of calls around ~2 µs of arithmetic.
+
+When the next tick at which a row *without* a compiled form is due (position, setpoint
+source, navigation, the link's rows, the flight log, ...) lies ``k`` ticks ahead,
+:meth:`CompiledSegment.run` runs the ``k`` ticks before it in one compiled call of
+:func:`_segment_kernel`, which walks the same table (each row's ``next_tick`` and
+interval, taken from the scheduler and written back) and calls the SAME kernels with the
+same arguments the task methods pass, so the flight is bit for bit the per-tick one
+(tests/fc/test_segment.py flies both and compares). The due tick then runs the ordinary
+Python path (``Simulation.tick``).
+
+What the segment reads is fixed for its length: everything that can change it (arming,
+``controller_active``, the law, a setpoint, rates, an injected failure, the plant, the
+disturbances' next event, a stop request) changes only in Python, at a Python tick or
+between ticks, and each segment is set up anew from the objects as they are. A segment
+ends early (before the tick) where the Python path would do something beyond its
+kernels: the LQR's singularity flag changing (its STATUSTEXT is built in Python), and it
+ends after a tick where the run's stop condition holds (:class:`fc.runner.Touchdown`, the
+lab's crash check, evaluated in the kernel on the same comparison). A row whose function
+is not the vehicle's own task (a wrapper, an attached owner, ``rates``' direct rotor
+path) has no compiled form: its tick is a Python tick.
+
+Timing statistics (fc/scheduler.py): each row's run count includes its compiled runs
+(``Task.compiled_runs``) and its next_tick is the per-tick one; the per-run histograms of
+a row hold only its Python runs; the segment's wall time (the whole call, plant step and
+setup included) is attributed evenly to its ticks in the tick histogram, so the load figure
+stays honest, and the report shows a ``segment`` line (calls, ticks, µs per tick).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fc.control import lqr, quaternion
+from fc.control.setpoint import ControlOutput
+from fc.mixer import mix_kernel
+from sim._jit import njit
+from sim.battery import drain, rotor_power_w
+from sim.layout import STATE
+from sim.quadrotor import _raise, _step_kernel
+
+#: what a row of the table does inside a segment
+ROW_PYTHON = -1  # no compiled form: the segment ends before it is due
+ROW_NOOP = 0  # nothing (a row nobody owns): counted as a run, as the Python path does
+ROW_TRUTH = 1  # sensors with the ideal estimator: the estimate is the state (no work)
+ROW_ATTITUDE = 2  # the law's attitude kernel, if the laws fly
+ROW_MOTORS = 3  # the mixer kernel (armed and flying), idle or stopped rotors
+#: a row whose owner says until when it has nothing to do (``<row>_idle_until_us()``, e.g.
+#: the MAVLink endpoint's ``telemetry_idle_until_us``): a no-op run up to then, a Python
+#: row from then on
+ROW_QUIET = 4
+
+#: why a segment ended (a positive status is the plant kernel's error code)
+DONE, BEFORE_SINGULAR, WATCH, BEFORE_PYTHON, PYTHON_ROWS = 0, -1, -2, -3, -4
+
+_DOWN = STATE.pos_ned_m + 2
+_N = STATE.size
+
+
+#: the laws whose attitude kernels a segment calls (``attitude_kernel()`` of each law's
+#: class names its kernel). A kernel is selected by number, not passed as an argument:
+#: numba can pass a dispatcher to a compiled function, but then cannot keep the compiled
+#: function in its disk cache (the type holds a weak reference to the dispatcher: saving
+#: a second law's version raises ReferenceError), so every process would recompile it
+_quat_attitude = quaternion._attitude_kernel
+_lqr_attitude = lqr._attitude_kernel
+LAW_QUAT, LAW_LQR = 0, 1
+LAWS = {_quat_attitude: LAW_QUAT, _lqr_attitude: LAW_LQR}
+#: the arguments of the law not flying (never read; they fix the kernel's signature)
+_IDLE_ARGS = {LAW_QUAT: (np.zeros((lqr.N_INPUT, lqr.N_STATE)), np.zeros(lqr.PARAMS.size),
+                         np.zeros(lqr.TARGET.size)),
+              LAW_LQR: (np.zeros(quaternion.GAINS.size), np.zeros(quaternion.TARGET.size))}
+
+
+@njit
+def _finish(tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
+            batt_dt, cells, bconst, current_a, remaining, watch):
+    """The end of tick ``tick`` as ``Simulation._finish_tick``: the plant step from ``a``
+    into ``b`` (``prev`` gets ``a``), the battery every ``batt_every`` ticks, then the
+    run's stop condition (fc.runner.Touchdown). Returns ``(status, current_a,
+    remaining)``; status 0, a plant error code, or WATCH."""
+    for i in range(_N):
+        prev[i] = a[i]
+    status = _step_kernel(a, rotor_cmd, dt, plant_p, env, b)
+    if status != 0:
+        return status, current_a, remaining
+    if (tick + 1) % batt_every == 0:
+        current_a, remaining = drain(rotor_power_w(b, k_drag), armed, batt_dt, cells,
+                                     bconst[0], bconst[1], bconst[2], bconst[3],
+                                     bconst[4], bconst[5], bconst[6], remaining)
+    if watch[0] > 0.5:
+        z = b[_DOWN]
+        if z < watch[2]:
+            watch[1] = 1.0
+        if watch[1] > 0.5 and z >= 0.0:
+            return WATCH, current_a, remaining
+    return 0, current_a, remaining
+
+
+@njit
+def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p, env,
+                    law, quat_args, lqr_args, scratch, att_out, thrust_n, torque_frd_nm, sing_at,
+                    singular, active, armed, saturated, idle_rad_s, mix_m, mix_a, lo, hi,
+                    mix_out, rotor_cmd, k_drag, batt_every, batt_dt, cells, bconst,
+                    current_a, remaining, watch):
+    """``Simulation`` ticks from ``tick0`` (the scheduler's tick now), as
+    ``Simulation.tick`` runs them:
+
+    - ``owed``: first the end of tick ``tick0 - 1`` (whose rows ran in Python): the plant
+      step, the battery, the stop condition;
+    - ``n`` whole ticks: the rows of the table (``rowtab`` rows: kind, next_tick,
+      interval, and the runs made here), the plant step, the battery every
+      ``batt_every`` ticks, the stop condition;
+    - ``partial``: then the rows of tick ``tick0 + n`` before its first due Python row
+      (the caller runs the rest, and owes its end).
+
+    ``out`` gets the state reached, ``prev`` the state the last plant step started from,
+    ``att_out`` the last attitude run's output. Returns ``(whole ticks done, status,
+    first Python row of the partial tick or -1, attitude ran, saturated, current_a,
+    remaining)``; status DONE, BEFORE_SINGULAR (stopped before an attitude run whose
+    singularity flag changes: the Python path reports it), WATCH (the stop condition
+    holds), PYTHON_ROWS (the partial tick's Python rows are due) or a plant error code.
+    """
+    rows = rowtab.shape[1]
+    kinds, next_tick, interval, runs = rowtab[0], rowtab[1], rowtab[2], rowtab[3]
+    for r in range(rows):
+        runs[r] = 0
+    att_out[0] = thrust_n
+    for i in range(3):
+        att_out[1 + i] = torque_frd_nm[i]
+    att_ran = False
+    a = x0.copy()
+    b = np.empty(_N)
+    if owed:
+        status, current_a, remaining = _finish(
+            tick0 - 1, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
+            batt_dt, cells, bconst, current_a, remaining, watch)
+        if status > 0:
+            out[:] = a
+            return 0, status, -1, att_ran, saturated, current_a, remaining
+        a, b = b, a
+        if status == WATCH:
+            out[:] = a
+            return 0, status, -1, att_ran, saturated, current_a, remaining
+    last = n + 1 if partial else n
+    for k in range(last):
+        tick = tick0 + k
+        first_py = rows  # the first due Python row
+        att_due = False
+        for r in range(rows):
+            if tick >= next_tick[r]:
+                # (a quiet row is Python's at the partial tick: its quiet time ends there)
+                if kinds[r] == ROW_PYTHON or (k == n and kinds[r] == ROW_QUIET):
+                    first_py = r
+                    break
+                if kinds[r] == ROW_ATTITUDE:
+                    att_due = True
+        if k < n and first_py < rows:  # cannot happen: the caller stops before it
+            out[:] = a
+            return k, BEFORE_PYTHON, -1, att_ran, saturated, current_a, remaining
+        if att_due and active:
+            if law == LAW_QUAT:
+                _quat_attitude(a, *quat_args, scratch)
+            else:
+                _lqr_attitude(a, *lqr_args, scratch)
+            if sing_at >= 0 and (scratch[sing_at] > 0.5) != singular:
+                out[:] = a  # the Python path says so (a STATUSTEXT)
+                return k, BEFORE_SINGULAR, -1, att_ran, saturated, current_a, remaining
+        for r in range(first_py):
+            if tick >= next_tick[r]:
+                kind = kinds[r]
+                if kind == ROW_ATTITUDE:
+                    if active:
+                        for i in range(scratch.shape[0]):
+                            att_out[i] = scratch[i]
+                        att_ran = True
+                elif kind == ROW_MOTORS:
+                    if not armed:
+                        for i in range(4):
+                            rotor_cmd[i] = 0.0
+                        saturated = False
+                    elif not active:
+                        for i in range(4):
+                            rotor_cmd[i] = idle_rad_s
+                        saturated = False
+                    else:
+                        saturated = mix_kernel(att_out[0], att_out[1], att_out[2], att_out[3],
+                                               mix_m, mix_a, lo, hi, rotor_cmd, mix_out) != 0
+                runs[r] += 1
+                next_tick[r] = tick + interval[r]
+        if k == n:  # the partial tick: its rows from first_py on are Python's
+            out[:] = a
+            return n, PYTHON_ROWS, first_py, att_ran, saturated, current_a, remaining
+        status, current_a, remaining = _finish(
+            tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
+            batt_dt, cells, bconst, current_a, remaining, watch)
+        if status > 0:
+            out[:] = a
+            return k + 1, status, -1, att_ran, saturated, current_a, remaining
+        a, b = b, a
+        if status == WATCH:
+            out[:] = a
+            return k + 1, status, -1, att_ran, saturated, current_a, remaining
+    out[:] = a
+    return n, DONE, -1, att_ran, saturated, current_a, remaining
+
+
+_NO_WATCH = np.zeros(3)
+#: position of the plant's parameters in :func:`_segment_kernel`'s arguments
+_PLANT_ARG = 9
+
+
+class CompiledSegment:
+    """Runs a Simulation's kernel-only ticks in one call (module docstring).
+
+    ``sim`` is the :class:`fc.runner.Simulation`; the segment reads its objects afresh on
+    every call (the rows' kinds are recomputed whenever a row's function, the estimator
+    or the law changed), so nothing here must be told when they change.
+    """
+
+    #: the battery runs every this many ticks (Simulation.tick)
+    BATTERY_EVERY = 10
+
+    def __init__(self, sim, idle_fn):
+        self.sim = sim
+        self._idle = idle_fn
+        rows = len(sim.scheduler.tasks)
+        #: per row: kind, next_tick, interval, runs in the last call
+        self.rowtab = np.zeros((4, rows), dtype=np.int64)
+        self._intervals = -1  # Scheduler.intervals_version of rowtab[2]
+        self._batt_key: tuple = ()
+        self._batt_const: tuple = ()
+        self.att_out = np.zeros(9)
+        self._scratch = {size: np.zeros(size) for size in range(1, 10)}
+        self._k_drag = float(sim._k_drag)
+        self._batt_dt = float(self.BATTERY_EVERY * sim.dt_s)
+        self._cells = int(sim.battery.cells)
+        self._kinds_key: tuple | None = None
+        self._python_rows: list = []
+        self._truth_row = -1
+        self._quiet_rows: list = []
+        self._compiled_rows: list = []
+        self._args: list = [None] * 38  # _segment_kernel's, in its order
+        self._entries: dict = {}
+
+    def _kind(self, task, fc) -> int:
+        fn = task.fn
+        if fn is self._idle:
+            return ROW_NOOP
+        name = task.spec.name
+        if name == "sensors" and fn == fc.task_sensors:
+            est, sim = fc.estimator, self.sim
+            if sim.sensors is None and getattr(est, "name", None) == "truth" and \
+                    est.source == sim._sensor:
+                return ROW_TRUTH
+        elif name == "attitude" and fn == fc.task_attitude:
+            kernel = getattr(fc.controller, "attitude_kernel", None)
+            if kernel is not None and kernel()[0] in LAWS:
+                return ROW_ATTITUDE
+        elif name == "motors" and fn == fc.task_motors:
+            if getattr(fc, "direct_rotor_cmd", None) is None:  # no direct rotor path
+                return ROW_MOTORS
+        owner = getattr(fn, "__self__", None)
+        if getattr(fn, "__name__", None) == "task_" + name and \
+                callable(getattr(owner, name + "_idle_until_us", None)):
+            return ROW_QUIET
+        return ROW_PYTHON
+
+    def _refresh_kinds(self, tasks, fc) -> None:
+        key = (tuple([t.fn for t in tasks]), fc.estimator, fc.controller, self.sim.sensors,
+               getattr(fc, "direct_rotor_cmd", None) is None, fc.mixer,
+               id(fc.rotor_cmd_rad_s), fc.idle_rad_s)
+        if key == self._kinds_key:
+            return
+        kinds = [self._kind(task, fc) for task in tasks]
+        self.rowtab[0] = kinds
+        self._python_rows = [t for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_PYTHON]
+        self._truth_row = kinds.index(ROW_TRUTH) if ROW_TRUTH in kinds else -1
+        self._quiet_rows = [(t, getattr(t.fn.__self__, t.spec.name + "_idle_until_us"))
+                            for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_QUIET]
+        self._compiled_rows = [(r, t) for r, (t, kind) in enumerate(zip(tasks, kinds,
+                                                                         strict=True))
+                               if kind != ROW_PYTHON]
+        # the kernel's arguments that stay until the rows, the law or the estimator change
+        controller, mixer = fc.controller, fc.mixer
+        kernel, args = controller.attitude_kernel() if \
+            hasattr(controller, "attitude_kernel") else (None, ())
+        law = LAWS.get(kernel, LAW_QUAT)  # (no compiled attitude row if not a known one)
+        a = self._args
+        a[4], a[8], a[11] = self.rowtab, float(self.sim.dt_s), law
+        a[12] = args if law == LAW_QUAT and kernel is not None else _IDLE_ARGS[LAW_LQR]
+        a[13] = args if law == LAW_LQR else _IDLE_ARGS[LAW_QUAT]
+        size = getattr(controller, "ATTITUDE_OUT", 9)
+        a[14], a[15] = self._scratch[size], self.att_out
+        a[18], a[23] = int(getattr(controller, "SINGULAR_AT", -1)), float(fc.idle_rad_s)
+        a[24], a[25], a[26], a[27] = mixer.inverse, mixer.allocation, mixer.lo, mixer.hi
+        a[28], a[29], a[30] = mixer._out, fc.rotor_cmd_rad_s, self._k_drag
+        a[31], a[32], a[33] = self.BATTERY_EVERY, self._batt_dt, self._cells
+        self._kinds_key = key
+
+    def _battery_constants(self, battery) -> tuple:
+        key = (battery.drain_s, battery.min_remaining)  # what parameters change
+        if key != self._batt_key:
+            self._batt_const, self._batt_key = battery.constants(), key
+        return self._batt_const
+
+    def _call(self, args: list):
+        """The kernel on ``args``: through numba's dispatcher the first time for a law,
+        then straight to the compiled overload it chose (the dispatcher types its ~40
+        arguments on every call, a few µs: as much as the kernels of a tick).
+        Every argument's type is fixed by :meth:`run` except whether the plant's
+        parameters are read-only: the key."""
+        kernel = _segment_kernel
+        if not hasattr(kernel, "get_overload"):  # QUADFC_NO_JIT: plain Python
+            return kernel(*args)
+        key = args[_PLANT_ARG].flags.writeable
+        entry = self._entries.get(key)
+        if entry is None:
+            result = kernel(*args)
+            try:
+                sig = tuple(kernel.typeof_pyval(a) for a in args)
+                self._entries[key] = kernel.get_overload(sig)
+            except Exception:  # noqa: BLE001 - numba internals moved: keep the dispatcher
+                self._entries[key] = kernel
+            return result
+        return entry(*args)
+
+    def run(self, end_tick: int, watch: np.ndarray | None, owed: bool) -> int | None:
+        """Run from now: the end of the previous tick if ``owed`` (its rows ran in Python),
+        then the whole ticks up to the next one at which a row without a compiled form is
+        due (or ``end_tick``, or the disturbances' next change), then that tick's rows
+        before its first Python row. Returns that row's index (the caller runs the rest
+        of the tick, ``Simulation._rows``, and then owes its end), -1 when it stopped at
+        a whole tick, or None when it ran nothing (the caller finishes what it owes and
+        ticks in Python): also when no whole tick is free of Python rows, where the
+        call would cost more than the kernels it saves."""
+        sim = self.sim
+        sch = sim.scheduler
+        timer = sch.timer_ns
+        t_start = timer()
+        fc = sim.fc
+        tick0 = sch.tick
+        tasks = sch.tasks
+        self._refresh_kinds(tasks, fc)
+        stop = end_tick
+        for task in self._python_rows:
+            if task.next_tick < stop:
+                stop = task.next_tick
+        for task, idle_until_us in self._quiet_rows:
+            # the first tick at or after the owner's time: the row is Python's from there
+            # (rounded down: a tick too early only runs a no-op in Python)
+            quiet = int(min(idle_until_us(), 2.0 ** 62)) * sch.base_rate_hz // 1_000_000
+            if quiet < stop:
+                stop = max(quiet, task.next_tick)
+        dist = sim.disturbances
+        if dist.active and dist.next_tick < stop:
+            stop = dist.next_tick
+        n = int(stop - tick0)
+        if n < 1:  # a call pays for itself only with a whole tick in it
+            return None
+        partial = stop < end_tick  # the tick that stops it is flown, at least in part
+        state, env = sim.state, sim.env
+        if not (type(state) is np.ndarray and state.dtype == np.float64 and
+                state.shape == (_N,) and state.flags.c_contiguous and
+                type(env) is np.ndarray and env.dtype == np.float64 and
+                env.ndim == 1 and env.flags.c_contiguous):
+            return None  # nothing to do, or an unusual array: the Python path coerces it
+        rowtab = self.rowtab
+        rowtab[1] = [t.next_tick for t in tasks]
+        if sch.intervals_version != self._intervals:
+            rowtab[2] = [t.interval_ticks for t in tasks]
+            self._intervals = sch.intervals_version
+        controller = fc.controller
+        output = fc.output
+        battery = sim.battery
+        prev, out = np.empty(_N), np.empty(_N)
+        a = self._args  # the constant slots were set by _refresh_kinds
+        a[0], a[1], a[2], a[3] = n, tick0, owed, partial
+        a[5], a[6], a[7], a[9], a[10] = state, prev, out, sim.plant._params, env
+        a[16], a[17] = float(output.thrust_n), output.torque_frd_nm
+        a[19] = bool(getattr(controller, "singular", False))
+        a[20], a[21], a[22] = bool(fc.controller_active), bool(fc.armed), bool(fc.saturated)
+        a[34] = self._battery_constants(battery)
+        a[35], a[36] = float(battery.current_a), float(battery.remaining)
+        a[37] = _NO_WATCH if watch is None else watch
+        done, status, py_row, att_ran, saturated, current_a, remaining = self._call(a)
+        sing_at = a[18]
+        stepped = owed or done  # a plant step ran
+        if not (stepped or py_row >= 0):
+            return None  # stopped before its first tick (a singularity change)
+        # leave what the Python path would have left
+        runs, nxt = rowtab[3].tolist(), rowtab[1].tolist()
+        for r, task in self._compiled_rows:
+            if runs[r]:
+                task.next_tick = nxt[r]
+                task.compiled_runs += runs[r]
+        if stepped:
+            sim._prev_state = prev
+        sim.state = out
+        truth = self._truth_row  # the sensors row, when it is compiled (else Python's)
+        if 0 <= truth < py_row:  # it ran at the partial tick: on the state reached
+            fc.time_us = (tick0 + done) * 1_000_000 // sch.base_rate_hz
+            fc.est = out
+        elif truth >= 0 and done:  # its last run was at the last whole tick
+            fc.time_us = (tick0 + done - 1) * 1_000_000 // sch.base_rate_hz
+            fc.est = prev
+        if att_ran:
+            o = self.att_out[:self._args[14].shape[0]].copy()
+            fc.output = ControlOutput(o.item(0), o[1:4], o[4:8],
+                                      bool(o[sing_at] > 0.5) if sing_at >= 0 else False)
+        fc.saturated = saturated
+        battery.current_a, battery.remaining = current_a, remaining
+        sch.account_segment(done, timer() - t_start)
+        if status > 0:
+            _raise("Quadrotor.step", int(status))
+        return py_row
