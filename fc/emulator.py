@@ -137,7 +137,7 @@ class Emulator:
         """
         readable, _, _ = select.select(self.link.sockets, [], [], timeout_s)
         if readable:
-            self.link.task_receive()
+            self.link.receive_waiting()
 
     def run(self, clock, duration_s: float | None = None) -> None:
         # The first tick compiles or loads the numba kernels (tens of ms): run it unpaced,

@@ -125,6 +125,7 @@ class MavlinkEndpoint:
         self.decoder = Decoder(self.signing)
         self._setup_signing_text_s = -math.inf
         self._carry = None  # the rest of a datagram whose handling ran out of budget
+        self._polled = False  # a paced wake-up's first tick read the sockets (task_receive)
         self.dialect = make_dialect(autopilot, fc)
         self.telemetry = Telemetry(fc, self.dialect)
         self.streams = StreamScheduler(self.min_stream_interval_us(),
@@ -231,8 +232,11 @@ class MavlinkEndpoint:
             self.transport.flush_held()
 
     def flush(self) -> None:
-        """Send whatever telemetry is held (hold_until_flush, free_running)."""
+        """Send whatever telemetry is held (hold_until_flush, free_running); a paced loop
+        calls it before it waits for its next wake-up, whose first tick reads the sockets
+        (task_receive)."""
         self.transport.flush_held()
+        self._polled = False
 
     def __enter__(self) -> MavlinkEndpoint:
         return self
@@ -296,7 +300,26 @@ class MavlinkEndpoint:
         At most ``RECEIVE_BUDGET_S`` of CPU per call: the budget is checked after every
         message, and the rest of a datagram that held many frames is carried over to the
         next call (a 4 kB datagram can hold 90 commands, each answered).
+
+        In a paced wake-up of several ticks (:meth:`hold_until_flush`) the sockets are read
+        at its first tick only: the ticks after it run back to back, microseconds of wall
+        time apart, and what arrives meanwhile is read before the loop sleeps (the
+        emulator's idle handler, :meth:`receive_waiting`) or at the next wake-up.
+        Transfers in progress (mission upload, log and FTP downloads) go on every tick.
         """
+        if self._carry is None and self.transport.hold_all:
+            if self._polled:  # not the wake-up's first tick
+                if self.mission.upload is not None:
+                    self._mission_update()
+                if self.logs.transfer is not None or self.ftp.sending:
+                    self._file_update()
+                return
+            self._polled = True
+        self.receive_waiting()
+
+    def receive_waiting(self) -> None:
+        """Read and handle what waits in the sockets now (the receive task's work; a
+        paced loop's idle handler calls it when a socket becomes readable)."""
         if self._carry is None:
             if not self.transport.waiting():  # the common, idle tick
                 if self.mission.upload is not None:

@@ -122,6 +122,9 @@ def _paced_link_run(ticks_per_wake: int):
         idle(s)
 
     ft.idle = waiting
+    polls = []
+    poll = ep.transport.waiting
+    ep.transport.waiting = lambda: polls.append(sim.scheduler.tick) or poll()
     try:
         sim.run(0.2, clock=paced(ft, ticks_per_wake=ticks_per_wake))
         assert not ep.transport.pending and not ep.transport.hold_all  # all out at the end
@@ -134,7 +137,7 @@ def _paced_link_run(ticks_per_wake: int):
             pass
         frames = [(m.get_type(), m.get_seq()) for d in datagrams
                   for m in g.mav.parse_buffer(d) or []]
-        return frames, datagrams, held_at_wait
+        return frames, datagrams, held_at_wait, polls
     finally:
         ep.close()
         g.close()
@@ -143,11 +146,15 @@ def _paced_link_run(ticks_per_wake: int):
 def test_a_wake_up_sends_its_ticks_telemetry_in_one_datagram_before_it_sleeps():
     """Paced, several ticks per wake-up: the frames of a wake-up's ticks go out together,
     before the loop waits (nothing is held while it sleeps), the same frames in the same
-    order as one tick per wake-up sends, in no more datagrams than wake-ups."""
-    frames_1, datagrams_1, _ = _paced_link_run(1)
-    frames_8, datagrams_8, held = _paced_link_run(8)  # telemetry due at every tick: a
-    assert frames_8 == frames_1 and len(frames_1) > 200  # wake-up every 4 (wakes_at)
+    order as one tick per wake-up sends, in no more datagrams than wake-ups; the receive
+    task reads the sockets at the first tick of each wake-up."""
+    frames_1, datagrams_1, _, polls_1 = _paced_link_run(1)
+    frames_8, datagrams_8, held, polls_8 = _paced_link_run(8)  # telemetry due at every
+    assert frames_8 == frames_1 and len(frames_1) > 200  # tick: a wake-up every 4 ticks
     assert len(datagrams_8) <= 50 < 200 <= len(datagrams_1)
+    # the sockets are read every tick with one tick per wake-up, else at each wake-up's
+    # first tick only
+    assert polls_1 == list(range(200)) and polls_8 == list(range(0, 200, 4))
     assert held and not any(held)
 
 
