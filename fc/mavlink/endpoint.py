@@ -126,6 +126,7 @@ class MavlinkEndpoint:
         self._setup_signing_text_s = -math.inf
         self._carry = None  # the rest of a datagram whose handling ran out of budget
         self._polled = False  # a paced wake-up's first tick read the sockets (task_receive)
+        self._burst = False  # a paced loop runs several ticks per wake-up (hold_until_flush)
         self.dialect = make_dialect(autopilot, fc)
         self.telemetry = Telemetry(fc, self.dialect)
         self.streams = StreamScheduler(self.min_stream_interval_us(),
@@ -227,7 +228,7 @@ class MavlinkEndpoint:
         ticks of one wake-up goes out together, at :meth:`flush` (the loop calls it before
         it sleeps), one datagram per destination instead of one per tick that had any.
         Replies still go at once (after what is held). Turning it off sends what is held."""
-        self.transport.hold_all = bool(on)
+        self.transport.hold_all = self._burst = bool(on)
         if not on:
             self.transport.flush_held()
 
@@ -307,7 +308,7 @@ class MavlinkEndpoint:
         emulator's idle handler, :meth:`receive_waiting`) or at the next wake-up.
         Transfers in progress (mission upload, log and FTP downloads) go on every tick.
         """
-        if self._carry is None and self.transport.hold_all:
+        if self._carry is None and self._burst:
             if self._polled:  # not the wake-up's first tick
                 if self.mission.upload is not None:
                     self._mission_update()
