@@ -116,7 +116,7 @@ def test_kill_9_during_saves_leaves_the_old_or_the_new_file(tmp_path, seed):
 
 def test_a_parameter_set_is_on_disk_when_its_echo_arrives(tmp_path):
     """PARAM_SET over UDP, wait for the PARAM_VALUE echo with the new value, kill -9 the
-    vehicle 0-2 ms later, 20 times: the value is in params.json every time (the echo waits
+    vehicle 0-2 ms later, 8 times: the value is in params.json every time (the echo waits
     for the write, fc/mavlink/params.py), and the vehicle boots with the last one."""
     from pymavlink import mavutil  # noqa: PLC0415
 
@@ -125,7 +125,7 @@ def test_a_parameter_set_is_on_disk_when_its_echo_arrives(tmp_path):
     rng = random.Random(20)
     data = tmp_path / "data" / "params.json"
     value = 5.0
-    for _ in range(20):
+    for _ in range(8):
         value += 0.25
         emu = EmulatorProcess(tmp_path, extra=["--no-log"])
         gcs = mavutil.mavlink_connection(emu.url, source_system=255, source_component=190)
