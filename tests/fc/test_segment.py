@@ -196,3 +196,31 @@ def test_lockstep_with_the_mavlink_link_attached_sends_the_per_tick_telemetry(tm
     assert [m for m, _ in fa] == [m for m, _ in fb] and len(fa) > 100
     state_msgs = (30, 31, 32, 33)  # ATTITUDE(_QUATERNION), LOCAL_POSITION_NED, GLOBAL_POSITION_INT
     assert [p for m, p in fa if m in state_msgs] == [p for m, p in fb if m in state_msgs]
+
+
+def test_a_mission_flown_by_the_navigator_free_running_as_per_tick():
+    """Armed in MISSION mode (takeoff, waypoints, the navigator's setpoints at its own
+    rate), the emulator's free-running loop, LQR and quaternion: state and run counts."""
+    from fc.mission import MissionItem
+    from fc.modes import MavCmd, MavFrame
+
+    for controller in ("lqr", "quat"):
+        sims = []
+        for compiled in (False, True):
+            sim = Simulation("x500", controller=controller)
+            sim.compiled_segments = compiled
+            sim.fc.mission.replace([
+                MissionItem(seq=i, frame=MavFrame.LOCAL_NED, command=MavCmd.NAV_WAYPOINT,
+                            x=round(n * 1e4), y=round(e * 1e4), z=-3.0)
+                for i, (n, e) in enumerate(((0.0, 0.0), (6.0, 0.0), (6.0, 6.0)))])
+            assert sim.fc.cmd_arm(True)[0] == 0 and sim.fc.cmd_mission_start()[0] == 0
+            sim.run(6.0)
+            sims.append(sim)
+        a, b = sims
+        assert b.scheduler.segment_summary()["ticks"] > 0
+        assert a.state[0] > 0.5  # on its way to the second waypoint
+        assert np.array_equal(a.state, b.state)
+        assert a.fc.mission_seq_reached == b.fc.mission_seq_reached
+        assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
+            [(t.runs, t.next_tick) for t in b.scheduler.tasks]
+        assert list(a.fc.events) == list(b.fc.events)
