@@ -260,8 +260,9 @@ class Simulation:
         scheduler, tick = self.scheduler, self.tick
         if period is None:  # free-running lockstep: the tight loop
             watch = getattr(until, "watch", None)
+            # (the EKF's sensors row is Python's every tick: no whole tick to compile)
             segment = self._segment.run if self.compiled_segments and \
-                (until is None or watch is not None) else None
+                self.sensors is None and (until is None or watch is not None) else None
             seg_end = 2 ** 62 if end_tick == math.inf else end_tick
             link = self.link
             free = until is None
@@ -300,10 +301,15 @@ class Simulation:
         # paced, several ticks per wake-up: the telemetry of a wake-up's ticks goes out in
         # one datagram per destination just before the loop sleeps (a send wakes the
         # client: tens of µs of CPU each on a VM)
+        # wake-ups follow the telemetry: the first tick of each sends a batch at its deadline
+        # (LockstepClock.wakes_at)
         link = self.link if period is not None and \
             getattr(clock, "ticks_per_wake", 1) > 1 and hasattr(clock, "wakes_at") else None
         if link is not None:
             link.hold_until_flush(True)
+            sends_before = clock.sends_at
+            rate = self.base_rate_hz
+            clock.sends_at = lambda n: link.telemetry_sends_at_us(n * 1_000_000 // rate)
         try:
             while scheduler.tick < end_tick and not self.stop_requested:
                 if clock is None:
@@ -318,6 +324,7 @@ class Simulation:
         finally:
             if link is not None:
                 link.hold_until_flush(False)
+                clock.sends_at = sends_before
 
 
 class Touchdown:
