@@ -127,6 +127,7 @@ class MavlinkEndpoint:
         self._carry = None  # the rest of a datagram whose handling ran out of budget
         self._polled = False  # a paced wake-up's first tick read the sockets (task_receive)
         self._burst = False  # a paced loop runs several ticks per wake-up (hold_until_flush)
+        self._rx_quiet_until_us = 0  # receive_idle_until_us's current quiet stretch
         self.dialect = make_dialect(autopilot, fc)
         self.telemetry = Telemetry(fc, self.dialect)
         self.streams = StreamScheduler(self.min_stream_interval_us(),
@@ -308,6 +309,7 @@ class MavlinkEndpoint:
         emulator's idle handler, :meth:`receive_waiting`) or at the next wake-up.
         Transfers in progress (mission upload, log and FTP downloads) go on every tick.
         """
+        self._rx_quiet_until_us = 0  # a run may start a transfer: look again next time
         if self._carry is None and self._burst:
             if self._polled:  # not the wake-up's first tick
                 if self.mission.upload is not None:
@@ -356,10 +358,13 @@ class MavlinkEndpoint:
         time, as the task table's every-5th-tick does; a paced loop runs the task every
         tick."""
         now_us = int(self.fc.time_us)
+        if now_us < self._rx_quiet_until_us:  # a quiet stretch set since the last run:
+            return self._rx_quiet_until_us  # kept, without a poll per segment
         if self._carry is not None or self.mission.upload is not None or \
                 self.logs.transfer is not None or self.ftp.sending or self.transport.waiting():
             return now_us
-        return now_us + FREE_RUNNING_RECEIVE_QUIET_US
+        self._rx_quiet_until_us = now_us + FREE_RUNNING_RECEIVE_QUIET_US
+        return self._rx_quiet_until_us
 
     def _file_update(self) -> None:
         """The next frames of a log download or FTP burst in progress."""

@@ -106,3 +106,33 @@ def test_an_event_or_a_new_interval_is_handled_at_the_next_tick():
     finally:
         ep.close()
         g.close()
+
+
+def test_free_running_receive_is_idle_20_ms_at_a_time_while_nothing_waits():
+    """receive_idle_until_us (the compiled segments' skip of the receive row): 20 simulated
+    ms from the first look while the sockets are empty, the same stretch however often it
+    is asked; a datagram that came meanwhile makes it "now" once the stretch is over, and
+    a run of the task starts a new look."""
+    from fc.mavlink.endpoint import FREE_RUNNING_RECEIVE_QUIET_US  # noqa: PLC0415
+
+    fc = FakeFC()
+    g = Gcs()
+    ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
+    g.vehicle = ep.local_addresses[0]
+    try:
+        assert FREE_RUNNING_RECEIVE_QUIET_US == 20_000
+        first = ep.receive_idle_until_us()
+        assert first == fc.time_us + 20_000
+        g.send(g.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        time.sleep(0.05)  # in the socket now
+        for _ in range(19):
+            fc.tick()
+            assert ep.receive_idle_until_us() == first
+        fc.tick()  # the stretch is over: the datagram waits
+        assert ep.receive_idle_until_us() == fc.time_us
+        ep.task_receive()
+        assert fc.gcs_heartbeats == [(255, 190)]  # handled
+        assert ep.receive_idle_until_us() == fc.time_us + 20_000
+    finally:
+        ep.close()
+        g.close()
