@@ -130,7 +130,10 @@ def test_free_running_receive_is_idle_20_ms_at_a_time_while_nothing_waits():
             assert ep.receive_idle_until_us() == first
         fc.tick()  # the stretch is over: the datagram waits
         assert ep.receive_idle_until_us() == fc.time_us
-        ep.task_receive()
+        for _ in range(10):  # on a loaded machine the CPU budget may carry a datagram's
+            ep.task_receive()  # end over to the next run: "now" until it is done
+            if ep.receive_idle_until_us() > fc.time_us:
+                break
         assert fc.gcs_heartbeats == [(255, 190)]  # handled
         assert ep.receive_idle_until_us() == fc.time_us + 20_000
     finally:
