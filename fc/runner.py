@@ -290,8 +290,10 @@ class Simulation:
                         owed = False
                     if until is not None and until():
                         break
-                if owed:
+                if owed:  # the last tick's end, and its stop check (Touchdown keeps state)
                     self._finish_tick()
+                    if until is not None:
+                        until()
             finally:
                 if free:
                     scheduler.free_running = False
