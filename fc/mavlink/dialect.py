@@ -197,12 +197,14 @@ class Px4:
 
 # -- ArduCopter -------------------------------------------------------------------------
 
-RC = "requires RC input (the emulator has none)"
+RC = "requires RC input (MANUAL_CONTROL)"
 # fmt: off
 #: ArduCopter/mode.h Mode::Number -> (name, the behaviour flown, or why it cannot be)
 COPTER_MODES: dict[int, tuple[str, modes.Mode | None, str]] = {
-    0: ("STABILIZE", modes.HOLD, ""),   # on the ground only: no sticks, throttle at zero
-    1: ("ACRO", None, RC),
+    # with sticks (MANUAL_CONTROL, ArduCopter's RC override) PX4's Stabilized and Acro fly
+    # them; without, STABILIZE is idle on the ground only (throttle at zero): set_mode_custom
+    0: ("STABILIZE", modes.STABILIZED, ""),
+    1: ("ACRO", modes.ACRO, ""),
     2: ("ALT_HOLD", modes.ALTITUDE, ""),
     3: ("AUTO", modes.MISSION, ""),
     4: ("GUIDED", modes.HOLD, ""),
@@ -228,14 +230,15 @@ COPTER_MODES: dict[int, tuple[str, modes.Mode | None, str]] = {
     27: ("AUTO_RTL", None, "not implemented"),
     28: ("TURTLE", None, RC),
 }
-STABILIZE, ALT_HOLD, AUTO, GUIDED, LOITER, RTL, CIRCLE, LAND = 0, 2, 3, 4, 5, 6, 7, 9
+STABILIZE, ACRO, ALT_HOLD, AUTO, GUIDED, LOITER, RTL, CIRCLE, LAND = 0, 1, 2, 3, 4, 5, 6, 7, 9
 POSHOLD, BRAKE, AVOID_ADSB, SMART_RTL, FOLLOW = 16, 17, 19, 21, 23
 #: the mode shown when the flight controller entered one by itself (failsafe, takeoff end)
 COPTER_DEFAULT_NAME: dict[modes.Mode, int] = {
     modes.HOLD: GUIDED, modes.TAKEOFF: GUIDED, modes.OFFBOARD: GUIDED, modes.MISSION: AUTO,
-    modes.RTL: RTL, modes.LAND: LAND, modes.POSITION: LOITER, modes.ALTITUDE: ALT_HOLD}
+    modes.RTL: RTL, modes.LAND: LAND, modes.POSITION: LOITER, modes.ALTITUDE: ALT_HOLD,
+    modes.STABILIZED: STABILIZE, modes.MANUAL: STABILIZE, modes.ACRO: ACRO}
 #: Mode::allows_arming (AUTO only with AUTO_OPTIONS bit 0, off by default)
-COPTER_ARMABLE = {STABILIZE, ALT_HOLD, GUIDED, LOITER, POSHOLD}
+COPTER_ARMABLE = {STABILIZE, ACRO, ALT_HOLD, GUIDED, LOITER, POSHOLD}
 #: Mode::has_user_takeoff(must_navigate): GUIDED, LOITER, POSHOLD always; ALT_HOLD only
 #: when param3 (horizontal navigation by the pilot acceptable) is set
 COPTER_TAKEOFF = {GUIDED, LOITER, POSHOLD}
@@ -336,8 +339,10 @@ class ArduCopter(Px4):
         if behaviour is None:
             return M.MAV_RESULT_FAILED, f"Mode change to {name} failed: {why}"
         landed = fc.landed_state == M.MAV_LANDED_STATE_ON_GROUND
-        if custom == STABILIZE and not landed:
-            return M.MAV_RESULT_FAILED, f"Mode change to {name} failed: {RC}"
+        if custom in (STABILIZE, ACRO) and not fc.sticks_live():
+            if custom == ACRO or not landed:
+                return M.MAV_RESULT_FAILED, f"Mode change to {name} failed: {RC}"
+            behaviour = modes.HOLD  # no sticks, on the ground: idle, as at boot
         if custom == AUTO and fc.armed and landed:
             items = fc.mission.items
             if items and items[0].command != M.MAV_CMD_NAV_TAKEOFF:

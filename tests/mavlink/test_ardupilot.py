@@ -348,3 +348,40 @@ def test_copter_mode_numbers_are_pymavlinks():
     # pymavlink's numbers the table leaves out are ones ArduCopter itself dropped
     # (8 POSITION, 10 OF_LOITER) or newer than the 4.7.0-dev source it follows
     assert set(acm) - set(dialect.COPTER_MODES) <= {8, 10, 29}
+
+
+def test_stabilize_and_acro_fly_the_sticks(link):
+    """With MANUAL_CONTROL coming (ArduCopter's RC override) STABILIZE and ACRO are
+    accepted and shown by number, arming in them needs the throttle low, and they fly:
+    full throttle in STABILIZE climbs. Runs after the landing above (disarmed, LAND)."""
+    top_m = [0.0]
+
+    def sticks(z, seconds):
+        """Send sticks at 20 Hz for ``seconds``, reading what comes meanwhile."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            link.mav.mav.manual_control_send(SYSID, 0, 0, z, 0, 0)
+            stop = time.monotonic() + 0.05
+            while (m := link.mav.recv_match(blocking=True, timeout=0.01)) is not None or \
+                    time.monotonic() < stop:
+                if m is not None and m.get_type() == "GLOBAL_POSITION_INT" and \
+                        m.get_srcSystem() == SYSID:
+                    top_m[0] = max(top_m[0], m.relative_alt / 1000.0)
+                if time.monotonic() >= stop:
+                    break
+
+    sticks(0, 0.3)
+    for number in (1, STABILIZE):  # ACRO, then STABILIZE
+        assert link.set_mode(number).result == M.MAV_RESULT_ACCEPTED
+        sticks(0, 0.2)
+        assert link.mode() == number
+    sticks(1000, 0.3)
+    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_FAILED
+    sticks(0, 0.3)
+    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
+    link.mav.mav.request_data_stream_send(SYSID, 1, M.MAV_DATA_STREAM_POSITION, 10, 1)
+    sticks(1000, 1.5)  # 1.5 s of full throttle (7.5 s of vehicle time at 5x)
+    assert top_m[0] > 2.0  # climbing, above 2 m
+    sticks(0, 0.1)
+    assert link.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196).result == \
+        M.MAV_RESULT_ACCEPTED  # forced disarm in the air (the vehicle falls: test over)
