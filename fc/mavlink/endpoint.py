@@ -125,6 +125,9 @@ class MavlinkEndpoint:
         self.decoder = Decoder(self.signing)
         self._setup_signing_text_s = -math.inf
         self._carry = None  # the rest of a datagram whose handling ran out of budget
+        self._polled = False  # a paced wake-up's first tick read the sockets (task_receive)
+        self._burst = False  # a paced loop runs several ticks per wake-up (hold_until_flush)
+        self._rx_quiet_until_us = 0  # receive_idle_until_us's current quiet stretch
         self.dialect = make_dialect(autopilot, fc)
         self.telemetry = Telemetry(fc, self.dialect)
         self.streams = StreamScheduler(self.min_stream_interval_us(),
@@ -226,13 +229,16 @@ class MavlinkEndpoint:
         ticks of one wake-up goes out together, at :meth:`flush` (the loop calls it before
         it sleeps), one datagram per destination instead of one per tick that had any.
         Replies still go at once (after what is held). Turning it off sends what is held."""
-        self.transport.hold_all = bool(on)
+        self.transport.hold_all = self._burst = bool(on)
         if not on:
             self.transport.flush_held()
 
     def flush(self) -> None:
-        """Send whatever telemetry is held (hold_until_flush, free_running)."""
+        """Send whatever telemetry is held (hold_until_flush, free_running); a paced loop
+        calls it before it waits for its next wake-up, whose first tick reads the sockets
+        (task_receive)."""
         self.transport.flush_held()
+        self._polled = False
 
     def __enter__(self) -> MavlinkEndpoint:
         return self
@@ -296,7 +302,27 @@ class MavlinkEndpoint:
         At most ``RECEIVE_BUDGET_S`` of CPU per call: the budget is checked after every
         message, and the rest of a datagram that held many frames is carried over to the
         next call (a 4 kB datagram can hold 90 commands, each answered).
+
+        In a paced wake-up of several ticks (:meth:`hold_until_flush`) the sockets are read
+        at its first tick only: the ticks after it run back to back, microseconds of wall
+        time apart, and what arrives meanwhile is read before the loop sleeps (the
+        emulator's idle handler, :meth:`receive_waiting`) or at the next wake-up.
+        Transfers in progress (mission upload, log and FTP downloads) go on every tick.
         """
+        self._rx_quiet_until_us = 0  # a run may start a transfer: look again next time
+        if self._carry is None and self._burst:
+            if self._polled:  # not the wake-up's first tick
+                if self.mission.upload is not None:
+                    self._mission_update()
+                if self.logs.transfer is not None or self.ftp.sending:
+                    self._file_update()
+                return
+            self._polled = True
+        self.receive_waiting()
+
+    def receive_waiting(self) -> None:
+        """Read and handle what waits in the sockets now (the receive task's work; a
+        paced loop's idle handler calls it when a socket becomes readable)."""
         if self._carry is None:
             if not self.transport.waiting():  # the common, idle tick
                 if self.mission.upload is not None:
@@ -332,10 +358,13 @@ class MavlinkEndpoint:
         time, as the task table's every-5th-tick does; a paced loop runs the task every
         tick."""
         now_us = int(self.fc.time_us)
+        if now_us < self._rx_quiet_until_us:  # a quiet stretch set since the last run:
+            return self._rx_quiet_until_us  # kept, without a poll per segment
         if self._carry is not None or self.mission.upload is not None or \
                 self.logs.transfer is not None or self.ftp.sending or self.transport.waiting():
             return now_us
-        return now_us + FREE_RUNNING_RECEIVE_QUIET_US
+        self._rx_quiet_until_us = now_us + FREE_RUNNING_RECEIVE_QUIET_US
+        return self._rx_quiet_until_us
 
     def _file_update(self) -> None:
         """The next frames of a log download or FTP burst in progress."""
