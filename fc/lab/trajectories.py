@@ -109,13 +109,10 @@ class Hover(Trajectory):
             )
         else:
             z, vz, az = -self.altitude_m, 0.0, 0.0
-        return Setpoint(
-            pos_ned_m=(self.xy[0], self.xy[1], z),
-            vel_ned_m_s=(0.0, 0.0, vz),
-            acc_ned_m_s2=(0.0, 0.0, az),
-            yaw_rad=self.yaw_rad,
-            yaw_rate_rad_s=0.0,
-        )
+        x, y = self.xy.tolist()
+        # the arrays built directly (Setpoint.of_floats: the constructor's coercion is
+        # a third of the setpoint's cost); the flight controller validates it on entry
+        return Setpoint.of_floats([x, y, z], [0.0, 0.0, vz], [0.0, 0.0, az], self.yaw_rad, 0.0)
 
 
 class Step(Trajectory):
@@ -192,14 +189,12 @@ class _RampedCurve(Trajectory):
         ph, dph, ddph = self.phase(min(t_s, self.duration_s))
         if t_s > self.duration_s:
             dph = ddph = 0.0
-        offset, vel, acc = self._curve(ph, dph, ddph)
-        return Setpoint(
-            pos_ned_m=self.center + offset,
-            vel_ned_m_s=vel,
-            acc_ned_m_s2=acc,
-            yaw_rad=self.yaw_rad,
-            yaw_rate_rad_s=0.0,
-        )
+        (ox, oy, oz), vel, acc = self._curve(ph, dph, ddph)
+        cx, cy, cz = self.center.tolist()
+        # (float sums: the same doubles as the array sum ``center + offset``; the arrays
+        # built directly, Setpoint.of_floats, validated by the flight controller on entry)
+        return Setpoint.of_floats([cx + ox, cy + oy, cz + oz], list(vel), list(acc),
+                                  self.yaw_rad, 0.0)
 
 
 class Circle(_RampedCurve):
