@@ -46,7 +46,7 @@ from fc.mixer import mix_kernel
 from sim._jit import njit
 from sim.battery import drain, rotor_power_w
 from sim.layout import STATE
-from sim.quadrotor import _raise, _step_kernel
+from sim.quadrotor import N_RIGID, _check_inputs, _raise, _rk4
 
 #: what a row of the table does inside a segment
 ROW_PYTHON = -1  # no compiled form: the segment ends before it is due
@@ -83,14 +83,20 @@ _IDLE_ARGS = {LAW_QUAT: (np.zeros((lqr.N_INPUT, lqr.N_STATE)), np.zeros(lqr.PARA
 
 @njit
 def _finish(tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
-            batt_dt, cells, bconst, current_a, remaining, watch):
+            batt_dt, cells, bconst, current_a, remaining, watch, work):
     """The end of tick ``tick`` as ``Simulation._finish_tick``: the plant step from ``a``
     into ``b`` (``prev`` gets ``a``), the battery every ``batt_every`` ticks, then the
     run's stop condition (fc.runner.Touchdown). Returns ``(status, current_a,
-    remaining)``; status 0, a plant error code, or WATCH."""
+    remaining)``; status 0, a plant error code, or WATCH.
+
+    The plant step is ``_step_kernel``'s: its input checks, then its RK4 step, on the
+    segment's ``work`` scratch (fully written before it is read) instead of one
+    allocated per step."""
     for i in range(_N):
         prev[i] = a[i]
-    status = _step_kernel(a, rotor_cmd, dt, plant_p, env, b)
+    status = _check_inputs(a, rotor_cmd, dt, env)
+    if status == 0:
+        status = _rk4(a, rotor_cmd, dt, plant_p, env, b, work)
     if status != 0:
         return status, current_a, remaining
     if (tick + 1) % batt_every == 0:
@@ -140,10 +146,11 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
     att_ran = False
     a = x0.copy()
     b = np.empty(_N)
+    work = np.empty((8, N_RIGID))  # the plant step's scratch (_finish)
     if owed:
         status, current_a, remaining = _finish(
             tick0 - 1, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
-            batt_dt, cells, bconst, current_a, remaining, watch)
+            batt_dt, cells, bconst, current_a, remaining, watch, work)
         if status > 0:
             out[:] = a
             return 0, status, -1, att_ran, saturated, current_a, remaining
@@ -202,7 +209,7 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
             return n, PYTHON_ROWS, first_py, att_ran, saturated, current_a, remaining
         status, current_a, remaining = _finish(
             tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
-            batt_dt, cells, bconst, current_a, remaining, watch)
+            batt_dt, cells, bconst, current_a, remaining, watch, work)
         if status > 0:
             out[:] = a
             return k + 1, status, -1, att_ran, saturated, current_a, remaining
@@ -251,6 +258,8 @@ class CompiledSegment:
         self._compiled_rows: list = []
         self._args: list = [None] * 38  # _segment_kernel's, in its order
         self._entries: dict = {}
+        self._out: np.ndarray | None = None  # the state the last call left
+        self._env: np.ndarray | None = None  # the environment it checked
 
     def _kind(self, task, fc) -> int:
         fn = task.fn
@@ -369,10 +378,13 @@ class CompiledSegment:
             return None
         partial = stop < end_tick  # the tick that stops it is flown, at least in part
         state, env = sim.state, sim.env
-        if not (type(state) is np.ndarray and state.dtype == np.float64 and
-                state.shape == (_N,) and state.flags.c_contiguous and
-                type(env) is np.ndarray and env.dtype == np.float64 and
-                env.ndim == 1 and env.flags.c_contiguous):
+        # (the state this segment left, on the environment it checked, is one: the check
+        # only for a state the Python path made, or a new environment)
+        if (state is not self._out or env is not self._env) and \
+                not (type(state) is np.ndarray and state.dtype == np.float64 and
+                     state.shape == (_N,) and state.flags.c_contiguous and
+                     type(env) is np.ndarray and env.dtype == np.float64 and
+                     env.ndim == 1 and env.flags.c_contiguous):
             return None  # nothing to do, or an unusual array: the Python path coerces it
         rowtab = self.rowtab
         rowtab[1] = [t.next_tick for t in tasks]
@@ -405,7 +417,8 @@ class CompiledSegment:
                 task.compiled_runs += runs[r]
         if stepped:
             sim._prev_state = prev
-        sim.state = out
+        sim.state = self._out = out
+        self._env = env
         truth = self._truth_row  # the sensors row, when it is compiled (else Python's)
         if 0 <= truth < py_row:  # it ran at the partial tick: on the state reached
             fc.time_us = (tick0 + done) * 1_000_000 // sch.base_rate_hz
