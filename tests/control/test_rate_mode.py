@@ -18,25 +18,10 @@ from fc.control import LqrController, QuaternionController, Setpoint, SetpointEr
 from fc.control.lqr import torque_limits_nm
 from fc.control.setpoint import MODE_RATE
 from sim.quadrotor import make_state
-from sim.quat import from_euler, multiply
+from sim.quat import from_euler
+from tests.control.test_quaternion import _rigid_rk4
 
 DT_S = 0.001
-
-
-def _rk4(q, w, tau, inertia, dt):
-    inv = np.linalg.inv(inertia)
-
-    def f(q, w):
-        dq = 0.5 * np.asarray(multiply(q, np.concatenate(([0.0], w))))
-        return dq, inv @ (tau - np.cross(w, inertia @ w))
-
-    k1 = f(q, w)
-    k2 = f(q + 0.5 * dt * k1[0], w + 0.5 * dt * k1[1])
-    k3 = f(q + 0.5 * dt * k2[0], w + 0.5 * dt * k2[1])
-    k4 = f(q + dt * k3[0], w + dt * k3[1])
-    q = q + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-    w = w + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-    return q / np.linalg.norm(q), w
 
 
 def rate_gains(ctrl) -> np.ndarray:
@@ -75,7 +60,7 @@ def test_rate_step_is_first_order_with_time_constant_i_over_k(law, frame, reques
         out = ctrl.update_attitude(state)
         assert out.thrust_n == pytest.approx(af.mass_kg * af.gravity_m_s2)
         np.testing.assert_allclose(out.q_target, q)  # the attitude now: nothing to track
-        q, w = _rk4(q, w, np.asarray(out.torque_frd_nm, float), inertia, DT_S)
+        q, w = _rigid_rk4(q, w, np.asarray(out.torque_frd_nm, float), inertia, DT_S)
         expected = w_d * (1.0 - np.exp(-i * DT_S / tau_s))
         worst = max(worst, float(np.abs(w - expected).max()))
     # ZOH of a first-order loop at dt << tau: error ~ |w_d| dt / (2 tau) at most
