@@ -283,7 +283,6 @@ class Simulation:
                             else:
                                 tick()
                         elif row >= 0:  # a tick whose rows from `row` on are Python's
-                            owed = False
                             self._rows(first_row=row)
                             owed = True
                             continue  # the tick ends in the next segment

@@ -106,22 +106,15 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, g
     if code < 0:
         return code
     hold[0] = ref[REF.yaw_hold_rad]
-    if code == MODE_ATTITUDE:
-        for i in range(4):
-            tgt[TARGET.q_d + i] = ref[REF.q_att + i]
+    if code == MODE_ATTITUDE or code == MODE_RATE:  # the target as given, thrust as given
+        if code == MODE_ATTITUDE:
+            for i in range(4):
+                tgt[TARGET.q_d + i] = ref[REF.q_att + i]
         for i in range(3):
             tgt[TARGET.rate_d_rad_s + i] = ref[REF.rate_frd_rad_s + i]
             tgt[TARGET.force_ned_n + i] = 0.0
         tgt[TARGET.thrust_n] = ref[REF.thrust_n]
-        tgt[TARGET.mode] = 1.0
-        tgt[TARGET.qd_prev_valid] = 0.0
-        return code
-    if code == MODE_RATE:
-        for i in range(3):
-            tgt[TARGET.rate_d_rad_s + i] = ref[REF.rate_frd_rad_s + i]
-            tgt[TARGET.force_ned_n + i] = 0.0
-        tgt[TARGET.thrust_n] = ref[REF.thrust_n]
-        tgt[TARGET.mode] = 2.0
+        tgt[TARGET.mode] = 1.0 if code == MODE_ATTITUDE else 2.0
         tgt[TARGET.qd_prev_valid] = 0.0
         return code
 
