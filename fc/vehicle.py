@@ -550,10 +550,8 @@ class FlightController:
         # sticks
         if mode == modes.OFFBOARD and now - self.offboard_wall_s > p["COM_OF_LOSS_T"]:
             act = int(p["COM_OBL_RC_ACT"])
-            sticks_live = self.sticks is not None and \
-                now - self.sticks_wall_s <= p["COM_RC_LOSS_T"]
             action = (modes.POSITION, modes.ALTITUDE, modes.STABILIZED)[act] \
-                if act in (0, 1, 2) and sticks_live else OFFBOARD_LOSS_ACTIONS[act]
+                if act in (0, 1, 2) and self.sticks_live(now) else OFFBOARD_LOSS_ACTIONS[act]
             self._failsafe_action("offboard setpoints lost", Failsafe.OFFBOARD_LOSS, action)
         # ground-station link lost (only once a ground station was seen)
         if self.gcs_seen_wall_s is not None and now - self.gcs_seen_wall_s > p["COM_DL_LOSS_T"]:
@@ -562,7 +560,7 @@ class FlightController:
                 self._failsafe_action("ground-station link lost", Failsafe.LINK_LOSS, action)
         # manual control lost (only once sticks were seen), except in the modes
         # COM_RCL_EXCEPT names (checked each tick: leaving such a mode acts then)
-        if self.sticks is not None and now - self.sticks_wall_s > p["COM_RC_LOSS_T"] and \
+        if self.sticks is not None and not self.sticks_live(now) and \
                 not self.sticks_loss_handled and mode not in (modes.RTL, modes.LAND) and \
                 not self._rcl_exempt(mode):
             self.sticks_loss_handled = True  # once per loss
@@ -899,17 +897,16 @@ class FlightController:
                 self.failsafe = None
             self.statustext(Severity.INFO, "Manual control regained")
 
-    def sticks_live(self) -> bool:
-        """MANUAL_CONTROL came within COM_RC_LOSS_T (PX4: a valid manual control signal)."""
+    def sticks_live(self, now_s: float | None = None) -> bool:
+        """MANUAL_CONTROL came within COM_RC_LOSS_T of ``now_s`` (wall clock, default now;
+        PX4: a valid manual control signal)."""
+        now_s = self.wall_clock() if now_s is None else now_s
         return self.sticks is not None and \
-            self.wall_clock() - self.sticks_wall_s <= self.params["COM_RC_LOSS_T"]
+            now_s - self.sticks_wall_s <= self.params["COM_RC_LOSS_T"]
 
     def current_sticks(self) -> Sticks:
         """The sticks in force: centred when none came for COM_RC_LOSS_T."""
-        if self.sticks is None or \
-                self.wall_clock() - self.sticks_wall_s > self.params["COM_RC_LOSS_T"]:
-            return CENTRED
-        return self.sticks
+        return self.sticks if self.sticks_live() else CENTRED
 
     def set_param(self, name: str, value: float):
         """PARAM_SET entry point: returns the value in force; raises ParamError."""
