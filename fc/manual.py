@@ -39,6 +39,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from sim.quat import from_axis_angle, multiply
+
 
 def constrain(v: float, lo: float, hi: float) -> float:
     return min(max(v, lo), hi)
@@ -115,17 +119,12 @@ def stabilized_tilt(s: Sticks, params) -> tuple[float, float]:
     return vx, vy
 
 
-def tilt_quaternion(vx: float, vy: float, yaw_rad: float) -> tuple[float, ...]:
+def tilt_quaternion(vx: float, vy: float, yaw_rad: float) -> np.ndarray:
     """``q_yaw(yaw) ⊗ AxisAngle(vx, vy, 0)`` as [w, x, y, z] (PX4's q_sp)."""
     a = math.hypot(vx, vy)
-    if a < 1e-12:
-        rw, rx, ry = 1.0, 0.0, 0.0
-    else:
-        k = math.sin(0.5 * a) / a
-        rw, rx, ry = math.cos(0.5 * a), vx * k, vy * k
-    cy, sy = math.cos(0.5 * yaw_rad), math.sin(0.5 * yaw_rad)
-    # [cy, 0, 0, sy] ⊗ [rw, rx, ry, 0]
-    return (cy * rw, cy * rx - sy * ry, cy * ry + sy * rx, sy * rw)
+    tilt = from_axis_angle(np.array([vx / a, vy / a, 0.0]), a) if a >= 1e-12 else \
+        np.array([1.0, 0.0, 0.0, 0.0])
+    return multiply(from_axis_angle(np.array([0.0, 0.0, 1.0]), yaw_rad), tilt)
 
 
 def acro_rates_rad_s(s: Sticks, params) -> tuple[float, float, float]:

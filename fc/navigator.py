@@ -449,7 +449,7 @@ class Navigator:
                     yaw_sp = hold_yaw
                 q = manual.tilt_quaternion(*manual.stabilized_tilt(s, p), yaw_sp)
                 # the yaw rate about NED down, as a feed-forward in the desired body frame
-                ff = quat.rotate_inverse(np.array(q), np.array([0.0, 0.0, rate]))
+                ff = quat.rotate_inverse(q, np.array([0.0, 0.0, rate]))
                 sp = Setpoint.attitude(q, thrust_n, ff)
             self._manual_descending = thrust_n < engage_n
             if not fc.controller_active and (not fc.landed or thrust_n >= engage_n):
