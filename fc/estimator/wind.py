@@ -21,7 +21,7 @@ fixed heading the wind is known only to ``σ_β / EKF2_MCOEF`` (yawing, or flyin
 headings, separates them as it separates the EKF's own bias from tilt). ``β`` starts with
 the EKF's x/y bias covariance and walks with ``EKF2_ACC_B_NOISE``; when the EKF learns its
 bias (yawing separates bias from tilt there too) β moves with it and takes the EKF's
-variance (a pseudo-measurement, :meth:`WindEstimator._follow_the_ekf_bias`); the wind walks with
+variance (a pseudo-measurement, :func:`wind_step`); the wind walks with
 ``EKF2_WIND_NSD`` (EKF2's wind process noise) from ``WIND_INIT_SD_M_S``.
 
 Rate. The accelerometer is averaged over ``DRAG_SAMPLE_PREDICTS`` EKF prediction periods
@@ -114,9 +114,17 @@ def _innovation_variance(p_mat, h, r):
 
 @njit
 def wind_step(x, p_mat, nom, ekf_p, bias_ref, ax, ay, dt, prm, innov, ratio, counts):
-    """One drag sample interval: predict over ``dt``, follow the EKF's bias (see
-    :meth:`WindEstimator._follow_the_ekf_bias`), then, in the air, fuse the mean body-x/y
-    specific force ``ax, ay`` (EKF2 drag_fusion.cpp's model and gate)."""
+    """One drag sample interval: predict over ``dt``, follow the EKF's bias, then, in the
+    air, fuse the mean body-x/y specific force ``ax, ay`` (EKF2 drag_fusion.cpp's model
+    and gate).
+
+    Following the EKF's bias: β is the bias the EKF has not learnt. When the EKF's
+    estimate moves by Δ (it learns the x/y bias from yawing or thrust changes: gravity and
+    GPS, information independent of the drag), the residual moves by −Δ; and when the
+    EKF's bias variance falls below 1/BETA_NEWS_RATIO of β's, that is news about β:
+    "β = 0 to the EKF's variance", fused as a pseudo-measurement of variance
+    ``R = 1 / (1/P_ekf − 1/P_β)`` so that β's variance becomes the EKF's (the wind,
+    correlated with β, moves with it)."""
     q_w = prm[PRM.wind_nsd] ** 2 * dt  # density² dt (EKF2: wind_vel_nsd)
     q_b = (prm[PRM.acc_b_noise] * dt) ** 2  # the EKF's convention (ekf.py)
     p_mat[0, 0] += q_w
@@ -254,15 +262,6 @@ class WindEstimator:
         self.P[B, B] = self.ekf.P[b:b + 2, b:b + 2]
         self._bias_ref[:] = self.ekf.nom[NOM.accel_bias_m_s2:NOM.accel_bias_m_s2 + 2]
         self.started = True
-
-    def _follow_the_ekf_bias(self) -> None:
-        """(Documentation of the kernel's middle step.) β is the bias the EKF has not
-        learnt. When the EKF's estimate moves by Δ (it learns the x/y bias from yawing or
-        thrust changes: gravity and GPS, information independent of the drag), the
-        residual moves by −Δ; and when the EKF's bias variance falls below
-        1/BETA_NEWS_RATIO of β's, that is news about β: "β = 0 to the EKF's variance",
-        fused as a pseudo-measurement of variance ``R = 1 / (1/P_ekf − 1/P_β)`` so that β's
-        variance becomes the EKF's (the wind, correlated with β, moves with it)."""
 
     def step(self, accel_x_m_s2: float, accel_y_m_s2: float, dt_s: float) -> None:
         """Predict over ``dt_s``, then fuse the mean body-x/y specific force of it."""
