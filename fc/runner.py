@@ -260,9 +260,8 @@ class Simulation:
         scheduler, tick = self.scheduler, self.tick
         if period is None:  # free-running lockstep: the tight loop
             watch = getattr(until, "watch", None)
-            # (the EKF's sensors row is Python's every tick: no whole tick to compile)
             segment = self._segment.run if self.compiled_segments and \
-                self.sensors is None and (until is None or watch is not None) else None
+                (until is None or watch is not None) else None
             seg_end = 2 ** 62 if end_tick == math.inf else end_tick
             link = self.link
             free = until is None

@@ -42,11 +42,14 @@ import numpy as np
 
 from fc.control import lqr, quaternion
 from fc.control.setpoint import ControlOutput
+from fc.estimator import EkfEstimator
+from fc.estimator.ekf import HIST, NOM, PCOUNT, predict_kernel
 from fc.mixer import mix_kernel
 from sim._jit import njit
 from sim.battery import drain, rotor_power_w
-from sim.layout import STATE
+from sim.layout import IMU, STATE
 from sim.quadrotor import N_RIGID, _check_inputs, _raise, _rk4
+from sim.sensors import _imu_kernel
 
 #: what a row of the table does inside a segment
 ROW_PYTHON = -1  # no compiled form: the segment ends before it is due
@@ -58,12 +61,20 @@ ROW_MOTORS = 3  # the mixer kernel (armed and flying), idle or stopped rotors
 #: the MAVLink endpoint's ``telemetry_idle_until_us``): a no-op run up to then, a Python
 #: row from then on
 ROW_QUIET = 4
+#: sensors with the EKF (fc/estimator): the IMU sample (``_imu_kernel``, sim/sensors.py),
+#: the EKF's prediction (``predict_kernel``, fc/estimator/ekf.py) and the wind filter's
+#: accumulation, as ``Sensors.sample`` and ``EkfEstimator.update`` on a tick with nothing
+#: else; a Python row from the tick the sensors or the filters need more (``sens_until``)
+ROW_EKF = 5
 
 #: why a segment ended (a positive status is the plant kernel's error code)
 DONE, BEFORE_SINGULAR, WATCH, BEFORE_PYTHON, PYTHON_ROWS = 0, -1, -2, -3, -4
 
 _DOWN = STATE.pos_ned_m + 2
 _N = STATE.size
+_GYRO, _ACCEL = IMU.gyro_frd_rad_s, IMU.accel_frd_m_s2
+#: sens_i of the kernel: the IMU's next noise row, the wind filter's sample count
+SENS_ROW, SENS_WIND_N = 0, 1
 
 
 #: the laws whose attitude kernels a segment calls (``attitude_kernel()`` of each law's
@@ -113,11 +124,29 @@ def _finish(tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_e
 
 
 @njit
+def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count):
+    """The sensors row with the EKF at ``tick``, on the true state ``x`` (``x_prev``: the
+    state one tick earlier, or none): ``Sensors.sample``'s IMU sample, then
+    ``EkfEstimator.update``'s: ``Ekf.predict`` and ``WindEstimator.sample``'s sums (a
+    sample that steps the wind filter is Python's: the segment ends before it)."""
+    cfg, noise, bias, imu, nom, acc, est, p_mat, enoise, hist_t, hist, wacc = ekf
+    row = sens_i[SENS_ROW]
+    _imu_kernel(x, x_prev, plant_p, env, cfg, noise, row, bias, imu)
+    sens_i[SENS_ROW] = row + 1
+    predict_kernel(nom, imu[_GYRO:_GYRO + 3], imu[_ACCEL:_ACCEL + 3], imu_dt, g, acc, est,
+                   p_mat, enoise, hist_t, hist, count, tick * 1_000_000 // rate)
+    wacc[0] += imu[_ACCEL]
+    wacc[1] += imu[_ACCEL + 1]
+    sens_i[SENS_WIND_N] += 1
+
+
+@njit
 def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p, env,
                     law, quat_args, lqr_args, scratch, att_out, thrust_n, torque_frd_nm, sing_at,
                     singular, active, armed, saturated, idle_rad_s, mix_m, mix_a, lo, hi,
                     mix_out, rotor_cmd, k_drag, batt_every, batt_dt, cells, bconst,
-                    current_a, remaining, watch):
+                    current_a, remaining, watch, sens_row, sens_until, prev_in, rate, imu_dt,
+                    g, ekf, sens_i, ekf_count):
     """``Simulation`` ticks from ``tick0`` (the scheduler's tick now), as
     ``Simulation.tick`` runs them:
 
@@ -129,12 +158,19 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
     - ``partial``: then the rows of tick ``tick0 + n`` before its first due Python row
       (the caller runs the rest, and owes its end).
 
+    With the EKF, row ``sens_row`` is ROW_EKF (:func:`_ekf_row` on ``ekf``, ``sens_i``
+    and ``ekf_count``, on the state and the one before it: ``prev_in`` until the first
+    plant step here) up to tick ``sens_until``, Python's from there; the attitude law
+    then flies on the EKF's estimate (``ekf``'s ``est``) instead of the state.
+
     ``out`` gets the state reached, ``prev`` the state the last plant step started from,
     ``att_out`` the last attitude run's output. Returns ``(whole ticks done, status,
     first Python row of the partial tick or -1, attitude ran, saturated, current_a,
     remaining)``; status DONE, BEFORE_SINGULAR (stopped before an attitude run whose
     singularity flag changes: the Python path reports it), WATCH (the stop condition
-    holds), PYTHON_ROWS (the partial tick's Python rows are due) or a plant error code.
+    holds), PYTHON_ROWS (the partial tick's Python rows are due; also at a whole tick
+    where the EKF row ran and the singularity flag changes: the rows from the attitude
+    row on are Python's) or a plant error code.
     """
     rows = rowtab.shape[1]
     kinds, next_tick, interval, runs = rowtab[0], rowtab[1], rowtab[2], rowtab[3]
@@ -147,6 +183,8 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
     a = x0.copy()
     b = np.empty(_N)
     work = np.empty((8, N_RIGID))  # the plant step's scratch (_finish)
+    x_prev = prev_in  # the state one tick before a (the IMU's delta velocity)
+    est = ekf[6]  # the EKF's estimate (when it flies)
     if owed:
         status, current_a, remaining = _finish(
             tick0 - 1, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
@@ -155,6 +193,7 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
             out[:] = a
             return 0, status, -1, att_ran, saturated, current_a, remaining
         a, b = b, a
+        x_prev = prev
         if status == WATCH:
             out[:] = a
             return 0, status, -1, att_ran, saturated, current_a, remaining
@@ -162,26 +201,35 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
     for k in range(last):
         tick = tick0 + k
         first_py = rows  # the first due Python row
-        att_due = False
+        att_row = -1
         for r in range(rows):
             if tick >= next_tick[r]:
                 # (a quiet row is Python's at the partial tick: its quiet time ends there)
-                if kinds[r] == ROW_PYTHON or (k == n and kinds[r] == ROW_QUIET):
+                if kinds[r] == ROW_PYTHON or (k == n and kinds[r] == ROW_QUIET) or \
+                        (kinds[r] == ROW_EKF and tick >= sens_until):
                     first_py = r
                     break
-                if kinds[r] == ROW_ATTITUDE:
-                    att_due = True
+                if kinds[r] == ROW_ATTITUDE and att_row < 0:
+                    att_row = r
         if k < n and first_py < rows:  # cannot happen: the caller stops before it
             out[:] = a
             return k, BEFORE_PYTHON, -1, att_ran, saturated, current_a, remaining
-        if att_due and active:
+        ekf_ran = 0 <= sens_row < first_py and tick >= next_tick[sens_row] and \
+            kinds[sens_row] == ROW_EKF
+        if ekf_ran:  # the sensors row comes first (the law flies on its estimate)
+            _ekf_row(tick, rate, a, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, ekf_count)
+        if att_row >= 0 and active:
+            e = est if sens_row >= 0 and kinds[sens_row] == ROW_EKF else a
             if law == LAW_QUAT:
-                _quat_attitude(a, *quat_args, scratch)
+                _quat_attitude(e, *quat_args, scratch)
             else:
-                _lqr_attitude(a, *lqr_args, scratch)
+                _lqr_attitude(e, *lqr_args, scratch)
             if sing_at >= 0 and (scratch[sing_at] > 0.5) != singular:
-                out[:] = a  # the Python path says so (a STATUSTEXT)
-                return k, BEFORE_SINGULAR, -1, att_ran, saturated, current_a, remaining
+                # the Python path says so (a STATUSTEXT): from the attitude row on
+                if not ekf_ran:
+                    out[:] = a
+                    return k, BEFORE_SINGULAR, -1, att_ran, saturated, current_a, remaining
+                first_py = att_row  # (the EKF row ran: its run is counted below)
         for r in range(first_py):
             if tick >= next_tick[r]:
                 kind = kinds[r]
@@ -204,9 +252,9 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
                                                mix_m, mix_a, lo, hi, rotor_cmd, mix_out) != 0
                 runs[r] += 1
                 next_tick[r] = tick + interval[r]
-        if k == n:  # the partial tick: its rows from first_py on are Python's
-            out[:] = a
-            return n, PYTHON_ROWS, first_py, att_ran, saturated, current_a, remaining
+        if k == n or first_py < rows:  # the partial tick: its rows from first_py on are
+            out[:] = a                   # Python's
+            return k, PYTHON_ROWS, first_py, att_ran, saturated, current_a, remaining
         status, current_a, remaining = _finish(
             tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
             batt_dt, cells, bconst, current_a, remaining, watch, work)
@@ -214,6 +262,7 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
             out[:] = a
             return k + 1, status, -1, att_ran, saturated, current_a, remaining
         a, b = b, a
+        x_prev = prev
         if status == WATCH:
             out[:] = a
             return k + 1, status, -1, att_ran, saturated, current_a, remaining
@@ -224,6 +273,12 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
 _NO_WATCH = np.zeros(3)
 #: position of the plant's parameters in :func:`_segment_kernel`'s arguments
 _PLANT_ARG = 9
+#: the EKF's arguments on an ideal vehicle (never read; they fix the kernel's signature)
+_NO_PREV = np.zeros(0)  # "no state one tick earlier": the IMU's specific force (sim/sensors.py)
+_NO_EKF = (np.zeros(1), np.zeros((1, 12)), np.zeros(6), np.zeros(IMU.size),
+           np.zeros(NOM.size), np.zeros(1), np.zeros(_N), np.zeros((1, 1)), np.zeros(4),
+           np.zeros(1, dtype=np.int64), np.zeros((1, HIST.size)), np.zeros(2))
+_NO_COUNT = np.zeros(PCOUNT.size, dtype=np.int64)
 
 
 class CompiledSegment:
@@ -253,10 +308,13 @@ class CompiledSegment:
         self._cells = int(sim.battery.cells)
         self._kinds_key: tuple | None = None
         self._python_rows: list = []
-        self._truth_row = -1
+        self._sens_row = -1  # the sensors row when it is compiled (ROW_TRUTH or ROW_EKF)
+        self._ekf = None  # the EkfEstimator whose row is compiled (ROW_EKF)
+        self._sens_i = np.zeros(2, dtype=np.int64)  # the kernel's sens_i
+        self._wacc = np.zeros(2)  # the wind filter's sums (the kernel's ekf[11])
         self._quiet_rows: list = []
         self._compiled_rows: list = []
-        self._args: list = [None] * 38  # _segment_kernel's, in its order
+        self._args: list = [None] * 47  # _segment_kernel's, in its order
         self._entries: dict = {}
         self._out: np.ndarray | None = None  # the state the last call left
         self._env: np.ndarray | None = None  # the environment it checked
@@ -271,6 +329,9 @@ class CompiledSegment:
             if sim.sensors is None and getattr(est, "name", None) == "truth" and \
                     est.source == sim._sensor:
                 return ROW_TRUTH
+            if sim.sensors is not None and type(est) is EkfEstimator and \
+                    est.sensors is sim.sensors and fc.scheduler is not None:
+                return ROW_EKF
         elif name == "attitude" and fn == fc.task_attitude:
             kernel = getattr(fc.controller, "attitude_kernel", None)
             if kernel is not None and kernel()[0] in LAWS:
@@ -293,7 +354,9 @@ class CompiledSegment:
         kinds = [self._kind(task, fc) for task in tasks]
         self.rowtab[0] = kinds
         self._python_rows = [t for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_PYTHON]
-        self._truth_row = kinds.index(ROW_TRUTH) if ROW_TRUTH in kinds else -1
+        sens = ROW_TRUTH if ROW_TRUTH in kinds else ROW_EKF
+        self._sens_row = kinds.index(sens) if sens in kinds else -1
+        self._ekf = fc.estimator if sens in kinds and sens == ROW_EKF else None
         self._quiet_rows = [(t, getattr(t.fn.__self__, t.spec.name + "_idle_until_us"))
                             for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_QUIET]
         self._compiled_rows = [(r, t) for r, (t, kind) in enumerate(zip(tasks, kinds,
@@ -314,6 +377,17 @@ class CompiledSegment:
         a[24], a[25], a[26], a[27] = mixer.inverse, mixer.allocation, mixer.lo, mixer.hi
         a[28], a[29], a[30] = mixer._out, fc.rotor_cmd_rad_s, self._k_drag
         a[31], a[32], a[33] = self.BATTERY_EVERY, self._batt_dt, self._cells
+        a[38] = self._sens_row if self._ekf is not None else -1
+        a[39], a[41] = 0, int(self.sim.base_rate_hz)
+        est = self._ekf
+        if est is None:
+            a[42], a[43], a[44], a[46] = 0.0, 0.0, _NO_EKF, _NO_COUNT
+        else:
+            ekf = est.ekf
+            a[42], a[43], a[46] = float(ekf.imu_dt), float(ekf.g), ekf.count
+            self._ekf_arrays = (ekf.nom, ekf.acc, ekf.out, ekf.P, ekf.noise, ekf._hist_t,
+                                ekf._hist, self._wacc)
+        a[45] = self._sens_i
         self._kinds_key = key
 
     def _battery_constants(self, battery) -> tuple:
@@ -373,6 +447,14 @@ class CompiledSegment:
         dist = sim.disturbances
         if dist.active and dist.next_tick < stop:
             stop = dist.next_tick
+        est = self._ekf
+        if est is not None:  # the EKF row: Python's from the first sample that needs more
+            sens_until = tick0 + min(sim.sensors.imu_only_samples(),
+                                     est.wind.samples_before_step()) \
+                if est.ekf.aligned else tick0
+            if sens_until < stop:
+                stop = sens_until
+            self._args[39] = sens_until
         n = int(stop - tick0)
         if n < 1:  # a call pays for itself only with a whole tick in it
             return None
@@ -404,6 +486,17 @@ class CompiledSegment:
         a[34] = self._battery_constants(battery)
         a[35], a[36] = float(battery.current_a), float(battery.remaining)
         a[37] = _NO_WATCH if watch is None else watch
+        if est is not None:
+            sensors, wind = sim.sensors, est.wind
+            prev_state = sim._prev_state
+            a[40] = _NO_PREV if prev_state is None else prev_state
+            sens_i = self._sens_i
+            sens_i[SENS_ROW] = row0 = sensors._row
+            wacc = self._wacc
+            wacc[0], wacc[1], sens_i[SENS_WIND_N] = wind.accumulated()
+            a[44] = sensors.imu_kernel_arrays() + self._ekf_arrays
+        else:
+            a[40] = _NO_PREV
         done, status, py_row, att_ran, saturated, current_a, remaining = self._call(a)
         sing_at = a[18]
         stepped = owed or done  # a plant step ran
@@ -419,13 +512,22 @@ class CompiledSegment:
             sim._prev_state = prev
         sim.state = self._out = out
         self._env = env
-        truth = self._truth_row  # the sensors row, when it is compiled (else Python's)
-        if 0 <= truth < py_row:  # it ran at the partial tick: on the state reached
-            fc.time_us = (tick0 + done) * 1_000_000 // sch.base_rate_hz
-            fc.est = out
-        elif truth >= 0 and done:  # its last run was at the last whole tick
-            fc.time_us = (tick0 + done - 1) * 1_000_000 // sch.base_rate_hz
-            fc.est = prev
+        sens = self._sens_row  # the sensors row, when it is compiled (else Python's)
+        last = -1  # the tick of its last run here
+        if 0 <= sens < py_row:  # it ran at the partial tick: on the state reached
+            last = tick0 + done
+        elif sens >= 0 and done:  # its last run was at the last whole tick
+            last = tick0 + done - 1
+        if last >= 0:
+            fc.time_us = last * 1_000_000 // sch.base_rate_hz
+            if est is None:
+                fc.est = out if last == tick0 + done else prev
+            else:  # the sensors' and filters' counters as their Python methods leave them
+                samples = int(sens_i[SENS_ROW]) - row0
+                sensors.imu_only_done(samples, row0 + samples)
+                wind.set_accumulated(float(wacc[0]), float(wacc[1]), int(sens_i[SENS_WIND_N]))
+                est.ekf.time_us = fc.time_us
+                fc.est = est.out
         if att_ran:
             o = self.att_out[:self._args[14].shape[0]].copy()
             fc.output = ControlOutput(o.item(0), o[1:4], o[4:8],

@@ -359,6 +359,38 @@ class Sensors:
             self._apply_failures()
         self.tick = tick + 1
 
+    # -- the compiled segment's part (fc/segment.py) ------------------------------------
+    def imu_only_samples(self) -> int:
+        """How many samples from now on are the IMU's alone: no baro, mag or GPS
+        measurement, no GPS delivery due, noise left in the block, no IMU failure. Those a
+        compiled segment takes (``_imu_kernel`` on :meth:`imu_kernel_arrays`, as
+        :meth:`sample`), the others are :meth:`sample`'s."""
+        f = self.failures
+        if f and ("gyro" in f or "accel" in f):  # (baro, mag, GPS failures act on theirs)
+            return 0
+        t = self.tick
+        n = min(-t % self._baro_every, -t % self._mag_every, -t % self._gps_every,
+                _NOISE_BLOCK - self._row)
+        q = self._gps_queue
+        if q and n:
+            # the first tick whose time (sample(): tick * 1e6 // rate, in µs) reaches the
+            # delivery: ceil(deliver_us * rate / 1e6)
+            first = -(-q[0][0] * self.base_rate_hz // 1_000_000)
+            n = min(n, max(0, first - t))
+        return n
+
+    def imu_kernel_arrays(self) -> tuple:
+        """``_imu_kernel``'s arrays as :meth:`sample` passes them: the configuration, the
+        noise block (its next row ``_row``), the bias (advanced in place), the output."""
+        return self._cfg, self._noise, self.imu_bias, self.imu
+
+    def imu_only_done(self, samples: int, noise_row: int) -> None:
+        """``samples`` IMU-only samples (:meth:`imu_only_samples`) were taken elsewhere, up
+        to noise row ``noise_row``: the counters and flags as :meth:`sample` leaves them."""
+        self._row = noise_row
+        self.tick += samples
+        self.new_baro = self.new_mag = self.new_gps = False
+
     def _apply_failures(self) -> None:
         f, rng = self.failures, self._rng_fail
         for name, sl, density in (

@@ -132,6 +132,31 @@ def strapdown(nom, gyro, accel, dt, g, acc, out):
         wx, wy, wz
 
 
+#: :func:`predict_kernel`'s counters (``Ekf.count``): IMU samples since the last covariance
+#: step, samples per covariance step (EKF2_PREDICT_US), the next row of the GPS history
+PCOUNT = layout("PredictCount", samples=1, every=1, hist_i=1)
+
+
+@njit
+def predict_kernel(nom, gyro, accel, dt, g, acc, out, p_mat, noise, hist_t, hist, count,
+                   time_us):
+    """:meth:`Ekf.predict` (one IMU sample ending at ``time_us``): the strapdown, and every
+    ``count[PCOUNT.every]``-th sample the covariance step and a row of the delayed-GPS
+    history (the nominal velocity and position then). One kernel, so that the flight
+    loop's compiled segment (fc/segment.py) runs exactly what the Python path runs."""
+    strapdown(nom, gyro, accel, dt, g, acc, out)
+    count[PCOUNT.samples] += 1
+    if count[PCOUNT.samples] >= count[PCOUNT.every]:
+        count[PCOUNT.samples] = 0
+        predict_covariance(p_mat, acc, noise)
+        i = count[PCOUNT.hist_i]
+        hist_t[i] = time_us
+        for j in range(3):
+            hist[i, HIST.vel_ned_m_s + j] = nom[NOM.vel_ned_m_s + j]
+            hist[i, HIST.pos_ned_m + j] = nom[NOM.pos_ned_m + j]
+        count[PCOUNT.hist_i] = (i + 1) % hist_t.shape[0]
+
+
 @njit
 def transition(acc, f_mat):
     """``F = I + A Δt`` of the error state over the accumulated interval (``acc``)."""
@@ -302,6 +327,9 @@ class Ekf:
         self.out = np.zeros(STATE.size)
         self.out[STATE.q_frd_to_ned] = 1.0
         self.noise = np.zeros(4)
+        #: predict_kernel's counters (PCOUNT): samples since the covariance step, samples
+        #: per step, the history's next row
+        self.count = np.zeros(PCOUNT.size, dtype=np.int64)
         self.set_params(self.p)
         self.time_us = 0
         self.aligned = False
@@ -313,14 +341,18 @@ class Ekf:
                       "mag": np.zeros(3)}
         self._hist_t = np.full(self.HISTORY, -1, dtype=np.int64)
         self._hist = np.zeros((self.HISTORY, HIST.size))
-        self._hist_i = 0
-        self._samples = 0
 
     def set_params(self, values) -> None:
         self.p.update({k: float(v) for k, v in values.items() if k in EKF_DEFAULTS})
         self.noise[:] = [self.p["EKF2_GYR_NOISE"], self.p["EKF2_ACC_NOISE"],
                          self.p["EKF2_GYR_B_NOISE"], self.p["EKF2_ACC_B_NOISE"]]
-        self.predict_every = max(1, int(round(self.p["EKF2_PREDICT_US"] * 1e-6 / self.imu_dt)))
+        self.count[PCOUNT.every] = max(1, int(round(self.p["EKF2_PREDICT_US"] * 1e-6 /
+                                                    self.imu_dt)))
+
+    @property
+    def predict_every(self) -> int:
+        """IMU samples per covariance step (EKF2_PREDICT_US)."""
+        return int(self.count[PCOUNT.every])
 
     # -- initialisation ----------------------------------------------------------------
     def align(self, accel_frd, mag_frd, pos_ned_m=(0.0, 0.0, 0.0)) -> None:
@@ -361,17 +393,10 @@ class Ekf:
     # -- prediction --------------------------------------------------------------------
     def predict(self, gyro_frd, accel_frd, time_us: int) -> None:
         """One IMU sample (period ``imu_dt_s``) ending at ``time_us``."""
-        strapdown(self.nom, gyro_frd, accel_frd, self.imu_dt, self.g, self.acc, self.out)
+        predict_kernel(self.nom, gyro_frd, accel_frd, self.imu_dt, self.g, self.acc,
+                       self.out, self.P, self.noise, self._hist_t, self._hist, self.count,
+                       time_us)
         self.time_us = time_us
-        self._samples += 1
-        if self._samples >= self.predict_every:
-            self._samples = 0
-            predict_covariance(self.P, self.acc, self.noise)
-            i = self._hist_i
-            self._hist_t[i] = time_us
-            self._hist[i, HS.vel_ned_m_s] = self.nom[NS.vel_ned_m_s]
-            self._hist[i, HS.pos_ned_m] = self.nom[NS.pos_ned_m]
-            self._hist_i = (i + 1) % self.HISTORY
 
     def _at(self, time_us: int) -> np.ndarray:
         """Nominal [vel, pos] at (the latest step not after) ``time_us``; now if none kept."""

@@ -252,6 +252,20 @@ class WindEstimator:
             self._n = 0
             self.step(ax, ay, n * self.imu_dt)
 
+    def samples_before_step(self) -> int:
+        """IMU samples :meth:`sample` only accumulates before the one that steps."""
+        return max(0, self.every - 1 - self._n)
+
+    def accumulated(self) -> tuple[float, float, int]:
+        """The body-x/y specific force summed since the last step [m/s²], and the count."""
+        return self._ax, self._ay, self._n
+
+    def set_accumulated(self, ax: float, ay: float, n: int) -> None:
+        """The sums and count after samples accumulated elsewhere (fc/segment.py adds each
+        sample's as :meth:`sample` does, in the same order, and fewer than
+        :meth:`samples_before_step`)."""
+        self._ax, self._ay, self._n = ax, ay, n
+
     # -- filter --------------------------------------------------------------------------
     def start(self) -> None:
         """Wind zero to WIND_INIT_SD_M_S, β zero to the EKF's x/y bias covariance."""

@@ -224,3 +224,63 @@ def test_a_mission_flown_by_the_navigator_free_running_as_per_tick():
         assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
             [(t.runs, t.next_tick) for t in b.scheduler.tasks]
         assert list(a.fc.events) == list(b.fc.events)
+
+
+def test_an_ekf_flight_with_its_fusions_wind_filter_and_a_gps_failure_as_per_tick():
+    """FC_EST_TYPE 1: the sensors row's IMU sample, the EKF's prediction and the wind
+    filter's sums run in the segments, the baro, mag and GPS ticks and the wind filter's
+    steps in Python. Booted, refused before the EKF converged, armed from its preflight,
+    taken off into a steady wind (the wind filter fuses in the air), GPS off for 1 s and
+    back: the flight log, the filters' states and counters and the sensors' as per tick."""
+    from pymavlink.dialects.v20 import common as M
+
+    from fc.lab.flight import FlightRecorder
+    from fc.params import ParamStore, build_specs
+    from sim.airframe import load_airframe
+
+    sims = []
+    for compiled in (False, True):
+        p = ParamStore(build_specs(load_airframe("x500")))
+        for name, value in {"FC_EST_TYPE": 1, "SIM_SEED": 3, "SYS_FAILURE_EN": 1,
+                            "SIM_WIND_SPD": 3.0, "MIS_TAKEOFF_ALT": 3.0}.items():
+            p.set(name, value)
+        holder = {}
+        sim = Simulation("x500", "quat", params=p, wall_clock=lambda h=holder: h["s"].time_s)
+        holder["s"] = sim
+        sim.compiled_segments = compiled
+        sim.recorder = FlightRecorder(sim)
+        sim.attach(sim.recorder)
+        fc = sim.fc
+        sim.run(0.2)
+        assert fc.cmd_arm(True)[0] != 0  # not converged yet
+        while not fc.prearm_ok()[0]:
+            sim.run(0.05)
+        assert fc.cmd_takeoff(math.nan)[0] == 0 and fc.cmd_arm(True)[0] == 0
+        sim.run(3.0)
+        gps = M.FAILURE_UNIT_SENSOR_GPS
+        assert fc.cmd_inject_failure(gps, M.FAILURE_TYPE_OFF, 0)[0] == 0
+        sim.run(1.0)
+        assert fc.cmd_inject_failure(gps, M.FAILURE_TYPE_OK, 0)[0] == 0
+        sim.run(1.5)
+        sims.append(sim)
+    a, b = sims
+    assert b.scheduler.segment_summary()["ticks"] > 0.5 * b.scheduler.tick
+    wa, wb = a.fc.estimator.wind, b.fc.estimator.wind
+    assert wa.fused > 20  # the wind filter fused drag samples in the air
+    ea, eb = a.fc.estimator.ekf, b.fc.estimator.ekf
+    assert ea.rejected == eb.rejected and ea.gps_fused_since_us is not None
+    assert ea.last_gps_fuse_us == eb.last_gps_fuse_us
+    assert -a.state[2] > 2.0  # it flew
+    rows_a, rows_b = a.recorder.array(), b.recorder.array()  # the flight log, every column
+    assert rows_a.shape == rows_b.shape and rows_a.shape[0] > 500
+    assert np.array_equal(rows_a, rows_b, equal_nan=True)
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.fc.est, b.fc.est)
+    for x, y in ((ea.nom, eb.nom), (ea.P, eb.P), (ea.count, eb.count), (ea.acc, eb.acc),
+                 (ea._hist, eb._hist), (ea._hist_t, eb._hist_t), (wa.x, wb.x), (wa.P, wb.P),
+                 (a.sensors.imu, b.sensors.imu), (a.sensors.imu_bias, b.sensors.imu_bias)):
+        assert np.array_equal(x, y)
+    assert (ea.time_us, wa.accumulated(), a.sensors.tick, a.sensors._row, a.fc.time_us) == \
+        (eb.time_us, wb.accumulated(), b.sensors.tick, b.sensors._row, b.fc.time_us)
+    assert [(t.spec.name, t.runs, t.next_tick) for t in a.scheduler.tasks] == \
+        [(t.spec.name, t.runs, t.next_tick) for t in b.scheduler.tasks]
+    assert list(a.fc.events) == list(b.fc.events)
