@@ -165,6 +165,19 @@ class LockstepClock:
         self._decided = (tick, wakes)
         return wakes
 
+    def next_wake(self, tick: int, limit: int) -> int:
+        """The first tick after ``tick``, and before ``limit``, that starts a wake-up as
+        things stand (:meth:`wakes_at`), else ``limit``: a loop may run the ticks before
+        it back to back in one go when nothing in them changes what decides it (a
+        compiled segment: fc/runner.py). The decision kept for the current tick is kept
+        (the later ones are decided again when their tick comes)."""
+        decided = self._decided
+        t = tick + 1
+        while t < limit and not self.wakes_at(t):
+            t += 1
+        self._decided = decided
+        return t
+
     def wait_tick(self, tick: int) -> int:
         """Wait until tick ``tick`` is due; return how late it starts [ns] (0 when free).
 

@@ -303,8 +303,15 @@ class Simulation:
         # client: tens of µs of CPU each on a VM)
         # wake-ups follow the telemetry: the first tick of each sends a batch at its deadline
         # (LockstepClock.wakes_at)
-        link = self.link if period is not None and \
-            getattr(clock, "ticks_per_wake", 1) > 1 and hasattr(clock, "wakes_at") else None
+        bursts = period is not None and getattr(clock, "ticks_per_wake", 1) > 1 and \
+            hasattr(clock, "wakes_at")
+        link = self.link if bursts else None
+        # the ticks of a wake-up after its first run back to back: those where only kernels
+        # are due as compiled segments too (bit for bit the same flight), up to the next
+        # wake-up, whose first tick is Python's (it reads the sockets); never a part of a
+        # tick, so every wake-up waits before its first tick's rows
+        segment = self._segment.run if bursts and self.compiled_segments and \
+            until is None and hasattr(clock, "next_wake") else None
         if link is not None:
             link.hold_until_flush(True)
             sends_before = clock.sends_at
@@ -318,6 +325,14 @@ class Simulation:
                     if link is not None and clock.wakes_at(scheduler.tick):
                         link.flush()
                     lateness = clock.wait_tick(scheduler.tick)
+                    if segment is not None and not clock.wakes_at(scheduler.tick):
+                        wake = clock.next_wake(scheduler.tick, end_tick)
+                        row = segment(wake, None, False, False, lateness, period)
+                        if row is not None:
+                            if row >= 0:  # (the EKF row ran before a singularity change)
+                                self._rows(0, period, first_row=row)
+                                self._finish_tick()
+                            continue
                 tick(lateness, period)
                 if until is not None and until():
                     break

@@ -348,10 +348,7 @@ class Scheduler:
         ran already, in a compiled segment (fc/segment.py).
         """
         if period_ns is not None and period_ns != self._allowed_ns:
-            self._refresh_load()
-            self._elapsed_prior_ns = self.elapsed_ns
-            self._ticks_prior = self.tick_hist.count()
-            self._allowed_ns = period_ns
+            self._set_allowed(period_ns)
         timer = self.timer_ns
         tick = self.tick
         # one timer read per task run: a task's time runs from the previous read (so the
@@ -376,18 +373,31 @@ class Scheduler:
             else:
                 self._flush()
 
-    def account_segment(self, ticks: int, elapsed_ns: int) -> None:
+    def account_segment(self, ticks: int, elapsed_ns: int, lateness_ns: int = 0,
+                        period_ns: int | None = None) -> None:
         """``ticks`` base ticks ran in one compiled segment (fc/segment.py) in
         ``elapsed_ns``: advance the tick, give each of them an even share of the time in
         the tick histogram (plant step included: it ran inside), and do the load refresh
-        or binning that a tick inside would have done."""
+        or binning that a tick inside would have done.
+
+        Paced (``period_ns``: the wall period, ``lateness_ns``: how late the first tick
+        started, as :meth:`run_tick` takes them), tick k of the segment counts as started
+        k shares after the first, against a deadline k periods after the first's: late by
+        ``max(0, lateness_ns - k (period_ns - share))``, what a clock reading before each
+        tick would have said. Free-running there is no deadline: 0."""
         tick0 = self.tick
         self.segment_hist.pending.append(elapsed_ns)
+        if period_ns is not None and period_ns != self._allowed_ns:
+            self._set_allowed(period_ns)
         if not ticks:  # only the end of a tick and the start of the next (fc/segment.py)
             return
         share = elapsed_ns // ticks
         self._tick_samples.extend([share] * ticks)
-        self._late_samples.extend([0] * ticks)  # free-running: no deadline to be late for
+        if lateness_ns > 0 and period_ns is not None:
+            gain = period_ns - share  # each tick starts this much less late than the last
+            self._late_samples.extend([max(0, lateness_ns - k * gain) for k in range(ticks)])
+        else:
+            self._late_samples.extend([0] * ticks)
         self.segment_ticks += ticks
         self.tick = tick0 + ticks
         last = tick0 + ticks - 1
@@ -395,6 +405,13 @@ class Scheduler:
             self._flush()
         elif last // self.LOAD_TICKS != (tick0 - 1) // self.LOAD_TICKS:
             self._refresh_load()
+
+    def _set_allowed(self, period_ns: int) -> None:
+        """The wall time a tick is allowed changed (a paced loop's period)."""
+        self._refresh_load()
+        self._elapsed_prior_ns = self.elapsed_ns
+        self._ticks_prior = self.tick_hist.count()
+        self._allowed_ns = period_ns
 
     def _refresh_load(self) -> None:
         """Load over the ticks since the previous refresh: busy / allowed wall time."""

@@ -417,11 +417,14 @@ class CompiledSegment:
             return result
         return entry(*args)
 
-    def run(self, end_tick: int, watch: np.ndarray | None, owed: bool) -> int | None:
+    def run(self, end_tick: int, watch: np.ndarray | None, owed: bool, partial: bool = True,
+            lateness_ns: int = 0, period_ns: int | None = None) -> int | None:
         """Run from now: the end of the previous tick if ``owed`` (its rows ran in Python),
         then the whole ticks up to the next one at which a row without a compiled form is
-        due (or ``end_tick``, or the disturbances' next change), then that tick's rows
-        before its first Python row. Returns that row's index (the caller runs the rest
+        due (or ``end_tick``, or the disturbances' next change), then (if ``partial``)
+        that tick's rows before its first Python row. A paced loop passes the first
+        tick's lateness and the wall period (Scheduler.account_segment: how the ticks'
+        lateness is counted). Returns that row's index (the caller runs the rest
         of the tick, ``Simulation._rows``, and then owes its end), -1 when it stopped at
         a whole tick, or None when it ran nothing (the caller finishes what it owes and
         ticks in Python): also when no whole tick is free of Python rows, where the
@@ -458,7 +461,7 @@ class CompiledSegment:
         n = int(stop - tick0)
         if n < 1:  # a call pays for itself only with a whole tick in it
             return None
-        partial = stop < end_tick  # the tick that stops it is flown, at least in part
+        partial = partial and stop < end_tick  # the tick that stops it is flown, in part
         state, env = sim.state, sim.env
         # (the state this segment left, on the environment it checked, is one: the check
         # only for a state the Python path made, or a new environment)
@@ -534,7 +537,7 @@ class CompiledSegment:
                                       bool(o[sing_at] > 0.5) if sing_at >= 0 else False)
         fc.saturated = saturated
         battery.current_a, battery.remaining = current_a, remaining
-        sch.account_segment(done, timer() - t_start)
+        sch.account_segment(done, timer() - t_start, lateness_ns, period_ns)
         if status > 0:
             _raise("Quadrotor.step", int(status))
         return py_row

@@ -11,9 +11,15 @@ import math
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as M
 
-from fc.lab.flight import fly_trajectory
+from fc.clock import LockstepClock
+from fc.lab.flight import FlightRecorder, fly_trajectory
+from fc.params import ParamStore, build_specs
 from fc.runner import Simulation, Touchdown
+from fc.scheduler import Scheduler
+from fc.tasks import TASKS
+from sim.airframe import load_airframe
 
 
 def fly_both(controller, trajectory, duration_s, **kw):
@@ -154,7 +160,6 @@ def test_lockstep_with_the_mavlink_link_attached_sends_the_per_tick_telemetry(tm
     by message; the vehicle's state messages byte for byte) as per tick."""
     import socket
 
-    from fc.clock import LockstepClock
     from fc.emulator import Emulator
 
     runs = []
@@ -232,11 +237,7 @@ def test_an_ekf_flight_with_its_fusions_wind_filter_and_a_gps_failure_as_per_tic
     steps in Python. Booted, refused before the EKF converged, armed from its preflight,
     taken off into a steady wind (the wind filter fuses in the air), GPS off for 1 s and
     back: the flight log, the filters' states and counters and the sensors' as per tick."""
-    from pymavlink.dialects.v20 import common as M
 
-    from fc.lab.flight import FlightRecorder
-    from fc.params import ParamStore, build_specs
-    from sim.airframe import load_airframe
 
     sims = []
     for compiled in (False, True):
@@ -284,3 +285,56 @@ def test_an_ekf_flight_with_its_fusions_wind_filter_and_a_gps_failure_as_per_tic
     assert [(t.spec.name, t.runs, t.next_tick) for t in a.scheduler.tasks] == \
         [(t.spec.name, t.runs, t.next_tick) for t in b.scheduler.tasks]
     assert list(a.fc.events) == list(b.fc.events)
+
+
+def test_a_paced_loop_runs_the_ticks_after_each_wake_up_as_segments_bit_for_bit():
+    """Paced (25x real time, 20 ticks per wake-up, an EKF vehicle): the ticks of a
+    wake-up after its first run as compiled segments, never past the next wake-up; the
+    flight, every row's runs and the number of wake-ups as per tick."""
+
+
+    runs = []
+    for compiled in (False, True):
+        p = ParamStore(build_specs(load_airframe("x500")))
+        p.set("FC_EST_TYPE", 1)
+        sim = Simulation("x500", "quat", params=p)
+        sim.compiled_segments = compiled
+        clock = LockstepClock(sim.base_rate_hz, 25.0, ticks_per_wake=20)
+        wakes = []
+
+        def wait_tick(tick, clock=clock, wait=clock.wait_tick, wakes=wakes):
+            if clock.wakes_at(tick):
+                wakes.append(tick)
+            return wait(tick)
+
+        clock.wait_tick = wait_tick
+        sim.run(0.3, clock=clock)  # before the EKF converged: Python ticks only
+        while not sim.fc.prearm_ok()[0]:
+            sim.run(0.05, clock=clock)
+        assert sim.fc.cmd_takeoff(math.nan)[0] == 0 and sim.fc.cmd_arm(True)[0] == 0
+        sim.run(2.0, clock=clock)
+        runs.append((sim, wakes))
+    (a, wa), (b, wb) = runs
+    assert b.scheduler.segment_summary()["ticks"] > 0.3 * b.scheduler.tick
+    assert -a.state[2] > 1.0
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.fc.est, b.fc.est)
+    assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
+        [(t.runs, t.next_tick) for t in b.scheduler.tasks]
+    assert wa == wb and all(t % 20 == 0 for t in wa)  # every 20th tick, as per tick
+
+
+def test_a_paced_segment_counts_each_ticks_lateness_from_its_deadline():
+    """Scheduler.account_segment: tick k of a paced segment is late by the first tick's
+    lateness less k times (period - its share of the segment's time), at least 0."""
+
+    rates = {"FC_ATT_RATE": 500, "FC_POS_RATE": 100, "FC_NAV_RATE": 50}
+    sch = Scheduler(1000, [(spec, lambda: None) for spec in TASKS], rate_of=rates.get)
+    sch.tick = 1  # (tick 0 bins the samples: Scheduler.FLUSH_TICKS)
+    sch.account_segment(4, 40_000, lateness_ns=2_500_000, period_ns=1_000_000)
+    share = 10_000
+    assert list(sch._late_samples)[-4:] == [max(0, 2_500_000 - k * (1_000_000 - share))
+                                            for k in range(4)] == [2_500_000, 1_510_000,
+                                                                   520_000, 0]
+    sch.account_segment(3, 30_000)  # free-running: no deadline
+    assert list(sch._late_samples)[-3:] == [0, 0, 0]
+    assert sch.tick == 8
