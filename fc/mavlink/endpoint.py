@@ -355,13 +355,19 @@ class MavlinkEndpoint:
         progress); else ``FREE_RUNNING_RECEIVE_QUIET_US`` from now. Free-running, ticks
         are microseconds of wall time apart and when a datagram arrives is arbitrary in
         simulated time (fc/tasks.py), so the skip only spaces the socket polls out in wall
-        time, as the task table's every-5th-tick does; a paced loop runs the task every
-        tick."""
+        time, as the task table's every-5th-tick does. In a paced wake-up after its first
+        tick (:meth:`hold_until_flush`) the task reads no socket until the next wake-up
+        (:meth:`task_receive`), whose first tick the loop runs in Python: quiet until
+        then, without a poll."""
         now_us = int(self.fc.time_us)
         if now_us < self._rx_quiet_until_us:  # a quiet stretch set since the last run:
             return self._rx_quiet_until_us  # kept, without a poll per segment
         if self._carry is not None or self.mission.upload is not None or \
-                self.logs.transfer is not None or self.ftp.sending or self.transport.waiting():
+                self.logs.transfer is not None or self.ftp.sending:
+            return now_us
+        if self._burst and self._polled:
+            return 2 ** 62
+        if self.transport.waiting():
             return now_us
         self._rx_quiet_until_us = now_us + FREE_RUNNING_RECEIVE_QUIET_US
         return self._rx_quiet_until_us
