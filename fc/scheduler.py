@@ -196,8 +196,12 @@ class Task:
     run and overrun counts come from the histogram (``hist.over`` counts runs over the
     budget when the samples are binned)."""
 
-    __slots__ = ("spec", "fn", "rate_interval_ticks", "interval_ticks", "next_tick", "hist",
+    __slots__ = ("spec", "_fn", "rate_interval_ticks", "interval_ticks", "next_tick", "hist",
                  "samples", "errors", "_runs_before", "compiled_runs")
+
+    #: bumped whenever any row's function is set: fc/segment.py re-reads the rows' kinds
+    #: then, instead of comparing every row's function on every call (~1 µs of its ~10)
+    fn_version = 0
 
     def __init__(self, spec: TaskSpec, fn: Callable[[], None], interval_ticks: int):
         self.spec = spec
@@ -212,6 +216,16 @@ class Task:
         #: runs inside compiled segments (fc/segment.py): counted, not timed one by one
         self.compiled_runs = 0
         self._new_hist()
+
+    @property
+    def fn(self) -> Callable[[], None]:
+        """What the row runs (the scheduler's loop calls ``_fn``: one slot read)."""
+        return self._fn
+
+    @fn.setter
+    def fn(self, fn: Callable[[], None]) -> None:
+        self._fn = fn
+        Task.fn_version += 1
 
     def _new_hist(self) -> None:
         # an overrun is a run longer than the budget: at or above budget + 1 ns
@@ -360,7 +374,7 @@ class Scheduler:
         for task in self.tasks if not first_row else self.tasks[first_row:]:
             if tick >= task.next_tick:
                 try:
-                    task.fn()
+                    task._fn()
                 except Exception:  # noqa: BLE001 - a faulting task must not stop the loop
                     self._task_failed(task)
                 now = timer()

@@ -43,6 +43,7 @@ import numpy as np
 from fc.control import lqr, quaternion
 from fc.control.setpoint import ControlOutput
 from fc.mixer import mix_kernel
+from fc.scheduler import Task
 from sim._jit import njit
 from sim.battery import drain, rotor_power_w
 from sim.layout import STATE
@@ -205,6 +206,14 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
                 runs[r] += 1
                 next_tick[r] = tick + interval[r]
         if k == n:  # the partial tick: its rows from first_py on are Python's
+            # except the due rows nobody owns: nothing runs in them, so running them
+            # before the Python rows is the same tick, and the Python path skips them
+            # (not due any more); ~1 µs of Python per call for the link's three rows of a
+            # flight without a link (their calls, timer reads and samples)
+            for r in range(first_py + 1, rows):
+                if kinds[r] == ROW_NOOP and tick >= next_tick[r]:
+                    runs[r] += 1
+                    next_tick[r] = tick + interval[r]
             out[:] = a
             return n, PYTHON_ROWS, first_py, att_ran, saturated, current_a, remaining
         status, current_a, remaining = _finish(
@@ -284,12 +293,22 @@ class CompiledSegment:
             return ROW_QUIET
         return ROW_PYTHON
 
+    def _kinds_changed(self, fc) -> bool:
+        """Whether anything the rows' kinds and the kernel's constant arguments are read
+        from changed since :meth:`_refresh_kinds`: a row's function (``Task.fn_version``),
+        the estimator, the law, the sensors, the direct rotor path, the mixer, the rotor
+        command array, the idle speed. Identity checks, short-circuited: ~0.3 µs, where
+        a tuple of every row's function compared was ~1.4 µs per call."""
+        key = self._kinds_key
+        return key is None or key[0] != Task.fn_version or key[1] is not fc.estimator or \
+            key[2] is not fc.controller or key[3] is not self.sim.sensors or \
+            key[4] != (getattr(fc, "direct_rotor_cmd", None) is None) or key[5] is not fc.mixer or \
+            key[6] is not fc.rotor_cmd_rad_s or key[7] != fc.idle_rad_s
+
     def _refresh_kinds(self, tasks, fc) -> None:
-        key = (tuple([t.fn for t in tasks]), fc.estimator, fc.controller, self.sim.sensors,
-               getattr(fc, "direct_rotor_cmd", None) is None, fc.mixer,
-               id(fc.rotor_cmd_rad_s), fc.idle_rad_s)
-        if key == self._kinds_key:
-            return
+        key = (Task.fn_version, fc.estimator, fc.controller, self.sim.sensors,
+               getattr(fc, "direct_rotor_cmd", None) is None, fc.mixer, fc.rotor_cmd_rad_s,
+               fc.idle_rad_s)
         kinds = [self._kind(task, fc) for task in tasks]
         self.rowtab[0] = kinds
         self._python_rows = [t for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_PYTHON]
@@ -359,7 +378,8 @@ class CompiledSegment:
         fc = sim.fc
         tick0 = sch.tick
         tasks = sch.tasks
-        self._refresh_kinds(tasks, fc)
+        if self._kinds_changed(fc):
+            self._refresh_kinds(tasks, fc)
         stop = end_tick
         for task in self._python_rows:
             if task.next_tick < stop:

@@ -5,7 +5,11 @@ Convention (MAVLink's, and the project's everywhere): ``q = [w, x, y, z]``, Hami
 Euler angles are ZYX: yaw ψ about z (down), then pitch θ, then roll φ.
 
 All functions take and return ``numpy.float64`` arrays and are numba-compiled; they do
-scalar arithmetic on purpose (numpy's per-call overhead dominates 3- and 4-vectors).
+scalar arithmetic on purpose (numpy's per-call overhead dominates 3- and 4-vectors). The
+``*_t`` forms take components and return a tuple: the same arithmetic without an array
+(a compiled loop calling them allocates nothing; each small array allocated in numba costs
+~50-100 ns, more than the arithmetic), and the array forms are built on them, so each
+equation has one source.
 """
 
 from __future__ import annotations
@@ -18,15 +22,19 @@ from sim._jit import njit
 
 
 @njit
+def multiply_t(pw, px, py, pz, qw, qx, qy, qz):
+    """Hamilton product ``p ⊗ q`` of components, as a tuple ``(w, x, y, z)``."""
+    return (pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw)
+
+
+@njit
 def multiply(p, q):
     """Hamilton product ``p ⊗ q``."""
-    pw, px, py, pz = p[0], p[1], p[2], p[3]
-    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
     out = np.empty(4)
-    out[0] = pw * qw - px * qx - py * qy - pz * qz
-    out[1] = pw * qx + px * qw + py * qz - pz * qy
-    out[2] = pw * qy - px * qz + py * qw + pz * qx
-    out[3] = pw * qz + px * qy - py * qx + pz * qw
+    out[0], out[1], out[2], out[3] = multiply_t(p[0], p[1], p[2], p[3], q[0], q[1], q[2], q[3])
     return out
 
 
@@ -71,17 +79,22 @@ def to_dcm(q):
 
 
 @njit
+def rotate_t(w, x, y, z, vx, vy, vz):
+    """:func:`rotate` of components, as a tuple ``(x, y, z)``."""
+    # t = 2 (q_vec × v); v' = v + w t + q_vec × t  (the usual 15-flop form)
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return (vx + w * tx + (y * tz - z * ty),
+            vy + w * ty + (z * tx - x * tz),
+            vz + w * tz + (x * ty - y * tx))
+
+
+@njit
 def rotate(q, v):
     """``q ⊗ [0, v] ⊗ q*``: a body vector expressed in the world frame."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    # t = 2 (q_vec × v); v' = v + w t + q_vec × t  (the usual 15-flop form)
-    tx = 2.0 * (y * v[2] - z * v[1])
-    ty = 2.0 * (z * v[0] - x * v[2])
-    tz = 2.0 * (x * v[1] - y * v[0])
     out = np.empty(3)
-    out[0] = v[0] + w * tx + (y * tz - z * ty)
-    out[1] = v[1] + w * ty + (z * tx - x * tz)
-    out[2] = v[2] + w * tz + (x * ty - y * tx)
+    out[0], out[1], out[2] = rotate_t(q[0], q[1], q[2], q[3], v[0], v[1], v[2])
     return out
 
 
@@ -154,23 +167,26 @@ def log_vector(q):
     ``acos`` loses half the significant digits. The angle is in [0, 2π]; callers that want
     the short way round flip ``q`` to ``w >= 0`` first.
     """
-    vx, vy, vz = q[1], q[2], q[3]
-    vn = math.sqrt(vx * vx + vy * vy + vz * vz)
     out = np.empty(3)
-    if vn < 1e-12 and q[0] > 0.0:
+    out[0], out[1], out[2] = log_vector_t(q[0], q[1], q[2], q[3])
+    return out
+
+
+@njit
+def log_vector_t(w, vx, vy, vz):
+    """:func:`log_vector` of components, as a tuple ``(x, y, z)``."""
+    vn = math.sqrt(vx * vx + vy * vy + vz * vz)
+    if vn < 1e-12 and w > 0.0:
         # 2 ln q -> 2 v / w for tiny rotations: atan2(vn, w) / vn = 1/w to within 1e-24
         # (and no 0/0 when |v| underflows to zero)
-        k = 2.0 / q[0]
+        k = 2.0 / w
     elif vn == 0.0:
         # w <= 0 and v = 0: angle 2π (or a zero quaternion), the identity rotation
         k = 0.0
     else:
         # also for w < 0 with a tiny v: the angle is then near 2π, not near 0
-        k = 2.0 * math.atan2(vn, q[0]) / vn
-    out[0] = k * vx
-    out[1] = k * vy
-    out[2] = k * vz
-    return out
+        k = 2.0 * math.atan2(vn, w) / vn
+    return k * vx, k * vy, k * vz
 
 
 @njit

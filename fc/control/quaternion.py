@@ -60,7 +60,15 @@ from fc.control.setpoint import (
 )
 from sim._jit import njit
 from sim.layout import STATE, STATE_SLICES, layout, span
-from sim.quat import conjugate, heading_of, log_vector, multiply, rotate, rotate_inverse
+from sim.quat import (
+    conjugate,
+    heading_of,
+    log_vector,
+    log_vector_t,
+    multiply,
+    multiply_t,
+    rotate_t,
+)
 
 # Packed constants and gains (one float64 vector for the kernels).
 GAINS = layout(
@@ -185,39 +193,46 @@ def _attitude_kernel(state, g, tgt, out):
     ``out`` = [T, τ_x, τ_y, τ_z, q_target (4)]. Rate mode (``tgt`` mode 2): no attitude
     error, ω_d is the current body frame's, q_target the current attitude.
     """
-    q = state[STATE.q_frd_to_ned : STATE.q_frd_to_ned + 4]
+    # in components (sim.quat's ``*_t`` forms): the same arithmetic as the array forms
+    # without their six small arrays per run (~0.3 µs of its ~0.35 µs, at 500 Hz)
+    q = STATE.q_frd_to_ned
+    qw, qx, qy, qz = state[q], state[q + 1], state[q + 2], state[q + 3]
     rate_mode = tgt[TARGET.mode] > 1.5
+    r = TARGET.rate_d_rad_s
     if rate_mode:
-        lam = np.zeros(3)
-        wd = tgt[TARGET.rate_d_rad_s : TARGET.rate_d_rad_s + 3].copy()
+        lam0, lam1, lam2 = 0.0, 0.0, 0.0
+        wd0, wd1, wd2 = tgt[r], tgt[r + 1], tgt[r + 2]
     else:
-        qe = multiply(conjugate(tgt[TARGET.q_d : TARGET.q_d + 4]), q)
-        if qe[0] < 0.0:  # q and −q are the same attitude: take the short way round
-            for i in range(4):
-                qe[i] = -qe[i]
-        lam = log_vector(qe)
-        # ω_d in the current body frame
-        wd = rotate_inverse(qe, tgt[TARGET.rate_d_rad_s : TARGET.rate_d_rad_s + 3])
+        d = TARGET.q_d
+        # q_e = q_d* ⊗ q
+        ew, ex, ey, ez = multiply_t(tgt[d], -tgt[d + 1], -tgt[d + 2], -tgt[d + 3],
+                                    qw, qx, qy, qz)
+        if ew < 0.0:  # q and −q are the same attitude: take the short way round
+            ew, ex, ey, ez = -ew, -ex, -ey, -ez
+        lam0, lam1, lam2 = log_vector_t(ew, ex, ey, ez)
+        # ω_d in the current body frame: q_e* ⊗ [0, ω_d] ⊗ q_e
+        wd0, wd1, wd2 = rotate_t(ew, -ex, -ey, -ez, tgt[r], tgt[r + 1], tgt[r + 2])
     w = STATE.rate_frd_rad_s
     wx, wy, wz = state[w], state[w + 1], state[w + 2]
     i = GAINS.inertia_kg_m2
     hx = g[i] * wx + g[i + 1] * wy + g[i + 2] * wz
     hy = g[i + 3] * wx + g[i + 4] * wy + g[i + 5] * wz
     hz = g[i + 6] * wx + g[i + 7] * wy + g[i + 8] * wz
-    out[1] = -g[GAINS.kpr_xy] * lam[0] - g[GAINS.kdr_xy] * (wx - wd[0]) + (wy * hz - wz * hy)
-    out[2] = -g[GAINS.kpr_xy] * lam[1] - g[GAINS.kdr_xy] * (wy - wd[1]) + (wz * hx - wx * hz)
-    out[3] = -g[GAINS.kpr_z] * lam[2] - g[GAINS.kdr_z] * (wz - wd[2]) + (wx * hy - wy * hx)
+    out[1] = -g[GAINS.kpr_xy] * lam0 - g[GAINS.kdr_xy] * (wx - wd0) + (wy * hz - wz * hy)
+    out[2] = -g[GAINS.kpr_xy] * lam1 - g[GAINS.kdr_xy] * (wy - wd1) + (wz * hx - wx * hz)
+    out[3] = -g[GAINS.kpr_z] * lam2 - g[GAINS.kdr_z] * (wz - wd2) + (wx * hy - wy * hx)
     if tgt[TARGET.mode] > 0.5:
         t = tgt[TARGET.thrust_n]
     else:
-        e3 = np.zeros(3)
-        e3[2] = 1.0
-        b3 = rotate(q, e3)
+        b3x, b3y, b3z = rotate_t(qw, qx, qy, qz, 0.0, 0.0, 1.0)  # the body z axis in NED
         f = TARGET.force_ned_n
-        t = -(tgt[f] * b3[0] + tgt[f + 1] * b3[1] + tgt[f + 2] * b3[2])
+        t = -(tgt[f] * b3x + tgt[f + 1] * b3y + tgt[f + 2] * b3z)
     out[0] = min(max(t, 0.0), g[GAINS.thrust_max_n])
-    for k in range(4):
-        out[4 + k] = q[k] if rate_mode else tgt[TARGET.q_d + k]
+    if rate_mode:
+        out[4], out[5], out[6], out[7] = qw, qx, qy, qz
+    else:
+        for k in range(4):
+            out[4 + k] = tgt[TARGET.q_d + k]
 
 
 class QuaternionController(ControllerBase):

@@ -151,3 +151,64 @@ def test_flip_setpoints_are_valid_all_the_way_round(x500):
         short = (ang + math.pi) % (2 * math.pi) - math.pi
         if abs(short) > 0.1 and abs(abs(short) - math.pi) > 0.1:
             assert np.sign(out.torque_frd_nm[0]) == np.sign(short)
+
+
+def _attitude_law_from_arrays(state, g, tgt):
+    """The attitude loop as it was written on sim.quat's array forms (before the kernel
+    took components): the same operations in the same order, in Python."""
+    from fc.control.quaternion import GAINS, TARGET  # noqa: PLC0415
+    from sim.quat import conjugate, log_vector, rotate_inverse  # noqa: PLC0415
+
+    q = state[6:10]
+    rate_mode = tgt[TARGET.mode] > 1.5
+    if rate_mode:
+        lam, wd = np.zeros(3), tgt[TARGET.rate_d_rad_s:TARGET.rate_d_rad_s + 3].copy()
+    else:
+        qe = multiply(conjugate(tgt[TARGET.q_d:TARGET.q_d + 4]), q)
+        if qe[0] < 0.0:
+            qe = -qe
+        lam = log_vector(qe)
+        wd = rotate_inverse(qe, tgt[TARGET.rate_d_rad_s:TARGET.rate_d_rad_s + 3])
+    wx, wy, wz = (float(v) for v in state[10:13])
+    i = GAINS.inertia_kg_m2
+    hx = g[i] * wx + g[i + 1] * wy + g[i + 2] * wz
+    hy = g[i + 3] * wx + g[i + 4] * wy + g[i + 5] * wz
+    hz = g[i + 6] * wx + g[i + 7] * wy + g[i + 8] * wz
+    out = np.empty(8)
+    out[1] = -g[GAINS.kpr_xy] * lam[0] - g[GAINS.kdr_xy] * (wx - wd[0]) + (wy * hz - wz * hy)
+    out[2] = -g[GAINS.kpr_xy] * lam[1] - g[GAINS.kdr_xy] * (wy - wd[1]) + (wz * hx - wx * hz)
+    out[3] = -g[GAINS.kpr_z] * lam[2] - g[GAINS.kdr_z] * (wz - wd[2]) + (wx * hy - wy * hx)
+    if tgt[TARGET.mode] > 0.5:
+        t = tgt[TARGET.thrust_n]
+    else:
+        b3 = rotate(q, np.array([0.0, 0.0, 1.0]))
+        f = TARGET.force_ned_n
+        t = -(tgt[f] * b3[0] + tgt[f + 1] * b3[1] + tgt[f + 2] * b3[2])
+    out[0] = min(max(t, 0.0), g[GAINS.thrust_max_n])
+    out[4:8] = q if rate_mode else tgt[TARGET.q_d:TARGET.q_d + 4]
+    return out
+
+
+@pytest.mark.parametrize("mode", [0.0, 1.0, 2.0])  # translation, attitude, body rates
+def test_attitude_kernel_is_the_array_formulation_bit_for_bit(x500, mode):
+    """The compiled attitude loop works on components (no arrays allocated per run); its
+    output must be the array formulation's to the last bit, in every mode, for errors
+    on either side of the short-way flip and at zero error."""
+    from fc.control.quaternion import TARGET, _attitude_kernel  # noqa: PLC0415
+
+    ctrl = QuaternionController(x500)
+    rng = np.random.default_rng(7)
+    for k, (q, qd) in enumerate(_pairs(n=40, seed=3)):
+        state = make_state(pos_ned_m=rng.normal(size=3), vel_ned_m_s=rng.normal(size=3),
+                           quat=q, rate_frd_rad_s=rng.normal(size=3) * 2.0)
+        tgt = ctrl._tgt
+        tgt[:] = 0.0
+        tgt[TARGET.force_ned_n:TARGET.force_ned_n + 3] = rng.normal(size=3) * 10.0
+        tgt[TARGET.q_d:TARGET.q_d + 4] = state[6:10] if k == 0 else qd
+        tgt[TARGET.rate_d_rad_s:TARGET.rate_d_rad_s + 3] = rng.normal(size=3)
+        tgt[TARGET.thrust_n] = abs(rng.normal()) * 20.0
+        tgt[TARGET.mode] = mode
+        out = np.empty(8)
+        _attitude_kernel(state, ctrl._g, tgt, out)
+        want = _attitude_law_from_arrays(state, ctrl._g, tgt)
+        assert np.array_equal(out, want), (k, out - want)
