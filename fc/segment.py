@@ -43,7 +43,7 @@ import numpy as np
 from fc.control import lqr, quaternion
 from fc.control.setpoint import ControlOutput
 from fc.estimator import EkfEstimator
-from fc.estimator.ekf import HIST, NOM, PCOUNT, predict_kernel
+from fc.estimator.ekf import predict_kernel
 from fc.mixer import mix_kernel
 from fc.scheduler import Task
 from sim._jit import njit
@@ -89,7 +89,7 @@ LAW_QUAT, LAW_LQR = 0, 1
 LAWS = {_quat_attitude: LAW_QUAT, _lqr_attitude: LAW_LQR}
 #: the arguments of the law not flying (never read; they fix the kernel's signature)
 _IDLE_ARGS = {LAW_QUAT: (np.zeros((lqr.N_INPUT, lqr.N_STATE)), np.zeros(lqr.PARAMS.size),
-                         np.zeros(lqr.TARGET.size)),
+                         np.zeros(lqr.TARGET.size), np.zeros((lqr.ATT_WORK, 3, 3))),
               LAW_LQR: (np.zeros(quaternion.GAINS.size), np.zeros(quaternion.TARGET.size))}
 
 
@@ -185,7 +185,13 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
     b = np.empty(_N)
     work = np.empty((8, N_RIGID))  # the plant step's scratch (_finish)
     x_prev = prev_in  # the state one tick before a (the IMU's delta velocity)
-    est = ekf[6]  # the EKF's estimate (when it flies)
+    # ``ekf is None`` (an ideal-estimator flight) is decided when numba compiles: the
+    # branches on it are pruned, and that flight's version of the kernel does not take
+    # the EKF's dozen arrays (unboxing them was ~1.8 µs of every call)
+    if ekf is None:
+        est = x0  # (never read: no EKF row)
+    else:
+        est = ekf[6]  # the EKF's estimate (when it flies)
     if owed:
         status, current_a, remaining = _finish(
             tick0 - 1, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
@@ -217,7 +223,8 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
             return k, BEFORE_PYTHON, -1, att_ran, saturated, current_a, remaining
         ekf_ran = 0 <= sens_row < first_py and tick >= next_tick[sens_row] and \
             kinds[sens_row] == ROW_EKF
-        if ekf_ran:  # the sensors row comes first (the law flies on its estimate)
+        if ekf_ran and ekf is not None:  # the sensors row comes first (the law flies on
+            # its estimate)
             _ekf_row(tick, rate, a, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, ekf_count)
         if att_row >= 0 and active:
             e = est if sens_row >= 0 and kinds[sens_row] == ROW_EKF else a
@@ -282,13 +289,11 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
 _NO_WATCH = np.zeros(3)
 #: position of the plant's parameters in :func:`_segment_kernel`'s arguments
 _PLANT_ARG = 9
-#: the EKF's arguments on an ideal vehicle (never read; they fix the kernel's signature)
+#: ... and of the EKF's arrays (``ekf``): None on an ideal vehicle (the kernel's version
+#: without them)
+_EKF_ARG = 44
+#: the state one tick earlier on an ideal vehicle (never read; it fixes the signature)
 _NO_PREV = np.zeros(0)  # "no state one tick earlier": the IMU's specific force (sim/sensors.py)
-_NO_EKF = (np.zeros(1), np.zeros((1, 12)), np.zeros(6), np.zeros(IMU.size),
-           np.zeros(NOM.size), np.zeros(1), np.zeros(_N), np.zeros((1, 1)), np.zeros(4),
-           np.zeros(1, dtype=np.int64), np.zeros((1, HIST.size)), np.zeros(2))
-_NO_COUNT = np.zeros(PCOUNT.size, dtype=np.int64)
-
 
 class CompiledSegment:
     """Runs a Simulation's kernel-only ticks in one call (module docstring).
@@ -399,14 +404,14 @@ class CompiledSegment:
         a[38] = self._sens_row if self._ekf is not None else -1
         a[39], a[41] = 0, int(self.sim.base_rate_hz)
         est = self._ekf
-        if est is None:
-            a[42], a[43], a[44], a[46] = 0.0, 0.0, _NO_EKF, _NO_COUNT
+        if est is None:  # (the kernel's version without the EKF: _segment_kernel)
+            a[42], a[43], a[44], a[45], a[46] = 0.0, 0.0, None, None, None
         else:
             ekf = est.ekf
-            a[42], a[43], a[46] = float(ekf.imu_dt), float(ekf.g), ekf.count
+            a[42], a[43], a[45], a[46] = float(ekf.imu_dt), float(ekf.g), self._sens_i, \
+                ekf.count
             self._ekf_arrays = (ekf.nom, ekf.acc, ekf.out, ekf.P, ekf.noise, ekf._hist_t,
                                 ekf._hist, self._wacc)
-        a[45] = self._sens_i
         self._kinds_key = key
 
     def _battery_constants(self, battery) -> tuple:
@@ -420,11 +425,11 @@ class CompiledSegment:
         then straight to the compiled overload it chose (the dispatcher types its ~40
         arguments on every call, a few µs: as much as the kernels of a tick).
         Every argument's type is fixed by :meth:`run` except whether the plant's
-        parameters are read-only: the key."""
+        parameters are read-only and whether the EKF flies: the key."""
         kernel = _segment_kernel
         if not hasattr(kernel, "get_overload"):  # QUADFC_NO_JIT: plain Python
             return kernel(*args)
-        key = args[_PLANT_ARG].flags.writeable
+        key = (args[_PLANT_ARG].flags.writeable, args[_EKF_ARG] is None)
         entry = self._entries.get(key)
         if entry is None:
             result = kernel(*args)

@@ -121,23 +121,29 @@ def from_euler(roll_rad, pitch_rad, yaw_rad):
 @njit
 def to_euler(q):
     """ZYX Euler angles ``[roll, pitch, yaw]`` [rad]; pitch clipped to ±π/2 at the poles."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    # the yaw before ``out`` is written: the compiler cannot tell ``out`` from ``q``, so
-    # afterwards it would load q again (measurably slower in the LQR's attitude loop)
-    yaw = heading_of(q)
     out = np.empty(3)
-    out[0] = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    out[0], out[1], out[2] = to_euler_t(q[0], q[1], q[2], q[3])
+    return out
+
+
+@njit
+def to_euler_t(w, x, y, z):
+    """:func:`to_euler` of components, as a tuple ``(roll, pitch, yaw)``."""
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     s = 2.0 * (w * y - z * x)
     s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
-    out[1] = math.asin(s)
-    out[2] = yaw
-    return out
+    return roll, math.asin(s), heading_of_t(w, x, y, z)
 
 
 @njit
 def heading_of(q):
     """Heading (ZYX yaw) [rad] of the attitude ``q``: :func:`to_euler`'s third angle."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
+    return heading_of_t(q[0], q[1], q[2], q[3])
+
+
+@njit
+def heading_of_t(w, x, y, z):
+    """:func:`heading_of` of components."""
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 

@@ -90,7 +90,7 @@ from fc.control.setpoint import (
 )
 from sim._jit import njit
 from sim.layout import STATE, STATE_SLICES, layout, span
-from sim.quat import from_euler, to_euler, wrap_pi
+from sim.quat import from_euler, to_euler, to_euler_t, wrap_pi
 
 #: the design model's state x and input u (module docstring)
 X = layout("LqrModelState", pos=3, vel=3, eta=3, eta_rate=3)
@@ -395,55 +395,66 @@ def _rate_kernel(state, k, p, tgt, out):
     out[8] = 0.0
 
 
+#: 3x3 blocks of the attitude loop's scratch (``LqrController``'s, passed in: the loop
+#: allocates nothing, ~0.3 µs of its ~0.8 µs per run at 500 Hz): the Euler-Lagrange
+#: terms, then W, W⁻¹, I, I⁻¹, (η', η'', τ), (η, e_η, e_η'), (u_φ,θ,ψ, -, -)
+ATT_WORK = EL_WORK + 7
+
+
 @njit
-def _attitude_kernel(state, k, p, tgt, out):
+def _attitude_kernel(state, k, p, tgt, work, out):
     """Attitude loop: u = u_pos − K[:, 6:12] e_att, then the Euler-Lagrange output maps.
 
+    ``work`` is scratch (ATT_WORK, 3, 3), every element written before it is read.
     ``out`` = [T, τ_x, τ_y, τ_z, q_target (4), singular (0/1)]. Rate mode (``tgt`` mode 2):
     ``τ = −K[1:4, 9:12] (ω − ω_d) + ω × I ω`` (module docstring), q_target the attitude now.
     """
     if tgt[TARGET.mode] > 1.5:
         _rate_kernel(state, k, p, tgt, out)
         return
-    eta = to_euler(state[STATE.q_frd_to_ned : STATE.q_frd_to_ned + 4])
+    w, wi = work[EL_WORK], work[EL_WORK + 1]
+    inertia, iinv, vecs = work[EL_WORK + 2], work[EL_WORK + 3], work[EL_WORK + 4]
+    eta_d, eta_dd, tau = vecs[0], vecs[1], vecs[2]
+    eta, e_eta, e_rate = work[EL_WORK + 5, 0], work[EL_WORK + 5, 1], work[EL_WORK + 5, 2]
+    u_att = work[EL_WORK + 6, 0]
+    q = STATE.q_frd_to_ned
+    eta[0], eta[1], eta[2] = to_euler_t(state[q], state[q + 1], state[q + 2], state[q + 3])
     c_min = p[PARAMS.sing_cos]
     c_th = math.cos(eta[1])
     singular = abs(c_th) < c_min
     if tgt[TARGET.mode] > 0.5 and abs(math.cos(tgt[TARGET.eta_rad + 1])) < c_min:
         singular = True
-    # one scratch block for the whole loop: rows 0..EL_WORK-1 the Euler-Lagrange terms,
-    # then W and W⁻¹ here, I and I⁻¹, and three 3-vectors (no other heap allocation)
-    work = np.empty((EL_WORK + 5, 3, 3))
-    w, wi = work[EL_WORK], work[EL_WORK + 1]
-    inertia, iinv, vecs = work[EL_WORK + 2], work[EL_WORK + 3], work[EL_WORK + 4]
-    eta_d, eta_dd, tau = vecs[0], vecs[1], vecs[2]
     _w_matrices_into(eta[0], math.sin(eta[1]), _clamped_cos(c_th, c_min), w, wi)
     # Euler rates from body rates (singular at cos θ = 0)
     _mv_into(wi, state[STATE.rate_frd_rad_s : STATE.rate_frd_rad_s + 3], eta_d)
-    e = np.empty(6)
     for i in range(3):
-        e[i] = wrap_pi(eta[i] - tgt[TARGET.eta_rad + i])
-        e[3 + i] = eta_d[i] - tgt[TARGET.eta_rate_rad_s + i]
-    u = np.empty(4)
+        e_eta[i] = wrap_pi(eta[i] - tgt[TARGET.eta_rad + i])
+        e_rate[i] = eta_d[i] - tgt[TARGET.eta_rate_rad_s + i]
+    u_thrust = 0.0
     for r in range(4):
         s = tgt[TARGET.u + r]
-        for j in range(6):
-            s -= k[r, X.eta + j] * e[j]  # e = [e_η, e_η']: K[:, 6:12]
-        u[r] = s
+        for j in range(3):  # e = [e_η, e_η']: K[:, 6:12]
+            s -= k[r, X.eta + j] * e_eta[j]
+        for j in range(3):
+            s -= k[r, X.eta_rate + j] * e_rate[j]
+        if r == 0:
+            u_thrust = s
+        else:
+            u_att[r - 1] = s
     for r in range(3):
-        for q in range(3):
-            inertia[r, q] = p[PARAMS.inertia_kg_m2 + 3 * r + q]
-            iinv[r, q] = p[PARAMS.inertia_inv + 3 * r + q]
-    _mv_into(iinv, u[1:4], eta_dd)
+        for c in range(3):
+            inertia[r, c] = p[PARAMS.inertia_kg_m2 + 3 * r + c]
+            iinv[r, c] = p[PARAMS.inertia_inv + 3 * r + c]
+    _mv_into(iinv, u_att, eta_dd)
     _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min, work, tau)
     for i in range(3):
         lim = p[PARAMS.torque_max_nm + i]
         out[1 + i] = min(max(tau[i], -lim), lim)
     if tgt[TARGET.mode] > 0.5:
-        t = u[0]
+        t = u_thrust
     else:
         tilt = max(math.cos(eta[0]) * c_th, 0.5)
-        t = (p[PARAMS.mass_kg] * p[PARAMS.gravity_m_s2] + u[0]) / tilt
+        t = (p[PARAMS.mass_kg] * p[PARAMS.gravity_m_s2] + u_thrust) / tilt
     out[0] = min(max(t, 0.0), p[PARAMS.thrust_max_n])
     for i in range(4):
         out[4 + i] = tgt[TARGET.q_target + i]
@@ -507,6 +518,7 @@ class LqrController(ControllerBase):
         self._p[PARAMS.thrust_max_n] = airframe.max_thrust_n
         self._k = np.zeros((N_INPUT, N_STATE))
         self._tgt = np.zeros(TARGET.size)
+        self._work = np.zeros((ATT_WORK, 3, 3))  # the attitude loop's scratch
         self._singular = False
         super().__init__(airframe, gains)
         self._tgt[TARGET.q_target] = 1.0
@@ -586,7 +598,7 @@ class LqrController(ControllerBase):
     def attitude_kernel(self) -> tuple:
         """``(kernel, args)``: :meth:`update_attitude` is ``kernel(state, *args, out)``
         (the compiled segment of the flight loop calls the same kernel, fc/segment.py)."""
-        return _attitude_kernel, (self._k, self._p, self._tgt)
+        return _attitude_kernel, (self._k, self._p, self._tgt, self._work)
 
     @property
     def singular(self) -> bool:
@@ -597,7 +609,7 @@ class LqrController(ControllerBase):
     def update_attitude(self, state) -> ControlOutput:
         """Attitude loop (~500 Hz): attitude part of the law and the Euler-Lagrange maps."""
         out = np.empty(9)  # fresh: the ControlOutput keeps views of it, not copies
-        _attitude_kernel(state, self._k, self._p, self._tgt, out)
+        _attitude_kernel(state, self._k, self._p, self._tgt, self._work, out)
         singular = out.item(8) > 0.5
         if singular != self._singular:
             self._singular = singular
