@@ -43,8 +43,9 @@ import numpy as np
 from fc.control import lqr, quaternion
 from fc.control.setpoint import ControlOutput
 from fc.estimator import EkfEstimator
-from fc.estimator.ekf import HIST, NOM, PCOUNT, predict_kernel
+from fc.estimator.ekf import predict_kernel
 from fc.mixer import mix_kernel
+from fc.scheduler import Task
 from sim._jit import njit
 from sim.battery import drain, rotor_power_w
 from sim.layout import IMU, STATE
@@ -88,7 +89,7 @@ LAW_QUAT, LAW_LQR = 0, 1
 LAWS = {_quat_attitude: LAW_QUAT, _lqr_attitude: LAW_LQR}
 #: the arguments of the law not flying (never read; they fix the kernel's signature)
 _IDLE_ARGS = {LAW_QUAT: (np.zeros((lqr.N_INPUT, lqr.N_STATE)), np.zeros(lqr.PARAMS.size),
-                         np.zeros(lqr.TARGET.size)),
+                         np.zeros(lqr.TARGET.size), np.zeros((lqr.ATT_WORK, 3, 3))),
               LAW_LQR: (np.zeros(quaternion.GAINS.size), np.zeros(quaternion.TARGET.size))}
 
 
@@ -184,7 +185,13 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
     b = np.empty(_N)
     work = np.empty((8, N_RIGID))  # the plant step's scratch (_finish)
     x_prev = prev_in  # the state one tick before a (the IMU's delta velocity)
-    est = ekf[6]  # the EKF's estimate (when it flies)
+    # ``ekf is None`` (an ideal-estimator flight) is decided when numba compiles: the
+    # branches on it are pruned, and that flight's version of the kernel does not take
+    # the EKF's dozen arrays (unboxing them was ~1.8 µs of every call)
+    if ekf is None:
+        est = x0  # (never read: no EKF row)
+    else:
+        est = ekf[6]  # the EKF's estimate (when it flies)
     if owed:
         status, current_a, remaining = _finish(
             tick0 - 1, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
@@ -216,7 +223,8 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
             return k, BEFORE_PYTHON, -1, att_ran, saturated, current_a, remaining
         ekf_ran = 0 <= sens_row < first_py and tick >= next_tick[sens_row] and \
             kinds[sens_row] == ROW_EKF
-        if ekf_ran:  # the sensors row comes first (the law flies on its estimate)
+        if ekf_ran and ekf is not None:  # the sensors row comes first (the law flies on
+            # its estimate)
             _ekf_row(tick, rate, a, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, ekf_count)
         if att_row >= 0 and active:
             e = est if sens_row >= 0 and kinds[sens_row] == ROW_EKF else a
@@ -253,7 +261,15 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
                 runs[r] += 1
                 next_tick[r] = tick + interval[r]
         if k == n or first_py < rows:  # the partial tick: its rows from first_py on are
-            out[:] = a                   # Python's
+            # Python's, except the due rows nobody owns: nothing runs in them, so running
+            # them before the Python rows is the same tick, and the Python path skips
+            # them (not due any more); ~1 µs of Python per call for the link's three rows
+            # of a flight without a link (their calls, timer reads and samples)
+            for r in range(first_py + 1, rows):
+                if kinds[r] == ROW_NOOP and tick >= next_tick[r]:
+                    runs[r] += 1
+                    next_tick[r] = tick + interval[r]
+            out[:] = a
             return k, PYTHON_ROWS, first_py, att_ran, saturated, current_a, remaining
         status, current_a, remaining = _finish(
             tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
@@ -273,13 +289,11 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
 _NO_WATCH = np.zeros(3)
 #: position of the plant's parameters in :func:`_segment_kernel`'s arguments
 _PLANT_ARG = 9
-#: the EKF's arguments on an ideal vehicle (never read; they fix the kernel's signature)
+#: ... and of the EKF's arrays (``ekf``): None on an ideal vehicle (the kernel's version
+#: without them)
+_EKF_ARG = 44
+#: the state one tick earlier on an ideal vehicle (never read; it fixes the signature)
 _NO_PREV = np.zeros(0)  # "no state one tick earlier": the IMU's specific force (sim/sensors.py)
-_NO_EKF = (np.zeros(1), np.zeros((1, 12)), np.zeros(6), np.zeros(IMU.size),
-           np.zeros(NOM.size), np.zeros(1), np.zeros(_N), np.zeros((1, 1)), np.zeros(4),
-           np.zeros(1, dtype=np.int64), np.zeros((1, HIST.size)), np.zeros(2))
-_NO_COUNT = np.zeros(PCOUNT.size, dtype=np.int64)
-
 
 class CompiledSegment:
     """Runs a Simulation's kernel-only ticks in one call (module docstring).
@@ -345,12 +359,22 @@ class CompiledSegment:
             return ROW_QUIET
         return ROW_PYTHON
 
+    def _kinds_changed(self, fc) -> bool:
+        """Whether anything the rows' kinds and the kernel's constant arguments are read
+        from changed since :meth:`_refresh_kinds`: a row's function (``Task.fn_version``),
+        the estimator, the law, the sensors, the direct rotor path, the mixer, the rotor
+        command array, the idle speed. Identity checks, short-circuited: ~0.3 µs, where
+        a tuple of every row's function compared was ~1.4 µs per call."""
+        key = self._kinds_key
+        return key is None or key[0] != Task.fn_version or key[1] is not fc.estimator or \
+            key[2] is not fc.controller or key[3] is not self.sim.sensors or \
+            key[4] != (getattr(fc, "direct_rotor_cmd", None) is None) or key[5] is not fc.mixer or \
+            key[6] is not fc.rotor_cmd_rad_s or key[7] != fc.idle_rad_s
+
     def _refresh_kinds(self, tasks, fc) -> None:
-        key = (tuple([t.fn for t in tasks]), fc.estimator, fc.controller, self.sim.sensors,
-               getattr(fc, "direct_rotor_cmd", None) is None, fc.mixer,
-               id(fc.rotor_cmd_rad_s), fc.idle_rad_s)
-        if key == self._kinds_key:
-            return
+        key = (Task.fn_version, fc.estimator, fc.controller, self.sim.sensors,
+               getattr(fc, "direct_rotor_cmd", None) is None, fc.mixer, fc.rotor_cmd_rad_s,
+               fc.idle_rad_s)
         kinds = [self._kind(task, fc) for task in tasks]
         self.rowtab[0] = kinds
         self._python_rows = [t for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_PYTHON]
@@ -380,14 +404,14 @@ class CompiledSegment:
         a[38] = self._sens_row if self._ekf is not None else -1
         a[39], a[41] = 0, int(self.sim.base_rate_hz)
         est = self._ekf
-        if est is None:
-            a[42], a[43], a[44], a[46] = 0.0, 0.0, _NO_EKF, _NO_COUNT
+        if est is None:  # (the kernel's version without the EKF: _segment_kernel)
+            a[42], a[43], a[44], a[45], a[46] = 0.0, 0.0, None, None, None
         else:
             ekf = est.ekf
-            a[42], a[43], a[46] = float(ekf.imu_dt), float(ekf.g), ekf.count
+            a[42], a[43], a[45], a[46] = float(ekf.imu_dt), float(ekf.g), self._sens_i, \
+                ekf.count
             self._ekf_arrays = (ekf.nom, ekf.acc, ekf.out, ekf.P, ekf.noise, ekf._hist_t,
                                 ekf._hist, self._wacc)
-        a[45] = self._sens_i
         self._kinds_key = key
 
     def _battery_constants(self, battery) -> tuple:
@@ -401,11 +425,11 @@ class CompiledSegment:
         then straight to the compiled overload it chose (the dispatcher types its ~40
         arguments on every call, a few µs: as much as the kernels of a tick).
         Every argument's type is fixed by :meth:`run` except whether the plant's
-        parameters are read-only: the key."""
+        parameters are read-only and whether the EKF flies: the key."""
         kernel = _segment_kernel
         if not hasattr(kernel, "get_overload"):  # QUADFC_NO_JIT: plain Python
             return kernel(*args)
-        key = args[_PLANT_ARG].flags.writeable
+        key = (args[_PLANT_ARG].flags.writeable, args[_EKF_ARG] is None)
         entry = self._entries.get(key)
         if entry is None:
             result = kernel(*args)
@@ -436,7 +460,8 @@ class CompiledSegment:
         fc = sim.fc
         tick0 = sch.tick
         tasks = sch.tasks
-        self._refresh_kinds(tasks, fc)
+        if self._kinds_changed(fc):
+            self._refresh_kinds(tasks, fc)
         stop = end_tick
         for task in self._python_rows:
             if task.next_tick < stop:
