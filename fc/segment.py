@@ -44,6 +44,7 @@ from fc.control import lqr, quaternion
 from fc.control.setpoint import ControlOutput
 from fc.estimator import EkfEstimator
 from fc.estimator.ekf import predict_kernel
+from fc.estimator.wind import wind_step
 from fc.mixer import mix_kernel
 from fc.scheduler import Task
 from sim._jit import njit
@@ -74,8 +75,10 @@ DONE, BEFORE_SINGULAR, WATCH, BEFORE_PYTHON, PYTHON_ROWS = 0, -1, -2, -3, -4
 _DOWN = STATE.pos_ned_m + 2
 _N = STATE.size
 _GYRO, _ACCEL = IMU.gyro_frd_rad_s, IMU.accel_frd_m_s2
-#: sens_i of the kernel: the IMU's next noise row, the wind filter's sample count
-SENS_ROW, SENS_WIND_N = 0, 1
+#: sens_i of the kernel: the IMU's next noise row, the wind filter's sample count, the
+#: samples per wind step (when the segment steps it; else beyond any segment)
+SENS_ROW, SENS_WIND_N, SENS_WIND_EVERY = 0, 1, 2
+_NEVER = 2 ** 62
 
 
 #: the laws whose attitude kernels a segment calls (``attitude_kernel()`` of each law's
@@ -128,9 +131,12 @@ def _finish(tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_e
 def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count):
     """The sensors row with the EKF at ``tick``, on the true state ``x`` (``x_prev``: the
     state one tick earlier, or none): ``Sensors.sample``'s IMU sample, then
-    ``EkfEstimator.update``'s: ``Ekf.predict`` and ``WindEstimator.sample``'s sums (a
-    sample that steps the wind filter is Python's: the segment ends before it)."""
-    cfg, noise, bias, imu, nom, acc, est, p_mat, enoise, hist_t, hist, wacc = ekf
+    ``EkfEstimator.update``'s: ``Ekf.predict`` and ``WindEstimator.sample`` (its sums
+    and, every ``sens_i[SENS_WIND_EVERY]`` samples, ``wind_step`` on the mean, as
+    ``WindEstimator.step`` runs it once started: the segment ends before a step that
+    would do more)."""
+    cfg, noise, bias, imu, nom, acc, est, p_mat, enoise, hist_t, hist, wacc, \
+        wx, wp, bias_ref, prm, innov, ratio, counts = ekf
     row = sens_i[SENS_ROW]
     _imu_kernel(x, x_prev, plant_p, env, cfg, noise, row, bias, imu)
     sens_i[SENS_ROW] = row + 1
@@ -138,7 +144,15 @@ def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count)
                    p_mat, enoise, hist_t, hist, count, tick * 1_000_000 // rate)
     wacc[0] += imu[_ACCEL]
     wacc[1] += imu[_ACCEL + 1]
-    sens_i[SENS_WIND_N] += 1
+    n = sens_i[SENS_WIND_N] + 1
+    sens_i[SENS_WIND_N] = n
+    if n >= sens_i[SENS_WIND_EVERY]:
+        ax, ay = wacc[0] / n, wacc[1] / n
+        wacc[0] = 0.0
+        wacc[1] = 0.0
+        sens_i[SENS_WIND_N] = 0
+        wind_step(wx, wp, nom, p_mat, bias_ref, ax, ay, n * imu_dt, prm, innov, ratio,
+                  counts)
 
 
 @njit
@@ -324,7 +338,7 @@ class CompiledSegment:
         self._python_rows: list = []
         self._sens_row = -1  # the sensors row when it is compiled (ROW_TRUTH or ROW_EKF)
         self._ekf = None  # the EkfEstimator whose row is compiled (ROW_EKF)
-        self._sens_i = np.zeros(2, dtype=np.int64)  # the kernel's sens_i
+        self._sens_i = np.zeros(3, dtype=np.int64)  # the kernel's sens_i (SENS_*)
         self._wacc = np.zeros(2)  # the wind filter's sums (the kernel's ekf[11])
         self._quiet_rows: list = []
         self._compiled_rows: list = []
@@ -411,7 +425,7 @@ class CompiledSegment:
             a[42], a[43], a[45], a[46] = float(ekf.imu_dt), float(ekf.g), self._sens_i, \
                 ekf.count
             self._ekf_arrays = (ekf.nom, ekf.acc, ekf.out, ekf.P, ekf.noise, ekf._hist_t,
-                                ekf._hist, self._wacc)
+                                ekf._hist, self._wacc) + est.wind.kernel_arrays()
         self._kinds_key = key
 
     def _battery_constants(self, battery) -> tuple:
@@ -477,9 +491,16 @@ class CompiledSegment:
             stop = dist.next_tick
         est = self._ekf
         if est is not None:  # the EKF row: Python's from the first sample that needs more
-            sens_until = tick0 + min(sim.sensors.imu_only_samples(),
-                                     est.wind.samples_before_step()) \
-                if est.ekf.aligned else tick0
+            if est.ekf.aligned:
+                wind = est.wind
+                samples = sim.sensors.imu_only_samples()
+                wind_every = _NEVER if wind.compiled_step() is None else wind.every
+                if wind_every == _NEVER:  # the next wind step is Python's
+                    samples = min(samples, wind.samples_before_step())
+                sens_until = tick0 + samples
+                self._sens_i[SENS_WIND_EVERY] = wind_every
+            else:
+                sens_until = tick0
             if sens_until < stop:
                 stop = sens_until
             self._args[39] = sens_until

@@ -19,8 +19,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from fc.estimator.ekf import ES, Ekf
+from fc.estimator.ekf import ERR, ES, Ekf
 from fc.estimator.wind import WindEstimator
+from sim._jit import njit
 from sim.layout import IMU_SLICES
 from sim.sensors import GpsReading, Sensors, isa_altitude_m
 
@@ -43,6 +44,49 @@ LOST_INNOV_M, LOST_VEL_INNOV_M_S = 10.0, 5.0
 ALIGN_S = 0.3
 #: GPS not fused for this long counts as lost (PX4: EKF2 gps timeout 0.5 s .. a few s) [s]
 GPS_TIMEOUT_S = 1.0
+
+
+@njit
+def _beyond(v, limit):
+    """``np.abs(v).max() > limit``, NaN as numpy has it (a NaN makes the max NaN: False)."""
+    worst = 0.0
+    for x in v:
+        if math.isnan(x):
+            return False
+        worst = max(worst, abs(x))
+    return worst > limit
+
+
+@njit
+def _lost(pos_innov, vel_innov, hgt_innov):
+    """:attr:`EkfEstimator.lost` of the last innovations (GPS position, velocity, baro)."""
+    gps_off = _beyond(pos_innov, LOST_INNOV_M) or _beyond(vel_innov, LOST_VEL_INNOV_M_S)
+    return gps_off and _beyond(hgt_innov, LOST_INNOV_M)
+
+
+@njit
+def _diverged(nom, p_mat, pos_innov, vel_innov, hgt_innov):
+    """:attr:`EkfEstimator.diverged` of an aligned filter, in one call (the navigation
+    task asks at its rate): not finite, lost, or the position or velocity standard
+    deviation beyond DIVERGED_*."""
+    for x in nom:
+        if not math.isfinite(x):
+            return True
+    n = p_mat.shape[0]
+    for i in range(n):
+        for j in range(n):
+            if not math.isfinite(p_mat[i, j]):
+                return True
+    if _lost(pos_innov, vel_innov, hgt_innov):
+        return True
+    sd = np.empty(3)
+    for k in range(2):
+        at = ERR.pos_ned_m if k == 0 else ERR.vel_ned_m_s
+        for i in range(3):
+            sd[i] = np.sqrt(p_mat[at + i, at + i])
+        if _beyond(sd, DIVERGED_POS_SD_M if k == 0 else DIVERGED_VEL_SD_M_S):
+            return True
+    return False
 
 
 @runtime_checkable
@@ -204,7 +248,9 @@ class EkfEstimator:
 
     @property
     def height_sd_m(self) -> float:
-        return float(self.ekf.sd(ES.pos_ned_m)[2]) if self.ekf.aligned else 0.0
+        if not self.ekf.aligned:
+            return 0.0
+        return float(np.sqrt(self.ekf.P[ERR.pos_ned_m + 2, ERR.pos_ned_m + 2]))
 
     @property
     def diverged(self) -> bool:
@@ -213,20 +259,16 @@ class EkfEstimator:
         ekf = self.ekf
         if not ekf.aligned:
             return False
-        if not np.isfinite(ekf.nom).all() or not np.isfinite(ekf.P).all():
-            return True
-        return self.lost or bool(ekf.sd(ES.pos_ned_m).max() > DIVERGED_POS_SD_M or
-                                 ekf.sd(ES.vel_ned_m_s).max() > DIVERGED_VEL_SD_M_S)
+        innov = ekf.innov
+        return bool(_diverged(ekf.nom, ekf.P, innov["pos"], innov["vel"], innov["hgt"]))
 
     @property
     def lost(self) -> bool:
         """Both independent references (GPS position or velocity, baro height) disagree
         with the estimate beyond LOST_*: the estimate, not a sensor, is wrong (a failed
         IMU)."""
-        ekf = self.ekf
-        gps_off = np.abs(ekf.innov["pos"]).max() > LOST_INNOV_M or \
-            np.abs(ekf.innov["vel"]).max() > LOST_VEL_INNOV_M_S
-        return bool(gps_off and abs(ekf.innov["hgt"][0]) > LOST_INNOV_M)
+        innov = self.ekf.innov
+        return bool(_lost(innov["pos"], innov["vel"], innov["hgt"]))
 
 
 def make_estimator(kind: int, sim_state_source, sensors, params, geo, airframe, base_rate_hz

@@ -261,6 +261,27 @@ def inject(nom, dx):
         dx[i] = 0.0
 
 
+@njit
+def fuse_inject(p_mat, dx, nom, hist, h_mat, innov, var, gate):
+    """:meth:`Ekf._fuse` after its bookkeeping, in one call: :func:`fuse`, then (accepted)
+    the correction added to the delayed-GPS history too (so the next delayed innovation
+    is taken against the corrected past, as if it had been fused then) and injected
+    (:func:`inject`); rejected, ``dx`` is zeroed. Returns the largest test ratio."""
+    ratio = fuse(p_mat, dx, h_mat, innov, var, gate)
+    if ratio > 1.0:
+        for i in range(ERR.size):
+            dx[i] = 0.0
+        return ratio
+    for r in range(hist.shape[0]):
+        for i in range(3):
+            hist[r, HIST.vel_ned_m_s + i] += dx[ERR.vel_ned_m_s + i]
+    for r in range(hist.shape[0]):
+        for i in range(3):
+            hist[r, HIST.pos_ned_m + i] += dx[ERR.pos_ned_m + i]
+    inject(nom, dx)
+    return ratio
+
+
 def mag_heading_innovation(q, mag_frd, field_ned, noise_gauss):
     """(heading innovation [rad], its variance, H on δθ): with ``q = exp(δθ) ⊗ q̂`` the body
     field rotated by R̂ is ``m − δθ × m``; its heading is short of the earth field's by
@@ -410,18 +431,13 @@ class Ekf:
     def _fuse(self, kind: str, h_mat, innov, var, gate) -> bool:
         innov = np.array(innov, float)
         self.innov[kind] = innov.copy()
-        ratio = fuse(self.P, self.dx, np.ascontiguousarray(h_mat, float), innov,
-                     np.asarray(var, float), float(gate))
+        ratio = fuse_inject(self.P, self.dx, self.nom, self._hist,
+                            np.ascontiguousarray(h_mat, float), innov, np.asarray(var, float),
+                            float(gate))
         self.test_ratio[kind] = ratio
         if ratio > 1.0:
             self.rejected[kind] += 1
-            self.dx[:] = 0.0
             return False
-        # the delayed-GPS history moves with the correction, so the next delayed
-        # innovation is taken against the corrected past (as if it had been fused then)
-        self._hist[:, HS.vel_ned_m_s] += self.dx[ES.vel_ned_m_s]
-        self._hist[:, HS.pos_ned_m] += self.dx[ES.pos_ned_m]
-        inject(self.nom, self.dx)
         return True
 
     def fuse_gps(self, pos_ned_m, vel_ned_m_s, measured_us: int,

@@ -256,6 +256,16 @@ class WindEstimator:
         """IMU samples :meth:`sample` only accumulates before the one that steps."""
         return max(0, self.every - 1 - self._n)
 
+    def compiled_step(self) -> np.ndarray | None:
+        """For a compiled segment (fc/segment.py): ``wind_step``'s parameter vector when
+        a step now is that kernel alone, as :meth:`step` would run it (the states
+        started, drag fusion on, the EKF aligned: nothing a segment changes, nor the
+        parameters or the land detector), else None (the step is :meth:`step`'s)."""
+        if not (self.started and self.params["EKF2_DRAG_CTRL"] and self.ekf.aligned):
+            return None
+        self._step_params(self.in_air())
+        return self._prm
+
     def accumulated(self) -> tuple[float, float, int]:
         """The body-x/y specific force summed since the last step [m/s²], and the count."""
         return self._ax, self._ay, self._n
@@ -288,7 +298,20 @@ class WindEstimator:
             if not in_air:
                 return
             self.start()
-        prm = self._prm
+        self._step_params(in_air)
+        wind_step(self.x, self.P, self.ekf.nom, self.ekf.P, self._bias_ref, accel_x_m_s2,
+                  accel_y_m_s2, dt_s, self._prm, self.innov, self.test_ratio, self.counts)
+
+    def kernel_arrays(self) -> tuple:
+        """``wind_step``'s arrays after the EKF's (as :meth:`step` passes them): the
+        state, its covariance, the bias reference, the parameters, the innovations, the
+        test ratios, the counters."""
+        return self.x, self.P, self._bias_ref, self._prm, self.innov, self.test_ratio, \
+            self.counts
+
+    def _step_params(self, in_air: bool) -> None:
+        """``wind_step``'s parameter vector from the parameter table, now."""
+        p, prm = self.params, self._prm
         prm[PRM.in_air] = 1.0 if in_air else 0.0
         prm[PRM.wind_nsd] = p["EKF2_WIND_NSD"]
         prm[PRM.acc_b_noise] = p["EKF2_ACC_B_NOISE"]
@@ -296,8 +319,6 @@ class WindEstimator:
         prm[PRM.bcoef_y] = p["EKF2_BCOEF_Y"]
         prm[PRM.mcoef] = p["EKF2_MCOEF"]
         prm[PRM.drag_noise] = p["EKF2_DRAG_NOISE"]
-        wind_step(self.x, self.P, self.ekf.nom, self.ekf.P, self._bias_ref, accel_x_m_s2,
-                  accel_y_m_s2, dt_s, prm, self.innov, self.test_ratio, self.counts)
 
     # -- output --------------------------------------------------------------------------
     @property
