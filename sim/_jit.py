@@ -64,3 +64,15 @@ def njit(fn):
     if not JIT_ENABLED:
         return fn
     return _numba.njit(cache=True, nogil=True)(fn)
+
+
+def njit_inline(fn):
+    """:func:`njit`, and inlined into the compiled functions that call it (numba's
+    ``inline="always"``, at its IR level: the same operations, so the same results to the
+    bit). For small helpers that take arrays and run in the flight loop's kernels: a
+    call between compiled functions passes each array as a struct and counts its
+    references, which costs more than a helper's few dozen flops (the LQR's
+    Euler-Lagrange torque: 313 ns called, 94 ns inlined). Python callers are unaffected."""
+    if not JIT_ENABLED:
+        return fn
+    return _numba.njit(cache=True, nogil=True, inline="always")(fn)

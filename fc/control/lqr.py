@@ -88,7 +88,7 @@ from fc.control.setpoint import (
     refusal,
     resolve_setpoint,
 )
-from sim._jit import njit
+from sim._jit import njit, njit_inline
 from sim.layout import STATE, STATE_SLICES, layout, span
 from sim.quat import from_euler, to_euler, to_euler_t, wrap_pi
 
@@ -156,7 +156,7 @@ TARGET = layout(
 )
 
 
-@njit
+@njit_inline
 def _w_matrices_into(phi, s_th, c_th, w, wi):
     """W and W⁻¹ for ω = W η' (ZYX), with the given (possibly clamped) cos θ, into the
     3x3 arrays ``w``, ``wi``."""
@@ -180,7 +180,7 @@ def _w_matrices(phi, s_th, c_th):
     return w, wi
 
 
-@njit
+@njit_inline
 def _clamped_cos(c, c_min):
     if abs(c) >= c_min:
         return c
@@ -189,7 +189,7 @@ def _clamped_cos(c, c_min):
 
 # Small products written into a caller's array (scalar loops: no BLAS call, and no heap
 # allocation in the 500 Hz attitude loop; ``out`` must not alias an input).
-@njit
+@njit_inline
 def _mm_into(a, b, out):
     """a @ b for 3x3."""
     for i in range(3):
@@ -197,7 +197,7 @@ def _mm_into(a, b, out):
             out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
 
 
-@njit
+@njit_inline
 def _mtm_into(a, b, out):
     """aᵀ @ b for 3x3."""
     for i in range(3):
@@ -205,7 +205,7 @@ def _mtm_into(a, b, out):
             out[i, j] = a[0, i] * b[0, j] + a[1, i] * b[1, j] + a[2, i] * b[2, j]
 
 
-@njit
+@njit_inline
 def _mv_into(a, v, out):
     """3x3 @ 3-vector."""
     for i in range(3):
@@ -223,7 +223,7 @@ def _mv(a, v):
 EL_WORK = 9
 
 
-@njit
+@njit_inline
 def _euler_lagrange_into(eta, eta_d, inertia, c_min, work):
     """``(W, W⁻¹, 𝕀(η), C(η, η'))`` of eqs. 2.5/2.9 as views of ``work`` (EL_WORK, 3, 3)
     (``|cos θ|`` clamped to ``c_min``)."""
@@ -266,7 +266,7 @@ def euler_lagrange_terms(eta, eta_d, inertia, c_min):
     return _euler_lagrange_into(eta, eta_d, inertia, c_min, np.empty((EL_WORK, 3, 3)))
 
 
-@njit
+@njit_inline
 def _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min, work, tau):
     """Body torque realising ``η''`` at ``(η, η')``, ``W⁻ᵀ (𝕀 η'' + C η')`` (eqs. 2.5, 2.9),
     into ``tau`` (3,); ``work`` as in :func:`_euler_lagrange_into` (``|cos θ|`` clamped to
