@@ -553,10 +553,11 @@ class CompiledSegment:
                 wind.set_accumulated(float(wacc[0]), float(wacc[1]), int(sens_i[SENS_WIND_N]))
                 est.ekf.time_us = fc.time_us
                 fc.est = est.out
-        if att_ran:
-            o = self.att_out[:self._args[14].shape[0]].copy()
+        if att_ran:  # the output keeps views of att_out: the next call gets a fresh one
+            o = self.att_out
             fc.output = ControlOutput(o.item(0), o[1:4], o[4:8],
                                       bool(o[sing_at] > 0.5) if sing_at >= 0 else False)
+            self.att_out = self._args[15] = np.empty(9)
         fc.saturated = saturated
         battery.current_a, battery.remaining = current_a, remaining
         sch.account_segment(done, timer() - t_start)

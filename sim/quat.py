@@ -107,15 +107,21 @@ def rotate_inverse(q, v):
 @njit
 def from_euler(roll_rad, pitch_rad, yaw_rad):
     """Quaternion of the ZYX Euler angles (yaw, then pitch, then roll)."""
+    out = np.empty(4)
+    out[0], out[1], out[2], out[3] = from_euler_t(roll_rad, pitch_rad, yaw_rad)
+    return out
+
+
+@njit
+def from_euler_t(roll_rad, pitch_rad, yaw_rad):
+    """:func:`from_euler` as a tuple ``(w, x, y, z)``."""
     cr, sr = math.cos(0.5 * roll_rad), math.sin(0.5 * roll_rad)
     cp, sp = math.cos(0.5 * pitch_rad), math.sin(0.5 * pitch_rad)
     cy, sy = math.cos(0.5 * yaw_rad), math.sin(0.5 * yaw_rad)
-    out = np.empty(4)
-    out[0] = cr * cp * cy + sr * sp * sy
-    out[1] = sr * cp * cy - cr * sp * sy
-    out[2] = cr * sp * cy + sr * cp * sy
-    out[3] = cr * cp * sy - sr * sp * cy
-    return out
+    return (cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy)
 
 
 @njit

@@ -90,7 +90,7 @@ from fc.control.setpoint import (
 )
 from sim._jit import njit, njit_inline
 from sim.layout import STATE, STATE_SLICES, layout, span
-from sim.quat import from_euler, to_euler, to_euler_t, wrap_pi
+from sim.quat import from_euler_t, to_euler, to_euler_t, wrap_pi
 
 #: the design model's state x and input u (module docstring)
 X = layout("LqrModelState", pos=3, vel=3, eta=3, eta_rate=3)
@@ -285,7 +285,10 @@ def _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min, work, tau):
 @njit
 def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, k, p, hold, tgt):
     """Position loop: u_pos = u_ff − K[:, 0:6] e_pv (heading frame), η_ref, η'_ref."""
-    eta = to_euler(state[STATE.q_frd_to_ned : STATE.q_frd_to_ned + 4])
+    # (the Euler angles, errors and attitude in components: sim.quat's *_t forms, no
+    # arrays but ``ref``)
+    q = STATE.q_frd_to_ned
+    eta = to_euler_t(state[q], state[q + 1], state[q + 2], state[q + 3])
     psi = eta[2]
     ref = np.empty(REF.size)
     code = resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, psi, hold[0], ref)
@@ -320,16 +323,15 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, k
 
     m, g = p[PARAMS.mass_kg], p[PARAMS.gravity_m_s2]
     cy, sy = math.cos(psi), math.sin(psi)
-    e = np.empty(6)
     sp, sv = STATE.pos_ned_m, STATE.vel_ned_m_s
     ex = ref[REF.mask_pos] * (state[sp] - ref[REF.pos_ned_m])
     ey = ref[REF.mask_pos + 1] * (state[sp + 1] - ref[REF.pos_ned_m + 1])
-    e[0], e[1] = cy * ex + sy * ey, -sy * ex + cy * ey
-    e[2] = ref[REF.mask_pos + 2] * (state[sp + 2] - ref[REF.pos_ned_m + 2])
     evx = ref[REF.mask_vel] * (state[sv] - ref[REF.vel_ned_m_s])
     evy = ref[REF.mask_vel + 1] * (state[sv + 1] - ref[REF.vel_ned_m_s + 1])
-    e[3], e[4] = cy * evx + sy * evy, -sy * evx + cy * evy
-    e[5] = ref[REF.mask_vel + 2] * (state[sv + 2] - ref[REF.vel_ned_m_s + 2])
+    e = (cy * ex + sy * ey, -sy * ex + cy * ey,
+         ref[REF.mask_pos + 2] * (state[sp + 2] - ref[REF.pos_ned_m + 2]),
+         cy * evx + sy * evy, -sy * evx + cy * evy,
+         ref[REF.mask_vel + 2] * (state[sv + 2] - ref[REF.vel_ned_m_s + 2]))
     ax = cy * ref[REF.acc_ned_m_s2] + sy * ref[REF.acc_ned_m_s2 + 1]
     ay = -sy * ref[REF.acc_ned_m_s2] + cy * ref[REF.acc_ned_m_s2 + 1]
     fz = g - ref[REF.acc_ned_m_s2 + 2]
@@ -345,25 +347,31 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, k
             u -= k[r, X.pos + j] * e[j]  # e = [e_p, e_v]: K[:, 0:6]
         tgt[TARGET.u + r] = u
     # attitude the law steers to (zero attitude-rate error): η_ref + K_ηη⁻¹ u_pos,η
-    eff = np.empty(3)
+    eff0, eff1, eff2 = 0.0, 0.0, 0.0
     for i in range(3):
         s = 0.0
         for j in range(3):
             s += p[PARAMS.k_ee_inv + 3 * i + j] * tgt[TARGET.u + 1 + j]
-        eff[i] = tgt[TARGET.eta_rad + i] + s
+        if i == 0:
+            eff0 = tgt[TARGET.eta_rad] + s
+        elif i == 1:
+            eff1 = tgt[TARGET.eta_rad + 1] + s
+        else:
+            eff2 = tgt[TARGET.eta_rad + 2] + s
     # tilt limit (as the quaternion law's tilt_max, PX4 style): scale roll/pitch of that
     # attitude and give the position part the torque that steers to the limited one
-    tilt = math.sqrt(eff[0] * eff[0] + eff[1] * eff[1])
+    tilt = math.sqrt(eff0 * eff0 + eff1 * eff1)
     if tilt > p[PARAMS.tilt_max_rad]:
         k = p[PARAMS.tilt_max_rad] / tilt
-        eff[0] *= k
-        eff[1] *= k
+        eff0 *= k
+        eff1 *= k
+        eff = (eff0, eff1, eff2)
         for i in range(3):
             s = 0.0
             for j in range(3):
                 s += p[PARAMS.k_ee + 3 * i + j] * (eff[j] - tgt[TARGET.eta_rad + j])
             tgt[TARGET.u + 1 + i] = s
-    qt = from_euler(eff[0], eff[1], eff[2])
+    qt = from_euler_t(eff0, eff1, eff2)
     for i in range(4):
         tgt[TARGET.q_target + i] = qt[i]
     tgt[TARGET.mode] = 0.0

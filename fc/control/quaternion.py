@@ -61,11 +61,8 @@ from fc.control.setpoint import (
 from sim._jit import njit
 from sim.layout import STATE, STATE_SLICES, layout, span
 from sim.quat import (
-    conjugate,
     heading_of,
-    log_vector,
     log_vector_t,
-    multiply,
     multiply_t,
     rotate_t,
 )
@@ -156,12 +153,9 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, g
     # shortest rotation taking e3 to b3_d: normalize([1 + e3·b3, e3 × b3]) (eq. 3.16)
     tw, tx, ty = 1.0 + bz, -by, bx
     tn = math.sqrt(tw * tw + tx * tx + ty * ty)
-    q_tilt = np.empty(4)
-    q_tilt[0], q_tilt[1], q_tilt[2], q_tilt[3] = tw / tn, tx / tn, ty / tn, 0.0
     half = 0.5 * ref[REF.yaw_rad]
-    q_yaw = np.empty(4)
-    q_yaw[0], q_yaw[1], q_yaw[2], q_yaw[3] = math.cos(half), 0.0, 0.0, math.sin(half)
-    qd = multiply(q_tilt, q_yaw)  # eq. 3.17: tilt ⊗ yaw
+    # eq. 3.17: q_d = q_tilt ⊗ q_yaw (in components: no arrays)
+    qd = multiply_t(tw / tn, tx / tn, ty / tn, 0.0, math.cos(half), 0.0, 0.0, math.sin(half))
     tgt[TARGET.rate_d_rad_s] = 0.0
     tgt[TARGET.rate_d_rad_s + 1] = 0.0
     tgt[TARGET.rate_d_rad_s + 2] = ref[REF.yaw_rate_rad_s]
@@ -169,11 +163,12 @@ def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, g
     if ff > 0.0 and tgt[TARGET.qd_prev_valid] > 0.5 and tgt[TARGET.mode] < 0.5:
         # eq. 3.25's 2 d/dt ln q_d: q_d's body rate, from the previous run's q_d over one
         # position period (desired frame); blended with the yaw-rate-only feed-forward
-        dq = multiply(conjugate(tgt[TARGET.q_d : TARGET.q_d + 4]), qd)
-        if dq[0] < 0.0:
-            for i in range(4):
-                dq[i] = -dq[i]
-        rot = log_vector(dq)
+        d = TARGET.q_d
+        dw, dx, dy, dz = multiply_t(tgt[d], -tgt[d + 1], -tgt[d + 2], -tgt[d + 3],
+                                    qd[0], qd[1], qd[2], qd[3])
+        if dw < 0.0:
+            dw, dx, dy, dz = -dw, -dx, -dy, -dz
+        rot = log_vector_t(dw, dx, dy, dz)
         dt = g[GAINS.pos_dt_s]
         for i in range(3):
             r0 = tgt[TARGET.rate_d_rad_s + i]

@@ -349,9 +349,14 @@ class Setpoint:
         coercion and checks of the constructor (a third of a navigator tick). Sets every
         field (test_setpoint.py checks it against the constructor)."""
         sp = cls.__new__(cls)
-        sp.pos_ned_m = np.array(pos_ned_m, dtype=np.float64)
-        sp.vel_ned_m_s = np.array(vel_ned_m_s, dtype=np.float64)
-        sp.acc_ned_m_s2 = np.array(acc_ned_m_s2, dtype=np.float64)
+        # each an empty array filled item by item: ~0.25 µs against ~0.35 for np.array of
+        # the list (and a list of the wrong length raises here)
+        sp.pos_ned_m = p = np.empty(3)
+        p[0], p[1], p[2] = pos_ned_m
+        sp.vel_ned_m_s = v = np.empty(3)
+        v[0], v[1], v[2] = vel_ned_m_s
+        sp.acc_ned_m_s2 = a = np.empty(3)
+        a[0], a[1], a[2] = acc_ned_m_s2
         sp.yaw_rad = float(yaw_rad)
         sp.yaw_rate_rad_s = float(yaw_rate_rad_s)
         sp.q_att = _NAN4.copy()

@@ -120,7 +120,10 @@ class FlightRecorder:
     def array(self) -> np.ndarray:
         if not self._blocks:
             return np.empty((0, ROW_WIDTH))
-        return np.concatenate(self._blocks)[: self.n]
+        # the rows written only: the last block's unwritten part is never touched (copying
+        # whole blocks cost ~0.5 ms of a 10 s flight's ~35: a block is ~2 MB of fresh pages)
+        filled = self.n - (len(self._blocks) - 1) * self.BLOCK
+        return np.concatenate([*self._blocks[:-1], self._blocks[-1][:filled]])
 
     def flight_log(self, meta: dict | None = None) -> FlightLog:
         """The rows so far as a :class:`fc.lab.log.FlightLog` (``meta`` attached)."""
