@@ -68,18 +68,23 @@ class XYIntegral:
         have_vel = not (math.isnan(sp.vel_ned_m_s[0]) or math.isnan(sp.vel_ned_m_s[1]))
         if not (have_pos or have_vel) or not math.isnan(sp.thrust_n):
             return sp  # attitude or acceleration-only setpoint: held, not applied
+        # on floats, the same operations as on the 2-vectors (the position task's rate:
+        # the arrays' operations and the checked constructor were ~4 of its ~8 µs)
+        i = self.i_ne_m_s
         if have_pos and not saturated:
-            self.i_ne_m_s[0] += (px - pos_ned_m[0]) * dt_s
-            self.i_ne_m_s[1] += (py - pos_ned_m[1]) * dt_s
-        a = gain_1_s3 * self.i_ne_m_s
-        norm = math.hypot(a[0], a[1])
+            i[0] += (px - pos_ned_m[0]) * dt_s
+            i[1] += (py - pos_ned_m[1]) * dt_s
+        ax, ay = gain_1_s3 * i[0], gain_1_s3 * i[1]
+        norm = math.hypot(ax, ay)
         if norm > A_MAX_M_S2:  # clamp the state too, so it unwinds at once
-            a *= A_MAX_M_S2 / norm
-            self.i_ne_m_s[:] = a / gain_1_s3
-        self.correction_ne_m_s2[:] = a
-        acc = sp.acc_ned_m_s2.copy()
-        if math.isnan(acc[0]) or math.isnan(acc[1]):
-            acc[0:2] = 0.0
-        acc[0:2] += a
-        return Setpoint(pos_ned_m=sp.pos_ned_m, vel_ned_m_s=sp.vel_ned_m_s, acc_ned_m_s2=acc,
-                        yaw_rad=sp.yaw_rad, yaw_rate_rad_s=sp.yaw_rate_rad_s)
+            scale = A_MAX_M_S2 / norm
+            ax, ay = ax * scale, ay * scale
+            i[0], i[1] = ax / gain_1_s3, ay / gain_1_s3
+        c = self.correction_ne_m_s2
+        c[0], c[1] = ax, ay
+        acc = sp.acc_ned_m_s2
+        acc_n, acc_e = acc[0], acc[1]
+        if math.isnan(acc_n) or math.isnan(acc_e):
+            acc_n = acc_e = 0.0
+        return Setpoint.of_floats(sp.pos_ned_m, sp.vel_ned_m_s, (acc_n + ax, acc_e + ay, acc[2]),
+                                  sp.yaw_rad, sp.yaw_rate_rad_s)
