@@ -330,6 +330,8 @@ class CompiledSegment:
         self._compiled_rows: list = []
         self._args: list = [None] * 47  # _segment_kernel's, in its order
         self._entries: dict = {}
+        #: the last call's compiled kernel, and the plant parameter array it was keyed on
+        self._entry, self._entry_plant = None, None
         self._out: np.ndarray | None = None  # the state the last call left
         self._env: np.ndarray | None = None  # the environment it checked
 
@@ -413,6 +415,7 @@ class CompiledSegment:
             self._ekf_arrays = (ekf.nom, ekf.acc, ekf.out, ekf.P, ekf.noise, ekf._hist_t,
                                 ekf._hist, self._wacc)
         self._kinds_key = key
+        self._entry_plant = None  # (the EKF may fly now, or not: _call looks again)
 
     def _battery_constants(self, battery) -> tuple:
         key = (battery.drain_s, battery.min_remaining)  # what parameters change
@@ -426,12 +429,17 @@ class CompiledSegment:
         arguments on every call, a few µs: as much as the kernels of a tick).
         Every argument's type is fixed by :meth:`run` except whether the plant's
         parameters are read-only and whether the EKF flies: the key."""
+        plant_p = args[_PLANT_ARG]
+        if plant_p is self._entry_plant:  # the key's parts as the last call's (~0.3 µs)
+            return self._entry(*args)
         kernel = _segment_kernel
         if not hasattr(kernel, "get_overload"):  # QUADFC_NO_JIT: plain Python
             return kernel(*args)
-        key = (args[_PLANT_ARG].flags.writeable, args[_EKF_ARG] is None)
+        key = (plant_p.flags.writeable, args[_EKF_ARG] is None)
         entry = self._entries.get(key)
-        if entry is None:
+        if entry is not None:
+            self._entry, self._entry_plant = entry, plant_p
+        else:
             result = kernel(*args)
             try:
                 sig = tuple(kernel.typeof_pyval(a) for a in args)
