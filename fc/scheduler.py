@@ -123,15 +123,25 @@ class Histogram:
         #: slipped ticks): counted when binned, so the tick does not compare each sample
         self.limit_ns = limit_ns
         self.over = 0
+        #: pending samples of 0 ns, counted rather than listed (a free-running compiled
+        #: segment's ticks are never late: listing and binning its ~10 zeros per call was
+        #: ~0.3 µs of each 10-tick period of a headless flight)
+        self.zeros = 0
 
     def count(self) -> int:
         """Samples so far, binned or pending."""
-        return self.n + len(self.pending)
+        return self.n + len(self.pending) + self.zeros
 
     def add(self, ns: int) -> None:
         self.pending.append(ns)
 
     def flush(self) -> None:
+        if self.zeros:  # bin 0 (values below 16 ns have a bin each), as _bin_samples would
+            self.counts[0] += self.zeros
+            self.n += self.zeros
+            if self.limit_ns == 0:
+                self.over += self.zeros
+            self.zeros = 0
         if not self.pending:
             return
         a = np.array(self.pending, dtype=np.int64)
@@ -411,7 +421,7 @@ class Scheduler:
             gain = period_ns - share  # each tick starts this much less late than the last
             self._late_samples.extend([max(0, lateness_ns - k * gain) for k in range(ticks)])
         else:
-            self._late_samples.extend([0] * ticks)
+            self.late_hist.zeros += ticks
         self.segment_ticks += ticks
         self.tick = tick0 + ticks
         last = tick0 + ticks - 1

@@ -1,9 +1,10 @@
 """The task table runner and the clocks, in simulated time (deterministic, exact)."""
 
+import numpy as np
 import pytest
 
 from fc.clock import LockstepClock
-from fc.scheduler import RateError, Scheduler, TaskSpec, ticks_per_run
+from fc.scheduler import Histogram, RateError, Scheduler, TaskSpec, ticks_per_run
 
 
 def make(rates, base=1000, timer=None):
@@ -267,3 +268,23 @@ def test_histogram_bins_match_the_bit_length_rule():
     assert h.counts.tolist() == expected
     assert h.n == len(samples) and h.total_ns == sum(max(ns, 0) for ns in samples)
     assert h.max_ns == 2**45 and h.over == sum(ns >= 1000 for ns in samples)
+
+
+@pytest.mark.parametrize("limit_ns", [None, 0, 5, 2_000_000])
+def test_counted_zeros_are_the_same_histogram_as_listed_ones(limit_ns):
+    """Histogram.zeros (a compiled segment's never-late ticks) bins as zero samples
+    appended one by one would: counts, total, maximum, overruns and quantiles."""
+    listed, counted = Histogram(limit_ns), Histogram(limit_ns)
+    samples = [0, 7, 15, 16, 300, 0, 2_500_000, 41]
+    for h in (listed, counted):
+        h.pending.extend(samples)
+    listed.pending.extend([0] * 37)
+    counted.zeros += 37
+    assert listed.count() == counted.count() == len(samples) + 37
+    for h in (listed, counted):
+        h.flush()
+    assert np.array_equal(listed.counts, counted.counts)
+    assert (listed.n, listed.total_ns, listed.max_ns, listed.over) == \
+        (counted.n, counted.total_ns, counted.max_ns, counted.over)
+    assert listed.summary_us() == counted.summary_us()
+    assert counted.zeros == 0

@@ -336,5 +336,7 @@ def test_a_paced_segment_counts_each_ticks_lateness_from_its_deadline():
                                             for k in range(4)] == [2_500_000, 1_510_000,
                                                                    520_000, 0]
     sch.account_segment(3, 30_000)  # free-running: no deadline
-    assert list(sch._late_samples)[-3:] == [0, 0, 0]
+    assert sch.late_hist.zeros == 3 and len(sch._late_samples) == 4  # 0 ns each, counted
+    sch.late_hist.flush()
+    assert sch.late_hist.n == 7 and sch.late_hist.counts[0] == 4  # (the paced one's last)
     assert sch.tick == 8
