@@ -95,6 +95,16 @@ def figure_table() -> dict[str, Figure]:
                ">=", 100, "69–80× (96× landed)", "{:.1f}"),
         Figure("ekf_lockstep_lqr_mission", "lockstep speed, lqr, mission, sensors+EKF", "×",
                ">=", 100, "69–80× (96× landed)", "{:.1f}"),
+        # issue 15: a headless flight (fc.lab.fly_trajectory, ideal estimator) per
+        # CPU-second of the process, benchmarks/bench_lab.py (the lab section)
+        Figure("headless_quat_hover", "headless flight, quat, hovering, per CPU-s", "×",
+               ">=", 300, "—", "{:.0f}"),
+        Figure("headless_quat_circle", "headless flight, quat, circle, per CPU-s", "×",
+               ">=", 300, "—", "{:.0f}"),
+        Figure("headless_lqr_hover", "headless flight, lqr, hovering, per CPU-s", "×",
+               ">=", 300, "—", "{:.0f}"),
+        Figure("headless_lqr_circle", "headless flight, lqr, circle, per CPU-s", "×",
+               ">=", 300, "—", "{:.0f}"),
         Figure("ekf_cpu_rt_hover", "CPU at real time, hovering, sensors+EKF (in-process)",
                "% core", "<=", 5.0, "8.3 % (7.1 streams off)", "{:.2f}"),
         Figure("cpu_rt_hover", "CPU at real time, hovering", "% core", "<=", 4.0,

@@ -273,6 +273,9 @@ def section_lab(plan, R, figs, out):
             raise RuntimeError(f"bench_lab.py: {proc.stderr.strip()[-500:]}")
         out["lab"] = json.loads(path.read_text())
         out["lab_text"] = proc.stdout.strip()
+    for key, v in out["lab"]["speed"].items():  # every repeat of each flight a sample
+        if f"headless_{key}" in figs:
+            figs[f"headless_{key}"].samples = list(v["per_cpu_s"])
     log("    " + out["lab_text"].replace("\n", "\n    "))
 
 
@@ -885,6 +888,7 @@ def main(argv: list[str] | None = None) -> int:
     sect_of = {"micro": ("plant_step", "quat_update", "lqr_update"),
                "lockstep": tuple(k for k in figs if k.startswith("lockstep_")),
                "ekf": tuple(k for k in figs if k.startswith("ekf_")),
+               "lab": tuple(k for k in figs if k.startswith("headless_")),
                "realtime": ("cpu_rt_hover", "cpu_rt_mission", "rt_slips_60s", "rt_late_p99",
                             "cmd_rtt_p50", "cmd_rtt_p99", "param_read_p50",
                             "mission_upload_500", "param_list_rate", "boot_to_armable",

@@ -309,6 +309,12 @@ _EKF_ARG = 44
 #: the state one tick earlier on an ideal vehicle (never read; it fixes the signature)
 _NO_PREV = np.zeros(0)  # "no state one tick earlier": the IMU's specific force (sim/sensors.py)
 
+#: the compiled kernel for each key of :meth:`CompiledSegment._call`, shared by every
+#: segment of the process (looking it up through the dispatcher costs ~0.5 ms: per
+#: flight, 1-2 % of a 10 s one)
+_ENTRIES: dict = {}
+
+
 class CompiledSegment:
     """Runs a Simulation's kernel-only ticks in one call (module docstring).
 
@@ -343,7 +349,6 @@ class CompiledSegment:
         self._quiet_rows: list = []
         self._compiled_rows: list = []
         self._args: list = [None] * 47  # _segment_kernel's, in its order
-        self._entries: dict = {}
         #: the last call's compiled kernel, and the plant parameter array it was keyed on
         self._entry, self._entry_plant = None, None
         self._out: np.ndarray | None = None  # the state the last call left
@@ -450,16 +455,16 @@ class CompiledSegment:
         if not hasattr(kernel, "get_overload"):  # QUADFC_NO_JIT: plain Python
             return kernel(*args)
         key = (plant_p.flags.writeable, args[_EKF_ARG] is None)
-        entry = self._entries.get(key)
+        entry = _ENTRIES.get(key)
         if entry is not None:
             self._entry, self._entry_plant = entry, plant_p
         else:
             result = kernel(*args)
             try:
                 sig = tuple(kernel.typeof_pyval(a) for a in args)
-                self._entries[key] = kernel.get_overload(sig)
+                _ENTRIES[key] = kernel.get_overload(sig)
             except Exception:  # noqa: BLE001 - numba internals moved: keep the dispatcher
-                self._entries[key] = kernel
+                _ENTRIES[key] = kernel
             return result
         return entry(*args)
 
