@@ -24,6 +24,7 @@ import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from types import MappingProxyType
 
 
 class ParamType(enum.IntEnum):
@@ -514,6 +515,10 @@ class ParamStore:
         self._index = {s.name: i for i, s in enumerate(self.specs)}
         self._values: dict[str, float | int] = {
             s.name: self._coerce(s, s.default) for s in self.specs}
+        #: the values as a read-only live mapping: a hot path that reads several
+        #: parameters indexes it (a dict lookup) instead of calling ``__getitem__`` (~60 ns
+        #: less each: the failsafe checks read seven at 50 Hz)
+        self.values = MappingProxyType(self._values)
         self._validators: list[Callable[[str, float | int], str | None]] = []
         self._listeners: list[tuple[frozenset[str] | None, Callable[[str, float | int], None]]] = []
 

@@ -544,7 +544,7 @@ class FlightController:
             return
         now = self.wall_clock()
         mode = self.px4_mode
-        p = self.params
+        p = self.params.values
         # offboard stream lost (COM_OBL_RC_ACT); PX4 falls back Position -> Altitude ->
         # Stabilized -> Hold when a manual mode cannot run: the stick modes run with live
         # sticks

@@ -61,10 +61,13 @@ _ROTOR = STATE.rotor_rad_s
 
 
 @njit
-def _write_row(row, t_s, state, sp_pos, sp_vel, sp_acc, sp_yaw, q_target, thrust_cmd,
+def _write_row(block, i, t_s, state, sp_pos, sp_vel, sp_acc, sp_yaw, q_target, thrust_cmd,
                torque_cmd, allocation, rotor_cmd, saturated, singular):
-    """A recorder row (layout :data:`fc.lab.log.ROW_LAYOUT`); the rotors' wrench as
-    ``Quadrotor.forces_torques``: ``A Ω²`` with the plant's allocation (efficiencies in)."""
+    """Row ``i`` of ``block``, a recorder row (layout :data:`fc.lab.log.ROW_LAYOUT`); the
+    rotors' wrench as ``Quadrotor.forces_torques``: ``A Ω²`` with the plant's allocation
+    (efficiencies in). (The block and index, not the row: a view made in Python costs
+    ~0.15 µs, at 100 Hz.)"""
+    row = block[i]
     row[_R.t_s] = t_s
     for i in range(STATE.size):
         row[_R.state + i] = state[i]
@@ -110,7 +113,7 @@ class FlightRecorder:
         sim, fc = self.sim, self.sim.fc
         sp, out = fc.setpoint, fc.output
         # one kernel call instead of a dozen numpy slice assignments (100 Hz)
-        _write_row(self._blocks[-1][i], (fc.time_us - self.t0_us) * 1e-6, sim.state,
+        _write_row(self._blocks[-1], i, (fc.time_us - self.t0_us) * 1e-6, sim.state,
                    sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, float(sp.yaw_rad),
                    out.q_target, float(out.thrust_n), out.torque_frd_nm,
                    sim.plant._allocation, fc.rotor_cmd_rad_s, bool(fc.saturated),
