@@ -90,10 +90,11 @@ _quat_attitude = quaternion._attitude_kernel
 _lqr_attitude = lqr._attitude_kernel
 LAW_QUAT, LAW_LQR = 0, 1
 LAWS = {_quat_attitude: LAW_QUAT, _lqr_attitude: LAW_LQR}
-#: the arguments of the law not flying (never read; they fix the kernel's signature)
-_IDLE_ARGS = {LAW_QUAT: (np.zeros((lqr.N_INPUT, lqr.N_STATE)), np.zeros(lqr.PARAMS.size),
-                         np.zeros(lqr.TARGET.size), np.zeros((lqr.ATT_WORK, 3, 3))),
-              LAW_LQR: (np.zeros(quaternion.GAINS.size), np.zeros(quaternion.TARGET.size))}
+#: The law not flying gets None for its arguments: numba compiles a version of the
+#: kernel per law (the branch of the other pruned), which does not unbox the other law's
+#: arrays on every call (~0.1 µs each). Without a compiled attitude row the quaternion
+#: law's version runs, on these (never read):
+_IDLE_QUAT_ARGS = (np.zeros(quaternion.GAINS.size), np.zeros(quaternion.TARGET.size))
 
 
 @njit
@@ -178,6 +179,9 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
     plant step here) up to tick ``sens_until``, Python's from there; the attitude law
     then flies on the EKF's estimate (``ekf``'s ``est``) instead of the state.
 
+    The law flying is the one whose arguments are not None (``quat_args`` or
+    ``lqr_args``: a version of the kernel per law); ``law`` says which, for the reader.
+
     ``out`` gets the state reached, ``prev`` the state the last plant step started from,
     ``att_out`` the last attitude run's output. Returns ``(whole ticks done, status,
     first Python row of the partial tick or -1, attitude ran, saturated, current_a,
@@ -242,9 +246,11 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
             _ekf_row(tick, rate, a, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, ekf_count)
         if att_row >= 0 and active:
             e = est if sens_row >= 0 and kinds[sens_row] == ROW_EKF else a
-            if law == LAW_QUAT:
+            # (one of the two is None: numba prunes its branch when it compiles, and a
+            # branch on None only)
+            if quat_args is not None:
                 _quat_attitude(e, *quat_args, scratch)
-            else:
+            if lqr_args is not None:
                 _lqr_attitude(e, *lqr_args, scratch)
             if sing_at >= 0 and (scratch[sing_at] > 0.5) != singular:
                 # the Python path says so (a STATUSTEXT): from the attitude row on
@@ -306,6 +312,8 @@ _PLANT_ARG = 9
 #: ... and of the EKF's arrays (``ekf``): None on an ideal vehicle (the kernel's version
 #: without them)
 _EKF_ARG = 44
+#: ... and of the LQR's arguments (None when the quaternion law's version runs)
+_LQR_ARG = 13
 #: the state one tick earlier on an ideal vehicle (never read; it fixes the signature)
 _NO_PREV = np.zeros(0)  # "no state one tick earlier": the IMU's specific force (sim/sensors.py)
 
@@ -414,8 +422,10 @@ class CompiledSegment:
         law = LAWS.get(kernel, LAW_QUAT)  # (no compiled attitude row if not a known one)
         a = self._args
         a[4], a[8], a[11] = self.rowtab, float(self.sim.dt_s), law
-        a[12] = args if law == LAW_QUAT and kernel is not None else _IDLE_ARGS[LAW_LQR]
-        a[13] = args if law == LAW_LQR else _IDLE_ARGS[LAW_QUAT]
+        if law == LAW_LQR:
+            a[12], a[13] = None, args
+        else:
+            a[12], a[13] = args if kernel is not None else _IDLE_QUAT_ARGS, None
         size = getattr(controller, "ATTITUDE_OUT", 9)
         a[14], a[15] = self._scratch[size], self.att_out
         a[18], a[23] = int(getattr(controller, "SINGULAR_AT", -1)), float(fc.idle_rad_s)
@@ -447,14 +457,14 @@ class CompiledSegment:
         then straight to the compiled overload it chose (the dispatcher types its ~40
         arguments on every call, a few µs: as much as the kernels of a tick).
         Every argument's type is fixed by :meth:`run` except whether the plant's
-        parameters are read-only and whether the EKF flies: the key."""
+        parameters are read-only, whether the EKF flies and which law: the key."""
         plant_p = args[_PLANT_ARG]
         if plant_p is self._entry_plant:  # the key's parts as the last call's (~0.3 µs)
             return self._entry(*args)
         kernel = _segment_kernel
         if not hasattr(kernel, "get_overload"):  # QUADFC_NO_JIT: plain Python
             return kernel(*args)
-        key = (plant_p.flags.writeable, args[_EKF_ARG] is None)
+        key = (plant_p.flags.writeable, args[_EKF_ARG] is None, args[_LQR_ARG] is None)
         entry = _ENTRIES.get(key)
         if entry is not None:
             self._entry, self._entry_plant = entry, plant_p
