@@ -503,6 +503,8 @@ class CompiledSegment:
         for task in self._python_rows:
             if task.next_tick < stop:
                 stop = task.next_tick
+        if stop <= tick0:  # (a Python row due now: nothing to compile, asked nothing more)
+            return None
         for task, idle_until_us in self._quiet_rows:
             # the first tick at or after the owner's time: the row is Python's from there
             # (rounded down: a tick too early only runs a no-op in Python)
@@ -513,13 +515,17 @@ class CompiledSegment:
         if dist.active and dist.next_tick < stop:
             stop = dist.next_tick
         est = self._ekf
-        if est is not None:  # the EKF row: Python's from the first sample that needs more
-            if est.ekf.aligned:
-                wind = est.wind
+        if est is not None and stop > tick0:  # the EKF row: Python's from the first
+            if est.ekf.aligned:                  # sample that needs more
                 samples = sim.sensors.imu_only_samples()
-                wind_every = _NEVER if wind.compiled_step() is None else wind.every
-                if wind_every == _NEVER:  # the next wind step is Python's
-                    samples = min(samples, wind.samples_before_step())
+                wind = est.wind
+                before = wind.samples_before_step()
+                wind_every = _NEVER  # (no wind step in the samples: the kernel never steps)
+                if before < samples:  # a wind step in them: the kernel's, or the end
+                    if wind.compiled_step() is None:
+                        samples = before
+                    else:
+                        wind_every = wind.every
                 sens_until = tick0 + samples
                 self._sens_i[SENS_WIND_EVERY] = wind_every
             else:
