@@ -342,12 +342,13 @@ class Setpoint:
         )
 
     @classmethod
-    def of_floats(cls, pos_ned_m: list, vel_ned_m_s: list, acc_ned_m_s2: list,
+    def of_floats(cls, pos_ned_m, vel_ned_m_s, acc_ned_m_s2,
                   yaw_rad: float, yaw_rate_rad_s: float) -> Setpoint:
-        """A position setpoint from three lists of 3 floats and two floats, as a trajectory
-        computes them at the navigator rate: the arrays are built directly, without the
-        coercion and checks of the constructor (a third of a navigator tick). Sets every
-        field (test_setpoint.py checks it against the constructor)."""
+        """A position setpoint from three sequences (lists, tuples) of 3 floats and two
+        floats, as a trajectory computes them at the navigator rate: the arrays are built
+        directly, without the coercion and checks of the constructor (a third of a
+        navigator tick). Sets every field (test_setpoint.py checks it against the
+        constructor)."""
         sp = cls.__new__(cls)
         # each an empty array filled item by item: ~0.25 µs against ~0.35 for np.array of
         # the list (and a list of the wrong length raises here)

@@ -193,7 +193,7 @@ class _RampedCurve(Trajectory):
         cx, cy, cz = self.center.tolist()
         # (float sums: the same doubles as the array sum ``center + offset``; the arrays
         # built directly, Setpoint.of_floats, validated by the flight controller on entry)
-        return Setpoint.of_floats([cx + ox, cy + oy, cz + oz], list(vel), list(acc),
+        return Setpoint.of_floats((cx + ox, cy + oy, cz + oz), vel, acc,
                                   self.yaw_rad, 0.0)
 
 
