@@ -109,3 +109,14 @@ def test_docs_parameters_md_is_generated_from_the_table():
 
     doc = Path(__file__).resolve().parents[2] / "docs" / "PARAMETERS.md"
     assert doc.read_text() == ParamStore(build_specs(load_airframe("x500"))).to_markdown()
+
+
+def test_values_view_is_live_and_read_only(store):
+    """ParamStore.values (what hot paths index): every value as the table holds it,
+    a set shows at once, and the view refuses writes (those go through set)."""
+    assert dict(store.values) == dict(store.items())
+    store.set("COM_OF_LOSS_T", 2.5)
+    assert store.values["COM_OF_LOSS_T"] == store["COM_OF_LOSS_T"] == 2.5
+    with pytest.raises(TypeError):
+        store.values["COM_OF_LOSS_T"] = 3.0
+    assert store["COM_OF_LOSS_T"] == 2.5

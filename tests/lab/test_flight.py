@@ -71,3 +71,22 @@ def test_recorder_columns_are_the_log_fields():
     assert back.t_s[1] == ROW_WIDTH + ROW.t_s
     assert back.state[0, 0] == ROW.state.start
     assert back.rotor_cmd_rad_s[0, -1] == ROW.rotor_cmd_rad_s.stop - 1
+
+
+def test_recorder_rows_across_blocks_are_the_rows_written(monkeypatch):
+    """FlightRecorder keeps its rows in preallocated blocks and hands back only the rows
+    written, in order, across block boundaries (and a count that fills blocks exactly)."""
+    from fc.lab.flight import FlightRecorder  # noqa: PLC0415
+
+    monkeypatch.setattr(FlightRecorder, "BLOCK", 7)
+    for n in (0, 1, 7, 14, 20):
+        box = {}
+        log = fly_trajectory("x500", "quat", "hover", n / 100.0,
+                             on_sim=lambda sim, box=box: box.update(sim=sim))
+        rec = box["sim"].scheduler.task("flight_log").fn.__self__
+        assert rec.n == n == len(log) and len(rec._blocks) == -(-n // 7)
+        rows = rec.array()
+        assert rows.shape == (n, ROW_WIDTH)
+        # 100 Hz, in order (the recorder's t_s: µs since the start x 1e-6)
+        assert np.array_equal(rows[:, ROW.t_s], (np.arange(n) * 10_000) * 1e-6)
+        assert np.array_equal(log.t_s, rows[:, ROW.t_s])
