@@ -352,15 +352,18 @@ def section_ekf(plan, R, figs, out):
                                              f"{w and w['state']}")
             log(f"    ekf lockstep {c} #{r + 1}: " + ", ".join(
                 f"{w['speed']:.1f}×" for w in res.get("windows", []) if w.get("speed")))
-    for _ in range(max(1, R // 2)):
-        res = run_vehicles([{"controller": "quat", "clock": "realtime", "params": ekf,
-                             "takeoff_s": plan["takeoff_s"], "windows": [
-                                 {"name": "hover", "scenario": "hover",
-                                  "sim_s": plan["rt_window_s"]}]}])[0][0]
-        w = _window(res, "hover") if "error" not in res else None
+    # R hover windows back to back in one vehicle process: one window's CPU moves by
+    # +-20 % with the machine's load, a median of several is a figure
+    res = run_vehicles([{"controller": "quat", "clock": "realtime", "params": ekf,
+                         "takeoff_s": plan["takeoff_s"], "windows": [
+                             {"name": f"hover {i + 1}", "scenario": "hover",
+                              "sim_s": plan["rt_window_s"]} for i in range(R)]}])[0][0]
+    for i in range(R):
+        w = _window(res, f"hover {i + 1}") if "error" not in res else None
         if w and w["wall_s"] > 0:
             figs["ekf_cpu_rt_hover"].samples.append(100 * w["cpu_s"] / w["wall_s"])
-            log(f"    ekf real time: CPU {100 * w['cpu_s'] / w['wall_s']:.2f} % of a core")
+            log(f"    ekf real time #{i + 1}: CPU {100 * w['cpu_s'] / w['wall_s']:.2f} % of "
+                "a core")
         else:
             figs["ekf_cpu_rt_hover"].reason = short(res.get("error", "no window"))
     out["ekf"] = runs
