@@ -43,20 +43,33 @@ def item_msg(g: Gcs, it: MissionItem, seq: int | None = None):
 
 
 def upload(g: Gcs, items: list[MissionItem], timeout: float = 5.0):
-    """Answer the vehicle's requests until its MISSION_ACK (a MAVSDK-like uploader)."""
+    """Answer the vehicle's requests until its MISSION_ACK (a MAVSDK-like uploader).
+    Returns the ACK and the seqs requested, in order."""
     g.send(g.mav.mission_count_encode(1, 1, len(items), 0))
     end = time.monotonic() + timeout
-    requests = 0
+    requests: list[int] = []
     while time.monotonic() < end:
         m = g.recv_match(("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"), timeout=1)
         if m is None:
             continue
         if m.get_type() == "MISSION_ACK":
             return m, requests
-        requests += 1
+        requests.append(m.seq)
         assert (m.target_system, m.target_component) == (g.sysid, g.compid)
         g.send(item_msg(g, items[m.seq]))
     raise TimeoutError("no MISSION_ACK")
+
+
+def assert_each_requested_once(requests: list[int], n: int) -> None:
+    """Every item asked for in order, and asked again only as a retry: the vehicle re-asks
+    the item it waits for after its retry timeout (fc/mavlink/mission.py, 50 ms at least
+    in wall time), which a stall of this loaded 2-core machine can exceed now and then. A
+    repeat is therefore allowed only of the item asked for last, and rarely (at most
+    2 + n/50); a vehicle re-asking every item, or asking out of order, fails."""
+    firsts = list(dict.fromkeys(requests))
+    assert firsts == list(range(n))
+    repeats = [i for i in range(1, len(requests)) if requests[i] == requests[i - 1]]
+    assert len(requests) - n == len(repeats) <= 2 + n // 50, requests
 
 
 def download(g: Gcs, pipeline: int = 1) -> list:
@@ -108,7 +121,8 @@ def test_1000_items_round_trip_field_by_field():
         t0 = time.perf_counter()
         ack, requests = upload(v.gcs, items)
         upload_s = time.perf_counter() - t0
-        assert ack.type == M.MAV_MISSION_ACCEPTED and requests == 1000
+        assert ack.type == M.MAV_MISSION_ACCEPTED
+        assert_each_requested_once(requests, 1000)
         assert stored(v.fc) == plain(items)  # stored verbatim, NaN included
         t0 = time.perf_counter()
         msgs = download(v.gcs, pipeline=5)
@@ -121,11 +135,13 @@ def test_1000_items_round_trip_field_by_field():
 
 
 def test_upload_at_real_time_pace(vehicle):
-    """At 1x (one receive per 1 ms tick) every item is requested once: each request is
-    answered before the vehicle would ask again (its upload time is a benchmark figure)."""
+    """At 1x (one receive per 1 ms tick) every item is requested once, bar a rare retry
+    after a stall: each request is answered before the vehicle would ask again (its upload
+    time is a benchmark figure)."""
     items = waypoints(200)
     ack, requests = upload(vehicle.gcs, items)
-    assert ack.type == M.MAV_MISSION_ACCEPTED and requests == 200
+    assert ack.type == M.MAV_MISSION_ACCEPTED
+    assert_each_requested_once(requests, 200)
     assert stored(vehicle.fc) == plain(items)
 
 
