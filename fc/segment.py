@@ -38,6 +38,9 @@ stays honest, and the report shows a ``segment`` line (calls, ticks, µs per tic
 
 from __future__ import annotations
 
+import inspect
+from types import SimpleNamespace
+
 import numpy as np
 
 from fc.control import lqr, quaternion
@@ -158,7 +161,7 @@ def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count)
 
 @njit
 def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p, env,
-                    law, quat_args, lqr_args, scratch, att_out, thrust_n, torque_frd_nm, sing_at,
+                    quat_args, lqr_args, scratch, att_out, thrust_n, torque_frd_nm, sing_at,
                     singular, active, armed, saturated, idle_rad_s, mix_m, mix_a, lo, hi,
                     mix_out, rotor_cmd, k_drag, batt_every, batt_dt, cells, bconst,
                     current_a, remaining, watch, sens_row, sens_until, prev_in, rate, imu_dt,
@@ -180,7 +183,7 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
     then flies on the EKF's estimate (``ekf``'s ``est``) instead of the state.
 
     The law flying is the one whose arguments are not None (``quat_args`` or
-    ``lqr_args``: a version of the kernel per law); ``law`` says which, for the reader.
+    ``lqr_args``: a version of the kernel per law).
 
     ``out`` gets the state reached, ``prev`` the state the last plant step started from,
     ``att_out`` the last attitude run's output. Returns ``(whole ticks done, status,
@@ -307,13 +310,10 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
 
 
 _NO_WATCH = np.zeros(3)
-#: position of the plant's parameters in :func:`_segment_kernel`'s arguments
-_PLANT_ARG = 9
-#: ... and of the EKF's arrays (``ekf``): None on an ideal vehicle (the kernel's version
-#: without them)
-_EKF_ARG = 44
-#: ... and of the LQR's arguments (None when the quaternion law's version runs)
-_LQR_ARG = 13
+#: each argument's position in :func:`_segment_kernel`'s signature, by name (the one
+#: definition of the argument list :class:`CompiledSegment` fills: ``args[ARG.plant_p]``)
+ARG = SimpleNamespace(**{name: i for i, name in enumerate(
+    inspect.signature(getattr(_segment_kernel, "py_func", _segment_kernel)).parameters)})
 #: the state one tick earlier on an ideal vehicle (never read; it fixes the signature)
 _NO_PREV = np.zeros(0)  # "no state one tick earlier": the IMU's specific force (sim/sensors.py)
 
@@ -356,7 +356,7 @@ class CompiledSegment:
         self._wacc = np.zeros(2)  # the wind filter's sums (the kernel's ekf[11])
         self._quiet_rows: list = []
         self._compiled_rows: list = []
-        self._args: list = [None] * 47  # _segment_kernel's, in its order
+        self._args: list = [None] * len(vars(ARG))  # _segment_kernel's, in its order
         #: the last call's compiled kernel, and the plant parameter array it was keyed on
         self._entry, self._entry_plant = None, None
         self._out: np.ndarray | None = None  # the state the last call left
@@ -420,27 +420,32 @@ class CompiledSegment:
         kernel, args = controller.attitude_kernel() if \
             hasattr(controller, "attitude_kernel") else (None, ())
         law = LAWS.get(kernel, LAW_QUAT)  # (no compiled attitude row if not a known one)
-        a = self._args
-        a[4], a[8], a[11] = self.rowtab, float(self.sim.dt_s), law
+        a, A = self._args, ARG
+        a[A.rowtab], a[A.dt] = self.rowtab, float(self.sim.dt_s)
         if law == LAW_LQR:
-            a[12], a[13] = None, args
+            a[A.quat_args], a[A.lqr_args] = None, args
         else:
-            a[12], a[13] = args if kernel is not None else _IDLE_QUAT_ARGS, None
+            a[A.quat_args] = args if kernel is not None else _IDLE_QUAT_ARGS
+            a[A.lqr_args] = None
         size = getattr(controller, "ATTITUDE_OUT", 9)
-        a[14], a[15] = self._scratch[size], self.att_out
-        a[18], a[23] = int(getattr(controller, "SINGULAR_AT", -1)), float(fc.idle_rad_s)
-        a[24], a[25], a[26], a[27] = mixer.inverse, mixer.allocation, mixer.lo, mixer.hi
-        a[28], a[29], a[30] = mixer._out, fc.rotor_cmd_rad_s, self._k_drag
-        a[31], a[32], a[33] = self.BATTERY_EVERY, self._batt_dt, self._cells
-        a[38] = self._sens_row if self._ekf is not None else -1
-        a[39], a[41] = 0, int(self.sim.base_rate_hz)
+        a[A.scratch], a[A.att_out] = self._scratch[size], self.att_out
+        a[A.sing_at] = int(getattr(controller, "SINGULAR_AT", -1))
+        a[A.idle_rad_s] = float(fc.idle_rad_s)
+        a[A.mix_m], a[A.mix_a] = mixer.inverse, mixer.allocation
+        a[A.lo], a[A.hi], a[A.mix_out] = mixer.lo, mixer.hi, mixer._out
+        a[A.rotor_cmd], a[A.k_drag] = fc.rotor_cmd_rad_s, self._k_drag
+        a[A.batt_every], a[A.batt_dt] = self.BATTERY_EVERY, self._batt_dt
+        a[A.cells] = self._cells
+        a[A.sens_row] = self._sens_row if self._ekf is not None else -1
+        a[A.sens_until], a[A.rate] = 0, int(self.sim.base_rate_hz)
         est = self._ekf
         if est is None:  # (the kernel's version without the EKF: _segment_kernel)
-            a[42], a[43], a[44], a[45], a[46] = 0.0, 0.0, None, None, None
+            a[A.imu_dt], a[A.g] = 0.0, 0.0
+            a[A.ekf], a[A.sens_i], a[A.ekf_count] = None, None, None
         else:
             ekf = est.ekf
-            a[42], a[43], a[45], a[46] = float(ekf.imu_dt), float(ekf.g), self._sens_i, \
-                ekf.count
+            a[A.imu_dt], a[A.g] = float(ekf.imu_dt), float(ekf.g)
+            a[A.sens_i], a[A.ekf_count] = self._sens_i, ekf.count
             self._ekf_arrays = (ekf.nom, ekf.acc, ekf.out, ekf.P, ekf.noise, ekf._hist_t,
                                 ekf._hist, self._wacc) + est.wind.kernel_arrays()
         self._kinds_key = key
@@ -458,13 +463,13 @@ class CompiledSegment:
         arguments on every call, a few µs: as much as the kernels of a tick).
         Every argument's type is fixed by :meth:`run` except whether the plant's
         parameters are read-only, whether the EKF flies and which law: the key."""
-        plant_p = args[_PLANT_ARG]
+        plant_p = args[ARG.plant_p]
         if plant_p is self._entry_plant:  # the key's parts as the last call's (~0.3 µs)
             return self._entry(*args)
         kernel = _segment_kernel
         if not hasattr(kernel, "get_overload"):  # QUADFC_NO_JIT: plain Python
             return kernel(*args)
-        key = (plant_p.flags.writeable, args[_EKF_ARG] is None, args[_LQR_ARG] is None)
+        key = (plant_p.flags.writeable, args[ARG.ekf] is None, args[ARG.lqr_args] is None)
         entry = _ENTRIES.get(key)
         if entry is not None:
             self._entry, self._entry_plant = entry, plant_p
@@ -532,7 +537,7 @@ class CompiledSegment:
                 sens_until = tick0
             if sens_until < stop:
                 stop = sens_until
-            self._args[39] = sens_until
+            self._args[ARG.sens_until] = sens_until
         n = int(stop - tick0)
         if n < 1:  # a call pays for itself only with a whole tick in it
             return None
@@ -555,28 +560,30 @@ class CompiledSegment:
         output = fc.output
         battery = sim.battery
         prev, out = np.empty(_N), np.empty(_N)
-        a = self._args  # the constant slots were set by _refresh_kinds
-        a[0], a[1], a[2], a[3] = n, tick0, owed, partial
-        a[5], a[6], a[7], a[9], a[10] = state, prev, out, sim.plant._params, env
-        a[16], a[17] = float(output.thrust_n), output.torque_frd_nm
-        a[19] = bool(getattr(controller, "singular", False))
-        a[20], a[21], a[22] = bool(fc.controller_active), bool(fc.armed), bool(fc.saturated)
-        a[34] = self._battery_constants(battery)
-        a[35], a[36] = float(battery.current_a), float(battery.remaining)
-        a[37] = _NO_WATCH if watch is None else watch
+        a, A = self._args, ARG  # the constant slots were set by _refresh_kinds
+        a[A.n], a[A.tick0], a[A.owed], a[A.partial] = n, tick0, owed, partial
+        a[A.x0], a[A.prev], a[A.out] = state, prev, out
+        a[A.plant_p], a[A.env] = sim.plant._params, env
+        a[A.thrust_n], a[A.torque_frd_nm] = float(output.thrust_n), output.torque_frd_nm
+        a[A.singular] = bool(getattr(controller, "singular", False))
+        a[A.active], a[A.armed] = bool(fc.controller_active), bool(fc.armed)
+        a[A.saturated] = bool(fc.saturated)
+        a[A.bconst] = self._battery_constants(battery)
+        a[A.current_a], a[A.remaining] = float(battery.current_a), float(battery.remaining)
+        a[A.watch] = _NO_WATCH if watch is None else watch
         if est is not None:
             sensors, wind = sim.sensors, est.wind
             prev_state = sim._prev_state
-            a[40] = _NO_PREV if prev_state is None else prev_state
+            a[A.prev_in] = _NO_PREV if prev_state is None else prev_state
             sens_i = self._sens_i
             sens_i[SENS_ROW] = row0 = sensors._row
             wacc = self._wacc
             wacc[0], wacc[1], sens_i[SENS_WIND_N] = wind.accumulated()
-            a[44] = sensors.imu_kernel_arrays() + self._ekf_arrays
+            a[A.ekf] = sensors.imu_kernel_arrays() + self._ekf_arrays
         else:
-            a[40] = _NO_PREV
+            a[A.prev_in] = _NO_PREV
         done, status, py_row, att_ran, saturated, current_a, remaining = self._call(a)
-        sing_at = a[18]
+        sing_at = a[A.sing_at]
         stepped = owed or done  # a plant step ran
         if not (stepped or py_row >= 0):
             return None  # stopped before its first tick (a singularity change)
@@ -610,7 +617,7 @@ class CompiledSegment:
             o = self.att_out
             fc.output = ControlOutput(o.item(0), o[1:4], o[4:8],
                                       bool(o[sing_at] > 0.5) if sing_at >= 0 else False)
-            self.att_out = self._args[15] = np.empty(9)
+            self.att_out = self._args[A.att_out] = np.empty(9)
         fc.saturated = saturated
         battery.current_a, battery.remaining = current_a, remaining
         sch.account_segment(done, timer() - t_start, lateness_ns, period_ns)
