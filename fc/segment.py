@@ -85,7 +85,8 @@ _NEVER = 2 ** 62
 
 
 #: the laws whose attitude kernels a segment calls (``attitude_kernel()`` of each law's
-#: class names its kernel). A kernel is selected by number, not passed as an argument:
+#: class names its kernel). A kernel is selected by which law's arguments are given (the
+#: other law's are None, below), not passed as an argument:
 #: numba can pass a dispatcher to a compiled function, but then cannot keep the compiled
 #: function in its disk cache (the type holds a weak reference to the dispatcher: saving
 #: a second law's version raises ReferenceError), so every process would recompile it
