@@ -47,7 +47,7 @@ from fc.control import lqr, quaternion
 from fc.control.setpoint import ControlOutput
 from fc.estimator import EkfEstimator
 from fc.estimator.ekf import predict_kernel
-from fc.estimator.wind import wind_step
+from fc.estimator.wind import accumulate, wind_step
 from fc.mixer import mix_kernel
 from fc.scheduler import Task
 from sim._jit import njit
@@ -78,9 +78,9 @@ DONE, BEFORE_SINGULAR, WATCH, BEFORE_PYTHON, PYTHON_ROWS = 0, -1, -2, -3, -4
 _DOWN = STATE.pos_ned_m + 2
 _N = STATE.size
 _GYRO, _ACCEL = IMU.gyro_frd_rad_s, IMU.accel_frd_m_s2
-#: sens_i of the kernel: the IMU's next noise row, the wind filter's sample count, the
-#: samples per wind step (when the segment steps it; else beyond any segment)
-SENS_ROW, SENS_WIND_N, SENS_WIND_EVERY = 0, 1, 2
+#: sens_i of the kernel: the IMU's next noise row, the samples per wind step (when the
+#: segment steps it; else beyond any segment)
+SENS_ROW, SENS_WIND_EVERY = 0, 1
 _NEVER = 2 ** 62
 
 
@@ -136,26 +136,19 @@ def _finish(tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_e
 def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count):
     """The sensors row with the EKF at ``tick``, on the true state ``x`` (``x_prev``: the
     state one tick earlier, or none): ``Sensors.sample``'s IMU sample, then
-    ``EkfEstimator.update``'s: ``Ekf.predict`` and ``WindEstimator.sample`` (its sums
-    and, every ``sens_i[SENS_WIND_EVERY]`` samples, ``wind_step`` on the mean, as
-    ``WindEstimator.step`` runs it once started: the segment ends before a step that
-    would do more)."""
-    cfg, noise, bias, imu, nom, acc, est, p_mat, enoise, hist_t, hist, wacc, \
+    ``EkfEstimator.update``'s: ``Ekf.predict`` and ``WindEstimator.sample`` (its
+    ``accumulate`` and, every ``sens_i[SENS_WIND_EVERY]`` samples, ``wind_step`` on the
+    mean, as ``WindEstimator.step`` runs it once started: the segment ends before a step
+    that would do more)."""
+    cfg, noise, bias, imu, nom, acc, est, p_mat, enoise, hist_t, hist, wsums, \
         wx, wp, bias_ref, prm, innov, ratio, counts = ekf
     row = sens_i[SENS_ROW]
     _imu_kernel(x, x_prev, plant_p, env, cfg, noise, row, bias, imu)
     sens_i[SENS_ROW] = row + 1
     predict_kernel(nom, imu[_GYRO:_GYRO + 3], imu[_ACCEL:_ACCEL + 3], imu_dt, g, acc, est,
                    p_mat, enoise, hist_t, hist, count, tick * 1_000_000 // rate)
-    wacc[0] += imu[_ACCEL]
-    wacc[1] += imu[_ACCEL + 1]
-    n = sens_i[SENS_WIND_N] + 1
-    sens_i[SENS_WIND_N] = n
-    if n >= sens_i[SENS_WIND_EVERY]:
-        ax, ay = wacc[0] / n, wacc[1] / n
-        wacc[0] = 0.0
-        wacc[1] = 0.0
-        sens_i[SENS_WIND_N] = 0
+    n, ax, ay = accumulate(wsums, imu[_ACCEL], imu[_ACCEL + 1], sens_i[SENS_WIND_EVERY])
+    if n:
         wind_step(wx, wp, nom, p_mat, bias_ref, ax, ay, n * imu_dt, prm, innov, ratio,
                   counts)
 
@@ -353,8 +346,7 @@ class CompiledSegment:
         self._python_rows: list = []
         self._sens_row = -1  # the sensors row when it is compiled (ROW_TRUTH or ROW_EKF)
         self._ekf = None  # the EkfEstimator whose row is compiled (ROW_EKF)
-        self._sens_i = np.zeros(3, dtype=np.int64)  # the kernel's sens_i (SENS_*)
-        self._wacc = np.zeros(2)  # the wind filter's sums (the kernel's ekf[11])
+        self._sens_i = np.zeros(2, dtype=np.int64)  # the kernel's sens_i (SENS_*)
         self._quiet_rows: list = []
         self._compiled_rows: list = []
         self._args: list = [None] * len(vars(ARG))  # _segment_kernel's, in its order
@@ -448,7 +440,7 @@ class CompiledSegment:
             a[A.imu_dt], a[A.g] = float(ekf.imu_dt), float(ekf.g)
             a[A.sens_i], a[A.ekf_count] = self._sens_i, ekf.count
             self._ekf_arrays = (ekf.nom, ekf.acc, ekf.out, ekf.P, ekf.noise, ekf._hist_t,
-                                ekf._hist, self._wacc) + est.wind.kernel_arrays()
+                                ekf._hist) + est.wind.kernel_arrays()
         self._kinds_key = key
         self._entry_plant = None  # (the EKF may fly now, or not: _call looks again)
 
@@ -573,13 +565,11 @@ class CompiledSegment:
         a[A.current_a], a[A.remaining] = float(battery.current_a), float(battery.remaining)
         a[A.watch] = _NO_WATCH if watch is None else watch
         if est is not None:
-            sensors, wind = sim.sensors, est.wind
+            sensors = sim.sensors
             prev_state = sim._prev_state
             a[A.prev_in] = _NO_PREV if prev_state is None else prev_state
             sens_i = self._sens_i
             sens_i[SENS_ROW] = row0 = sensors._row
-            wacc = self._wacc
-            wacc[0], wacc[1], sens_i[SENS_WIND_N] = wind.accumulated()
             a[A.ekf] = sensors.imu_kernel_arrays() + self._ekf_arrays
         else:
             a[A.prev_in] = _NO_PREV
@@ -611,7 +601,6 @@ class CompiledSegment:
             else:  # the sensors' and filters' counters as their Python methods leave them
                 samples = int(sens_i[SENS_ROW]) - row0
                 sensors.imu_only_done(samples, row0 + samples)
-                wind.set_accumulated(float(wacc[0]), float(wacc[1]), int(sens_i[SENS_WIND_N]))
                 est.ekf.time_us = fc.time_us
                 fc.est = est.out
         if att_ran:  # the output keeps views of att_out: the next call gets a fresh one

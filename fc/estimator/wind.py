@@ -76,6 +76,27 @@ PRM = layout("WindParams", in_air=1, wind_nsd=1, acc_b_noise=1, bcoef_x=1, bcoef
              mcoef=1, drag_noise=1)
 #: the kernel's counters: drag samples fused, rejected by the gate (per axis)
 CNT = layout("WindCounts", fused=1, rejected=1)
+#: the accelerometer's sums between two steps: body-x and body-y specific force [m/s²],
+#: and the samples summed
+SUMS = layout("WindSums", ax=1, ay=1, n=1)
+
+
+@njit
+def accumulate(sums, ax, ay, every):
+    """One IMU sample's body-x/y specific force into ``sums`` (:data:`SUMS`); at the
+    ``every``-th sample the sums are cleared and ``(samples, mean x, mean y)`` returned
+    for a step, else ``(0, 0, 0)``. :meth:`WindEstimator.sample` and the flight loop's
+    compiled segment (fc/segment.py) both call it."""
+    sums[SUMS.ax] += ax
+    sums[SUMS.ay] += ay
+    sums[SUMS.n] += 1.0
+    n = sums[SUMS.n]
+    if n < every:
+        return 0, 0.0, 0.0
+    mean_x, mean_y = sums[SUMS.ax] / n, sums[SUMS.ay] / n
+    for i in range(SUMS.size):
+        sums[i] = 0.0
+    return int(n), mean_x, mean_y
 
 
 @njit
@@ -227,8 +248,7 @@ class WindEstimator:
         self.test_ratio = np.zeros(2)
         self.counts = np.zeros(CNT.size, dtype=np.int64)
         self._prm = np.zeros(PRM.size)
-        self._ax = self._ay = 0.0
-        self._n = 0
+        self.sums = np.zeros(SUMS.size)  # the samples since the last step (accumulate)
         self._bias_ref = np.zeros(2)  # the EKF's x/y accel bias β is relative to
 
     @property
@@ -242,19 +262,13 @@ class WindEstimator:
     # -- per IMU sample ------------------------------------------------------------------
     def sample(self, imu) -> None:
         """One IMU sample (after the EKF's prediction of it): accumulate, step when due."""
-        self._ax += imu[AX]
-        self._ay += imu[AY]
-        self._n += 1
-        if self._n >= self.every:
-            n = self._n
-            ax, ay = self._ax / n, self._ay / n
-            self._ax = self._ay = 0.0
-            self._n = 0
+        n, ax, ay = accumulate(self.sums, imu[AX], imu[AY], self.every)
+        if n:
             self.step(ax, ay, n * self.imu_dt)
 
     def samples_before_step(self) -> int:
         """IMU samples :meth:`sample` only accumulates before the one that steps."""
-        return max(0, self.every - 1 - self._n)
+        return max(0, self.every - 1 - int(self.sums[SUMS.n]))
 
     def compiled_step(self) -> np.ndarray | None:
         """For a compiled segment (fc/segment.py): ``wind_step``'s parameter vector when
@@ -268,13 +282,8 @@ class WindEstimator:
 
     def accumulated(self) -> tuple[float, float, int]:
         """The body-x/y specific force summed since the last step [m/s²], and the count."""
-        return self._ax, self._ay, self._n
-
-    def set_accumulated(self, ax: float, ay: float, n: int) -> None:
-        """The sums and count after samples accumulated elsewhere (fc/segment.py adds each
-        sample's as :meth:`sample` does, in the same order, and fewer than
-        :meth:`samples_before_step`)."""
-        self._ax, self._ay, self._n = ax, ay, n
+        s = self.sums
+        return float(s[SUMS.ax]), float(s[SUMS.ay]), int(s[SUMS.n])
 
     # -- filter --------------------------------------------------------------------------
     def start(self) -> None:
@@ -303,11 +312,11 @@ class WindEstimator:
                   accel_y_m_s2, dt_s, self._prm, self.innov, self.test_ratio, self.counts)
 
     def kernel_arrays(self) -> tuple:
-        """``wind_step``'s arrays after the EKF's (as :meth:`step` passes them): the
-        state, its covariance, the bias reference, the parameters, the innovations, the
-        test ratios, the counters."""
-        return self.x, self.P, self._bias_ref, self._prm, self.innov, self.test_ratio, \
-            self.counts
+        """The sums (:func:`accumulate`), then ``wind_step``'s arrays after the EKF's (as
+        :meth:`step` passes them): the state, its covariance, the bias reference, the
+        parameters, the innovations, the test ratios, the counters."""
+        return self.sums, self.x, self.P, self._bias_ref, self._prm, self.innov, \
+            self.test_ratio, self.counts
 
     def _step_params(self, in_air: bool) -> None:
         """``wind_step``'s parameter vector from the parameter table, now."""
