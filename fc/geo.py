@@ -1,14 +1,20 @@
-"""Geodetic <-> local NED conversions about the home position (WGS84, via PROJ).
+"""Geodetic <-> local NED conversions about the home position (WGS84, closed form).
 
-The local frame is the topocentric (east, north, up) frame of PROJ at home, rearranged to
-NED. PROJ does the ellipsoid work (no hand-written flat-earth approximation), so positions
-far from home stay consistent with what a ground station computes.
+The local frame is the topocentric (east, north, up) frame at home, rearranged to NED
+(PROJ's cart + topocentric pipeline, which this module called before): the closed forms
+and their kernels are sim/geodesy.py's, shared with the simulated GPS and the EKF's GPS
+fusion. tests/fc/test_geo.py holds both directions against PROJ: within 0.1 mm to 200 km
+from home (measured ~5 µm, PROJ's own inverse round-trips to 0.4 mm there), round trips
+within 1e-8 m.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pyproj import Transformer
+
+from sim.geodesy import geodetic_to_ned, make_frame, ned_to_geodetic
+
+__all__ = ["LocalFrame", "geodetic_to_ned", "make_frame", "ned_to_geodetic"]
 
 
 class LocalFrame:
@@ -24,18 +30,16 @@ class LocalFrame:
             if not (np.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"home {name} {value} outside [{lo}, {hi}]")
         self.home = (float(lat_deg), float(lon_deg), float(alt_amsl_m))
-        pipeline = ("+proj=pipeline +step +proj=cart +ellps=WGS84 "
-                    f"+step +proj=topocentric +ellps=WGS84 +lat_0={lat_deg!r} "
-                    f"+lon_0={lon_deg!r} +h_0={alt_amsl_m!r}")
-        self._fwd = Transformer.from_pipeline(pipeline)
+        #: the kernels' frame array (:func:`make_frame`)
+        self.frame = make_frame(*self.home)
 
     def to_ned(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> np.ndarray:
         """NED position [m] of a geodetic point."""
-        e, n, u = self._fwd.transform(lon_deg, lat_deg, alt_amsl_m)
-        return np.array([n, e, -u])
+        out = np.empty(3)
+        geodetic_to_ned(float(lat_deg), float(lon_deg), float(alt_amsl_m), self.frame, out)
+        return out
 
     def to_geodetic(self, pos_ned_m) -> tuple[float, float, float]:
         """(lat_deg, lon_deg, alt_amsl_m) of a NED position."""
-        lon, lat, alt = self._fwd.transform(float(pos_ned_m[1]), float(pos_ned_m[0]),
-                                            -float(pos_ned_m[2]), direction="INVERSE")
-        return float(lat), float(lon), float(alt)
+        return ned_to_geodetic(float(pos_ned_m[0]), float(pos_ned_m[1]),
+                               float(pos_ned_m[2]), self.frame)

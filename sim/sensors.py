@@ -28,16 +28,15 @@ Models (defaults in fc/params.py SENSOR_PARAMS, each with its source; an airfram
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
-from sim import quat
 from sim._jit import njit
+from sim.geodesy import ned_to_geodetic
 from sim.layout import IMU, IMU_SLICES, STATE, layout
-from sim.layout import STATE_SLICES as S
 from sim.quadrotor import _P, ENV_SIZE, _specific_force_kernel, pack_params
+from sim.quat import to_dcm
 
 # ISA troposphere (ICAO Doc 7488; the same constants as PX4's sensor_baro_sim and
 # ArduPilot's AP_Baro): sea-level temperature and pressure, lapse rate, g M / (R L)
@@ -104,11 +103,13 @@ def check_overrides(table: dict, where: str) -> dict:
     return out
 
 
+@njit
 def isa_pressure_pa(alt_amsl_m: float) -> float:
     """Static pressure of the ISA troposphere at an altitude AMSL [Pa]."""
     return ISA_P0_PA * ((ISA_T0_K - ISA_LAPSE_K_M * alt_amsl_m) / ISA_T0_K) ** ISA_EXPONENT
 
 
+@njit
 def isa_altitude_m(pressure_pa: float) -> float:
     """Altitude AMSL of a static pressure in the ISA troposphere [m] (inverse of the above)."""
     return ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (pressure_pa / ISA_P0_PA) ** (1.0 / ISA_EXPONENT))
@@ -226,6 +227,133 @@ class GpsReading:
     vdop: float
 
 
+#: the aiding sensors' constants, one array for their kernels (Sensors._apply): home,
+#: noise densities, the baro's drift per sample [Pa], the GPS' Gauss-Markov constants,
+#: satellites, delay [µs], whether ``frame`` is the home frame (else the fix's geodetic
+#: position is home's shifted by the height: no frame given)
+AID = layout("AidConfig", home_lat=1, home_lon=1, home_alt=1, baro_noise=1,
+             baro_drift_step=1, mag_noise=1, gps_pos_noise=1, gps_pos_corr=1,
+             gps_vel_noise=1, gps_vel_corr=1, gps_nsat=1, gps_delay_us=1, geo=1)
+#: the aiding sensors' counters (int64): each one's next row of its noise block, the GPS
+#: queue's head and length, GPS solutions delivered, the last tick's NEW_* flags; then
+#: the sample periods [ticks] and the base rate [Hz]
+AIDN = layout("AidCount", baro_row=1, mag_row=1, gps_row=1, q_head=1, q_len=1,
+              delivered=1, flags=1, baro_every=1, mag_every=1, gps_every=1, rate=1)
+#: :func:`aid_kernel`'s flags: which sensor produced a reading this tick
+NEW_BARO, NEW_MAG, NEW_GPS = 1, 2, 4
+#: the barometer's state: pressure [Pa], temperature [°C], drift so far [Pa]
+BARO = layout("Baro", pa=1, temp_c=1, drift_pa=1)
+#: one GPS solution as a row (GpsReading's fields)
+GPSR = layout("GpsRow", time_us=1, lat_deg=1, lon_deg=1, alt_amsl_m=1, pos_ned_m=3,
+              vel_ned_m_s=3, fix_type=1, satellites=1, eph_m=1, epv_m=1, sacc_m_s=1,
+              hdop=1, vdop=1)
+#: the GPS' Gauss-Markov noise: position, velocity NED
+GM = layout("GpsNoise", pos_ned_m=3, vel_ned_m_s=3)
+#: samples per pre-drawn noise block of each aiding sensor (baro 51 s, mag 20 s, GPS 128 s)
+AID_BLOCK = 1024
+#: solutions the GPS queue holds (SIM_GPS_DELAY <= 0.5 s at 8 Hz: at most 5 in flight)
+GPS_QUEUE = 16
+
+
+@njit
+def _measure_gps(time_us, x, cfg, noise, row, gm, frame, q_t, q, cnt):
+    """One GPS solution of the true state ``x`` at ``time_us`` into the queue (delivered
+    SIM_GPS_DELAY later): the Gauss-Markov noise stepped on ``noise[row]``, PX4
+    sensor_gps_sim's accuracies, the geodetic position from the home frame."""
+    for i in range(3):
+        down = i == 2
+        gm[GM.pos_ned_m + i] = cfg[AID.gps_pos_corr] * gm[GM.pos_ned_m + i] + \
+            cfg[AID.gps_pos_noise] * noise[row, i] * (GPS_POS_NOISE_DOWN_FACTOR if down
+                                                      else 1.0)
+        gm[GM.vel_ned_m_s + i] = cfg[AID.gps_vel_corr] * gm[GM.vel_ned_m_s + i] + \
+            cfg[AID.gps_vel_noise] * noise[row, 3 + i] * (GPS_VEL_NOISE_DOWN_FACTOR if down
+                                                          else 1.0)
+    slot = (cnt[AIDN.q_head] + cnt[AIDN.q_len]) % q_t.shape[0]
+    r = q[slot]
+    for i in range(3):
+        r[GPSR.pos_ned_m + i] = x[STATE.pos_ned_m + i] + gm[GM.pos_ned_m + i]
+        r[GPSR.vel_ned_m_s + i] = x[STATE.vel_ned_m_s + i] + gm[GM.vel_ned_m_s + i]
+    n, e, d = r[GPSR.pos_ned_m], r[GPSR.pos_ned_m + 1], r[GPSR.pos_ned_m + 2]
+    if cfg[AID.geo] > 0.5:
+        lat, lon, alt = ned_to_geodetic(n, e, d, frame)
+    else:
+        lat, lon, alt = cfg[AID.home_lat], cfg[AID.home_lon], cfg[AID.home_alt] - d
+    nsat = cfg[AID.gps_nsat]
+    fix = nsat >= 4.0
+    r[GPSR.time_us] = time_us
+    r[GPSR.lat_deg], r[GPSR.lon_deg], r[GPSR.alt_amsl_m] = lat, lon, alt
+    r[GPSR.fix_type], r[GPSR.satellites] = 3.0 if fix else 0.0, nsat
+    r[GPSR.eph_m] = GPS_EPH_M if fix else 100.0
+    r[GPSR.epv_m] = GPS_EPV_M if fix else 100.0
+    r[GPSR.sacc_m_s] = GPS_SACC_M_S if fix else 100.0
+    r[GPSR.hdop] = GPS_HDOP if fix else 100.0
+    r[GPSR.vdop] = GPS_VDOP if fix else 100.0
+    q_t[slot] = time_us + int(cfg[AID.gps_delay_us])
+    cnt[AIDN.q_len] += 1
+
+
+@njit
+def aid_kernel(tick, x, cfg, cnt, field, frame, baro, mag, gm, noise_b, noise_m, noise_g,
+               q_t, q, last):
+    """The barometer, magnetometer and GPS at base tick ``tick`` on the true state ``x``
+    (each at its rate, :data:`AIDN`), then the GPS solutions due delivered into ``last``.
+    Returns the NEW_* flags (also in ``cnt[AIDN.flags]``). Each sensor's noise block
+    must have a row left when it samples (:meth:`Sensors.sample` draws the next block
+    first; a compiled segment ends before: :meth:`Sensors.kernel_samples`).
+
+    - baro: the ISA pressure at the true altitude AMSL plus white noise and the drift;
+    - mag: ``Rᵀ(q) m_ned`` plus white noise (z 1.5x);
+    - GPS: :func:`_measure_gps`, delivered at the first tick at or after its time."""
+    time_us = tick * 1_000_000 // cnt[AIDN.rate]
+    flags = 0
+    if tick % cnt[AIDN.baro_every] == 0:
+        alt = cfg[AID.home_alt] - x[STATE.pos_ned_m + 2]
+        baro[BARO.drift_pa] += cfg[AID.baro_drift_step]
+        row = cnt[AIDN.baro_row]
+        baro[BARO.pa] = isa_pressure_pa(alt) + cfg[AID.baro_noise] * noise_b[row] + \
+            baro[BARO.drift_pa]
+        baro[BARO.temp_c] = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
+        cnt[AIDN.baro_row] = row + 1
+        flags |= NEW_BARO
+    if tick % cnt[AIDN.mag_every] == 0:
+        q0 = STATE.q_frd_to_ned
+        r = to_dcm(x[q0:q0 + 4])
+        row = cnt[AIDN.mag_row]
+        sigma = cfg[AID.mag_noise]
+        for i in range(3):  # R(q)ᵀ m: the body reading of the earth field
+            m = r[0, i] * field[0] + r[1, i] * field[1] + r[2, i] * field[2]
+            mag[i] = m + noise_m[row, i] * (MAG_NOISE_Z_FACTOR * sigma if i == 2 else sigma)
+        cnt[AIDN.mag_row] = row + 1
+        flags |= NEW_MAG
+    if cnt[AIDN.gps_every] > 0 and tick % cnt[AIDN.gps_every] == 0:  # (0: measured
+        row = cnt[AIDN.gps_row]                                          # elsewhere)
+        _measure_gps(time_us, x, cfg, noise_g, row, gm, frame, q_t, q, cnt)
+        cnt[AIDN.gps_row] = row + 1
+    while cnt[AIDN.q_len] > 0 and q_t[cnt[AIDN.q_head]] <= time_us:
+        head = cnt[AIDN.q_head]
+        for i in range(GPSR.size):
+            last[i] = q[head, i]
+        cnt[AIDN.q_head] = (head + 1) % q_t.shape[0]
+        cnt[AIDN.q_len] -= 1
+        cnt[AIDN.delivered] += 1
+        flags |= NEW_GPS
+    cnt[AIDN.flags] = flags
+    return flags
+
+
+def _reading(row) -> GpsReading:
+    """A GPS row (:data:`GPSR`) as the receiver's report."""
+    return GpsReading(
+        time_us=int(row[GPSR.time_us]), lat_deg=float(row[GPSR.lat_deg]),
+        lon_deg=float(row[GPSR.lon_deg]), alt_amsl_m=float(row[GPSR.alt_amsl_m]),
+        pos_ned_m=row[GPSR.pos_ned_m:GPSR.pos_ned_m + 3].copy(),
+        vel_ned_m_s=row[GPSR.vel_ned_m_s:GPSR.vel_ned_m_s + 3].copy(),
+        fix_type=int(row[GPSR.fix_type]), satellites=int(row[GPSR.satellites]),
+        eph_m=float(row[GPSR.eph_m]), epv_m=float(row[GPSR.epv_m]),
+        sacc_m_s=float(row[GPSR.sacc_m_s]), hdop=float(row[GPSR.hdop]),
+        vdop=float(row[GPSR.vdop]))
+
+
 class Sensors:
     """The vehicle's sensors, sampled from the plant's true state.
 
@@ -242,12 +370,16 @@ class Sensors:
         IMU rate (every base tick).
     home : (lat_deg, lon_deg, alt_amsl_m)
     to_geodetic : callable(pos_ned_m) -> (lat, lon, alt)
-        The home frame's geodesy (the GPS reports latitude/longitude).
+        The home frame's geodesy (the GPS reports latitude/longitude). A
+        ``fc.geo.LocalFrame``'s ``to_geodetic`` is computed in the kernels on its frame
+        array (``geo_frame``: the same closed form); another callable is called per fix.
+    geo_frame : ndarray, optional
+        The home frame's array (sim/geodesy.py make_frame) instead of ``to_geodetic``.
     """
 
     def __init__(self, airframe, values: dict, seed: int = 0,
                  base_rate_hz: int = 1000, home=(47.397742, 8.545594, 488.0),
-                 to_geodetic=None):
+                 to_geodetic=None, geo_frame=None):
         missing = SENSOR_PARAM.keys() - values.keys()
         if missing:
             raise ValueError(f"Sensors: no value for {', '.join(sorted(missing))}")
@@ -256,6 +388,15 @@ class Sensors:
         self.dt_s = 1.0 / self.base_rate_hz
         self.home = tuple(float(v) for v in home)
         self.to_geodetic = to_geodetic
+        if geo_frame is None and getattr(to_geodetic, "__name__", None) == "to_geodetic":
+            # a LocalFrame's method: its frame array, for the kernels
+            geo_frame = getattr(getattr(to_geodetic, "__self__", None), "frame", None)
+        if geo_frame is not None:
+            geo_frame = np.ascontiguousarray(geo_frame, dtype=np.float64)
+            self.to_geodetic = None  # (the kernels convert on the frame)
+        #: another geodesy, called in Python per fix (a compiled segment ends before)
+        self._geo_call = self.to_geodetic
+        self._frame = np.zeros(12) if geo_frame is None else geo_frame
         self._p = pack_params(airframe)
         self._env = np.zeros(ENV_SIZE)  # still air, no external force
         self._no_prev = np.zeros(0)  # "no previous state": the kernel's specific force
@@ -270,30 +411,77 @@ class Sensors:
             rng_bias.normal(0.0, self.values["gyro_bias_on"], 3),
             rng_bias.normal(0.0, self.values["accel_bias_on"], 3)])
         self._cfg = np.zeros(_CFG.size)
+        ticks = self.base_rate_hz
+        #: the aiding sensors' constants, counters and periods (AID, AIDN)
+        self._aid = np.zeros(AID.size)
+        self._aidn = np.zeros(AIDN.size, dtype=np.int64)
+        n = self._aidn
+        n[AIDN.baro_every] = max(1, ticks // BARO_RATE_HZ)
+        n[AIDN.mag_every] = max(1, ticks // MAG_RATE_HZ)
+        n[AIDN.gps_every] = max(1, ticks // GPS_RATE_HZ)
+        n[AIDN.rate] = ticks
+        # the blocks are drawn when first needed (the same numbers as one draw per sample)
+        n[AIDN.baro_row] = n[AIDN.mag_row] = n[AIDN.gps_row] = AID_BLOCK
+        self._noise_b = np.zeros(AID_BLOCK)
+        self._noise_m = np.zeros((AID_BLOCK, 3))
+        self._noise_g = np.zeros((AID_BLOCK, 6))
         self._apply()
         self._noise = self._rng_imu.standard_normal((_NOISE_BLOCK, 12))
         self._row = 0
         self.imu = np.zeros(IMU.size)  # the latest [gyro FRD rad/s, accel FRD m/s^2]
         self.field_ned_gauss = earth_field_ned_gauss(*self.home)
-        self.mag_frd_gauss = np.zeros(3)
-        self.baro_pa = isa_pressure_pa(self.home[2])
-        self.baro_temp_c = ISA_T0_K - ISA_LAPSE_K_M * self.home[2] - 273.15
-        self._baro_drift_pa = 0.0
-        self._gps_pos_noise = np.zeros(3)
-        self._gps_vel_noise = np.zeros(3)
-        self._gps_queue: deque[tuple[int, GpsReading]] = deque()
-        self.gps: GpsReading | None = None  # the latest delivered
+        self.mag_frd_gauss = np.zeros(3)  # (written in place by the kernel)
+        self._baro = np.zeros(BARO.size)  # pressure, temperature, drift
+        self._baro[BARO.pa] = isa_pressure_pa(self.home[2])
+        self._baro[BARO.temp_c] = ISA_T0_K - ISA_LAPSE_K_M * self.home[2] - 273.15
+        self._gm = np.zeros(GM.size)  # the GPS' Gauss-Markov noise
+        #: the GPS solutions measured, not yet delivered: a ring of rows (GPSR) and their
+        #: delivery times [µs]; the latest delivered one's row
+        self._gps_q_t = np.zeros(GPS_QUEUE, dtype=np.int64)
+        self._gps_q = np.zeros((GPS_QUEUE, GPSR.size))
+        self._gps_last = np.zeros(GPSR.size)
+        self._gps_obj: GpsReading | None = None
+        self._gps_n = 0  # the delivery count _gps_obj is of
         self.tick = 0
-        ticks = self.base_rate_hz
-        self._baro_every = max(1, ticks // BARO_RATE_HZ)
-        self._mag_every = max(1, ticks // MAG_RATE_HZ)
-        self._gps_every = max(1, ticks // GPS_RATE_HZ)
+        self._baro_every = int(n[AIDN.baro_every])
+        self._mag_every = int(n[AIDN.mag_every])
+        self._gps_every = int(n[AIDN.gps_every])
         # which sensor produced a sample this tick (SCALED_IMU etc. send the latest)
         self.new_baro = self.new_mag = self.new_gps = False
         #: injected failures: sensor name ("gyro", "accel", "mag", "baro", "gps") -> type
         self.failures: dict[str, int] = {}
         self._stuck: dict[str, object] = {}
         self._rng_fail = np.random.Generator(np.random.PCG64(self.seed + 0x5EED))
+
+    # -- the readings the kernels keep in arrays ------------------------------------------
+    @property
+    def baro_pa(self) -> float:
+        return float(self._baro[BARO.pa])
+
+    @baro_pa.setter
+    def baro_pa(self, value: float) -> None:
+        self._baro[BARO.pa] = value
+
+    @property
+    def baro_temp_c(self) -> float:
+        return float(self._baro[BARO.temp_c])
+
+    @property
+    def gps(self) -> GpsReading | None:
+        """The latest delivered GPS solution (None before the first)."""
+        n = int(self._aidn[AIDN.delivered])
+        if n != self._gps_n:
+            self._gps_obj, self._gps_n = _reading(self._gps_last), n
+        return self._gps_obj
+
+    @gps.setter
+    def gps(self, reading: GpsReading | None) -> None:  # (failure injection)
+        self._gps_obj, self._gps_n = reading, int(self._aidn[AIDN.delivered])
+
+    @property
+    def gps_delivered(self) -> int:
+        """GPS solutions delivered so far."""
+        return int(self._aidn[AIDN.delivered])
 
     def fail(self, name: str, ftype: int) -> None:
         """Inject (or with FAIL_OK clear) a failure of one sensor: off (no samples; the
@@ -320,6 +508,17 @@ class Sensors:
         c[_CFG.an], c[_CFG.arw], c[_CFG.atau] = \
             v["accel_noise"], v["accel_bias_rw"], v["accel_bias_tau"]
         c[_CFG.dt] = self.dt_s
+        a = self._aid
+        a[AID.home_lat], a[AID.home_lon], a[AID.home_alt] = self.home
+        a[AID.baro_noise] = v["baro_noise"]
+        a[AID.baro_drift_step] = v["baro_drift"] * int(self._aidn[AIDN.baro_every]) * \
+            self.dt_s
+        a[AID.mag_noise] = v["mag_noise"]
+        a[AID.gps_pos_noise], a[AID.gps_pos_corr] = v["gps_pos_noise"], v["gps_pos_corr"]
+        a[AID.gps_vel_noise], a[AID.gps_vel_corr] = v["gps_vel_noise"], v["gps_vel_corr"]
+        a[AID.gps_nsat] = int(v["gps_nsat"])
+        a[AID.gps_delay_us] = int(round(v["gps_delay"] * 1e6))
+        a[AID.geo] = 0.0 if self._geo_call is not None or not self._frame.any() else 1.0
 
     # -- sampling ------------------------------------------------------------------------
     def sample(self, state: np.ndarray, env: np.ndarray | None = None,
@@ -342,54 +541,125 @@ class Sensors:
                     self._env if env is None else env, self._cfg, self._noise, self._row,
                     self.imu_bias, self.imu)
         self._row += 1
-        self.new_baro = tick % self._baro_every == 0
-        if self.new_baro:
-            self._sample_baro(state)
-        self.new_mag = tick % self._mag_every == 0
-        if self.new_mag:
-            self._sample_mag(state)
-        if tick % self._gps_every == 0:
-            self._measure_gps(time_us, state)
-        q = self._gps_queue
-        self.new_gps = bool(q) and q[0][0] <= time_us
-        if self.new_gps:
-            while q and q[0][0] <= time_us:
-                self.gps = q.popleft()[1]
+        n = self._aidn
+        # the next block of a sensor's noise when it samples now and has used its block up
+        if n[AIDN.baro_row] == AID_BLOCK and tick % self._baro_every == 0:
+            self._noise_b[:] = self._rng_baro.standard_normal(AID_BLOCK)
+            n[AIDN.baro_row] = 0
+        if n[AIDN.mag_row] == AID_BLOCK and tick % self._mag_every == 0:
+            self._noise_m[:] = self._rng_mag.standard_normal((AID_BLOCK, 3))
+            n[AIDN.mag_row] = 0
+        gps_now = tick % self._gps_every == 0
+        if n[AIDN.gps_row] == AID_BLOCK and gps_now:
+            self._noise_g[:] = self._rng_gps.standard_normal((AID_BLOCK, 6))
+            n[AIDN.gps_row] = 0
+        if gps_now and self._geo_call is not None:  # another geodesy: measured here
+            self._measure_gps_python(time_us, state)
+            n[AIDN.gps_every] = 0  # (the kernel measures nothing now)
+        flags = aid_kernel(tick, state, self._aid, n, self.field_ned_gauss, self._frame,
+                           self._baro, self.mag_frd_gauss, self._gm, self._noise_b,
+                           self._noise_m, self._noise_g, self._gps_q_t, self._gps_q,
+                           self._gps_last)
+        n[AIDN.gps_every] = self._gps_every
+        self.new_baro = bool(flags & NEW_BARO)
+        self.new_mag = bool(flags & NEW_MAG)
+        self.new_gps = bool(flags & NEW_GPS)
         if self.failures:
             self._apply_failures()
         self.tick = tick + 1
 
+    def _measure_gps_python(self, time_us: int, state) -> None:
+        """The kernel's GPS measurement with a geodesy of the caller's (``to_geodetic``)."""
+        n = self._aidn
+        _measure_gps(time_us, state, self._aid, self._noise_g, n[AIDN.gps_row], self._gm,
+                     self._frame, self._gps_q_t, self._gps_q, n)
+        n[AIDN.gps_row] += 1
+        row = self._gps_q[(n[AIDN.q_head] + n[AIDN.q_len] - 1) % GPS_QUEUE]
+        lat, lon, alt = self._geo_call(row[GPSR.pos_ned_m:GPSR.pos_ned_m + 3].copy())
+        row[GPSR.lat_deg], row[GPSR.lon_deg], row[GPSR.alt_amsl_m] = lat, lon, alt
+
     # -- the compiled segment's part (fc/segment.py) ------------------------------------
     def imu_only_samples(self) -> int:
         """How many samples from now on are the IMU's alone: no baro, mag or GPS
-        measurement, no GPS delivery due, noise left in the block, no IMU failure. Those a
-        compiled segment takes (``_imu_kernel`` on :meth:`imu_kernel_arrays`, as
-        :meth:`sample`), the others are :meth:`sample`'s."""
-        f = self.failures
-        if f and ("gyro" in f or "accel" in f):  # (baro, mag, GPS failures act on theirs)
+        measurement, no GPS delivery due, noise left in the block, no IMU failure."""
+        if self._imu_failed():
             return 0
         t = self.tick
         n = min(-t % self._baro_every, -t % self._mag_every, -t % self._gps_every,
                 _NOISE_BLOCK - self._row)
-        q = self._gps_queue
-        if q and n:
-            # the first tick whose time (sample(): tick * 1e6 // rate, in µs) reaches the
-            # delivery: ceil(deliver_us * rate / 1e6)
-            first = -(-q[0][0] * self.base_rate_hz // 1_000_000)
-            n = min(n, max(0, first - t))
+        if n:
+            n = min(n, max(0, self.next_delivery_tick() - t))
         return n
+
+    def kernel_samples(self) -> int:
+        """How many samples from now on a compiled segment may take with the aiding
+        sensors in them (``_imu_kernel`` and :func:`aid_kernel` on
+        :meth:`kernel_arrays`, as :meth:`sample`): up to the first that needs Python, a
+        used-up noise block (IMU or an aiding sensor's), a GPS fix converted by another
+        geodesy; with a failure injected the IMU-only samples (:meth:`imu_only_samples`:
+        the failures act in Python)."""
+        if self.failures:
+            return self.imu_only_samples()
+        t = self.tick
+        n = _NOISE_BLOCK - self._row
+        a = self._aidn
+        for row, every in ((AIDN.baro_row, self._baro_every), (AIDN.mag_row, self._mag_every),
+                           (AIDN.gps_row, self._gps_every)):
+            # the first sample beyond the block: its tick is Python's (it draws the next)
+            first = t + (-t % every) + (AID_BLOCK - int(a[row])) * every
+            n = min(n, first - t)
+        if self._geo_call is not None:
+            n = min(n, -t % self._gps_every)
+        return n
+
+    def next_delivery_tick(self) -> int:
+        """The first tick (from now) at which a GPS solution is delivered."""
+        t, a, rate = self.tick, self._aidn, self.base_rate_hz
+        if a[AIDN.q_len]:
+            deliver_us = int(self._gps_q_t[a[AIDN.q_head]])
+        else:  # the next one measured
+            t_g = t + (-t % self._gps_every)
+            deliver_us = t_g * 1_000_000 // rate + int(self._aid[AID.gps_delay_us])
+        # the first tick whose time (tick * 1e6 // rate, in µs) reaches it
+        return max(t, -(-deliver_us * rate // 1_000_000))
+
+    def _imu_failed(self) -> bool:
+        f = self.failures
+        return bool(f) and ("gyro" in f or "accel" in f)
 
     def imu_kernel_arrays(self) -> tuple:
         """``_imu_kernel``'s arrays as :meth:`sample` passes them: the configuration, the
         noise block (its next row ``_row``), the bias (advanced in place), the output."""
         return self._cfg, self._noise, self.imu_bias, self.imu
 
-    def imu_only_done(self, samples: int, noise_row: int) -> None:
-        """``samples`` IMU-only samples (:meth:`imu_only_samples`) were taken elsewhere, up
-        to noise row ``noise_row``: the counters and flags as :meth:`sample` leaves them."""
+    def aid_kernel_arrays(self) -> tuple:
+        """:func:`aid_kernel`'s arrays after ``tick, x`` as :meth:`sample` passes them."""
+        return (self._aid, self._aidn, self.field_ned_gauss, self._frame, self._baro,
+                self.mag_frd_gauss, self._gm, self._noise_b, self._noise_m, self._noise_g,
+                self._gps_q_t, self._gps_q, self._gps_last)
+
+    def kernel_done(self, samples: int, noise_row: int, aiding: bool) -> None:
+        """``samples`` samples (:meth:`kernel_samples`, or :meth:`imu_only_samples`
+        without ``aiding``) were taken elsewhere, up to IMU noise row ``noise_row``: the
+        counters and flags as :meth:`sample` leaves them."""
         self._row = noise_row
         self.tick += samples
-        self.new_baro = self.new_mag = self.new_gps = False
+        flags = int(self._aidn[AIDN.flags]) if aiding and samples else 0
+        self.new_baro = bool(flags & NEW_BARO)
+        self.new_mag = bool(flags & NEW_MAG)
+        self.new_gps = bool(flags & NEW_GPS)
+
+    def imu_only_done(self, samples: int, noise_row: int) -> None:
+        """:meth:`kernel_done` of IMU-only samples."""
+        self.kernel_done(samples, noise_row, False)
+
+    def _geodetic(self, pos, g, shift) -> tuple[float, float, float]:
+        """The geodetic position of a shifted fix (failure injection)."""
+        if self._aid[AID.geo] > 0.5:
+            return ned_to_geodetic(float(pos[0]), float(pos[1]), float(pos[2]), self._frame)
+        if self._geo_call is not None:
+            return self._geo_call(pos)
+        return g.lat_deg, g.lon_deg, g.alt_amsl_m - shift[2]
 
     def _apply_failures(self) -> None:
         f, rng = self.failures, self._rng_fail
@@ -417,10 +687,9 @@ class Sensors:
             if kind == FAIL_OFF:
                 self.new_mag = False
             elif kind == FAIL_STUCK:
-                self.mag_frd_gauss = self._stuck["mag"].copy()
+                self.mag_frd_gauss[:] = self._stuck["mag"]
             elif kind == FAIL_GARBAGE:
-                self.mag_frd_gauss = self.mag_frd_gauss + \
-                    GARBAGE_MAG_GAUSS * rng.standard_normal(3)
+                self.mag_frd_gauss += GARBAGE_MAG_GAUSS * rng.standard_normal(3)
         kind = f.get("gps")
         if kind is not None and self.new_gps:
             g = self.gps
@@ -434,48 +703,9 @@ class Sensors:
                 shift = GARBAGE_GPS_M * rng.standard_normal(3) if kind == FAIL_GARBAGE \
                     else np.array([WRONG_GPS_M, 0.0, 0.0])
                 pos = g.pos_ned_m + shift
-                lat, lon, alt = self.to_geodetic(pos) if self.to_geodetic is not None else \
-                    (g.lat_deg, g.lon_deg, g.alt_amsl_m - shift[2])
+                lat, lon, alt = self._geodetic(pos, g, shift)
                 self.gps = GpsReading(**{**g.__dict__, "pos_ned_m": pos, "lat_deg": lat,
                                          "lon_deg": lon, "alt_amsl_m": alt})
-
-    def _sample_baro(self, state) -> None:
-        alt = self.home[2] - float(state[STATE.pos_ned_m + 2])
-        self._baro_drift_pa += self.values["baro_drift"] * self._baro_every * self.dt_s
-        noise = self.values["baro_noise"] * self._rng_baro.standard_normal()
-        self.baro_pa = isa_pressure_pa(alt) + noise + self._baro_drift_pa
-        self.baro_temp_c = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
-
-    def _sample_mag(self, state) -> None:
-        # R(q)^T m: body reading of the earth field
-        r = quat.to_dcm(np.asarray(state[S.q_frd_to_ned], dtype=np.float64))
-        sigma = self.values["mag_noise"]
-        self.mag_frd_gauss = r.T @ self.field_ned_gauss + \
-            self._rng_mag.standard_normal(3) * np.array([sigma, sigma, MAG_NOISE_Z_FACTOR * sigma])
-
-    def _measure_gps(self, time_us: int, state) -> None:
-        v = self.values
-        g = self._rng_gps.standard_normal(6)
-        self._gps_pos_noise = v["gps_pos_corr"] * self._gps_pos_noise + \
-            v["gps_pos_noise"] * g[:3] * np.array([1.0, 1.0, GPS_POS_NOISE_DOWN_FACTOR])
-        self._gps_vel_noise = v["gps_vel_corr"] * self._gps_vel_noise + \
-            v["gps_vel_noise"] * g[3:] * np.array([1.0, 1.0, GPS_VEL_NOISE_DOWN_FACTOR])
-        pos = np.array(state[S.pos_ned_m], dtype=float) + self._gps_pos_noise
-        vel = np.array(state[S.vel_ned_m_s], dtype=float) + self._gps_vel_noise
-        nsat = int(v["gps_nsat"])
-        fix = nsat >= 4
-        if self.to_geodetic is not None:
-            lat, lon, alt = self.to_geodetic(pos)
-        else:
-            lat, lon, alt = self.home[0], self.home[1], self.home[2] - pos[2]
-        reading = GpsReading(
-            time_us=time_us, lat_deg=lat, lon_deg=lon, alt_amsl_m=alt, pos_ned_m=pos,
-            vel_ned_m_s=vel, fix_type=3 if fix else 0, satellites=nsat,
-            eph_m=GPS_EPH_M if fix else 100.0, epv_m=GPS_EPV_M if fix else 100.0,
-            sacc_m_s=GPS_SACC_M_S if fix else 100.0, hdop=GPS_HDOP if fix else 100.0,
-            vdop=GPS_VDOP if fix else 100.0)
-        deliver_us = time_us + int(round(v["gps_delay"] * 1e6))
-        self._gps_queue.append((deliver_us, reading))
 
     # -- views -----------------------------------------------------------------------------
     @property
