@@ -623,6 +623,19 @@ class Sensors:
         # the first tick whose time (tick * 1e6 // rate, in µs) reaches it
         return max(t, -(-deliver_us * rate // 1_000_000))
 
+    def fixes_good(self, min_satellites: float, max_eph_m: float) -> bool:
+        """Whether the solutions queued and those measured from now on (until a constant
+        changes) all have a 3D fix, at least ``min_satellites`` and eph at most
+        ``max_eph_m`` (the EKF's requirements)."""
+        a = self._aidn
+        rows = [self._gps_q[(int(a[AIDN.q_head]) + i) % GPS_QUEUE]
+                for i in range(int(a[AIDN.q_len]))]
+        nsat = self._aid[AID.gps_nsat]
+        fix = nsat >= 4.0
+        good = fix and nsat >= min_satellites and GPS_EPH_M <= max_eph_m
+        return good and all(r[GPSR.fix_type] >= 3 and r[GPSR.satellites] >= min_satellites
+                            and r[GPSR.eph_m] <= max_eph_m for r in rows)
+
     def _imu_failed(self) -> bool:
         f = self.failures
         return bool(f) and ("gyro" in f or "accel" in f)

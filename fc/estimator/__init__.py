@@ -19,11 +19,12 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from fc.estimator.ekf import ERR, ES, Ekf
+from fc.estimator.ekf import ERR, ES, Ekf, fuse_baro_kernel, fuse_gps_kernel, fuse_mag_kernel
 from fc.estimator.wind import WindEstimator
 from sim._jit import njit
+from sim.geodesy import geodetic_to_ned
 from sim.layout import IMU_SLICES
-from sim.sensors import GpsReading, Sensors, isa_altitude_m
+from sim.sensors import BARO, GPSR, NEW_BARO, NEW_GPS, NEW_MAG, GpsReading, Sensors, isa_altitude_m
 
 #: FC_EST_TYPE values
 TRUTH, EKF = 0, 1
@@ -87,6 +88,30 @@ def _diverged(nom, p_mat, pos_innov, vel_innov, hgt_innov):
         if _beyond(sd, DIVERGED_POS_SD_M if k == 0 else DIVERGED_VEL_SD_M_S):
             return True
     return False
+
+
+@njit
+def fuse_aiding(flags, now_us, baro, mag, gps_row, home_alt_m, frame, p_mat, dx, nom, hist,
+                hist_t, stat, rejected, gps_t, fprm, field, recv, delivered):
+    """:meth:`EkfEstimator.update`'s fusions of a tick's aiding readings (the NEW_* flags
+    of sim.sensors.aid_kernel) with no sensor blocked and a good fix held: the baro
+    height, the magnetic heading, the GPS solution delivered (``gps_row``, its position
+    from the home frame ``frame``; ``recv`` gets the delivery count ``delivered``). The
+    compiled segment's (fc/segment.py); the Python path calls the same fusion kernels."""
+    if flags & NEW_BARO:
+        fuse_baro_kernel(p_mat, dx, nom, hist, stat, rejected, fprm,
+                         isa_altitude_m(baro[BARO.pa]) - home_alt_m)
+    if flags & NEW_MAG:
+        fuse_mag_kernel(p_mat, dx, nom, hist, stat, rejected, fprm, mag, field)
+    if flags & NEW_GPS:
+        pos = np.empty(3)
+        geodetic_to_ned(gps_row[GPSR.lat_deg], gps_row[GPSR.lon_deg],
+                        gps_row[GPSR.alt_amsl_m], frame, pos)
+        v = GPSR.vel_ned_m_s
+        fuse_gps_kernel(p_mat, dx, nom, hist, hist_t, stat, rejected, gps_t, fprm, now_us,
+                        pos, gps_row[v:v + 3], int(gps_row[GPSR.time_us]),
+                        gps_row[GPSR.eph_m], gps_row[GPSR.sacc_m_s], gps_row[GPSR.epv_m])
+        recv[0] = delivered
 
 
 @runtime_checkable
@@ -165,7 +190,11 @@ class EkfEstimator:
         self.wind = WindEstimator(self.ekf, params, imu_dt_s)
         self.out = self.ekf.out
         self.have_fix = False
-        self.gps: GpsReading | None = None
+        self._gps_obj: GpsReading | None = None  # the latest GPS solution received,
+        self._gps_at = 0  # of this delivery count (Sensors.gps_delivered)
+        #: the delivery count of the latest received (a compiled segment's fuse_aiding
+        #: writes it: the sensors' latest then)
+        self.received = np.zeros(1, dtype=np.int64)
         self.blocked: set[str] = set()  # aiding sensors cut by failure injection
         self._align_sum = np.zeros(6)  # [accel FRD (3), mag FRD (3)]
         self._align_n = [0, 0]
@@ -196,8 +225,25 @@ class EkfEstimator:
             self._gps(s.gps)
         return self.out
 
+    @property
+    def gps(self) -> GpsReading | None:
+        """The latest GPS solution received (GPS_RAW_INT), None before the first."""
+        n = int(self.received[0])
+        if n != self._gps_at:  # received in a compiled segment: the sensors' latest
+            self._gps_obj, self._gps_at = self.sensors.gps, n
+        return self._gps_obj
+
+    def fixes_fused(self) -> bool:
+        """Whether every GPS solution the sensors will deliver until a parameter changes
+        is fused as :meth:`_gps` fuses a good fix after the first (a fix held, no sensor
+        blocked, each solution good enough): a compiled segment's condition for them."""
+        p = self.ekf.p
+        return self.have_fix and not self.blocked and \
+            self.sensors.fixes_good(p["EKF2_REQ_NSATS"], p["EKF2_REQ_EPH"])
+
     def _gps(self, g) -> None:
-        self.gps = g
+        self._gps_obj = g
+        self._gps_at = self.received[0] = self.sensors.gps_delivered
         p = self.ekf.p
         ok = g.fix_type >= 3 and g.satellites >= p["EKF2_REQ_NSATS"] and \
             g.eph_m <= p["EKF2_REQ_EPH"]

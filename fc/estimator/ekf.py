@@ -263,7 +263,7 @@ def inject(nom, dx):
 
 @njit
 def fuse_inject(p_mat, dx, nom, hist, h_mat, innov, var, gate):
-    """:meth:`Ekf._fuse` after its bookkeeping, in one call: :func:`fuse`, then (accepted)
+    """:func:`_fuse_kind` after its bookkeeping, in one call: :func:`fuse`, then (accepted)
     the correction added to the delayed-GPS history too (so the next delayed innovation
     is taken against the corrected past, as if it had been fused then) and injected
     (:func:`inject`); rejected, ``dx`` is zeroed. Returns the largest test ratio."""
@@ -282,18 +282,138 @@ def fuse_inject(p_mat, dx, nom, hist, h_mat, innov, var, gate):
     return ratio
 
 
-def mag_heading_innovation(q, mag_frd, field_ned, noise_gauss):
-    """(heading innovation [rad], its variance, H on δθ): with ``q = exp(δθ) ⊗ q̂`` the body
-    field rotated by R̂ is ``m − δθ × m``; its heading is short of the earth field's by
-    ``δθ_z − (m_x m_z δθ_x + m_y m_z δθ_y) / m_h²`` to first order."""
-    m = to_dcm(np.asarray(q, float)) @ np.asarray(mag_frd, float)
-    nu = math.atan2(field_ned[1], field_ned[0]) - math.atan2(m[1], m[0])
+#: the fusions' status (``Ekf.status``): each kind's last test ratio, then its last
+#: innovations (against the nominal state, before the fusion) as ESTIMATOR_STATUS, the
+#: preflight and the health checks read them (``Ekf.test_ratio``, ``Ekf.innov``)
+STAT = layout("EkfStatus", ratio_pos=1, ratio_vel=1, ratio_hgt=1, ratio_mag=1,
+              innov_pos=3, innov_vel=3, innov_hgt=1, innov_mag=1)
+#: the kinds of fusion (``Ekf.rejected`` counts per kind, STAT's ratio of each)
+KIND_POS, KIND_VEL, KIND_HGT, KIND_MAG = 0, 1, 2, 3
+KINDS = ("pos", "vel", "hgt", "mag")
+_INNOV_AT = (STAT.innov_pos, STAT.innov_vel, STAT.innov_hgt, STAT.innov_mag)
+#: the fusions' parameters (``Ekf.fprm``, from EKF2_*: set_params)
+FPRM = layout("FuseParams", gps_v_noise=1, gps_p_noise=1, gps_v_gate=1, gps_p_gate=1,
+              baro_noise=1, baro_gate=1, mag_noise=1, mag_gate=1)
+#: GPS fusion times (``Ekf.gps_t``, µs; -1: never): first fused (of the current run of
+#: fusions), last fused
+GPS_T = layout("GpsTimes", fused_since=1, last_fused=1)
+
+
+@njit
+def _fuse_kind(kind, p_mat, dx, nom, hist, stat, rejected, h_mat, innov, var, gate):
+    """:func:`fuse_inject` with the bookkeeping of one kind: its innovations and test
+    ratio into ``stat``, a rejection counted. Returns whether it was fused."""
+    at = _INNOV_AT[kind]
+    for i in range(innov.shape[0]):
+        stat[at + i] = innov[i]
+    ratio = fuse_inject(p_mat, dx, nom, hist, h_mat, innov, var, gate)
+    stat[kind] = ratio  # (STAT's ratios are at the kinds' indices)
+    if ratio > 1.0:
+        rejected[kind] += 1
+        return False
+    return True
+
+
+@njit
+def fuse_baro_kernel(p_mat, dx, nom, hist, stat, rejected, fprm, height_m):
+    """:meth:`Ekf.fuse_baro`: the baro height above home [m] (up) against ``−p_down``."""
+    h = np.zeros((1, ERR.size))
+    h[0, ERR.pos_ned_m + 2] = -1.0  # up = -down
+    innov = np.empty(1)
+    innov[0] = height_m + nom[NOM.pos_ned_m + 2]
+    var = np.empty(1)
+    var[0] = fprm[FPRM.baro_noise] ** 2
+    return _fuse_kind(KIND_HGT, p_mat, dx, nom, hist, stat, rejected, h, innov, var,
+                      fprm[FPRM.baro_gate])
+
+
+@njit
+def mag_heading_innovation(q, mag_frd, field_ned, noise_gauss, h_th):
+    """(heading innovation [rad], its variance); ``h_th`` gets H on δθ: with
+    ``q = exp(δθ) ⊗ q̂`` the body field rotated by R̂ is ``m − δθ × m``; its heading is
+    short of the earth field's by ``δθ_z − (m_x m_z δθ_x + m_y m_z δθ_y) / m_h²`` to first
+    order."""
+    r = to_dcm(q)
+    m0 = r[0, 0] * mag_frd[0] + r[0, 1] * mag_frd[1] + r[0, 2] * mag_frd[2]
+    m1 = r[1, 0] * mag_frd[0] + r[1, 1] * mag_frd[1] + r[1, 2] * mag_frd[2]
+    nu = math.atan2(field_ned[1], field_ned[0]) - math.atan2(m1, m0)
     nu = (nu + math.pi) % (2.0 * math.pi) - math.pi
-    mx, my, mz = field_ned
+    mx, my, mz = field_ned[0], field_ned[1], field_ned[2]
     h2 = mx * mx + my * my
     # tilting the estimate about x/y moves the vertical field into the horizontal plane
-    h_th = np.array([-mx * mz / h2, -my * mz / h2, 1.0])
-    return nu, noise_gauss * noise_gauss / h2, h_th
+    h_th[0], h_th[1], h_th[2] = -mx * mz / h2, -my * mz / h2, 1.0
+    return nu, noise_gauss * noise_gauss / h2
+
+
+@njit
+def fuse_mag_kernel(p_mat, dx, nom, hist, stat, rejected, fprm, mag_frd, field_ned):
+    """:meth:`Ekf.fuse_mag`: the magnetic heading (:func:`mag_heading_innovation`)."""
+    q0 = NOM.q_frd_to_ned
+    h = np.zeros((1, ERR.size))
+    h_th = np.empty(3)
+    innov = np.empty(1)
+    var = np.empty(1)
+    innov[0], var[0] = mag_heading_innovation(nom[q0:q0 + 4], mag_frd, field_ned,
+                                              fprm[FPRM.mag_noise], h_th)
+    for i in range(3):
+        h[0, ERR.rot_ned_rad + i] = h_th[i]
+    return _fuse_kind(KIND_MAG, p_mat, dx, nom, hist, stat, rejected, h, innov, var,
+                      fprm[FPRM.mag_gate])
+
+
+@njit
+def _past(nom, hist_t, hist, now_us, time_us, out):
+    """Nominal [vel, pos] (HIST) at the latest step not after ``time_us``; now's if none
+    kept or ``time_us`` is not in the past."""
+    best, at = -1, -1
+    if time_us < now_us:
+        for i in range(hist_t.shape[0]):
+            t = hist_t[i]
+            if 0 <= t <= time_us and t > best:
+                best, at = t, i
+    for j in range(3):
+        if at < 0:
+            out[HIST.vel_ned_m_s + j] = nom[NOM.vel_ned_m_s + j]
+            out[HIST.pos_ned_m + j] = nom[NOM.pos_ned_m + j]
+        else:
+            out[HIST.vel_ned_m_s + j] = hist[at, HIST.vel_ned_m_s + j]
+            out[HIST.pos_ned_m + j] = hist[at, HIST.pos_ned_m + j]
+
+
+@njit
+def fuse_gps_kernel(p_mat, dx, nom, hist, hist_t, stat, rejected, gps_t, fprm, now_us,
+                    pos_ned_m, vel_ned_m_s, measured_us, eph_m, sacc_m_s, epv_m):
+    """:meth:`Ekf.fuse_gps`: velocity, then position, against the nominal state of
+    ``measured_us`` (the history), the correction applied now (``now_us``). Returns
+    whether both were fused (then the fusion times ``gps_t`` move)."""
+    var_v = max(fprm[FPRM.gps_v_noise], sacc_m_s) ** 2
+    var_p = max(fprm[FPRM.gps_p_noise], eph_m) ** 2
+    var_h = max(epv_m, GPS_VERT_FACTOR * fprm[FPRM.gps_p_noise]) ** 2
+    past = np.empty(HIST.size)
+    ok = True
+    for k in range(2):  # velocity, then position
+        vel = k == 0
+        _past(nom, hist_t, hist, now_us, measured_us, past)  # (the first fusion moved it)
+        h = np.zeros((3, ERR.size))
+        innov = np.empty(3)
+        var = np.empty(3)
+        for i in range(3):
+            h[i, (ERR.vel_ned_m_s if vel else ERR.pos_ned_m) + i] = 1.0
+            innov[i] = vel_ned_m_s[i] - past[HIST.vel_ned_m_s + i] if vel else \
+                pos_ned_m[i] - past[HIST.pos_ned_m + i]
+        if vel:
+            var[0], var[1], var[2] = var_v, var_v, var_v * GPS_VERT_FACTOR ** 2
+        else:
+            var[0], var[1], var[2] = var_p, var_p, var_h
+        fused = _fuse_kind(KIND_VEL if vel else KIND_POS, p_mat, dx, nom, hist, stat,
+                           rejected, h, innov, var,
+                           fprm[FPRM.gps_v_gate] if vel else fprm[FPRM.gps_p_gate])
+        ok = ok and fused
+    if ok:
+        if gps_t[GPS_T.fused_since] < 0:
+            gps_t[GPS_T.fused_since] = now_us
+        gps_t[GPS_T.last_fused] = now_us
+    return ok
 
 
 def initial_attitude(accel_frd, mag_frd, field_ned) -> np.ndarray:
@@ -348,18 +468,24 @@ class Ekf:
         self.out = np.zeros(STATE.size)
         self.out[STATE.q_frd_to_ned] = 1.0
         self.noise = np.zeros(4)
+        self.fprm = np.zeros(FPRM.size)  # the fusions' parameters (FPRM)
         #: predict_kernel's counters (PCOUNT): samples since the covariance step, samples
         #: per step, the history's next row
         self.count = np.zeros(PCOUNT.size, dtype=np.int64)
         self.set_params(self.p)
         self.time_us = 0
         self.aligned = False
-        self.gps_fused_since_us: int | None = None
-        self.last_gps_fuse_us: int | None = None
-        self.test_ratio = {"pos": 0.0, "vel": 0.0, "hgt": 0.0, "mag": 0.0}
-        self.rejected = {"pos": 0, "vel": 0, "hgt": 0, "mag": 0}
-        self.innov = {"pos": np.zeros(3), "vel": np.zeros(3), "hgt": np.zeros(1),
-                      "mag": np.zeros(3)}
+        #: the fusions' state for their kernels: test ratios and innovations (STAT),
+        #: rejections per kind (KINDS), GPS fusion times (GPS_T)
+        self.status = np.zeros(STAT.size)
+        self.rejected_n = np.zeros(len(KINDS), dtype=np.int64)
+        self.gps_t = np.full(GPS_T.size, -1, dtype=np.int64)
+        st = self.status
+        #: each kind's last innovations (views of ``status``)
+        self.innov = {"pos": st[STAT.innov_pos:STAT.innov_pos + 3],
+                      "vel": st[STAT.innov_vel:STAT.innov_vel + 3],
+                      "hgt": st[STAT.innov_hgt:STAT.innov_hgt + 1],
+                      "mag": st[STAT.innov_mag:STAT.innov_mag + 1]}
         self._hist_t = np.full(self.HISTORY, -1, dtype=np.int64)
         self._hist = np.zeros((self.HISTORY, HIST.size))
 
@@ -369,6 +495,34 @@ class Ekf:
                          self.p["EKF2_GYR_B_NOISE"], self.p["EKF2_ACC_B_NOISE"]]
         self.count[PCOUNT.every] = max(1, int(round(self.p["EKF2_PREDICT_US"] * 1e-6 /
                                                     self.imu_dt)))
+        p, f = self.p, self.fprm
+        f[FPRM.gps_v_noise], f[FPRM.gps_p_noise] = p["EKF2_GPS_V_NOISE"], p["EKF2_GPS_P_NOISE"]
+        f[FPRM.gps_v_gate], f[FPRM.gps_p_gate] = p["EKF2_GPS_V_GATE"], p["EKF2_GPS_P_GATE"]
+        f[FPRM.baro_noise], f[FPRM.baro_gate] = p["EKF2_BARO_NOISE"], p["EKF2_BARO_GATE"]
+        f[FPRM.mag_noise], f[FPRM.mag_gate] = p["EKF2_MAG_NOISE"], p["EKF2_MAG_GATE"]
+
+    # -- the fusions' status, as dicts and times ---------------------------------------
+    @property
+    def test_ratio(self) -> dict[str, float]:
+        """Each kind's last test ratio ``ν² / (gate² S)`` (above 1: rejected)."""
+        st = self.status
+        return {"pos": float(st[STAT.ratio_pos]), "vel": float(st[STAT.ratio_vel]),
+                "hgt": float(st[STAT.ratio_hgt]), "mag": float(st[STAT.ratio_mag])}
+
+    @property
+    def rejected(self) -> dict[str, int]:
+        """Measurements rejected by their gate, per kind."""
+        return dict(zip(KINDS, self.rejected_n.tolist(), strict=True))
+
+    @property
+    def gps_fused_since_us(self) -> int | None:
+        t = int(self.gps_t[GPS_T.fused_since])
+        return None if t < 0 else t
+
+    @property
+    def last_gps_fuse_us(self) -> int | None:
+        t = int(self.gps_t[GPS_T.last_fused])
+        return None if t < 0 else t
 
     @property
     def predict_every(self) -> int:
@@ -421,25 +575,11 @@ class Ekf:
 
     def _at(self, time_us: int) -> np.ndarray:
         """Nominal [vel, pos] at (the latest step not after) ``time_us``; now if none kept."""
-        ok = (self._hist_t >= 0) & (self._hist_t <= time_us)
-        if time_us >= self.time_us or not ok.any():
-            return np.concatenate([self.nom[NS.vel_ned_m_s], self.nom[NS.pos_ned_m]])  # HIST
-        i = int(np.argmax(np.where(ok, self._hist_t, -1)))
-        return self._hist[i]
+        out = np.empty(HIST.size)
+        _past(self.nom, self._hist_t, self._hist, self.time_us, time_us, out)
+        return out
 
-    # -- fusion --------------------------------------------------------------------------
-    def _fuse(self, kind: str, h_mat, innov, var, gate) -> bool:
-        innov = np.array(innov, float)
-        self.innov[kind] = innov.copy()
-        ratio = fuse_inject(self.P, self.dx, self.nom, self._hist,
-                            np.ascontiguousarray(h_mat, float), innov, np.asarray(var, float),
-                            float(gate))
-        self.test_ratio[kind] = ratio
-        if ratio > 1.0:
-            self.rejected[kind] += 1
-            return False
-        return True
-
+    # -- fusion (the kernels' bookkeeping: Ekf.status, rejected_n, gps_t) ------------------
     def fuse_gps(self, pos_ned_m, vel_ned_m_s, measured_us: int,
                  eph_m: float = 0.0, sacc_m_s: float = 0.0, epv_m: float = 0.0) -> bool:
         """GPS velocity, then position, measured at ``measured_us``. The noise is the larger
@@ -447,32 +587,16 @@ class Ekf:
         as EKF2: ``max(sacc, EKF2_GPS_V_NOISE)`` (vertical x1.5, gps_control.cpp),
         ``max(eph, EKF2_GPS_P_NOISE)`` and vertically ``max(epv, 1.5 EKF2_GPS_P_NOISE)``
         (gnss_height_control.cpp)."""
-        p = self.p
-        var_v = max(p["EKF2_GPS_V_NOISE"], sacc_m_s) ** 2
-        h_v = np.zeros((3, ERR.size))
-        h_v[:, ES.vel_ned_m_s] = np.eye(3)
-        past = self._at(measured_us)
-        ok_v = self._fuse("vel", h_v, np.asarray(vel_ned_m_s) - past[HS.vel_ned_m_s],
-                          [var_v, var_v, var_v * GPS_VERT_FACTOR**2], p["EKF2_GPS_V_GATE"])
-        var_p = max(p["EKF2_GPS_P_NOISE"], eph_m) ** 2
-        h_p = np.zeros((3, ERR.size))
-        h_p[:, ES.pos_ned_m] = np.eye(3)
-        past = self._at(measured_us)  # the velocity fusion moved the history
-        var_h = max(epv_m, GPS_VERT_FACTOR * p["EKF2_GPS_P_NOISE"]) ** 2
-        ok_p = self._fuse("pos", h_p, np.asarray(pos_ned_m) - past[HS.pos_ned_m],
-                          [var_p, var_p, var_h], p["EKF2_GPS_P_GATE"])
-        if ok_p and ok_v:
-            if self.gps_fused_since_us is None:
-                self.gps_fused_since_us = self.time_us
-            self.last_gps_fuse_us = self.time_us
-        return ok_p and ok_v
+        return bool(fuse_gps_kernel(
+            self.P, self.dx, self.nom, self._hist, self._hist_t, self.status,
+            self.rejected_n, self.gps_t, self.fprm, int(self.time_us),
+            np.asarray(pos_ned_m, dtype=np.float64), np.asarray(vel_ned_m_s, dtype=np.float64),
+            int(measured_us), float(eph_m), float(sacc_m_s), float(epv_m)))
 
     def fuse_baro(self, height_m: float) -> bool:
         """Baro height above home [m] (up)."""
-        h = np.zeros((1, ERR.size))
-        h[0, ERR.pos_ned_m + 2] = -1.0  # up = -down
-        return self._fuse("hgt", h, [height_m + self.nom[NOM.pos_ned_m + 2]],
-                          [self.p["EKF2_BARO_NOISE"] ** 2], self.p["EKF2_BARO_GATE"])
+        return bool(fuse_baro_kernel(self.P, self.dx, self.nom, self._hist, self.status,
+                                     self.rejected_n, self.fprm, float(height_m)))
 
     def fuse_mag(self, mag_frd_gauss) -> bool:
         """Magnetic heading (EKF2's EKF2_MAG_TYPE heading fusion): the body field rotated
@@ -480,11 +604,15 @@ class Ekf:
         field's. Heading only, so the magnetometer never corrects tilt (and, through the
         tilt-velocity correlation, velocity and position) but through the first-order
         coupling of a tilt error into the measured heading."""
-        innov, var, h_th = mag_heading_innovation(self.nom[NS.q_frd_to_ned], mag_frd_gauss,
-                                                  self.field, self.p["EKF2_MAG_NOISE"])
-        h = np.zeros((1, ERR.size))
-        h[0, ES.rot_ned_rad] = h_th
-        return self._fuse("mag", h, [innov], [var], self.p["EKF2_MAG_GATE"])
+        return bool(fuse_mag_kernel(self.P, self.dx, self.nom, self._hist, self.status,
+                                    self.rejected_n, self.fprm,
+                                    np.asarray(mag_frd_gauss, dtype=np.float64), self.field))
+
+    def fusion_arrays(self) -> tuple:
+        """The fusion kernels' arrays after ``P, dx, nom``: the history, its times, the
+        status, the rejections, the GPS times, the parameters, the earth field."""
+        return (self._hist, self._hist_t, self.status, self.rejected_n, self.gps_t,
+                self.fprm, self.field)
 
     # -- status ---------------------------------------------------------------------------
     def sd(self, block: slice) -> np.ndarray:
