@@ -45,7 +45,7 @@ import numpy as np
 
 from fc.control import lqr, quaternion
 from fc.control.setpoint import ControlOutput
-from fc.estimator import EkfEstimator
+from fc.estimator import EkfEstimator, fuse_aiding
 from fc.estimator.ekf import predict_kernel
 from fc.estimator.wind import accumulate, wind_step
 from fc.mixer import mix_kernel
@@ -54,7 +54,7 @@ from sim._jit import njit
 from sim.battery import drain, rotor_power_w
 from sim.layout import IMU, STATE
 from sim.quadrotor import N_RIGID, _check_inputs, _raise, _rk4
-from sim.sensors import _imu_kernel
+from sim.sensors import AIDN, _imu_kernel, aid_kernel
 
 #: what a row of the table does inside a segment
 ROW_PYTHON = -1  # no compiled form: the segment ends before it is due
@@ -79,8 +79,9 @@ _DOWN = STATE.pos_ned_m + 2
 _N = STATE.size
 _GYRO, _ACCEL = IMU.gyro_frd_rad_s, IMU.accel_frd_m_s2
 #: sens_i of the kernel: the IMU's next noise row, the samples per wind step (when the
-#: segment steps it; else beyond any segment)
-SENS_ROW, SENS_WIND_EVERY = 0, 1
+#: segment steps it; else beyond any segment), whether the aiding sensors sample and the
+#: EKF fuses them here (1) or their ticks are Python's (0)
+SENS_ROW, SENS_WIND_EVERY, SENS_AID = 0, 1, 2
 _NEVER = 2 ** 62
 
 
@@ -135,22 +136,34 @@ def _finish(tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_e
 @njit
 def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count):
     """The sensors row with the EKF at ``tick``, on the true state ``x`` (``x_prev``: the
-    state one tick earlier, or none): ``Sensors.sample``'s IMU sample, then
-    ``EkfEstimator.update``'s: ``Ekf.predict`` and ``WindEstimator.sample`` (its
+    state one tick earlier, or none): ``Sensors.sample``'s IMU sample and (with
+    ``sens_i[SENS_AID]``) its baro, mag and GPS samples and deliveries (``aid_kernel``),
+    then ``EkfEstimator.update``'s: ``Ekf.predict``, ``WindEstimator.sample`` (its
     ``accumulate`` and, every ``sens_i[SENS_WIND_EVERY]`` samples, ``wind_step`` on the
     mean, as ``WindEstimator.step`` runs it once started: the segment ends before a step
-    that would do more)."""
+    that would do more) and the fusions of the tick's readings (``fuse_aiding``)."""
     cfg, noise, bias, imu, nom, acc, est, p_mat, enoise, hist_t, hist, wsums, \
-        wx, wp, bias_ref, prm, innov, ratio, counts = ekf
+        wx, wp, bias_ref, prm, innov, ratio, counts, acfg, acnt, field, frame, baro, mag, \
+        gm, noise_b, noise_m, noise_g, q_t, q, last, dx, stat, rejected, gps_t, fprm, \
+        recv, est_frame, home_alt = ekf
     row = sens_i[SENS_ROW]
     _imu_kernel(x, x_prev, plant_p, env, cfg, noise, row, bias, imu)
     sens_i[SENS_ROW] = row + 1
+    flags = 0
+    if sens_i[SENS_AID]:
+        flags = aid_kernel(tick, x, acfg, acnt, field, frame, baro, mag, gm, noise_b,
+                           noise_m, noise_g, q_t, q, last)
+    now_us = tick * 1_000_000 // rate
     predict_kernel(nom, imu[_GYRO:_GYRO + 3], imu[_ACCEL:_ACCEL + 3], imu_dt, g, acc, est,
-                   p_mat, enoise, hist_t, hist, count, tick * 1_000_000 // rate)
+                   p_mat, enoise, hist_t, hist, count, now_us)
     n, ax, ay = accumulate(wsums, imu[_ACCEL], imu[_ACCEL + 1], sens_i[SENS_WIND_EVERY])
     if n:
         wind_step(wx, wp, nom, p_mat, bias_ref, ax, ay, n * imu_dt, prm, innov, ratio,
                   counts)
+    if flags:
+        fuse_aiding(flags, now_us, baro, mag, last, home_alt[0], est_frame, p_mat, dx, nom,
+                    hist, hist_t, stat, rejected, gps_t, fprm, field, recv,
+                    acnt[AIDN.delivered])
 
 
 @njit
@@ -304,6 +317,7 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
 
 
 _NO_WATCH = np.zeros(3)
+_NO_FRAME = np.zeros(12)  # an estimator's geodesy without a frame array (no GPS fused here)
 #: each argument's position in :func:`_segment_kernel`'s signature, by name (the one
 #: definition of the argument list :class:`CompiledSegment` fills: ``args[ARG.plant_p]``)
 ARG = SimpleNamespace(**{name: i for i, name in enumerate(
@@ -346,7 +360,7 @@ class CompiledSegment:
         self._python_rows: list = []
         self._sens_row = -1  # the sensors row when it is compiled (ROW_TRUTH or ROW_EKF)
         self._ekf = None  # the EkfEstimator whose row is compiled (ROW_EKF)
-        self._sens_i = np.zeros(2, dtype=np.int64)  # the kernel's sens_i (SENS_*)
+        self._sens_i = np.zeros(3, dtype=np.int64)  # the kernel's sens_i (SENS_*)
         self._quiet_rows: list = []
         self._compiled_rows: list = []
         self._args: list = [None] * len(vars(ARG))  # _segment_kernel's, in its order
@@ -440,7 +454,10 @@ class CompiledSegment:
             a[A.imu_dt], a[A.g] = float(ekf.imu_dt), float(ekf.g)
             a[A.sens_i], a[A.ekf_count] = self._sens_i, ekf.count
             self._ekf_arrays = (ekf.nom, ekf.acc, ekf.out, ekf.P, ekf.noise, ekf._hist_t,
-                                ekf._hist) + est.wind.kernel_arrays()
+                                ekf._hist) + est.wind.kernel_arrays() + \
+                self.sim.sensors.aid_kernel_arrays() + \
+                (ekf.dx, ekf.status, ekf.rejected_n, ekf.gps_t, ekf.fprm, est.received,
+                 getattr(est.geo, "frame", _NO_FRAME), np.array([float(est.home_alt_m)]))
         self._kinds_key = key
         self._entry_plant = None  # (the EKF may fly now, or not: _call looks again)
 
@@ -515,7 +532,18 @@ class CompiledSegment:
         est = self._ekf
         if est is not None and stop > tick0:  # the EKF row: Python's from the first
             if est.ekf.aligned:                  # sample that needs more
-                samples = sim.sensors.imu_only_samples()
+                sensors = sim.sensors
+                # the aiding sensors' ticks too, but with a failure injected or a sensor
+                # blocked (Python's), up to a GPS solution the EKF would not fuse as the
+                # kernel does (the first fix's reset, a bad fix)
+                aid = not sensors.failures and not est.blocked
+                if aid:
+                    samples = sensors.kernel_samples()
+                    if not est.fixes_fused():
+                        samples = min(samples, sensors.next_delivery_tick() - sensors.tick)
+                else:
+                    samples = sensors.imu_only_samples()
+                self._sens_i[SENS_AID] = aid
                 wind = est.wind
                 before = wind.samples_before_step()
                 wind_every = _NEVER  # (no wind step in the samples: the kernel never steps)
@@ -600,7 +628,7 @@ class CompiledSegment:
                 fc.est = out if last == tick0 + done else prev
             else:  # the sensors' and filters' counters as their Python methods leave them
                 samples = int(sens_i[SENS_ROW]) - row0
-                sensors.imu_only_done(samples, row0 + samples)
+                sensors.kernel_done(samples, row0 + samples, bool(sens_i[SENS_AID]))
                 est.ekf.time_us = fc.time_us
                 fc.est = est.out
         if att_ran:  # the output keeps views of att_out: the next call gets a fresh one

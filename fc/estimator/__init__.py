@@ -238,7 +238,7 @@ class EkfEstimator:
         is fused as :meth:`_gps` fuses a good fix after the first (a fix held, no sensor
         blocked, each solution good enough): a compiled segment's condition for them."""
         p = self.ekf.p
-        return self.have_fix and not self.blocked and \
+        return self.have_fix and not self.blocked and hasattr(self.geo, "frame") and \
             self.sensors.fixes_good(p["EKF2_REQ_NSATS"], p["EKF2_REQ_EPH"])
 
     def _gps(self, g) -> None:

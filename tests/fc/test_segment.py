@@ -14,6 +14,7 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from fc.clock import LockstepClock
+from fc.estimator import ALIGN_S
 from fc.lab.flight import FlightRecorder, fly_trajectory
 from fc.params import ParamStore, build_specs
 from fc.runner import Simulation, Touchdown
@@ -232,11 +233,13 @@ def test_a_mission_flown_by_the_navigator_free_running_as_per_tick():
 
 
 def test_an_ekf_flight_with_its_fusions_wind_filter_and_a_gps_failure_as_per_tick():
-    """FC_EST_TYPE 1: the sensors row's IMU sample, the EKF's prediction and the wind
-    filter's sums run in the segments, the baro, mag and GPS ticks and the wind filter's
-    steps in Python. Booted, refused before the EKF converged, armed from its preflight,
-    taken off into a steady wind (the wind filter fuses in the air), GPS off for 1 s and
-    back: the flight log, the filters' states and counters and the sensors' as per tick."""
+    """FC_EST_TYPE 1: the sensors row's IMU, baro, mag and GPS samples and deliveries, the
+    EKF's prediction and fusions (baro height, mag heading, GPS velocity and position)
+    and the wind filter run in the segments; the alignment, the first fix's reset and the
+    ticks with a failure injected in Python. Booted, refused before the EKF converged,
+    armed from its preflight, taken off into a steady wind (the wind filter fuses in the
+    air), GPS off for 1 s and back: the flight log, the filters' states, status and
+    counters and the sensors' as per tick."""
 
 
     sims = []
@@ -266,6 +269,15 @@ def test_an_ekf_flight_with_its_fusions_wind_filter_and_a_gps_failure_as_per_tic
         sims.append(sim)
     a, b = sims
     assert b.scheduler.segment_summary()["ticks"] > 0.5 * b.scheduler.tick
+    # the aiding ticks flew in the segments: beside the alignment's ticks (all Python),
+    # of the ~86 baro, mag and GPS ticks a second (20 + 50 + 8 measured, 8 delivered)
+    # fewer than 4 in 10 ran the sensors row in Python (those of the second with the GPS
+    # failure, and where another row's Python tick coincides); all of them did before
+    sensors_b = next(t for t in b.scheduler.tasks if t.spec.name == "sensors")
+    python_runs = sensors_b.runs - sensors_b.compiled_runs - ALIGN_S * b.base_rate_hz
+    seconds = b.scheduler.tick / b.base_rate_hz
+    assert python_runs < 0.4 * 86 * seconds, (python_runs, seconds)
+    assert b.sensors.gps_delivered > 8 * (seconds - 1.5)  # (before the failure, after)
     wa, wb = a.fc.estimator.wind, b.fc.estimator.wind
     assert wa.fused > 20  # the wind filter fused drag samples in the air
     ea, eb = a.fc.estimator.ekf, b.fc.estimator.ekf
@@ -278,8 +290,18 @@ def test_an_ekf_flight_with_its_fusions_wind_filter_and_a_gps_failure_as_per_tic
     assert np.array_equal(a.state, b.state) and np.array_equal(a.fc.est, b.fc.est)
     for x, y in ((ea.nom, eb.nom), (ea.P, eb.P), (ea.count, eb.count), (ea.acc, eb.acc),
                  (ea._hist, eb._hist), (ea._hist_t, eb._hist_t), (wa.x, wb.x), (wa.P, wb.P),
-                 (a.sensors.imu, b.sensors.imu), (a.sensors.imu_bias, b.sensors.imu_bias)):
+                 (a.sensors.imu, b.sensors.imu), (a.sensors.imu_bias, b.sensors.imu_bias),
+                 (ea.status, eb.status), (ea.rejected_n, eb.rejected_n), (ea.gps_t, eb.gps_t),
+                 (a.sensors._aidn, b.sensors._aidn), (a.sensors._baro, b.sensors._baro),
+                 (a.sensors.mag_frd_gauss, b.sensors.mag_frd_gauss),
+                 (a.sensors._gm, b.sensors._gm), (a.sensors._gps_last, b.sensors._gps_last),
+                 (a.fc.estimator.received, b.fc.estimator.received)):
         assert np.array_equal(x, y)
+    ga, gb = a.fc.estimator.gps, b.fc.estimator.gps
+    assert ga.time_us == gb.time_us and np.array_equal(ga.pos_ned_m, gb.pos_ned_m)
+    assert (ga.lat_deg, ga.lon_deg, ga.alt_amsl_m) == (gb.lat_deg, gb.lon_deg, gb.alt_amsl_m)
+    assert (a.sensors.new_baro, a.sensors.new_mag, a.sensors.new_gps) == \
+        (b.sensors.new_baro, b.sensors.new_mag, b.sensors.new_gps)
     assert (ea.time_us, wa.accumulated(), a.sensors.tick, a.sensors._row, a.fc.time_us) == \
         (eb.time_us, wb.accumulated(), b.sensors.tick, b.sensors._row, b.fc.time_us)
     assert [(t.spec.name, t.runs, t.next_tick) for t in a.scheduler.tasks] == \
