@@ -306,10 +306,12 @@ class Simulation:
         bursts = period is not None and getattr(clock, "ticks_per_wake", 1) > 1 and \
             hasattr(clock, "wakes_at")
         link = self.link if bursts else None
-        # the ticks of a wake-up after its first run back to back: those where only kernels
-        # are due as compiled segments too (bit for bit the same flight), up to the next
-        # wake-up, whose first tick is Python's (it reads the sockets); never a part of a
-        # tick, so every wake-up waits before its first tick's rows
+        # the ticks of a wake-up after its first run back to back, as compiled segments
+        # too (bit for bit the same flight), up to the next wake-up, whose first tick is
+        # Python's (it reads the sockets): whole ticks where only kernels are due, and of a
+        # tick with Python rows before the next wake-up the rows before its first Python one
+        # (its plant step then owed, as free-running). Never a part of a wake-up's first
+        # tick: every wake-up waits before its first tick's rows, with the last tick ended.
         segment = self._segment.run if bursts and self.compiled_segments and \
             until is None and hasattr(clock, "next_wake") else None
         if link is not None:
@@ -317,25 +319,41 @@ class Simulation:
             sends_before = clock.sends_at
             rate = self.base_rate_hz
             clock.sends_at = lambda n: link.telemetry_sends_at_us(n * 1_000_000 // rate)
+        owed = False  # as free-running: the last tick's rows ran, its plant step is owed
         try:
             while scheduler.tick < end_tick and not self.stop_requested:
                 if clock is None:
                     lateness = 0
                 else:
-                    if link is not None and clock.wakes_at(scheduler.tick):
-                        link.flush()
-                    lateness = clock.wait_tick(scheduler.tick)
-                    if segment is not None and not clock.wakes_at(scheduler.tick):
-                        wake = clock.next_wake(scheduler.tick, end_tick)
-                        row = segment(wake, None, False, False, lateness, period)
+                    now_tick = scheduler.tick
+                    wakes = clock.wakes_at(now_tick)
+                    if wakes:
+                        if owed:  # a wake-up's ticks are whole: the last one's end first
+                            self._finish_tick()
+                            owed = False
+                        if link is not None:
+                            link.flush()
+                    lateness = clock.wait_tick(now_tick)
+                    if segment is not None and not wakes:
+                        row = segment(clock.next_wake(now_tick, end_tick), None, owed, True,
+                                      lateness, period)
                         if row is not None:
-                            if row >= 0:  # (the EKF row ran before a singularity change)
-                                self._rows(0, period, first_row=row)
-                                self._finish_tick()
+                            if row >= 0:  # stopped in a tick before the next wake-up: its
+                                # Python rows now (its lateness: it is not a wake-up's)
+                                self._rows(clock.wait_tick(scheduler.tick), period,
+                                           first_row=row)
+                                owed = True
+                            else:
+                                owed = False
                             continue
+                        if owed:  # nothing compiled now: the owed end, then a Python tick
+                            self._finish_tick()
+                            owed = False
                 tick(lateness, period)
                 if until is not None and until():
                     break
+            if owed:  # (a stop request)
+                self._finish_tick()
         finally:
             if link is not None:
                 link.hold_until_flush(False)

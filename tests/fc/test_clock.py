@@ -197,3 +197,50 @@ def test_wake_ups_follow_the_telemetry(interval_us, expected):
     finally:
         ep.close()
         g.close()
+
+
+def test_a_paced_tick_with_python_rows_runs_its_compiled_rows_in_the_segment_bit_for_bit():
+    """Paced, 20 ticks per wake-up, a hovering vehicle: a tick before the next wake-up
+    whose position row is Python's runs its rows before that one (sensors, attitude,
+    motors) in the segment and the rest in Python, its plant step owed to the next
+    segment, as free-running does; a wake-up's first tick is never run in part. The
+    flight and every row's runs are those of the Python loop."""
+    runs = []
+    for compiled in (False, True):
+        sim = Simulation("x500", "quat")
+        sim.compiled_segments = compiled
+        assert sim.fc.cmd_takeoff(float("nan"))[0] == 0 and sim.fc.cmd_arm(True)[0] == 0
+        sim.run(2.0)  # free-running: in the air
+        ft = FakeTime()
+        clock = paced(ft, ticks_per_wake=20)
+        partial, wake_ticks, position_due = [], [], []
+        wait, run_tick = clock.wait_tick, sim.scheduler.run_tick
+        position = [t.spec.name for t in sim.scheduler.tasks].index("position")
+
+        def wait_tick(tick, clock=clock, wait=wait, wake_ticks=wake_ticks):
+            if clock.wakes_at(tick):
+                wake_ticks.append(tick)
+            return wait(tick)
+
+        def counted(lateness_ns=0, period_ns=None, first_row=0, sim=sim, partial=partial,
+                    run_tick=run_tick, position_due=position_due, position=position):
+            sch = sim.scheduler
+            if sch.tick >= sch.tasks[position].next_tick:
+                position_due.append(sch.tick)
+            if first_row:
+                partial.append((sch.tick, first_row))
+            run_tick(lateness_ns, period_ns, first_row)
+
+        clock.wait_tick = wait_tick
+        sim.scheduler.run_tick = counted
+        sim.run(0.5, clock=clock)
+        runs.append((sim, partial, wake_ticks, position_due))
+    (a, pa, wa, pos_a), (b, pb, wb, pos_b) = runs
+    assert not pa and pos_a == pos_b and len(pos_a) == 50  # 100 Hz for 0.5 s
+    # each position tick that is not a wake-up's first ran its first rows compiled
+    assert pb == [(tick, position) for tick in pos_a if tick not in wb]
+    assert wa == wb and len(pb) >= 20
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.fc.est, b.fc.est)
+    assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
+        [(t.runs, t.next_tick) for t in b.scheduler.tasks]
+    assert a.scheduler.tick == b.scheduler.tick
