@@ -120,8 +120,9 @@ class LockstepClock:
             0 if speedup is None else int(round(1e9 / (self.base_rate_hz * speedup))))
         self._t0_ns: int | None = None
         #: what leaves the vehicle when (the runner sets it from its MAVLink link): called
-        #: with a tick, True if telemetry is due at it. With it, wake-ups follow the
-        #: telemetry instead of the tick count: see :meth:`wakes_at`
+        #: with a tick, True if telemetry is due at it; monotonic (False up to some tick,
+        #: True from it on, as things stand). With it, wake-ups follow the telemetry
+        #: instead of the tick count: see :meth:`wakes_at`
         self.sends_at: Callable[[int], bool] | None = None
         self._wake_tick: int | None = None  # the tick of the last wake-up
         self._decided = (-1, False)  # (tick, wakes_at(tick)) of the last decision
@@ -169,14 +170,29 @@ class LockstepClock:
         """The first tick after ``tick``, and before ``limit``, that starts a wake-up as
         things stand (:meth:`wakes_at`), else ``limit``: a loop may run the ticks before
         it back to back in one go when nothing in them changes what decides it (a
-        compiled segment: fc/runner.py). The decision kept for the current tick is kept
-        (the later ones are decided again when their tick comes)."""
-        decided = self._decided
-        t = tick + 1
-        while t < limit and not self.wakes_at(t):
-            t += 1
-        self._decided = decided
-        return t
+        compiled segment: fc/runner.py). Nothing is decided for those ticks (each is
+        decided when its tick comes). :attr:`sends_at` is monotonic (telemetry due from
+        some tick on, as things stand), so the first tick at which it holds is found by
+        bisection: a few calls instead of one per tick."""
+        n = self.ticks_per_wake
+        if self.speedup is None:
+            return limit
+        if self.sends_at is None or n < 2:
+            return min((tick // n + 1) * n, limit)
+        last = self._wake_tick
+        if last is None or tick < last:  # (wakes_at: the next tick wakes)
+            return min(tick + 1, limit)
+        hi = last + n  # at the latest the n-th tick after the last wake-up
+        lo = max(tick + 1, last + (n + 1) // 2)  # at the earliest the ceil(n/2)-th
+        if lo < hi and self.sends_at(hi - 1):
+            while lo < hi - 1:
+                mid = (lo + hi - 1) // 2
+                if self.sends_at(mid):
+                    hi = mid + 1
+                else:
+                    lo = mid + 1
+            hi = lo
+        return min(max(hi, tick + 1), limit)
 
     def wait_tick(self, tick: int) -> int:
         """Wait until tick ``tick`` is due; return how late it starts [ns] (0 when free).

@@ -244,3 +244,26 @@ def test_a_paced_tick_with_python_rows_runs_its_compiled_rows_in_the_segment_bit
     assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
         [(t.runs, t.next_tick) for t in b.scheduler.tasks]
     assert a.scheduler.tick == b.scheduler.tick
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 20])
+def test_next_wake_is_the_first_tick_wakes_at_would_wake(n):
+    """next_wake bisects the monotonic sends_at: the same tick as asking wakes_at tick by
+    tick, for telemetry due from any tick on, from any tick between two wake-ups, and
+    without deciding anything for the ticks it looked at."""
+    ft = FakeTime()
+    for due_from in (None, 0, 3, 9, 10, 11, 17, 19, 20, 21, 40):
+        for tick in range(0, 24):
+            for limit in (tick + 1, tick + 5, 200):
+                clock = paced(ft, ticks_per_wake=n)
+                clock.sends_at = None if due_from is None else \
+                    (lambda t, d=due_from: t >= d)
+                clock.wait_tick(0)  # the last wake-up: tick 0
+                clock.wakes_at(tick)
+                decided = clock._decided
+                expected = tick + 1
+                while expected < limit and not clock.wakes_at(expected):
+                    expected += 1
+                clock._decided = decided
+                assert clock.next_wake(tick, limit) == expected, (due_from, tick, limit)
+                assert clock._decided == decided
