@@ -63,28 +63,32 @@ class XYIntegral:
         if gain_1_s3 <= 0.0:
             self.reset()
             return sp
-        px, py = sp.pos_ned_m[0], sp.pos_ned_m[1]
+        # on Python floats (``tolist``): the same IEEE operations as on numpy's scalars,
+        # which cost ~0.1 µs per operation and indexing (the integral was ~4.5 of the
+        # position task's ~6.5 µs on the EKF with numpy scalars)
+        px, py, pz = sp.pos_ned_m.tolist()
+        vel = sp.vel_ned_m_s.tolist()
         have_pos = not (math.isnan(px) or math.isnan(py))
-        have_vel = not (math.isnan(sp.vel_ned_m_s[0]) or math.isnan(sp.vel_ned_m_s[1]))
+        have_vel = not (math.isnan(vel[0]) or math.isnan(vel[1]))
         if not (have_pos or have_vel) or not math.isnan(sp.thrust_n):
             return sp  # attitude or acceleration-only setpoint: held, not applied
-        # on floats, the same operations as on the 2-vectors (the position task's rate:
-        # the arrays' operations and the checked constructor were ~4 of its ~8 µs)
-        i = self.i_ne_m_s
+        i0, i1 = self.i_ne_m_s.tolist()
         if have_pos and not saturated:
-            i[0] += (px - pos_ned_m[0]) * dt_s
-            i[1] += (py - pos_ned_m[1]) * dt_s
-        ax, ay = gain_1_s3 * i[0], gain_1_s3 * i[1]
+            x, y = pos_ned_m[0:2].tolist()
+            i0 += (px - x) * dt_s
+            i1 += (py - y) * dt_s
+        ax, ay = gain_1_s3 * i0, gain_1_s3 * i1
         norm = math.hypot(ax, ay)
         if norm > A_MAX_M_S2:  # clamp the state too, so it unwinds at once
             scale = A_MAX_M_S2 / norm
             ax, ay = ax * scale, ay * scale
-            i[0], i[1] = ax / gain_1_s3, ay / gain_1_s3
+            i0, i1 = ax / gain_1_s3, ay / gain_1_s3
+        i = self.i_ne_m_s
+        i[0], i[1] = i0, i1
         c = self.correction_ne_m_s2
         c[0], c[1] = ax, ay
-        acc = sp.acc_ned_m_s2
-        acc_n, acc_e = acc[0], acc[1]
+        acc_n, acc_e, acc_d = sp.acc_ned_m_s2.tolist()
         if math.isnan(acc_n) or math.isnan(acc_e):
             acc_n = acc_e = 0.0
-        return Setpoint.of_floats(sp.pos_ned_m, sp.vel_ned_m_s, (acc_n + ax, acc_e + ay, acc[2]),
+        return Setpoint.of_floats((px, py, pz), vel, (acc_n + ax, acc_e + ay, acc_d),
                                   sp.yaw_rad, sp.yaw_rate_rad_s)

@@ -266,22 +266,6 @@ def euler_lagrange_terms(eta, eta_d, inertia, c_min):
     return _euler_lagrange_into(eta, eta_d, inertia, c_min, np.empty((EL_WORK, 3, 3)))
 
 
-@njit_inline
-def _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min, work, tau):
-    """Body torque realising ``η''`` at ``(η, η')``, ``W⁻ᵀ (𝕀 η'' + C η')`` (eqs. 2.5, 2.9),
-    into ``tau`` (3,); ``work`` as in :func:`_euler_lagrange_into` (``|cos θ|`` clamped to
-    ``c_min``, the documented degradation near θ = ±90°)."""
-    _, wi, j, c = _euler_lagrange_into(eta, eta_d, inertia, c_min, work)
-    te0 = (j[0, 0] * eta_dd[0] + j[0, 1] * eta_dd[1] + j[0, 2] * eta_dd[2]) + \
-        (c[0, 0] * eta_d[0] + c[0, 1] * eta_d[1] + c[0, 2] * eta_d[2])  # eq. 2.9
-    te1 = (j[1, 0] * eta_dd[0] + j[1, 1] * eta_dd[1] + j[1, 2] * eta_dd[2]) + \
-        (c[1, 0] * eta_d[0] + c[1, 1] * eta_d[1] + c[1, 2] * eta_d[2])
-    te2 = (j[2, 0] * eta_dd[0] + j[2, 1] * eta_dd[1] + j[2, 2] * eta_dd[2]) + \
-        (c[2, 0] * eta_d[0] + c[2, 1] * eta_d[1] + c[2, 2] * eta_d[2])
-    for i in range(3):
-        tau[i] = wi[0, i] * te0 + wi[1, i] * te1 + wi[2, i] * te2  # W⁻ᵀ τ_η
-
-
 @njit
 def _position_kernel(state, pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, k, p, hold, tgt):
     """Position loop: u_pos = u_ff − K[:, 0:6] e_pv (heading frame), η_ref, η'_ref."""
@@ -403,9 +387,9 @@ def _rate_kernel(state, k, p, tgt, out):
     out[8] = 0.0
 
 
-#: 3x3 blocks of the attitude loop's scratch (``LqrController``'s, passed in: the loop
-#: allocates nothing, ~0.3 µs of its ~0.8 µs per run at 500 Hz): the Euler-Lagrange
-#: terms, then W, W⁻¹, I, I⁻¹, (η', η'', τ), (η, e_η, e_η'), (u_φ,θ,ψ, -, -)
+#: 3x3 blocks of the scratch array ``LqrController`` passes its attitude kernel (kept in
+#: the kernel's signature, which the flight loop's compiled segment calls, fc/segment.py;
+#: the kernel now works in scalars and does not touch it)
 ATT_WORK = EL_WORK + 7
 
 
@@ -413,59 +397,90 @@ ATT_WORK = EL_WORK + 7
 def _attitude_kernel(state, k, p, tgt, work, out):
     """Attitude loop: u = u_pos − K[:, 6:12] e_att, then the Euler-Lagrange output maps.
 
-    ``work`` is scratch (ATT_WORK, 3, 3), every element written before it is read.
+    ``work`` (ATT_WORK, 3, 3) is unused (module docstring of :data:`ATT_WORK`).
     ``out`` = [T, τ_x, τ_y, τ_z, q_target (4), singular (0/1)]. Rate mode (``tgt`` mode 2):
     ``τ = −K[1:4, 9:12] (ω − ω_d) + ω × I ω`` (module docstring), q_target the attitude now.
+
+    The torque map ``τ = W⁻ᵀ (𝕀 η'' + C η')`` with ``𝕀 = Wᵀ I W`` and ``C = Wᵀ I Ẇ +
+    Wᵀ [ω]× I W`` (eqs. 2.5, 2.9) is evaluated in the form it reduces to, since ``W⁻ᵀ Wᵀ
+    = 1`` (W and W⁻¹ are built from the same, possibly clamped, cos θ, so this holds in the
+    clamped band too)::
+
+        τ = I (W η'' + Ẇ η') + ω × I ω,      ω = W η'
+
+    the same law to rounding, in scalars: ~60 flops instead of five 3x3 products through
+    scratch matrices (~0.5 µs -> ~0.15 µs per run at 500 Hz; :func:`euler_lagrange_terms`
+    keeps the matrices, which test_lqr.py checks against the Lagrangian).
     """
     if tgt[TARGET.mode] > 1.5:
         _rate_kernel(state, k, p, tgt, out)
         return
-    w, wi = work[EL_WORK], work[EL_WORK + 1]
-    inertia, iinv, vecs = work[EL_WORK + 2], work[EL_WORK + 3], work[EL_WORK + 4]
-    eta_d, eta_dd, tau = vecs[0], vecs[1], vecs[2]
-    eta, e_eta, e_rate = work[EL_WORK + 5, 0], work[EL_WORK + 5, 1], work[EL_WORK + 5, 2]
-    u_att = work[EL_WORK + 6, 0]
     q = STATE.q_frd_to_ned
-    eta[0], eta[1], eta[2] = to_euler_t(state[q], state[q + 1], state[q + 2], state[q + 3])
+    phi, th, psi = to_euler_t(state[q], state[q + 1], state[q + 2], state[q + 3])
     c_min = p[PARAMS.sing_cos]
-    c_th = math.cos(eta[1])
-    singular = abs(c_th) < c_min
+    c_raw = math.cos(th)
+    singular = abs(c_raw) < c_min
     if tgt[TARGET.mode] > 0.5 and abs(math.cos(tgt[TARGET.eta_rad + 1])) < c_min:
         singular = True
-    _w_matrices_into(eta[0], math.sin(eta[1]), _clamped_cos(c_th, c_min), w, wi)
-    # Euler rates from body rates (singular at cos θ = 0)
-    _mv_into(wi, state[STATE.rate_frd_rad_s : STATE.rate_frd_rad_s + 3], eta_d)
-    for i in range(3):
-        e_eta[i] = wrap_pi(eta[i] - tgt[TARGET.eta_rad + i])
-        e_rate[i] = eta_d[i] - tgt[TARGET.eta_rate_rad_s + i]
-    u_thrust = 0.0
-    for r in range(4):
-        s = tgt[TARGET.u + r]
-        for j in range(3):  # e = [e_η, e_η']: K[:, 6:12]
-            s -= k[r, X.eta + j] * e_eta[j]
-        for j in range(3):
-            s -= k[r, X.eta_rate + j] * e_rate[j]
-        if r == 0:
+    s_th = math.sin(th)
+    c_th = _clamped_cos(c_raw, c_min)
+    cp, sp = math.cos(phi), math.sin(phi)
+    # Euler rates from body rates, η' = W⁻¹ ω (singular at cos θ = 0: clamped)
+    w = STATE.rate_frd_rad_s
+    wx, wy, wz = state[w], state[w + 1], state[w + 2]
+    t = s_th / c_th
+    ed0 = wx + sp * t * wy + cp * t * wz
+    ed1 = cp * wy - sp * wz
+    ed2 = sp / c_th * wy + cp / c_th * wz
+    r = TARGET.eta_rad
+    v = TARGET.eta_rate_rad_s
+    e0, e1, e2 = wrap_pi(phi - tgt[r]), wrap_pi(th - tgt[r + 1]), wrap_pi(psi - tgt[r + 2])
+    f0, f1, f2 = ed0 - tgt[v], ed1 - tgt[v + 1], ed2 - tgt[v + 2]
+    u_thrust, u0, u1, u2 = 0.0, 0.0, 0.0, 0.0
+    for row in range(4):  # e = [e_η, e_η']: K[:, 6:12]
+        s = tgt[TARGET.u + row] - k[row, X.eta] * e0 - k[row, X.eta + 1] * e1 - \
+            k[row, X.eta + 2] * e2 - k[row, X.eta_rate] * f0 - k[row, X.eta_rate + 1] * f1 - \
+            k[row, X.eta_rate + 2] * f2
+        if row == 0:
             u_thrust = s
+        elif row == 1:
+            u0 = s
+        elif row == 2:
+            u1 = s
         else:
-            u_att[r - 1] = s
-    for r in range(3):
-        for c in range(3):
-            inertia[r, c] = p[PARAMS.inertia_kg_m2 + 3 * r + c]
-            iinv[r, c] = p[PARAMS.inertia_inv + 3 * r + c]
-    _mv_into(iinv, u_att, eta_dd)
-    _euler_lagrange_torque_into(eta, eta_d, eta_dd, inertia, c_min, work, tau)
-    for i in range(3):
-        lim = p[PARAMS.torque_max_nm + i]
-        out[1 + i] = min(max(tau[i], -lim), lim)
+            u2 = s
+    n = PARAMS.inertia_inv  # η'' = I⁻¹ u_η
+    a0 = p[n] * u0 + p[n + 1] * u1 + p[n + 2] * u2
+    a1 = p[n + 3] * u0 + p[n + 4] * u1 + p[n + 5] * u2
+    a2 = p[n + 6] * u0 + p[n + 7] * u1 + p[n + 8] * u2
+    # W η'' + Ẇ η' (Ẇ: θ' enters through sin θ and the clamped cos θ, the clamp taken as
+    # a constant, as in _euler_lagrange_into), and ω = W η'
+    sc, cc = sp * c_th, cp * c_th
+    b0 = a0 - s_th * a2 - c_th * ed1 * ed2
+    b1 = cp * a1 + sc * a2 - sp * ed0 * ed1 + (cp * ed0 * c_th - sp * s_th * ed1) * ed2
+    b2 = -sp * a1 + cc * a2 - cp * ed0 * ed1 + (-sp * ed0 * c_th - cp * s_th * ed1) * ed2
+    om0 = ed0 - s_th * ed2
+    om1 = cp * ed1 + sc * ed2
+    om2 = -sp * ed1 + cc * ed2
+    i = PARAMS.inertia_kg_m2
+    h0 = p[i] * om0 + p[i + 1] * om1 + p[i + 2] * om2
+    h1 = p[i + 3] * om0 + p[i + 4] * om1 + p[i + 5] * om2
+    h2 = p[i + 6] * om0 + p[i + 7] * om1 + p[i + 8] * om2
+    tau0 = p[i] * b0 + p[i + 1] * b1 + p[i + 2] * b2 + (om1 * h2 - om2 * h1)
+    tau1 = p[i + 3] * b0 + p[i + 4] * b1 + p[i + 5] * b2 + (om2 * h0 - om0 * h2)
+    tau2 = p[i + 6] * b0 + p[i + 7] * b1 + p[i + 8] * b2 + (om0 * h1 - om1 * h0)
+    lim = PARAMS.torque_max_nm
+    out[1] = min(max(tau0, -p[lim]), p[lim])
+    out[2] = min(max(tau1, -p[lim + 1]), p[lim + 1])
+    out[3] = min(max(tau2, -p[lim + 2]), p[lim + 2])
     if tgt[TARGET.mode] > 0.5:
-        t = u_thrust
+        thrust = u_thrust
     else:
-        tilt = max(math.cos(eta[0]) * c_th, 0.5)
-        t = (p[PARAMS.mass_kg] * p[PARAMS.gravity_m_s2] + u_thrust) / tilt
-    out[0] = min(max(t, 0.0), p[PARAMS.thrust_max_n])
-    for i in range(4):
-        out[4 + i] = tgt[TARGET.q_target + i]
+        tilt = max(cp * c_raw, 0.5)  # the vehicle's own cos θ (eq. 2.8), not clamped
+        thrust = (p[PARAMS.mass_kg] * p[PARAMS.gravity_m_s2] + u_thrust) / tilt
+    out[0] = min(max(thrust, 0.0), p[PARAMS.thrust_max_n])
+    for j in range(4):
+        out[4 + j] = tgt[TARGET.q_target + j]
     out[8] = 1.0 if singular else 0.0
 
 
