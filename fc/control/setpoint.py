@@ -242,6 +242,14 @@ def resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, cur_yaw,
     return MODE_TRANSLATION
 
 
+@njit
+def _classify(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate):
+    """:func:`resolve_setpoint`'s verdict alone (its reference array made here: a numpy
+    array made in Python and passed in cost ~0.2 µs of a ~0.9 µs check)."""
+    return resolve_setpoint(pos, vel, acc, yaw, yaw_rate, q_att, thrust, rate, 0.0, NAN,
+                            np.empty(REF.size))
+
+
 class SetpointError(ValueError):
     """A setpoint combination the controllers refuse; the message names the field."""
 
@@ -383,25 +391,14 @@ class Setpoint:
     def classify(self) -> int:
         """``MODE_TRANSLATION``, ``MODE_ATTITUDE``, ``MODE_RATE`` or a negative refusal
         code."""
-        return int(
-            resolve_setpoint(
-                self.pos_ned_m,
-                self.vel_ned_m_s,
-                self.acc_ned_m_s2,
-                self.yaw_rad,
-                self.yaw_rate_rad_s,
-                self.q_att,
-                self.thrust_n,
-                self.rate_frd_rad_s,
-                0.0,
-                NAN,
-                np.empty(REF.size),
-            )
-        )
+        return _classify(self.pos_ned_m, self.vel_ned_m_s, self.acc_ned_m_s2, self.yaw_rad,
+                         self.yaw_rate_rad_s, self.q_att, self.thrust_n, self.rate_frd_rad_s)
 
     def validate(self) -> None:
         """Raise :class:`SetpointError` if the combination of set fields is refused."""
-        code = self.classify()
+        # (classify's call inlined: this is every offboard setpoint's entry check)
+        code = _classify(self.pos_ned_m, self.vel_ned_m_s, self.acc_ned_m_s2, self.yaw_rad,
+                         self.yaw_rate_rad_s, self.q_att, self.thrust_n, self.rate_frd_rad_s)
         if code < 0:
             raise SetpointError(MESSAGES[code])
 
