@@ -78,6 +78,9 @@ GEOFENCE_ACTIONS = {1: WARN, 2: modes.HOLD, 3: modes.RTL, 4: TERMINATE, 5: modes
 #: sticks at rest (throttle centred): what the manual modes fly without input
 CENTRED = Sticks()
 
+#: the estimate's height (NED down) and velocity, what the land detector reads
+_Z_TO_VEL = slice(STATE.pos_ned_m + 2, STATE.vel_ned_m_s + 3)
+
 
 def _zero_output() -> ControlOutput:
     return ControlOutput(0.0, np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]))
@@ -490,18 +493,20 @@ class FlightController:
 
     # -- land detector, auto-disarm ------------------------------------------------------
     def _detect_landing(self) -> None:
-        z, vx, vy, vz = self.est[STATE.pos_ned_m + 2 : STATE.vel_ned_m_s + 3].tolist()
+        z, vx, vy, vz = self.est[_Z_TO_VEL].tolist()
         alt_m = -z
         est = self.estimator
-        if est is not None and not est.gps_ok(self.time_us):
-            # no horizontal velocity reference (GPS lost): judge by the vertical speed
-            # only, as PX4's land detector when v_xy is not valid
-            speed = abs(vz)
-        else:
-            speed = max(abs(vx), abs(vy), abs(vz))
         # an estimated height is only known to its uncertainty (3 sigma; 0 on truth)
         alt_tol_m = LANDED_ALT_M + 3.0 * (0.0 if est is None else est.height_sd_m)
-        on_ground = alt_m < alt_tol_m and speed < LANDED_SPEED_M_S
+        on_ground = alt_m < alt_tol_m
+        if on_ground:  # (the speed only near the ground: in the air the height decides)
+            if est is not None and not est.gps_ok(self.time_us):
+                # no horizontal velocity reference (GPS lost): judge by the vertical speed
+                # only, as PX4's land detector when v_xy is not valid
+                speed = abs(vz)
+            else:
+                speed = max(abs(vx), abs(vy), abs(vz))
+            on_ground = speed < LANDED_SPEED_M_S
         if (self.controller_active or self.direct_rotor_cmd is not None) and on_ground:
             # touching the ground counts as landed only when the law is not trying to climb
             on_ground = self.output.thrust_n < LANDED_THRUST_FRACTION * self.airframe.mass_kg * \
@@ -573,28 +578,31 @@ class FlightController:
                 self._failsafe_action("manual control lost", Failsafe.MANUAL_LOSS,
                                       MANUAL_LOSS_ACTIONS[act])
         # battery: a warning at BAT_LOW_THR; COM_LOW_BAT_ACT acts at critical and emergency
-        _, _, remaining = self.battery
-        act = int(p["COM_LOW_BAT_ACT"])
+        # (the source called directly: the ``battery`` property's default is for no source)
+        remaining = self.battery_source()[2] if self.battery_source is not None else 1.0
         if remaining <= p["BAT_EMERGEN_THR"]:
             if self.failsafe is not Failsafe.BATTERY_EMERGENCY:
+                act = int(p["COM_LOW_BAT_ACT"])
                 self._failsafe_action("battery emergency", Failsafe.BATTERY_EMERGENCY,
                                       modes.LAND if act in (2, 3) else WARN)
         elif remaining <= p["BAT_CRIT_THR"]:
             if self.failsafe not in (Failsafe.BATTERY_CRITICAL, Failsafe.BATTERY_EMERGENCY):
+                act = int(p["COM_LOW_BAT_ACT"])
                 self._failsafe_action("battery critical", Failsafe.BATTERY_CRITICAL,
                                       {2: modes.LAND, 3: modes.RTL}.get(act, WARN))
         elif remaining <= p["BAT_LOW_THR"] and self.failsafe is None:
             self._failsafe_action("battery low", Failsafe.BATTERY_LOW, WARN)
-        # geofence
+        # geofence (nothing to check without a limit or a fence: the default)
         hor, ver = p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"]
-        x, y, z = self.est[POS].tolist()
-        breach = (hor > 0 and math.hypot(x, y) > hor) or (ver > 0 and -z > ver) or \
-            (self.fence_areas and not inside_fence(self.fence_areas, x, y))
-        if breach and self.failsafe is not Failsafe.GEOFENCE \
-                and mode not in (modes.RTL, modes.LAND):
-            action = GEOFENCE_ACTIONS.get(int(p["GF_ACTION"]))
-            if action is not None:
-                self._failsafe_action("geofence breached", Failsafe.GEOFENCE, action)
+        if hor > 0 or ver > 0 or self.fence_areas:
+            x, y, z = self.est[POS].tolist()
+            breach = (hor > 0 and math.hypot(x, y) > hor) or (ver > 0 and -z > ver) or \
+                (self.fence_areas and not inside_fence(self.fence_areas, x, y))
+            if breach and self.failsafe is not Failsafe.GEOFENCE \
+                    and mode not in (modes.RTL, modes.LAND):
+                action = GEOFENCE_ACTIONS.get(int(p["GF_ACTION"]))
+                if action is not None:
+                    self._failsafe_action("geofence breached", Failsafe.GEOFENCE, action)
         self._check_estimator_failsafes()
 
     def _rcl_exempt(self, mode) -> bool:

@@ -609,8 +609,10 @@ class LqrController(ControllerBase):
         SetpointError
             If ``sp`` is a refused combination (the held target is then unchanged).
         """
-        code = _position_kernel(state, *sp.kernel_fields(), self._k, self._p, self._yaw_hold,
-                                self._tgt)
+        # (the fields spelled out: Setpoint.kernel_fields' order, without its tuple)
+        code = _position_kernel(state, sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2,
+                                sp.yaw_rad, sp.yaw_rate_rad_s, sp.q_att, sp.thrust_n,
+                                sp.rate_frd_rad_s, self._k, self._p, self._yaw_hold, self._tgt)
         if code < 0:
             raise refusal(code)
 
