@@ -14,11 +14,16 @@ from __future__ import annotations
 
 import math
 import queue
+import re
 import struct
+import sys
 import threading
 import time
 from pathlib import Path
 
+import numpy as np
+
+from sim._jit import njit
 from sim.layout import STATE
 from sim.quadrotor import QUAT, RATE, ROTOR
 
@@ -55,10 +60,122 @@ TOPICS: dict[str, tuple[tuple[str, str], ...]] = {
 }
 
 
+#: the recorder's row is written by a kernel (its float32 bytes through a native view:
+#: a little-endian host); else packed with struct
+KERNEL_ROW = sys.byteorder == "little"
+
 #: the topics of the recorder's 100 Hz row, in the order it packs them
 ROW_TOPICS = ("vehicle_attitude", "vehicle_local_position", "vehicle_local_position_setpoint",
               "vehicle_angular_velocity", "vehicle_attitude_setpoint", "vehicle_thrust_setpoint",
               "vehicle_torque_setpoint", "rotor_speeds", "controller_status")
+
+
+def value_offsets(fmt: str) -> list[tuple[int, str]]:
+    """``(byte offset, code)`` of each value a little-endian, unpadded Struct format packs,
+    in order (``"<HB2f"`` -> ``[(0, "H"), (2, "B"), (3, "f"), (7, "f")]``)."""
+    if not fmt.startswith("<"):
+        raise ValueError("a little-endian format ('<...') has no padding")
+    out, at = [], 0
+    for count, code in re.findall(r"(\d*)([a-zA-Z?])", fmt[1:]):
+        size = struct.calcsize("<" + code)
+        for _ in range(int(count or 1)):
+            out.append((at, code))
+            at += size
+    return out
+
+
+# -- the recorder's row, written by a kernel -------------------------------------------
+#: the row's values in :meth:`ULogRecorder.task_flight_log`'s order, per topic after its
+#: header (size, 'D', msg_id): how many each topic has (timestamp first)
+_ROW_VALUES = (5, 8, 11, 4, 8, 4, 4, 9, 8)
+
+
+@njit
+def _put_f32(buf, at, x, f32, u8):
+    # float64 -> float32 as struct's 'f' (C's conversion, round to nearest), its bytes
+    # through a 4-byte view (the host is little-endian: ULogRecorder checks)
+    f32[0] = x
+    buf[at] = u8[0]
+    buf[at + 1] = u8[1]
+    buf[at + 2] = u8[2]
+    buf[at + 3] = u8[3]
+
+
+@njit
+def _put_u64(buf, at, v):
+    for k in range(8):
+        buf[at + k] = (v >> (8 * k)) & 0xFF
+
+
+@njit
+def _row_kernel(buf, offs, f32, u8, t_us, state, sp_pos, sp_vel, sp_acc, sp_yaw, q_target,
+                thrust_n, max_thrust_n, torque, rotor_cmd, ctrl, singular, saturated, armed,
+                main, sub, landed):
+    """The recorder's 100 Hz row into ``buf`` (its headers written once, at open): the
+    values :meth:`ULogRecorder.task_flight_log` packed with ``struct``, at the byte
+    offsets ``offs`` of the row's Struct (:func:`value_offsets`; 3 header values per
+    topic skipped); controller_status' seven fields as integers (bools 0/1). The same
+    bytes as the Struct (test_ulog.py)."""
+    q, p, v, r, w = STATE.q_frd_to_ned, STATE.pos_ned_m, STATE.vel_ned_m_s, \
+        STATE.rate_frd_rad_s, STATE.rotor_rad_s
+    w0, x, y, z = state[q], state[q + 1], state[q + 2], state[q + 3]
+    j = 0
+    for topic in range(9):
+        j += 3  # the header, written at open
+        _put_u64(buf, offs[j], t_us)
+        j += 1
+        if topic == 0:  # vehicle_attitude
+            for k in range(4):
+                _put_f32(buf, offs[j + k], state[q + k], f32, u8)
+            j += 4
+        elif topic == 1:  # vehicle_local_position (quat.heading_of's expression)
+            for k in range(3):
+                _put_f32(buf, offs[j + k], state[p + k], f32, u8)
+                _put_f32(buf, offs[j + 3 + k], state[v + k], f32, u8)
+            yaw = math.atan2(2.0 * (w0 * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+            _put_f32(buf, offs[j + 6], yaw, f32, u8)
+            j += 7
+        elif topic == 2:  # vehicle_local_position_setpoint
+            for k in range(3):
+                _put_f32(buf, offs[j + k], sp_pos[k], f32, u8)
+                _put_f32(buf, offs[j + 3 + k], sp_vel[k], f32, u8)
+                _put_f32(buf, offs[j + 6 + k], sp_acc[k], f32, u8)
+            _put_f32(buf, offs[j + 9], sp_yaw, f32, u8)
+            j += 10
+        elif topic == 3:  # vehicle_angular_velocity
+            for k in range(3):
+                _put_f32(buf, offs[j + k], state[r + k], f32, u8)
+            j += 3
+        elif topic == 4:  # vehicle_attitude_setpoint
+            for k in range(4):
+                _put_f32(buf, offs[j + k], q_target[k], f32, u8)
+            _put_f32(buf, offs[j + 4], 0.0, f32, u8)
+            _put_f32(buf, offs[j + 5], 0.0, f32, u8)
+            _put_f32(buf, offs[j + 6], -thrust_n / max(max_thrust_n, 1e-9), f32, u8)
+            j += 7
+        elif topic == 5:  # vehicle_thrust_setpoint
+            _put_f32(buf, offs[j], 0.0, f32, u8)
+            _put_f32(buf, offs[j + 1], 0.0, f32, u8)
+            _put_f32(buf, offs[j + 2], -thrust_n, f32, u8)
+            j += 3
+        elif topic == 6:  # vehicle_torque_setpoint
+            for k in range(3):
+                _put_f32(buf, offs[j + k], torque[k], f32, u8)
+            j += 3
+        elif topic == 7:  # rotor_speeds
+            for k in range(4):
+                _put_f32(buf, offs[j + k], rotor_cmd[k], f32, u8)
+                _put_f32(buf, offs[j + 4 + k], state[w + k], f32, u8)
+            j += 8
+        else:  # controller_status: one byte each
+            buf[offs[j]] = ctrl
+            buf[offs[j + 1]] = singular
+            buf[offs[j + 2]] = saturated
+            buf[offs[j + 3]] = armed
+            buf[offs[j + 4]] = main
+            buf[offs[j + 5]] = sub
+            buf[offs[j + 6]] = landed
+            j += 7
 
 
 def _struct_for(fields) -> struct.Struct:
@@ -191,6 +308,17 @@ class ULogRecorder:
         self.paths.append(path)
         writer = ULogWriter(path, info, dict(fc.params.items()), start_us=fc.time_us)
         self._row, self._row_headers = writer.row_packer(ROW_TOPICS)
+        offsets = value_offsets(self._row.format)
+        if len(offsets) != sum(3 + n for n in _ROW_VALUES):
+            raise RuntimeError("ulog: the row kernel's layout is not ROW_TOPICS'")
+        # the row written in place by _row_kernel: the headers now, the values each run
+        zeros = [v for h, n in zip(self._row_headers, _ROW_VALUES, strict=True)
+                 for v in (*h, *(0,) * n)]
+        self._buf = np.frombuffer(bytearray(self._row.pack(*zeros)), dtype=np.uint8)
+        self._view = memoryview(self._buf)
+        self._offs = np.array([at for at, _ in offsets], dtype=np.int64)
+        self._f32 = np.zeros(1, dtype=np.float32)
+        self._u8 = self._f32.view(np.uint8)
         return writer
 
     def task_flight_log(self) -> None:
@@ -204,6 +332,31 @@ class ULogRecorder:
             self.writer = self._open()
         w = self.writer
         t = fc.time_us
+        sp, out = fc.setpoint, fc.output
+        if KERNEL_ROW:  # the row in place, one kernel call (~1.5 µs; the Struct ~5.5)
+            _row_kernel(self._buf, self._offs, self._f32, self._u8, t, sim.state,
+                        sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, float(sp.yaw_rad),
+                        out.q_target, float(out.thrust_n), float(fc.max_thrust_n),
+                        out.torque_frd_nm, fc.rotor_cmd_rad_s, int(fc.params["CTRL_TYPE"]),
+                        int(bool(out.singular)), int(bool(fc.saturated)), int(bool(fc.armed)),
+                        int(fc.px4_mode[0]), int(fc.px4_mode[1]), int(fc.landed_state))
+            w.write_bytes(self._view)
+        else:
+            w.write_bytes(self.row_bytes(t))
+        self._n += 1
+        if self._n % 10 == 0:  # 10 Hz is plenty for the battery
+            v, a, rem = fc.battery
+            w.write("battery_status", t, v, a, rem)
+        if self._n % 100 == 0:  # loop timing at 1 Hz, as PX4's cpuload (percentiles cost)
+            sched = sim.scheduler
+            w.write("loop_timing", t, sched.load_percent, sched.tick_hist.quantile_ns(0.99) / 1e3,
+                    sched.late_hist.quantile_ns(0.99) / 1e3, sched.slipped_ticks,
+                    sum(task.overruns for task in sched.tasks))
+
+    def row_bytes(self, t: int) -> bytes:
+        """The 100 Hz row (ROW_TOPICS) packed with ``struct``: what the kernel writes
+        (a big-endian host packs this way; test_ulog.py compares the two)."""
+        sim, fc = self.sim, self.sim.fc
         s = sim.state.tolist()  # plain floats: unpacking them is cheaper than numpy scalars
         sp, out = fc.setpoint, fc.output
         w0, x, y, z = s[QUAT]
@@ -212,7 +365,7 @@ class ULogRecorder:
         thrust_n = out.thrust_n
         h = self._row_headers
         # one pack for the row (ROW_TOPICS, in order): header, timestamp, fields
-        w.write_bytes(self._row.pack(
+        return self._row.pack(
             *h[0], t, w0, x, y, z,                                         # vehicle_attitude
             *h[1], t, *s[POS_VEL], yaw,                               # vehicle_local_position
             *h[2], t, *sp.pos_ned_m.tolist(), *sp.vel_ned_m_s.tolist(),  # ..._setpoint
@@ -224,16 +377,7 @@ class ULogRecorder:
             *h[6], t, *out.torque_frd_nm.tolist(),                  # vehicle_torque_setpoint
             *h[7], t, *fc.rotor_cmd_rad_s.tolist(), *s[ROTOR],                   # rotor_speeds
             *h[8], t, int(fc.params["CTRL_TYPE"]), bool(out.singular),      # controller_status
-            bool(fc.saturated), fc.armed, *fc.px4_mode[0:2], int(fc.landed_state)))
-        self._n += 1
-        if self._n % 10 == 0:  # 10 Hz is plenty for the battery
-            v, a, rem = fc.battery
-            w.write("battery_status", t, v, a, rem)
-        if self._n % 100 == 0:  # loop timing at 1 Hz, as PX4's cpuload (percentiles cost)
-            sched = sim.scheduler
-            w.write("loop_timing", t, sched.load_percent, sched.tick_hist.quantile_ns(0.99) / 1e3,
-                    sched.late_hist.quantile_ns(0.99) / 1e3, sched.slipped_ticks,
-                    sum(task.overruns for task in sched.tasks))
+            bool(fc.saturated), fc.armed, *fc.px4_mode[0:2], int(fc.landed_state))
 
     def log_statustext(self, severity: int, text: str) -> None:
         if self.writer is None and self.sim.fc.armed:  # "Armed" opens the log it is in
