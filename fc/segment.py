@@ -360,6 +360,7 @@ class CompiledSegment:
         self._python_rows: list = []
         self._sens_row = -1  # the sensors row when it is compiled (ROW_TRUTH or ROW_EKF)
         self._ekf = None  # the EkfEstimator whose row is compiled (ROW_EKF)
+        self._no_frame = False  # its geodesy has no frame array
         self._sens_i = np.zeros(3, dtype=np.int64)  # the kernel's sens_i (SENS_*)
         self._quiet_rows: list = []
         self._compiled_rows: list = []
@@ -458,6 +459,7 @@ class CompiledSegment:
                 self.sim.sensors.aid_kernel_arrays() + \
                 (ekf.dx, ekf.status, ekf.rejected_n, ekf.gps_t, ekf.fprm, est.received,
                  getattr(est.geo, "frame", _NO_FRAME), np.array([float(est.home_alt_m)]))
+            self._no_frame = not hasattr(est.geo, "frame")
         self._kinds_key = key
         self._entry_plant = None  # (the EKF may fly now, or not: _call looks again)
 
@@ -534,12 +536,11 @@ class CompiledSegment:
             if est.ekf.aligned:                  # sample that needs more
                 sensors = sim.sensors
                 # the aiding sensors' ticks too, but with a failure injected or a sensor
-                # blocked (Python's), up to a GPS solution the EKF would not fuse as the
-                # kernel does (the first fix's reset, a bad fix)
+                # blocked (Python's)
                 aid = not sensors.failures and not est.blocked
                 if aid:
                     samples = sensors.kernel_samples()
-                    if not est.fixes_fused():
+                    if self._no_frame:  # (a geodesy without a frame: no GPS fused here)
                         samples = min(samples, sensors.next_delivery_tick() - sensors.tick)
                 else:
                     samples = sensors.imu_only_samples()

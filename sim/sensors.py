@@ -446,6 +446,11 @@ class Sensors:
         self._baro_every = int(n[AIDN.baro_every])
         self._mag_every = int(n[AIDN.mag_every])
         self._gps_every = int(n[AIDN.gps_every])
+        #: the tick at which each aiding sensor's block is used up (its next sample draws
+        #: the next block: baro, mag, GPS; the first blocks at the first samples), the
+        #: first of them
+        self._refill = [0, 0, 0]
+        self._aid_until = 0
         # which sensor produced a sample this tick (SCALED_IMU etc. send the latest)
         self.new_baro = self.new_mag = self.new_gps = False
         #: injected failures: sensor name ("gyro", "accel", "mag", "baro", "gps") -> type
@@ -543,16 +548,21 @@ class Sensors:
         self._row += 1
         n = self._aidn
         # the next block of a sensor's noise when it samples now and has used its block up
-        if n[AIDN.baro_row] == AID_BLOCK and tick % self._baro_every == 0:
-            self._noise_b[:] = self._rng_baro.standard_normal(AID_BLOCK)
-            n[AIDN.baro_row] = 0
-        if n[AIDN.mag_row] == AID_BLOCK and tick % self._mag_every == 0:
-            self._noise_m[:] = self._rng_mag.standard_normal((AID_BLOCK, 3))
-            n[AIDN.mag_row] = 0
         gps_now = tick % self._gps_every == 0
-        if n[AIDN.gps_row] == AID_BLOCK and gps_now:
-            self._noise_g[:] = self._rng_gps.standard_normal((AID_BLOCK, 6))
-            n[AIDN.gps_row] = 0
+        if tick == self._aid_until:  # a block used up (this tick's sample needs the next)
+            if n[AIDN.baro_row] == AID_BLOCK and tick % self._baro_every == 0:
+                self._noise_b[:] = self._rng_baro.standard_normal(AID_BLOCK)
+                n[AIDN.baro_row] = 0
+                self._refill[0] = tick + AID_BLOCK * self._baro_every
+            if n[AIDN.mag_row] == AID_BLOCK and tick % self._mag_every == 0:
+                self._noise_m[:] = self._rng_mag.standard_normal((AID_BLOCK, 3))
+                n[AIDN.mag_row] = 0
+                self._refill[1] = tick + AID_BLOCK * self._mag_every
+            if n[AIDN.gps_row] == AID_BLOCK and gps_now:
+                self._noise_g[:] = self._rng_gps.standard_normal((AID_BLOCK, 6))
+                n[AIDN.gps_row] = 0
+                self._refill[2] = tick + AID_BLOCK * self._gps_every
+            self._aid_until = min(self._refill)
         if gps_now and self._geo_call is not None:  # another geodesy: measured here
             self._measure_gps_python(time_us, state)
             n[AIDN.gps_every] = 0  # (the kernel measures nothing now)
@@ -601,13 +611,7 @@ class Sensors:
         if self.failures:
             return self.imu_only_samples()
         t = self.tick
-        n = _NOISE_BLOCK - self._row
-        a = self._aidn
-        for row, every in ((AIDN.baro_row, self._baro_every), (AIDN.mag_row, self._mag_every),
-                           (AIDN.gps_row, self._gps_every)):
-            # the first sample beyond the block: its tick is Python's (it draws the next)
-            first = t + (-t % every) + (AID_BLOCK - int(a[row])) * every
-            n = min(n, first - t)
+        n = min(_NOISE_BLOCK - self._row, self._aid_until - t)
         if self._geo_call is not None:
             n = min(n, -t % self._gps_every)
         return n
@@ -622,19 +626,6 @@ class Sensors:
             deliver_us = t_g * 1_000_000 // rate + int(self._aid[AID.gps_delay_us])
         # the first tick whose time (tick * 1e6 // rate, in µs) reaches it
         return max(t, -(-deliver_us * rate // 1_000_000))
-
-    def fixes_good(self, min_satellites: float, max_eph_m: float) -> bool:
-        """Whether the solutions queued and those measured from now on (until a constant
-        changes) all have a 3D fix, at least ``min_satellites`` and eph at most
-        ``max_eph_m`` (the EKF's requirements)."""
-        a = self._aidn
-        rows = [self._gps_q[(int(a[AIDN.q_head]) + i) % GPS_QUEUE]
-                for i in range(int(a[AIDN.q_len]))]
-        nsat = self._aid[AID.gps_nsat]
-        fix = nsat >= 4.0
-        good = fix and nsat >= min_satellites and GPS_EPH_M <= max_eph_m
-        return good and all(r[GPSR.fix_type] >= 3 and r[GPSR.satellites] >= min_satellites
-                            and r[GPSR.eph_m] <= max_eph_m for r in rows)
 
     def _imu_failed(self) -> bool:
         f = self.failures

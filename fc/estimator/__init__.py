@@ -19,7 +19,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from fc.estimator.ekf import ERR, ES, Ekf, fuse_baro_kernel, fuse_gps_kernel, fuse_mag_kernel
+from fc.estimator.ekf import ERR, ES, Ekf, fuse_baro_kernel, fuse_mag_kernel, receive_gps_kernel
 from fc.estimator.wind import WindEstimator
 from sim._jit import njit
 from sim.geodesy import geodetic_to_ned
@@ -94,10 +94,11 @@ def _diverged(nom, p_mat, pos_innov, vel_innov, hgt_innov):
 def fuse_aiding(flags, now_us, baro, mag, gps_row, home_alt_m, frame, p_mat, dx, nom, hist,
                 hist_t, stat, rejected, gps_t, fprm, field, recv, delivered):
     """:meth:`EkfEstimator.update`'s fusions of a tick's aiding readings (the NEW_* flags
-    of sim.sensors.aid_kernel) with no sensor blocked and a good fix held: the baro
-    height, the magnetic heading, the GPS solution delivered (``gps_row``, its position
-    from the home frame ``frame``; ``recv`` gets the delivery count ``delivered``). The
-    compiled segment's (fc/segment.py); the Python path calls the same fusion kernels."""
+    of sim.sensors.aid_kernel) with no sensor blocked: the baro height, the magnetic
+    heading, the GPS solution delivered (``gps_row``, its position from the home frame
+    ``frame``: ``receive_gps_kernel``; ``recv`` gets the delivery count ``delivered``,
+    then whether a fix is held). The compiled segment's (fc/segment.py); the Python path
+    calls the same fusion kernels."""
     if flags & NEW_BARO:
         fuse_baro_kernel(p_mat, dx, nom, hist, stat, rejected, fprm,
                          isa_altitude_m(baro[BARO.pa]) - home_alt_m)
@@ -108,10 +109,12 @@ def fuse_aiding(flags, now_us, baro, mag, gps_row, home_alt_m, frame, p_mat, dx,
         geodetic_to_ned(gps_row[GPSR.lat_deg], gps_row[GPSR.lon_deg],
                         gps_row[GPSR.alt_amsl_m], frame, pos)
         v = GPSR.vel_ned_m_s
-        fuse_gps_kernel(p_mat, dx, nom, hist, hist_t, stat, rejected, gps_t, fprm, now_us,
-                        pos, gps_row[v:v + 3], int(gps_row[GPSR.time_us]),
-                        gps_row[GPSR.eph_m], gps_row[GPSR.sacc_m_s], gps_row[GPSR.epv_m])
         recv[0] = delivered
+        receive_gps_kernel(p_mat, dx, nom, hist, hist_t, stat, rejected, gps_t, fprm,
+                           recv[1:2], now_us, pos, gps_row[v:v + 3],
+                           int(gps_row[GPSR.time_us]), gps_row[GPSR.fix_type],
+                           gps_row[GPSR.satellites], gps_row[GPSR.eph_m],
+                           gps_row[GPSR.sacc_m_s], gps_row[GPSR.epv_m])
 
 
 @runtime_checkable
@@ -189,12 +192,11 @@ class EkfEstimator:
         #: the wind from the drag the accelerometer reads (EKF2_DRAG_CTRL, wind.py)
         self.wind = WindEstimator(self.ekf, params, imu_dt_s)
         self.out = self.ekf.out
-        self.have_fix = False
         self._gps_obj: GpsReading | None = None  # the latest GPS solution received,
         self._gps_at = 0  # of this delivery count (Sensors.gps_delivered)
         #: the delivery count of the latest received (a compiled segment's fuse_aiding
-        #: writes it: the sensors' latest then)
-        self.received = np.zeros(1, dtype=np.int64)
+        #: writes it: the sensors' latest then), whether a good fix is held (have_fix)
+        self.received = np.zeros(2, dtype=np.int64)
         self.blocked: set[str] = set()  # aiding sensors cut by failure injection
         self._align_sum = np.zeros(6)  # [accel FRD (3), mag FRD (3)]
         self._align_n = [0, 0]
@@ -233,32 +235,21 @@ class EkfEstimator:
             self._gps_obj, self._gps_at = self.sensors.gps, n
         return self._gps_obj
 
-    def fixes_fused(self) -> bool:
-        """Whether every GPS solution the sensors will deliver until a parameter changes
-        is fused as :meth:`_gps` fuses a good fix after the first (a fix held, no sensor
-        blocked, each solution good enough): a compiled segment's condition for them."""
-        p = self.ekf.p
-        return self.have_fix and not self.blocked and hasattr(self.geo, "frame") and \
-            self.sensors.fixes_good(p["EKF2_REQ_NSATS"], p["EKF2_REQ_EPH"])
+    @property
+    def have_fix(self) -> bool:
+        """A good fix is held (the first one reset the horizontal state)."""
+        return bool(self.received[1])
 
     def _gps(self, g) -> None:
         self._gps_obj = g
         self._gps_at = self.received[0] = self.sensors.gps_delivered
-        p = self.ekf.p
-        ok = g.fix_type >= 3 and g.satellites >= p["EKF2_REQ_NSATS"] and \
-            g.eph_m <= p["EKF2_REQ_EPH"]
-        if not ok:
-            self.have_fix = False
-            return
-        pos = self.geo.to_ned(g.lat_deg, g.lon_deg, g.alt_amsl_m)
         ekf = self.ekf
-        if not self.have_fix:  # first good fix: horizontal reset to it, as EKF2
-            # to the fix's accuracy, at least the parameters' noise (as fuse_gps)
-            ekf.reset_horizontal(pos[0:2], g.vel_ned_m_s[0:2],
-                                 max(g.eph_m, p["EKF2_GPS_P_NOISE"]),
-                                 max(g.sacc_m_s, p["EKF2_GPS_V_NOISE"]))
-            self.have_fix = True
-        ekf.fuse_gps(pos, g.vel_ned_m_s, g.time_us, g.eph_m, g.sacc_m_s, g.epv_m)
+        pos = self.geo.to_ned(g.lat_deg, g.lon_deg, g.alt_amsl_m)
+        receive_gps_kernel(ekf.P, ekf.dx, ekf.nom, ekf._hist, ekf._hist_t, ekf.status,
+                           ekf.rejected_n, ekf.gps_t, ekf.fprm, self.received[1:2],
+                           int(ekf.time_us), pos, np.asarray(g.vel_ned_m_s, dtype=np.float64),
+                           int(g.time_us), float(g.fix_type), float(g.satellites),
+                           float(g.eph_m), float(g.sacc_m_s), float(g.epv_m))
 
     # -- status ---------------------------------------------------------------------------
     def gps_ok(self, time_us: int | None = None) -> bool:

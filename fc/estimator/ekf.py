@@ -293,7 +293,7 @@ KINDS = ("pos", "vel", "hgt", "mag")
 _INNOV_AT = (STAT.innov_pos, STAT.innov_vel, STAT.innov_hgt, STAT.innov_mag)
 #: the fusions' parameters (``Ekf.fprm``, from EKF2_*: set_params)
 FPRM = layout("FuseParams", gps_v_noise=1, gps_p_noise=1, gps_v_gate=1, gps_p_gate=1,
-              baro_noise=1, baro_gate=1, mag_noise=1, mag_gate=1)
+              baro_noise=1, baro_gate=1, mag_noise=1, mag_gate=1, req_nsats=1, req_eph=1)
 #: GPS fusion times (``Ekf.gps_t``, µs; -1: never): first fused (of the current run of
 #: fusions), last fused
 GPS_T = layout("GpsTimes", fused_since=1, last_fused=1)
@@ -359,6 +359,47 @@ def fuse_mag_kernel(p_mat, dx, nom, hist, stat, rejected, fprm, mag_frd, field_n
         h[0, ERR.rot_ned_rad + i] = h_th[i]
     return _fuse_kind(KIND_MAG, p_mat, dx, nom, hist, stat, rejected, h, innov, var,
                       fprm[FPRM.mag_gate])
+
+
+@njit
+def reset_horizontal_kernel(nom, p_mat, hist_t, pos_n, pos_e, vel_n, vel_e, pos_sd, vel_sd):
+    """:meth:`Ekf.reset_horizontal`: horizontal position and velocity to a fix, their
+    covariance rows and columns to the fix's variances, the GPS history forgotten."""
+    nom[NOM.pos_ned_m], nom[NOM.pos_ned_m + 1] = pos_n, pos_e
+    nom[NOM.vel_ned_m_s], nom[NOM.vel_ned_m_s + 1] = vel_n, vel_e
+    for k in range(2):
+        at, sd = (ERR.pos_ned_m, pos_sd) if k == 0 else (ERR.vel_ned_m_s, vel_sd)
+        for i in range(at, at + 2):
+            for j in range(ERR.size):
+                p_mat[i, j] = 0.0
+                p_mat[j, i] = 0.0
+        for i in range(at, at + 2):
+            p_mat[i, i] = sd * sd
+    for i in range(hist_t.shape[0]):
+        hist_t[i] = -1
+
+
+@njit
+def receive_gps_kernel(p_mat, dx, nom, hist, hist_t, stat, rejected, gps_t, fprm, have_fix,
+                       now_us, pos_ned_m, vel_ned_m_s, measured_us, fix_type, satellites,
+                       eph_m, sacc_m_s, epv_m):
+    """A GPS solution received (``EkfEstimator._gps``): used only with a 3D fix, at least
+    EKF2_REQ_NSATS satellites and eph at most EKF2_REQ_EPH (else the fix counts as lost,
+    ``have_fix[0] = 0``); the first good fix resets the horizontal state to it (as EKF2:
+    to its accuracy, at least the parameters' noise, as :func:`fuse_gps_kernel`), then
+    it is fused. Returns whether it was fused."""
+    if not (fix_type >= 3 and satellites >= fprm[FPRM.req_nsats] and
+            eph_m <= fprm[FPRM.req_eph]):
+        have_fix[0] = 0
+        return False
+    if have_fix[0] == 0:
+        reset_horizontal_kernel(nom, p_mat, hist_t, pos_ned_m[0], pos_ned_m[1],
+                                vel_ned_m_s[0], vel_ned_m_s[1],
+                                max(eph_m, fprm[FPRM.gps_p_noise]),
+                                max(sacc_m_s, fprm[FPRM.gps_v_noise]))
+        have_fix[0] = 1
+    return fuse_gps_kernel(p_mat, dx, nom, hist, hist_t, stat, rejected, gps_t, fprm, now_us,
+                           pos_ned_m, vel_ned_m_s, measured_us, eph_m, sacc_m_s, epv_m)
 
 
 @njit
@@ -500,6 +541,7 @@ class Ekf:
         f[FPRM.gps_v_gate], f[FPRM.gps_p_gate] = p["EKF2_GPS_V_GATE"], p["EKF2_GPS_P_GATE"]
         f[FPRM.baro_noise], f[FPRM.baro_gate] = p["EKF2_BARO_NOISE"], p["EKF2_BARO_GATE"]
         f[FPRM.mag_noise], f[FPRM.mag_gate] = p["EKF2_MAG_NOISE"], p["EKF2_MAG_GATE"]
+        f[FPRM.req_nsats], f[FPRM.req_eph] = p["EKF2_REQ_NSATS"], p["EKF2_REQ_EPH"]
 
     # -- the fusions' status, as dicts and times ---------------------------------------
     @property
@@ -555,15 +597,9 @@ class Ekf:
 
     def reset_horizontal(self, pos_ne_m, vel_ne_m_s, pos_sd_m, vel_sd_m_s) -> None:
         """Reset horizontal position and velocity to a GPS fix (EKF2 does at its first fix)."""
-        self.nom[NOM.pos_ned_m:NOM.pos_ned_m + 2] = pos_ne_m
-        self.nom[NOM.vel_ned_m_s:NOM.vel_ned_m_s + 2] = vel_ne_m_s
-        for idx, sd in ((slice(ERR.pos_ned_m, ERR.pos_ned_m + 2), pos_sd_m),
-                        (slice(ERR.vel_ned_m_s, ERR.vel_ned_m_s + 2), vel_sd_m_s)):
-            self.P[idx, :] = 0.0
-            self.P[:, idx] = 0.0
-            for i in range(idx.start, idx.stop):
-                self.P[i, i] = sd * sd
-        self._hist_t[:] = -1
+        reset_horizontal_kernel(self.nom, self.P, self._hist_t, float(pos_ne_m[0]),
+                                float(pos_ne_m[1]), float(vel_ne_m_s[0]),
+                                float(vel_ne_m_s[1]), float(pos_sd_m), float(vel_sd_m_s))
 
     # -- prediction --------------------------------------------------------------------
     def predict(self, gyro_frd, accel_frd, time_us: int) -> None:

@@ -309,6 +309,39 @@ def test_an_ekf_flight_with_its_fusions_wind_filter_and_a_gps_failure_as_per_tic
     assert list(a.fc.events) == list(b.fc.events)
 
 
+def test_an_ekf_flight_losing_and_regaining_its_fix_as_per_tick():
+    """SIM_GPS_NSAT 3 for 0.6 s (no fix: the EKF drops it), then 10 again: the first good
+    fix after it resets the horizontal state (receive_gps_kernel), in the segments as in
+    Python; the estimator's state, status and GPS solution as per tick."""
+    sims = []
+    for compiled in (False, True):
+        p = ParamStore(build_specs(load_airframe("x500")))
+        p.set("FC_EST_TYPE", 1)
+        sim = Simulation("x500", "quat", params=p)
+        sim.compiled_segments = compiled
+        sim.run(1.0)
+        assert sim.fc.estimator.have_fix
+        p.set("SIM_GPS_NSAT", 3)
+        sim.run(0.6)
+        assert not sim.fc.estimator.have_fix and sim.fc.estimator.gps.fix_type == 0
+        p.set("SIM_GPS_NSAT", 10)
+        sim.run(0.6)
+        sims.append(sim)
+    a, b = sims
+    assert b.scheduler.segment_summary()["ticks"] > 0.5 * b.scheduler.tick
+    ea, eb = a.fc.estimator, b.fc.estimator
+    assert ea.have_fix and eb.have_fix
+    for x, y in ((ea.ekf.nom, eb.ekf.nom), (ea.ekf.P, eb.ekf.P), (ea.ekf.status, eb.ekf.status),
+                 (ea.ekf.gps_t, eb.ekf.gps_t), (ea.ekf._hist_t, eb.ekf._hist_t),
+                 (ea.received, eb.received), (a.state, b.state)):
+        assert np.array_equal(x, y)
+    ga, gb = ea.gps, eb.gps
+    assert (ga.time_us, ga.lat_deg, ga.lon_deg, ga.fix_type) == \
+        (gb.time_us, gb.lat_deg, gb.lon_deg, gb.fix_type) and ga.fix_type == 3
+    assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
+        [(t.runs, t.next_tick) for t in b.scheduler.tasks]
+
+
 def test_a_paced_loop_runs_the_ticks_after_each_wake_up_as_segments_bit_for_bit():
     """Paced (25x real time, 20 ticks per wake-up, an EKF vehicle): the ticks of a
     wake-up after its first run as compiled segments, never past the next wake-up; the
