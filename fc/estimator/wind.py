@@ -74,6 +74,9 @@ W, B = slice(0, 2), slice(2, 4)  # state: wind N/E, residual bias body x/y
 #: the kernel's parameter vector (built from the parameter table at each step)
 PRM = layout("WindParams", in_air=1, wind_nsd=1, acc_b_noise=1, bcoef_x=1, bcoef_y=1,
              mcoef=1, drag_noise=1)
+#: the parameters PRM holds from the table
+_PRM_NAMES = ("EKF2_WIND_NSD", "EKF2_ACC_B_NOISE", "EKF2_BCOEF_X", "EKF2_BCOEF_Y",
+              "EKF2_MCOEF", "EKF2_DRAG_NOISE")
 #: the kernel's counters: drag samples fused, rejected by the gate (per axis)
 CNT = layout("WindCounts", fused=1, rejected=1)
 #: the accelerometer's sums between two steps: body-x and body-y specific force [m/s²],
@@ -250,6 +253,12 @@ class WindEstimator:
         self._prm = np.zeros(PRM.size)
         self.sums = np.zeros(SUMS.size)  # the samples since the last step (accumulate)
         self._bias_ref = np.zeros(2)  # the EKF's x/y accel bias β is relative to
+        #: whether _prm's parameters must be read again from the table: always for a plain
+        #: mapping, after a change of one of them for a ParamStore (its listeners)
+        self._prm_stale = True
+        self._prm_static = hasattr(params, "subscribe")
+        if self._prm_static:
+            params.subscribe(_PRM_NAMES, self._params_changed)
 
     @property
     def fused(self) -> int:
@@ -318,10 +327,17 @@ class WindEstimator:
         return self.sums, self.x, self.P, self._bias_ref, self._prm, self.innov, \
             self.test_ratio, self.counts
 
+    def _params_changed(self, name: str, value: float) -> None:
+        self._prm_stale = True
+
     def _step_params(self, in_air: bool) -> None:
-        """``wind_step``'s parameter vector from the parameter table, now."""
+        """``wind_step``'s parameter vector from the parameter table, now (the table's
+        part read again only after a change, for a ParamStore: ~2 µs of each segment)."""
         p, prm = self.params, self._prm
         prm[PRM.in_air] = 1.0 if in_air else 0.0
+        if not self._prm_stale:
+            return
+        self._prm_stale = not self._prm_static
         prm[PRM.wind_nsd] = p["EKF2_WIND_NSD"]
         prm[PRM.acc_b_noise] = p["EKF2_ACC_B_NOISE"]
         prm[PRM.bcoef_x] = p["EKF2_BCOEF_X"]
