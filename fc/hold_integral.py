@@ -40,6 +40,8 @@ import numpy as np
 
 from fc.control.setpoint import Setpoint
 
+NAN = math.nan
+
 #: the largest correction [m/s²] (anti-windup): 0.3 g, ~17° of tilt, beyond the drag of a
 #: 15 m/s wind on the x500 (1.9 m/s²) plus a 3-sigma turn-on bias (0.6 m/s²)
 A_MAX_M_S2 = 0.3 * 9.80665
@@ -51,18 +53,26 @@ class XYIntegral:
     def __init__(self) -> None:
         self.i_ne_m_s = np.zeros(2)  # ∫ (p_sp − p) dt, north/east [m s]
         self.correction_ne_m_s2 = np.zeros(2)  # the acceleration last applied
+        self._held = False  # True once apply integrated since the last reset (state nonzero)
+        #: the setpoint :meth:`apply` returns, rewritten in place by each call (a new
+        #: one per position step cost ~0.9 µs more); q_att, thrust, body rates stay NaN
+        self._flown = Setpoint.of_floats((NAN,) * 3, (NAN,) * 3, (NAN,) * 3, NAN, NAN)
 
     def reset(self) -> None:
         self.i_ne_m_s[:] = 0.0
         self.correction_ne_m_s2[:] = 0.0
+        self._held = False  # the state is zero
 
     def apply(self, sp: Setpoint, pos_ned_m, gain_1_s3: float, dt_s: float,
               saturated: bool) -> Setpoint:
         """The setpoint to fly: ``sp`` with the integral's acceleration added (``sp``
-        itself when nothing applies; ``sp`` is never modified)."""
+        itself when nothing applies; ``sp`` is never modified). The corrected setpoint is
+        the integral's own, rewritten by the next call: fly it, do not keep it."""
         if gain_1_s3 <= 0.0:
-            self.reset()
+            if self._held:  # (off: the state zeroed once, not every step)
+                self.reset()
             return sp
+        self._held = True
         # on Python floats (``tolist``): the same IEEE operations as on numpy's scalars,
         # which cost ~0.1 µs per operation and indexing (the integral was ~4.5 of the
         # position task's ~6.5 µs on the EKF with numpy scalars)
@@ -90,5 +100,11 @@ class XYIntegral:
         acc_n, acc_e, acc_d = sp.acc_ned_m_s2.tolist()
         if math.isnan(acc_n) or math.isnan(acc_e):
             acc_n = acc_e = 0.0
-        return Setpoint.of_floats((px, py, pz), vel, (acc_n + ax, acc_e + ay, acc_d),
-                                  sp.yaw_rad, sp.yaw_rate_rad_s)
+        # (Setpoint.of_floats' fields, in place)
+        f = self._flown
+        p, v, a = f.pos_ned_m, f.vel_ned_m_s, f.acc_ned_m_s2
+        p[0], p[1], p[2] = px, py, pz
+        v[0], v[1], v[2] = vel
+        a[0], a[1], a[2] = acc_n + ax, acc_e + ay, acc_d
+        f.yaw_rad, f.yaw_rate_rad_s = float(sp.yaw_rad), float(sp.yaw_rate_rad_s)
+        return f

@@ -212,8 +212,9 @@ class Navigator:
     def _hold_setpoint(self, pos, yaw) -> Setpoint:
         # a fresh setpoint each navigator tick, built from floats (what the constructor
         # would make of these arguments, without its coercion: this runs at 50 Hz)
-        return Setpoint.of_floats([float(c) for c in pos], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0],
-                                  yaw, math.nan)
+        # (an array's floats by tolist: iterating it makes a numpy scalar per component)
+        xyz = pos.tolist() if type(pos) is np.ndarray else [float(c) for c in pos]
+        return Setpoint.of_floats(xyz, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], yaw, math.nan)
 
     def _stopping_point(self) -> np.ndarray:
         """Where the vehicle can stop from its current velocity at the acceleration limit."""
