@@ -50,7 +50,7 @@ from fc.estimator.ekf import predict_kernel
 from fc.estimator.wind import accumulate, wind_step
 from fc.mixer import mix_kernel
 from fc.scheduler import Task
-from sim._jit import njit
+from sim._jit import njit, njit_inline
 from sim.battery import drain, rotor_power_w
 from sim.layout import IMU, STATE
 from sim.quadrotor import N_RIGID, _check_inputs, _raise, _rk4
@@ -133,7 +133,7 @@ def _finish(tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_e
     return 0, current_a, remaining
 
 
-@njit
+@njit_inline
 def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count):
     """The sensors row with the EKF at ``tick``, on the true state ``x`` (``x_prev``: the
     state one tick earlier, or none): ``Sensors.sample``'s IMU sample and (with
@@ -142,15 +142,16 @@ def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count)
     ``accumulate`` and, every ``sens_i[SENS_WIND_EVERY]`` samples, ``wind_step`` on the
     mean, as ``WindEstimator.step`` runs it once started: the segment ends before a step
     that would do more) and the fusions of the tick's readings (``fuse_aiding``)."""
-    cfg, noise, bias, imu, nom, acc, est, p_mat, enoise, hist_t, hist, wsums, \
-        wx, wp, bias_ref, prm, innov, ratio, counts, acfg, acnt, field, frame, baro, mag, \
-        gm, noise_b, noise_m, noise_g, q_t, q, last, dx, stat, rejected, gps_t, fprm, \
-        recv, est_frame, home_alt = ekf
+    # (each branch takes its arrays from the tuple: unpacking all ~40 at the top counted
+    # every one's reference on every tick, ~0.3 µs)
+    cfg, noise, bias, imu, nom, acc, est, p_mat, enoise, hist_t, hist, wsums = ekf[:12]
     row = sens_i[SENS_ROW]
     _imu_kernel(x, x_prev, plant_p, env, cfg, noise, row, bias, imu)
     sens_i[SENS_ROW] = row + 1
     flags = 0
     if sens_i[SENS_AID]:
+        acfg, acnt, field, frame, baro, mag, gm, noise_b, noise_m, noise_g, q_t, q, \
+            last = ekf[19:32]
         flags = aid_kernel(tick, x, acfg, acnt, field, frame, baro, mag, gm, noise_b,
                            noise_m, noise_g, q_t, q, last)
     now_us = tick * 1_000_000 // rate
@@ -158,9 +159,12 @@ def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count)
                    p_mat, enoise, hist_t, hist, count, now_us)
     n, ax, ay = accumulate(wsums, imu[_ACCEL], imu[_ACCEL + 1], sens_i[SENS_WIND_EVERY])
     if n:
+        wx, wp, bias_ref, prm, innov, ratio, counts = ekf[12:19]
         wind_step(wx, wp, nom, p_mat, bias_ref, ax, ay, n * imu_dt, prm, innov, ratio,
                   counts)
     if flags:
+        acnt, field, baro, mag, last = ekf[20], ekf[21], ekf[23], ekf[24], ekf[31]
+        dx, stat, rejected, gps_t, fprm, recv, est_frame, home_alt = ekf[32:40]
         fuse_aiding(flags, now_us, baro, mag, last, home_alt[0], est_frame, p_mat, dx, nom,
                     hist, hist_t, stat, rejected, gps_t, fprm, field, recv,
                     acnt[AIDN.delivered])

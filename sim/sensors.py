@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim._jit import njit
+from sim._jit import njit, njit_inline
 from sim.geodesy import ned_to_geodetic
 from sim.layout import IMU, IMU_SLICES, STATE, layout
 from sim.quadrotor import _P, ENV_SIZE, _specific_force_kernel, pack_params
@@ -134,7 +134,7 @@ _NOISE_BLOCK = 2048  # IMU samples per block of pre-drawn normal numbers
 
 
 @njit
-def _delta_v_specific_force(x0, x1, dt, g, out):
+def _delta_v_specific_force(x0, x1, dt, g):
     """Mean specific force over the step x0 -> x1 in the body frame at x1:
     ``R(q1)ᵀ((v1 − v0)/dt − g e3)``: what an IMU integrating delta velocities reads, the
     ground's impulse at touchdown included."""
@@ -143,16 +143,16 @@ def _delta_v_specific_force(x0, x1, dt, g, out):
     fy = (x1[v + 1] - x0[v + 1]) / dt
     fz = (x1[v + 2] - x0[v + 2]) / dt - g
     qw, qx, qy, qz = x1[q], x1[q + 1], x1[q + 2], x1[q + 3]
-    out[0] = (1.0 - 2.0 * (qy * qy + qz * qz)) * fx + 2.0 * (qx * qy + qw * qz) * fy \
-        + 2.0 * (qx * qz - qw * qy) * fz
-    out[1] = 2.0 * (qx * qy - qw * qz) * fx + (1.0 - 2.0 * (qx * qx + qz * qz)) * fy \
-        + 2.0 * (qy * qz + qw * qx) * fz
-    out[2] = 2.0 * (qx * qz + qw * qy) * fx + 2.0 * (qy * qz - qw * qx) * fy \
-        + (1.0 - 2.0 * (qx * qx + qy * qy)) * fz
+    return ((1.0 - 2.0 * (qy * qy + qz * qz)) * fx + 2.0 * (qx * qy + qw * qz) * fy
+            + 2.0 * (qx * qz - qw * qy) * fz,
+            2.0 * (qx * qy - qw * qz) * fx + (1.0 - 2.0 * (qx * qx + qz * qz)) * fy
+            + 2.0 * (qy * qz + qw * qx) * fz,
+            2.0 * (qx * qz + qw * qy) * fx + 2.0 * (qy * qz - qw * qx) * fy
+            + (1.0 - 2.0 * (qx * qx + qy * qy)) * fz)
 
 
 @njit
-def _delta_angle_rate(x0, x1, dt, out):
+def _delta_angle_rate(x0, x1, dt):
     """Mean body rate over the step: the rotation vector of ``q0* ⊗ q1`` over dt (what a
     delta-angle IMU reads; the ground levelling a vehicle at touchdown included)."""
     q = STATE.q_frd_to_ned
@@ -166,10 +166,10 @@ def _delta_angle_rate(x0, x1, dt, out):
         w, vx, vy, vz = -w, -vx, -vy, -vz
     n = math.sqrt(vx * vx + vy * vy + vz * vz)
     k = 2.0 / w if n < 1e-12 else 2.0 * math.atan2(n, w) / n
-    out[0], out[1], out[2] = k * vx / dt, k * vy / dt, k * vz / dt
+    return k * vx / dt, k * vy / dt, k * vz / dt
 
 
-@njit
+@njit_inline
 def _imu_kernel(x, x_prev, p, env, cfg, noise, row, bias, out):
     """One IMU sample of the true state ``x`` into ``out`` = [gyro(3), accel(3)].
 
@@ -178,15 +178,15 @@ def _imu_kernel(x, x_prev, p, env, cfg, noise, row, bias, out):
     Gauss-Markov step, a random walk when the correlation time is 0).
     """
     dt = cfg[_CFG.dt]
-    sf = np.empty(3)
-    rate = np.empty(3)
     if x_prev.shape[0] == x.shape[0]:
-        _delta_v_specific_force(x_prev, x, dt, p[_G], sf)
-        _delta_angle_rate(x_prev, x, dt, rate)
+        sf0, sf1, sf2 = _delta_v_specific_force(x_prev, x, dt, p[_G])
+        rate0, rate1, rate2 = _delta_angle_rate(x_prev, x, dt)
     else:
         w, r = STATE.rotor_rad_s, STATE.rate_frd_rad_s
+        sf = np.empty(3)
         _specific_force_kernel(x, x[w], x[w + 1], x[w + 2], x[w + 3], p, env, sf)
-        rate[0], rate[1], rate[2] = x[r], x[r + 1], x[r + 2]
+        sf0, sf1, sf2 = sf[0], sf[1], sf[2]
+        rate0, rate1, rate2 = x[r], x[r + 1], x[r + 2]
 
     sq = math.sqrt(dt)
     for k in range(2):
@@ -203,7 +203,10 @@ def _imu_kernel(x, x_prev, p, env, cfg, noise, row, bias, out):
         at = IMU.gyro_frd_rad_s if k == 0 else IMU.accel_frd_m_s2
         for i in range(3):
             j = at + i
-            truth = rate[i] if k == 0 else sf[i]
+            if k == 0:
+                truth = rate0 if i == 0 else rate1 if i == 1 else rate2
+            else:
+                truth = sf0 if i == 0 else sf1 if i == 1 else sf2
             out[j] = truth + bias[j] + n_white / sq * noise[row, 6 * k + i]
             bias[j] = phi * bias[j] + sd * noise[row, 6 * k + 3 + i]
 

@@ -39,7 +39,7 @@ import math
 import numpy as np
 
 from fc.params import EKF_PARAMS
-from sim._jit import njit
+from sim._jit import njit, njit_inline
 from sim.layout import STATE, layout, slices
 from sim.quat import to_dcm
 
@@ -102,25 +102,44 @@ def _rotate_q(st, at, vx, vy, vz, right):
     st[at], st[at + 1], st[at + 2], st[at + 3] = w / n, x / n, y / n, z / n
 
 
-@njit
+@njit_inline
 def strapdown(nom, gyro, accel, dt, g, acc, out):
     """One IMU sample: integrate the nominal state, accumulate ``R dt`` and ``R f dt`` for
     the covariance step, and write the controllers' estimate ``out`` (plant layout:
     pos, vel, quat, rate; the rotor slots are left alone)."""
     ba, bg, v, p = NOM.accel_bias_m_s2, NOM.gyro_bias_rad_s, NOM.vel_ned_m_s, NOM.pos_ned_m
-    r = to_dcm(nom[NOM.q_frd_to_ned:NOM.q_frd_to_ned + 4])  # attitude at the sample's start
+    # the attitude at the sample's start as sim.quat.to_dcm's matrix, in scalars (no
+    # array allocated per sample)
+    q0 = NOM.q_frd_to_ned
+    w, x, y, z = nom[q0], nom[q0 + 1], nom[q0 + 2], nom[q0 + 3]
+    r00, r01, r02 = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)
+    r10, r11, r12 = 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)
+    r20, r21, r22 = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
     fx, fy, fz = accel[0] - nom[ba], accel[1] - nom[ba + 1], accel[2] - nom[ba + 2]
-    an = np.empty(3)
-    for i in range(3):
-        an[i] = r[i, 0] * fx + r[i, 1] * fy + r[i, 2] * fz
-        for j in range(3):
-            acc[ACC.r_dt + 3 * i + j] += r[i, j] * dt
-        acc[ACC.rf_dt + i] += an[i] * dt
+    a0 = r00 * fx + r01 * fy + r02 * fz
+    a1 = r10 * fx + r11 * fy + r12 * fz
+    a2 = r20 * fx + r21 * fy + r22 * fz
+    rd = ACC.r_dt
+    acc[rd] += r00 * dt
+    acc[rd + 1] += r01 * dt
+    acc[rd + 2] += r02 * dt
+    acc[rd + 3] += r10 * dt
+    acc[rd + 4] += r11 * dt
+    acc[rd + 5] += r12 * dt
+    acc[rd + 6] += r20 * dt
+    acc[rd + 7] += r21 * dt
+    acc[rd + 8] += r22 * dt
+    acc[ACC.rf_dt] += a0 * dt
+    acc[ACC.rf_dt + 1] += a1 * dt
+    acc[ACC.rf_dt + 2] += a2 * dt
     acc[ACC.dt] += dt
-    an[2] += g
-    for i in range(3):
-        nom[p + i] += nom[v + i] * dt + 0.5 * an[i] * dt * dt
-        nom[v + i] += an[i] * dt
+    a2 += g
+    nom[p] += nom[v] * dt + 0.5 * a0 * dt * dt
+    nom[p + 1] += nom[v + 1] * dt + 0.5 * a1 * dt * dt
+    nom[p + 2] += nom[v + 2] * dt + 0.5 * a2 * dt * dt
+    nom[v] += a0 * dt
+    nom[v + 1] += a1 * dt
+    nom[v + 2] += a2 * dt
     wx, wy, wz = gyro[0] - nom[bg], gyro[1] - nom[bg + 1], gyro[2] - nom[bg + 2]
     _rotate_q(nom, NOM.q_frd_to_ned, wx * dt, wy * dt, wz * dt, True)
     for i in range(3):
@@ -137,7 +156,7 @@ def strapdown(nom, gyro, accel, dt, g, acc, out):
 PCOUNT = layout("PredictCount", samples=1, every=1, hist_i=1)
 
 
-@njit
+@njit_inline
 def predict_kernel(nom, gyro, accel, dt, g, acc, out, p_mat, noise, hist_t, hist, count,
                    time_us):
     """:meth:`Ekf.predict` (one IMU sample ending at ``time_us``): the strapdown, and every
@@ -181,21 +200,63 @@ def transition(acc, f_mat):
 @njit
 def predict_covariance(p_mat, acc, noise):
     """``P ← F P Fᵀ + Q`` over the accumulated interval; resets the accumulators.
-    ``noise`` = [gyro, accel, gyro bias, accel bias] (EKF2_*_NOISE)."""
-    f_mat = np.empty((ERR.size, ERR.size))
-    transition(acc, f_mat)
+    ``noise`` = [gyro, accel, gyro bias, accel bias] (EKF2_*_NOISE).
+
+    ``F = I + A`` (:func:`transition`) has four non-zero 3x3 blocks of ``A``, so the
+    product is taken block-wise on them (~900 multiply-adds instead of the dense
+    products' ~6800; tests/fc/test_ekf.py holds it against filterpy's dense one)::
+
+        T = F P:     T_θ = P_θ − R̄Δt P_bg     T_v = P_v + M P_θ − R̄Δt P_ba
+                     T_p = P_p + Δt P_v        (the bias rows are P's)
+        P' = T Fᵀ:   the same on the columns, ``M = −[R̄ f̄ Δt]×``."""
+    th, v, p, bg, ba = ERR.rot_ned_rad, ERR.vel_ned_m_s, ERR.pos_ned_m, ERR.gyro_bias_rad_s, \
+        ERR.accel_bias_m_s2
+    n = ERR.size
     dt = acc[ACC.dt]
-    tmp = f_mat @ p_mat
-    p_new = tmp @ f_mat.T
+    fx, fy, fz = acc[ACC.rf_dt], acc[ACC.rf_dt + 1], acc[ACC.rf_dt + 2]  # R f Δt
+    # M = A's δv-δθ block (transition()): rows [0, fz, −fy], [−fz, 0, fx], [fy, −fx, 0]
+    m = np.empty((3, 3))
+    m[0, 0], m[0, 1], m[0, 2] = 0.0, fz, -fy
+    m[1, 0], m[1, 1], m[1, 2] = -fz, 0.0, fx
+    m[2, 0], m[2, 1], m[2, 2] = fy, -fx, 0.0
+    t = np.empty((n, n))
+    for j in range(n):
+        for i in range(3):
+            ti = p_mat[th + i, j]
+            tv = p_mat[v + i, j]
+            for k in range(3):
+                rdt = acc[ACC.r_dt + 3 * i + k]
+                ti -= rdt * p_mat[bg + k, j]
+                tv += m[i, k] * p_mat[th + k, j] - rdt * p_mat[ba + k, j]
+            t[th + i, j] = ti
+            t[v + i, j] = tv
+            t[p + i, j] = p_mat[p + i, j] + dt * p_mat[v + i, j]
+            t[bg + i, j] = p_mat[bg + i, j]
+            t[ba + i, j] = p_mat[ba + i, j]
+    for r in range(n):
+        for i in range(3):
+            ci = t[r, th + i]
+            cv = t[r, v + i]
+            for k in range(3):
+                rdt = acc[ACC.r_dt + 3 * i + k]
+                ci -= t[r, bg + k] * rdt
+                cv += t[r, th + k] * m[i, k] - t[r, ba + k] * rdt
+            p_mat[r, th + i] = ci
+            p_mat[r, v + i] = cv
+            p_mat[r, p + i] = t[r, p + i] + dt * t[r, v + i]
+            p_mat[r, bg + i] = t[r, bg + i]
+            p_mat[r, ba + i] = t[r, ba + i]
     for k in range(4):
         q = (noise[k] * dt) ** 2
         # gyro noise drives δθ, accel noise δv, the bias noises the biases
-        at = (ERR.rot_ned_rad, ERR.vel_ned_m_s, ERR.gyro_bias_rad_s, ERR.accel_bias_m_s2)[k]
+        at = (th, v, bg, ba)[k]
         for i in range(3):
-            p_new[at + i, at + i] += q
-    for i in range(ERR.size):
-        for j in range(ERR.size):
-            p_mat[i, j] = 0.5 * (p_new[i, j] + p_new[j, i])
+            p_mat[at + i, at + i] += q
+    for i in range(n):
+        for j in range(i + 1, n):
+            s = 0.5 * (p_mat[i, j] + p_mat[j, i])
+            p_mat[i, j] = s
+            p_mat[j, i] = s
     for i in range(ACC.size):
         acc[i] = 0.0
 

@@ -45,7 +45,7 @@ import math
 import numpy as np
 
 from fc.estimator.ekf import ERR, ES, NOM
-from sim._jit import njit
+from sim._jit import njit, njit_inline
 from sim.layout import IMU_SLICES, layout
 from sim.quat import to_dcm
 
@@ -84,7 +84,7 @@ CNT = layout("WindCounts", fused=1, rejected=1)
 SUMS = layout("WindSums", ax=1, ay=1, n=1)
 
 
-@njit
+@njit_inline
 def accumulate(sums, ax, ay, every):
     """One IMU sample's body-x/y specific force into ``sums`` (:data:`SUMS`); at the
     ``every``-th sample the sums are cleared and ``(samples, mean x, mean y)`` returned

@@ -285,3 +285,29 @@ def test_ekf_is_consistent_nees_and_nis_within_chi_square_bounds(runs):
         lo, hi = chi2.ppf([0.005, 0.995], n * dof) / n
         # samples are correlated through the filter; a 99 % band on the mean
         assert lo <= v.mean() <= hi, (kind, v.mean(), lo, hi)
+
+
+def test_block_covariance_step_is_the_dense_product():
+    """predict_covariance's block-wise F P Fᵀ + Q against the dense product of
+    transition()'s F (random P and interval, relative to round-off)."""
+    from fc.estimator.ekf import ACC, ERR, predict_covariance, transition
+
+    rng = np.random.default_rng(4)
+    noise = np.array([1.5e-2, 3.5e-1, 1e-3, 3e-3])
+    for _ in range(5):
+        a = rng.normal(size=(ERR.size, ERR.size))
+        p0 = a @ a.T
+        acc = rng.normal(size=ACC.size) * 1e-2
+        acc[ACC.dt] = 0.01
+        f = np.empty((ERR.size, ERR.size))
+        transition(acc, f)
+        q = np.zeros(ERR.size)
+        for k, at in enumerate((ERR.rot_ned_rad, ERR.vel_ned_m_s, ERR.gyro_bias_rad_s,
+                                ERR.accel_bias_m_s2)):
+            q[at:at + 3] = (noise[k] * acc[ACC.dt]) ** 2
+        ref = f @ p0 @ f.T + np.diag(q)
+        ref = 0.5 * (ref + ref.T)
+        p1, acc1 = p0.copy(), acc.copy()
+        predict_covariance(p1, acc1, noise)
+        assert np.abs(p1 - ref).max() < 1e-13 * np.abs(ref).max()
+        assert np.array_equal(p1, p1.T) and not acc1.any()  # symmetric, accumulators reset
