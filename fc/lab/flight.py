@@ -105,15 +105,18 @@ class FlightRecorder:
         self.t0_us = t0_us  # the reference clock's zero (after an estimator boot)
         self.n = 0
         self._blocks: list[np.ndarray] = []
+        self._block: np.ndarray | None = None  # the block being written (the last)
 
     def task_flight_log(self) -> None:
         i = self.n % self.BLOCK
         if i == 0:
-            self._blocks.append(np.empty((self.BLOCK, ROW_WIDTH)))
-        sim, fc = self.sim, self.sim.fc
+            self._block = np.empty((self.BLOCK, ROW_WIDTH))
+            self._blocks.append(self._block)
+        sim = self.sim
+        fc = sim.fc
         sp, out = fc.setpoint, fc.output
         # one kernel call instead of a dozen numpy slice assignments (100 Hz)
-        _write_row(self._blocks[-1], i, (fc.time_us - self.t0_us) * 1e-6, sim.state,
+        _write_row(self._block, i, (fc.time_us - self.t0_us) * 1e-6, sim.state,
                    sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, float(sp.yaw_rad),
                    out.q_target, float(out.thrust_n), out.torque_frd_nm,
                    sim.plant._allocation, fc.rotor_cmd_rad_s, bool(fc.saturated),

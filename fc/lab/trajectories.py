@@ -186,9 +186,11 @@ class _RampedCurve(Trajectory):
         raise NotImplementedError
 
     def sample(self, t_s: float) -> Setpoint:
-        ph, dph, ddph = self.phase(min(t_s, self.duration_s))
         if t_s > self.duration_s:
+            ph = self.phase(self.duration_s)[0]
             dph = ddph = 0.0
+        else:
+            ph, dph, ddph = self.phase(t_s)
         (ox, oy, oz), vel, acc = self._curve(ph, dph, ddph)
         cx, cy, cz = self.center.tolist()
         # (float sums: the same doubles as the array sum ``center + offset``; the arrays
