@@ -164,7 +164,9 @@ class Telemetry:
 
     def attitude(self) -> bytes:
         fc = self.fc
-        r, p, y = _list(fc.euler_rad)
+        # the angles from the quaternion's components (quat.to_euler_t): ~0.5 µs, where
+        # fc.euler_rad's array form costs ~6 µs a call from Python (typing, allocation)
+        r, p, y = quat.to_euler_t(*fc.quat.tolist())
         wx, wy, wz = _list(fc.rate_frd_rad_s)
         return P["ATTITUDE"].payload(self._ms(), r, p, y, wx, wy, wz)
 
@@ -184,7 +186,7 @@ class Telemetry:
         fc = self.fc
         lat, lon, alt = self._geodetic()
         vn, ve, vd = _list(fc.vel_ned_m_s)
-        yaw = _list(fc.euler_rad)[2]
+        yaw = quat.heading_of_t(*fc.quat.tolist())
         return P["GLOBAL_POSITION_INT"].payload(
             self._ms(), _i(lat * 1e7, -900000000, 900000000),
             _i(lon * 1e7, -1800000000, 1800000000),
@@ -255,7 +257,7 @@ class Telemetry:
         speed = math.hypot(vn, ve)  # no wind: airspeed = ground speed
         outputs = _list(fc.actuator_outputs())
         throttle = sum(outputs) / len(outputs) * 100.0 if outputs else 0.0
-        heading = _cdeg(_list(fc.euler_rad)[2])
+        heading = _cdeg(quat.heading_of_t(*fc.quat.tolist()))
         heading = heading // 100 if heading != UINT16_MAX else 0
         return P["VFR_HUD"].payload(speed, speed, heading, _i(throttle, 0, 100),
                                     self._geodetic()[2], -vd)
