@@ -32,6 +32,10 @@ class LocalFrame:
         self.home = (float(lat_deg), float(lon_deg), float(alt_amsl_m))
         #: the kernels' frame array (:func:`make_frame`)
         self.frame = make_frame(*self.home)
+        # both kernels loaded now, at boot: a first call in flight (a mission's or a
+        # fence's first geodetic point) would load them from the disk cache then, tens
+        # of ms: a late tick at 4x real time
+        self.to_geodetic(self.to_ned(*self.home))
 
     def to_ned(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> np.ndarray:
         """NED position [m] of a geodetic point."""

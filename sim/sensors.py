@@ -104,15 +104,22 @@ def check_overrides(table: dict, where: str) -> dict:
 
 
 @njit
-def isa_pressure_pa(alt_amsl_m: float) -> float:
+def isa_pressure_kernel(alt_amsl_m):
     """Static pressure of the ISA troposphere at an altitude AMSL [Pa]."""
     return ISA_P0_PA * ((ISA_T0_K - ISA_LAPSE_K_M * alt_amsl_m) / ISA_T0_K) ** ISA_EXPONENT
 
 
 @njit
-def isa_altitude_m(pressure_pa: float) -> float:
+def isa_altitude_kernel(pressure_pa):
     """Altitude AMSL of a static pressure in the ISA troposphere [m] (inverse of the above)."""
     return ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (pressure_pa / ISA_P0_PA) ** (1.0 / ISA_EXPONENT))
+
+
+# For Python callers the same source as plain Python (``py_func``): the telemetry's
+# SCALED_PRESSURE calls it in ideal mode, where a first call of a compiled function in
+# flight (its load from the disk cache, tens of ms) is a late tick at 4x real time
+isa_pressure_pa = getattr(isa_pressure_kernel, "py_func", isa_pressure_kernel)
+isa_altitude_m = getattr(isa_altitude_kernel, "py_func", isa_altitude_kernel)
 
 
 def earth_field_ned_gauss(lat_deg: float, lon_deg: float, alt_amsl_m: float,
@@ -313,7 +320,7 @@ def aid_kernel(tick, x, cfg, cnt, field, frame, baro, mag, gm, noise_b, noise_m,
         alt = cfg[AID.home_alt] - x[STATE.pos_ned_m + 2]
         baro[BARO.drift_pa] += cfg[AID.baro_drift_step]
         row = cnt[AIDN.baro_row]
-        baro[BARO.pa] = isa_pressure_pa(alt) + cfg[AID.baro_noise] * noise_b[row] + \
+        baro[BARO.pa] = isa_pressure_kernel(alt) + cfg[AID.baro_noise] * noise_b[row] + \
             baro[BARO.drift_pa]
         baro[BARO.temp_c] = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
         cnt[AIDN.baro_row] = row + 1

@@ -24,7 +24,17 @@ from fc.estimator.wind import WindEstimator
 from sim._jit import njit
 from sim.geodesy import geodetic_to_ned
 from sim.layout import IMU_SLICES
-from sim.sensors import BARO, GPSR, NEW_BARO, NEW_GPS, NEW_MAG, GpsReading, Sensors, isa_altitude_m
+from sim.sensors import (
+    BARO,
+    GPSR,
+    NEW_BARO,
+    NEW_GPS,
+    NEW_MAG,
+    GpsReading,
+    Sensors,
+    isa_altitude_kernel,
+    isa_altitude_m,
+)
 
 #: FC_EST_TYPE values
 TRUTH, EKF = 0, 1
@@ -101,7 +111,7 @@ def fuse_aiding(flags, now_us, baro, mag, gps_row, home_alt_m, frame, p_mat, dx,
     calls the same fusion kernels."""
     if flags & NEW_BARO:
         fuse_baro_kernel(p_mat, dx, nom, hist, stat, rejected, fprm,
-                         isa_altitude_m(baro[BARO.pa]) - home_alt_m)
+                         isa_altitude_kernel(baro[BARO.pa]) - home_alt_m)
     if flags & NEW_MAG:
         fuse_mag_kernel(p_mat, dx, nom, hist, stat, rejected, fprm, mag, field)
     if flags & NEW_GPS:

@@ -2,6 +2,7 @@
 
 import asyncio
 import math
+import socket
 import warnings
 
 import pytest
@@ -225,6 +226,10 @@ def test_mavsdk_rate_change_leaves_another_ground_station_alone(tmp_path):
     emu = EmulatorProcess(tmp_path, [mavsdk_port, gcs_port])
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255,
                                      source_component=190)
+    # the vehicle's messages queue in this socket from boot until the reads below, which
+    # begin after MAVSDK has connected (~1.2 s of wall, ~5 s simulated at 4x): room for
+    # them (Linux's default 208 KiB holds ~4 simulated s of the default streams)
+    gcs.port.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
 
     def gcs_positions(duration_s):
         import time  # noqa: PLC0415
