@@ -426,7 +426,8 @@ class FlightController:
         self.direct_rotor_cmd = cmd
 
     def task_position(self) -> None:
-        self._update_direct_rotor_cmd()
+        if self.offboard_rotor_cmd is not None or self.direct_rotor_cmd is not None:
+            self._update_direct_rotor_cmd()  # (a no-op without rotor commands)
         if self.px4_mode == modes.OFFBOARD and self.offboard_sp is not None:
             # the latest offboard setpoint, at the position rate (PX4's mc_pos_control
             # takes trajectory_setpoint each step; the navigator only starts the law)
