@@ -19,6 +19,7 @@ import numpy as np
 
 from fc import modes
 from fc.control import CONTROLLERS, controller_index
+from fc.control.setpoint import Setpoint
 from fc.estimator import EKF
 from fc.lab.log import ROW_LAYOUT, ROW_WIDTH, FlightLog
 from fc.modes import Result
@@ -50,6 +51,9 @@ AIRBORNE_M = 0.3
 #: longest estimator boot [s of simulated time] before a flight gives up (the EKF is
 #: armable after 1.4 s: docs/SENSORS.md)
 BOOT_MAX_S = 30.0
+
+
+NAN = math.nan
 
 
 class ReferenceRefused(ValueError):
@@ -148,12 +152,37 @@ class ReferenceSource:
         #: what the reference raised: the scheduler keeps a vehicle flying through a
         #: faulting task, but an experiment whose reference failed is over (re-raised)
         self.error: BaseException | None = None
+        #: a trajectory that gives its setpoint as floats (``sample_floats``) is sent in
+        #: one of two setpoints rewritten in place, never one the flight controller holds
+        #: (``offboard_sp``, ``setpoint``): a new one per position step cost ~1.3 µs
+        self._floats = getattr(trajectory, "sample_floats", None)
+        self._buffers = tuple(Setpoint.of_floats((NAN,) * 3, (NAN,) * 3, (NAN,) * 3, NAN, NAN)
+                              for _ in range(2))
 
     def setpoint(self, t_s: float):
         return self.trajectory.sample(t_s)
 
+    def _setpoint_to_send(self, t_s: float):
+        """``trajectory.sample(t_s)``'s values, in a buffer the vehicle does not hold."""
+        if self._floats is None:
+            return self.setpoint(t_s)
+        fc = self.sim.fc
+        h0, h1 = fc.offboard_sp, fc.setpoint
+        a, b = self._buffers  # (by identity: a dataclass's == compares its arrays)
+        sp = a if a is not h0 and a is not h1 else b if b is not h0 and b is not h1 else None
+        pos, vel, acc, yaw, yaw_rate = self._floats(t_s)
+        if sp is None:  # (both held: cannot happen with one vehicle and one source)
+            return Setpoint.of_floats(pos, vel, acc, yaw, yaw_rate)
+        # Setpoint.of_floats' fields in place (q_att, thrust, body rates stay NaN)
+        p, v, c = sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2
+        p[0], p[1], p[2] = pos
+        v[0], v[1], v[2] = vel
+        c[0], c[1], c[2] = acc
+        sp.yaw_rad, sp.yaw_rate_rad_s = float(yaw), float(yaw_rate)
+        return sp
+
     def send(self, t_s: float) -> None:
-        ok, why = self.sim.fc.set_position_target(self.setpoint(t_s))
+        ok, why = self.sim.fc.set_position_target(self._setpoint_to_send(t_s))
         if not ok:
             raise ReferenceRefused(f"t = {t_s:.3f} s: {why}")
 

@@ -99,6 +99,13 @@ class Hover(Trajectory):
         self.start_on_ground = bool(start_on_ground)
 
     def sample(self, t_s: float) -> Setpoint:
+        # the arrays built directly (Setpoint.of_floats: the constructor's coercion is
+        # a third of the setpoint's cost); the flight controller validates it on entry
+        return Setpoint.of_floats(*self.sample_floats(t_s))
+
+    def sample_floats(self, t_s: float) -> tuple:
+        """:meth:`sample`'s fields as floats: ``(pos, vel, acc, yaw, yaw_rate)``, the
+        vectors as 3-tuples (``Setpoint.of_floats``' arguments)."""
         if self.climb_s > 0.0:
             s, ds, dds = _quintic(t_s / self.climb_s)
             c = self.climb_s
@@ -110,9 +117,7 @@ class Hover(Trajectory):
         else:
             z, vz, az = -self.altitude_m, 0.0, 0.0
         x, y = self.xy.tolist()
-        # the arrays built directly (Setpoint.of_floats: the constructor's coercion is
-        # a third of the setpoint's cost); the flight controller validates it on entry
-        return Setpoint.of_floats([x, y, z], [0.0, 0.0, vz], [0.0, 0.0, az], self.yaw_rad, 0.0)
+        return (x, y, z), (0.0, 0.0, vz), (0.0, 0.0, az), self.yaw_rad, 0.0
 
 
 class Step(Trajectory):
@@ -186,6 +191,13 @@ class _RampedCurve(Trajectory):
         raise NotImplementedError
 
     def sample(self, t_s: float) -> Setpoint:
+        # (the arrays built directly, Setpoint.of_floats, validated by the flight
+        # controller on entry)
+        return Setpoint.of_floats(*self.sample_floats(t_s))
+
+    def sample_floats(self, t_s: float) -> tuple:
+        """:meth:`sample`'s fields as floats: ``(pos, vel, acc, yaw, yaw_rate)``, the
+        vectors as 3-tuples (``Setpoint.of_floats``' arguments)."""
         if t_s > self.duration_s:
             ph = self.phase(self.duration_s)[0]
             dph = ddph = 0.0
@@ -193,10 +205,8 @@ class _RampedCurve(Trajectory):
             ph, dph, ddph = self.phase(t_s)
         (ox, oy, oz), vel, acc = self._curve(ph, dph, ddph)
         cx, cy, cz = self.center.tolist()
-        # (float sums: the same doubles as the array sum ``center + offset``; the arrays
-        # built directly, Setpoint.of_floats, validated by the flight controller on entry)
-        return Setpoint.of_floats((cx + ox, cy + oy, cz + oz), vel, acc,
-                                  self.yaw_rad, 0.0)
+        # (float sums: the same doubles as the array sum ``center + offset``)
+        return (cx + ox, cy + oy, cz + oz), vel, acc, self.yaw_rad, 0.0
 
 
 class Circle(_RampedCurve):

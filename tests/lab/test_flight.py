@@ -90,3 +90,51 @@ def test_recorder_rows_across_blocks_are_the_rows_written(monkeypatch):
         # 100 Hz, in order (the recorder's t_s: µs since the start x 1e-6)
         assert np.array_equal(rows[:, ROW.t_s], (np.arange(n) * 10_000) * 1e-6)
         assert np.array_equal(log.t_s, rows[:, ROW.t_s])
+
+
+class _SampleOnly:
+    """A trajectory's ``sample`` alone (no ``sample_floats``): the reference source then
+    sends a new setpoint per position step."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.duration_s = inner.duration_s
+        self.start_on_ground = inner.start_on_ground
+        self.start_pos_ned_m, self.start_yaw_rad = inner.start_pos_ned_m, inner.start_yaw_rad
+
+    def sample(self, t_s):
+        return self.inner.sample(t_s)
+
+
+@pytest.mark.parametrize("name", ["hover", "circle"])
+def test_reference_sent_in_reused_setpoints_flies_the_same_flight(name):
+    """A trajectory with ``sample_floats`` is sent in one of two setpoints rewritten in
+    place (fc.lab.flight.ReferenceSource): the flight is the one a new setpoint per step
+    flies, every log column bit for bit, and no setpoint the vehicle holds is ever
+    rewritten (the source's buffer is neither ``offboard_sp`` nor ``setpoint``)."""
+    from fc.lab.flight import ReferenceSource  # noqa: PLC0415
+    from fc.lab.trajectories import make_trajectory  # noqa: PLC0415
+
+    af = load_airframe("x500")
+    traj = make_trajectory(name, mass_kg=af.mass_kg, gravity_m_s2=af.gravity_m_s2)
+    checked = []
+    original = ReferenceSource._setpoint_to_send
+
+    def watched(self, t_s):
+        held = (self.sim.fc.offboard_sp, self.sim.fc.setpoint)
+        before = [sp.pos_ned_m.copy() for sp in held if sp is not None]
+        sp = original(self, t_s)
+        after = [h.pos_ned_m for h in held if h is not None]
+        assert all(sp is not h for h in held)  # a buffer the vehicle does not hold
+        assert all(np.array_equal(b, a, equal_nan=True) for b, a in zip(before, after, strict=True))
+        checked.append(sp)
+        return sp
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(ReferenceSource, "_setpoint_to_send", watched)
+        reused = fly_trajectory(af, "quat", traj, 2.0)
+    assert len({id(sp) for sp in checked}) == 2 and len(checked) == 201  # t = 0, 200 steps
+    fresh = fly_trajectory(af, "quat", _SampleOnly(traj), 2.0)
+    for c in COLUMNS:
+        np.testing.assert_array_equal(getattr(reused, c.name), getattr(fresh, c.name),
+                                      err_msg=c.name)
