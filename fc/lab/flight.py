@@ -140,6 +140,18 @@ class FlightRecorder:
         return FlightLog.from_rows(self.array(), meta)
 
 
+def _floats_of(trajectory):
+    """``trajectory.sample_floats`` when it gives what ``trajectory.sample`` gives: both
+    from the class that defines the ``sample`` in use (a subclass or an instance that
+    overrides ``sample`` alone flies its own ``sample``); else None."""
+    if "sample" in getattr(trajectory, "__dict__", {}):
+        return None
+    for klass in type(trajectory).__mro__:
+        if "sample" in vars(klass):
+            return trajectory.sample_floats if "sample_floats" in vars(klass) else None
+    return None
+
+
 class ReferenceSource:
     """An in-process offboard program: on the setpoint_source row (FC_POS_RATE, just before
     the position task) it sends ``trajectory.sample(t)`` at the flight controller's current
@@ -155,7 +167,7 @@ class ReferenceSource:
         #: a trajectory that gives its setpoint as floats (``sample_floats``) is sent in
         #: one of two setpoints rewritten in place, never one the flight controller holds
         #: (``offboard_sp``, ``setpoint``): a new one per position step cost ~1.3 µs
-        self._floats = getattr(trajectory, "sample_floats", None)
+        self._floats = _floats_of(trajectory)
         self._buffers = tuple(Setpoint.of_floats((NAN,) * 3, (NAN,) * 3, (NAN,) * 3, NAN, NAN)
                               for _ in range(2))
 

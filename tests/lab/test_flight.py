@@ -138,3 +138,24 @@ def test_reference_sent_in_reused_setpoints_flies_the_same_flight(name):
     for c in COLUMNS:
         np.testing.assert_array_equal(getattr(reused, c.name), getattr(fresh, c.name),
                                       err_msg=c.name)
+
+
+def test_a_trajectory_that_overrides_sample_flies_its_own_sample():
+    """A subclass (or an instance) that overrides ``sample`` but inherits
+    ``sample_floats`` is sent what its ``sample`` gives, not the inherited floats."""
+    from fc.lab.flight import _floats_of  # noqa: PLC0415
+    from fc.lab.trajectories import Circle  # noqa: PLC0415
+
+    class Raised(Circle):
+        def sample(self, t_s):
+            sp = super().sample(t_s)
+            sp.pos_ned_m = sp.pos_ned_m + np.array([0.0, 0.0, -1.0])
+            return sp
+
+    plain, raised = Circle(duration_s=1.0), Raised(duration_s=1.0)
+    assert _floats_of(plain) is not None and _floats_of(raised) is None
+    patched = Circle(duration_s=1.0)
+    patched.sample = raised.sample
+    assert _floats_of(patched) is None
+    log = fly_trajectory("x500", "quat", raised, 0.5)
+    np.testing.assert_array_equal(log.sp_pos_ned_m[:, 2], -3.0)  # the centre's -2 m, raised
