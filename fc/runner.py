@@ -306,12 +306,12 @@ class Simulation:
         bursts = period is not None and getattr(clock, "ticks_per_wake", 1) > 1 and \
             hasattr(clock, "wakes_at")
         link = self.link if bursts else None
-        # the ticks of a wake-up after its first run back to back, as compiled segments
-        # too (bit for bit the same flight), up to the next wake-up, whose first tick is
-        # Python's (it reads the sockets): whole ticks where only kernels are due, and of a
-        # tick with Python rows before the next wake-up the rows before its first Python one
-        # (its plant step then owed, as free-running). Never a part of a wake-up's first
-        # tick: every wake-up waits before its first tick's rows, with the last tick ended.
+        # the ticks of a wake-up run back to back, as compiled segments too (bit for bit
+        # the same flight), up to the next wake-up: whole ticks where only kernels are
+        # due, and of a tick with Python rows the rows before its first Python one (its
+        # plant step then owed, as free-running), the wake-up's first tick included
+        # (its Python rows read the sockets). Every wake-up waits before its first
+        # tick's rows, with the last tick ended.
         segment = self._segment.run if bursts and self.compiled_segments and \
             until is None and hasattr(clock, "next_wake") else None
         if link is not None:
@@ -334,13 +334,16 @@ class Simulation:
                         if link is not None:
                             link.flush()
                     lateness = clock.wait_tick(now_tick)
-                    if segment is not None and not wakes:
+                    if segment is not None:
+                        # a wake-up's first tick too (now): its rows before the first
+                        # Python one, after the wait
                         row = segment(clock.next_wake(now_tick, end_tick), None, owed, True,
-                                      lateness, period)
+                                      lateness, period, now=wakes)
                         if row is not None:
                             if row >= 0:  # stopped in a tick before the next wake-up: its
-                                # Python rows now (its lateness: it is not a wake-up's)
-                                self._rows(clock.wait_tick(scheduler.tick), period,
+                                # Python rows now (a later tick's lateness: not a wake-up's)
+                                self._rows(lateness if scheduler.tick == now_tick else
+                                           clock.wait_tick(scheduler.tick), period,
                                            first_row=row)
                                 owed = True
                             else:

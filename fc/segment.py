@@ -500,7 +500,8 @@ class CompiledSegment:
         return entry(*args)
 
     def run(self, end_tick: int, watch: np.ndarray | None, owed: bool, partial: bool = True,
-            lateness_ns: int = 0, period_ns: int | None = None) -> int | None:
+            lateness_ns: int = 0, period_ns: int | None = None,
+            now: bool = False) -> int | None:
         """Run from now: the end of the previous tick if ``owed`` (its rows ran in Python),
         then the whole ticks up to the next one at which a row without a compiled form is
         due (or ``end_tick``, or the disturbances' next change), then (if ``partial``)
@@ -510,7 +511,11 @@ class CompiledSegment:
         of the tick, ``Simulation._rows``, and then owes its end), -1 when it stopped at
         a whole tick, or None when it ran nothing (the caller finishes what it owes and
         ticks in Python): also when no whole tick is free of Python rows, where the
-        call would cost more than the kernels it saves."""
+        call would cost more than the kernels it saves, unless ``now``: then the current
+        tick's rows before its first Python row run even with no whole tick before it (a
+        paced wake-up's first tick, whose Python rows the loop runs after its wait: its
+        cold caches make its sensors, attitude and motors rows cost more in Python than
+        the call)."""
         sim = self.sim
         sch = sim.scheduler
         timer = sch.timer_ns
@@ -524,9 +529,12 @@ class CompiledSegment:
         for task in self._python_rows:
             if task.next_tick < stop:
                 stop = task.next_tick
-        if stop <= tick0:  # (a Python row due now: nothing to compile, asked nothing more)
-            return None
+        if stop < tick0 or (stop == tick0 and not now):  # (a Python row due now: nothing
+            return None  # to compile, asked nothing more)
         for task, idle_until_us in self._quiet_rows:
+            if now and task.next_tick <= tick0:  # due now: Python's at this tick, unasked
+                stop = tick0  # (the receive row of a wake-up's first tick polls then)
+                continue
             # the first tick at or after the owner's time: the row is Python's from there
             # (rounded down: a tick too early only runs a no-op in Python)
             quiet = int(min(idle_until_us(), 2.0 ** 62)) * sch.base_rate_hz // 1_000_000
@@ -536,7 +544,7 @@ class CompiledSegment:
         if dist.active and dist.next_tick < stop:
             stop = dist.next_tick
         est = self._ekf
-        if est is not None and stop > tick0:  # the EKF row: Python's from the first
+        if est is not None and stop >= tick0:  # the EKF row: Python's from the first
             if est.ekf.aligned:                  # sample that needs more
                 sensors = sim.sensors
                 # the aiding sensors' ticks too, but with a failure injected or a sensor
@@ -565,7 +573,7 @@ class CompiledSegment:
                 stop = sens_until
             self._args[ARG.sens_until] = sens_until
         n = int(stop - tick0)
-        if n < 1:  # a call pays for itself only with a whole tick in it
+        if n < (0 if now else 1):  # a call pays for itself only with a whole tick in it
             return None
         partial = partial and stop < end_tick  # the tick that stops it is flown, in part
         state, env = sim.state, sim.env

@@ -200,11 +200,11 @@ def test_wake_ups_follow_the_telemetry(interval_us, expected):
 
 
 def test_a_paced_tick_with_python_rows_runs_its_compiled_rows_in_the_segment_bit_for_bit():
-    """Paced, 20 ticks per wake-up, a hovering vehicle: a tick before the next wake-up
-    whose position row is Python's runs its rows before that one (sensors, attitude,
-    motors) in the segment and the rest in Python, its plant step owed to the next
-    segment, as free-running does; a wake-up's first tick is never run in part. The
-    flight and every row's runs are those of the Python loop."""
+    """Paced, 20 ticks per wake-up, a hovering vehicle: a tick whose position row is
+    Python's runs its rows before that one (sensors, attitude, motors) in the segment and
+    the rest in Python, its plant step owed to the next segment, as free-running does; a
+    wake-up's first tick too, after its wait. The flight and every row's runs are those
+    of the Python loop."""
     runs = []
     for compiled in (False, True):
         sim = Simulation("x500", "quat")
@@ -213,14 +213,21 @@ def test_a_paced_tick_with_python_rows_runs_its_compiled_rows_in_the_segment_bit
         sim.run(2.0)  # free-running: in the air
         ft = FakeTime()
         clock = paced(ft, ticks_per_wake=20)
-        partial, wake_ticks, position_due = [], [], []
+        partial, wake_ticks, position_due, order = [], [], [], []
         wait, run_tick = clock.wait_tick, sim.scheduler.run_tick
+        segment = sim._segment.run
         position = [t.spec.name for t in sim.scheduler.tasks].index("position")
 
-        def wait_tick(tick, clock=clock, wait=wait, wake_ticks=wake_ticks):
+        def wait_tick(tick, clock=clock, wait=wait, wake_ticks=wake_ticks, order=order):
             if clock.wakes_at(tick):
                 wake_ticks.append(tick)
-            return wait(tick)
+            late = wait(tick)
+            order.append(("wait", tick))
+            return late
+
+        def segment_run(*args, sim=sim, segment=segment, order=order, **kw):
+            order.append(("segment", sim.scheduler.tick))
+            return segment(*args, **kw)
 
         def counted(lateness_ns=0, period_ns=None, first_row=0, sim=sim, partial=partial,
                     run_tick=run_tick, position_due=position_due, position=position):
@@ -233,13 +240,17 @@ def test_a_paced_tick_with_python_rows_runs_its_compiled_rows_in_the_segment_bit
 
         clock.wait_tick = wait_tick
         sim.scheduler.run_tick = counted
+        sim._segment.run = segment_run
         sim.run(0.5, clock=clock)
-        runs.append((sim, partial, wake_ticks, position_due))
-    (a, pa, wa, pos_a), (b, pb, wb, pos_b) = runs
+        runs.append((sim, partial, wake_ticks, position_due, order))
+    (a, pa, wa, pos_a, _), (b, pb, wb, pos_b, order) = runs
     assert not pa and pos_a == pos_b and len(pos_a) == 50  # 100 Hz for 0.5 s
-    # each position tick that is not a wake-up's first ran its first rows compiled
-    assert pb == [(tick, position) for tick in pos_a if tick not in wb]
-    assert wa == wb and len(pb) >= 20
+    # each position tick ran its first rows compiled, a wake-up's first (every other one
+    # here) too
+    assert pb == [(tick, position) for tick in pos_a]
+    assert wa == wb and len(wb) == 25 and set(wb) < set(pos_a)
+    # a wake-up's first tick: the segment starts after its wait
+    assert all(order.index(("wait", t)) < order.index(("segment", t)) for t in wb)
     assert np.array_equal(a.state, b.state) and np.array_equal(a.fc.est, b.fc.est)
     assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
         [(t.runs, t.next_tick) for t in b.scheduler.tasks]
