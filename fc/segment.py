@@ -133,6 +133,31 @@ def _finish(tick, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_e
     return 0, current_a, remaining
 
 
+#: the EKF row's arrays, the kernel's ``ekf`` tuple, by name and in order (the one
+#: definition: the kernel takes them by these positions, CompiledSegment builds the tuple
+#: from the owners' methods in this order and checks its length)
+EKF_ARRAYS = (
+    # Sensors.imu_kernel_arrays: _imu_kernel's configuration, noise block, bias, output
+    "imu_cfg", "imu_noise", "imu_bias", "imu",
+    # the EKF's: predict_kernel's nominal state, accumulators, estimate, covariance,
+    # process noise, delayed-state history (times, rows)
+    "nom", "acc", "est", "p_mat", "enoise", "hist_t", "hist",
+    # WindEstimator.kernel_arrays: accumulate's sums, then wind_step's arrays
+    "wsums", "wx", "wp", "bias_ref", "prm", "innov", "ratio", "counts",
+    # Sensors.aid_kernel_arrays: aid_kernel's arrays after tick and x
+    "acfg", "acnt", "field", "frame", "baro", "mag", "gm", "noise_b", "noise_m", "noise_g",
+    "q_t", "q", "last",
+    # fuse_aiding's: the error state, status, rejections, GPS fusion times, parameters,
+    # the received solution, the estimator's geodesy frame, home's altitude
+    "dx", "stat", "rejected", "gps_t", "fprm", "recv", "est_frame", "home_alt")
+_E = {name: i for i, name in enumerate(EKF_ARRAYS)}
+# (module constants: numba slices and indexes a tuple only by compile-time constants)
+_E_EST, _E_WX, _E_ACFG, _E_DX = _E["est"], _E["wx"], _E["acfg"], _E["dx"]
+_E_ACNT, _E_FIELD, _E_BARO, _E_MAG, _E_LAST = (_E[k] for k in ("acnt", "field", "baro",
+                                                             "mag", "last"))
+_E_END = len(EKF_ARRAYS)
+
+
 @njit_inline
 def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count):
     """The sensors row with the EKF at ``tick``, on the true state ``x`` (``x_prev``: the
@@ -144,14 +169,14 @@ def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count)
     that would do more) and the fusions of the tick's readings (``fuse_aiding``)."""
     # (each branch takes its arrays from the tuple: unpacking all ~40 at the top counted
     # every one's reference on every tick, ~0.3 µs)
-    cfg, noise, bias, imu, nom, acc, est, p_mat, enoise, hist_t, hist, wsums = ekf[:12]
+    cfg, noise, bias, imu, nom, acc, est, p_mat, enoise, hist_t, hist, wsums = ekf[:_E_WX]
     row = sens_i[SENS_ROW]
     _imu_kernel(x, x_prev, plant_p, env, cfg, noise, row, bias, imu)
     sens_i[SENS_ROW] = row + 1
     flags = 0
     if sens_i[SENS_AID]:
         acfg, acnt, field, frame, baro, mag, gm, noise_b, noise_m, noise_g, q_t, q, \
-            last = ekf[19:32]
+            last = ekf[_E_ACFG:_E_DX]
         flags = aid_kernel(tick, x, acfg, acnt, field, frame, baro, mag, gm, noise_b,
                            noise_m, noise_g, q_t, q, last)
     now_us = tick * 1_000_000 // rate
@@ -159,12 +184,13 @@ def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count)
                    p_mat, enoise, hist_t, hist, count, now_us)
     n, ax, ay = accumulate(wsums, imu[_ACCEL], imu[_ACCEL + 1], sens_i[SENS_WIND_EVERY])
     if n:
-        wx, wp, bias_ref, prm, innov, ratio, counts = ekf[12:19]
+        wx, wp, bias_ref, prm, innov, ratio, counts = ekf[_E_WX:_E_ACFG]
         wind_step(wx, wp, nom, p_mat, bias_ref, ax, ay, n * imu_dt, prm, innov, ratio,
                   counts)
     if flags:
-        acnt, field, baro, mag, last = ekf[20], ekf[21], ekf[23], ekf[24], ekf[31]
-        dx, stat, rejected, gps_t, fprm, recv, est_frame, home_alt = ekf[32:40]
+        acnt, field, baro, mag, last = ekf[_E_ACNT], ekf[_E_FIELD], ekf[_E_BARO], \
+            ekf[_E_MAG], ekf[_E_LAST]
+        dx, stat, rejected, gps_t, fprm, recv, est_frame, home_alt = ekf[_E_DX:_E_END]
         fuse_aiding(flags, now_us, baro, mag, last, home_alt[0], est_frame, p_mat, dx, nom,
                     hist, hist_t, stat, rejected, gps_t, fprm, field, recv,
                     acnt[AIDN.delivered])
@@ -223,7 +249,7 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
     if ekf is None:
         est = x0  # (never read: no EKF row)
     else:
-        est = ekf[6]  # the EKF's estimate (when it flies)
+        est = ekf[_E_EST]  # the EKF's estimate (when it flies)
     if owed:
         status, current_a, remaining = _finish(
             tick0 - 1, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
@@ -464,6 +490,8 @@ class CompiledSegment:
                 (ekf.dx, ekf.status, ekf.rejected_n, ekf.gps_t, ekf.fprm, est.received,
                  getattr(est.geo, "frame", _NO_FRAME), np.array([float(est.home_alt_m)]))
             self._no_frame = not hasattr(est.geo, "frame")
+            if len(self.sim.sensors.imu_kernel_arrays()) + len(self._ekf_arrays) != _E_END:
+                raise RuntimeError("the EKF row's arrays are not EKF_ARRAYS (fc/segment.py)")
         self._kinds_key = key
         self._entry_plant = None  # (the EKF may fly now, or not: _call looks again)
 
