@@ -240,8 +240,6 @@ def test_an_ekf_flight_with_its_fusions_wind_filter_and_a_gps_failure_as_per_tic
     armed from its preflight, taken off into a steady wind (the wind filter fuses in the
     air), GPS off for 1 s and back: the flight log, the filters' states, status and
     counters and the sensors' as per tick."""
-
-
     sims = []
     for compiled in (False, True):
         p = ParamStore(build_specs(load_airframe("x500")))
@@ -309,22 +307,29 @@ def test_an_ekf_flight_with_its_fusions_wind_filter_and_a_gps_failure_as_per_tic
     assert list(a.fc.events) == list(b.fc.events)
 
 
+def _ekf_sim(compiled: bool, **params) -> Simulation:
+    """An EKF vehicle (FC_EST_TYPE 1, and ``params``), flown per tick or in segments."""
+    p = ParamStore(build_specs(load_airframe("x500")))
+    for name, value in {"FC_EST_TYPE": 1, **params}.items():
+        p.set(name, value)
+    sim = Simulation("x500", "quat", params=p)
+    sim.compiled_segments = compiled
+    return sim
+
+
 def test_an_ekf_flight_losing_and_regaining_its_fix_as_per_tick():
     """SIM_GPS_NSAT 3 for 0.6 s (no fix: the EKF drops it), then 10 again: the first good
     fix after it resets the horizontal state (receive_gps_kernel), in the segments as in
     Python; the estimator's state, status and GPS solution as per tick."""
     sims = []
     for compiled in (False, True):
-        p = ParamStore(build_specs(load_airframe("x500")))
-        p.set("FC_EST_TYPE", 1)
-        sim = Simulation("x500", "quat", params=p)
-        sim.compiled_segments = compiled
+        sim = _ekf_sim(compiled)
         sim.run(1.0)
         assert sim.fc.estimator.have_fix
-        p.set("SIM_GPS_NSAT", 3)
+        sim.fc.params.set("SIM_GPS_NSAT", 3)
         sim.run(0.6)
         assert not sim.fc.estimator.have_fix and sim.fc.estimator.gps.fix_type == 0
-        p.set("SIM_GPS_NSAT", 10)
+        sim.fc.params.set("SIM_GPS_NSAT", 10)
         sim.run(0.6)
         sims.append(sim)
     a, b = sims
@@ -346,14 +351,9 @@ def test_a_paced_loop_runs_the_ticks_after_each_wake_up_as_segments_bit_for_bit(
     """Paced (25x real time, 20 ticks per wake-up, an EKF vehicle): the ticks of a
     wake-up after its first run as compiled segments, never past the next wake-up; the
     flight, every row's runs and the number of wake-ups as per tick."""
-
-
     runs = []
     for compiled in (False, True):
-        p = ParamStore(build_specs(load_airframe("x500")))
-        p.set("FC_EST_TYPE", 1)
-        sim = Simulation("x500", "quat", params=p)
-        sim.compiled_segments = compiled
+        sim = _ekf_sim(compiled)
         clock = LockstepClock(sim.base_rate_hz, 25.0, ticks_per_wake=20)
         wakes = []
 
