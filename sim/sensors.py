@@ -115,11 +115,18 @@ def isa_altitude_kernel(pressure_pa):
     return ISA_T0_K / ISA_LAPSE_K_M * (1.0 - (pressure_pa / ISA_P0_PA) ** (1.0 / ISA_EXPONENT))
 
 
+@njit
+def isa_temperature_kernel(alt_amsl_m):
+    """Temperature of the ISA troposphere at an altitude AMSL [°C]."""
+    return ISA_T0_K - ISA_LAPSE_K_M * alt_amsl_m - 273.15
+
+
 # For Python callers the same source as plain Python (``py_func``): the telemetry's
 # SCALED_PRESSURE calls it in ideal mode, where a first call of a compiled function in
 # flight (its load from the disk cache, tens of ms) is a late tick at 4x real time
 isa_pressure_pa = getattr(isa_pressure_kernel, "py_func", isa_pressure_kernel)
 isa_altitude_m = getattr(isa_altitude_kernel, "py_func", isa_altitude_kernel)
+isa_temperature_c = getattr(isa_temperature_kernel, "py_func", isa_temperature_kernel)
 
 
 def earth_field_ned_gauss(lat_deg: float, lon_deg: float, alt_amsl_m: float,
@@ -322,7 +329,7 @@ def aid_kernel(tick, x, cfg, cnt, field, frame, baro, mag, gm, noise_b, noise_m,
         row = cnt[AIDN.baro_row]
         baro[BARO.pa] = isa_pressure_kernel(alt) + cfg[AID.baro_noise] * noise_b[row] + \
             baro[BARO.drift_pa]
-        baro[BARO.temp_c] = ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
+        baro[BARO.temp_c] = isa_temperature_kernel(alt)
         cnt[AIDN.baro_row] = row + 1
         flags |= NEW_BARO
     if tick % cnt[AIDN.mag_every] == 0:
@@ -443,7 +450,7 @@ class Sensors:
         self.mag_frd_gauss = np.zeros(3)  # (written in place by the kernel)
         self._baro = np.zeros(BARO.size)  # pressure, temperature, drift
         self._baro[BARO.pa] = isa_pressure_pa(self.home[2])
-        self._baro[BARO.temp_c] = ISA_T0_K - ISA_LAPSE_K_M * self.home[2] - 273.15
+        self._baro[BARO.temp_c] = isa_temperature_c(self.home[2])
         self._gm = np.zeros(GM.size)  # the GPS' Gauss-Markov noise
         #: the GPS solutions measured, not yet delivered: a ring of rows (GPSR) and their
         #: delivery times [µs]; the latest delivered one's row

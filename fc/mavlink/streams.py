@@ -26,7 +26,7 @@ from fc.mavlink.codec import Packer
 from fc.mavlink.estimator_status import estimator_report, estimator_unhealthy_bits
 from fc.modes import Failsafe
 from sim import quat
-from sim.sensors import ISA_LAPSE_K_M, ISA_T0_K, isa_pressure_pa
+from sim.sensors import isa_pressure_pa, isa_temperature_c
 
 # -- identity: autopilot, version, capabilities and modes are the dialect's (dialect.py) ---
 MAV_TYPE = mavlink.MAV_TYPE_QUADROTOR
@@ -320,7 +320,7 @@ class Telemetry:
         s = _sensors(fc)
         if s is None:  # ideal mode: the ISA at the true altitude, no noise
             alt = fc.home[2] - float(fc.pos_ned_m[2])
-            press_pa, temp_c = isa_pressure_pa(alt), ISA_T0_K - ISA_LAPSE_K_M * alt - 273.15
+            press_pa, temp_c = isa_pressure_pa(alt), isa_temperature_c(alt)
         else:
             press_pa, temp_c = s.baro_pa, s.baro_temp_c
         return P["SCALED_PRESSURE"].payload(self._ms(), press_pa / 100.0, 0.0,
