@@ -563,9 +563,12 @@ class CompiledSegment:
             if now and task.next_tick <= tick0:  # due now: Python's at this tick, unasked
                 stop = tick0  # (the receive row of a wake-up's first tick polls then)
                 continue
-            # the first tick at or after the owner's time: the row is Python's from there
-            # (rounded down: a tick too early only runs a no-op in Python)
-            quiet = int(min(idle_until_us(), 2.0 ** 62)) * sch.base_rate_hz // 1_000_000
+            # the first tick at or after the owner's time [whole µs], the row Python's
+            # from there: the tick whose time (fc.time_us, tick * 10^6 // rate, what the
+            # owner compares) first reaches it. (Rounded down, an off-grid time, e.g. a
+            # 30 Hz stream's, made a tick of a no-op before it and a tick of Python rows
+            # from the first: each tick after a Python one runs whole in Python.)
+            quiet = -(-int(min(idle_until_us(), _NEVER)) * sch.base_rate_hz // 1_000_000)
             if quiet < stop:
                 stop = max(quiet, task.next_tick)
         dist = sim.disturbances

@@ -134,6 +134,45 @@ def test_free_running_run_without_a_flight_log_counts_every_row_as_per_tick():
     assert a.scheduler.report()["tasks"]["attitude"]["runs"] == 1750
 
 
+class _OffGridRow:
+    """A row's owner with work every 3333 µs of simulated time (off the 1 kHz grid, like
+    a 30 Hz stream's), which says until when it has nothing to do (ROW_QUIET)."""
+
+    PERIOD_US = 3333
+
+    def __init__(self, fc):
+        self.fc, self.due_us, self.calls_us = fc, self.PERIOD_US, []
+
+    def task_telemetry(self) -> None:
+        now = self.fc.time_us
+        self.calls_us.append(now)
+        if now >= self.due_us:
+            self.due_us += self.PERIOD_US
+
+    def telemetry_idle_until_us(self) -> int:
+        return self.due_us
+
+
+def test_a_quiet_row_runs_in_python_only_at_the_first_tick_of_each_due_time():
+    """The only row without a compiled form is one run every tick (the telemetry's)
+    whose owner says until when it is idle, at times off the tick grid: the segments
+    stop exactly at the first tick at or after each (3333 µs -> 4, 7, 10 ms ...), never
+    at the tick before it."""
+    from fc.runner import _idle  # noqa: PLC0415
+
+    sim = Simulation("x500", controller="quat")
+    for name in ("setpoint_source", "position", "navigation", "receive", "telemetry",
+                 "heartbeat", "flight_log"):
+        sim.scheduler.task(name).fn = _idle
+    owner = _OffGridRow(sim.fc)
+    assert sim.attach(owner) == ["telemetry"]
+    sim.run(1.0)  # ticks 0 .. 999 (0 .. 999 ms)
+    due = range(_OffGridRow.PERIOD_US, 999_001, _OffGridRow.PERIOD_US)
+    assert owner.calls_us == [-(-t // 1000) * 1000 for t in due]
+    # every other tick whole in a segment (a call tick: its rows up to the quiet one)
+    assert sim.scheduler.segment_summary()["ticks"] == 1000 - len(owner.calls_us)
+
+
 def test_touchdown_condition():
     sim = Simulation("x500")
     touchdown = Touchdown(sim, 0.3)
