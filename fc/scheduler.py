@@ -207,13 +207,14 @@ class Task:
     budget when the samples are binned)."""
 
     __slots__ = ("spec", "_fn", "rate_interval_ticks", "interval_ticks", "next_tick", "hist",
-                 "samples", "errors", "_runs_before", "compiled_runs")
+                 "samples", "errors", "_runs_before", "_compiled", "_row")
 
     #: bumped whenever any row's function is set: fc/segment.py re-reads the rows' kinds
     #: then, instead of comparing every row's function on every call (~1 µs of its ~10)
     fn_version = 0
 
-    def __init__(self, spec: TaskSpec, fn: Callable[[], None], interval_ticks: int):
+    def __init__(self, spec: TaskSpec, fn: Callable[[], None], interval_ticks: int,
+                 compiled: np.ndarray | None = None, row: int = 0):
         self.spec = spec
         self.fn = fn
         #: interval of the task's rate [ticks]; ``interval_ticks`` is the one in force
@@ -223,9 +224,21 @@ class Task:
         self.next_tick = 0  # due at tick 0
         self.errors = 0
         self._runs_before = 0  # runs forgotten by reset_stats (the count stays cumulative)
-        #: runs inside compiled segments (fc/segment.py): counted, not timed one by one
-        self.compiled_runs = 0
+        #: runs inside compiled segments (fc/segment.py): counted, not timed one by one, in
+        #: element ``row`` of ``compiled`` (Scheduler.compiled_runs: the segment's kernel
+        #: counts them there, no per-row write-back)
+        self._compiled = np.zeros(1, dtype=np.int64) if compiled is None else compiled
+        self._row = 0 if compiled is None else int(row)
         self._new_hist()
+
+    @property
+    def compiled_runs(self) -> int:
+        """Runs inside compiled segments (fc/segment.py)."""
+        return int(self._compiled[self._row])
+
+    @compiled_runs.setter
+    def compiled_runs(self, runs: int) -> None:
+        self._compiled[self._row] = runs
 
     @property
     def fn(self) -> Callable[[], None]:
@@ -279,8 +292,13 @@ class Scheduler:
         self.period_ns = 1_000_000_000 // self.base_rate_hz
         self.rate_of = rate_of
         self.timer_ns = timer_ns
-        self.tasks = [Task(spec, fn, ticks_per_run(self.base_rate_hz, self._resolve(spec)))
-                      for spec, fn in tasks]
+        tasks = list(tasks)
+        #: each row's runs inside compiled segments (Task.compiled_runs; fc/segment.py's
+        #: kernel adds to it)
+        self.compiled_runs = np.zeros(len(tasks), dtype=np.int64)
+        self.tasks = [Task(spec, fn, ticks_per_run(self.base_rate_hz, self._resolve(spec)),
+                           self.compiled_runs, row)
+                      for row, (spec, fn) in enumerate(tasks)]
         self._by_name = {t.spec.name: t for t in self.tasks}
         #: bumped whenever a task's interval changes (rate parameter, free-running)
         self.intervals_version = 0
@@ -303,6 +321,7 @@ class Scheduler:
         self.load_percent = 0.0
         # compiled segments (fc/segment.py): one sample per call [ns], and their ticks
         self.segment_hist = Histogram()
+        self._segment_samples = self.segment_hist.pending
         self.segment_ticks = 0
 
     def _resolve(self, spec: TaskSpec) -> float:
@@ -409,8 +428,7 @@ class Scheduler:
         k shares after the first, against a deadline k periods after the first's: late by
         ``max(0, lateness_ns - k (period_ns - share))``, what a clock reading before each
         tick would have said. Free-running there is no deadline: 0."""
-        tick0 = self.tick
-        self.segment_hist.pending.append(elapsed_ns)
+        self._segment_samples.append(elapsed_ns)
         if period_ns is not None and period_ns != self._allowed_ns:
             self._set_allowed(period_ns)
         if not ticks:  # only the end of a tick and the start of the next (fc/segment.py)
@@ -423,11 +441,14 @@ class Scheduler:
         else:
             self.late_hist.zeros += ticks
         self.segment_ticks += ticks
-        self.tick = tick0 + ticks
-        last = tick0 + ticks - 1
-        if last // self.FLUSH_TICKS != (tick0 - 1) // self.FLUSH_TICKS:
+        before = self.tick - 1  # the tick before the first
+        self.tick = before + 1 + ticks
+        # whether the last tick is in another block of FLUSH_TICKS (LOAD_TICKS) ticks than
+        # the one before the first (both powers of two: the bits above the block's differ)
+        moved = (before + ticks) ^ before
+        if moved & -self.FLUSH_TICKS:
             self._flush()
-        elif last // self.LOAD_TICKS != (tick0 - 1) // self.LOAD_TICKS:
+        elif moved & -self.LOAD_TICKS:
             self._refresh_load()
 
     def _set_allowed(self, period_ns: int) -> None:

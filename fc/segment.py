@@ -74,6 +74,9 @@ ROW_EKF = 5
 
 #: why a segment ended (a positive status is the plant kernel's error code)
 DONE, BEFORE_SINGULAR, WATCH, BEFORE_PYTHON, PYTHON_ROWS = 0, -1, -2, -3, -4
+#: whether the attitude row ran in a segment (the kernel's ``att_ran``): not, or its last
+#: run's output flags the singularity or not (ControlOutput.singular, read in the kernel)
+ATT_NONE, ATT_RAN, ATT_SINGULAR = 0, 1, 2
 
 _DOWN = STATE.pos_ned_m + 2
 _N = STATE.size
@@ -197,20 +200,21 @@ def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count)
 
 
 @njit
-def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p, env,
-                    quat_args, lqr_args, scratch, att_out, thrust_n, torque_frd_nm, sing_at,
-                    singular, active, armed, saturated, idle_rad_s, mix_m, mix_a, lo, hi,
-                    mix_out, rotor_cmd, k_drag, batt_every, batt_dt, cells, bconst,
-                    current_a, remaining, watch, sens_row, sens_until, prev_in, rate, imu_dt,
-                    g, ekf, sens_i, ekf_count):
+def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p, env,
+                    att_out, thrust_n, torque_frd_nm, singular, active, armed, saturated,
+                    bconst, current_a, remaining, watch, sens_until, prev_in,
+                    rowtab, runs, dt, quat_args, lqr_args, scratch, sing_at, idle_rad_s, mix_m,
+                    mix_a, lo, hi, mix_out, rotor_cmd, k_drag, batt_every, batt_dt, cells,
+                    sens_row, rate, imu_dt, g, ekf, sens_i, ekf_count):
     """``Simulation`` ticks from ``tick0`` (the scheduler's tick now), as
     ``Simulation.tick`` runs them:
 
     - ``owed``: first the end of tick ``tick0 - 1`` (whose rows ran in Python): the plant
       step, the battery, the stop condition;
-    - ``n`` whole ticks: the rows of the table (``rowtab`` rows: kind, next_tick,
-      interval, and the runs made here), the plant step, the battery every
-      ``batt_every`` ticks, the stop condition;
+    - ``n`` whole ticks: the rows of the table (``rowtab`` rows: kind, next_tick (from
+      ``next_ticks``, the tasks' now, and left as the tasks' are to be), interval; each
+      run counted in ``runs``, the scheduler's ``compiled_runs``), the plant step, the
+      battery every ``batt_every`` ticks, the stop condition;
     - ``partial``: then the rows of tick ``tick0 + n`` before its first due Python row
       (the caller runs the rest, and owes its end).
 
@@ -224,21 +228,21 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
 
     ``out`` gets the state reached, ``prev`` the state the last plant step started from,
     ``att_out`` the last attitude run's output. Returns ``(whole ticks done, status,
-    first Python row of the partial tick or -1, attitude ran, saturated, current_a,
-    remaining)``; status DONE, BEFORE_SINGULAR (stopped before an attitude run whose
+    first Python row of the partial tick or -1, attitude ran (ATT_*), saturated,
+    current_a, remaining)``; status DONE, BEFORE_SINGULAR (stopped before an attitude run whose
     singularity flag changes: the Python path reports it), WATCH (the stop condition
     holds), PYTHON_ROWS (the partial tick's Python rows are due; also at a whole tick
     where the EKF row ran and the singularity flag changes: the rows from the attitude
     row on are Python's) or a plant error code.
     """
     rows = rowtab.shape[1]
-    kinds, next_tick, interval, runs = rowtab[0], rowtab[1], rowtab[2], rowtab[3]
+    kinds, next_tick, interval = rowtab[0], rowtab[1], rowtab[2]
     for r in range(rows):
-        runs[r] = 0
+        next_tick[r] = next_ticks[r]
     att_out[0] = thrust_n
     for i in range(3):
         att_out[1 + i] = torque_frd_nm[i]
-    att_ran = False
+    att_ran = 0
     a = x0.copy()
     b = np.empty(_N)
     work = np.empty((8, N_RIGID))  # the plant step's scratch (_finish)
@@ -305,7 +309,8 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
                     if active:
                         for i in range(scratch.shape[0]):
                             att_out[i] = scratch[i]
-                        att_ran = True
+                        att_ran = ATT_SINGULAR if sing_at >= 0 and scratch[sing_at] > 0.5 \
+                            else ATT_RAN
                 elif kind == ROW_MOTORS:
                     if not armed:
                         for i in range(4):
@@ -348,10 +353,14 @@ def _segment_kernel(n, tick0, owed, partial, rowtab, x0, prev, out, dt, plant_p,
 
 _NO_WATCH = np.zeros(3)
 _NO_FRAME = np.zeros(12)  # an estimator's geodesy without a frame array (no GPS fused here)
-#: each argument's position in :func:`_segment_kernel`'s signature, by name (the one
-#: definition of the argument list :class:`CompiledSegment` fills: ``args[ARG.plant_p]``)
-ARG = SimpleNamespace(**{name: i for i, name in enumerate(
-    inspect.signature(getattr(_segment_kernel, "py_func", _segment_kernel)).parameters)})
+#: :func:`_segment_kernel`'s arguments by name, in its order: those :meth:`CompiledSegment.run`
+#: passes on each call (up to ``prev_in``), then those that stay until the rows, the law or
+#: the estimator change (from ``rowtab``: ``CompiledSegment._const``, built by
+#: ``_refresh_kinds``, passed as ``*const``: no per-call slot writes)
+ARGS = tuple(inspect.signature(getattr(_segment_kernel, "py_func", _segment_kernel)).parameters)
+#: each argument's position, by name (``ARG.plant_p``)
+ARG = SimpleNamespace(**{name: i for i, name in enumerate(ARGS)})
+CONST_ARGS = ARGS[ARG.rowtab:]
 #: the state one tick earlier on an ideal vehicle (never read; it fixes the signature)
 _NO_PREV = np.zeros(0)  # "no state one tick earlier": the IMU's specific force (sim/sensors.py)
 
@@ -376,8 +385,9 @@ class CompiledSegment:
         self.sim = sim
         self._idle = idle_fn
         rows = len(sim.scheduler.tasks)
-        #: per row: kind, next_tick, interval, runs in the last call
-        self.rowtab = np.zeros((4, rows), dtype=np.int64)
+        #: per row: kind, next_tick, interval (the runs: Scheduler.compiled_runs)
+        self.rowtab = np.zeros((3, rows), dtype=np.int64)
+        self._next_ticks = self.rowtab[1]  # (the view the write-back reads)
         self._intervals = -1  # Scheduler.intervals_version of rowtab[2]
         self._batt_key: tuple = ()
         self._batt_const: tuple = ()
@@ -393,8 +403,10 @@ class CompiledSegment:
         self._no_frame = False  # its geodesy has no frame array
         self._sens_i = np.zeros(3, dtype=np.int64)  # the kernel's sens_i (SENS_*)
         self._quiet_rows: list = []
-        self._compiled_rows: list = []
-        self._args: list = [None] * len(vars(ARG))  # _segment_kernel's, in its order
+        #: the compiled rows' (task, row) (their next ticks written back)
+        self._back: list = []
+        #: _segment_kernel's constant arguments (CONST_ARGS), set by _refresh_kinds
+        self._const: tuple = ()
         #: the last call's compiled kernel, and the plant parameter array it was keyed on
         self._entry, self._entry_plant = None, None
         self._out: np.ndarray | None = None  # the state the last call left
@@ -450,48 +462,50 @@ class CompiledSegment:
         self._ekf = fc.estimator if sens in kinds and sens == ROW_EKF else None
         self._quiet_rows = [(t, getattr(t.fn.__self__, t.spec.name + "_idle_until_us"))
                             for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_QUIET]
-        self._compiled_rows = [(r, t) for r, (t, kind) in enumerate(zip(tasks, kinds,
-                                                                         strict=True))
-                               if kind != ROW_PYTHON]
+        self._back = [(t, r) for r, (t, kind) in enumerate(zip(tasks, kinds, strict=True))
+                      if kind != ROW_PYTHON]
         # the kernel's arguments that stay until the rows, the law or the estimator change
-        controller, mixer = fc.controller, fc.mixer
+        controller, mixer, sim = fc.controller, fc.mixer, self.sim
         kernel, args = controller.attitude_kernel() if \
             hasattr(controller, "attitude_kernel") else (None, ())
         law = LAWS.get(kernel, LAW_QUAT)  # (no compiled attitude row if not a known one)
-        a, A = self._args, ARG
-        a[A.rowtab], a[A.dt] = self.rowtab, float(self.sim.dt_s)
+        c = {"rowtab": self.rowtab, "runs": sim.scheduler.compiled_runs,
+             "dt": float(sim.dt_s)}
         if law == LAW_LQR:
-            a[A.quat_args], a[A.lqr_args] = None, args
+            c["quat_args"], c["lqr_args"] = None, args
         else:
-            a[A.quat_args] = args if kernel is not None else _IDLE_QUAT_ARGS
-            a[A.lqr_args] = None
-        size = getattr(controller, "ATTITUDE_OUT", 9)
-        a[A.scratch], a[A.att_out] = self._scratch[size], self.att_out
-        a[A.sing_at] = int(getattr(controller, "SINGULAR_AT", -1))
-        a[A.idle_rad_s] = float(fc.idle_rad_s)
-        a[A.mix_m], a[A.mix_a] = mixer.inverse, mixer.allocation
-        a[A.lo], a[A.hi], a[A.mix_out] = mixer.lo, mixer.hi, mixer._out
-        a[A.rotor_cmd], a[A.k_drag] = fc.rotor_cmd_rad_s, self._k_drag
-        a[A.batt_every], a[A.batt_dt] = self.BATTERY_EVERY, self._batt_dt
-        a[A.cells] = self._cells
-        a[A.sens_row] = self._sens_row if self._ekf is not None else -1
-        a[A.sens_until], a[A.rate] = 0, int(self.sim.base_rate_hz)
+            c["quat_args"] = args if kernel is not None else _IDLE_QUAT_ARGS
+            c["lqr_args"] = None
+        c["scratch"] = self._scratch[getattr(controller, "ATTITUDE_OUT", 9)]
+        c["sing_at"] = int(getattr(controller, "SINGULAR_AT", -1))
+        c["idle_rad_s"] = float(fc.idle_rad_s)
+        c["mix_m"], c["mix_a"] = mixer.inverse, mixer.allocation
+        c["lo"], c["hi"], c["mix_out"] = mixer.lo, mixer.hi, mixer._out
+        c["rotor_cmd"], c["k_drag"] = fc.rotor_cmd_rad_s, self._k_drag
+        c["batt_every"], c["batt_dt"] = self.BATTERY_EVERY, self._batt_dt
+        c["cells"] = self._cells
+        c["sens_row"] = self._sens_row if self._ekf is not None else -1
+        c["rate"] = int(sim.base_rate_hz)
         est = self._ekf
         if est is None:  # (the kernel's version without the EKF: _segment_kernel)
-            a[A.imu_dt], a[A.g] = 0.0, 0.0
-            a[A.ekf], a[A.sens_i], a[A.ekf_count] = None, None, None
+            c["imu_dt"], c["g"] = 0.0, 0.0
+            c["ekf"], c["sens_i"], c["ekf_count"] = None, None, None
         else:
-            ekf = est.ekf
-            a[A.imu_dt], a[A.g] = float(ekf.imu_dt), float(ekf.g)
-            a[A.sens_i], a[A.ekf_count] = self._sens_i, ekf.count
-            self._ekf_arrays = (ekf.nom, ekf.acc, ekf.out, ekf.P, ekf.noise, ekf._hist_t,
-                                ekf._hist) + est.wind.kernel_arrays() + \
-                self.sim.sensors.aid_kernel_arrays() + \
+            ekf, sensors = est.ekf, sim.sensors
+            c["imu_dt"], c["g"] = float(ekf.imu_dt), float(ekf.g)
+            c["sens_i"], c["ekf_count"] = self._sens_i, ekf.count
+            # the same arrays until the sensors or the estimator change (each owner
+            # allocates them once and works in place, the IMU's noise block included):
+            # the tuple once here, not per call
+            c["ekf"] = sensors.imu_kernel_arrays() + (
+                ekf.nom, ekf.acc, ekf.out, ekf.P, ekf.noise, ekf._hist_t, ekf._hist) + \
+                est.wind.kernel_arrays() + sensors.aid_kernel_arrays() + \
                 (ekf.dx, ekf.status, ekf.rejected_n, ekf.gps_t, ekf.fprm, est.received,
                  getattr(est.geo, "frame", _NO_FRAME), np.array([float(est.home_alt_m)]))
             self._no_frame = not hasattr(est.geo, "frame")
-            if len(self.sim.sensors.imu_kernel_arrays()) + len(self._ekf_arrays) != _E_END:
+            if len(c["ekf"]) != _E_END:
                 raise RuntimeError("the EKF row's arrays are not EKF_ARRAYS (fc/segment.py)")
+        self._const = tuple(c[name] for name in CONST_ARGS)
         self._kinds_key = key
         self._entry_plant = None  # (the EKF may fly now, or not: _call looks again)
 
@@ -501,19 +515,21 @@ class CompiledSegment:
             self._batt_const, self._batt_key = battery.constants(), key
         return self._batt_const
 
-    def _call(self, args: list):
-        """The kernel on ``args``: through numba's dispatcher the first time for a law,
-        then straight to the compiled overload it chose (the dispatcher types its ~40
-        arguments on every call, a few µs: as much as the kernels of a tick).
-        Every argument's type is fixed by :meth:`run` except whether the plant's
-        parameters are read-only, whether the EKF flies and which law: the key."""
+    def _call(self, args: tuple):
+        """The kernel on ``args`` (all of them, the constant ones last), when the last
+        call's compiled overload may not be the one (:meth:`run` calls that straight
+        while the plant's parameter array is the one it was keyed on): through numba's
+        dispatcher the first time for a law, then straight to the compiled overload it
+        chose (the dispatcher types its ~50 arguments on every call, a few µs: as much as
+        the kernels of a tick). Every argument's type is fixed by :meth:`run` except
+        whether the plant's parameters are read-only, whether the EKF flies, which law
+        and the table's length (``next_ticks``): the key."""
         plant_p = args[ARG.plant_p]
-        if plant_p is self._entry_plant:  # the key's parts as the last call's (~0.3 µs)
-            return self._entry(*args)
         kernel = _segment_kernel
         if not hasattr(kernel, "get_overload"):  # QUADFC_NO_JIT: plain Python
             return kernel(*args)
-        key = (plant_p.flags.writeable, args[ARG.ekf] is None, args[ARG.lqr_args] is None)
+        key = (plant_p.flags.writeable, args[ARG.ekf] is None, args[ARG.lqr_args] is None,
+               len(args[ARG.next_ticks]))
         entry = _ENTRIES.get(key)
         if entry is not None:
             self._entry, self._entry_plant = entry, plant_p
@@ -543,7 +559,11 @@ class CompiledSegment:
         tick's rows before its first Python row run even with no whole tick before it (a
         paced wake-up's first tick, whose Python rows the loop runs after its wait: its
         cold caches make its sensors, attitude and motors rows cost more in Python than
-        the call)."""
+        the call).
+
+        (This is the Python of every segment, ~100 per second of a headless flight: it
+        reads each object once into a local and passes the kernel's per-call arguments
+        positionally, the constant ones as one tuple.)"""
         sim = self.sim
         sch = sim.scheduler
         timer = sch.timer_ns
@@ -575,6 +595,7 @@ class CompiledSegment:
         if dist.active and dist.next_tick < stop:
             stop = dist.next_tick
         est = self._ekf
+        sens_until = 0
         if est is not None and stop >= tick0:  # the EKF row: Python's from the first
             if est.ekf.aligned:                  # sample that needs more
                 sensors = sim.sensors
@@ -602,7 +623,6 @@ class CompiledSegment:
                 sens_until = tick0
             if sens_until < stop:
                 stop = sens_until
-            self._args[ARG.sens_until] = sens_until
         n = int(stop - tick0)
         if n < (0 if now else 1):  # a call pays for itself only with a whole tick in it
             return None
@@ -616,46 +636,46 @@ class CompiledSegment:
                      type(env) is np.ndarray and env.dtype == np.float64 and
                      env.ndim == 1 and env.flags.c_contiguous):
             return None  # nothing to do, or an unusual array: the Python path coerces it
-        rowtab = self.rowtab
-        rowtab[1] = [t.next_tick for t in tasks]
+        # (the kernel copies them to rowtab: a tuple is unboxed in ~0.1 µs, an assignment
+        # of a list to the array row was ~0.4 µs)
+        next_ticks = tuple([t.next_tick for t in tasks])
         if sch.intervals_version != self._intervals:
-            rowtab[2] = [t.interval_ticks for t in tasks]
+            self.rowtab[2] = [t.interval_ticks for t in tasks]
             self._intervals = sch.intervals_version
-        controller = fc.controller
         output = fc.output
         battery = sim.battery
         prev, out = np.empty(_N), np.empty(_N)
-        a, A = self._args, ARG  # the constant slots were set by _refresh_kinds
-        a[A.n], a[A.tick0], a[A.owed], a[A.partial] = n, tick0, owed, partial
-        a[A.x0], a[A.prev], a[A.out] = state, prev, out
-        a[A.plant_p], a[A.env] = sim.plant._params, env
-        a[A.thrust_n], a[A.torque_frd_nm] = float(output.thrust_n), output.torque_frd_nm
-        a[A.singular] = bool(getattr(controller, "singular", False))
-        a[A.active], a[A.armed] = bool(fc.controller_active), bool(fc.armed)
-        a[A.saturated] = bool(fc.saturated)
-        a[A.bconst] = self._battery_constants(battery)
-        a[A.current_a], a[A.remaining] = float(battery.current_a), float(battery.remaining)
-        a[A.watch] = _NO_WATCH if watch is None else watch
         if est is not None:
             sensors = sim.sensors
             prev_state = sim._prev_state
-            a[A.prev_in] = _NO_PREV if prev_state is None else prev_state
+            prev_in = _NO_PREV if prev_state is None else prev_state
             sens_i = self._sens_i
             sens_i[SENS_ROW] = row0 = sensors._row
-            a[A.ekf] = sensors.imu_kernel_arrays() + self._ekf_arrays
         else:
-            a[A.prev_in] = _NO_PREV
-        done, status, py_row, att_ran, saturated, current_a, remaining = self._call(a)
-        sing_at = a[A.sing_at]
+            prev_in = _NO_PREV
+        plant_p = sim.plant._params
+        att_out = self.att_out
+        args = (n, tick0, owed, partial, next_ticks, state, prev, out, plant_p, env, att_out,
+                float(output.thrust_n), output.torque_frd_nm,
+                bool(getattr(fc.controller, "singular", False)), bool(fc.controller_active),
+                bool(fc.armed), bool(fc.saturated), self._battery_constants(battery),
+                float(battery.current_a), float(battery.remaining),
+                _NO_WATCH if watch is None else watch, sens_until, prev_in)
+        if plant_p is self._entry_plant:  # the overload the key's parts chose last (~0.3 µs)
+            done, status, py_row, att_ran, saturated, current_a, remaining = \
+                self._entry(*args, *self._const)
+        else:
+            done, status, py_row, att_ran, saturated, current_a, remaining = \
+                self._call(args + self._const)
         stepped = owed or done  # a plant step ran
         if not (stepped or py_row >= 0):
             return None  # stopped before its first tick (a singularity change)
-        # leave what the Python path would have left
-        runs, nxt = rowtab[3].tolist(), rowtab[1].tolist()
-        for r, task in self._compiled_rows:
-            if runs[r]:
-                task.next_tick = nxt[r]
-                task.compiled_runs += runs[r]
+        # leave what the Python path would have left: the compiled rows' next ticks (their
+        # runs the kernel counted in Scheduler.compiled_runs; a row that did not run
+        # gets the tick it had)
+        nxt = self._next_ticks.tolist()
+        for task, r in self._back:
+            task.next_tick = nxt[r]
         if stepped:
             sim._prev_state = prev
         sim.state = self._out = out
@@ -676,10 +696,9 @@ class CompiledSegment:
                 est.ekf.time_us = fc.time_us
                 fc.est = est.out
         if att_ran:  # the output keeps views of att_out: the next call gets a fresh one
-            o = self.att_out
-            fc.output = ControlOutput(o.item(0), o[1:4], o[4:8],
-                                      bool(o[sing_at] > 0.5) if sing_at >= 0 else False)
-            self.att_out = self._args[A.att_out] = np.empty(9)
+            fc.output = ControlOutput(att_out.item(0), att_out[1:4], att_out[4:8],
+                                      att_ran == ATT_SINGULAR)
+            self.att_out = np.empty(9)
         fc.saturated = saturated
         battery.current_a, battery.remaining = current_a, remaining
         sch.account_segment(done, timer() - t_start, lateness_ns, period_ns)

@@ -556,7 +556,9 @@ class Sensors:
         tick = self.tick
         time_us = tick * 1_000_000 // self.base_rate_hz
         if self._row == _NOISE_BLOCK:
-            self._noise = self._rng_imu.standard_normal((_NOISE_BLOCK, 12))
+            # the next block in place (the same numbers as a fresh draw): the array stays
+            # the one fc/segment.py's kernel was handed (imu_kernel_arrays)
+            self._rng_imu.standard_normal(out=self._noise)
             self._row = 0
         _imu_kernel(state, self._no_prev if prev_state is None else prev_state,
                     self._p if plant_params is None else plant_params,
@@ -650,11 +652,13 @@ class Sensors:
 
     def imu_kernel_arrays(self) -> tuple:
         """``_imu_kernel``'s arrays as :meth:`sample` passes them: the configuration, the
-        noise block (its next row ``_row``), the bias (advanced in place), the output."""
+        noise block (its next row ``_row``), the bias (advanced in place), the output.
+        The same arrays for the sensors' life (every one is written in place)."""
         return self._cfg, self._noise, self.imu_bias, self.imu
 
     def aid_kernel_arrays(self) -> tuple:
-        """:func:`aid_kernel`'s arrays after ``tick, x`` as :meth:`sample` passes them."""
+        """:func:`aid_kernel`'s arrays after ``tick, x`` as :meth:`sample` passes them
+        (the same arrays for the sensors' life)."""
         return (self._aid, self._aidn, self.field_ned_gauss, self._frame, self._baro,
                 self.mag_frd_gauss, self._gm, self._noise_b, self._noise_m, self._noise_g,
                 self._gps_q_t, self._gps_q, self._gps_last)
