@@ -39,6 +39,7 @@ import math
 import numpy as np
 
 from fc.control.setpoint import Setpoint
+from sim._jit import njit
 
 NAN = math.nan
 
@@ -47,12 +48,49 @@ NAN = math.nan
 A_MAX_M_S2 = 0.3 * 9.80665
 
 
+@njit
+def _apply_kernel(sp_pos, sp_vel, sp_acc, sp_thrust, pos_ned_m, gain_1_s3, dt_s, saturated,
+                  state, f_pos, f_vel, f_acc) -> bool:
+    """:meth:`XYIntegral.apply`'s step (``gain_1_s3`` > 0) on the setpoint's arrays:
+    integrates into ``state`` (∫ north, east; the correction north, east) and writes the
+    corrected position, velocity and acceleration into ``f_*``. False (nothing written,
+    the state held) for a setpoint without a horizontal position or velocity, or with a
+    thrust (attitude, acceleration-only)."""
+    px, py = sp_pos[0], sp_pos[1]
+    have_pos = not (math.isnan(px) or math.isnan(py))
+    have_vel = not (math.isnan(sp_vel[0]) or math.isnan(sp_vel[1]))
+    if not (have_pos or have_vel) or not math.isnan(sp_thrust):
+        return False
+    i0, i1 = state[0], state[1]
+    if have_pos and not saturated:
+        i0 += (px - pos_ned_m[0]) * dt_s
+        i1 += (py - pos_ned_m[1]) * dt_s
+    ax, ay = gain_1_s3 * i0, gain_1_s3 * i1
+    norm = math.sqrt(ax * ax + ay * ay)
+    if norm > A_MAX_M_S2:  # clamp the state too, so it unwinds at once
+        scale = A_MAX_M_S2 / norm
+        ax, ay = ax * scale, ay * scale
+        i0, i1 = ax / gain_1_s3, ay / gain_1_s3
+    state[0], state[1], state[2], state[3] = i0, i1, ax, ay
+    acc_n, acc_e = sp_acc[0], sp_acc[1]
+    if math.isnan(acc_n) or math.isnan(acc_e):
+        acc_n = acc_e = 0.0
+    for k in range(3):
+        f_pos[k] = sp_pos[k]
+        f_vel[k] = sp_vel[k]
+    f_acc[0], f_acc[1], f_acc[2] = acc_n + ax, acc_e + ay, sp_acc[2]
+    return True
+
+
 class XYIntegral:
     """The integral state and its application (see the module docstring)."""
 
     def __init__(self) -> None:
-        self.i_ne_m_s = np.zeros(2)  # ∫ (p_sp − p) dt, north/east [m s]
-        self.correction_ne_m_s2 = np.zeros(2)  # the acceleration last applied
+        #: the kernel's state: ∫ (p_sp − p) dt north, east [m s], then the acceleration
+        #: last applied north, east [m/s²] (views below)
+        self._state = np.zeros(4)
+        self.i_ne_m_s = self._state[0:2]
+        self.correction_ne_m_s2 = self._state[2:4]
         self._held = False  # True once apply integrated since the last reset (state nonzero)
         #: the setpoint :meth:`apply` returns, rewritten in place by each call (a new
         #: one per position step cost ~0.9 µs more); q_att, thrust, body rates stay NaN
@@ -73,38 +111,12 @@ class XYIntegral:
                 self.reset()
             return sp
         self._held = True
-        # on Python floats (``tolist``): the same IEEE operations as on numpy's scalars,
-        # which cost ~0.1 µs per operation and indexing (the integral was ~4.5 of the
-        # position task's ~6.5 µs on the EKF with numpy scalars)
-        px, py, pz = sp.pos_ned_m.tolist()
-        vel = sp.vel_ned_m_s.tolist()
-        have_pos = not (math.isnan(px) or math.isnan(py))
-        have_vel = not (math.isnan(vel[0]) or math.isnan(vel[1]))
-        if not (have_pos or have_vel) or not math.isnan(sp.thrust_n):
-            return sp  # attitude or acceleration-only setpoint: held, not applied
-        i0, i1 = self.i_ne_m_s.tolist()
-        if have_pos and not saturated:
-            x, y = pos_ned_m[0:2].tolist()
-            i0 += (px - x) * dt_s
-            i1 += (py - y) * dt_s
-        ax, ay = gain_1_s3 * i0, gain_1_s3 * i1
-        norm = math.hypot(ax, ay)
-        if norm > A_MAX_M_S2:  # clamp the state too, so it unwinds at once
-            scale = A_MAX_M_S2 / norm
-            ax, ay = ax * scale, ay * scale
-            i0, i1 = ax / gain_1_s3, ay / gain_1_s3
-        i = self.i_ne_m_s
-        i[0], i[1] = i0, i1
-        c = self.correction_ne_m_s2
-        c[0], c[1] = ax, ay
-        acc_n, acc_e, acc_d = sp.acc_ned_m_s2.tolist()
-        if math.isnan(acc_n) or math.isnan(acc_e):
-            acc_n = acc_e = 0.0
-        # (Setpoint.of_floats' fields, in place)
         f = self._flown
-        p, v, a = f.pos_ned_m, f.vel_ned_m_s, f.acc_ned_m_s2
-        p[0], p[1], p[2] = px, py, pz
-        v[0], v[1], v[2] = vel
-        a[0], a[1], a[2] = acc_n + ax, acc_e + ay, acc_d
+        # one kernel call (the arithmetic on Python floats was ~3 of the position task's
+        # ~4.4 µs on the EKF, at 100 Hz)
+        if not _apply_kernel(sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, sp.thrust_n,
+                             pos_ned_m, gain_1_s3, dt_s, saturated, self._state,
+                             f.pos_ned_m, f.vel_ned_m_s, f.acc_ned_m_s2):
+            return sp  # attitude or acceleration-only setpoint: held, not applied
         f.yaw_rad, f.yaw_rate_rad_s = float(sp.yaw_rad), float(sp.yaw_rate_rad_s)
         return f
