@@ -252,7 +252,11 @@ class Simulation:
         the lower rate the task table declares; not with ``until``, which the offline
         lab passes) and telemetry fills datagrams across ticks. Free-running, the ticks
         where only kernels are due run as compiled segments (fc/segment.py, bit for bit
-        the same flight) when ``until`` is None or has a compiled form (:class:`Touchdown`).
+        the same flight) when ``until`` is None or has a compiled form: its ``watch``
+        array (:class:`Touchdown`), the test the segment makes after each tick, and
+        optionally ``after_rows()``, the part of the test only a Python row can change,
+        called after each tick's Python rows (True: stop after that tick). ``until()``
+        itself is called after each tick run in Python and each segment that stopped.
         """
         end_tick = math.inf if duration_s is None else \
             self.scheduler.tick + int(round(duration_s * self.base_rate_hz))
@@ -260,6 +264,9 @@ class Simulation:
         scheduler, tick = self.scheduler, self.tick
         if period is None:  # free-running lockstep: the tight loop
             watch = getattr(until, "watch", None)
+            # the part of ``until`` only the Python rows can change (e.g. a mission's
+            # state, set by the navigation row): looked at after each tick's Python rows
+            after_rows = getattr(until, "after_rows", None)
             segment = self._segment.run if self.compiled_segments and \
                 (until is None or watch is not None) else None
             seg_end = 2 ** 62 if end_tick == math.inf else end_tick
@@ -284,6 +291,8 @@ class Simulation:
                         elif row >= 0:  # a tick whose rows from `row` on are Python's
                             self._rows(first_row=row)
                             owed = True
+                            if after_rows is not None and after_rows():
+                                break  # (its end below)
                             continue  # the tick ends in the next segment
                         owed = False
                     if until is not None and until():

@@ -445,12 +445,69 @@ def fly_trajectory(airframe: str | Airframe, controller: str | int | None, traje
     return recorder.flight_log(meta)
 
 
+class _MissionEnd:
+    """:func:`fly_mission`'s end: ``hold_s`` after the navigator reports the mission
+    complete (``complete_s``, on the flight's clock: ``boot_s`` after the simulation's).
+
+    A headless flight's mission completes in a Python row (the navigation row), so
+    :meth:`completed` is looked at after each tick's Python rows (``after_rows``: the
+    ticks between run as compiled segments) and, once the completion is known, the
+    flight's last tick is known too (:meth:`end_tick`). Called (``end()``), it is the
+    test after every tick that a loop without segments makes: the same ticks."""
+
+    def __init__(self, sim: Simulation, boot_s: float, hold_s: float):
+        self.sim, self.boot_s, self.hold_s = sim, boot_s, hold_s
+        self.complete_s: float | None = None
+
+    def _t_s(self, tick: int) -> float:
+        return tick * self.sim.dt_s - self.boot_s  # (Simulation.time_s at ``tick``)
+
+    def completed(self) -> bool:
+        """True once, when the navigator first reports the mission complete."""
+        from fc.modes import MissionState  # noqa: PLC0415
+
+        if self.complete_s is None and \
+                self.sim.fc.navigator.mission_state == MissionState.COMPLETE:
+            self.complete_s = self._t_s(self.sim.scheduler.tick)
+            return True
+        return False
+
+    def __call__(self) -> bool:
+        self.completed()
+        return self.complete_s is not None and \
+            self._t_s(self.sim.scheduler.tick) >= self.complete_s + self.hold_s
+
+    def end_tick(self, limit: int) -> int:
+        """The first tick (from now, at most ``limit``) after which the flight ends."""
+        tick = self.sim.scheduler.tick
+        if self.complete_s is None:
+            return limit
+        while tick < limit and self._t_s(tick) < self.complete_s + self.hold_s:
+            tick += 1  # (the test's own arithmetic: the tick it would stop at, exactly)
+        return tick
+
+
+class _Until:
+    """:func:`_fly`'s stop test for :meth:`Simulation.run`: the crash (``touchdown``, a
+    :class:`Touchdown`, or None) or the flight's end (``end``, a :class:`_MissionEnd`, or
+    None), with the compiled parts the segments take (``watch``: the crash test, off
+    without one; ``after_rows``: the mission's completion)."""
+
+    def __init__(self, touchdown: Touchdown | None, end: _MissionEnd | None):
+        self.touchdown, self.end = touchdown, end
+        self.watch = touchdown.watch if touchdown is not None else np.zeros(3)  # (test off)
+        self.after_rows = end.completed if end is not None else None
+
+    def __call__(self) -> bool:
+        return (self.touchdown is not None and self.touchdown()) or \
+            (self.end is not None and self.end())
+
+
 def _fly(sim: Simulation, meta: dict, duration_s: float, *, events: dict | None,
          progress: Callable[[float], None] | None, stop_on_crash: bool,
-         source: ReferenceSource | None = None,
-         done: Callable[[], bool] | None = None) -> None:
+         source: ReferenceSource | None = None, end: _MissionEnd | None = None) -> None:
     """Tick ``sim`` for ``duration_s`` (events run on time, progress reported), stopping
-    at a crash (``meta["crashed"]``) or when ``done()``; the vehicle's failsafe and task
+    at a crash (``meta["crashed"]``) or at ``end``; the vehicle's failsafe and task
     faults go into ``meta``. Re-raises what ``source`` raised."""
     rate = sim.base_rate_hz
     t0 = sim.scheduler.tick  # the reference clock's zero (after an estimator boot)
@@ -459,17 +516,18 @@ def _fly(sim: Simulation, meta: dict, duration_s: float, *, events: dict | None,
                       for i, (t, fn) in enumerate((events or {}).items())),
                      key=lambda e: (e[0], e[1]))
     chunk = max(1, int(round(max(1.0, duration_s / 100.0) * rate))) if progress else end_tick
-    # the crash check after every tick; compiled too, so a flight keeps its compiled
-    # segments (fc/segment.py)
+    # the crash check after every tick, and the end; compiled too, so a flight keeps its
+    # compiled segments (fc/segment.py)
     touched_down = Touchdown(sim, AIRBORNE_M)
-    checks = [c for c in (touched_down if stop_on_crash else None, done) if c is not None]
-    until = None if not checks else checks[0] if len(checks) == 1 else \
-        (lambda: touched_down() or done())
+    until = _Until(touched_down if stop_on_crash else None, end) \
+        if stop_on_crash or end is not None else None
     while sim.scheduler.tick < end_tick:
         tick = sim.scheduler.tick
         while pending and pending[0][0] <= tick:
             pending.pop(0)[2](sim)
         stop = min(end_tick, (tick // chunk + 1) * chunk, *(e[0] for e in pending[:1]))
+        if end is not None:
+            stop = end.end_tick(stop)
         try:
             sim.run((stop - tick) / rate, until=until)
         except PlantDiverged as exc:
@@ -487,7 +545,7 @@ def _fly(sim: Simulation, meta: dict, duration_s: float, *, events: dict | None,
             t = (sim.scheduler.tick - 1 - t0) / rate
             meta["crashed"] = f"hit the ground at t = {t:.3f} s"
             break
-        if done is not None and done():
+        if end is not None and end():
             break
     faults = {t.spec.name: t.errors for t in sim.scheduler.tasks if t.errors}
     if faults:  # the vehicle flew on through a task that raised (logged): say which
@@ -506,7 +564,7 @@ def fly_mission(airframe: str | Airframe, controller: str | int | None, waypoint
     params, base_rate_hz, disturbances, stop_on_crash, events, progress, on_sim as
     :func:`fly_trajectory`. ``log.meta["mission_complete_s"]`` is when it completed."""
     from fc.mission import MissionItem  # noqa: PLC0415
-    from fc.modes import MavCmd, MavFrame, MissionState  # noqa: PLC0415
+    from fc.modes import MavCmd, MavFrame  # noqa: PLC0415
 
     af = load_airframe(airframe) if isinstance(airframe, str) else airframe
     points = np.asarray(waypoints_ned_m, dtype=float)
@@ -540,17 +598,10 @@ def fly_mission(airframe: str | Airframe, controller: str | int | None, waypoint
                          "flight_log": sim.scheduler.rate_hz("flight_log")},
             "params": changed, "boot_s": boot / sim.base_rate_hz,
             "rotor_k_drag": af.k_drag, "gravity_m_s2": af.gravity_m_s2}
-    complete: list[float] = []
-
-    def done() -> bool:
-        t_s = sim.time_s - meta["boot_s"]
-        if not complete and fc.navigator.mission_state == MissionState.COMPLETE:
-            complete.append(t_s)
-        return bool(complete) and t_s >= complete[0] + hold_s
-
+    end = _MissionEnd(sim, meta["boot_s"], hold_s)
     _fly(sim, meta, duration_s, events=events, progress=progress,
-         stop_on_crash=stop_on_crash, done=done)
-    if complete:
-        meta["mission_complete_s"] = complete[0]
+         stop_on_crash=stop_on_crash, end=end)
+    if end.complete_s is not None:
+        meta["mission_complete_s"] = end.complete_s
     meta["statustext"] = messages
     return recorder.flight_log(meta)

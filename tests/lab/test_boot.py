@@ -74,3 +74,35 @@ def test_ekf_mission_boots_on_the_ground_then_arms_and_completes():
     # completes on the mission's clock: the truth flight's time within the EKF's scatter
     truth = fly_mission("x500", "quat", [(0.0, 0.0, -5.0), (5.0, 0.0, -5.0)], 20.0)
     assert abs(log.meta["mission_complete_s"] - truth.meta["mission_complete_s"]) < 1.0
+
+
+@pytest.mark.parametrize(("hold_s", "stop_on_crash"), [(0.0, True), (0.5, False)])
+def test_a_mission_flies_in_compiled_segments_as_tick_by_tick(hold_s, stop_on_crash):
+    """fly_mission's end (the navigator's completion, then ``hold_s``) is watched after
+    the Python rows of each tick, so the ticks between run as compiled segments: the same
+    flight, row for row and to the bit, ending at the same tick, as a loop that tests the
+    end after every tick (compiled segments off). With or without the crash check."""
+    from fc.lab.log import COLUMNS  # noqa: PLC0415
+
+    runs = []
+    for compiled in (False, True):
+        sims = []
+
+        def keep(sim, compiled=compiled, sims=sims):
+            sim.compiled_segments = compiled
+            sims.append(sim)
+
+        log = fly_mission("x500", "lqr", [(0.0, 0.0, -3.0), (3.0, 0.0, -3.0)], 15.0,
+                          hold_s=hold_s, stop_on_crash=stop_on_crash, on_sim=keep)
+        runs.append((log, sims[0]))
+    (a, sim_a), (b, sim_b) = runs
+    assert a.meta["mission_complete_s"] == b.meta["mission_complete_s"]
+    assert sim_a.scheduler.tick == sim_b.scheduler.tick
+    # the flight ends hold_s after the completion: at the first tick at or after it
+    assert sim_b.scheduler.tick * sim_b.dt_s - a.meta["boot_s"] - \
+        a.meta["mission_complete_s"] - hold_s == pytest.approx(0.0, abs=sim_b.dt_s)
+    assert len(a) == len(b) > 500
+    for c in COLUMNS:
+        assert np.array_equal(getattr(a, c.name), getattr(b, c.name)), c.name
+    assert sim_a.scheduler.segment_summary()["ticks"] == 0
+    assert sim_b.scheduler.segment_summary()["ticks"] > 0.8 * sim_b.scheduler.tick
