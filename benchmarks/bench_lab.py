@@ -3,9 +3,10 @@
     .venv/bin/python benchmarks/bench_lab.py [--quick] [--json out.json]
 
 - **headless speed**: ``fc.lab.flight.fly_trajectory`` (the emulator's Simulation and task
-  table, no link, ideal estimator: the plant's state), hovering and on a circle, each
-  controller: simulated seconds per CPU-second of this process (``time.process_time``)
-  and per wall second. Setup (parameter table, LQR gain) is outside the timed window:
+  table, no link, ideal estimator: the plant's state), hovering and on a circle, and
+  ``fly_mission`` (a 20 m square through the vehicle's navigator), each controller:
+  simulated seconds per CPU-second of this process (``time.process_time``) and per wall
+  second. Setup (parameter table, LQR gain) is outside the timed window:
   the flight is built once, then timed. One BLAS thread, as ``python -m fc`` runs.
 - **sweep throughput**: the same runs (``RUN_SPEC``: a step, both controllers) flown
   serially in this process (``run_sweep(serial=True)``) and as Ray tasks on a local Ray
@@ -40,30 +41,49 @@ grid:
 seeds: {{count: {seeds}, start: 0}}
 """
 
+#: the headless mission: a 20 m square at 5 m above home (NED [m]), as issue 13's mission
+MISSION_SQUARE_NED_M = [(0.0, 0.0, -5.0), (20.0, 0.0, -5.0), (20.0, 20.0, -5.0),
+                        (0.0, 20.0, -5.0), (0.0, 0.0, -5.0)]
+
 PLANS = {"quick": {"speed_s": 10.0, "repeat": 2, "sweep_seeds": 4, "sweep_s": 3.0},
          "full": {"speed_s": 30.0, "repeat": 3, "sweep_seeds": 8, "sweep_s": 5.0}}
 
 
+def _speed(fly, repeat: int) -> dict:
+    """× real time of ``repeat`` flights per CPU-second and per wall second: ``fly(on_sim)``
+    flies one, calling ``on_sim(sim)`` once it is built (the timed window starts there)."""
+    cpu, wall = [], []
+    for _ in range(repeat):
+        built = {}
+
+        def start(sim, built=built):
+            built["sim"], built["t0_s"] = sim, sim.time_s
+            built["cpu"], built["wall"] = time.process_time(), time.perf_counter()
+
+        fly(start)
+        flown_s = built["sim"].time_s - built["t0_s"]  # (a mission's length is its own)
+        cpu.append(flown_s / (time.process_time() - built["cpu"]))
+        wall.append(flown_s / (time.perf_counter() - built["wall"]))
+    return {"per_cpu_s": cpu, "per_wall_s": wall}
+
+
 def headless_speed(sim_s: float, repeat: int) -> dict:
-    """× real time of a headless flight per CPU-second and per wall second."""
-    from fc.lab.flight import fly_trajectory
+    """× real time of a headless flight per CPU-second and per wall second: the
+    trajectories (``sim_s`` long), and a mission through the vehicle's navigator
+    (fly_mission: MISSION_SQUARE_NED_M from the ground, ending a second after the
+    navigator reports it complete, ~35 s)."""
+    from fc.lab.flight import fly_mission, fly_trajectory
 
     out = {}
     for controller in ("quat", "lqr"):
         fly_trajectory("x500", controller, "circle", 1.0)  # kernels loaded
         for traj in ("hover", "circle"):
-            cpu, wall = [], []
-            for _ in range(repeat):
-                built = {}
-
-                def start(sim, built=built):
-                    built["cpu"] = time.process_time()
-                    built["wall"] = time.perf_counter()
-
-                fly_trajectory("x500", controller, traj, sim_s, on_sim=start)
-                cpu.append(sim_s / (time.process_time() - built["cpu"]))
-                wall.append(sim_s / (time.perf_counter() - built["wall"]))
-            out[f"{controller}_{traj}"] = {"per_cpu_s": cpu, "per_wall_s": wall}
+            out[f"{controller}_{traj}"] = _speed(
+                lambda on_sim, c=controller, t=traj: fly_trajectory("x500", c, t, sim_s,
+                                                                     on_sim=on_sim), repeat)
+        out[f"{controller}_mission"] = _speed(
+            lambda on_sim, c=controller: fly_mission("x500", c, MISSION_SQUARE_NED_M, 120.0,
+                                                     on_sim=on_sim), repeat)
     return out
 
 
@@ -116,7 +136,7 @@ def sweep_throughput(seeds: int, duration_s: float, repeat: int) -> dict:
 
 
 def text(res: dict) -> str:
-    lines = ["headless flight (fly_trajectory, ideal estimator), × real time "
+    lines = ["headless flight (fly_trajectory, fly_mission; ideal estimator), × real time "
              "[median of repeats]:",
              "  controller/trajectory   per CPU-s   per wall-s"]
     for key, v in res["speed"].items():
