@@ -77,6 +77,12 @@ class Navigator:
         return MissionState.ACTIVE if self.fc.px4_mode == modes.MISSION \
             else MissionState.PAUSED
 
+    @property
+    def mission_complete(self) -> bool:
+        """``mission_state == COMPLETE``, without the rest of the state (a headless
+        mission's end test looks at it after every tick's Python rows)."""
+        return self._mission_complete and len(self.fc.mission) > 0
+
     def wants_ground(self) -> bool:
         """True when touching the ground means 'landed' (landing, or idling on the ground)."""
         return self.landing or self._script is None or self._manual_descending

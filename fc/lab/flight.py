@@ -464,10 +464,7 @@ class _MissionEnd:
 
     def completed(self) -> bool:
         """True once, when the navigator first reports the mission complete."""
-        from fc.modes import MissionState  # noqa: PLC0415
-
-        if self.complete_s is None and \
-                self.sim.fc.navigator.mission_state == MissionState.COMPLETE:
+        if self.complete_s is None and self.sim.fc.navigator.mission_complete:
             self.complete_s = self._t_s(self.sim.scheduler.tick)
             return True
         return False
