@@ -91,7 +91,7 @@ class Packer:
     """
 
     __slots__ = ("cls", "msg_id", "crc_extra", "name", "_struct", "_n_fields", "_getter",
-                 "_arrays", "_defaults")
+                 "_arrays", "_defaults", "in_order")
 
     def __init__(self, cls: type, fmt: str | None = None):
         self.cls = cls
@@ -124,6 +124,16 @@ class Packer:
             else:
                 defaults.append(0)
         self._defaults = tuple(defaults)
+        #: the wire order is the constructor's (MAVLink sorts fields by size: a message of
+        #: 4-byte fields keeps its order), so :meth:`wire` packs the fields as given
+        self.in_order = wire_to_field == list(range(n))
+
+    def wire(self):
+        """The payload Struct's ``pack``: every value in wire order, each array's elements
+        one by one, untrimmed (:meth:`payload` strips its trailing zeros). For a hot
+        builder of a message whose :attr:`in_order` holds: the pack :meth:`payload`
+        makes, without its argument handling."""
+        return self._struct.pack
 
     def payload(self, *fields) -> bytes:
         """The payload bytes (trailing zeros stripped, at least one byte)."""

@@ -454,53 +454,54 @@ class MavlinkEndpoint:
         fc = self.fc
         now_us = fc.time_us
         # most ticks have nothing to do: one comparison with the earliest simulated time at
-        # which anything is due (streams, the 10 ms mission check, the timing report; see
-        # _next_wake_us), plus what can arrive at any time (events, parameter traffic)
+        # which anything is due (streams, the 10 ms mission check, the timing report: the
+        # wake-up set below), plus what can arrive at any time (events, parameter traffic)
         if now_us < self._wake_us and not fc.events and not self._mission_force and \
                 self.params.idle:
             return
         if fc.link_blocked:  # MAVLink signal failure: nothing goes out
             return
+        # one method for the task's work (a Python call costs ~0.1-0.5 µs, most of it
+        # cache misses after the compiled segments ran: the calls are the cost here)
+        streams, own = self.streams, self.link_streams
+        transport = self.transport
         try:
-            self._telemetry_due(now_us)
+            if now_us >= self._mission_check_us:  # every 10 ms: a batch only on a change
+                try:
+                    self._check_mission(now_us)
+                except Exception:  # noqa: BLE001
+                    self.note_error("mission check")
+                if transport.pending:  # held across batches (free-running): out once due,
+                    transport.flush()  # however rare the batches
+            due_us = streams.next_due_us
+            if own:
+                due_us = min(due_us, min(s.next_due_us for s in own.values()))
+            if own or self._mission_send or now_us >= self._timing_next_us or \
+                    self._mission_force or fc.events or not self.params.idle:
+                transport.begin_batch()
+                try:
+                    self._telemetry()
+                except Exception:  # noqa: BLE001
+                    self.note_error("task_telemetry")
+                finally:
+                    transport.flush()
+            elif now_us >= due_us:  # the common batch: the shared set's streams, nothing else
+                try:
+                    transport.send_batch(self._stream_frames(int(now_us)))
+                except Exception:  # noqa: BLE001
+                    self.note_error("task_telemetry")
         finally:
-            self._wake_us = self._next_wake_us()
-
-    def _telemetry_due(self, now_us: int) -> None:
-        # the mission check, every 10 ms, only needs a batch when MISSION_CURRENT changed
-        if now_us >= self._mission_check_us:  # every 10 ms
-            try:
-                self._check_mission(now_us)
-            except Exception:  # noqa: BLE001
-                self.note_error("mission check")
-            if self.transport.pending:  # held across batches (free-running): out once due,
-                self.transport.flush()  # however rare the batches
-        due_us = self.streams.next_due_us
-        if self.link_streams:
-            due_us = min(due_us, min(s.next_due_us for s in self.link_streams.values()))
-        if now_us < due_us and not self._mission_send and \
-                now_us < self._timing_next_us and not self._mission_force and \
-                not self.fc.events and self.params.idle:
-            return
-        self.transport.begin_batch()
-        try:
-            self._telemetry()
-        except Exception:  # noqa: BLE001
-            self.note_error("task_telemetry")
-        finally:
-            self.transport.flush()
-
-    def _next_wake_us(self) -> int:
-        """The earliest simulated time [µs] at which the telemetry task has scheduled work:
-        a stream due (shared set or a link's own), the mission check, the timing report;
-        now (0) while a MISSION_CURRENT is still to go."""
-        if self._mission_send:
-            return 0
-        wake = min(self.streams.next_due_us, self._mission_check_us, self._timing_next_us)
-        for own in self.link_streams.values():
-            if own.next_due_us < wake:
-                wake = own.next_due_us
-        return wake
+            # the next wake-up: the earliest simulated time [µs] at which the task has
+            # scheduled work (a stream due on the shared set or a link's own, the mission
+            # check, the timing report); now (0) while a MISSION_CURRENT is still to go
+            if self._mission_send:
+                self._wake_us = 0
+            else:
+                wake = min(streams.next_due_us, self._mission_check_us, self._timing_next_us)
+                for s in own.values():
+                    if s.next_due_us < wake:
+                        wake = s.next_due_us
+                self._wake_us = wake
 
     def _wake(self) -> None:
         """Something changed what is due (a stream's interval, a link's own set): look
@@ -534,15 +535,11 @@ class MavlinkEndpoint:
         now_us = int(fc.time_us)
         if fc.events:
             self._drain_events()
-        telemetry, send = self.telemetry, self.transport.send
+        telemetry = self.telemetry
         if self.link_streams:
             self._streams_per_link(now_us)
         else:
-            for spec in self.streams.due(now_us):
-                try:
-                    send(spec.msg_id, spec.crc_extra, spec.build(telemetry))
-                except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
-                    self.note_error(spec.name)
+            self.transport.send_all(self._stream_frames(now_us))
         if self._mission_force:
             self._check_mission(now_us)
         if self._mission_send:
@@ -552,6 +549,18 @@ class MavlinkEndpoint:
             self.params.update()
         if now_us >= self._timing_next_us:
             self._timing_report(now_us)
+
+    def _stream_frames(self, now_us: int) -> list[tuple[int, int, bytes]]:
+        """The shared set's streams due at ``now_us``, built (``(msg_id, crc_extra,
+        payload)``, in table order) for Transport.send_all to frame in one loop."""
+        telemetry = self.telemetry
+        frames = []
+        for spec in self.streams.due(now_us):
+            try:
+                frames.append((spec.msg_id, spec.crc_extra, spec.build(telemetry)))
+            except Exception:  # noqa: BLE001 - e.g. a diverged state that cannot be packed
+                self.note_error(spec.name)
+        return frames
 
     def streams_for(self, dest: Destination) -> StreamScheduler:
         """The stream set ``dest`` gets, made its own (a copy of the shared one) first."""

@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from heapq import heapify, heappop, heappush
 
 from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
@@ -67,6 +68,20 @@ P = {name: Packer(getattr(mavlink, f"MAVLink_{name.lower()}_message")) for name 
     "REQUEST_DATA_STREAM", "SIM_STATE", "LOG_ENTRY", "LOG_DATA")}
 #: ArduPilot's simulator truth (ardupilotmega.xml), sent by ArduCopter SITL in SR0_EXTRA1
 P["SIMSTATE"] = Packer(ardupilotmega.MAVLink_simstate_message)
+
+
+def _wire(name: str):
+    """The Struct pack of a message whose wire order is its fields' (Packer.wire)."""
+    packer = P[name]
+    if not packer.in_order:
+        raise ValueError(f"{name}: the wire order is not the fields' order")
+    return packer.wire()
+
+
+#: the 50/30 Hz streams' packs (the most frequent messages: the pack without Packer.payload)
+_PACK_ATTITUDE = _wire("ATTITUDE")
+_PACK_ATTITUDE_QUATERNION = _wire("ATTITUDE_QUATERNION")  # + repr_offset_q[4], zeros
+_PACK_LOCAL_POSITION_NED = _wire("LOCAL_POSITION_NED")
 #: PARAM_VALUE with the int32 bit pattern written straight into the float field
 P_PARAM_VALUE_INT32 = Packer(mavlink.MAVLink_param_value_message, fmt="<iHH16sB")
 
@@ -162,25 +177,29 @@ class Telemetry:
         return P["EXTENDED_SYS_STATE"].payload(mavlink.MAV_VTOL_STATE_UNDEFINED,
                                                int(self.fc.landed_state))
 
+    # the 50 and 30 Hz streams: one pack of the values, trimmed as Packer.payload does
+    # (MAVLink 2 drops trailing zero bytes); the same bytes (test_streams.py)
     def attitude(self) -> bytes:
         fc = self.fc
         # the angles from the quaternion's components (quat.to_euler_t): ~0.5 µs, where
         # fc.euler_rad's array form costs ~6 µs a call from Python (typing, allocation)
         r, p, y = quat.to_euler_t(*fc.quat.tolist())
-        wx, wy, wz = _list(fc.rate_frd_rad_s)
-        return P["ATTITUDE"].payload(self._ms(), r, p, y, wx, wy, wz)
+        data = _PACK_ATTITUDE((int(fc.time_us) // 1000) & 0xFFFFFFFF, r, p, y,
+                              *fc.rate_frd_rad_s.tolist())
+        return data.rstrip(b"\x00") or data[:1]
 
     def attitude_quaternion(self) -> bytes:
         fc = self.fc
-        w, x, y, z = _list(fc.quat)
-        wx, wy, wz = _list(fc.rate_frd_rad_s)
-        return P["ATTITUDE_QUATERNION"].payload(self._ms(), w, x, y, z, wx, wy, wz)
+        data = _PACK_ATTITUDE_QUATERNION((int(fc.time_us) // 1000) & 0xFFFFFFFF,
+                                         *fc.quat.tolist(), *fc.rate_frd_rad_s.tolist(),
+                                         0.0, 0.0, 0.0, 0.0)
+        return data.rstrip(b"\x00") or data[:1]
 
     def local_position_ned(self) -> bytes:
         fc = self.fc
-        x, y, z = _list(fc.pos_ned_m)
-        vx, vy, vz = _list(fc.vel_ned_m_s)
-        return P["LOCAL_POSITION_NED"].payload(self._ms(), x, y, z, vx, vy, vz)
+        data = _PACK_LOCAL_POSITION_NED((int(fc.time_us) // 1000) & 0xFFFFFFFF,
+                                        *fc.pos_ned_m.tolist(), *fc.vel_ned_m_s.tolist())
+        return data.rstrip(b"\x00") or data[:1]
 
     def global_position_int(self) -> bytes:
         fc = self.fc
@@ -464,6 +483,9 @@ class StreamScheduler:
         self._next_us: list[int | None] = [None] * len(STREAMS)
         #: no stream is due before this [µs]: most ticks stop here (-1: look again)
         self.next_due_us = -1
+        #: (deadline [µs], table index) of the streams on (see due); built from these
+        self._heap: list[tuple[int, int]] = []
+        self._heap_intervals: list[int] | None = None
         self._index = {s.msg_id: i for i, s in enumerate(STREAMS)}
         #: called after :meth:`set_interval` (the endpoint's task then looks again at once)
         self.on_change: Callable[[], None] | None = None
@@ -481,31 +503,61 @@ class StreamScheduler:
         return int(round(1e6 / spec.rate_hz)) if spec.rate_hz > 0 else 0
 
     def due(self, now_us: int) -> list[StreamSpec]:
-        """The streams to send at ``now_us`` (advances their deadlines)."""
+        """The streams to send at ``now_us`` (advances their deadlines), in table order.
+
+        A heap of the deadlines of the streams that are on: a call touches the due
+        streams only, not the table (rebuilt from ``_next_us`` when an interval changed:
+        ``set_interval``, or ``interval_us`` edited in place, compared with the copy the
+        heap was built from)."""
         if now_us < self.next_due_us:
             return []
-        out = []
-        nxt = self._next_us
-        soonest = math.inf
+        if self.next_due_us < 0 or self.interval_us != self._heap_intervals:
+            fresh = self._rebuild(now_us)
+        else:
+            fresh = ()
+        heap = self._heap
+        if not heap or heap[0][0] > now_us:
+            due = ()
+        else:
+            due = []
+            while heap and heap[0][0] <= now_us:
+                due.append(heappop(heap)[1])
+            nxt, intervals = self._next_us, self.interval_us
+            for i in due:
+                interval = intervals[i]
+                t = nxt[i] + interval
+                if t <= now_us:  # a stall: one interval from now, no burst to catch up
+                    t = now_us + interval
+                nxt[i] = t
+                heappush(heap, (t, i))
+            if len(due) > 1:
+                due.sort()
+        for i in fresh:  # started now: due at the next call, not this one
+            heappush(heap, (now_us, i))
+        # nothing on: look again in a second
+        self.next_due_us = heap[0][0] if heap else now_us + 1_000_000
+        specs = self.specs
+        return [specs[i] for i in due]
+
+    def _rebuild(self, now_us: int) -> list[int]:
+        """The heap from ``_next_us`` and ``interval_us``; returns the streams on that have
+        no deadline yet (started at ``now_us``, first due at the next call: on the first
+        tick every stream starts, so streams of commensurate rates share ticks and go out
+        in one datagram, Transport.begin_batch)."""
+        self._heap_intervals = list(self.interval_us)
+        heap, fresh = [], []
         for i, interval in enumerate(self.interval_us):
             if interval <= 0:
                 continue
-            t = nxt[i]
+            t = self._next_us[i]
             if t is None:
-                # first tick: every stream starts now, so streams of commensurate rates
-                # share ticks and go out in one datagram (Transport.begin_batch)
-                nxt[i] = t = now_us
-            elif now_us >= t:
-                out.append(self.specs[i])
-                t += interval
-                if t <= now_us:
-                    t = now_us + interval
-                nxt[i] = t
-            if t < soonest:
-                soonest = t
-        # nothing on: look again in a second
-        self.next_due_us = soonest if soonest != math.inf else now_us + 1_000_000
-        return out
+                self._next_us[i] = now_us
+                fresh.append(i)
+            else:
+                heap.append((t, i))
+        heapify(heap)
+        self._heap = heap
+        return fresh
 
     def interval_of(self, msg_id: int) -> int | None:
         """Interval [µs] of a stream (0 = off), None if ``msg_id`` is not a stream."""

@@ -24,7 +24,7 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
-from fc.mavlink.codec import frame
+from fc.mavlink.codec import _BYTE, _HEADER_V2, MAGIC_V2, _crc16, frame
 from fc.mavlink.signing import Signing
 
 Address = tuple[str, int]
@@ -354,6 +354,49 @@ class UdpTransport:
             return
         for d in self.dests.values():
             self._send_one(d, msg_id, crc_extra, payload)
+
+    def send_all(self, items: list[tuple[int, int, bytes]]) -> None:
+        """:meth:`send` of each ``(msg_id, crc_extra, payload)`` to every destination, in
+        order: the same frames, sequence numbers and datagrams per destination, framed in
+        one loop (the telemetry's due streams: a call and a header pack per frame less
+        than a :meth:`send` each; the frame as :func:`~fc.mavlink.codec.frame` makes it)."""
+        if not items:
+            return
+        if not self._batching or self.signing is not None:
+            for msg_id, crc_extra, payload in items:
+                self.send(msg_id, crc_extra, payload)
+            return
+        pending = self.pending
+        limit = self.BATCH_BYTES
+        pack, crc16, byte = _HEADER_V2.pack, _crc16, _BYTE
+        sysid, compid = self.sysid, self.compid
+        n = 0
+        for dest in self.dests.values():
+            seq = dest.seq
+            chunk = pending.get(dest)
+            if chunk is None:
+                chunk = pending[dest] = bytearray()
+            for msg_id, crc_extra, payload in items:
+                body = pack(MAGIC_V2, len(payload), 0, 0, seq, sysid, compid, msg_id & 0xFFFF,
+                            msg_id >> 16) + payload
+                data = body + crc16(body[1:] + byte[crc_extra]).to_bytes(2, "little")
+                seq = (seq + 1) & 0xFF
+                if chunk and len(chunk) + len(data) > limit:
+                    self._sendto(dest, bytes(chunk))  # full: out it goes, in order
+                    chunk.clear()
+                chunk += data
+            dest.seq = seq
+            n += len(items)
+        self.stats.tx_msgs += n
+
+    def send_batch(self, items: list[tuple[int, int, bytes]]) -> None:
+        """:meth:`begin_batch`, :meth:`send_all` of ``items``, :meth:`flush`: a batch of
+        nothing else in one call."""
+        self._batching = True
+        try:
+            self.send_all(items)
+        finally:
+            self.flush()
 
     def _send_one(self, dest: Destination, msg_id: int, crc_extra: int, payload: bytes) -> None:
         signing = self.signing

@@ -376,3 +376,42 @@ def test_wind_cov_with_the_ekf_reports_its_drag_estimate_over_udp():
     finally:
         ep.close()
         gcs.close()
+
+
+@pytest.mark.parametrize("zeros", [False, True])
+def test_the_fast_stream_payloads_are_pymavlinks_encoding(zeros):
+    """ATTITUDE, ATTITUDE_QUATERNION and LOCAL_POSITION_NED are packed without
+    Packer.payload (their 50/30 Hz cost): each payload is pymavlink's own v2 encoding of
+    the same values (its frame's payload: trailing zero bytes trimmed), over random states
+    and a state of zeros (the trim at its longest)."""
+    from fc.mavlink.streams import Telemetry
+
+    from .fake_fc import FakeFC
+
+    fc = FakeFC()
+    tel = Telemetry(fc)
+    mav = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    rng = np.random.default_rng(7)
+    for k in range(50):
+        fc.time_us = int(rng.integers(0, 2**40))
+        q = rng.normal(size=4)
+        fc.quat = np.array([1.0, 0.0, 0.0, 0.0]) if zeros else q / np.linalg.norm(q)
+        fc.rate_frd_rad_s = np.zeros(3) if zeros else rng.normal(size=3)
+        fc.pos_ned_m = np.zeros(3) if zeros else rng.normal(size=3) * 100.0
+        fc.vel_ned_m_s = np.zeros(3) if zeros and k % 2 else rng.normal(size=3)
+        ms = (fc.time_us // 1000) & 0xFFFFFFFF
+        w, x, y, z = fc.quat.tolist()
+        roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+        yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        rates = fc.rate_frd_rad_s.tolist()
+        expected = {
+            "attitude": M.MAVLink_attitude_message(ms, roll, pitch, yaw, *rates),
+            "attitude_quaternion": M.MAVLink_attitude_quaternion_message(
+                ms, w, x, y, z, *rates, [0.0] * 4),
+            "local_position_ned": M.MAVLink_local_position_ned_message(
+                ms, *fc.pos_ned_m.tolist(), *fc.vel_ned_m_s.tolist()),
+        }
+        for name, msg in expected.items():
+            wire = msg.pack(mav)
+            assert getattr(tel, name)() == wire[10:-2], (name, k)

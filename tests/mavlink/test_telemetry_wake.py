@@ -1,6 +1,6 @@
 """The telemetry task's idle ticks: it works only at the simulated times something is due
-(MavlinkEndpoint._next_wake_us, telemetry_idle_until_us), and the streams of every link
-keep their exact intervals in simulated time."""
+(the wake-up MavlinkEndpoint.task_telemetry sets, telemetry_idle_until_us), and the
+streams of every link keep their exact intervals in simulated time."""
 
 from __future__ import annotations
 
