@@ -402,6 +402,7 @@ class CompiledSegment:
         self._ekf = None  # the EkfEstimator whose row is compiled (ROW_EKF)
         self._no_frame = False  # its geodesy has no frame array
         self._sens_i = np.zeros(3, dtype=np.int64)  # the kernel's sens_i (SENS_*)
+        self._sens_now = [0, False, 0]  # what it holds, in Python (written on a change)
         self._quiet_rows: list = []
         #: the compiled rows' (task, row) (their next ticks written back)
         self._back: list = []
@@ -437,18 +438,6 @@ class CompiledSegment:
                 callable(getattr(owner, name + "_idle_until_us", None)):
             return ROW_QUIET
         return ROW_PYTHON
-
-    def _kinds_changed(self, fc) -> bool:
-        """Whether anything the rows' kinds and the kernel's constant arguments are read
-        from changed since :meth:`_refresh_kinds`: a row's function (``Task.fn_version``),
-        the estimator, the law, the sensors, the direct rotor path, the mixer, the rotor
-        command array, the idle speed. Identity checks, short-circuited: ~0.3 µs, where
-        a tuple of every row's function compared was ~1.4 µs per call."""
-        key = self._kinds_key
-        return key is None or key[0] != Task.fn_version or key[1] is not fc.estimator or \
-            key[2] is not fc.controller or key[3] is not self.sim.sensors or \
-            key[4] != (getattr(fc, "direct_rotor_cmd", None) is None) or key[5] is not fc.mixer or \
-            key[6] is not fc.rotor_cmd_rad_s or key[7] != fc.idle_rad_s
 
     def _refresh_kinds(self, tasks, fc) -> None:
         key = (Task.fn_version, fc.estimator, fc.controller, self.sim.sensors,
@@ -571,7 +560,18 @@ class CompiledSegment:
         fc = sim.fc
         tick0 = sch.tick
         tasks = sch.tasks
-        if self._kinds_changed(fc):
+        # whether anything the rows' kinds and the kernel's constant arguments are read
+        # from changed since _refresh_kinds: a row's function (Task.fn_version), the
+        # estimator, the law, the sensors, the direct rotor path, the mixer, the rotor
+        # command array, the idle speed. Identity checks, short-circuited, here rather
+        # than in a method (~0.15 µs a call): ~0.3 µs, where a tuple of every row's
+        # function compared was ~1.4 µs
+        key = self._kinds_key
+        if key is None or key[0] != Task.fn_version or key[1] is not fc.estimator or \
+                key[2] is not fc.controller or key[3] is not sim.sensors or \
+                key[4] != (getattr(fc, "direct_rotor_cmd", None) is None) or \
+                key[5] is not fc.mixer or key[6] is not fc.rotor_cmd_rad_s or \
+                key[7] != fc.idle_rad_s:
             self._refresh_kinds(tasks, fc)
         stop = end_tick
         for task in self._python_rows:
@@ -608,7 +608,8 @@ class CompiledSegment:
                         samples = min(samples, sensors.next_delivery_tick() - sensors.tick)
                 else:
                     samples = sensors.imu_only_samples()
-                self._sens_i[SENS_AID] = aid
+                if aid != self._sens_now[SENS_AID]:  # (sens_i written only on a change:
+                    self._sens_i[SENS_AID] = self._sens_now[SENS_AID] = aid  # ~0.1 µs each)
                 wind = est.wind
                 before = wind.samples_before_step()
                 wind_every = _NEVER  # (no wind step in the samples: the kernel never steps)
@@ -618,7 +619,9 @@ class CompiledSegment:
                     else:
                         wind_every = wind.every
                 sens_until = tick0 + samples
-                self._sens_i[SENS_WIND_EVERY] = wind_every
+                if wind_every != self._sens_now[SENS_WIND_EVERY]:
+                    self._sens_i[SENS_WIND_EVERY] = wind_every
+                    self._sens_now[SENS_WIND_EVERY] = wind_every
             else:
                 sens_until = tick0
             if sens_until < stop:
@@ -649,8 +652,10 @@ class CompiledSegment:
             sensors = sim.sensors
             prev_state = sim._prev_state
             prev_in = _NO_PREV if prev_state is None else prev_state
-            sens_i = self._sens_i
-            sens_i[SENS_ROW] = row0 = sensors._row
+            sens_i, sens_now = self._sens_i, self._sens_now
+            row0 = sensors._row
+            if row0 != sens_now[SENS_ROW]:  # (the row the last call left, unless Python
+                sens_i[SENS_ROW] = sens_now[SENS_ROW] = row0  # sampled since)
         else:
             prev_in = _NO_PREV
         plant_p = sim.plant._params
@@ -691,8 +696,8 @@ class CompiledSegment:
             if est is None:
                 fc.est = out if last == tick0 + done else prev
             else:  # the sensors' and filters' counters as their Python methods leave them
-                samples = int(sens_i[SENS_ROW]) - row0
-                sensors.kernel_done(samples, row0 + samples, bool(sens_i[SENS_AID]))
+                sens_now[SENS_ROW] = row = int(sens_i[SENS_ROW])
+                sensors.kernel_done(row - row0, row, sens_now[SENS_AID])
                 est.ekf.time_us = fc.time_us
                 fc.est = est.out
         if att_ran:  # the output keeps views of att_out: the next call gets a fresh one
