@@ -84,10 +84,53 @@ def value_offsets(fmt: str) -> list[tuple[int, str]]:
     return out
 
 
+def _struct_for(fields) -> struct.Struct:
+    fmt = "<Q"
+    for ctype, _name in fields:
+        base, _, count = ctype.partition("[")
+        n = int(count.rstrip("]")) if count else 1
+        fmt += f"{n}{_CTYPES[base]}" if n > 1 else _CTYPES[base]
+    return struct.Struct(fmt)
+
+
+def _msg(msg_type: bytes, payload: bytes) -> bytes:
+    return struct.pack("<HB", len(payload), msg_type[0]) + payload
+
+
+def _data_packer(topic: str) -> tuple[struct.Struct, int, int]:
+    """One Struct for a topic's whole 'D' message (header, msg_id, timestamp, fields), so
+    a sample is one pack() call; the message size and the topic's msg_id (its place in
+    TOPICS, the order of the subscriptions)."""
+    body = _struct_for(TOPICS[topic])
+    return struct.Struct("<HBH" + body.format[1:]), 2 + body.size, list(TOPICS).index(topic)
+
+
+def row_packer(topics: tuple[str, ...]) -> tuple[struct.Struct, list[tuple]]:
+    """One Struct packing a 'D' message of each of ``topics`` back to back, and each
+    topic's header (size, 'D', msg_id) to pass before its timestamp and fields: a row
+    of samples in one ``pack`` call, the same bytes as a :meth:`ULogWriter.write` per
+    topic."""
+    fmt, headers = "<", []
+    for topic in topics:
+        packer, size, msg_id = _data_packer(topic)
+        fmt += packer.format[1:]  # "HBHQ..." without the byte-order mark
+        headers.append((size, 68, msg_id))  # 68 = 'D'
+    return struct.Struct(fmt), headers
+
+
 # -- the recorder's row, written by a kernel -------------------------------------------
-#: the row's values in :meth:`ULogRecorder.task_flight_log`'s order, per topic after its
+#: the row's values in :meth:`ULogRecorder.row_bytes`' order, per topic after its
 #: header (size, 'D', msg_id): how many each topic has (timestamp first)
 _ROW_VALUES = (5, 8, 11, 4, 8, 4, 4, 9, 8)
+#: the row's Struct and its topics' headers
+_ROW, _ROW_HEADERS = row_packer(ROW_TOPICS)
+#: byte offset of each value in the row (a constant of the kernel, which skips the headers)
+_ROW_OFFSETS = np.array([at for at, _ in value_offsets(_ROW.format)], dtype=np.int64)
+if len(_ROW_OFFSETS) != sum(3 + n for n in _ROW_VALUES):
+    raise RuntimeError("ulog: the row kernel's layout is not ROW_TOPICS'")
+#: rows held in the recorder's buffer before they go to the file in one write: the 10 Hz
+#: battery_status' period (written after its row, so the rows before it go first)
+ROWS_PER_WRITE = 10
 
 
 @njit
@@ -108,14 +151,17 @@ def _put_u64(buf, at, v):
 
 
 @njit
-def _row_kernel(buf, offs, f32, u8, t_us, state, sp_pos, sp_vel, sp_acc, sp_yaw, q_target,
-                thrust_n, max_thrust_n, torque, rotor_cmd, ctrl, singular, saturated, armed,
-                main, sub, landed):
-    """The recorder's 100 Hz row into ``buf`` (its headers written once, at open): the
-    values :meth:`ULogRecorder.task_flight_log` packed with ``struct``, at the byte
-    offsets ``offs`` of the row's Struct (:func:`value_offsets`; 3 header values per
-    topic skipped); controller_status' seven fields as integers (bools 0/1). The same
-    bytes as the Struct (test_ulog.py)."""
+def _row_kernel(buf, at, t_us, state, sp_pos, sp_vel, sp_acc, sp_yaw, q_target, thrust_n,
+                max_thrust_n, torque, rotor_cmd, ctrl, singular, saturated, armed, main, sub,
+                landed):
+    """The recorder's 100 Hz row into ``buf`` from byte ``at`` (its headers written once,
+    at open): the values :meth:`ULogRecorder.row_bytes` packs with ``struct``, at the
+    byte offsets ``_ROW_OFFSETS`` of the row's Struct (:func:`value_offsets`; 3 header
+    values per topic skipped); controller_status' seven fields as integers (bools 0/1).
+    The same bytes as the Struct (test_ulog.py)."""
+    offs = _ROW_OFFSETS + at
+    f32 = np.empty(1, dtype=np.float32)  # the float32 conversion's scratch (_put_f32)
+    u8 = f32.view(np.uint8)
     q, p, v, r, w = STATE.q_frd_to_ned, STATE.pos_ned_m, STATE.vel_ned_m_s, \
         STATE.rate_frd_rad_s, STATE.rotor_rad_s
     w0, x, y, z = state[q], state[q + 1], state[q + 2], state[q + 3]
@@ -178,17 +224,6 @@ def _row_kernel(buf, offs, f32, u8, t_us, state, sp_pos, sp_vel, sp_acc, sp_yaw,
             j += 7
 
 
-def _struct_for(fields) -> struct.Struct:
-    fmt = "<Q"
-    for ctype, _name in fields:
-        base, _, count = ctype.partition("[")
-        n = int(count.rstrip("]")) if count else 1
-        fmt += f"{n}{_CTYPES[base]}" if n > 1 else _CTYPES[base]
-    return struct.Struct(fmt)
-
-
-def _msg(msg_type: bytes, payload: bytes) -> bytes:
-    return struct.pack("<HB", len(payload), msg_type[0]) + payload
 
 
 class _BackgroundFile:
@@ -251,32 +286,17 @@ class ULogWriter:
                 k = f"float {name}".encode()
                 raw = struct.pack("<f", value)
             self._f.write(_msg(b"P", bytes([len(k)]) + k + raw))
-        # per topic: one Struct for the whole 'D' message (header, msg_id, timestamp,
-        # fields), so a sample is one pack() call
         self._packers: dict[str, tuple[struct.Struct, int, int]] = {}
-        for msg_id, (topic, fields) in enumerate(TOPICS.items()):
-            body = _struct_for(fields)
-            packer = struct.Struct("<HBH" + body.format[1:])
-            self._packers[topic] = (packer, 2 + body.size, msg_id)
-            self._f.write(_msg(b"A", struct.pack("<BH", 0, msg_id) + topic.encode()))
+        for topic in TOPICS:
+            self._packers[topic] = packer = _data_packer(topic)
+            self._f.write(_msg(b"A", struct.pack("<BH", 0, packer[2]) + topic.encode()))
 
     def write(self, topic: str, timestamp_us: int, *values) -> None:
         packer, size, msg_id = self._packers[topic]
         self._f.write(packer.pack(size, 68, msg_id, timestamp_us, *values))  # 68 = 'D'
 
-    def row_packer(self, topics: tuple[str, ...]) -> tuple[struct.Struct, list[tuple]]:
-        """One Struct packing a 'D' message of each of ``topics`` back to back, and each
-        topic's header (size, 'D', msg_id) to pass before its timestamp and fields: a row
-        of samples in one ``pack`` call, the same bytes as a :meth:`write` per topic."""
-        fmt, headers = "<", []
-        for topic in topics:
-            packer, size, msg_id = self._packers[topic]
-            fmt += packer.format[1:]  # "HBHQ..." without the byte-order mark
-            headers.append((size, 68, msg_id))
-        return struct.Struct(fmt), headers
-
     def write_bytes(self, data: bytes) -> None:
-        """Raw ULog messages (from :meth:`row_packer`'s Struct)."""
+        """Raw ULog messages (from :func:`row_packer`'s Struct)."""
         self._f.write(data)
 
     def log_string(self, timestamp_us: int, level: int, text: str) -> None:
@@ -297,6 +317,17 @@ class ULogRecorder:
         self.writer: ULogWriter | None = None
         self.paths: list[Path] = []
         self._n = 0
+        self._row, self._row_headers = _ROW, _ROW_HEADERS
+        # the rows written in place by _row_kernel, ROWS_PER_WRITE of them back to back:
+        # the headers once, here, the values each run; to the file in one write before
+        # anything else is (_write_rows): the file's order is the rows' and messages' own
+        zeros = [v for h, n in zip(_ROW_HEADERS, _ROW_VALUES, strict=True)
+                 for v in (*h, *(0,) * n)]
+        row = _ROW.pack(*zeros)
+        self._row_size = len(row)
+        self._buf = np.frombuffer(bytearray(row * ROWS_PER_WRITE), dtype=np.uint8)
+        self._view = memoryview(self._buf)
+        self._at = 0  # bytes of rows in the buffer, not yet written
 
     def _open(self) -> ULogWriter:
         fc, sim = self.sim.fc, self.sim
@@ -306,52 +337,50 @@ class ULogRecorder:
                 "controller": fc.controller.name}
         path = self.log_dir / f"{stamp}_vehicle{fc.sysid}_{len(self.paths):03d}.ulg"
         self.paths.append(path)
-        writer = ULogWriter(path, info, dict(fc.params.items()), start_us=fc.time_us)
-        self._row, self._row_headers = writer.row_packer(ROW_TOPICS)
-        offsets = value_offsets(self._row.format)
-        if len(offsets) != sum(3 + n for n in _ROW_VALUES):
-            raise RuntimeError("ulog: the row kernel's layout is not ROW_TOPICS'")
-        # the row written in place by _row_kernel: the headers now, the values each run
-        zeros = [v for h, n in zip(self._row_headers, _ROW_VALUES, strict=True)
-                 for v in (*h, *(0,) * n)]
-        self._buf = np.frombuffer(bytearray(self._row.pack(*zeros)), dtype=np.uint8)
-        self._view = memoryview(self._buf)
-        self._offs = np.array([at for at, _ in offsets], dtype=np.int64)
-        self._f32 = np.zeros(1, dtype=np.float32)
-        self._u8 = self._f32.view(np.uint8)
-        return writer
+        self._at = 0
+        return ULogWriter(path, info, dict(fc.params.items()), start_us=fc.time_us)
+
+    def _write_rows(self) -> None:
+        """The buffered rows to the file (before any other message, and at the close)."""
+        if self._at:
+            self.writer.write_bytes(self._view[:self._at])
+            self._at = 0
 
     def task_flight_log(self) -> None:
         sim, fc = self.sim, self.sim.fc
         if not fc.armed:
             if self.writer is not None:
-                self.writer.close()
-                self.writer = None
+                self.close()
             return
         if self.writer is None:
             self.writer = self._open()
-        w = self.writer
         t = fc.time_us
         sp, out = fc.setpoint, fc.output
         if KERNEL_ROW:  # the row in place, one kernel call (~1.5 µs; the Struct ~5.5)
-            _row_kernel(self._buf, self._offs, self._f32, self._u8, t, sim.state,
-                        sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, float(sp.yaw_rad),
-                        out.q_target, float(out.thrust_n), float(fc.max_thrust_n),
-                        out.torque_frd_nm, fc.rotor_cmd_rad_s, int(fc.params["CTRL_TYPE"]),
-                        int(bool(out.singular)), int(bool(fc.saturated)), int(bool(fc.armed)),
-                        int(fc.px4_mode[0]), int(fc.px4_mode[1]), int(fc.landed_state))
-            w.write_bytes(self._view)
+            _row_kernel(self._buf, self._at, t, sim.state, sp.pos_ned_m, sp.vel_ned_m_s,
+                        sp.acc_ned_m_s2, float(sp.yaw_rad), out.q_target, float(out.thrust_n),
+                        float(fc.max_thrust_n), out.torque_frd_nm, fc.rotor_cmd_rad_s,
+                        int(fc.params["CTRL_TYPE"]), int(bool(out.singular)),
+                        int(bool(fc.saturated)), int(bool(fc.armed)), int(fc.px4_mode[0]),
+                        int(fc.px4_mode[1]), int(fc.landed_state))
+            self._at += self._row_size
         else:
-            w.write_bytes(self.row_bytes(t))
+            self.writer.write_bytes(self.row_bytes(t))
         self._n += 1
-        if self._n % 10 == 0:  # 10 Hz is plenty for the battery
+        # every 10th row: the buffer (at most ROWS_PER_WRITE rows since the last 10th)
+        # goes to the file, then the battery (10 Hz is plenty) and at 1 Hz the loop timing
+        # (as PX4's cpuload: the percentiles cost)
+        if self._n % 10 == 0:
+            self._write_rows()
+            w = self.writer
             v, a, rem = fc.battery
             w.write("battery_status", t, v, a, rem)
-        if self._n % 100 == 0:  # loop timing at 1 Hz, as PX4's cpuload (percentiles cost)
-            sched = sim.scheduler
-            w.write("loop_timing", t, sched.load_percent, sched.tick_hist.quantile_ns(0.99) / 1e3,
-                    sched.late_hist.quantile_ns(0.99) / 1e3, sched.slipped_ticks,
-                    sum(task.overruns for task in sched.tasks))
+            if self._n % 100 == 0:
+                sched = sim.scheduler
+                w.write("loop_timing", t, sched.load_percent,
+                        sched.tick_hist.quantile_ns(0.99) / 1e3,
+                        sched.late_hist.quantile_ns(0.99) / 1e3, sched.slipped_ticks,
+                        sum(task.overruns for task in sched.tasks))
 
     def row_bytes(self, t: int) -> bytes:
         """The 100 Hz row (ROW_TOPICS) packed with ``struct``: what the kernel writes
@@ -383,10 +412,12 @@ class ULogRecorder:
         if self.writer is None and self.sim.fc.armed:  # "Armed" opens the log it is in
             self.writer = self._open()
         if self.writer is not None:
+            self._write_rows()
             self.writer.log_string(self.sim.fc.time_us, severity, text)
 
     def close(self) -> None:
         if self.writer is not None:
+            self._write_rows()
             self.writer.close()
             self.writer = None
 

@@ -60,10 +60,11 @@ def test_a_flight_is_logged_from_arming_to_disarming(tmp_path):
 
 
 def test_the_row_kernel_writes_the_bytes_struct_packs(tmp_path):
-    """The recorder's 100 Hz row is written in place by a kernel (fc.ulog._row_kernel): the
-    same bytes as the row's Struct packing the same values (``ULogRecorder.row_bytes``),
-    on a flight (a circle flown by the LQR, thrust and torques changing) and on a setpoint
-    with unset (NaN) fields."""
+    """The recorder's 100 Hz row is written in place by a kernel (fc.ulog._row_kernel) into
+    a buffer of ROWS_PER_WRITE rows: the file holds, in order, the same bytes as the row's
+    Struct packing the same values (``ULogRecorder.row_bytes``) at each run, on a flight
+    (a circle flown by the LQR, thrust and torques changing) and on a setpoint with unset
+    (NaN) fields; the rows not yet written when the log closes are in it too."""
     from fc.control.setpoint import Setpoint
     from fc.lab.flight import fly_trajectory
     from fc.ulog import KERNEL_ROW, ULogRecorder
@@ -75,17 +76,22 @@ def test_the_row_kernel_writes_the_bytes_struct_packs(tmp_path):
     fly_trajectory("x500", "lqr", "circle", 2.5, on_sim=lambda sim: kept.update(sim=sim))
     sim = kept["sim"]
     rec = ULogRecorder(sim, tmp_path)
-    rows = 0
-    for i in range(40):
+    rows = []
+    for i in range(47):  # 4 writes of 10 rows, 7 rows written at the close
         if i == 20:  # a velocity setpoint: NaN position and acceleration
             sim.fc.setpoint = Setpoint(vel_ned_m_s=(1.0, -0.5, 0.2), yaw_rate_rad_s=0.3)
         sim.tick()
         rec.task_flight_log()
-        assert bytes(rec._buf) == rec.row_bytes(sim.fc.time_us), f"row {i}"
-        rows += 1
+        rows.append(rec.row_bytes(sim.fc.time_us))
     rec.close()
+    data = rec.paths[0].read_bytes()
+    at = 0
+    for i, row in enumerate(rows):
+        at = data.find(row, at)
+        assert at >= 0, f"row {i}"
+        at += len(row)
     log = ULog(str(rec.paths[0]))
     att = log.get_dataset("vehicle_attitude").data
-    assert len(att["timestamp"]) == rows
+    assert len(att["timestamp"]) == len(rows)
     q = sim.state[QUAT]
     np.testing.assert_allclose([att[f"q[{k}]"][-1] for k in range(4)], q, rtol=1e-6)
