@@ -127,10 +127,19 @@ class Histogram:
         #: segment's ticks are never late: listing and binning its ~10 zeros per call was
         #: ~0.3 µs of each 10-tick period of a headless flight)
         self.zeros = 0
+        #: pending runs of one value, flat: value, count, value, count, ... (a compiled
+        #: segment's ticks, each its even share: one pair per segment instead of ~10
+        #: samples to list, convert and bin)
+        self.repeats: list[int] = []
 
     def count(self) -> int:
         """Samples so far, binned or pending."""
-        return self.n + len(self.pending) + self.zeros
+        return self.n + len(self.pending) + self.zeros + sum(self.repeats[1::2])
+
+    def pending_ns(self) -> int:
+        """The sum of the pending samples."""
+        r = self.repeats
+        return sum(self.pending) + sum(v * c for v, c in zip(r[0::2], r[1::2], strict=True))
 
     def add(self, ns: int) -> None:
         self.pending.append(ns)
@@ -142,10 +151,14 @@ class Histogram:
             if self.limit_ns == 0:
                 self.over += self.zeros
             self.zeros = 0
-        if not self.pending:
+        if not (self.pending or self.repeats):
             return
         a = np.array(self.pending, dtype=np.int64)
         self.pending.clear()
+        if self.repeats:  # (the same samples as listed one by one: binning has no order)
+            r = np.array(self.repeats, dtype=np.int64)
+            a = np.concatenate((a, np.repeat(r[0::2], r[1::2])))
+            self.repeats.clear()
         limit = -1 if self.limit_ns is None else int(self.limit_ns)
         total, top, over = _bin_samples(a, self.counts, limit)
         self.n += int(a.size)
@@ -318,11 +331,15 @@ class Scheduler:
         self._elapsed_prior_ns = 0
         self._ticks_prior = 0
         self._load_from = 0           # first pending tick sample of the load window
+        self._load_segment = (0, 0)   # segment_ticks and segment_share_ns at its start
         self.load_percent = 0.0
         # compiled segments (fc/segment.py): one sample per call [ns], and their ticks
         self.segment_hist = Histogram()
         self._segment_samples = self.segment_hist.pending
         self.segment_ticks = 0
+        #: their ticks' time in the tick histogram (each tick the segment's even share)
+        self.segment_share_ns = 0
+        self._tick_repeats = self.tick_hist.repeats
 
     def _resolve(self, spec: TaskSpec) -> float:
         if spec.rate == "base":
@@ -434,7 +451,8 @@ class Scheduler:
         if not ticks:  # only the end of a tick and the start of the next (fc/segment.py)
             return
         share = elapsed_ns // ticks
-        self._tick_samples.extend([share] * ticks)
+        self._tick_repeats += (share, ticks)  # (ticks samples of share: Histogram.repeats)
+        self.segment_share_ns += share * ticks
         if lateness_ns > 0 and period_ns is not None:
             gain = period_ns - share  # each tick starts this much less late than the last
             self._late_samples.extend([max(0, lateness_ns - k * gain) for k in range(ticks)])
@@ -463,8 +481,13 @@ class Scheduler:
         samples = self._tick_samples
         window = samples[self._load_from:]
         self._load_from = len(samples)
-        if window:
-            self.load_percent = 100.0 * sum(window) / (len(window) * self._allowed_ns)
+        # and the compiled segments' ticks since (Histogram.repeats)
+        ticks0, share0 = self._load_segment
+        n = len(window) + self.segment_ticks - ticks0
+        busy = sum(window) + self.segment_share_ns - share0
+        self._load_segment = (self.segment_ticks, self.segment_share_ns)
+        if n:
+            self.load_percent = 100.0 * busy / (n * self._allowed_ns)
 
     def _flush(self) -> None:
         """Bin the pending samples (the load figure first: it reads them)."""
@@ -485,7 +508,7 @@ class Scheduler:
     @property
     def busy_ns(self) -> int:
         """Time spent in ticks since boot (or the last reset_stats) [ns]."""
-        return self.tick_hist.total_ns + sum(self._tick_samples)
+        return self.tick_hist.total_ns + self.tick_hist.pending_ns()
 
     @property
     def elapsed_ns(self) -> int:
