@@ -483,8 +483,9 @@ class StreamScheduler:
         self._next_us: list[int | None] = [None] * len(STREAMS)
         #: no stream is due before this [µs]: most ticks stop here (-1: look again)
         self.next_due_us = -1
-        #: (deadline [µs], table index) of the streams on (see due); built from these
-        self._heap: list[tuple[int, int]] = []
+        #: (deadline [µs], first table index, (indices, specs, interval)) per group of
+        #: streams on with the same deadline and interval (see due); built from these
+        self._heap: list[tuple] = []
         self._heap_intervals: list[int] | None = None
         self._index = {s.msg_id: i for i, s in enumerate(STREAMS)}
         #: called after :meth:`set_interval` (the endpoint's task then looks again at once)
@@ -492,6 +493,7 @@ class StreamScheduler:
 
     def copy(self) -> StreamScheduler:
         """The same intervals and deadlines, to diverge from here (one link's own set)."""
+        self._sync()
         new = StreamScheduler(self.min_interval_us)
         new.interval_us = list(self.interval_us)
         new._next_us = list(self._next_us)
@@ -505,10 +507,12 @@ class StreamScheduler:
     def due(self, now_us: int) -> list[StreamSpec]:
         """The streams to send at ``now_us`` (advances their deadlines), in table order.
 
-        A heap of the deadlines of the streams that are on: a call touches the due
-        streams only, not the table (rebuilt from ``_next_us`` when an interval changed:
-        ``set_interval``, or ``interval_us`` edited in place, compared with the copy the
-        heap was built from)."""
+        A heap of the deadlines of the streams that are on, one entry per group of
+        streams with the same interval and deadline (they stay together: ATTITUDE and
+        ATTITUDE_QUATERNION, the 10 Hz ones...), so a call touches the due groups only,
+        not the table. Rebuilt when an interval changed (``set_interval``, or
+        ``interval_us`` edited in place: compared with the copy the heap was built from);
+        ``_next_us`` is brought up to date from it then (:meth:`_sync`)."""
         if now_us < self.next_due_us:
             return []
         if self.next_due_us < 0 or self.interval_us != self._heap_intervals:
@@ -516,45 +520,60 @@ class StreamScheduler:
         else:
             fresh = ()
         heap = self._heap
-        if not heap or heap[0][0] > now_us:
-            due = ()
-        else:
-            due = []
+        out: list[StreamSpec] = []
+        if heap and heap[0][0] <= now_us:
+            due = [heappop(heap)]
             while heap and heap[0][0] <= now_us:
-                due.append(heappop(heap)[1])
-            nxt, intervals = self._next_us, self.interval_us
-            for i in due:
-                interval = intervals[i]
-                t = nxt[i] + interval
+                due.append(heappop(heap))
+            for t, first, group in due:
+                interval = group[2]
+                t += interval
                 if t <= now_us:  # a stall: one interval from now, no burst to catch up
                     t = now_us + interval
-                nxt[i] = t
-                heappush(heap, (t, i))
-            if len(due) > 1:
-                due.sort()
-        for i in fresh:  # started now: due at the next call, not this one
-            heappush(heap, (now_us, i))
+                heappush(heap, (t, first, group))
+            if len(due) == 1:
+                out = list(due[0][2][1])
+            else:  # several groups: their streams in table order
+                specs = self.specs
+                out = [specs[i] for i in sorted(i for _, _, g in due for i in g[0])]
+        for entry in fresh:  # started now: due at the next call, not this one
+            heappush(heap, entry)
         # nothing on: look again in a second
         self.next_due_us = heap[0][0] if heap else now_us + 1_000_000
-        specs = self.specs
-        return [specs[i] for i in due]
+        return out
 
-    def _rebuild(self, now_us: int) -> list[int]:
-        """The heap from ``_next_us`` and ``interval_us``; returns the streams on that have
-        no deadline yet (started at ``now_us``, first due at the next call: on the first
-        tick every stream starts, so streams of commensurate rates share ticks and go out
-        in one datagram, Transport.begin_batch)."""
+    def _sync(self) -> None:
+        """``_next_us`` from the heap (the deadlines due() advanced there)."""
+        nxt = self._next_us
+        for t, _, (indices, _, _) in self._heap:
+            for i in indices:
+                nxt[i] = t
+
+    def _rebuild(self, now_us: int) -> list[tuple]:
+        """The heap from ``_next_us`` and ``interval_us``; returns the entries of the streams
+        on that had no deadline yet (started at ``now_us``, first due at the next call: on
+        the first tick every stream starts, so streams of commensurate rates share ticks
+        and go out in one datagram, Transport.begin_batch)."""
+        self._sync()
         self._heap_intervals = list(self.interval_us)
-        heap, fresh = [], []
+        groups: dict[tuple, list[int]] = {}
         for i, interval in enumerate(self.interval_us):
             if interval <= 0:
                 continue
             t = self._next_us[i]
             if t is None:
                 self._next_us[i] = now_us
-                fresh.append(i)
+                key = (None, interval)
             else:
-                heap.append((t, i))
+                key = (t, interval)
+            groups.setdefault(key, []).append(i)
+        heap, fresh = [], []
+        for (t, interval), indices in groups.items():
+            group = (tuple(indices), tuple(self.specs[i] for i in indices), interval)
+            if t is None:
+                fresh.append((now_us, indices[0], group))
+            else:
+                heap.append((t, indices[0], group))
         heapify(heap)
         self._heap = heap
         return fresh
@@ -579,6 +598,8 @@ class StreamScheduler:
             value = self.default_interval_us(self.specs[i])
         else:
             value = max(int(interval_us), floor)
+        self._sync()
+        self._heap = []  # _next_us holds the deadlines until the next due() rebuilds it
         self.interval_us[i] = value
         self._next_us[i] = now_us  # first message at the next tick, then every interval
         self.next_due_us = -1

@@ -415,3 +415,57 @@ def test_the_fast_stream_payloads_are_pymavlinks_encoding(zeros):
         for name, msg in expected.items():
             wire = msg.pack(mav)
             assert getattr(tel, name)() == wire[10:-2], (name, k)
+
+
+def _due_by_the_table(intervals, nxt, now_us):
+    """StreamScheduler.due's rule, stream by stream over the whole table (the reference
+    for its heap): the due indices; ``nxt`` advanced in place; the next due time."""
+    out, soonest = [], math.inf
+    for i, interval in enumerate(intervals):
+        if interval <= 0:
+            continue
+        t = nxt[i]
+        if t is None:
+            nxt[i] = t = now_us
+        elif now_us >= t:
+            out.append(i)
+            t += interval
+            if t <= now_us:
+                t = now_us + interval
+            nxt[i] = t
+        soonest = min(soonest, t)
+    return out, (soonest if soonest != math.inf else now_us + 1_000_000)
+
+
+def test_the_due_heap_sends_what_the_stream_table_rule_sends():
+    """StreamScheduler.due keeps a heap of groups of streams (same interval and deadline);
+    over random intervals (shared, coprime, off), stalls of several intervals, changes by
+    set_interval and by editing interval_us in place, it sends exactly the streams, in
+    table order, at exactly the ticks the rule applied to every stream of the table does,
+    and reports the same next due time."""
+    rng = np.random.default_rng(3)
+    s = StreamScheduler(1000)
+    ref_next: list = [None] * len(STREAMS)
+    ref_due_us = -1
+    now = 0
+    for step in range(20_000):
+        now += int(rng.choice([1000, 1000, 1000, 2000, 37_000]))  # ticks, some stalls
+        if step % 997 == 0:  # SET_MESSAGE_INTERVAL
+            k = int(rng.integers(len(STREAMS)))
+            v = s.set_interval(STREAMS[k].msg_id, int(rng.choice([-1, 0, 2500, 7000, 20_000])),
+                               now)
+            ref_next[k] = now
+            ref_due_us = -1
+            assert v == s.interval_us[k]
+        if step % 1511 == 0:  # the table edited in place (tests and tools do)
+            k = int(rng.integers(len(STREAMS)))
+            s.interval_us[k] = int(rng.choice([0, 3000, 20_000, 33_333]))
+            s.next_due_us = ref_due_us = -1
+        got = [spec.name for spec in s.due(now)]
+        if now < ref_due_us:
+            want = []
+        else:
+            idx, ref_due_us = _due_by_the_table(s.interval_us, ref_next, now)
+            want = [STREAMS[i].name for i in idx]
+        assert got == want, (step, now)
+        assert s.next_due_us == ref_due_us, (step, now)
