@@ -607,7 +607,11 @@ class MavlinkEndpoint:
         looked at every MISSION_CHECK_US, or at once when the FC says it changed; sets
         ``_mission_send`` for the telemetry task."""
         self._mission_check_us = now_us + MISSION_CHECK_US
-        key = self.telemetry.mission_state_key()
+        # what MISSION_CURRENT reports (Telemetry.mission_current): seq, total, state, mode
+        fc = self.fc
+        mission = fc.mission
+        key = (mission.current_seq, len(mission.items), fc.mission_state,
+               self.dialect.mission_mode())
         if key != self._mission_key or self._mission_force:
             if self._mission_key is not None or self._mission_force:
                 self._mission_send = True

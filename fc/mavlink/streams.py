@@ -375,12 +375,6 @@ class Telemetry:
         return P["MISSION_CURRENT"].payload(
             _i(seq, 0, UINT16_MAX), total if total else UINT16_MAX, int(fc.mission_state), mode)
 
-    def mission_state_key(self) -> tuple:
-        """What MISSION_CURRENT reports; a change triggers an immediate send."""
-        fc = self.fc
-        return (fc.mission.current_seq, len(fc.mission.items), fc.mission_state,
-                self.dialect.mission_mode())
-
     def simstate(self) -> bytes:
         """SIMSTATE (ardupilotmega): the plant's true attitude, rates and position, which
         a ground tool compares with what the estimator reports."""
