@@ -357,12 +357,13 @@ class ULogRecorder:
         t = fc.time_us
         sp, out = fc.setpoint, fc.output
         if KERNEL_ROW:  # the row in place, one kernel call (~1.5 µs; the Struct ~5.5)
+            main, sub = fc.px4_mode
             _row_kernel(self._buf, self._at, t, sim.state, sp.pos_ned_m, sp.vel_ned_m_s,
                         sp.acc_ned_m_s2, float(sp.yaw_rad), out.q_target, float(out.thrust_n),
                         float(fc.max_thrust_n), out.torque_frd_nm, fc.rotor_cmd_rad_s,
                         int(fc.params["CTRL_TYPE"]), int(bool(out.singular)),
-                        int(bool(fc.saturated)), int(bool(fc.armed)), int(fc.px4_mode[0]),
-                        int(fc.px4_mode[1]), int(fc.landed_state))
+                        int(bool(fc.saturated)), 1, int(main), int(sub),  # armed: see above
+                        int(fc.landed_state))
             self._at += self._row_size
         else:
             self.writer.write_bytes(self.row_bytes(t))
