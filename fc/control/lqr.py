@@ -126,8 +126,29 @@ def lqr_gain(a, b, q, r) -> np.ndarray:
     from scipy.linalg import solve_continuous_are  # noqa: PLC0415
 
     a, b, q, r = (np.asarray(m, dtype=np.float64) for m in (a, b, q, r))
-    p = solve_continuous_are(a, b, q, r)
-    return np.linalg.solve(r, b.T @ p)  # R⁻¹ Bᵀ P without forming R⁻¹
+    with _one_blas_thread():
+        p = solve_continuous_are(a, b, q, r)
+        return np.linalg.solve(r, b.T @ p)  # R⁻¹ Bᵀ P without forming R⁻¹
+
+
+_BLAS = None  # threadpoolctl's controller of the loaded BLAS libraries (made once: ~3 ms)
+
+
+def _one_blas_thread():
+    """A context with one BLAS thread (threadpoolctl; numpy's and scipy's OpenBLAS).
+
+    The Riccati solve is on 24x24 matrices, where BLAS worker threads never help, and
+    once woken they spin ~0.1 s on another core after the call: 110 ms of CPU after a
+    2.5 ms solve here, more than a 10 s headless flight costs (~30 ms), on every flight
+    built with the LQR in a process that did not ask for one thread before numpy loaded
+    (``fc.single_threaded_blas``: ``python -m fc`` does; a notebook, a serial sweep, a
+    test does not)."""
+    global _BLAS  # noqa: PLW0603
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController  # noqa: PLC0415
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
 
 
 # Packed constants (one float64 vector for the kernels).

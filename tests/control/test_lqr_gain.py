@@ -99,3 +99,31 @@ def test_controller_construction_does_not_import_python_control():
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
     )
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_the_riccati_solve_runs_on_one_blas_thread_and_restores_the_pool(monkeypatch):
+    """lqr_gain limits numpy's and scipy's BLAS to one thread for the solve (woken
+    workers spin ~0.1 s of another core after it: more than a headless flight's CPU) and
+    gives the pools their sizes back after it."""
+    import scipy.linalg  # noqa: PLC0415
+    from threadpoolctl import threadpool_info  # noqa: PLC0415
+
+    def blas_threads():
+        return sorted(i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas")
+
+    a, b = np.zeros((2, 2)), np.eye(2)
+    a[0, 1] = 1.0
+    reference = control.lqr(a, b, np.eye(2), np.eye(2))[0]
+    before = blas_threads()
+    seen = []
+    real = scipy.linalg.solve_continuous_are
+
+    def watched(*args):
+        seen.append(blas_threads())
+        return real(*args)
+
+    monkeypatch.setattr(scipy.linalg, "solve_continuous_are", watched)
+    k = lqr_gain(a, b, np.eye(2), np.eye(2))
+    assert np.allclose(k, reference, rtol=1e-9)
+    assert before and seen == [[1] * len(before)]
+    assert blas_threads() == before
