@@ -64,6 +64,13 @@ class RecordingTransport:
         self.sent.append((dest, msg_id, bytes(payload)))
         self.stats.tx_msgs += 1
 
+    def send_all(self, items):
+        for msg_id, crc_extra, payload in items:
+            self.send(msg_id, crc_extra, payload)
+
+    def send_batch(self, items):
+        self.send_all(items)
+
     def confirm(self, dest):
         self.dests.setdefault(dest.addr, dest)
 
