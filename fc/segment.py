@@ -220,8 +220,8 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
 
     With the EKF, row ``sens_row`` is ROW_EKF (:func:`_ekf_row` on ``ekf``, ``sens_i``
     and ``ekf_count``, on the state and the one before it: ``prev_in`` until the first
-    plant step here) up to tick ``sens_until``, Python's from there; the attitude law
-    then flies on the EKF's estimate (``ekf``'s ``est``) instead of the state.
+    plant step here; None without the EKF) up to tick ``sens_until``, Python's from there;
+    the attitude law then flies on the EKF's estimate (``ekf``'s ``est``) instead of the state.
 
     The law flying is the one whose arguments are not None (``quat_args`` or
     ``lqr_args``: a version of the kernel per law).
@@ -361,7 +361,8 @@ ARGS = tuple(inspect.signature(getattr(_segment_kernel, "py_func", _segment_kern
 #: each argument's position, by name (``ARG.plant_p``)
 ARG = SimpleNamespace(**{name: i for i, name in enumerate(ARGS)})
 CONST_ARGS = ARGS[ARG.rowtab:]
-#: the state one tick earlier on an ideal vehicle (never read; it fixes the signature)
+#: the state one tick earlier for the EKF row's IMU before any (the ideal estimator's
+#: version of the kernel gets None)
 _NO_PREV = np.zeros(0)  # "no state one tick earlier": the IMU's specific force (sim/sensors.py)
 
 #: the compiled kernel for each key of :meth:`CompiledSegment._call`, shared by every
@@ -656,8 +657,8 @@ class CompiledSegment:
             row0 = sensors._row
             if row0 != sens_now[SENS_ROW]:  # (the row the last call left, unless Python
                 sens_i[SENS_ROW] = sens_now[SENS_ROW] = row0  # sampled since)
-        else:
-            prev_in = _NO_PREV
+        else:  # (None: the version without the EKF does not unbox an array it never reads)
+            prev_in = None
         plant_p = sim.plant._params
         att_out = self.att_out
         args = (n, tick0, owed, partial, next_ticks, state, prev, out, plant_p, env, att_out,
