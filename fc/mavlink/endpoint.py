@@ -310,6 +310,7 @@ class MavlinkEndpoint:
         Transfers in progress (mission upload, log and FTP downloads) go on every tick.
         """
         self._rx_quiet_until_us = 0  # a run may start a transfer: look again next time
+        # (unless it found the sockets empty and nothing in progress: receive_waiting)
         if self._carry is None and self._burst:
             if self._polled:  # not the wake-up's first tick
                 if self.mission.upload is not None:
@@ -329,6 +330,11 @@ class MavlinkEndpoint:
                     self._mission_update()
                 if self.logs.transfer is not None or self.ftp.sending:
                     self._file_update()
+                elif not self._burst and self.mission.upload is None:
+                    # free-running: this look is the one receive_idle_until_us would make
+                    # next (its quiet stretch starts now), not a second poll after it
+                    self._rx_quiet_until_us = int(self.fc.time_us) + \
+                        FREE_RUNNING_RECEIVE_QUIET_US
                 return
         t_end = time.perf_counter() + RECEIVE_BUDGET_S  # CPU budget, not a protocol time
         try:

@@ -139,3 +139,40 @@ def test_free_running_receive_is_idle_20_ms_at_a_time_while_nothing_waits():
     finally:
         ep.close()
         g.close()
+
+
+def test_an_idle_receive_run_starts_the_quiet_stretch_itself():
+    """Free-running, a receive run that finds the sockets empty (nothing in progress) is
+    the look: the quiet stretch starts at its tick, without a second poll by
+    receive_idle_until_us; a run that handled a datagram leaves the next look to it."""
+    from fc.mavlink.endpoint import FREE_RUNNING_RECEIVE_QUIET_US  # noqa: PLC0415
+
+    fc = FakeFC()
+    g = Gcs()
+    ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
+    g.vehicle = ep.local_addresses[0]
+    polls = []
+    waiting = ep.transport.waiting
+    ep.transport.waiting = lambda: polls.append(fc.time_us) or waiting()
+    try:
+        fc.tick()
+        ep.task_receive()
+        assert polls == [fc.time_us]
+        assert ep.receive_idle_until_us() == fc.time_us + FREE_RUNNING_RECEIVE_QUIET_US
+        assert polls == [fc.time_us]  # no second look
+        g.send(g.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        time.sleep(0.05)
+        fc.tick()
+        assert ep.receive_idle_until_us() == fc.time_us - 1000 + FREE_RUNNING_RECEIVE_QUIET_US
+        ep.task_receive()  # the row runs (its stretch was cut short): reads the datagram
+        assert fc.gcs_heartbeats == [(255, 190)]
+        n = len(polls)
+        for _ in range(10):  # a look of its own after a datagram, "now" until it is done
+            if ep.receive_idle_until_us() > fc.time_us:
+                break
+            ep.task_receive()
+        assert len(polls) > n
+        assert ep.receive_idle_until_us() == fc.time_us + FREE_RUNNING_RECEIVE_QUIET_US
+    finally:
+        ep.close()
+        g.close()
