@@ -330,15 +330,14 @@ class Scheduler:
         # allowed wall time of the ticks before the current _allowed_ns, and their count
         self._elapsed_prior_ns = 0
         self._ticks_prior = 0
-        self._load_from = 0           # first pending tick sample of the load window
-        self._load_segment = (0, 0)   # segment_ticks and segment_share_ns at its start
+        #: the tick histogram's count and busy time at the load window's start (running
+        #: figures: a flush from anywhere, e.g. a quantile read, leaves them as they are)
+        self._load_mark = (0, 0)
         self.load_percent = 0.0
         # compiled segments (fc/segment.py): one sample per call [ns], and their ticks
         self.segment_hist = Histogram()
         self._segment_samples = self.segment_hist.pending
         self.segment_ticks = 0
-        #: their ticks' time in the tick histogram (each tick the segment's even share)
-        self.segment_share_ns = 0
         self._tick_repeats = self.tick_hist.repeats
 
     def _resolve(self, spec: TaskSpec) -> float:
@@ -452,7 +451,6 @@ class Scheduler:
             return
         share = elapsed_ns // ticks
         self._tick_repeats += (share, ticks)  # (ticks samples of share: Histogram.repeats)
-        self.segment_share_ns += share * ticks
         if lateness_ns > 0 and period_ns is not None:
             gain = period_ns - share  # each tick starts this much less late than the last
             self._late_samples.extend([max(0, lateness_ns - k * gain) for k in range(ticks)])
@@ -477,22 +475,17 @@ class Scheduler:
         self._allowed_ns = period_ns
 
     def _refresh_load(self) -> None:
-        """Load over the ticks since the previous refresh: busy / allowed wall time."""
-        samples = self._tick_samples
-        window = samples[self._load_from:]
-        self._load_from = len(samples)
-        # and the compiled segments' ticks since (Histogram.repeats)
-        ticks0, share0 = self._load_segment
-        n = len(window) + self.segment_ticks - ticks0
-        busy = sum(window) + self.segment_share_ns - share0
-        self._load_segment = (self.segment_ticks, self.segment_share_ns)
-        if n:
-            self.load_percent = 100.0 * busy / (n * self._allowed_ns)
+        """Load over the ticks since the previous refresh: busy / allowed wall time (the
+        ticks run in Python and the compiled segments' alike: the tick histogram's)."""
+        count, busy = self.tick_hist.count(), self.busy_ns
+        count0, busy0 = self._load_mark
+        self._load_mark = (count, busy)
+        if count > count0:
+            self.load_percent = 100.0 * (busy - busy0) / ((count - count0) * self._allowed_ns)
 
     def _flush(self) -> None:
         """Bin the pending samples (the load figure first: it reads them)."""
         self._refresh_load()
-        self._load_from = 0
         for t in self.tasks:
             t.hist.flush()
         self.tick_hist.flush()

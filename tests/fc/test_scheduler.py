@@ -114,6 +114,34 @@ def test_load_is_busy_time_over_allowed_time():
     assert sched.report()["load_pct"] == pytest.approx(25.0)
 
 
+def test_the_load_window_counts_every_tick_whatever_flushes_the_histogram():
+    """The load figure of each window of Scheduler.LOAD_TICKS ticks is its busy time over
+    its allowed time, ticks run in Python and compiled segments' alike, also when
+    something else flushes the tick histogram in the middle of a window (the ULog
+    recorder's 1 Hz quantile read did: the window then skipped ticks)."""
+    now = [0]
+    cost = [0]
+
+    def work():
+        now[0] += cost[0]
+
+    sched = Scheduler(1000, [(TaskSpec("w", "base", 1000), work)], timer_ns=lambda: now[0])
+    n = Scheduler.LOAD_TICKS
+    sched.run_tick()  # tick 0: a refresh (each window ends at a tick that is a multiple of n)
+    for window, (python_ns, segment_ns) in enumerate([(100_000, 500_000), (800_000, 0),
+                                                      (300_000, 300_000)]):
+        cost[0] = python_ns
+        for _ in range(n // 2 - 1):
+            sched.run_tick()
+        sched.tick_hist.quantile_ns(0.99)  # a flush from outside, mid-window
+        sched.account_segment(10, 10 * segment_ns)  # ten ticks in one segment
+        cost[0] = 0
+        for _ in range(n - (n // 2 - 1) - 10):  # the window's other ticks: idle
+            sched.run_tick()
+        busy = (n // 2 - 1) * python_ns + 10 * segment_ns
+        assert sched.load_percent == pytest.approx(100.0 * busy / (n * 1_000_000)), window
+
+
 def test_histogram_quantiles_bound_the_true_values():
     sched, _ = make({"a": "base"})
     h = sched.tick_hist
@@ -288,3 +316,33 @@ def test_counted_zeros_are_the_same_histogram_as_listed_ones(limit_ns):
         (counted.n, counted.total_ns, counted.max_ns, counted.over)
     assert listed.summary_us() == counted.summary_us()
     assert counted.zeros == 0
+
+
+@pytest.mark.parametrize("limit_ns", [None, 0, 5_000, 2_000_000])
+def test_repeated_samples_are_the_same_histogram_as_listed_ones(limit_ns):
+    """Histogram.repeats (a compiled segment's ticks: one (share, count) pair per call)
+    bins as the samples appended one by one would: pending count and sum before the
+    flush, then counts, total, maximum, overruns and quantiles."""
+    rng = np.random.default_rng(3)
+    listed, paired = Histogram(limit_ns), Histogram(limit_ns)
+    for _ in range(200):
+        loose = rng.integers(0, 3_000_000, rng.integers(0, 4)).tolist()
+        share, count = int(rng.integers(0, 3_000_000)), int(rng.integers(1, 12))
+        for h in (listed, paired):
+            h.pending.extend(loose)
+        listed.pending.extend([share] * count)
+        paired.repeats += (share, count)
+        if rng.random() < 0.05:  # flushed now and then, as the scheduler does
+            assert listed.count() == paired.count()
+            assert listed.pending_ns() == paired.pending_ns()
+            listed.flush()
+            paired.flush()
+    assert listed.count() == paired.count() and listed.pending_ns() == paired.pending_ns()
+    for h in (listed, paired):
+        h.flush()
+    assert np.array_equal(listed.counts, paired.counts)
+    assert (listed.n, listed.total_ns, listed.max_ns, listed.over) == \
+        (paired.n, paired.total_ns, paired.max_ns, paired.over)
+    assert [listed.quantile_ns(q) for q in (0.5, 0.9, 0.99)] == \
+        [paired.quantile_ns(q) for q in (0.5, 0.9, 0.99)]
+    assert paired.repeats == [] and listed.n > 1000
