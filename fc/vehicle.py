@@ -345,6 +345,15 @@ class FlightController:
     def mission_state(self) -> int:
         return self.navigator.mission_state
 
+    def mission_status_inputs(self) -> tuple:
+        """What MISSION_CURRENT's fields are computed from (the mission's current item and
+        size, the navigator's progress flags, the mode and the mode's label, which the
+        ArduCopter identity reports), as a tuple cheap to compare: the link's 10 ms change
+        check computes the fields only when this changed."""
+        nav, mission = self.navigator, self.mission
+        return (mission.current_seq, len(mission.items), nav._mission_complete,
+                nav._mission_started, self.px4_mode, self.mode_label)
+
     @property
     def mission_seq_reached(self) -> int:
         return self.navigator.seq_reached

@@ -390,3 +390,42 @@ def test_euler_lqr_singularity_is_reported_with_finite_torque():
         torques.append(fc.output.torque_frd_nm.copy())
     assert np.isfinite(torques).all()
     assert any("singular" in t.lower() for t in texts(fc)), texts(fc)
+
+
+def test_mission_status_inputs_change_whenever_mission_current_would():
+    """FlightController.mission_status_inputs() (what the link's 10 ms MISSION_CURRENT
+    check compares before computing the fields) changes whenever the fields do: seq,
+    total, mission state, mission mode, over a square mission flown to its end, a mode
+    change, a new mission and a jump of the current item, sampled every 10 ms."""
+    sim = make_sim("quat")
+    fc = sim.fc
+
+    def fields():
+        return (fc.mission.current_seq, len(fc.mission.items), int(fc.mission_state),
+                tuple(fc.px4_mode) == modes.MISSION)
+
+    samples = [(fields(), fc.mission_status_inputs())]
+
+    def fly(seconds):
+        for _ in range(int(round(seconds / 0.01))):
+            sim.run(0.01)
+            samples.append((fields(), fc.mission_status_inputs()))
+
+    take_off(sim, 10.0)
+    fc.mission.replace(square_items(side=8.0))
+    fly(0.1)
+    assert fc.cmd_mission_start()[0] == Result.ACCEPTED
+    fly(25.0)
+    assert fc.mission_state == MissionState.COMPLETE
+    fc.cmd_set_mode(*modes.HOLD)
+    fly(0.5)
+    fc.mission.replace(square_items(side=4.0)[:2])
+    fly(0.1)
+    fc.mission.set_current(1)
+    fly(0.1)
+    changes = 0
+    for (f0, i0), (f1, i1) in zip(samples, samples[1:], strict=False):
+        if f1 != f0:
+            changes += 1
+            assert i1 != i0, (f0, f1)
+    assert changes >= 6  # takeoff's mode, the start, the items reached, complete, ...
