@@ -128,6 +128,7 @@ class MavlinkEndpoint:
         self._polled = False  # a paced wake-up's first tick read the sockets (task_receive)
         self._burst = False  # a paced loop runs several ticks per wake-up (hold_until_flush)
         self._rx_quiet_until_us = 0  # receive_idle_until_us's current quiet stretch
+        self._free_running = False  # (free_running)
         self.dialect = make_dialect(autopilot, fc)
         self.telemetry = Telemetry(fc, self.dialect)
         self.streams = StreamScheduler(self.min_stream_interval_us(),
@@ -224,6 +225,7 @@ class MavlinkEndpoint:
         datagrams across ticks (Transport.flush). Turning it off sends what is held at
         once. (The scheduler also runs the receive task less often then, as the task table
         declares: fc/tasks.py.)"""
+        self._free_running = bool(on)
         self.transport.hold = bool(on)
         if not on:
             self.transport.flush_held()
@@ -312,7 +314,14 @@ class MavlinkEndpoint:
         time apart, and what arrives meanwhile is read before the loop sleeps (the
         emulator's idle handler, :meth:`receive_waiting`) or at the next wake-up.
         Transfers in progress (mission upload, log and FTP downloads) go on every tick.
+
+        Free-running, a run inside the quiet stretch that an idle look started
+        (:meth:`receive_idle_until_us`) is a no-op, as the compiled segments' runs are:
+        nothing can arrive in between that another call would read first, and no transfer
+        was in progress (the look found none).
         """
+        if self._free_running and self.fc.time_us < self._rx_quiet_until_us:
+            return
         self._rx_quiet_until_us = 0  # a run may start a transfer: look again next time
         # (unless it found the sockets empty and nothing in progress: receive_waiting)
         if self._carry is None and self._burst:

@@ -176,3 +176,41 @@ def test_an_idle_receive_run_starts_the_quiet_stretch_itself():
     finally:
         ep.close()
         g.close()
+
+
+def test_free_running_receive_runs_inside_the_quiet_stretch_do_not_poll():
+    """Free-running (a lockstep loop's Python ticks), the receive runs inside the quiet
+    stretch an idle look started are no-ops, as the compiled segments' runs are: no poll;
+    a datagram that came meanwhile is read by the first run after the stretch."""
+    from fc.mavlink.endpoint import FREE_RUNNING_RECEIVE_QUIET_US  # noqa: PLC0415
+
+    fc = FakeFC()
+    g = Gcs()
+    ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
+    g.vehicle = ep.local_addresses[0]
+    polls = []
+    waiting = ep.transport.waiting
+    ep.transport.waiting = lambda: polls.append(fc.time_us) or waiting()
+    ep.free_running(True)
+    try:
+        fc.tick()
+        ep.task_receive()
+        start = fc.time_us
+        assert polls == [start]
+        g.send(g.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        time.sleep(0.05)  # in the socket now
+        while fc.time_us + 1000 < start + FREE_RUNNING_RECEIVE_QUIET_US:
+            fc.tick()
+            ep.task_receive()
+        assert polls == [start] and fc.gcs_heartbeats == []
+        fc.tick()  # the stretch is over
+        for _ in range(10):  # (a loaded machine's CPU budget may carry the datagram over)
+            ep.task_receive()
+            if fc.gcs_heartbeats:
+                break
+        assert polls[1] == start + FREE_RUNNING_RECEIVE_QUIET_US
+        assert fc.gcs_heartbeats == [(255, 190)]
+    finally:
+        ep.free_running(False)
+        ep.close()
+        g.close()
