@@ -141,12 +141,9 @@ def test_free_running_receive_is_idle_20_ms_at_a_time_while_nothing_waits():
         g.close()
 
 
-def test_an_idle_receive_run_starts_the_quiet_stretch_itself():
-    """Free-running, a receive run that finds the sockets empty (nothing in progress) is
-    the look: the quiet stretch starts at its tick, without a second poll by
-    receive_idle_until_us; a run that handled a datagram leaves the next look to it."""
-    from fc.mavlink.endpoint import FREE_RUNNING_RECEIVE_QUIET_US  # noqa: PLC0415
-
+def _endpoint_counting_polls():
+    """A FakeFC's endpoint with a ground station, and the simulated times of its socket
+    polls (``transport.waiting``)."""
     fc = FakeFC()
     g = Gcs()
     ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
@@ -154,6 +151,16 @@ def test_an_idle_receive_run_starts_the_quiet_stretch_itself():
     polls = []
     waiting = ep.transport.waiting
     ep.transport.waiting = lambda: polls.append(fc.time_us) or waiting()
+    return fc, g, ep, polls
+
+
+def test_an_idle_receive_run_starts_the_quiet_stretch_itself():
+    """Free-running, a receive run that finds the sockets empty (nothing in progress) is
+    the look: the quiet stretch starts at its tick, without a second poll by
+    receive_idle_until_us; a run that handled a datagram leaves the next look to it."""
+    from fc.mavlink.endpoint import FREE_RUNNING_RECEIVE_QUIET_US  # noqa: PLC0415
+
+    fc, g, ep, polls = _endpoint_counting_polls()
     try:
         fc.tick()
         ep.task_receive()
@@ -184,13 +191,7 @@ def test_free_running_receive_runs_inside_the_quiet_stretch_do_not_poll():
     a datagram that came meanwhile is read by the first run after the stretch."""
     from fc.mavlink.endpoint import FREE_RUNNING_RECEIVE_QUIET_US  # noqa: PLC0415
 
-    fc = FakeFC()
-    g = Gcs()
-    ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
-    g.vehicle = ep.local_addresses[0]
-    polls = []
-    waiting = ep.transport.waiting
-    ep.transport.waiting = lambda: polls.append(fc.time_us) or waiting()
+    fc, g, ep, polls = _endpoint_counting_polls()
     ep.free_running(True)
     try:
         fc.tick()
