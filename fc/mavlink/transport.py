@@ -24,7 +24,7 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
-from fc.mavlink.codec import _BYTE, _HEADER_V2, MAGIC_V2, _crc16, frame
+from fc.mavlink.codec import frame
 from fc.mavlink.signing import Signing
 
 Address = tuple[str, int]
@@ -358,8 +358,8 @@ class UdpTransport:
     def send_all(self, items: list[tuple[int, int, bytes]]) -> None:
         """:meth:`send` of each ``(msg_id, crc_extra, payload)`` to every destination, in
         order: the same frames, sequence numbers and datagrams per destination, framed in
-        one loop (the telemetry's due streams: a call and a header pack per frame less
-        than a :meth:`send` each; the frame as :func:`~fc.mavlink.codec.frame` makes it)."""
+        one loop (the telemetry's due streams: fewer calls per frame than a :meth:`send`
+        each; unsigned, the frame :func:`~fc.mavlink.codec.frame` makes)."""
         if not items:
             return
         if not self._batching or self.signing is not None:
@@ -368,7 +368,6 @@ class UdpTransport:
             return
         pending = self.pending
         limit = self.BATCH_BYTES
-        pack, crc16, byte = _HEADER_V2.pack, _crc16, _BYTE
         sysid, compid = self.sysid, self.compid
         n = 0
         for dest in self.dests.values():
@@ -377,9 +376,7 @@ class UdpTransport:
             if chunk is None:
                 chunk = pending[dest] = bytearray()
             for msg_id, crc_extra, payload in items:
-                body = pack(MAGIC_V2, len(payload), 0, 0, seq, sysid, compid, msg_id & 0xFFFF,
-                            msg_id >> 16) + payload
-                data = body + crc16(body[1:] + byte[crc_extra]).to_bytes(2, "little")
+                data = frame(msg_id, crc_extra, payload, seq, sysid, compid)
                 seq = (seq + 1) & 0xFF
                 if chunk and len(chunk) + len(data) > limit:
                     self._sendto(dest, bytes(chunk))  # full: out it goes, in order
