@@ -224,8 +224,6 @@ def _row_kernel(buf, at, t_us, state, sp_pos, sp_vel, sp_acc, sp_yaw, q_target, 
             j += 7
 
 
-
-
 class _BackgroundFile:
     """Bytes appended in the loop, written to disk by a thread: the tick never waits on
     the disk (a write can stall for hundreds of ms when the page cache is under pressure)."""

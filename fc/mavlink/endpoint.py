@@ -153,10 +153,8 @@ class MavlinkEndpoint:
         self._timing_next_us = 0  # due at the first tick, which schedules the first report
         self._timing_scheduled = False
         self._mission_key: tuple | None = None
-        #: the flight controller's mission_status_inputs() at the last full check (None:
-        #: it has none, every check computes the fields)
+        #: the flight controller's mission_status_inputs() at the last full check
         self._mission_inputs: tuple | None = None
-        self._mission_inputs_known = callable(getattr(fc, "mission_status_inputs", None))
         self._mission_force = False
         self._mission_send = False  # a MISSION_CURRENT is due (_check_mission)
         self._mission_check_us = 0
@@ -627,11 +625,10 @@ class MavlinkEndpoint:
         ``_mission_send`` for the telemetry task."""
         self._mission_check_us = now_us + MISSION_CHECK_US
         fc = self.fc
-        # what the fields are computed from, when the flight controller says (most checks:
-        # nothing changed, and the fields' properties cost ~5 µs a check in flight)
-        inputs = fc.mission_status_inputs() if self._mission_inputs_known else None
-        if inputs is not None and inputs == self._mission_inputs and \
-                not self._mission_force:
+        # what the fields are computed from (most checks: nothing changed, and the fields'
+        # properties cost ~5 µs a check in flight)
+        inputs = fc.mission_status_inputs()
+        if inputs == self._mission_inputs and not self._mission_force:
             return
         self._mission_inputs = inputs
         # what MISSION_CURRENT reports (Telemetry.mission_current): seq, total, state, mode

@@ -102,6 +102,10 @@ class FakeFC:
             return MissionState.NO_MISSION
         return MissionState.ACTIVE if self.px4_mode == MISSION else MissionState.NOT_STARTED
 
+    def mission_status_inputs(self) -> tuple:
+        return (self.mission.current_seq, len(self.mission.items), self.px4_mode,
+                self.mode_label)
+
     def geodetic_of(self, pos_ned_m) -> tuple[float, float, float]:
         return self.geo.to_geodetic(pos_ned_m)
 
