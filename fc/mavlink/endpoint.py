@@ -63,12 +63,24 @@ DEFAULT_OUTPUTS: tuple[Address, ...] = (("127.0.0.1", 14550), ("127.0.0.1", 1454
 MAX_DATAGRAMS_PER_TICK = 32
 RECEIVE_BUDGET_S = 250e-6
 #: flight-controller events handled per tick
-#: how often MISSION_CURRENT's content is compared for changes [µs of vehicle time]
-MISSION_CHECK_US = 10_000
 MAX_EVENTS_PER_TICK = 32
-#: free-running compiled segments skip the receive task this long [µs of simulated time]
-#: while nothing waits (receive_idle_until_us): ~0.1-0.3 ms of wall time at 70-200x
+#: how often MISSION_CURRENT's content is compared for changes [µs of vehicle time], on
+#: its grid (multiples of it, :func:`next_on_grid`): one navigation period at the default
+#: FC_NAV_RATE (50 Hz), whose ticks are on it too. The navigation row, which changes the
+#: mission's state, runs before the telemetry in a tick, so its change goes out that tick,
+#: and the check adds no Python tick of its own to a compiled flight (fc/segment.py)
+MISSION_CHECK_US = 20_000
+#: free-running compiled segments skip the receive task up to the next multiple of this
+#: [µs of simulated time] while nothing waits (receive_idle_until_us): ~0.1-0.3 ms of wall
+#: time at 70-200x; on the navigation row's grid (as MISSION_CHECK_US), so the look falls
+#: on a tick that runs Python rows anyway
 FREE_RUNNING_RECEIVE_QUIET_US = 20_000
+
+
+def next_on_grid(now_us: int, period_us: int) -> int:
+    """The first multiple of ``period_us`` after ``now_us`` [µs]."""
+    return (now_us // period_us + 1) * period_us
+
 #: STATUSTEXT text field length
 STATUSTEXT_LEN = 50
 
@@ -344,8 +356,8 @@ class MavlinkEndpoint:
                 elif not self._burst and self.mission.upload is None:
                     # free-running: this look is the one receive_idle_until_us would make
                     # next (its quiet stretch starts now), not a second poll after it
-                    self._rx_quiet_until_us = int(self.fc.time_us) + \
-                        FREE_RUNNING_RECEIVE_QUIET_US
+                    self._rx_quiet_until_us = next_on_grid(int(self.fc.time_us),
+                                                           FREE_RUNNING_RECEIVE_QUIET_US)
                 return
         t_end = time.perf_counter() + RECEIVE_BUDGET_S  # CPU budget, not a protocol time
         try:
@@ -369,13 +381,13 @@ class MavlinkEndpoint:
         """For a free-running loop's compiled segments (fc/segment.py): the simulated time
         [µs] until which the receive task may be skipped. Now while anything waits (a
         datagram in a socket or queued, the rest of one, an upload or a file transfer in
-        progress); else ``FREE_RUNNING_RECEIVE_QUIET_US`` from now. Free-running, ticks
-        are microseconds of wall time apart and when a datagram arrives is arbitrary in
-        simulated time (fc/tasks.py), so the skip only spaces the socket polls out in wall
-        time, as the task table's every-5th-tick does. In a paced wake-up after its first
-        tick (:meth:`hold_until_flush`) the task reads no socket until the next wake-up
-        (:meth:`task_receive`), whose first tick the loop runs in Python: quiet until
-        then, without a poll."""
+        progress); else the next multiple of ``FREE_RUNNING_RECEIVE_QUIET_US``.
+        Free-running, ticks are microseconds of wall time apart and when a datagram
+        arrives is arbitrary in simulated time (fc/tasks.py), so the skip only spaces the
+        socket polls out in wall time, as the task table's every-5th-tick does. In a
+        paced wake-up after its first tick (:meth:`hold_until_flush`) the task reads no
+        socket until the next wake-up (:meth:`task_receive`), whose first tick the loop
+        runs in Python: quiet until then, without a poll."""
         now_us = int(self.fc.time_us)
         if now_us < self._rx_quiet_until_us:  # a quiet stretch set since the last run:
             return self._rx_quiet_until_us  # kept, without a poll per segment
@@ -386,7 +398,7 @@ class MavlinkEndpoint:
             return 2 ** 62
         if self.transport.waiting():
             return now_us
-        self._rx_quiet_until_us = now_us + FREE_RUNNING_RECEIVE_QUIET_US
+        self._rx_quiet_until_us = next_on_grid(now_us, FREE_RUNNING_RECEIVE_QUIET_US)
         return self._rx_quiet_until_us
 
     def _file_update(self) -> None:
@@ -471,7 +483,7 @@ class MavlinkEndpoint:
         fc = self.fc
         now_us = fc.time_us
         # most ticks have nothing to do: one comparison with the earliest simulated time at
-        # which anything is due (streams, the 10 ms mission check, the timing report: the
+        # which anything is due (streams, the 20 ms mission check, the timing report: the
         # wake-up set below), plus what can arrive at any time (events, parameter traffic)
         if now_us < self._wake_us and not fc.events and not self._mission_force and \
                 self.params.idle:
@@ -483,7 +495,7 @@ class MavlinkEndpoint:
         streams, own = self.streams, self.link_streams
         transport = self.transport
         try:
-            if now_us >= self._mission_check_us:  # every 10 ms: a batch only on a change
+            if now_us >= self._mission_check_us:  # every 20 ms: a batch only on a change
                 try:
                     self._check_mission(now_us)
                 except Exception:  # noqa: BLE001
@@ -623,7 +635,7 @@ class MavlinkEndpoint:
         """MISSION_CURRENT also at once on any change (MAVSDK set_current waits for it):
         looked at every MISSION_CHECK_US, or at once when the FC says it changed; sets
         ``_mission_send`` for the telemetry task."""
-        self._mission_check_us = now_us + MISSION_CHECK_US
+        self._mission_check_us = next_on_grid(now_us, MISSION_CHECK_US)
         fc = self.fc
         # what the fields are computed from (most checks: nothing changed, and the fields'
         # properties cost ~5 µs a check in flight)

@@ -271,8 +271,10 @@ def test_holding_across_ticks_sends_the_same_frames_in_fewer_datagrams():
 
 def test_held_frames_go_out_on_an_idle_tick_once_the_hold_time_passed():
     """Free-running with every stream off: a STATUSTEXT held to fill a datagram goes out
-    on an idle tick (the 10 ms mission check's) once HOLD_NS of wall time passed, not at
+    on an idle tick (the 20 ms mission check's) once HOLD_NS of wall time passed, not at
     the next batch (which could be a second of simulated time away)."""
+    from fc.mavlink.endpoint import MISSION_CHECK_US  # noqa: PLC0415
+
     fc = FakeFC()
     g = Gcs()
     ep = MavlinkEndpoint(fc, outputs=[("127.0.0.1", g.port)])
@@ -287,7 +289,8 @@ def test_held_frames_go_out_on_an_idle_tick_once_the_hold_time_passed():
             ep.task_telemetry()
         assert ep.transport.pending
         time.sleep(2 * ep.transport.HOLD_NS / 1e9)
-        for _ in range(11):  # idle ticks, nothing due, no event: a mission check among them
+        # idle ticks, nothing due, no event: a mission check among them
+        for _ in range(MISSION_CHECK_US // 1000 + 1):
             fc.tick()
             ep.task_telemetry()
         assert not ep.transport.pending

@@ -25,7 +25,7 @@ def test_the_task_works_exactly_at_the_due_ticks_and_each_link_keeps_its_interva
     """Two ground stations (the output, and a learned client with its own stream set),
     every stream off but ATTITUDE: 400 Hz (2500 µs: gaps of 3, 2, 3, 2 ms) to the output,
     7 ms to the client, no timing report. Over 3 simulated seconds the task has work at
-    exactly the ticks where one of the two is due or the 10 ms mission check falls, and
+    exactly the ticks where one of the two is due or the 20 ms mission check falls, and
     each client gets its own ATTITUDE at exactly its own interval."""
     fc = FakeFC()
     fc.params.set("FC_TIMING_RPT", 0.0)
@@ -88,7 +88,7 @@ def test_an_event_or_a_new_interval_is_handled_at_the_next_tick():
         ep.streams.next_due_us = -1
         ep.task_telemetry()
         fc.tick()
-        ep.task_telemetry()  # the next wake-up is the mission check, 10 ms from the start
+        ep.task_telemetry()  # the next wake-up is the mission check, 20 ms from the start
         assert ep.telemetry_idle_until_us() > fc.time_us
         fc.statustext(6, "hello")
         assert ep.telemetry_idle_until_us() == fc.time_us
@@ -108,11 +108,17 @@ def test_an_event_or_a_new_interval_is_handled_at_the_next_tick():
         g.close()
 
 
+def _grid(now_us: int) -> int:
+    """The next multiple of 20 ms after ``now_us``: where a quiet stretch ends."""
+    return (now_us // 20_000 + 1) * 20_000
+
+
 def test_free_running_receive_is_idle_20_ms_at_a_time_while_nothing_waits():
-    """receive_idle_until_us (the compiled segments' skip of the receive row): 20 simulated
-    ms from the first look while the sockets are empty, the same stretch however often it
-    is asked; a datagram that came meanwhile makes it "now" once the stretch is over, and
-    a run of the task starts a new look."""
+    """receive_idle_until_us (the compiled segments' skip of the receive row): up to the
+    next multiple of 20 simulated ms (the navigation row's grid) from the first look while
+    the sockets are empty, the same stretch however often it is asked; a datagram that
+    came meanwhile makes it "now" once the stretch is over, and a run of the task starts
+    a new look."""
     from fc.mavlink.endpoint import FREE_RUNNING_RECEIVE_QUIET_US  # noqa: PLC0415
 
     fc = FakeFC()
@@ -135,7 +141,7 @@ def test_free_running_receive_is_idle_20_ms_at_a_time_while_nothing_waits():
             if ep.receive_idle_until_us() > fc.time_us:
                 break
         assert fc.gcs_heartbeats == [(255, 190)]  # handled
-        assert ep.receive_idle_until_us() == fc.time_us + 20_000
+        assert ep.receive_idle_until_us() == _grid(fc.time_us)
     finally:
         ep.close()
         g.close()
@@ -165,12 +171,12 @@ def test_an_idle_receive_run_starts_the_quiet_stretch_itself():
         fc.tick()
         ep.task_receive()
         assert polls == [fc.time_us]
-        assert ep.receive_idle_until_us() == fc.time_us + FREE_RUNNING_RECEIVE_QUIET_US
+        assert ep.receive_idle_until_us() == _grid(fc.time_us) == FREE_RUNNING_RECEIVE_QUIET_US
         assert polls == [fc.time_us]  # no second look
         g.send(g.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
         time.sleep(0.05)
         fc.tick()
-        assert ep.receive_idle_until_us() == fc.time_us - 1000 + FREE_RUNNING_RECEIVE_QUIET_US
+        assert ep.receive_idle_until_us() == FREE_RUNNING_RECEIVE_QUIET_US  # (its stretch)
         ep.task_receive()  # the row runs (its stretch was cut short): reads the datagram
         assert fc.gcs_heartbeats == [(255, 190)]
         n = len(polls)
@@ -179,7 +185,7 @@ def test_an_idle_receive_run_starts_the_quiet_stretch_itself():
                 break
             ep.task_receive()
         assert len(polls) > n
-        assert ep.receive_idle_until_us() == fc.time_us + FREE_RUNNING_RECEIVE_QUIET_US
+        assert ep.receive_idle_until_us() == _grid(fc.time_us)
     finally:
         ep.close()
         g.close()
@@ -200,7 +206,9 @@ def test_free_running_receive_runs_inside_the_quiet_stretch_do_not_poll():
         assert polls == [start]
         g.send(g.mav.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0))
         time.sleep(0.05)  # in the socket now
-        while fc.time_us + 1000 < start + FREE_RUNNING_RECEIVE_QUIET_US:
+        end = _grid(start)  # (the first look at 1 ms: a 19 ms stretch)
+        assert end == FREE_RUNNING_RECEIVE_QUIET_US
+        while fc.time_us + 1000 < end:
             fc.tick()
             ep.task_receive()
         assert polls == [start] and fc.gcs_heartbeats == []
@@ -209,7 +217,7 @@ def test_free_running_receive_runs_inside_the_quiet_stretch_do_not_poll():
             ep.task_receive()
             if fc.gcs_heartbeats:
                 break
-        assert polls[1] == start + FREE_RUNNING_RECEIVE_QUIET_US
+        assert polls[1] == end
         assert fc.gcs_heartbeats == [(255, 190)]
     finally:
         ep.free_running(False)
