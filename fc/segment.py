@@ -2,15 +2,19 @@
 
 The task table (fc/tasks.py) stays the one definition of what runs when; this module only
 runs some of its ticks faster. Most base ticks of a flight run nothing but kernels: the
-sensors row with the ideal estimator (the estimate *is* the plant's state), the attitude
-law (``_attitude_kernel`` of fc/control/quaternion.py or fc/control/lqr.py), the mixer
-(``mix_kernel``, fc/mixer.py), a row nothing owns (no link, not recording), then the
+sensors row with the ideal estimator (the estimate *is* the plant's state) or the EKF's
+IMU sample and prediction (and its aiding sensors' samples and fusions), the attitude law
+(``_attitude_kernel`` of fc/control/quaternion.py or fc/control/lqr.py), the mixer
+(``mix_kernel``, fc/mixer.py), the position law (its ``_position_kernel``, after the EKF's
+horizontal integral, fc/hold_integral.py), the ULog recorder's row (``_row_kernel``,
+fc/ulog.py, into its buffer), a row nothing owns (no link, not recording), then the
 plant's RK4 step (``_step_kernel``, sim/quadrotor.py) and every 10th tick the battery
 (``rotor_power_w`` and ``drain``, sim/battery.py). In Python each of those ticks costs ~10 µs
 of calls around ~2 µs of arithmetic.
 
-When the next tick at which a row *without* a compiled form is due (position, setpoint
-source, navigation, the link's rows, the flight log, ...) lies ``k`` ticks ahead,
+When the next tick at which a row *without* a compiled form is due (setpoint source,
+navigation, the link's rows when they have work, the flight log's 10 Hz row with its
+battery message, the position row under an offboard input, ...) lies ``k`` ticks ahead,
 :meth:`CompiledSegment.run` runs the ``k`` ticks before it in one compiled call of
 :func:`_segment_kernel`, which walks the same table (each row's ``next_tick`` and
 interval, taken from the scheduler and written back) and calls the SAME kernels with the
@@ -48,8 +52,11 @@ from fc.control.setpoint import ControlOutput
 from fc.estimator import EkfEstimator, fuse_aiding
 from fc.estimator.ekf import predict_kernel
 from fc.estimator.wind import accumulate, wind_step
+from fc.hold_integral import _apply_kernel as _xy_apply
 from fc.mixer import mix_kernel
+from fc.modes import OFFBOARD
 from fc.scheduler import Task
+from fc.ulog import _row_kernel as _ulog_row
 from sim._jit import njit, njit_inline
 from sim.battery import drain, rotor_power_w
 from sim.layout import IMU, STATE
@@ -71,6 +78,13 @@ ROW_QUIET = 4
 #: accumulation, as ``Sensors.sample`` and ``EkfEstimator.update`` on a tick with nothing
 #: else; a Python row from the tick the sensors or the filters need more (``sens_until``)
 ROW_EKF = 5
+#: the position law's kernel (``position_kernel()`` of the law, on the setpoint, as
+#: ``Vehicle.task_position`` runs it; with the EKF the horizontal integral's correction
+#: first, fc/hold_integral.py), while no offboard input takes the row (``pos_on``)
+ROW_POSITION = 6
+#: the flight log's row (fc/ulog.py ``ULogRecorder``): its ``kernel_rows()`` next runs
+#: (the row into the recorder's buffer with its ``_row_kernel``, or nothing while disarmed)
+ROW_LOG = 7
 
 #: why a segment ended (a positive status is the plant kernel's error code)
 DONE, BEFORE_SINGULAR, WATCH, BEFORE_PYTHON, PYTHON_ROWS = 0, -1, -2, -3, -4
@@ -96,13 +110,22 @@ _NEVER = 2 ** 62
 #: a second law's version raises ReferenceError), so every process would recompile it
 _quat_attitude = quaternion._attitude_kernel
 _lqr_attitude = lqr._attitude_kernel
+_quat_position = quaternion._position_kernel
+_lqr_position = lqr._position_kernel
 LAW_QUAT, LAW_LQR = 0, 1
 LAWS = {_quat_attitude: LAW_QUAT, _lqr_attitude: LAW_LQR}
+POSITION_LAWS = {_quat_position: LAW_QUAT, _lqr_position: LAW_LQR}
 #: The law not flying gets None for its arguments: numba compiles a version of the
 #: kernel per law (the branch of the other pruned), which does not unbox the other law's
 #: arrays on every call (~0.1 µs each). Without a compiled attitude row the quaternion
 #: law's version runs, on these (never read):
 _IDLE_QUAT_ARGS = (np.zeros(quaternion.GAINS.size), np.zeros(quaternion.TARGET.size))
+_IDLE_QUAT_POS = (np.zeros(quaternion.GAINS.size), np.zeros(1), np.zeros(quaternion.TARGET.size))
+_IDLE_LQR_POS = (np.zeros((lqr.N_INPUT, lqr.N_STATE)), np.zeros(lqr.PARAMS.size), np.zeros(1),
+                 np.zeros(lqr.TARGET.size))
+#: the flight log's kernel arguments when no recorder's rows are compiled (never written)
+_NO_LOG = (np.zeros(0, dtype=np.uint8), 0, 0, 0, 0.0, 0, 0, 0, 0, False)
+_POS = STATE.pos_ned_m
 
 
 @njit
@@ -202,10 +225,11 @@ def _ekf_row(tick, rate, x, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, count)
 @njit
 def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p, env,
                     att_out, thrust_n, torque_frd_nm, singular, active, armed, saturated,
-                    bconst, current_a, remaining, watch, sens_until, prev_in,
+                    bconst, current_a, remaining, watch, sens_until, prev_in, sp, pos_on,
+                    xy_gain, pos_dt, q_target, log,
                     rowtab, runs, dt, quat_args, lqr_args, scratch, sing_at, idle_rad_s, mix_m,
                     mix_a, lo, hi, mix_out, rotor_cmd, k_drag, batt_every, batt_dt, cells,
-                    sens_row, rate, imu_dt, g, ekf, sens_i, ekf_count):
+                    sens_row, rate, imu_dt, g, ekf, sens_i, ekf_count, quat_pos, lqr_pos, xy):
     """``Simulation`` ticks from ``tick0`` (the scheduler's tick now), as
     ``Simulation.tick`` runs them:
 
@@ -223,8 +247,19 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
     plant step here; None without the EKF) up to tick ``sens_until``, Python's from there;
     the attitude law then flies on the EKF's estimate (``ekf``'s ``est``) instead of the state.
 
-    The law flying is the one whose arguments are not None (``quat_args`` or
-    ``lqr_args``: a version of the kernel per law).
+    The law flying is the one whose arguments are not None (``quat_args`` and
+    ``quat_pos`` or ``lqr_args`` and ``lqr_pos``: a version of the kernel per law).
+
+    The position row (ROW_POSITION, while ``pos_on``) flies the law's position kernel
+    on ``sp`` (the setpoint's fields, Setpoint.kernel_fields' order) and the estimate,
+    with the EKF first the horizontal integral (``xy``: XYIntegral's state and its
+    setpoint's arrays; ``xy_gain`` > 0, a step of ``pos_dt``); a refused setpoint (the
+    law's code < 0, the integral's step undone) is Python's from that row on (its
+    STATUSTEXT and hold). The flight log's row (ROW_LOG) writes ``log``'s rows
+    (``(buffer, byte offset, rows, row size, max thrust, CTRL_TYPE, main mode, sub mode,
+    landed state, output singular)``: that many of its next runs write a row, Python's
+    from the next; -1: none writes) with the output held (``q_target``: its attitude
+    target until the attitude row runs here).
 
     ``out`` gets the state reached, ``prev`` the state the last plant step started from,
     ``att_out`` the last attitude run's output. Returns ``(whole ticks done, status,
@@ -242,7 +277,12 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
     att_out[0] = thrust_n
     for i in range(3):
         att_out[1 + i] = torque_frd_nm[i]
+    for i in range(4):
+        att_out[4 + i] = q_target[i]
     att_ran = 0
+    log_buf, log_at, log_left, log_size, max_thrust_n, ctrl, main, sub, landed, \
+        out_singular = log
+    xy_old = np.empty(4)  # the integral's state before a step (a refusal undoes it)
     a = x0.copy()
     b = np.empty(_N)
     work = np.empty((8, N_RIGID))  # the plant step's scratch (_finish)
@@ -274,8 +314,11 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
         for r in range(rows):
             if tick >= next_tick[r]:
                 # (a quiet row is Python's at the partial tick: its quiet time ends there)
-                if kinds[r] == ROW_PYTHON or (k == n and kinds[r] == ROW_QUIET) or \
-                        (kinds[r] == ROW_EKF and tick >= sens_until):
+                kind = kinds[r]
+                if kind == ROW_PYTHON or (k == n and kind == ROW_QUIET) or \
+                        (kind == ROW_EKF and tick >= sens_until) or \
+                        (kind == ROW_POSITION and not pos_on) or \
+                        (kind == ROW_LOG and log_left == 0):
                     first_py = r
                     break
                 if kinds[r] == ROW_ATTITUDE and att_row < 0:
@@ -311,6 +354,7 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
                             att_out[i] = scratch[i]
                         att_ran = ATT_SINGULAR if sing_at >= 0 and scratch[sing_at] > 0.5 \
                             else ATT_RAN
+                        out_singular = att_ran == ATT_SINGULAR
                 elif kind == ROW_MOTORS:
                     if not armed:
                         for i in range(4):
@@ -323,6 +367,40 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
                     else:
                         saturated = mix_kernel(att_out[0], att_out[1], att_out[2], att_out[3],
                                                mix_m, mix_a, lo, hi, rotor_cmd, mix_out) != 0
+                elif kind == ROW_POSITION:
+                    if active:
+                        e = est if sens_row >= 0 and kinds[sens_row] == ROW_EKF else a
+                        p_pos, p_vel, p_acc, p_yaw, p_yaw_rate, p_q, p_thrust, p_rate = sp
+                        xy_state, f_pos, f_vel, f_acc, f_q, f_rate = xy
+                        if ekf is not None and xy_gain > 0.0:
+                            for i in range(4):
+                                xy_old[i] = xy_state[i]
+                            if _xy_apply(p_pos, p_vel, p_acc, p_thrust, e[_POS:_POS + 3],
+                                         xy_gain, pos_dt, saturated, xy_state, f_pos, f_vel,
+                                         f_acc):  # (XYIntegral.apply's setpoint: its own)
+                                p_pos, p_vel, p_acc, p_q, p_thrust, p_rate = \
+                                    f_pos, f_vel, f_acc, f_q, np.nan, f_rate
+                        code = 0  # (one of the two is None: as the attitude row's)
+                        if quat_pos is not None:
+                            code = _quat_position(e, p_pos, p_vel, p_acc, p_yaw, p_yaw_rate, p_q,
+                                                  p_thrust, p_rate, *quat_pos)
+                        if lqr_pos is not None:
+                            code = _lqr_position(e, p_pos, p_vel, p_acc, p_yaw, p_yaw_rate, p_q,
+                                                 p_thrust, p_rate, *lqr_pos)
+                        if code < 0:  # refused: Python's from here (nothing changed)
+                            if ekf is not None and xy_gain > 0.0:
+                                for i in range(4):
+                                    xy_state[i] = xy_old[i]
+                            first_py = r
+                            break
+                elif kind == ROW_LOG:
+                    if log_left > 0:
+                        _ulog_row(log_buf, log_at, tick * 1_000_000 // rate, a, sp[0], sp[1],
+                                  sp[2], sp[3], att_out[4:8], att_out[0], max_thrust_n,
+                                  att_out[1:4], rotor_cmd, ctrl, int(out_singular),
+                                  int(saturated), 1, main, sub, landed)
+                        log_at += log_size
+                        log_left -= 1
                 runs[r] += 1
                 next_tick[r] = tick + interval[r]
         if k == n or first_py < rows:  # the partial tick: its rows from first_py on are
@@ -349,6 +427,19 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
             return k + 1, status, -1, att_ran, saturated, current_a, remaining
     out[:] = a
     return n, DONE, -1, att_ran, saturated, current_a, remaining
+
+
+def _position_args(controller) -> tuple | None:
+    """The arguments of the law's position kernel after the setpoint's fields, when the
+    segment can call it: a known law's, whose attitude kernel is the same law's (the
+    kernel's version per law calls both)."""
+    att = getattr(controller, "attitude_kernel", None)
+    pos = getattr(controller, "position_kernel", None)
+    if att is None or pos is None:
+        return None
+    kernel, args = pos()
+    law = POSITION_LAWS.get(kernel)
+    return args if law is not None and law == LAWS.get(att()[0]) else None
 
 
 _NO_WATCH = np.zeros(3)
@@ -405,6 +496,9 @@ class CompiledSegment:
         self._sens_i = np.zeros(3, dtype=np.int64)  # the kernel's sens_i (SENS_*)
         self._sens_now = [0, False, 0]  # what it holds, in Python (written on a change)
         self._quiet_rows: list = []
+        self._pos_task = None  # the position row's task when it is compiled (ROW_POSITION)
+        self._pos_row = -1  # (its row)
+        self._log = None  # (task, row, recorder) of the flight log's row (ROW_LOG)
         #: the compiled rows' (task, row) (their next ticks written back)
         self._back: list = []
         #: _segment_kernel's constant arguments (CONST_ARGS), set by _refresh_kinds
@@ -434,7 +528,13 @@ class CompiledSegment:
         elif name == "motors" and fn == fc.task_motors:
             if getattr(fc, "direct_rotor_cmd", None) is None:  # no direct rotor path
                 return ROW_MOTORS
+        elif name == "position" and fn == fc.task_position:
+            if _position_args(fc.controller) is not None:
+                return ROW_POSITION
         owner = getattr(fn, "__self__", None)
+        if name == "flight_log" and getattr(fn, "__name__", None) == "task_flight_log" and \
+                callable(getattr(owner, "kernel_rows", None)):
+            return ROW_LOG
         if getattr(fn, "__name__", None) == "task_" + name and \
                 callable(getattr(owner, name + "_idle_until_us", None)):
             return ROW_QUIET
@@ -454,6 +554,12 @@ class CompiledSegment:
                             for t, kind in zip(tasks, kinds, strict=True) if kind == ROW_QUIET]
         self._back = [(t, r) for r, (t, kind) in enumerate(zip(tasks, kinds, strict=True))
                       if kind != ROW_PYTHON]
+        self._pos_row = kinds.index(ROW_POSITION) if ROW_POSITION in kinds else -1
+        self._pos_task = tasks[self._pos_row] if self._pos_row >= 0 else None
+        self._log = None
+        if ROW_LOG in kinds:
+            r = kinds.index(ROW_LOG)
+            self._log = (tasks[r], r, tasks[r].fn.__self__)
         # the kernel's arguments that stay until the rows, the law or the estimator change
         controller, mixer, sim = fc.controller, fc.mixer, self.sim
         kernel, args = controller.attitude_kernel() if \
@@ -461,11 +567,18 @@ class CompiledSegment:
         law = LAWS.get(kernel, LAW_QUAT)  # (no compiled attitude row if not a known one)
         c = {"rowtab": self.rowtab, "runs": sim.scheduler.compiled_runs,
              "dt": float(sim.dt_s)}
+        pos_args = _position_args(controller)
         if law == LAW_LQR:
             c["quat_args"], c["lqr_args"] = None, args
+            c["quat_pos"], c["lqr_pos"] = None, pos_args or _IDLE_LQR_POS
         else:
             c["quat_args"] = args if kernel is not None else _IDLE_QUAT_ARGS
             c["lqr_args"] = None
+            c["quat_pos"], c["lqr_pos"] = pos_args or _IDLE_QUAT_POS, None
+        xy = fc.xy_integral
+        f = xy._flown
+        c["xy"] = (xy._state, f.pos_ned_m, f.vel_ned_m_s, f.acc_ned_m_s2, f.q_att,
+                   f.rate_frd_rad_s)
         c["scratch"] = self._scratch[getattr(controller, "ATTITUDE_OUT", 9)]
         c["sing_at"] = int(getattr(controller, "SINGULAR_AT", -1))
         c["idle_rad_s"] = float(fc.idle_rad_s)
@@ -596,6 +709,37 @@ class CompiledSegment:
         if dist.active and dist.next_tick < stop:
             stop = dist.next_tick
         est = self._ekf
+        # the position row: compiled unless an offboard input takes it (its Python
+        # handles rotor commands and the offboard setpoint) or the integral, off on the
+        # EKF now, still holds a state (its Python zeroes it)
+        pos_on, xy_gain, pos_dt = False, 0.0, 0.0
+        pos_task = self._pos_task
+        if pos_task is not None:
+            if est is not None:
+                params = fc.params
+                xy_gain, pos_dt = float(params["FC_XY_POS_I"]), 1.0 / params["FC_POS_RATE"]
+            pos_on = fc.offboard_rotor_cmd is None and fc.direct_rotor_cmd is None and \
+                not (fc.px4_mode == OFFBOARD and fc.offboard_sp is not None) and \
+                (est is None or xy_gain > 0.0 or not fc.xy_integral._held) and \
+                (est is not None or getattr(fc.estimator, "ekf", None) is None)
+            if not pos_on and pos_task.next_tick < stop:
+                stop = pos_task.next_tick
+        log = _NO_LOG
+        log_spec = self._log
+        if log_spec is not None:  # the flight log's next runs: compiled up to its
+            log_task, log_row, recorder = log_spec  # next Python one
+            rows_left = recorder.kernel_rows()
+            if rows_left >= 0:
+                py_at = log_task.next_tick + rows_left * log_task.interval_ticks
+                if py_at < stop:
+                    stop = py_at
+                if rows_left:
+                    main, sub = fc.px4_mode
+                    log = (recorder._buf, recorder._at, rows_left, recorder._row_size,
+                           float(fc.max_thrust_n), int(fc.params["CTRL_TYPE"]), int(main),
+                           int(sub), int(fc.landed_state), bool(fc.output.singular))
+            else:
+                log = (_NO_LOG[0], 0, -1, 0, 0.0, 0, 0, 0, 0, False)
         sens_until = 0
         if est is not None and stop >= tick0:  # the EKF row: Python's from the first
             if est.ekf.aligned:                  # sample that needs more
@@ -648,6 +792,14 @@ class CompiledSegment:
             self._intervals = sch.intervals_version
         output = fc.output
         battery = sim.battery
+        sp = fc.setpoint
+        sp_fields = (sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, float(sp.yaw_rad),
+                     float(sp.yaw_rate_rad_s), sp.q_att, float(sp.thrust_n), sp.rate_frd_rad_s)
+        runs = sch.compiled_runs
+        log_runs = int(runs[log_spec[1]]) if log[2] > 0 else 0
+        # (with the EKF the integral steps in each run while the laws fly)
+        xy_steps = pos_on and xy_gain > 0.0 and fc.controller_active
+        pos_runs = int(runs[self._pos_row]) if xy_steps else 0
         prev, out = np.empty(_N), np.empty(_N)
         if est is not None:
             sensors = sim.sensors
@@ -666,7 +818,8 @@ class CompiledSegment:
                 bool(getattr(fc.controller, "singular", False)), bool(fc.controller_active),
                 bool(fc.armed), bool(fc.saturated), self._battery_constants(battery),
                 float(battery.current_a), float(battery.remaining),
-                _NO_WATCH if watch is None else watch, sens_until, prev_in)
+                _NO_WATCH if watch is None else watch, sens_until, prev_in, sp_fields, pos_on,
+                xy_gain, pos_dt, output.q_target, log)
         if plant_p is self._entry_plant:  # the overload the key's parts chose last (~0.3 µs)
             done, status, py_row, att_ran, saturated, current_a, remaining = \
                 self._entry(*args, *self._const)
@@ -684,6 +837,10 @@ class CompiledSegment:
             task.next_tick = nxt[r]
         if stepped:
             sim._prev_state = prev
+        if log[2] > 0:  # the rows the kernel wrote
+            log_spec[2].kernel_rows_done(int(runs[log_spec[1]]) - log_runs)
+        if xy_steps and int(runs[self._pos_row]) > pos_runs:
+            fc.xy_integral._held = True  # (as XYIntegral.apply: it stepped)
         sim.state = self._out = out
         self._env = env
         sens = self._sens_row  # the sensors row, when it is compiled (else Python's)

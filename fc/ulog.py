@@ -131,6 +131,9 @@ if len(_ROW_OFFSETS) != sum(3 + n for n in _ROW_VALUES):
 #: rows held in the recorder's buffer before they go to the file in one write: the 10 Hz
 #: battery_status' period (written after its row, so the rows before it go first)
 ROWS_PER_WRITE = 10
+#: the battery_status message's (and the buffered rows' write) period [µs]: 10 Hz, every
+#: 10th row at the 100 Hz row rate, so the buffer holds ROWS_PER_WRITE rows
+SLOW_EVERY_US = 100_000
 
 
 @njit
@@ -314,7 +317,12 @@ class ULogRecorder:
         self.log_dir = Path(log_dir)
         self.writer: ULogWriter | None = None
         self.paths: list[Path] = []
-        self._n = 0
+        #: the battery_status and loop_timing messages go out with the first row at or
+        #: after these times [µs], on their grids (multiples of SLOW_EVERY_US and 1 s):
+        #: ticks the navigation row's Python runs at too (fc/segment.py)
+        self._slow_next_us = 0
+        self._timing_next_us = 0
+        self._task = None  # the flight_log row's Task (kernel_rows)
         self._row, self._row_headers = _ROW, _ROW_HEADERS
         # the rows written in place by _row_kernel, ROWS_PER_WRITE of them back to back:
         # the headers once, here, the values each run; to the file in one write before
@@ -344,6 +352,32 @@ class ULogRecorder:
             self.writer.write_bytes(self._view[:self._at])
             self._at = 0
 
+    def kernel_rows(self) -> int:
+        """How many of the row's next runs the flight loop's compiled segment may do
+        (fc/segment.py), as :func:`_row_kernel` calls on ``_buf`` from ``_at`` and
+        :meth:`kernel_rows_done` after them, the same bytes as :meth:`task_flight_log`:
+        the rows before the next one at or after ``SLOW_EVERY_US`` (its battery and
+        timing messages are Python's), as many as the buffer holds; none where a file
+        opens or closes; any number (-1) while disarmed with no file open (the runs do
+        nothing)."""
+        sim = self.sim
+        if not sim.fc.armed:
+            return -1 if self.writer is None else 0
+        if self.writer is None or not KERNEL_ROW:
+            return 0
+        task = self._task
+        if task is None:
+            task = self._task = sim.scheduler.task("flight_log")
+        # the first tick whose time (tick * 10^6 // rate, as fc.time_us) reaches it
+        slow_tick = -(-self._slow_next_us * sim.scheduler.base_rate_hz // 1_000_000)
+        rows = -(-(slow_tick - task.next_tick) // task.interval_ticks)
+        room = (len(self._buf) - self._at) // self._row_size - 1  # (the slow row's own)
+        return max(0, min(rows, room))
+
+    def kernel_rows_done(self, rows: int) -> None:
+        """The compiled segment wrote ``rows`` rows into the buffer (:meth:`kernel_rows`)."""
+        self._at += rows * self._row_size
+
     def task_flight_log(self) -> None:
         sim, fc = self.sim, self.sim.fc
         if not fc.armed:
@@ -355,6 +389,8 @@ class ULogRecorder:
         t = fc.time_us
         sp, out = fc.setpoint, fc.output
         if KERNEL_ROW:  # the row in place, one kernel call (~1.5 µs; the Struct ~5.5)
+            if self._at + self._row_size > len(self._buf):  # (full: cannot be, at 100 Hz)
+                self._write_rows()
             main, sub = fc.px4_mode
             _row_kernel(self._buf, self._at, t, sim.state, sp.pos_ned_m, sp.vel_ned_m_s,
                         sp.acc_ned_m_s2, float(sp.yaw_rad), out.q_target, float(out.thrust_n),
@@ -365,16 +401,17 @@ class ULogRecorder:
             self._at += self._row_size
         else:
             self.writer.write_bytes(self.row_bytes(t))
-        self._n += 1
-        # every 10th row: the buffer (at most ROWS_PER_WRITE rows since the last 10th)
-        # goes to the file, then the battery (10 Hz is plenty) and at 1 Hz the loop timing
-        # (as PX4's cpuload: the percentiles cost)
-        if self._n % 10 == 0:
+        # every SLOW_EVERY_US: the buffer (the rows since the last time, ROWS_PER_WRITE at
+        # 100 Hz) goes to the file, then the battery (10 Hz is plenty) and at 1 Hz the loop
+        # timing (as PX4's cpuload: the percentiles cost)
+        if t >= self._slow_next_us:
+            self._slow_next_us = (t // SLOW_EVERY_US + 1) * SLOW_EVERY_US
             self._write_rows()
             w = self.writer
             v, a, rem = fc.battery
             w.write("battery_status", t, v, a, rem)
-            if self._n % 100 == 0:
+            if t >= self._timing_next_us:
+                self._timing_next_us = (t // 1_000_000 + 1) * 1_000_000
                 sched = sim.scheduler
                 w.write("loop_timing", t, sched.load_percent,
                         sched.tick_hist.quantile_ns(0.99) / 1e3,

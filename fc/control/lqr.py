@@ -622,6 +622,12 @@ class LqrController(ControllerBase):
         self._singular = False
         self.status_text = None
 
+    def position_kernel(self) -> tuple:
+        """``(kernel, args)``: :meth:`update_position` is ``kernel(state, *setpoint fields,
+        *args)``, the fields in Setpoint.kernel_fields' order (the compiled segment of the
+        flight loop calls the same kernel, fc/segment.py)."""
+        return _position_kernel, (self._k, self._p, self._yaw_hold, self._tgt)
+
     def update_position(self, state, sp: Setpoint) -> None:
         """Position loop (~100 Hz): hold ``u_pos``, ``η_ref``, ``η'_ref``.
 

@@ -306,6 +306,12 @@ class QuaternionController(ControllerBase):
         self._yaw_hold[0] = float(heading_of(x[STATE_SLICES.q_frd_to_ned]))
         self.status_text = None
 
+    def position_kernel(self) -> tuple:
+        """``(kernel, args)``: :meth:`update_position` is ``kernel(state, *setpoint fields,
+        *args)``, the fields in Setpoint.kernel_fields' order (the compiled segment of the
+        flight loop calls the same kernel, fc/segment.py)."""
+        return _position_kernel, (self._g, self._yaw_hold, self._tgt)
+
     def update_position(self, state, sp: Setpoint) -> None:
         """Position loop (~100 Hz): compute and hold F_d, q_d, ω_d.
 

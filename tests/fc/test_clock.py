@@ -201,14 +201,16 @@ def test_wake_ups_follow_the_telemetry(interval_us, expected):
 
 def test_a_paced_tick_with_python_rows_runs_its_compiled_rows_in_the_segment_bit_for_bit():
     """Paced, 20 ticks per wake-up, a hovering vehicle: a tick whose position row is
-    Python's runs its rows before that one (sensors, attitude, motors) in the segment and
-    the rest in Python, its plant step owed to the next segment, as free-running does; a
-    wake-up's first tick too, after its wait. The flight and every row's runs are those
-    of the Python loop."""
+    Python's (here: wrapped, a row with no compiled form) runs its rows before that one
+    (sensors, attitude, motors) in the segment and the rest in Python, its plant step owed
+    to the next segment, as free-running does; a wake-up's first tick too, after its
+    wait. The flight and every row's runs are those of the Python loop."""
     runs = []
     for compiled in (False, True):
         sim = Simulation("x500", "quat")
         sim.compiled_segments = compiled
+        task = sim.scheduler.task("position")
+        task.fn = lambda fn=task.fn: fn()
         assert sim.fc.cmd_takeoff(float("nan"))[0] == 0 and sim.fc.cmd_arm(True)[0] == 0
         sim.run(2.0)  # free-running: in the air
         ft = FakeTime()

@@ -196,8 +196,10 @@ def _frames(data: bytes):
 
 def test_lockstep_with_the_mavlink_link_attached_sends_the_per_tick_telemetry(tmp_path):
     """The emulator as ``python -m fc`` builds it (link, ULog recorder), free-running
-    lockstep: the state, every row's runs and the telemetry a client receives (message
-    by message; the vehicle's state messages byte for byte) as per tick."""
+    lockstep: the state, every row's runs, the telemetry a client receives (message by
+    message; the vehicle's state messages byte for byte) and the ULog file (read with
+    pyulog: every topic's every value, the segments' flight-log rows included, but the
+    loop's measured timing) as per tick."""
     import socket
 
     from fc.emulator import Emulator
@@ -228,12 +230,21 @@ def test_lockstep_with_the_mavlink_link_attached_sends_the_per_tick_telemetry(tm
                 frames += _frames(data)
             # nothing dropped: what was sent fits the receive buffer many times over
             assert received < client.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) // 4
-            runs.append((sim, frames))
+            runs.append((sim, frames, emu))
         finally:
             emu.close()
             client.close()
-    (a, fa), (b, fb) = runs
+    (a, fa, ea), (b, fb, eb) = runs
     assert b.scheduler.segment_summary()["calls"] > 0
+    compiled = {t.spec.name: t.compiled_runs for t in b.scheduler.tasks}
+    assert compiled["position"] > 150 and compiled["flight_log"] > 100
+    (log_a,), (log_b,) = ea.ulog.paths, eb.ulog.paths
+    ua, ub = _ulog_topics(log_a), _ulog_topics(log_b)
+    assert ua.keys() == ub.keys() and len(ua["vehicle_local_position"]["timestamp"]) > 200
+    for topic, fields in ua.items():
+        assert fields.keys() == ub[topic].keys(), topic
+        for name, values in fields.items():
+            assert np.array_equal(values, ub[topic][name], equal_nan=True), (topic, name)
     assert -a.state[2] > 0.5
     assert np.array_equal(a.state, b.state)
     assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
@@ -241,6 +252,18 @@ def test_lockstep_with_the_mavlink_link_attached_sends_the_per_tick_telemetry(tm
     assert [m for m, _ in fa] == [m for m, _ in fb] and len(fa) > 100
     state_msgs = (30, 31, 32, 33)  # ATTITUDE(_QUATERNION), LOCAL_POSITION_NED, GLOBAL_POSITION_INT
     assert [p for m, p in fa if m in state_msgs] == [p for m, p in fb if m in state_msgs]
+
+
+def _ulog_topics(path) -> dict:
+    """A ULog's data by topic and field (pyulog); loop_timing's timestamps only (its
+    values are the loop's measured wall times)."""
+    from pyulog import ULog
+
+    out = {}
+    for d in ULog(str(path)).data_list:
+        data = d.data
+        out[d.name] = {"timestamp": data["timestamp"]} if d.name == "loop_timing" else data
+    return out
 
 
 def test_a_mission_flown_by_the_navigator_free_running_as_per_tick():
@@ -434,3 +457,54 @@ def test_a_paced_segment_counts_each_ticks_lateness_from_its_deadline():
     sch.late_hist.flush()
     assert sch.late_hist.n == 7 and sch.late_hist.counts[0] == 4  # (the paced one's last)
     assert sch.tick == 8
+
+
+def test_the_position_row_refusing_a_setpoint_and_under_offboard_as_per_tick():
+    """The position row in the segments (ROW_POSITION): a setpoint its law refuses
+    (set behind the validation's back: E_XY_POS) is Python's from that row on, whose
+    STATUSTEXT and hold follow at the same tick as per tick; an offboard position stream
+    (OFFBOARD, the row's Python takes the offboard setpoint) then runs the row in Python;
+    the EKF's horizontal integral as per tick. State, estimate, integral, runs, events."""
+    from fc.control.setpoint import Setpoint
+    from fc.modes import HOLD, OFFBOARD
+
+    sims = []
+    for compiled in (False, True):
+        holder = {}
+        p = ParamStore(build_specs(load_airframe("x500")))
+        p.set("FC_EST_TYPE", 1)
+        sim = Simulation("x500", "quat", params=p, wall_clock=lambda h=holder: h["s"].time_s)
+        holder["s"] = sim
+        sim.compiled_segments = compiled
+        fc = sim.fc
+        while not fc.prearm_ok()[0]:
+            sim.run(0.1)
+        assert fc.cmd_takeoff(math.nan)[0] == 0 and fc.cmd_arm(True)[0] == 0
+        sim.run(3.0)
+        position = next(t for t in sim.scheduler.tasks if t.spec.name == "position")
+        compiled_before = position.compiled_runs
+        fc.setpoint = Setpoint(pos_ned_m=np.array([1.0, math.nan, -2.5]))  # x without y
+        sim.run(0.3)
+        assert fc.px4_mode == HOLD
+        assert any("Setpoint refused" in e[2] for e in fc.events if e[0] == "statustext")
+        sim.run(1.0)
+        held = position.compiled_runs
+        ok, _ = fc.set_position_target(Setpoint(pos_ned_m=np.array([2.0, 1.0, -3.0]),
+                                                yaw_rad=0.0))
+        assert ok and fc.cmd_set_mode(*OFFBOARD)[0] == 0
+        for _ in range(20):
+            fc.set_position_target(Setpoint(pos_ned_m=np.array([2.0, 1.0, -3.0]),
+                                            yaw_rad=0.0))
+            sim.run(0.05)
+        assert fc.px4_mode == OFFBOARD
+        sims.append((sim, compiled_before, held, position.compiled_runs))
+    (a, *_), (b, before_b, held_b, end_b) = sims
+    assert before_b > 0 and held_b > before_b + 50  # in the segments, hold included
+    assert end_b == held_b  # OFFBOARD: the row's Python
+    assert np.array_equal(a.state, b.state) and np.array_equal(a.fc.est, b.fc.est)
+    assert np.array_equal(a.fc.xy_integral._state, b.fc.xy_integral._state)
+    assert a.fc.xy_integral._held and b.fc.xy_integral._held
+    assert np.linalg.norm(a.state[:2] - [2.0, 1.0]) < 1.5  # on its way there
+    assert [(t.spec.name, t.runs, t.next_tick) for t in a.scheduler.tasks] == \
+        [(t.spec.name, t.runs, t.next_tick) for t in b.scheduler.tasks]
+    assert list(a.fc.events) == list(b.fc.events)
