@@ -85,11 +85,15 @@ def build_parser(lab: bool = False) -> argparse.ArgumentParser:
     parser.add_argument("--ticks-per-wake", type=_positive_int, default=DEFAULT_TICKS_PER_WAKE,
                         metavar="N",
                         help="paced runs: wake at most every N ticks and run them back to "
-                             "back, each wake-up at the first tick at least N/2 after the last "
-                             "at which telemetry is due (default %(default)s: ~60 wake-ups/s at "
-                             "1 kHz, a fraction of the CPU of N = 1, docs/BENCHMARKS.md; ticks "
-                             "up to N-1 periods early, telemetry at most N/2-1; datagrams are "
-                             "still answered between wake-ups)")
+                             "back, each wake-up at the first tick at least N - N/8 after the "
+                             "last at which telemetry is due (default %(default)s: 25 "
+                             "wake-ups/s at 1 kHz with the default streams, each datagram 2 "
+                             "ATTITUDE and 1-2 LOCAL_POSITION_NED..., a fraction of the CPU "
+                             "of N = 1, docs/BENCHMARKS.md; ticks run up to N-1 periods early, "
+                             "so a setpoint takes effect up to N-1 periods late; telemetry "
+                             "leaves at most N - N/8 - 1 periods early, each message with its "
+                             "own tick's time and values; datagrams are still answered "
+                             "between wake-ups; 1 = a wake-up every tick)")
     parser.add_argument("--lockstep", action="store_true",
                         help="run ticks back to back, as fast as the CPU allows")
     parser.add_argument("--home", type=_home, default=None,

@@ -41,11 +41,20 @@ _SCHED_OTHER = 0
 #: (sched_setattr, sched_getattr) syscall numbers; glibc < 2.41 has no wrapper
 _SCHED_ATTR_SYSCALLS = {"x86_64": (314, 315), "aarch64": (274, 275)}
 #: ticks per wake-up of a paced ``python -m fc`` (its ``--ticks-per-wake`` default; a
-#: LockstepClock built in code wakes every tick unless told otherwise): at most 20, at
-#: least 10, the wake-ups following the telemetry (LockstepClock.wakes_at): ~60 a second
-#: at 1 kHz with the default streams instead of 1 000, each of which costs CPU (on a
-#: shared VM mostly the caches refilled after the sleep, docs/BENCHMARKS.md)
-DEFAULT_TICKS_PER_WAKE = 20
+#: LockstepClock built in code wakes every tick unless told otherwise). With the default
+#: streams (ATTITUDE at 50 Hz, LOCAL_POSITION_NED at 30 Hz: fc/mavlink/streams.py) a
+#: wake-up every 40 ticks at 1 kHz, 25 a second (each datagram: 2 ATTITUDE, 2
+#: ATTITUDE_QUATERNION, 1-2 LOCAL_POSITION_NED ...), instead of 1 000; each costs CPU, on a
+#: shared VM mostly the caches refilled after the sleep (~1 ms a wake-up, docs/BENCHMARKS.md).
+#: Ticks run up to 39 periods early, no telemetry batch leaves more than 34 early
+#: (LockstepClock.wakes_at)
+DEFAULT_TICKS_PER_WAKE = 40
+#: a wake-up due at the n-th tick after the last comes up to n // WAKE_LEAD_DIVISOR ticks
+#: sooner when telemetry is due then (LockstepClock.wakes_at): 5 for n = 40, which keeps
+#: the wake-ups on the 50 Hz ATTITUDE ticks (every 40th) however the 30 Hz stream falls
+#: (it is due 0, 7, 14 ... 34 ticks after one of them), and the batch that starts a
+#: wake-up leaves at its tick's deadline
+WAKE_LEAD_DIVISOR = 8
 
 
 class _SchedAttr(ctypes.Structure):
@@ -109,6 +118,9 @@ class LockstepClock:
         #: a bare 1 kHz sleep loop alone is ~3 % of a core), so n > 1 trades the timing of
         #: single ticks for CPU; simulated time is the same either way.
         self.ticks_per_wake = int(ticks_per_wake)
+        #: with :attr:`sends_at`, the fewest ticks from one wake-up to the next: n less
+        #: n // WAKE_LEAD_DIVISOR (n itself below 8: a wake-up every n-th tick)
+        self.min_wake_ticks = self.ticks_per_wake - self.ticks_per_wake // WAKE_LEAD_DIVISOR
         if spin_ns < 0:
             raise ValueError(f"spin must be >= 0 ns, got {spin_ns}")
         #: idle until this long before a deadline, then spin (``sleep(0)``) to it: on time
@@ -147,10 +159,15 @@ class LockstepClock:
 
         Without :attr:`sends_at`: every ``ticks_per_wake``-th tick. With it (a paced
         vehicle with a link), n = ``ticks_per_wake`` > 1: the first tick at least
-        ceil(n/2) ticks after the last wake-up at which telemetry is due, and at the
-        latest the n-th. The batch of a wake-up's first tick leaves at its deadline, no
-        batch leaves more than ceil(n/2) - 1 periods early, and a stream that is due less
-        often than every n/2 ticks spaces the wake-ups out (fewer, each costs CPU).
+        m = n - n // 8 (:attr:`min_wake_ticks`) after the last wake-up at which telemetry
+        is due, and at the latest the n-th. So wake-ups are m to n ticks apart (n = 40:
+        25 to 29 a second at 1 kHz, 25 with the default streams), every tick runs at most
+        n - 1 periods before its deadline (a setpoint that arrives meanwhile takes effect
+        at the next tick to run: up to n - 1 periods of simulated time late against the
+        wall clock), the batch of a wake-up's first tick leaves at its deadline, and no
+        batch leaves more than m - 1 periods early (34 ms for n = 40 at 1 kHz): the
+        batches of a wake-up's ticks go out together before the loop sleeps
+        (fc/runner.py), and from tick m of a wake-up on nothing is due before the next.
         """
         if self.speedup is None:
             return False
@@ -162,7 +179,7 @@ class LockstepClock:
             return wakes
         last = self._wake_tick
         since = n if last is None or tick <= last else tick - last
-        wakes = since >= n or (since >= (n + 1) // 2 and self.sends_at(tick))
+        wakes = since >= n or (since >= self.min_wake_ticks and self.sends_at(tick))
         self._decided = (tick, wakes)
         return wakes
 
@@ -183,7 +200,7 @@ class LockstepClock:
         if last is None or tick < last:  # (wakes_at: the next tick wakes)
             return min(tick + 1, limit)
         hi = last + n  # at the latest the n-th tick after the last wake-up
-        lo = max(tick + 1, last + (n + 1) // 2)  # at the earliest the ceil(n/2)-th
+        lo = max(tick + 1, last + self.min_wake_ticks)  # at the earliest the m-th
         if lo < hi and self.sends_at(hi - 1):
             while lo < hi - 1:
                 mid = (lo + hi - 1) // 2

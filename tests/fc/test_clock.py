@@ -150,34 +150,16 @@ def test_a_wake_up_sends_its_ticks_telemetry_in_one_datagram_before_it_sleeps():
     task reads the sockets at the first tick of each wake-up."""
     frames_1, datagrams_1, _, polls_1 = _paced_link_run(1)
     frames_8, datagrams_8, held, polls_8 = _paced_link_run(8)  # telemetry due at every
-    assert frames_8 == frames_1 and len(frames_1) > 200  # tick: a wake-up every 4 ticks
-    assert len(datagrams_8) <= 50 < 200 <= len(datagrams_1)
+    assert frames_8 == frames_1 and len(frames_1) > 200  # tick: a wake-up every 7 ticks
+    assert len(datagrams_8) <= 50 < 200 <= len(datagrams_1)  # (8 - 8 // 8)
     # the sockets are read every tick with one tick per wake-up, else at each wake-up's
     # first tick only
-    assert polls_1 == list(range(200)) and polls_8 == list(range(0, 200, 4))
+    assert polls_1 == list(range(200)) and polls_8 == list(range(0, 200, 7))
     assert held and not any(held)
 
 
-@pytest.mark.parametrize(("interval_us", "expected"), [
-    (7000, list(range(0, 200, 14))),  # due every 7 ticks: the first at least 10 after
-    (30_000, [0, 20, 30, 50, 60, 80, 90, 110, 120, 140, 150, 170, 180]),  # or the 20th
-])
-def test_wake_ups_follow_the_telemetry(interval_us, expected):
-    """With a link, ticks_per_wake n = 20 is the longest burst: a wake-up comes at the
-    first tick at least n/2 after the previous one at which telemetry is due, else at the
-    n-th; so a batch that starts a wake-up leaves at its tick's deadline."""
-    from fc.mavlink.endpoint import MavlinkEndpoint  # noqa: PLC0415
-    from tests.mavlink.gcs import Gcs  # noqa: PLC0415
-
-    g = Gcs()
-    sim = Simulation("x500")
-    sim.fc.params.set("FC_TIMING_RPT", 0.0)
-    ep = MavlinkEndpoint(sim.fc, outputs=[("127.0.0.1", g.port)])
-    ep.streams.interval_us[:] = [0] * len(ep.streams.interval_us)
-    ep.streams.set_interval(30, interval_us, 0)  # ATTITUDE only
-    sim.attach_link(ep)
-    ft = FakeTime()
-    clock = paced(ft, ticks_per_wake=20)
+def _wake_ticks(clock) -> list[int]:
+    """The ticks at which ``clock`` starts a wake-up, as they happen (wrapped wait_tick)."""
     wakes = []
     wait = clock.wait_tick
 
@@ -188,12 +170,98 @@ def test_wake_ups_follow_the_telemetry(interval_us, expected):
         return late
 
     clock.wait_tick = wait_tick
+    return wakes
+
+
+@pytest.mark.parametrize(("n", "interval_us", "expected"), [
+    # n = 40 (m = 35): due every 7 ticks: the first due at least 35 after the last wake-up
+    (40, 7000, list(range(0, 200, 35))),
+    (40, 36_000, [0, 36, 72, 108, 144, 180]),  # due every 36 ticks: each of them
+    (40, 50_000, [0, 40, 80, 120, 160]),  # due every 50: at the latest the 40th tick
+    (20, 19_000, list(range(0, 200, 19))),  # n = 20 (m = 18): due every 19: each
+    (20, 17_000, [0, 20, 40, 60, 80, 100, 119, 139, 159, 179, 199]),  # 17 < 18: the 20th
+    # until one falls at 18 or 19 after a wake-up (119 = 7 x 17)
+    (20, 30_000, list(range(0, 200, 20))),  # 30 > 20: the 20th tick each time
+    (7, 1000, list(range(0, 200, 7))),  # n < 8 (m = n): every n-th tick
+])
+def test_wake_ups_follow_the_telemetry(n, interval_us, expected):
+    """With a link, ticks_per_wake n is the longest burst: a wake-up comes at the first
+    tick at least m = n - n // 8 after the previous one at which telemetry is due, else at
+    the n-th; so a batch that starts a wake-up leaves at its tick's deadline."""
+    from fc.mavlink.endpoint import MavlinkEndpoint  # noqa: PLC0415
+    from tests.mavlink.gcs import Gcs  # noqa: PLC0415
+
+    g = Gcs()
+    sim = Simulation("x500")
+    sim.fc.params.set("FC_TIMING_RPT", 0.0)
+    ep = MavlinkEndpoint(sim.fc, outputs=[("127.0.0.1", g.port)])
+    ep.streams.interval_us[:] = [0] * len(ep.streams.interval_us)
+    ep.streams.set_interval(30, interval_us, 0, min_interval_us=1000)  # ATTITUDE only
+    sim.attach_link(ep)
+    ft = FakeTime()
+    clock = paced(ft, ticks_per_wake=n)
+    assert clock.min_wake_ticks == n - n // 8
+    wakes = _wake_ticks(clock)
     try:
         sim.run(0.2, clock=clock)
         assert wakes == expected
         assert clock.sends_at is None  # the runner's hook is gone with the run
         stamps = [m.time_boot_ms for m in g.collect(0.2, "ATTITUDE")]
         assert stamps == list(range(0, 200, interval_us // 1000))
+    finally:
+        ep.close()
+        g.close()
+
+
+def test_the_default_wakes_every_40th_tick_with_the_default_streams():
+    """python -m fc's default (40 ticks per wake-up) with the default streams and timing
+    report, at 1 kHz: a wake-up every 40 ticks, on the 50 Hz ATTITUDE ticks (25 a second),
+    its datagram sent before the loop sleeps with the telemetry of its 40 ticks: 2
+    ATTITUDE and 2 ATTITUDE_QUATERNION, 1 or 2 LOCAL_POSITION_NED (30 Hz), each stamped
+    with its own tick; the first from the wake-up's own tick (it leaves at that tick's
+    deadline), the last at most 34 ticks after it (the bound: m - 1 = 40 - 5 - 1)."""
+    from fc.clock import DEFAULT_TICKS_PER_WAKE  # noqa: PLC0415
+    from fc.mavlink.endpoint import MavlinkEndpoint  # noqa: PLC0415
+    from tests.mavlink.gcs import Gcs  # noqa: PLC0415
+
+    assert DEFAULT_TICKS_PER_WAKE == 40
+    g = Gcs()
+    sim = Simulation("x500")
+    ep = MavlinkEndpoint(sim.fc, outputs=[("127.0.0.1", g.port)])
+    sim.attach_link(ep)
+    try:
+        sim.run(0.1)  # free-running: the streams started (tick 1), ATTITUDE due every 20
+        clock = paced(FakeTime(), ticks_per_wake=DEFAULT_TICKS_PER_WAKE)
+        wakes = _wake_ticks(clock)
+        sim.run(1.0, clock=clock)
+        assert wakes == list(range(100, 1100, 40))
+        g.sock.settimeout(0.2)
+        datagrams = []
+        try:
+            while True:
+                datagrams.append(g.sock.recvfrom(65536)[0])
+        except TimeoutError:
+            pass
+        # the free-running part's first, then one per wake-up (the last sent at the end):
+        # the stamped messages of each
+        stamped = [[(m.get_type(), m.time_boot_ms) for m in g.mav.parse_buffer(d) or []
+                    if hasattr(m, "time_boot_ms")] for d in datagrams]
+        stamped = [b for b in stamped if b]
+        first = next(i for i, b in enumerate(stamped) if b[0][1] >= 100)
+        per_wake = stamped[first:]
+        assert len(per_wake) == len(wakes)
+        for wake, batch in zip(wakes, per_wake, strict=True):
+            ms = [t for _, t in batch]
+            types = [k for k, _ in batch]
+            assert min(ms) == ms[0] == wake and max(ms) - wake <= 34, (wake, batch)
+            assert [t for k, t in batch if k == "ATTITUDE"] == [wake, wake + 20]
+            assert [t for k, t in batch if k == "ATTITUDE_QUATERNION"] == [wake, wake + 20]
+            assert types.count("LOCAL_POSITION_NED") in (1, 2)
+        # 30 Hz: the LOCAL_POSITION_NED ticks all there, each in the wake-up it falls in
+        lpn = [t for b in per_wake for k, t in b if k == "LOCAL_POSITION_NED"]
+        assert lpn == sorted(lpn) and len(lpn) == 30
+        assert all(wake <= t < wake + 40 for wake, b in zip(wakes, per_wake, strict=True)
+                   for k, t in b if k == "LOCAL_POSITION_NED")
     finally:
         ep.close()
         g.close()
@@ -257,14 +325,14 @@ def test_a_paced_tick_with_python_rows_runs_its_compiled_rows_in_the_segment_bit
     assert a.scheduler.tick == b.scheduler.tick
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 20])
+@pytest.mark.parametrize("n", [1, 2, 3, 8, 20, 40])
 def test_next_wake_is_the_first_tick_wakes_at_would_wake(n):
     """next_wake bisects the monotonic sends_at: the same tick as asking wakes_at tick by
     tick, for telemetry due from any tick on, from any tick between two wake-ups, and
     without deciding anything for the ticks it looked at."""
     ft = FakeTime()
-    for due_from in (None, 0, 3, 9, 10, 11, 17, 19, 20, 21, 40):
-        for tick in range(0, 24):
+    for due_from in (None, 0, 3, 9, 10, 11, 17, 19, 20, 21, 34, 35, 36, 40):
+        for tick in range(0, 44):
             for limit in (tick + 1, tick + 5, 200):
                 clock = paced(ft, ticks_per_wake=n)
                 clock.sends_at = None if due_from is None else \
