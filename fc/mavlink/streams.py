@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from heapq import heapify, heappop, heappush
+from heapq import heapify, heappush, heapreplace
 
 from pymavlink.dialects.v20 import ardupilotmega
 from pymavlink.dialects.v20 import common as mavlink
@@ -516,20 +516,28 @@ class StreamScheduler:
         heap = self._heap
         out: list[StreamSpec] = []
         if heap and heap[0][0] <= now_us:
-            due = [heappop(heap)]
-            while heap and heap[0][0] <= now_us:
-                due.append(heappop(heap))
-            for t, first, group in due:
+            # each due group's next deadline in its place (one heapreplace: the group is
+            # not due again at now_us), until the earliest is in the future
+            t, first, group = heap[0]
+            due = None
+            while True:
                 interval = group[2]
                 t += interval
                 if t <= now_us:  # a stall: one interval from now, no burst to catch up
                     t = now_us + interval
-                heappush(heap, (t, first, group))
-            if len(due) == 1:
-                out = list(due[0][2][1])
+                heapreplace(heap, (t, first, group))
+                t, first, nxt = heap[0]
+                if t > now_us:
+                    break
+                if due is None:
+                    due = [group]
+                group = nxt
+                due.append(group)
+            if due is None:
+                out = list(group[1])
             else:  # several groups: their streams in table order
                 specs = self.specs
-                out = [specs[i] for i in sorted(i for _, _, g in due for i in g[0])]
+                out = [specs[i] for i in sorted(i for g in due for i in g[0])]
         for entry in fresh:  # started now: due at the next call, not this one
             heappush(heap, entry)
         # nothing on: look again in a second
