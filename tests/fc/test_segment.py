@@ -245,6 +245,12 @@ def test_lockstep_with_the_mavlink_link_attached_sends_the_per_tick_telemetry(tm
         assert fields.keys() == ub[topic].keys(), topic
         for name, values in fields.items():
             assert np.array_equal(values, ub[topic][name], equal_nan=True), (topic, name)
+    # the 10 Hz battery message (the recorder's Python row) on the 100 ms grid, 1 Hz timing
+    batt, timing = ua["battery_status"]["timestamp"], ua["loop_timing"]["timestamp"]
+    assert len(batt) > 15 and set(np.diff(batt)) == {100_000} and batt[0] % 100_000 == 0
+    # (the first with the first row, then on the grid)
+    assert len(timing) >= 2 and set(np.diff(timing[1:])) <= {1_000_000}
+    assert all(t % 1_000_000 == 0 for t in timing[1:]) and timing[0] == batt[0]
     assert -a.state[2] > 0.5
     assert np.array_equal(a.state, b.state)
     assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
