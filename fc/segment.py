@@ -715,9 +715,9 @@ class CompiledSegment:
         pos_on, xy_gain, pos_dt = False, 0.0, 0.0
         pos_task = self._pos_task
         if pos_task is not None:
-            if est is not None:
-                params = fc.params
-                xy_gain, pos_dt = float(params["FC_XY_POS_I"]), 1.0 / params["FC_POS_RATE"]
+            if est is not None:  # (the store's read-only view: no method call per name)
+                values = fc.params.values
+                xy_gain, pos_dt = float(values["FC_XY_POS_I"]), 1.0 / values["FC_POS_RATE"]
             pos_on = fc.offboard_rotor_cmd is None and fc.direct_rotor_cmd is None and \
                 not (fc.px4_mode == OFFBOARD and fc.offboard_sp is not None) and \
                 (est is None or xy_gain > 0.0 or not fc.xy_integral._held) and \
@@ -736,7 +736,7 @@ class CompiledSegment:
                 if rows_left:
                     main, sub = fc.px4_mode
                     log = (recorder._buf, recorder._at, rows_left, recorder._row_size,
-                           float(fc.max_thrust_n), int(fc.params["CTRL_TYPE"]), int(main),
+                           float(fc.max_thrust_n), int(fc.params.values["CTRL_TYPE"]), int(main),
                            int(sub), int(fc.landed_state), bool(fc.output.singular))
             else:
                 log = (_NO_LOG[0], 0, -1, 0, 0.0, 0, 0, 0, 0, False)
@@ -796,10 +796,10 @@ class CompiledSegment:
         sp_fields = (sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, float(sp.yaw_rad),
                      float(sp.yaw_rate_rad_s), sp.q_att, float(sp.thrust_n), sp.rate_frd_rad_s)
         runs = sch.compiled_runs
-        log_runs = int(runs[log_spec[1]]) if log[2] > 0 else 0
+        log_runs = runs.item(log_spec[1]) if log[2] > 0 else 0
         # (with the EKF the integral steps in each run while the laws fly)
         xy_steps = pos_on and xy_gain > 0.0 and fc.controller_active
-        pos_runs = int(runs[self._pos_row]) if xy_steps else 0
+        pos_runs = runs.item(self._pos_row) if xy_steps else 0
         prev, out = np.empty(_N), np.empty(_N)
         if est is not None:
             sensors = sim.sensors
@@ -838,8 +838,8 @@ class CompiledSegment:
         if stepped:
             sim._prev_state = prev
         if log[2] > 0:  # the rows the kernel wrote
-            log_spec[2].kernel_rows_done(int(runs[log_spec[1]]) - log_runs)
-        if xy_steps and int(runs[self._pos_row]) > pos_runs:
+            log_spec[2].kernel_rows_done(runs.item(log_spec[1]) - log_runs)
+        if xy_steps and runs.item(self._pos_row) > pos_runs:
             fc.xy_integral._held = True  # (as XYIntegral.apply: it stepped)
         sim.state = self._out = out
         self._env = env

@@ -321,6 +321,7 @@ class ULogRecorder:
         #: after these times [µs], on their grids (multiples of SLOW_EVERY_US and 1 s):
         #: ticks the navigation row's Python runs at too (fc/segment.py)
         self._slow_next_us = 0
+        self._slow_tick = 0  # the first tick whose time reaches it (kernel_rows)
         self._timing_next_us = 0
         self._task = None  # the flight_log row's Task (kernel_rows)
         self._row, self._row_headers = _ROW, _ROW_HEADERS
@@ -368,10 +369,8 @@ class ULogRecorder:
         task = self._task
         if task is None:
             task = self._task = sim.scheduler.task("flight_log")
-        # the first tick whose time (tick * 10^6 // rate, as fc.time_us) reaches it
-        slow_tick = -(-self._slow_next_us * sim.scheduler.base_rate_hz // 1_000_000)
-        rows = -(-(slow_tick - task.next_tick) // task.interval_ticks)
-        room = (len(self._buf) - self._at) // self._row_size - 1  # (the slow row's own)
+        rows = -(-(self._slow_tick - task.next_tick) // task.interval_ticks)
+        room = ROWS_PER_WRITE - 1 - self._at // self._row_size  # (the slow row's own)
         return max(0, min(rows, room))
 
     def kernel_rows_done(self, rows: int) -> None:
@@ -405,7 +404,9 @@ class ULogRecorder:
         # 100 Hz) goes to the file, then the battery (10 Hz is plenty) and at 1 Hz the loop
         # timing (as PX4's cpuload: the percentiles cost)
         if t >= self._slow_next_us:
-            self._slow_next_us = (t // SLOW_EVERY_US + 1) * SLOW_EVERY_US
+            self._slow_next_us = slow = (t // SLOW_EVERY_US + 1) * SLOW_EVERY_US
+            # (the tick whose time, tick * 10^6 // rate as fc.time_us, first reaches it)
+            self._slow_tick = -(-slow * sim.scheduler.base_rate_hz // 1_000_000)
             self._write_rows()
             w = self.writer
             v, a, rem = fc.battery
