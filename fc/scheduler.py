@@ -101,6 +101,28 @@ def _bin_samples(samples, counts, limit_ns):
     return total, top, over
 
 
+@njit
+def _quantile_bins(counts, n, q_lo, q_hi):
+    """The bins holding quantiles ``q_lo`` and ``q_hi`` of ``counts`` (``n`` samples): the
+    first bin whose cumulative count reaches ``q n`` (``searchsorted(cumsum, q n)``), in
+    one pass; and the highest bin with a sample (-1: none). Compiled: the loop timing's
+    once-a-second report reads four histograms' figures, each several numpy calls."""
+    lo_at, hi_at = q_lo * n, q_hi * n
+    lo = hi = counts.shape[0]
+    top = -1
+    c = 0
+    for i in range(counts.shape[0]):
+        k = counts[i]
+        if k:
+            top = i
+        c += k
+        if lo == counts.shape[0] and c >= lo_at:
+            lo = i
+        if hi == counts.shape[0] and c >= hi_at:
+            hi = i
+    return lo, hi, top
+
+
 class Histogram:
     """Histogram of durations in ns with 8 bins per octave (12.5 % wide), fixed memory.
 
@@ -176,16 +198,29 @@ class Histogram:
 
     def quantile_ns(self, q: float) -> float:
         """Upper edge of the bin holding quantile ``q`` (an upper bound, within 12.5 %)."""
+        return self.quantiles_ns(q, q)[0]
+
+    def quantiles_ns(self, q_lo: float, q_hi: float) -> tuple[float, float]:
+        """:meth:`quantile_ns` of two quantiles, in one pass over the bins."""
         self.flush()
         if self.n == 0:
-            return 0.0
-        i = int(np.searchsorted(np.cumsum(self.counts), q * self.n))
-        return float(min(self.upper_edge_ns(min(i, self.SIZE - 1)), self.max_ns))
+            return 0.0, 0.0
+        lo, hi, _ = _quantile_bins(self.counts, self.n, q_lo, q_hi)
+        last = self.SIZE - 1
+        return (float(min(self.upper_edge_ns(min(lo, last)), self.max_ns)),
+                float(min(self.upper_edge_ns(min(hi, last)), self.max_ns)))
+
+    def _like(self, counts: np.ndarray) -> Histogram:
+        """A histogram with this one's limit on ``counts`` (no bins of its own allocated)."""
+        h = Histogram.__new__(Histogram)
+        h.counts, h.pending, h.repeats = counts, [], []
+        h.n = h.total_ns = h.max_ns = h.over = h.zeros = 0
+        h.limit_ns = self.limit_ns
+        return h
 
     def copy(self) -> Histogram:
         self.flush()
-        h = Histogram(self.limit_ns)
-        h.counts = self.counts.copy()
+        h = self._like(self.counts.copy())
         h.n, h.total_ns, h.max_ns, h.over = self.n, self.total_ns, self.max_ns, self.over
         return h
 
@@ -196,20 +231,20 @@ class Histogram:
         true maximum so far), so windows cost nothing in the tick.
         """
         self.flush()
-        h = Histogram(self.limit_ns)
-        h.counts = self.counts - earlier.counts
+        h = self._like(self.counts - earlier.counts)
         h.n, h.total_ns = self.n - earlier.n, self.total_ns - earlier.total_ns
         h.over = self.over - earlier.over
-        nonzero = np.flatnonzero(h.counts)
-        if nonzero.size:
-            h.max_ns = int(min(self.upper_edge_ns(int(nonzero[-1])), self.max_ns))
+        top = _quantile_bins(h.counts, 0, 0.0, 0.0)[2]
+        if top >= 0:
+            h.max_ns = int(min(self.upper_edge_ns(top), self.max_ns))
         return h
 
     def summary_us(self) -> dict[str, float]:
         self.flush()
         mean = self.total_ns / self.n / 1e3 if self.n else 0.0
-        return {"n": self.n, "mean_us": mean, "p50_us": self.quantile_ns(0.5) / 1e3,
-                "p99_us": self.quantile_ns(0.99) / 1e3, "max_us": self.max_ns / 1e3}
+        p50, p99 = self.quantiles_ns(0.5, 0.99)
+        return {"n": self.n, "mean_us": mean, "p50_us": p50 / 1e3, "p99_us": p99 / 1e3,
+                "max_us": self.max_ns / 1e3}
 
 
 class Task:

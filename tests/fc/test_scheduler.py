@@ -153,6 +153,32 @@ def test_histogram_quantiles_bound_the_true_values():
     assert s["max_us"] == pytest.approx(100.9)
 
 
+def test_histogram_quantiles_and_window_maximum_are_numpys_searchsorted_and_last_bin():
+    """The compiled one-pass quantiles (_quantile_bins) against numpy's definition on the
+    same bins: ``searchsorted(cumsum(counts), q n)``, and a window's maximum against the
+    upper edge of its last nonzero bin, for random samples of many magnitudes."""
+    from fc.scheduler import Histogram
+
+    rng = np.random.default_rng(7)
+    for trial in range(40):
+        h = Histogram()
+        for ns in rng.lognormal(8 + trial % 5, 2.0, size=int(rng.integers(1, 400))):
+            h.add(int(ns))
+        before = h.copy()
+        for ns in rng.lognormal(9, 1.5, size=int(rng.integers(0, 50))):
+            h.add(int(ns))
+        h.flush()
+        cum = np.cumsum(h.counts)
+        for q in (0.0, 0.5, 0.9, 0.99, 1.0):
+            i = min(int(np.searchsorted(cum, q * h.n)), Histogram.SIZE - 1)
+            assert h.quantile_ns(q) == float(min(Histogram.upper_edge_ns(i), h.max_ns))
+        w = h.since(before)
+        nonzero = np.flatnonzero(w.counts)
+        want = int(min(Histogram.upper_edge_ns(int(nonzero[-1])), h.max_ns)) \
+            if nonzero.size else 0
+        assert w.max_ns == want and w.n == int(w.counts.sum())
+
+
 class FakeTime:
     """A monotonic clock that only moves when something sleeps."""
 
