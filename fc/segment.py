@@ -658,11 +658,13 @@ class CompiledSegment:
         of the tick, ``Simulation._rows``, and then owes its end), -1 when it stopped at
         a whole tick, or None when it ran nothing (the caller finishes what it owes and
         ticks in Python): also when no whole tick is free of Python rows, where the
-        call would cost more than the kernels it saves, unless ``now``: then the current
-        tick's rows before its first Python row run even with no whole tick before it (a
-        paced wake-up's first tick, whose Python rows the loop runs after its wait: its
-        cold caches make its sensors, attitude and motors rows cost more in Python than
-        the call).
+        call would cost more than the kernels it saves, unless ``now`` or the EKF's row is
+        compiled: then the current tick's rows before its first Python row run even with
+        no whole tick before it (a paced wake-up's first tick, whose Python rows the loop
+        runs after its wait: its cold caches make its sensors, attitude and motors rows
+        cost more in Python than the call; with the EKF, the sensors row and the plant
+        step in Python cost ~4x the call: a stream due the tick after a Python one, e.g.
+        phased so by a SET_MESSAGE_INTERVAL, made every such tick a whole Python tick).
 
         (This is the Python of every segment, ~100 per second of a headless flight: it
         reads each object once into a local and passes the kernel's per-call arguments
@@ -691,8 +693,10 @@ class CompiledSegment:
         for task in self._python_rows:
             if task.next_tick < stop:
                 stop = task.next_tick
-        if stop < tick0 or (stop == tick0 and not now):  # (a Python row due now: nothing
-            return None  # to compile, asked nothing more)
+        # (a tick's rows before its first Python one are worth a call on their own)
+        part_ok = now or self._ekf is not None
+        if stop < tick0 or (stop == tick0 and not part_ok):  # (a Python row due now:
+            return None  # nothing to compile, asked nothing more)
         for task, idle_until_us in self._quiet_rows:
             if now and task.next_tick <= tick0:  # due now: Python's at this tick, unasked
                 stop = tick0  # (the receive row of a wake-up's first tick polls then)
@@ -772,8 +776,8 @@ class CompiledSegment:
             if sens_until < stop:
                 stop = sens_until
         n = int(stop - tick0)
-        if n < (0 if now else 1):  # a call pays for itself only with a whole tick in it
-            return None
+        if n < (0 if part_ok else 1):  # (else a call pays for itself only with a whole
+            return None  # tick in it)
         partial = partial and stop < end_tick  # the tick that stops it is flown, in part
         state, env = sim.state, sim.env
         # (the state this segment left, on the environment it checked, is one: the check
