@@ -455,6 +455,15 @@ ON_REQUEST = {mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION: Telemetry.autopilot_vers
               mavlink.MAVLINK_MSG_ID_HEARTBEAT: Telemetry.heartbeat}
 
 
+#: a stream SET_MESSAGE_INTERVAL (re)starts has its first message at the next multiple of
+#: this [µs of vehicle time] (of its interval, if shorter), then every interval: the
+#: default streams start together at boot, on multiples of their intervals, and the
+#: navigation row runs on this grid (FC_NAV_RATE 50 Hz), so a re-rated 50 Hz stream still
+#: shares their ticks; started at an arbitrary tick it made ticks of its own between them
+#: (in a compiled flight a Python tick each, fc/segment.py)
+PHASE_GRID_US = 20_000
+
+
 class StreamScheduler:
     """Per-stream intervals [µs of simulated time] and deadlines.
 
@@ -603,7 +612,10 @@ class StreamScheduler:
         self._sync()
         self._heap = []  # _next_us holds the deadlines until the next due() rebuilds it
         self.interval_us[i] = value
-        self._next_us[i] = now_us  # first message at the next tick, then every interval
+        # the first message on the stream grid (at most PHASE_GRID_US from now), then
+        # every interval
+        grid = min(value, PHASE_GRID_US) if value > 0 else 1
+        self._next_us[i] = -(-now_us // grid) * grid
         self.next_due_us = -1
         if self.on_change is not None:
             self.on_change()

@@ -11,7 +11,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from fc.mavlink.dialect import Px4
-from fc.mavlink.streams import STREAMS, StreamScheduler, timing_name
+from fc.mavlink.streams import PHASE_GRID_US, STREAMS, StreamScheduler, timing_name
 
 from .conftest import close_vehicle, make_vehicle
 
@@ -454,7 +454,8 @@ def test_the_due_heap_sends_what_the_stream_table_rule_sends():
             k = int(rng.integers(len(STREAMS)))
             v = s.set_interval(STREAMS[k].msg_id, int(rng.choice([-1, 0, 2500, 7000, 20_000])),
                                now)
-            ref_next[k] = now
+            grid = min(v, PHASE_GRID_US) if v > 0 else 1  # (its first on the stream grid)
+            ref_next[k] = -(-now // grid) * grid
             ref_due_us = -1
             assert v == s.interval_us[k]
         if step % 1511 == 0:  # the table edited in place (tests and tools do)
@@ -469,3 +470,29 @@ def test_the_due_heap_sends_what_the_stream_table_rule_sends():
             want = [STREAMS[i].name for i in idx]
         assert got == want, (step, now)
         assert s.next_due_us == ref_due_us, (step, now)
+
+
+def test_a_re_rated_stream_starts_on_the_20_ms_grid_and_shares_the_other_streams_ticks():
+    """SET_MESSAGE_INTERVAL at an arbitrary tick: ATTITUDE_QUATERNION set to 50 Hz (its
+    default) at 6.013 s goes out from 6.020 s on, at ATTITUDE's ticks (the default
+    streams' grid); a 400 Hz one starts on its own 2.5 ms grid; off is off."""
+    s = StreamScheduler(1000)
+    att, attq = M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION
+    sent = {att: [], attq: []}
+    for now in range(0, 8_000_001, 1000):
+        if now == 6_013_000:
+            assert s.set_interval(attq, 20_000, now) == 20_000
+        for spec in s.due(now):
+            if spec.msg_id in sent:
+                sent[spec.msg_id].append(now)
+    after = [t for t in sent[attq] if t > 6_013_000]
+    assert after[0] == 6_020_000 and after == [t for t in sent[att] if t >= 6_020_000]
+    assert len(after) == 100
+    s2 = StreamScheduler(1000)
+    assert s2.set_interval(att, 2500, 1_234_000) == 2500
+    times = [now for now in range(1_234_000, 1_300_000, 500) if any(
+        spec.msg_id == att for spec in s2.due(now))]
+    assert times[:3] == [1_235_000, 1_237_500, 1_240_000]
+    assert s2.set_interval(att, -1, 1_300_000) == 0
+    assert not [spec for now in range(1_300_000, 1_400_000, 1000) for spec in s2.due(now)
+                if spec.msg_id == att]

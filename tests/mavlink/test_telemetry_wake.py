@@ -102,7 +102,8 @@ def test_an_event_or_a_new_interval_is_handled_at_the_next_tick():
             fc.tick()
             ep.task_telemetry()
         stamps = _attitude_ms(g)
-        assert stamps == [3, 7, 12, 17, 22]  # due from 2 ms (when set), every 5 ms
+        # set at 2 ms: on its grid from 5 ms (StreamScheduler.set_interval), every 5 ms
+        assert stamps == [5, 10, 15, 20]
     finally:
         ep.close()
         g.close()
