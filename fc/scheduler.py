@@ -211,7 +211,8 @@ class Histogram:
                 float(min(self.upper_edge_ns(min(hi, last)), self.max_ns)))
 
     def _like(self, counts: np.ndarray) -> Histogram:
-        """A histogram with this one's limit on ``counts`` (no bins of its own allocated)."""
+        """A histogram with this one's limit on ``counts`` (no bins of its own allocated:
+        ``__init__``'s fields, set here)."""
         h = Histogram.__new__(Histogram)
         h.counts, h.pending, h.repeats = counts, [], []
         h.n = h.total_ns = h.max_ns = h.over = h.zeros = 0

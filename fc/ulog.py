@@ -357,10 +357,10 @@ class ULogRecorder:
         """How many of the row's next runs the flight loop's compiled segment may do
         (fc/segment.py), as :func:`_row_kernel` calls on ``_buf`` from ``_at`` and
         :meth:`kernel_rows_done` after them, the same bytes as :meth:`task_flight_log`:
-        the rows before the next one at or after ``SLOW_EVERY_US`` (its battery and
-        timing messages are Python's), as many as the buffer holds; none where a file
-        opens or closes; any number (-1) while disarmed with no file open (the runs do
-        nothing)."""
+        the rows before the first one at or after the next multiple of ``SLOW_EVERY_US``
+        (``_slow_next_us``: that row's battery and timing messages are Python's), as many
+        as the buffer holds; none where a file opens or closes; any number (-1) while
+        disarmed with no file open (the runs do nothing)."""
         sim = self.sim
         if not sim.fc.armed:
             return -1 if self.writer is None else 0

@@ -81,6 +81,7 @@ def next_on_grid(now_us: int, period_us: int) -> int:
     """The first multiple of ``period_us`` after ``now_us`` [µs]."""
     return (now_us // period_us + 1) * period_us
 
+
 #: STATUSTEXT text field length
 STATUSTEXT_LEN = 50
 
