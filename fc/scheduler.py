@@ -101,6 +101,12 @@ def _bin_samples(samples, counts, limit_ns):
     return total, top, over
 
 
+def next_on_grid(now_us: int, period_us: int) -> int:
+    """The first multiple of ``period_us`` after ``now_us`` [µs]: the next mark of a grid
+    of simulated time (the telemetry's mission check, the flight log's battery rows)."""
+    return (now_us // period_us + 1) * period_us
+
+
 @njit
 def _quantile_bins(counts, n, q_lo, q_hi):
     """The bins holding quantiles ``q_lo`` and ``q_hi`` of ``counts`` (``n`` samples): the

@@ -125,6 +125,8 @@ _IDLE_LQR_POS = (np.zeros((lqr.N_INPUT, lqr.N_STATE)), np.zeros(lqr.PARAMS.size)
                  np.zeros(lqr.TARGET.size))
 #: the flight log's kernel arguments when no recorder's rows are compiled (never written)
 _NO_LOG = (np.zeros(0, dtype=np.uint8), 0, 0, 0, 0.0, 0, 0, 0, 0, False)
+#: ... while disarmed with no file open: any number of runs, none writes
+_LOG_NOOP = (_NO_LOG[0], 0, -1, 0, 0.0, 0, 0, 0, 0, False)
 _POS = STATE.pos_ned_m
 
 
@@ -743,7 +745,7 @@ class CompiledSegment:
                            float(fc.max_thrust_n), int(fc.params.values["CTRL_TYPE"]), int(main),
                            int(sub), int(fc.landed_state), bool(fc.output.singular))
             else:
-                log = (_NO_LOG[0], 0, -1, 0, 0.0, 0, 0, 0, 0, False)
+                log = _LOG_NOOP
         sens_until = 0
         if est is not None and stop >= tick0:  # the EKF row: Python's from the first
             if est.ekf.aligned:                  # sample that needs more

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fc.scheduler import next_on_grid
 from sim._jit import njit
 from sim.layout import STATE
 from sim.quadrotor import QUAT, RATE, ROTOR
@@ -404,7 +405,7 @@ class ULogRecorder:
         # 100 Hz) goes to the file, then the battery (10 Hz is plenty) and at 1 Hz the loop
         # timing (as PX4's cpuload: the percentiles cost)
         if t >= self._slow_next_us:
-            self._slow_next_us = slow = (t // SLOW_EVERY_US + 1) * SLOW_EVERY_US
+            self._slow_next_us = slow = next_on_grid(t, SLOW_EVERY_US)
             # (the tick whose time, tick * 10^6 // rate as fc.time_us, first reaches it)
             self._slow_tick = -(-slow * sim.scheduler.base_rate_hz // 1_000_000)
             self._write_rows()
@@ -412,7 +413,7 @@ class ULogRecorder:
             v, a, rem = fc.battery
             w.write("battery_status", t, v, a, rem)
             if t >= self._timing_next_us:
-                self._timing_next_us = (t // 1_000_000 + 1) * 1_000_000
+                self._timing_next_us = next_on_grid(t, 1_000_000)
                 sched = sim.scheduler
                 w.write("loop_timing", t, sched.load_percent,
                         sched.tick_hist.quantile_ns(0.99) / 1e3,

@@ -348,7 +348,7 @@ class FlightController:
     def mission_status_inputs(self) -> tuple:
         """What MISSION_CURRENT's fields are computed from (the mission's current item and
         size, the navigator's progress flags, the mode and the mode's label, which the
-        ArduCopter identity reports), as a tuple cheap to compare: the link's 10 ms change
+        ArduCopter identity reports), as a tuple cheap to compare: the link's 20 ms change
         check computes the fields only when this changed."""
         nav, mission = self.navigator, self.mission
         return (mission.current_seq, len(mission.items), nav._mission_complete,

@@ -105,10 +105,11 @@ class VehicleApi(Protocol):
     @property
     def mission_state(self) -> int:
         """MAV_MISSION_STATE."""
+
     def mission_status_inputs(self) -> tuple:
         """What MISSION_CURRENT's fields are computed from (mission item, count, progress,
         mode), as a tuple cheap to compare: it changes whenever the fields may have (the
-        endpoint's 10 ms check computes them only then)."""
+        endpoint's 20 ms check computes them only then)."""
 
     def geodetic(self) -> tuple[float, float, float]:
         """The position as (lat [deg], lon [deg], alt AMSL [m])."""

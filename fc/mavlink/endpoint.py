@@ -51,6 +51,7 @@ from fc.mavlink.transport import (
     Source,
     UdpTransport,
 )
+from fc.scheduler import next_on_grid
 
 log = logging.getLogger(__name__)
 
@@ -65,8 +66,8 @@ RECEIVE_BUDGET_S = 250e-6
 #: flight-controller events handled per tick
 MAX_EVENTS_PER_TICK = 32
 #: how often MISSION_CURRENT's content is compared for changes [µs of vehicle time], on
-#: its grid (multiples of it, :func:`next_on_grid`): one navigation period at the default
-#: FC_NAV_RATE (50 Hz), whose ticks are on it too. The navigation row, which changes the
+#: its grid (multiples of it, :func:`fc.scheduler.next_on_grid`): one navigation period at
+#: the default FC_NAV_RATE (50 Hz), whose ticks are on it too. The navigation row, which changes the
 #: mission's state, runs before the telemetry in a tick, so its change goes out that tick,
 #: and the check adds no Python tick of its own to a compiled flight (fc/segment.py)
 MISSION_CHECK_US = 20_000
@@ -75,13 +76,6 @@ MISSION_CHECK_US = 20_000
 #: time at 70-200x; on the navigation row's grid (as MISSION_CHECK_US), so the look falls
 #: on a tick that runs Python rows anyway
 FREE_RUNNING_RECEIVE_QUIET_US = 20_000
-
-
-def next_on_grid(now_us: int, period_us: int) -> int:
-    """The first multiple of ``period_us`` after ``now_us`` [µs]."""
-    return (now_us // period_us + 1) * period_us
-
-
 #: STATUSTEXT text field length
 STATUSTEXT_LEN = 50
 
