@@ -57,7 +57,7 @@ from fc.mixer import mix_kernel
 from fc.modes import OFFBOARD
 from fc.scheduler import Task
 from fc.ulog import _row_kernel as _ulog_row
-from sim._jit import njit, njit_inline
+from sim._jit import borrowed, njit, njit_inline
 from sim.battery import drain, rotor_power_w
 from sim.layout import IMU, STATE
 from sim.quadrotor import N_RIGID, _check_inputs, _raise, _rk4
@@ -231,7 +231,7 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
                     xy_gain, pos_dt, q_target, log,
                     rowtab, runs, dt, quat_args, lqr_args, scratch, sing_at, idle_rad_s, mix_m,
                     mix_a, lo, hi, mix_out, rotor_cmd, k_drag, batt_every, batt_dt, cells,
-                    sens_row, rate, imu_dt, g, ekf, sens_i, ekf_count, quat_pos, lqr_pos, xy):
+                    sens_row, rate, imu_dt, g, ekf, sens_i, ekf_count, quat_pos, lqr_pos, xy, bufs):
     """``Simulation`` ticks from ``tick0`` (the scheduler's tick now), as
     ``Simulation.tick`` runs them:
 
@@ -272,6 +272,16 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
     where the EKF row ran and the singularity flag changes: the rows from the attitude
     row on are Python's) or a plant error code.
     """
+    # every array here is the caller's, alive beyond the call: none counted (borrowed;
+    # the arguments that may be None keep their names, which numba prunes branches on)
+    x0, prev, out, plant_p, env, att_out, torque_frd_nm, watch, sp, q_target, log, \
+        rowtab, runs, scratch, mix_m, mix_a, lo, hi, mix_out, rotor_cmd, sens_i, \
+        ekf_count, xy, bufs = borrowed((
+            x0, prev, out, plant_p, env, att_out, torque_frd_nm, watch, sp, q_target, log,
+            rowtab, runs, scratch, mix_m, mix_a, lo, hi, mix_out, rotor_cmd, sens_i,
+            ekf_count, xy, bufs))
+    ekf_b, quat_args_b, lqr_args_b, quat_pos_b, lqr_pos_b = borrowed((
+        ekf, quat_args, lqr_args, quat_pos, lqr_pos))
     rows = rowtab.shape[1]
     kinds, next_tick, interval = rowtab[0], rowtab[1], rowtab[2]
     for r in range(rows):
@@ -284,18 +294,18 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
     att_ran = 0
     log_buf, log_at, log_left, log_size, max_thrust_n, ctrl, main, sub, landed, \
         out_singular = log
-    xy_old = np.empty(4)  # the integral's state before a step (a refusal undoes it)
-    a = x0.copy()
-    b = np.empty(_N)
-    work = np.empty((8, N_RIGID))  # the plant step's scratch (_finish)
-    x_prev = prev_in  # the state one tick before a (the IMU's delta velocity)
+    # the caller's scratch: the two states a tick steps between, the plant step's
+    # (_finish) and the integral's state before a step (a refusal undoes it)
+    a, b, work, xy_old = bufs
+    a[:] = x0
+    x_prev = borrowed(prev_in)  # the state one tick before a (the IMU's delta velocity)
     # ``ekf is None`` (an ideal-estimator flight) is decided when numba compiles: the
     # branches on it are pruned, and that flight's version of the kernel does not take
     # the EKF's dozen arrays (unboxing them was ~1.8 µs of every call)
     if ekf is None:
         est = x0  # (never read: no EKF row)
     else:
-        est = ekf[_E_EST]  # the EKF's estimate (when it flies)
+        est = ekf_b[_E_EST]  # the EKF's estimate (when it flies)
     if owed:
         status, current_a, remaining = _finish(
             tick0 - 1, a, b, prev, rotor_cmd, dt, plant_p, env, armed, k_drag, batt_every,
@@ -332,15 +342,16 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
             kinds[sens_row] == ROW_EKF
         if ekf_ran and ekf is not None:  # the sensors row comes first (the law flies on
             # its estimate)
-            _ekf_row(tick, rate, a, x_prev, plant_p, env, imu_dt, g, ekf, sens_i, ekf_count)
+            _ekf_row(tick, rate, a, x_prev, plant_p, env, imu_dt, g, ekf_b, sens_i,
+                     ekf_count)
         if att_row >= 0 and active:
             e = est if sens_row >= 0 and kinds[sens_row] == ROW_EKF else a
             # (one of the two is None: numba prunes its branch when it compiles, and a
             # branch on None only)
             if quat_args is not None:
-                _quat_attitude(e, *quat_args, scratch)
+                _quat_attitude(e, *quat_args_b, scratch)
             if lqr_args is not None:
-                _lqr_attitude(e, *lqr_args, scratch)
+                _lqr_attitude(e, *lqr_args_b, scratch)
             if sing_at >= 0 and (scratch[sing_at] > 0.5) != singular:
                 # the Python path says so (a STATUSTEXT): from the attitude row on
                 if not ekf_ran:
@@ -385,10 +396,10 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
                         code = 0  # (one of the two is None: as the attitude row's)
                         if quat_pos is not None:
                             code = _quat_position(e, p_pos, p_vel, p_acc, p_yaw, p_yaw_rate, p_q,
-                                                  p_thrust, p_rate, *quat_pos)
+                                                  p_thrust, p_rate, *quat_pos_b)
                         if lqr_pos is not None:
                             code = _lqr_position(e, p_pos, p_vel, p_acc, p_yaw, p_yaw_rate, p_q,
-                                                 p_thrust, p_rate, *lqr_pos)
+                                                 p_thrust, p_rate, *lqr_pos_b)
                         if code < 0:  # refused: Python's from here (nothing changed)
                             if ekf is not None and xy_gain > 0.0:
                                 for i in range(4):
@@ -486,6 +497,8 @@ class CompiledSegment:
         self._batt_key: tuple = ()
         self._batt_const: tuple = ()
         self.att_out = np.zeros(9)
+        #: the kernel's scratch (``bufs``: its two states, the plant step's, the integral's)
+        self._bufs = (np.zeros(_N), np.zeros(_N), np.zeros((8, N_RIGID)), np.zeros(4))
         self._scratch = {size: np.zeros(size) for size in range(1, 10)}
         self._k_drag = float(sim._k_drag)
         self._batt_dt = float(self.BATTERY_EVERY * sim.dt_s)
@@ -582,6 +595,7 @@ class CompiledSegment:
         c["xy"] = (xy._state, f.pos_ned_m, f.vel_ned_m_s, f.acc_ned_m_s2, f.q_att,
                    f.rate_frd_rad_s)
         c["scratch"] = self._scratch[getattr(controller, "ATTITUDE_OUT", 9)]
+        c["bufs"] = self._bufs
         c["sing_at"] = int(getattr(controller, "SINGULAR_AT", -1))
         c["idle_rad_s"] = float(fc.idle_rad_s)
         c["mix_m"], c["mix_a"] = mixer.inverse, mixer.allocation

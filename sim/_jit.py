@@ -76,3 +76,44 @@ def njit_inline(fn):
     if not JIT_ENABLED:
         return fn
     return _numba.njit(cache=True, nogil=True, inline="always")(fn)
+
+
+def _make_borrowed():
+    """:func:`borrowed` for numba (its typing and code generation)."""
+    from numba.core import cgutils, types
+    from numba.extending import intrinsic
+
+    def _null_counts(context, builder, ty, value):
+        if isinstance(ty, types.Array):
+            ary = context.make_array(ty)(context, builder, value)
+            ary.meminfo = cgutils.get_null_value(ary.meminfo.type)
+            return ary._getvalue()
+        if isinstance(ty, types.BaseTuple):
+            items = [_null_counts(context, builder, t, builder.extract_value(value, i))
+                     for i, t in enumerate(ty.types)]
+            return context.make_tuple(builder, ty, items)
+        return value
+
+    @intrinsic
+    def _borrowed(typingctx, value):
+        def codegen(context, builder, sig, args):
+            return _null_counts(context, builder, sig.args[0], args[0])
+        return value(value), codegen
+
+    return _borrowed
+
+
+def _identity(value):
+    return value
+
+
+#: ``borrowed(x)``, in a compiled function: ``x`` (an array, or a tuple of arrays and
+#: other values, nested) with no reference count on its arrays. Numba counts a
+#: reference to an array each time one is passed to a compiled function, taken from a
+#: tuple or assigned, with an atomic increment and decrement of a count it keeps beside
+#: the array (its "meminfo"): an array without one skips both. For the arrays a Python
+#: caller passes to a kernel that keeps none of them beyond the call: the caller's
+#: objects keep them alive. In the flight segment (fc/segment.py) the counts were a
+#: third of its time per tick (its tuples of the EKF's, the law's and the setpoint's
+#: arrays, and each kernel it calls on them). Plain Python: ``x``.
+borrowed = _make_borrowed() if JIT_ENABLED else _identity
