@@ -62,14 +62,16 @@ class MixerOutput:
 
 
 @njit
-def _fit(base, d, lo, hi):
-    """Largest s in [0, 1] with lo <= base + s d <= hi for all 4 rotors."""
+def _fit(base, d, scale, lo, hi):
+    """Largest s in [0, 1] with lo <= base + s (scale d) <= hi for all 4 rotors (``scale
+    d`` taken element by element: no array for it)."""
     s = 1.0
     for i in range(4):
-        if d[i] > 0.0:
-            room = (hi - base[i]) / d[i]
-        elif d[i] < 0.0:
-            room = (lo - base[i]) / d[i]
+        di = scale * d[i]
+        if di > 0.0:
+            room = (hi - base[i]) / di
+        elif di < 0.0:
+            room = (lo - base[i]) / di
         else:
             continue
         s = min(s, room)
@@ -79,7 +81,9 @@ def _fit(base, d, lo, hi):
 @njit
 def mix_kernel(thrust, tx, ty, tz, m, a, lo, hi, rotor_out, out):
     """Rotor commands into ``rotor_out[0:4]``; ``out[0:4]`` wrench produced, ``out[4:6]``
-    α, β.
+    α, β; ``out[6:14]`` the collective and differential squared speeds it works in (no
+    array allocated: the flight loop mixes at 500 Hz, and an allocation costs more than
+    this arithmetic).
 
     Returns 1 if saturated, else 0.
     """
@@ -97,8 +101,7 @@ def mix_kernel(thrust, tx, ty, tz, m, a, lo, hi, rotor_out, out):
             sat = 1
     elif t > t_hi:
         t, sat = t_hi, 1
-    base = np.empty(4)
-    d = np.empty(4)
+    base, d = out[6:10], out[10:14]
     for i in range(4):
         base[i] = m[i, 0] * t
         d[i] = m[i, 1] * tx + m[i, 2] * ty
@@ -118,12 +121,12 @@ def mix_kernel(thrust, tx, ty, tz, m, a, lo, hi, rotor_out, out):
         sat = 1
         for i in range(4):
             base[i] -= shift
-    alpha *= _fit(base, alpha * d, lo, hi)
+    alpha *= _fit(base, d, alpha, lo, hi)
     for i in range(4):
         base[i] += alpha * d[i]
         d[i] = m[i, 3] * tz
     # 3. yaw in what is left
-    beta = _fit(base, d, lo, hi)
+    beta = _fit(base, d, 1.0, lo, hi)
     if alpha < 1.0 or beta < 1.0:
         sat = 1
     for i in range(4):
@@ -160,7 +163,7 @@ class Mixer:
         self.inverse = np.linalg.pinv(self.allocation)
         self.lo = float(airframe.rotor_speed_min_rad_s) ** 2
         self.hi = float(airframe.rotor_speed_max_rad_s) ** 2
-        self._out = np.empty(6)
+        self._out = np.empty(14)  # (mix_kernel's out: the wrench, α, β, its scratch)
 
     def mix(self, thrust_n: float, torque_frd_nm) -> MixerOutput:
         """Rotor speed commands for a collective thrust [N] and body torque FRD [N m]."""
