@@ -628,6 +628,16 @@ class CompiledSegment:
         self._kinds_key = key
         self._entry_plant = None  # (the EKF may fly now, or not: _call looks again)
 
+    def _samples(self, sensors, aid: bool) -> int:
+        """The sensors' samples from now a segment may take (with the aiding sensors,
+        or the IMU's alone)."""
+        if not aid:
+            return sensors.imu_only_samples()
+        samples = sensors.kernel_samples()
+        if self._no_frame:  # (a geodesy without a frame: no GPS fused here)
+            samples = min(samples, sensors.next_delivery_tick() - sensors.tick)
+        return samples
+
     def _battery_constants(self, battery) -> tuple:
         key = (battery.drain_s, battery.min_remaining)  # what parameters change
         if key != self._batt_key:
@@ -767,12 +777,11 @@ class CompiledSegment:
                 # the aiding sensors' ticks too, but with a failure injected or a sensor
                 # blocked (Python's)
                 aid = not sensors.failures and not est.blocked
-                if aid:
-                    samples = sensors.kernel_samples()
-                    if self._no_frame:  # (a geodesy without a frame: no GPS fused here)
-                        samples = min(samples, sensors.next_delivery_tick() - sensors.tick)
-                else:
-                    samples = sensors.imu_only_samples()
+                samples = self._samples(sensors, aid)
+                if samples == 0 and sensors.draw_used_blocks():  # a noise block used up:
+                    samples = self._samples(sensors, aid)  # its next drawn here, else the
+                    # sample that needs it made a whole Python tick of the rows from the
+                    # sensors on every 2 s (the IMU's block), the EKF's fusions included
                 if aid != self._sens_now[SENS_AID]:  # (sens_i written only on a change:
                     self._sens_i[SENS_AID] = self._sens_now[SENS_AID] = aid  # ~0.1 µs each)
                 wind = est.wind
@@ -794,7 +803,11 @@ class CompiledSegment:
         n = int(stop - tick0)
         if n < (0 if part_ok else 1):  # (else a call pays for itself only with a whole
             return None  # tick in it)
-        partial = partial and stop < end_tick  # the tick that stops it is flown, in part
+        # the tick that stops it is flown, in part; not one whose sample needs a noise
+        # block drawn (the next call draws it and goes on: draw_used_blocks)
+        partial = partial and stop < end_tick and \
+            not (stop == sens_until and est is not None and est.ekf.aligned and
+                 sens_until == sim.sensors.next_draw_tick())
         state, env = sim.state, sim.env
         # (the state this segment left, on the environment it checked, is one: the check
         # only for a state the Python path made, or a new environment)

@@ -555,33 +555,14 @@ class Sensors:
         step's mean specific force from the velocity change instead (impacts included)."""
         tick = self.tick
         time_us = tick * 1_000_000 // self.base_rate_hz
-        if self._row == _NOISE_BLOCK:
-            # the next block in place (the same numbers as a fresh draw): the array stays
-            # the one fc/segment.py's kernel was handed (imu_kernel_arrays)
-            self._rng_imu.standard_normal(out=self._noise)
-            self._row = 0
+        self.draw_used_blocks()
         _imu_kernel(state, self._no_prev if prev_state is None else prev_state,
                     self._p if plant_params is None else plant_params,
                     self._env if env is None else env, self._cfg, self._noise, self._row,
                     self.imu_bias, self.imu)
         self._row += 1
         n = self._aidn
-        # the next block of a sensor's noise when it samples now and has used its block up
         gps_now = tick % self._gps_every == 0
-        if tick == self._aid_until:  # a block used up (this tick's sample needs the next)
-            if n[AIDN.baro_row] == AID_BLOCK and tick % self._baro_every == 0:
-                self._noise_b[:] = self._rng_baro.standard_normal(AID_BLOCK)
-                n[AIDN.baro_row] = 0
-                self._refill[0] = tick + AID_BLOCK * self._baro_every
-            if n[AIDN.mag_row] == AID_BLOCK and tick % self._mag_every == 0:
-                self._noise_m[:] = self._rng_mag.standard_normal((AID_BLOCK, 3))
-                n[AIDN.mag_row] = 0
-                self._refill[1] = tick + AID_BLOCK * self._mag_every
-            if n[AIDN.gps_row] == AID_BLOCK and gps_now:
-                self._noise_g[:] = self._rng_gps.standard_normal((AID_BLOCK, 6))
-                n[AIDN.gps_row] = 0
-                self._refill[2] = tick + AID_BLOCK * self._gps_every
-            self._aid_until = min(self._refill)
         if gps_now and self._geo_call is not None:  # another geodesy: measured here
             self._measure_gps_python(time_us, state)
             n[AIDN.gps_every] = 0  # (the kernel measures nothing now)
@@ -596,6 +577,43 @@ class Sensors:
         if self.failures:
             self._apply_failures()
         self.tick = tick + 1
+
+    def next_draw_tick(self) -> int:
+        """The first tick (from now) whose sample needs a noise block drawn
+        (:meth:`draw_used_blocks`)."""
+        return min(self.tick + _NOISE_BLOCK - self._row, self._aid_until)
+
+    def draw_used_blocks(self) -> bool:
+        """Draw the next block of each sensor's noise whose block the sample at this tick
+        (``tick``) needs and has used up, as :meth:`sample` does first; True if one was
+        drawn. Each sensor draws from its own generator, so a block drawn here (the
+        compiled segment's caller, fc/segment.py, before a segment that goes on through
+        that sample) holds the same numbers as one drawn by the sample."""
+        tick, drawn = self.tick, False
+        if self._row == _NOISE_BLOCK:
+            # the next block in place (the same numbers as a fresh draw): the array stays
+            # the one fc/segment.py's kernel was handed (imu_kernel_arrays)
+            self._rng_imu.standard_normal(out=self._noise)
+            self._row, drawn = 0, True
+        if tick == self._aid_until:  # an aiding sensor's block used up
+            n = self._aidn
+            if n[AIDN.baro_row] == AID_BLOCK and tick % self._baro_every == 0:
+                self._noise_b[:] = self._rng_baro.standard_normal(AID_BLOCK)
+                n[AIDN.baro_row] = 0
+                drawn = True
+                self._refill[0] = tick + AID_BLOCK * self._baro_every
+            if n[AIDN.mag_row] == AID_BLOCK and tick % self._mag_every == 0:
+                self._noise_m[:] = self._rng_mag.standard_normal((AID_BLOCK, 3))
+                n[AIDN.mag_row] = 0
+                drawn = True
+                self._refill[1] = tick + AID_BLOCK * self._mag_every
+            if n[AIDN.gps_row] == AID_BLOCK and tick % self._gps_every == 0:
+                self._noise_g[:] = self._rng_gps.standard_normal((AID_BLOCK, 6))
+                n[AIDN.gps_row] = 0
+                drawn = True
+                self._refill[2] = tick + AID_BLOCK * self._gps_every
+            self._aid_until = min(self._refill)
+        return drawn
 
     def _measure_gps_python(self, time_us: int, state) -> None:
         """The kernel's GPS measurement with a geodesy of the caller's (``to_geodetic``)."""

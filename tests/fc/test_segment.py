@@ -21,6 +21,7 @@ from fc.runner import Simulation, Touchdown
 from fc.scheduler import Scheduler
 from fc.tasks import TASKS
 from sim.airframe import load_airframe
+from sim.sensors import _NOISE_BLOCK, AID_BLOCK, AIDN, MAG_RATE_HZ
 
 
 def fly_both(controller, trajectory, duration_s, **kw):
@@ -413,6 +414,43 @@ def test_an_ekf_flight_losing_and_regaining_its_fix_as_per_tick():
         (gb.time_us, gb.lat_deg, gb.lon_deg, gb.fix_type) and ga.fix_type == 3
     assert [(t.runs, t.next_tick) for t in a.scheduler.tasks] == \
         [(t.runs, t.next_tick) for t in b.scheduler.tasks]
+
+
+def test_a_used_up_noise_block_is_drawn_for_the_segment_that_needs_it():
+    """The IMU draws its next block of noise every 2048 samples, the magnetometer every
+    1024 of its own (20.48 s at 50 Hz): the segment's caller draws it
+    (Sensors.draw_used_blocks), the same numbers the sample would, and the next segment
+    flies through it. On the ground after the alignment, over ten IMU blocks and the first
+    magnetometer block, no sample that needs a block is Python's (the wind filter's
+    20 Hz steps on the ground are); every number as per tick."""
+    sims = []
+    for compiled in (False, True):
+        sim = _ekf_sim(compiled)
+        sim.run(ALIGN_S + 0.1)
+        sensors, ticks = sim.sensors, []
+        sample = sensors.sample
+        sensors.sample = lambda *a, s=sensors, f=sample, t=ticks, **k: (
+            t.append((s.tick, s._row, s._aidn[AIDN.mag_row])), f(*a, **k))
+        sim.run(21.0 - ALIGN_S)
+        sims.append((sim, ticks))
+    (a, ta), (b, tb) = sims
+    assert len(ta) == 1000 * (21.0 - ALIGN_S) and len(tb) < 0.03 * len(ta)
+    mag_every = a.base_rate_hz // MAG_RATE_HZ
+
+    def needs_a_block(tick, row, mag_row):
+        return row == _NOISE_BLOCK or (mag_row == AID_BLOCK and tick % mag_every == 0)
+    # per tick every one: the IMU's at 2048 k (k = 1..10), the magnetometer's with the
+    # tenth (its 1025th sample, tick 20480)
+    assert sum(needs_a_block(*sample) for sample in ta) == 10
+    assert not any(needs_a_block(*sample) for sample in tb)
+    assert b.sensors.tick > 20480 and a.sensors._aidn[AIDN.mag_row] < 100  # a new mag block
+    ea, eb = a.fc.estimator.ekf, b.fc.estimator.ekf
+    for x, y in ((a.sensors._noise, b.sensors._noise), (a.sensors._noise_m, b.sensors._noise_m),
+                 (a.sensors.imu, b.sensors.imu), (a.sensors.mag_frd_gauss, b.sensors.mag_frd_gauss),
+                 (a.sensors._aidn, b.sensors._aidn), (ea.nom, eb.nom), (ea.P, eb.P),
+                 (a.state, b.state)):
+        assert np.array_equal(x, y)
+    assert a.sensors._row == b.sensors._row
 
 
 def test_a_paced_loop_runs_the_ticks_after_each_wake_up_as_segments_bit_for_bit():
