@@ -42,18 +42,18 @@ _SCHED_OTHER = 0
 _SCHED_ATTR_SYSCALLS = {"x86_64": (314, 315), "aarch64": (274, 275)}
 #: ticks per wake-up of a paced ``python -m fc`` (its ``--ticks-per-wake`` default; a
 #: LockstepClock built in code wakes every tick unless told otherwise). With the default
-#: streams (ATTITUDE at 50 Hz, LOCAL_POSITION_NED at 30 Hz: fc/mavlink/streams.py) a
-#: wake-up every 40 ticks at 1 kHz, 25 a second (each datagram: 2 ATTITUDE, 2
-#: ATTITUDE_QUATERNION, 1-2 LOCAL_POSITION_NED ...), instead of 1 000; each costs CPU, on a
+#: streams (ATTITUDE, ATTITUDE_QUATERNION and LOCAL_POSITION_NED at 50 Hz:
+#: fc/mavlink/streams.py) a wake-up every 40 ticks at 1 kHz, 25 a second (each datagram: 2
+#: of each of those ...), instead of 1 000; each costs CPU, on a
 #: shared VM mostly the caches refilled after the sleep (~1 ms a wake-up, docs/BENCHMARKS.md).
 #: Ticks run up to 39 periods early, no telemetry batch leaves more than 34 early
 #: (LockstepClock.wakes_at)
 DEFAULT_TICKS_PER_WAKE = 40
 #: a wake-up due at the n-th tick after the last comes up to n // WAKE_LEAD_DIVISOR ticks
 #: sooner when telemetry is due then (LockstepClock.wakes_at): 5 for n = 40, which keeps
-#: the wake-ups on the 50 Hz ATTITUDE ticks (every 40th) however the 30 Hz stream falls
-#: (it is due 0, 7, 14 ... 34 ticks after one of them), and the batch that starts a
-#: wake-up leaves at its tick's deadline
+#: the wake-ups on the 50 Hz ATTITUDE ticks (every 40th) however a stream off their grid
+#: falls (a 30 Hz one is due 0, 7, 14 ... 34 ticks after one of them), and the batch that
+#: starts a wake-up leaves at its tick's deadline
 WAKE_LEAD_DIVISOR = 8
 
 

@@ -78,7 +78,7 @@ def _wire(name: str):
     return packer.wire()
 
 
-#: the 50/30 Hz streams' packs (the most frequent messages: the pack without Packer.payload)
+#: the 50 Hz streams' packs (the most frequent messages: the pack without Packer.payload)
 _PACK_ATTITUDE = _wire("ATTITUDE")
 _PACK_ATTITUDE_QUATERNION = _wire("ATTITUDE_QUATERNION")  # + repr_offset_q[4], zeros
 _PACK_LOCAL_POSITION_NED = _wire("LOCAL_POSITION_NED")
@@ -177,7 +177,7 @@ class Telemetry:
         return P["EXTENDED_SYS_STATE"].payload(mavlink.MAV_VTOL_STATE_UNDEFINED,
                                                int(self.fc.landed_state))
 
-    # the 50 and 30 Hz streams: one pack of the values, trimmed as Packer.payload does
+    # the 50 Hz streams: one pack of the values, trimmed as Packer.payload does
     # (MAVLink 2 drops trailing zero bytes); the same bytes (test_streams.py)
     def attitude(self) -> bytes:
         fc = self.fc
@@ -428,7 +428,10 @@ class StreamSpec:
 STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("ATTITUDE",               50.0, Telemetry.attitude),
     StreamSpec("ATTITUDE_QUATERNION",    50.0, Telemetry.attitude_quaternion),
-    StreamSpec("LOCAL_POSITION_NED",     30.0, Telemetry.local_position_ned),
+    # (PX4 SITL's GCS link: ROMFS/px4fmu_common/init.d-posix/px4-rc.mavlink, "mavlink
+    # stream -r 50 -s LOCAL_POSITION_NED"; at 30 Hz two of every three fell between the
+    # 20 ms ticks of the other streams and the navigation row, each a tick of its own)
+    StreamSpec("LOCAL_POSITION_NED",     50.0, Telemetry.local_position_ned),
     StreamSpec("GLOBAL_POSITION_INT",    10.0, Telemetry.global_position_int),
     StreamSpec("SYS_STATUS",              2.0, Telemetry.sys_status),
     StreamSpec("EXTENDED_SYS_STATE",      2.0, Telemetry.extended_sys_state),

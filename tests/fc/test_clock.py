@@ -213,13 +213,15 @@ def test_wake_ups_follow_the_telemetry(n, interval_us, expected):
         g.close()
 
 
-def test_the_default_wakes_every_40th_tick_with_the_default_streams():
+@pytest.mark.parametrize("lpn_hz", [None, 30.0])
+def test_the_default_wakes_every_40th_tick_with_the_default_streams(lpn_hz):
     """python -m fc's default (40 ticks per wake-up) with the default streams and timing
     report, at 1 kHz: a wake-up every 40 ticks, on the 50 Hz ATTITUDE ticks (25 a second),
     its datagram sent before the loop sleeps with the telemetry of its 40 ticks: 2
-    ATTITUDE and 2 ATTITUDE_QUATERNION, 1 or 2 LOCAL_POSITION_NED (30 Hz), each stamped
-    with its own tick; the first from the wake-up's own tick (it leaves at that tick's
-    deadline), the last at most 34 ticks after it (the bound: m - 1 = 40 - 5 - 1)."""
+    ATTITUDE and 2 ATTITUDE_QUATERNION, 2 LOCAL_POSITION_NED (50 Hz, the default) or, set
+    to 30 Hz (off the 20 ms grid), 1 or 2, each stamped with its own tick; the first from
+    the wake-up's own tick (it leaves at that tick's deadline), the last at most 34 ticks
+    after it (the bound: m - 1 = 40 - 5 - 1)."""
     from fc.clock import DEFAULT_TICKS_PER_WAKE  # noqa: PLC0415
     from fc.mavlink.endpoint import MavlinkEndpoint  # noqa: PLC0415
     from tests.mavlink.gcs import Gcs  # noqa: PLC0415
@@ -230,6 +232,9 @@ def test_the_default_wakes_every_40th_tick_with_the_default_streams():
     ep = MavlinkEndpoint(sim.fc, outputs=[("127.0.0.1", g.port)])
     sim.attach_link(ep)
     try:
+        if lpn_hz is not None:  # (its first at the next 20 ms, then every 33.3 ms)
+            assert ep.streams.set_interval(32,  # LOCAL_POSITION_NED
+                                           round(1e6 / lpn_hz), 0)
         sim.run(0.1)  # free-running: the streams started (tick 1), ATTITUDE due every 20
         clock = paced(FakeTime(), ticks_per_wake=DEFAULT_TICKS_PER_WAKE)
         wakes = _wake_ticks(clock)
@@ -256,10 +261,10 @@ def test_the_default_wakes_every_40th_tick_with_the_default_streams():
             assert min(ms) == ms[0] == wake and max(ms) - wake <= 34, (wake, batch)
             assert [t for k, t in batch if k == "ATTITUDE"] == [wake, wake + 20]
             assert [t for k, t in batch if k == "ATTITUDE_QUATERNION"] == [wake, wake + 20]
-            assert types.count("LOCAL_POSITION_NED") in (1, 2)
-        # 30 Hz: the LOCAL_POSITION_NED ticks all there, each in the wake-up it falls in
+            assert types.count("LOCAL_POSITION_NED") in ((1, 2) if lpn_hz else (2,))
+        # the LOCAL_POSITION_NED ticks all there, each in the wake-up it falls in
         lpn = [t for b in per_wake for k, t in b if k == "LOCAL_POSITION_NED"]
-        assert lpn == sorted(lpn) and len(lpn) == 30
+        assert lpn == sorted(lpn) and len(lpn) == (lpn_hz or 50)
         assert all(wake <= t < wake + 40 for wake, b in zip(wakes, per_wake, strict=True)
                    for k, t in b if k == "LOCAL_POSITION_NED")
     finally:

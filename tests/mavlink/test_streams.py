@@ -381,7 +381,7 @@ def test_wind_cov_with_the_ekf_reports_its_drag_estimate_over_udp():
 @pytest.mark.parametrize("zeros", [False, True])
 def test_the_fast_stream_payloads_are_pymavlinks_encoding(zeros):
     """ATTITUDE, ATTITUDE_QUATERNION and LOCAL_POSITION_NED are packed without
-    Packer.payload (their 50/30 Hz cost): each payload is pymavlink's own v2 encoding of
+    Packer.payload (their 50 Hz cost): each payload is pymavlink's own v2 encoding of
     the same values (its frame's payload: trailing zero bytes trimmed), over random states
     and a state of zeros (the trim at its longest)."""
     from fc.mavlink.streams import Telemetry
