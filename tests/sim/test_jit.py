@@ -1,0 +1,65 @@
+"""sim/_jit.py's ``borrowed``: the caller's arrays, without numba's reference counts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sim._jit import JIT_ENABLED, _identity, borrowed
+
+numba = pytest.importorskip("numba")
+pytestmark = pytest.mark.skipif(not JIT_ENABLED, reason="numba off (QUADFC_NO_JIT)")
+
+if JIT_ENABLED:
+    from numba.core import cgutils, types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def _counted(typingctx, arr):
+        """Whether a compiled array has a reference count (a non-null meminfo)."""
+        def codegen(context, builder, sig, args):
+            ary = context.make_array(sig.args[0])(context, builder, args[0])
+            return builder.not_(cgutils.is_null(builder, ary.meminfo))
+        return types.boolean(arr), codegen
+
+    @numba.njit
+    def _add_into(a, b, out):  # a compiled callee (not inlined) that writes
+        for i in range(out.shape[0]):
+            out[i] = a[i] + b[i]
+
+    @numba.njit
+    def _kernel(x, pair, none, scale):
+        """Reads and writes through borrowed arrays and a borrowed nested tuple (arrays,
+        a scalar, None), in a loop and through a callee; returns whether each array was
+        counted before and after borrowing."""
+        counted_before = _counted(x)
+        x, pair = borrowed((x, pair))
+        none_b = borrowed(none)
+        (a, (b, k)), out = pair, x
+        for _ in range(3):
+            _add_into(a, b, out)
+            for i in range(out.shape[0]):
+                out[i] *= scale * k
+        view = out[1:]  # a view of a borrowed array: no count either
+        view[0] += 1.0
+        return counted_before, _counted(x), _counted(a), _counted(view), none_b is None
+
+
+def test_borrowed_arrays_are_the_callers_without_a_reference_count():
+    x = np.zeros(4)
+    a, b = np.arange(4.0), np.full(4, 2.0)
+    counted_before, counted_x, counted_a, counted_view, none_ok = _kernel(
+        x, (a, (b, 3.0)), None, 0.5)
+    # an array from Python is counted until borrowed; borrowed, it and its views are not
+    assert counted_before and not (counted_x or counted_a or counted_view) and none_ok
+    # the writes reach the caller's array (the same memory): three times (a + b) * 1.5,
+    # the last one kept, then +1 on element 1
+    expected = (a + b) * 1.5
+    expected[1] += 1.0
+    assert np.array_equal(x, expected)
+    assert np.array_equal(a, np.arange(4.0)) and np.array_equal(b, np.full(4, 2.0))
+
+
+def test_borrowed_in_plain_python_is_the_value_itself():
+    value = (np.zeros(2), (1.0, None))
+    assert _identity(value) is value
