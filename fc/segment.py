@@ -57,7 +57,7 @@ from fc.mixer import mix_kernel
 from fc.modes import OFFBOARD
 from fc.scheduler import Task
 from fc.ulog import _row_kernel as _ulog_row
-from sim._jit import borrowed, njit, njit_inline
+from sim._jit import borrowed, bundle, njit, njit_inline
 from sim.battery import drain, rotor_power_w
 from sim.layout import IMU, STATE
 from sim.quadrotor import N_RIGID, _check_inputs, _raise, _rk4
@@ -244,10 +244,11 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
     - ``partial``: then the rows of tick ``tick0 + n`` before its first due Python row
       (the caller runs the rest, and owes its end).
 
-    With the EKF, row ``sens_row`` is ROW_EKF (:func:`_ekf_row` on ``ekf``, ``sens_i``
-    and ``ekf_count``, on the state and the one before it: ``prev_in`` until the first
-    plant step here; None without the EKF) up to tick ``sens_until``, Python's from there;
-    the attitude law then flies on the EKF's estimate (``ekf``'s ``est``) instead of the state.
+    With the EKF, row ``sens_row`` is ROW_EKF (:func:`_ekf_row` on ``ekf``'s arrays (a
+    ``bundle`` of EKF_ARRAYS, sim/_jit.py), ``sens_i`` and ``ekf_count``, on the state and
+    the one before it: ``prev_in`` until the first plant step here; None without the EKF)
+    up to tick ``sens_until``, Python's from there; the attitude law then flies on the
+    EKF's estimate (``ekf``'s ``est``) instead of the state.
 
     The law flying is the one whose arguments are not None (``quat_args`` and
     ``quat_pos`` or ``lqr_args`` and ``lqr_pos``: a version of the kernel per law).
@@ -263,7 +264,9 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
     from the next; -1: none writes) with the output held (``q_target``: its attitude
     target until the attitude row runs here).
 
-    ``out`` gets the state reached, ``prev`` the state the last plant step started from,
+    ``bufs`` is the caller's scratch (two states, the plant step's work array, the
+    integral's 4 values): the kernel allocates nothing. ``out`` gets the state reached,
+    ``prev`` the state the last plant step started from,
     ``att_out`` the last attitude run's output. Returns ``(whole ticks done, status,
     first Python row of the partial tick or -1, attitude ran (ATT_*), saturated,
     current_a, remaining)``; status DONE, BEFORE_SINGULAR (stopped before an attitude run whose
@@ -272,16 +275,17 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
     where the EKF row ran and the singularity flag changes: the rows from the attitude
     row on are Python's) or a plant error code.
     """
-    # every array here is the caller's, alive beyond the call: none counted (borrowed;
-    # the arguments that may be None keep their names, which numba prunes branches on)
+    # the arrays here are the caller's, alive beyond the call: none counted (borrowed;
+    # the arguments numba prunes branches on, ``is None``, keep their names: sens_i and
+    # ekf_count, None without the EKF, are only passed on in such a branch)
     x0, prev, out, plant_p, env, att_out, torque_frd_nm, watch, sp, q_target, log, \
         rowtab, runs, scratch, mix_m, mix_a, lo, hi, mix_out, rotor_cmd, sens_i, \
         ekf_count, xy, bufs = borrowed((
             x0, prev, out, plant_p, env, att_out, torque_frd_nm, watch, sp, q_target, log,
             rowtab, runs, scratch, mix_m, mix_a, lo, hi, mix_out, rotor_cmd, sens_i,
             ekf_count, xy, bufs))
-    ekf_b, quat_args_b, lqr_args_b, quat_pos_b, lqr_pos_b = borrowed((
-        ekf, quat_args, lqr_args, quat_pos, lqr_pos))
+    quat_args_b, lqr_args_b, quat_pos_b, lqr_pos_b = borrowed((
+        quat_args, lqr_args, quat_pos, lqr_pos))
     rows = rowtab.shape[1]
     kinds, next_tick, interval = rowtab[0], rowtab[1], rowtab[2]
     for r in range(rows):
@@ -304,7 +308,8 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
     # the EKF's dozen arrays (unboxing them was ~1.8 µs of every call)
     if ekf is None:
         est = x0  # (never read: no EKF row)
-    else:
+    else:  # (a bundle, sim/_jit.py: its arrays unboxed once, when it was made)
+        ekf_b = borrowed(ekf.arrays)
         est = ekf_b[_E_EST]  # the EKF's estimate (when it flies)
     if owed:
         status, current_a, remaining = _finish(
@@ -624,6 +629,7 @@ class CompiledSegment:
             self._no_frame = not hasattr(est.geo, "frame")
             if len(c["ekf"]) != _E_END:
                 raise RuntimeError("the EKF row's arrays are not EKF_ARRAYS (fc/segment.py)")
+            c["ekf"] = bundle(c["ekf"])
         self._const = tuple(c[name] for name in CONST_ARGS)
         self._kinds_key = key
         self._entry_plant = None  # (the EKF may fly now, or not: _call looks again)

@@ -117,3 +117,48 @@ def _identity(value):
 #: third of its time per tick (its tuples of the EKF's, the law's and the setpoint's
 #: arrays, and each kernel it calls on them). Plain Python: ``x``.
 borrowed = _make_borrowed() if JIT_ENABLED else _identity
+
+
+def _make_bundle_type():
+    """:func:`bundle`'s compiled type: a numba StructRef with one field, ``arrays``."""
+    from numba import types
+    from numba.experimental import structref
+
+    @structref.register
+    class ArrayBundleType(types.StructRef):
+        def preprocess_fields(self, fields):
+            return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+    class ArrayBundle(structref.StructRefProxy):
+        @property
+        def arrays(self):
+            return _bundle_arrays(self)
+
+    structref.define_proxy(ArrayBundle, ArrayBundleType, ["arrays"])
+
+    @_numba.njit(cache=True)
+    def make(arrays):
+        return ArrayBundle(arrays)
+
+    @_numba.njit(cache=True)
+    def _bundle_arrays(b):
+        return b.arrays
+
+    return make
+
+
+class _PlainBundle:
+    """:func:`bundle` in plain Python."""
+
+    __slots__ = ("arrays",)
+
+    def __init__(self, arrays: tuple) -> None:
+        self.arrays = arrays
+
+
+#: ``bundle(arrays)``: a tuple of arrays (and other values) as one object a compiled
+#: function takes, ``.arrays`` inside. Numba unboxes each array of a tuple argument on
+#: every call (~60 ns each warm, several cache misses cold); a bundle is unboxed once, when
+#: made: for the arrays a kernel takes on every call that stay the same for many calls
+#: (the flight segment's EKF arrays, fc/segment.py). It holds references to them.
+bundle = _make_bundle_type() if JIT_ENABLED else _PlainBundle

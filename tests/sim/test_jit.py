@@ -1,16 +1,23 @@
-"""sim/_jit.py's ``borrowed``: the caller's arrays, without numba's reference counts."""
+"""sim/_jit.py's ``borrowed`` (the caller's arrays, without numba's reference counts) and
+``bundle`` (a tuple of arrays unboxed once)."""
 
 from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from sim._jit import JIT_ENABLED, _identity, borrowed
+from sim._jit import JIT_ENABLED, borrowed, bundle
 
-numba = pytest.importorskip("numba")
-pytestmark = pytest.mark.skipif(not JIT_ENABLED, reason="numba off (QUADFC_NO_JIT)")
+jit_only = pytest.mark.skipif(not JIT_ENABLED, reason="numba off (QUADFC_NO_JIT)")
+ROOT = Path(__file__).resolve().parents[2]
 
 if JIT_ENABLED:
+    import numba
     from numba.core import cgutils, types
     from numba.extending import intrinsic
 
@@ -44,7 +51,18 @@ if JIT_ENABLED:
         view[0] += 1.0
         return counted_before, _counted(x), _counted(a), _counted(view), none_b is None
 
+    @numba.njit
+    def _bundle_kernel(b, k):
+        """The bundle's arrays, borrowed, written and summed."""
+        arrays = borrowed(b.arrays)
+        total = 0.0
+        for a in arrays:
+            a[k] += 1.0
+            total += a[k]
+        return total, _counted(arrays[0])
 
+
+@jit_only
 def test_borrowed_arrays_are_the_callers_without_a_reference_count():
     x = np.zeros(4)
     a, b = np.arange(4.0), np.full(4, 2.0)
@@ -60,6 +78,24 @@ def test_borrowed_arrays_are_the_callers_without_a_reference_count():
     assert np.array_equal(a, np.arange(4.0)) and np.array_equal(b, np.full(4, 2.0))
 
 
-def test_borrowed_in_plain_python_is_the_value_itself():
-    value = (np.zeros(2), (1.0, None))
-    assert _identity(value) is value
+@jit_only
+def test_a_bundle_holds_its_arrays_for_every_call():
+    arrays = tuple(np.arange(3.0) * i for i in range(5))
+    b = bundle(arrays)
+    del arrays  # (the bundle keeps them alive)
+    for call in range(1, 4):
+        total, counted = _bundle_kernel(b, 2)
+        assert total == sum(2.0 * i + call for i in range(5)) and not counted
+    assert [a.tolist() for a in b.arrays] == [[0.0, i, 2.0 * i + 3] for i in range(5)]
+
+
+def test_without_numba_borrowed_is_the_value_and_a_bundle_a_holder():
+    """QUADFC_NO_JIT=1 (the kernels as plain Python): ``borrowed`` returns its argument and
+    a bundle is an object with ``.arrays``."""
+    code = ("import numpy as np; from sim import _jit; assert not _jit.JIT_ENABLED; "
+            "v = (np.zeros(2), (1.0, None)); assert _jit.borrowed(v) is v; "
+            "assert _jit.bundle(v).arrays is v; print('ok')")
+    env = dict(os.environ, QUADFC_NO_JIT="1")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
