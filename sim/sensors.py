@@ -641,9 +641,10 @@ class Sensors:
     def kernel_samples(self) -> int:
         """How many samples from now on a compiled segment may take with the aiding
         sensors in them (``_imu_kernel`` and :func:`aid_kernel` on
-        :meth:`kernel_arrays`, as :meth:`sample`): up to the first that needs Python, a
-        used-up noise block (IMU or an aiding sensor's), a GPS fix converted by another
-        geodesy; with a failure injected the IMU-only samples (:meth:`imu_only_samples`:
+        :meth:`kernel_arrays`, as :meth:`sample`): up to the first that needs Python (a
+        GPS fix converted by another geodesy) or a noise block drawn (IMU or an aiding
+        sensor's, :meth:`draw_used_blocks`: the segment's caller draws it before the next
+        segment); with a failure injected the IMU-only samples (:meth:`imu_only_samples`:
         the failures act in Python)."""
         if self.failures:
             return self.imu_only_samples()

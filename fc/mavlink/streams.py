@@ -428,9 +428,11 @@ class StreamSpec:
 STREAMS: tuple[StreamSpec, ...] = (
     StreamSpec("ATTITUDE",               50.0, Telemetry.attitude),
     StreamSpec("ATTITUDE_QUATERNION",    50.0, Telemetry.attitude_quaternion),
-    # (PX4 SITL's GCS link: ROMFS/px4fmu_common/init.d-posix/px4-rc.mavlink, "mavlink
-    # stream -r 50 -s LOCAL_POSITION_NED"; at 30 Hz two of every three fell between the
-    # 20 ms ticks of the other streams and the navigation row, each a tick of its own)
+    # (PX4 SITL's GCS link's rate: ROMFS/px4fmu_common/init.d-posix/px4-rc.mavlink,
+    # "mavlink stream -r 50 -s LOCAL_POSITION_NED"; taken for this stream alone, which
+    # puts it on the 20 ms grid of the other 50 Hz streams and the navigation row: at
+    # 30 Hz two of every three fell between those ticks, each a tick of its own; that
+    # file's 50 Hz GLOBAL_POSITION_INT and SERVO_OUTPUT_RAW stay at 10 Hz here)
     StreamSpec("LOCAL_POSITION_NED",     50.0, Telemetry.local_position_ned),
     StreamSpec("GLOBAL_POSITION_INT",    10.0, Telemetry.global_position_int),
     StreamSpec("SYS_STATUS",              2.0, Telemetry.sys_status),
