@@ -101,6 +101,12 @@ def _bin_samples(samples, counts, limit_ns):
     return total, top, over
 
 
+def first_tick_at(time_us: int, base_rate_hz: int) -> int:
+    """The first base tick whose time (``tick * 10^6 // base_rate_hz`` [µs], as
+    ``fc.time_us``) reaches ``time_us``: where a row whose owner waits until then is due."""
+    return -(-time_us * base_rate_hz // 1_000_000)
+
+
 def next_on_grid(now_us: int, period_us: int) -> int:
     """The first multiple of ``period_us`` after ``now_us`` [µs]: the next mark of a grid
     of simulated time (the telemetry's mission check, the flight log's battery rows)."""

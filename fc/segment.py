@@ -55,7 +55,7 @@ from fc.estimator.wind import accumulate, wind_step
 from fc.hold_integral import _apply_kernel as _xy_apply
 from fc.mixer import mix_kernel
 from fc.modes import OFFBOARD
-from fc.scheduler import Task
+from fc.scheduler import Task, first_tick_at
 from fc.ulog import _row_kernel as _ulog_row
 from sim._jit import borrowed, bundle, njit, njit_inline
 from sim.battery import drain, rotor_power_w
@@ -304,8 +304,8 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
     a[:] = x0
     x_prev = borrowed(prev_in)  # the state one tick before a (the IMU's delta velocity)
     # ``ekf is None`` (an ideal-estimator flight) is decided when numba compiles: the
-    # branches on it are pruned, and that flight's version of the kernel does not take
-    # the EKF's dozen arrays (unboxing them was ~1.8 µs of every call)
+    # branches on it are pruned, and that flight's version of the kernel takes no EKF
+    # bundle
     if ekf is None:
         est = x0  # (never read: no EKF row)
     else:  # (a bundle, sim/_jit.py: its arrays unboxed once, when it was made)
@@ -338,7 +338,7 @@ def _segment_kernel(n, tick0, owed, partial, next_ticks, x0, prev, out, plant_p,
                         (kind == ROW_LOG and log_left == 0):
                     first_py = r
                     break
-                if kinds[r] == ROW_ATTITUDE and att_row < 0:
+                if kind == ROW_ATTITUDE and att_row < 0:
                     att_row = r
         if k < n and first_py < rows:  # cannot happen: the caller stops before it
             out[:] = a
@@ -738,7 +738,7 @@ class CompiledSegment:
             # owner compares) first reaches it. (Rounded down, an off-grid time, e.g. a
             # 30 Hz stream's, made a tick of a no-op before it and a tick of Python rows
             # from the first: each tick after a Python one runs whole in Python.)
-            quiet = -(-int(min(idle_until_us(), _NEVER)) * sch.base_rate_hz // 1_000_000)
+            quiet = first_tick_at(int(min(idle_until_us(), _NEVER)), sch.base_rate_hz)
             if quiet < stop:
                 stop = max(quiet, task.next_tick)
         dist = sim.disturbances
@@ -831,7 +831,8 @@ class CompiledSegment:
             self._intervals = sch.intervals_version
         output = fc.output
         battery = sim.battery
-        sp = fc.setpoint
+        sp = fc.setpoint  # (Setpoint.kernel_fields, its scalars made floats: a field set
+        # after construction may be a numpy scalar or an int, another kernel type)
         sp_fields = (sp.pos_ned_m, sp.vel_ned_m_s, sp.acc_ned_m_s2, float(sp.yaw_rad),
                      float(sp.yaw_rate_rad_s), sp.q_att, float(sp.thrust_n), sp.rate_frd_rad_s)
         runs = sch.compiled_runs

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fc.scheduler import next_on_grid
+from fc.scheduler import first_tick_at, next_on_grid
 from sim._jit import njit
 from sim.layout import STATE
 from sim.quadrotor import QUAT, RATE, ROTOR
@@ -406,8 +406,7 @@ class ULogRecorder:
         # timing (as PX4's cpuload: the percentiles cost)
         if t >= self._slow_next_us:
             self._slow_next_us = slow = next_on_grid(t, SLOW_EVERY_US)
-            # (the tick whose time, tick * 10^6 // rate as fc.time_us, first reaches it)
-            self._slow_tick = -(-slow * sim.scheduler.base_rate_hz // 1_000_000)
+            self._slow_tick = first_tick_at(slow, sim.scheduler.base_rate_hz)
             self._write_rows()
             w = self.writer
             v, a, rem = fc.battery

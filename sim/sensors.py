@@ -597,21 +597,15 @@ class Sensors:
             self._row, drawn = 0, True
         if tick == self._aid_until:  # an aiding sensor's block used up
             n = self._aidn
-            if n[AIDN.baro_row] == AID_BLOCK and tick % self._baro_every == 0:
-                self._noise_b[:] = self._rng_baro.standard_normal(AID_BLOCK)
-                n[AIDN.baro_row] = 0
-                drawn = True
-                self._refill[0] = tick + AID_BLOCK * self._baro_every
-            if n[AIDN.mag_row] == AID_BLOCK and tick % self._mag_every == 0:
-                self._noise_m[:] = self._rng_mag.standard_normal((AID_BLOCK, 3))
-                n[AIDN.mag_row] = 0
-                drawn = True
-                self._refill[1] = tick + AID_BLOCK * self._mag_every
-            if n[AIDN.gps_row] == AID_BLOCK and tick % self._gps_every == 0:
-                self._noise_g[:] = self._rng_gps.standard_normal((AID_BLOCK, 6))
-                n[AIDN.gps_row] = 0
-                drawn = True
-                self._refill[2] = tick + AID_BLOCK * self._gps_every
+            for k, (row, every, rng, noise) in enumerate((
+                    (AIDN.baro_row, self._baro_every, self._rng_baro, self._noise_b),
+                    (AIDN.mag_row, self._mag_every, self._rng_mag, self._noise_m),
+                    (AIDN.gps_row, self._gps_every, self._rng_gps, self._noise_g))):
+                if n[row] == AID_BLOCK and tick % every == 0:
+                    noise[:] = rng.standard_normal(noise.shape)
+                    n[row] = 0
+                    drawn = True
+                    self._refill[k] = tick + AID_BLOCK * every
             self._aid_until = min(self._refill)
         return drawn
 

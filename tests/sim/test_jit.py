@@ -13,7 +13,10 @@ import pytest
 
 from sim._jit import JIT_ENABLED, borrowed, bundle
 
-jit_only = pytest.mark.skipif(not JIT_ENABLED, reason="numba off (QUADFC_NO_JIT)")
+#: what these check (a compiled array's count, a StructRef) exists only when numba
+#: compiles; under QUADFC_NO_JIT=1 the plain versions run, tested in a subprocess below
+jit_only = pytest.mark.skipif(not JIT_ENABLED, reason="QUADFC_NO_JIT=1: no compiled kernels "
+                              "(the plain versions: test_without_numba_...)")
 ROOT = Path(__file__).resolve().parents[2]
 
 if JIT_ENABLED:
